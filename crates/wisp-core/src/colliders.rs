@@ -1,0 +1,164 @@
+//! Colliders: solid obstacles particles bounce off or slide along.
+
+use glam::Vec3;
+use std::fmt;
+use std::sync::Arc;
+
+/// A solid given by its signed distance (negative inside), for shapes built
+/// outside this crate (for example triangle meshes in `wisp-shapes`).
+pub trait SolidSdf: Send + Sync {
+    /// Signed distance in metres (negative inside the solid) and the outward
+    /// unit normal of the nearest surface point.
+    fn distance_and_normal(&self, p: Vec3) -> (f32, Vec3);
+}
+
+/// The geometry of a collider.
+#[derive(Clone)]
+pub enum ColliderShape {
+    /// The solid half-space below the plane (opposite the normal).
+    Plane {
+        /// A point on the plane, m.
+        point: Vec3,
+        /// Normal pointing out of the solid (normalised when compiled).
+        normal: Vec3,
+    },
+    /// A solid ball.
+    Sphere {
+        /// m.
+        center: Vec3,
+        /// m.
+        radius: f32,
+    },
+    /// A solid axis-aligned box.
+    Box {
+        /// Minimum corner, m.
+        min: Vec3,
+        /// Maximum corner, m.
+        max: Vec3,
+    },
+    /// Any solid with a signed distance.
+    Solid(Arc<dyn SolidSdf>),
+}
+
+impl fmt::Debug for ColliderShape {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Plane { point, normal } => write!(f, "Plane({point}, {normal})"),
+            Self::Sphere { center, radius } => write!(f, "Sphere({center}, {radius})"),
+            Self::Box { min, max } => write!(f, "Box({min}, {max})"),
+            Self::Solid(_) => write!(f, "Solid"),
+        }
+    }
+}
+
+/// A collider with its contact response.
+#[derive(Debug, Clone)]
+pub struct Collider {
+    /// Geometry.
+    pub shape: ColliderShape,
+    /// Restitution of the normal velocity, 0 (no bounce) to 1 (elastic). Default 0.2.
+    pub bounce: f32,
+    /// Fraction of tangential velocity lost on contact, 0 to 1. Default 0.3.
+    pub friction: f32,
+}
+
+impl ColliderShape {
+    /// Signed distance (negative inside) and outward normal at `p`.
+    #[inline]
+    pub fn distance_and_normal(&self, p: Vec3) -> (f32, Vec3) {
+        match self {
+            Self::Plane { point, normal } => {
+                let n = normal.normalize_or(Vec3::Y);
+                ((p - *point).dot(n), n)
+            }
+            Self::Sphere { center, radius } => {
+                let r = p - *center;
+                let d = r.length();
+                let n = if d > 0.0 { r / d } else { Vec3::Y };
+                (d - radius, n)
+            }
+            Self::Box { min, max } => box_distance(p, *min, *max),
+            Self::Solid(s) => s.distance_and_normal(p),
+        }
+    }
+}
+
+fn box_distance(p: Vec3, min: Vec3, max: Vec3) -> (f32, Vec3) {
+    let c = (min + max) * 0.5;
+    let h = (max - min) * 0.5;
+    let q = (p - c).abs() - h;
+    let sign = (p - c).signum();
+    if q.max_element() > 0.0 {
+        // Outside: distance to the nearest point of the box.
+        let outside = q.max(Vec3::ZERO);
+        let d = outside.length();
+        (d, (outside * sign) / d)
+    } else {
+        // Inside: leave through the nearest face.
+        let axis = if q.x >= q.y && q.x >= q.z {
+            0
+        } else if q.y >= q.z {
+            1
+        } else {
+            2
+        };
+        let mut n = Vec3::ZERO;
+        n[axis] = if sign[axis] == 0.0 { 1.0 } else { sign[axis] };
+        (q[axis], n)
+    }
+}
+
+impl Collider {
+    /// True when `p` is inside the solid.
+    #[inline]
+    pub fn contains(&self, p: Vec3) -> bool {
+        self.shape.distance_and_normal(p).0 < 0.0
+    }
+
+    /// Push a penetrating particle back to the surface and reflect its
+    /// velocity: the normal part scaled by `-bounce`, the tangential part by
+    /// `1 - friction`. Returns true when a contact happened.
+    #[inline]
+    pub fn resolve(&self, p: &mut Vec3, v: &mut Vec3) -> bool {
+        let (d, n) = self.shape.distance_and_normal(*p);
+        if d >= 0.0 || !d.is_finite() {
+            return false;
+        }
+        *p -= d * n;
+        let vn = v.dot(n);
+        if vn < 0.0 {
+            let tangential = *v - vn * n;
+            *v = tangential * (1.0 - self.friction) - self.bounce * vn * n;
+        }
+        true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plane_bounces_and_frictions() {
+        let c = Collider {
+            shape: ColliderShape::Plane { point: Vec3::ZERO, normal: Vec3::Y },
+            bounce: 0.5,
+            friction: 0.25,
+        };
+        let mut p = Vec3::new(0.0, -0.1, 0.0);
+        let mut v = Vec3::new(1.0, -2.0, 0.0);
+        assert!(c.resolve(&mut p, &mut v));
+        assert!(p.y.abs() < 1e-7);
+        assert!((v - Vec3::new(0.75, 1.0, 0.0)).length() < 1e-6, "{v}");
+    }
+
+    #[test]
+    fn box_pushes_out_through_nearest_face() {
+        let s = ColliderShape::Box { min: Vec3::splat(-1.0), max: Vec3::splat(1.0) };
+        let (d, n) = s.distance_and_normal(Vec3::new(0.9, 0.0, 0.2));
+        assert!((d + 0.1).abs() < 1e-6);
+        assert_eq!(n, Vec3::X);
+        let (d, _) = s.distance_and_normal(Vec3::new(2.0, 0.0, 0.0));
+        assert!((d - 1.0).abs() < 1e-6);
+    }
+}

@@ -1,0 +1,166 @@
+//! Forces `F_i` of the paper: everything physical that acts on a particle.
+//! Particles have unit mass, so forces are accelerations (m/s²).
+
+use glam::Vec3;
+
+/// One force of the scene.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Force {
+    /// Constant acceleration, e.g. (0, -9.81, 0).
+    Gravity {
+        /// m/s².
+        acceleration: Vec3,
+    },
+    /// Constant lift of hot smoke; a separate entry so artists can key it apart from gravity.
+    Buoyancy {
+        /// m/s².
+        acceleration: Vec3,
+    },
+    /// Air resistance: `-linear·v - quadratic·|v|·v`.
+    Drag {
+        /// 1/s.
+        linear: f32,
+        /// 1/m.
+        quadratic: f32,
+    },
+    /// Pulls velocity toward the wind's: `strength·(velocity - v)`.
+    Wind {
+        /// m/s.
+        velocity: Vec3,
+        /// 1/s.
+        strength: f32,
+    },
+    /// Curl-noise turbulence: `amplitude·curl(N(frequency·p, evolution·t))`.
+    Turbulence {
+        /// m/s².
+        amplitude: f32,
+        /// 1/m: spatial frequency of the noise.
+        frequency: f32,
+        /// 1/s: how fast the field changes (0 = frozen).
+        evolution: f32,
+        /// Selects the noise field; derived from the scene seed unless set.
+        seed: u32,
+    },
+    /// Swirl around an axis: tangential acceleration `strength / (1 + d)^falloff`,
+    /// d the distance to the axis.
+    Vortex {
+        /// A point on the axis, m.
+        center: Vec3,
+        /// Axis direction (normalised when compiled); right-handed swirl.
+        axis: Vec3,
+        /// m/s².
+        strength: f32,
+        /// Dimensionless exponent; 0 = no falloff.
+        falloff: f32,
+    },
+    /// Pull toward (negative strength: push from) a point:
+    /// `strength / (1 + d)^falloff` along the direction to the centre.
+    Attractor {
+        /// m.
+        center: Vec3,
+        /// m/s².
+        strength: f32,
+        /// Dimensionless exponent; 0 = no falloff.
+        falloff: f32,
+    },
+}
+
+/// The scene's forces folded into the cheapest form to evaluate per
+/// particle: constants summed, drag and wind merged into linear terms.
+#[derive(Debug, Clone, Default)]
+pub struct ForceField {
+    constant: Vec3,
+    linear: f32,
+    quadratic: f32,
+    turbulence: Vec<(f32, f32, f32, u32)>,
+    vortices: Vec<(Vec3, Vec3, f32, f32)>,
+    attractors: Vec<(Vec3, f32, f32)>,
+}
+
+impl ForceField {
+    /// Fold a list of forces.
+    pub fn new(forces: &[Force]) -> Self {
+        let mut f = ForceField::default();
+        for force in forces {
+            match *force {
+                Force::Gravity { acceleration } | Force::Buoyancy { acceleration } => {
+                    f.constant += acceleration
+                }
+                Force::Drag { linear, quadratic } => {
+                    f.linear += linear;
+                    f.quadratic += quadratic;
+                }
+                Force::Wind { velocity, strength } => {
+                    f.constant += strength * velocity;
+                    f.linear += strength;
+                }
+                Force::Turbulence { amplitude, frequency, evolution, seed } => {
+                    f.turbulence.push((amplitude, frequency, evolution, seed))
+                }
+                Force::Vortex { center, axis, strength, falloff } => {
+                    f.vortices.push((center, axis.normalize_or_zero(), strength, falloff))
+                }
+                Force::Attractor { center, strength, falloff } => {
+                    f.attractors.push((center, strength, falloff))
+                }
+            }
+        }
+        f
+    }
+
+    /// Total acceleration on a particle at `p` with velocity `v` at time `t`.
+    #[inline]
+    pub fn acceleration(&self, p: Vec3, v: Vec3, t: f32) -> Vec3 {
+        let mut a = self.constant - self.linear * v;
+        if self.quadratic != 0.0 {
+            a -= self.quadratic * v.length() * v;
+        }
+        for &(amplitude, frequency, evolution, seed) in &self.turbulence {
+            a += amplitude * crate::noise::animated_curl(p * frequency, t * evolution, seed);
+        }
+        for &(center, axis, strength, falloff) in &self.vortices {
+            let r = p - center;
+            let radial = r - r.dot(axis) * axis;
+            let d = radial.length();
+            if d > 1e-6 {
+                let tangent = axis.cross(radial) / d;
+                a += tangent * (strength * (1.0 + d).powf(-falloff));
+            }
+        }
+        for &(center, strength, falloff) in &self.attractors {
+            let r = center - p;
+            let d = r.length();
+            if d > 1e-6 {
+                a += r / d * (strength * (1.0 + d).powf(-falloff));
+            }
+        }
+        a
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wind_pulls_velocity_toward_wind() {
+        let f = ForceField::new(&[Force::Wind { velocity: Vec3::X, strength: 2.0 }]);
+        assert_eq!(f.acceleration(Vec3::ZERO, Vec3::ZERO, 0.0), Vec3::new(2.0, 0.0, 0.0));
+        assert_eq!(f.acceleration(Vec3::ZERO, Vec3::X, 0.0), Vec3::ZERO);
+    }
+
+    #[test]
+    fn vortex_is_tangential_and_attractor_radial() {
+        let f = ForceField::new(&[Force::Vortex {
+            center: Vec3::ZERO,
+            axis: Vec3::Y,
+            strength: 1.0,
+            falloff: 0.0,
+        }]);
+        let a = f.acceleration(Vec3::X, Vec3::ZERO, 0.0);
+        assert!((a - Vec3::new(0.0, 0.0, -1.0)).length() < 1e-6, "{a}");
+        let g = ForceField::new(&[Force::Attractor { center: Vec3::ZERO, strength: 3.0, falloff: 1.0 }]);
+        let a = g.acceleration(Vec3::new(0.0, 2.0, 0.0), Vec3::ZERO, 0.0);
+        assert!((a - Vec3::new(0.0, -1.0, 0.0)).length() < 1e-6, "{a}");
+    }
+}

@@ -1,0 +1,64 @@
+//! Particles as a structure of arrays: one `Vec` per attribute, so that the
+//! solver streams only what it touches and exporters borrow what they need.
+
+use glam::{Vec3, Vec4};
+
+/// The particle state. Every array has the same length.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Particles {
+    /// Position, metres.
+    pub position: Vec<Vec3>,
+    /// Velocity, metres per second.
+    pub velocity: Vec<Vec3>,
+    /// Linear RGBA colour.
+    pub color: Vec<Vec4>,
+    /// Radius, metres.
+    pub radius: Vec<f32>,
+    /// Stable id; equal to the index at emission.
+    pub id: Vec<u32>,
+    /// Seconds since emission.
+    pub age: Vec<f32>,
+    /// Index of the particle's group in [`crate::SimSpec::groups`].
+    pub group: Vec<u16>,
+    /// Where the particle was emitted (target of `"initial"` keyframes).
+    pub initial_position: Vec<Vec3>,
+}
+
+impl Particles {
+    /// An empty set with room for `n` particles.
+    pub fn with_capacity(n: usize) -> Self {
+        Self {
+            position: Vec::with_capacity(n),
+            velocity: Vec::with_capacity(n),
+            color: Vec::with_capacity(n),
+            radius: Vec::with_capacity(n),
+            id: Vec::with_capacity(n),
+            age: Vec::with_capacity(n),
+            group: Vec::with_capacity(n),
+            initial_position: Vec::with_capacity(n),
+        }
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.position.len()
+    }
+
+    /// True when there are no particles.
+    pub fn is_empty(&self) -> bool {
+        self.position.is_empty()
+    }
+
+    /// Append one particle; its id is its index.
+    pub fn push(&mut self, position: Vec3, velocity: Vec3, color: Vec4, radius: f32, group: u16) {
+        let id = self.position.len() as u32;
+        self.position.push(position);
+        self.velocity.push(velocity);
+        self.color.push(color);
+        self.radius.push(radius);
+        self.id.push(id);
+        self.age.push(0.0);
+        self.group.push(group);
+        self.initial_position.push(position);
+    }
+}
