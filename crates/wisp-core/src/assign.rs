@@ -7,8 +7,10 @@ use rayon::prelude::*;
 /// A permutation of `0..n` drawn from (seed, purpose): the indices sorted by
 /// their hash, so it is independent of thread count. O(n log n).
 pub fn random_permutation(n: usize, seed: u64, purpose: u64) -> Vec<u32> {
-    let mut keyed: Vec<(u64, u32)> =
-        (0..n as u32).into_par_iter().map(|i| (rng::hash(seed, i as u64, 0, purpose), i)).collect();
+    let mut keyed: Vec<(u64, u32)> = (0..n as u32)
+        .into_par_iter()
+        .map(|i| (rng::hash(seed, i as u64, 0, purpose), i))
+        .collect();
     keyed.par_sort_unstable();
     keyed.into_iter().map(|(_, i)| i).collect()
 }
@@ -78,7 +80,10 @@ fn hilbert_order(points: &[Vec3], lo: Vec3, hi: Vec3) -> Vec<u32> {
         .enumerate()
         .map(|(i, p)| {
             let q = ((*p - lo) * scale).clamp(Vec3::ZERO, Vec3::splat(((1u32 << 21) - 1) as f32));
-            (hilbert_index([q.x as u32, q.y as u32, q.z as u32]), i as u32)
+            (
+                hilbert_index([q.x as u32, q.y as u32, q.z as u32]),
+                i as u32,
+            )
         })
         .collect();
     keyed.par_sort_unstable();
@@ -92,7 +97,10 @@ fn hilbert_order(points: &[Vec3], lo: Vec3, hi: Vec3) -> Vec<u32> {
 pub fn nearest(sources: &[Vec3], destinations: &[Vec3]) -> Vec<u32> {
     assert_eq!(sources.len(), destinations.len());
     let bounds = |pts: &[Vec3]| {
-        pts.iter().fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(lo, hi), p| (lo.min(*p), hi.max(*p)))
+        pts.iter().fold(
+            (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        )
     };
     let (slo, shi) = bounds(sources);
     let (dlo, dhi) = bounds(destinations);
@@ -126,12 +134,25 @@ mod tests {
 
     #[test]
     fn nearest_beats_random_on_travel() {
-        let src: Vec<Vec3> = (0..4096).map(|i| Vec3::new((i % 64) as f32, (i / 64) as f32, 0.0)).collect();
-        let dst: Vec<Vec3> = src.iter().map(|p| *p * 1.1 + Vec3::new(3.0, 0.0, 0.0)).collect();
+        let src: Vec<Vec3> = (0..4096)
+            .map(|i| Vec3::new((i % 64) as f32, (i / 64) as f32, 0.0))
+            .collect();
+        let dst: Vec<Vec3> = src
+            .iter()
+            .map(|p| *p * 1.1 + Vec3::new(3.0, 0.0, 0.0))
+            .collect();
         let m = nearest(&src, &dst);
-        let near: f32 = src.iter().zip(&m).map(|(s, &j)| s.distance(dst[j as usize])).sum();
+        let near: f32 = src
+            .iter()
+            .zip(&m)
+            .map(|(s, &j)| s.distance(dst[j as usize]))
+            .sum();
         let perm = random_permutation(src.len(), 1, 1);
-        let rand: f32 = src.iter().zip(&perm).map(|(s, &j)| s.distance(dst[j as usize])).sum();
+        let rand: f32 = src
+            .iter()
+            .zip(&perm)
+            .map(|(s, &j)| s.distance(dst[j as usize]))
+            .sum();
         assert!(near * 4.0 < rand, "{near} vs {rand}");
     }
 }

@@ -141,7 +141,10 @@ mod tests {
     #[test]
     fn plane_bounces_and_frictions() {
         let c = Collider {
-            shape: ColliderShape::Plane { point: Vec3::ZERO, normal: Vec3::Y },
+            shape: ColliderShape::Plane {
+                point: Vec3::ZERO,
+                normal: Vec3::Y,
+            },
             bounce: 0.5,
             friction: 0.25,
         };
@@ -154,7 +157,10 @@ mod tests {
 
     #[test]
     fn box_pushes_out_through_nearest_face() {
-        let s = ColliderShape::Box { min: Vec3::splat(-1.0), max: Vec3::splat(1.0) };
+        let s = ColliderShape::Box {
+            min: Vec3::splat(-1.0),
+            max: Vec3::splat(1.0),
+        };
         let (d, n) = s.distance_and_normal(Vec3::new(0.9, 0.0, 0.2));
         assert!((d + 0.1).abs() < 1e-6);
         assert_eq!(n, Vec3::X);

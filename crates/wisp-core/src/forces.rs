@@ -94,15 +94,25 @@ impl ForceField {
                     f.constant += strength * velocity;
                     f.linear += strength;
                 }
-                Force::Turbulence { amplitude, frequency, evolution, seed } => {
-                    f.turbulence.push((amplitude, frequency, evolution, seed))
-                }
-                Force::Vortex { center, axis, strength, falloff } => {
-                    f.vortices.push((center, axis.normalize_or_zero(), strength, falloff))
-                }
-                Force::Attractor { center, strength, falloff } => {
-                    f.attractors.push((center, strength, falloff))
-                }
+                Force::Turbulence {
+                    amplitude,
+                    frequency,
+                    evolution,
+                    seed,
+                } => f.turbulence.push((amplitude, frequency, evolution, seed)),
+                Force::Vortex {
+                    center,
+                    axis,
+                    strength,
+                    falloff,
+                } => f
+                    .vortices
+                    .push((center, axis.normalize_or_zero(), strength, falloff)),
+                Force::Attractor {
+                    center,
+                    strength,
+                    falloff,
+                } => f.attractors.push((center, strength, falloff)),
             }
         }
         f
@@ -144,8 +154,14 @@ mod tests {
 
     #[test]
     fn wind_pulls_velocity_toward_wind() {
-        let f = ForceField::new(&[Force::Wind { velocity: Vec3::X, strength: 2.0 }]);
-        assert_eq!(f.acceleration(Vec3::ZERO, Vec3::ZERO, 0.0), Vec3::new(2.0, 0.0, 0.0));
+        let f = ForceField::new(&[Force::Wind {
+            velocity: Vec3::X,
+            strength: 2.0,
+        }]);
+        assert_eq!(
+            f.acceleration(Vec3::ZERO, Vec3::ZERO, 0.0),
+            Vec3::new(2.0, 0.0, 0.0)
+        );
         assert_eq!(f.acceleration(Vec3::ZERO, Vec3::X, 0.0), Vec3::ZERO);
     }
 
@@ -159,7 +175,11 @@ mod tests {
         }]);
         let a = f.acceleration(Vec3::X, Vec3::ZERO, 0.0);
         assert!((a - Vec3::new(0.0, 0.0, -1.0)).length() < 1e-6, "{a}");
-        let g = ForceField::new(&[Force::Attractor { center: Vec3::ZERO, strength: 3.0, falloff: 1.0 }]);
+        let g = ForceField::new(&[Force::Attractor {
+            center: Vec3::ZERO,
+            strength: 3.0,
+            falloff: 1.0,
+        }]);
         let a = g.acceleration(Vec3::new(0.0, 2.0, 0.0), Vec3::ZERO, 0.0);
         assert!((a - Vec3::new(0.0, -1.0, 0.0)).length() < 1e-6, "{a}");
     }

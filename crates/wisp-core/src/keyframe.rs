@@ -183,7 +183,13 @@ pub fn soft_landing_acceleration(
 mod tests {
     use super::*;
 
-    fn integrate(mut p: Vec3, mut v: Vec3, k: u64, dt: f32, plan: impl Fn(Vec3, Vec3, u64) -> Vec3) -> (Vec3, Vec3) {
+    fn integrate(
+        mut p: Vec3,
+        mut v: Vec3,
+        k: u64,
+        dt: f32,
+        plan: impl Fn(Vec3, Vec3, u64) -> Vec3,
+    ) -> (Vec3, Vec3) {
         for left in (1..=k).rev() {
             let a = plan(p, v, left);
             v += a * dt;
@@ -214,7 +220,12 @@ mod tests {
 
     #[test]
     fn scaling_ends_at_zero_and_starts_at_one() {
-        for s in [Scaling::Linear, Scaling::EaseIn, Scaling::EaseOut, Scaling::Smooth] {
+        for s in [
+            Scaling::Linear,
+            Scaling::EaseIn,
+            Scaling::EaseOut,
+            Scaling::Smooth,
+        ] {
             assert_eq!(s.physics_weight(1.0), 0.0);
             assert_eq!(s.physics_weight(0.0), 1.0);
             assert!(s.physics_weight(0.5) > 0.0 && s.physics_weight(0.5) < 1.0);

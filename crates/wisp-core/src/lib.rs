@@ -15,6 +15,7 @@
 //!   of (seed, particle id, step, purpose), and every reduction has a fixed
 //!   order, so results are bit-identical on any thread count.
 
+pub mod assign;
 pub mod colliders;
 pub mod forces;
 pub mod keyframe;
@@ -23,7 +24,6 @@ pub mod particles;
 pub mod rng;
 pub mod sink;
 pub mod solver;
-pub mod assign;
 
 pub use colliders::{Collider, ColliderShape};
 pub use forces::Force;

@@ -55,13 +55,18 @@ pub fn gradient_noise(p: Vec3, seed: u32) -> (f32, Vec3) {
     let du = 30.0 * f * f * (f * (f - 2.0) + 1.0);
 
     let ga = grad(ix, iy, iz, seed);
-    let gb = grad(ix + 1, iy, iz, seed);
-    let gc = grad(ix, iy + 1, iz, seed);
-    let gd = grad(ix + 1, iy + 1, iz, seed);
-    let ge = grad(ix, iy, iz + 1, seed);
-    let gf = grad(ix + 1, iy, iz + 1, seed);
-    let gg = grad(ix, iy + 1, iz + 1, seed);
-    let gh = grad(ix + 1, iy + 1, iz + 1, seed);
+    let gb = grad(ix.wrapping_add(1), iy, iz, seed);
+    let gc = grad(ix, iy.wrapping_add(1), iz, seed);
+    let gd = grad(ix.wrapping_add(1), iy.wrapping_add(1), iz, seed);
+    let ge = grad(ix, iy, iz.wrapping_add(1), seed);
+    let gf = grad(ix.wrapping_add(1), iy, iz.wrapping_add(1), seed);
+    let gg = grad(ix, iy.wrapping_add(1), iz.wrapping_add(1), seed);
+    let gh = grad(
+        ix.wrapping_add(1),
+        iy.wrapping_add(1),
+        iz.wrapping_add(1),
+        seed,
+    );
 
     let va = ga.dot(f);
     let vb = gb.dot(f - Vec3::new(1.0, 0.0, 0.0));
@@ -140,13 +145,21 @@ mod tests {
     fn analytic_gradient_matches_finite_differences() {
         let eps = 1e-3;
         for k in 0..50 {
-            let p = Vec3::new(0.37 * k as f32, 1.3 - 0.11 * k as f32, 0.07 * (k * k) as f32);
+            let p = Vec3::new(
+                0.37 * k as f32,
+                1.3 - 0.11 * k as f32,
+                0.07 * (k * k) as f32,
+            );
             let (_, g) = gradient_noise(p, 9);
             for axis in 0..3 {
                 let mut e = Vec3::ZERO;
                 e[axis] = eps;
                 let fd = (gradient_noise(p + e, 9).0 - gradient_noise(p - e, 9).0) / (2.0 * eps);
-                assert!((fd - g[axis]).abs() < 2e-2, "{k} {axis}: {fd} vs {}", g[axis]);
+                assert!(
+                    (fd - g[axis]).abs() < 2e-2,
+                    "{k} {axis}: {fd} vs {}",
+                    g[axis]
+                );
             }
         }
     }

@@ -58,14 +58,20 @@ impl Stream {
     /// The stream for this key.
     #[inline]
     pub fn new(seed: u64, id: u64, step: u64, purpose: u64) -> Self {
-        Self { base: hash(seed, id, step, purpose), counter: 0 }
+        Self {
+            base: hash(seed, id, step, purpose),
+            counter: 0,
+        }
     }
 
     /// Next 64 random bits.
     #[inline]
     pub fn next_u64(&mut self) -> u64 {
         self.counter += 1;
-        mix64(self.base.wrapping_add(self.counter.wrapping_mul(0x9e37_79b9_7f4a_7c15)))
+        mix64(
+            self.base
+                .wrapping_add(self.counter.wrapping_mul(0x9e37_79b9_7f4a_7c15)),
+        )
     }
 
     /// Uniform in [0, 1).

@@ -33,7 +33,9 @@ impl Timing {
 
     /// The step nearest to time `t`.
     pub fn step_at(&self, t: f32) -> u64 {
-        (t as f64 * self.fps as f64 * self.substeps as f64).round().max(0.0) as u64
+        (t as f64 * self.fps as f64 * self.substeps as f64)
+            .round()
+            .max(0.0) as u64
     }
 
     /// Total steps from the first frame to the last.
@@ -92,7 +94,6 @@ const NONE: u32 = u32::MAX;
 /// A position keyframe translated to steps, with its targets resolved.
 #[derive(Debug)]
 struct PositionKey {
-    label: String,
     members: Vec<u32>,
     /// Per member target; filled at `start_step` for deferred assignment.
     targets: Vec<Vec3>,
@@ -157,19 +158,32 @@ impl Simulation {
     pub fn new(spec: SimSpec) -> Result<Self, SimError> {
         let t = spec.timing;
         if !(t.fps.is_finite() && t.fps > 0.0) {
-            return Err(SimError::Timing(format!("fps must be positive, got {}", t.fps)));
+            return Err(SimError::Timing(format!(
+                "fps must be positive, got {}",
+                t.fps
+            )));
         }
         if t.substeps == 0 || t.frames == 0 {
-            return Err(SimError::Timing("substeps and frames must be at least 1".into()));
+            return Err(SimError::Timing(
+                "substeps and frames must be at least 1".into(),
+            ));
         }
         let dt = t.dt();
         let n = spec.particles.len();
         let mut keys = Vec::with_capacity(spec.position_keyframes.len());
         let mut events = vec![0u64];
         for (index, kf) in spec.position_keyframes.into_iter().enumerate() {
-            let bad = |message: String| SimError::Keyframe { label: kf.label.clone(), message };
-            if !(kf.start.is_finite() && kf.end.is_finite() && kf.hold.is_finite()) || kf.start < 0.0 || kf.hold < 0.0 {
-                return Err(bad("start, end and hold must be finite and not negative".into()));
+            let bad = |message: String| SimError::Keyframe {
+                label: kf.label.clone(),
+                message,
+            };
+            if !(kf.start.is_finite() && kf.end.is_finite() && kf.hold.is_finite())
+                || kf.start < 0.0
+                || kf.hold < 0.0
+            {
+                return Err(bad(
+                    "start, end and hold must be finite and not negative".into()
+                ));
             }
             let start_step = t.step_at(kf.start);
             let end_step = t.step_at(kf.end);
@@ -185,7 +199,10 @@ impl Simulation {
             let hold_end_step = end_step + t.step_at(kf.hold);
             let (targets, pending) = match kf.targets {
                 Targets::Initial => (
-                    kf.members.iter().map(|&m| spec.particles.initial_position[m as usize]).collect(),
+                    kf.members
+                        .iter()
+                        .map(|&m| spec.particles.initial_position[m as usize])
+                        .collect(),
                     None,
                 ),
                 Targets::Points { points, assignment } => {
@@ -202,14 +219,18 @@ impl Simulation {
                 .members
                 .iter()
                 .map(|&m| {
-                    let u = rng::Stream::new(spec.seed, spec.particles.id[m as usize] as u64, 0,
-                        rng::key(Purpose::Randomness, index as u32)).uniform();
+                    let u = rng::Stream::new(
+                        spec.seed,
+                        spec.particles.id[m as usize] as u64,
+                        0,
+                        rng::key(Purpose::Randomness, index as u32),
+                    )
+                    .uniform();
                     1.0 - kf.randomness.clamp(0.0, 1.0) * u
                 })
                 .collect();
             events.extend([start_step, end_step, hold_end_step]);
             keys.push(PositionKey {
-                label: kf.label,
                 members: kf.members,
                 targets,
                 pending,
@@ -229,13 +250,24 @@ impl Simulation {
 
         let mut attrs = Vec::with_capacity(spec.attribute_keyframes.len());
         for (index, kf) in spec.attribute_keyframes.into_iter().enumerate() {
-            let bad = |message: String| SimError::Keyframe { label: kf.label.clone(), message };
-            if !(kf.start.is_finite() && kf.end.is_finite()) || kf.start < 0.0 || kf.end <= kf.start {
-                return Err(bad(format!("end ({} s) must be after start ({} s)", kf.end, kf.start)));
+            let bad = |message: String| SimError::Keyframe {
+                label: kf.label.clone(),
+                message,
+            };
+            if !(kf.start.is_finite() && kf.end.is_finite()) || kf.start < 0.0 || kf.end <= kf.start
+            {
+                return Err(bad(format!(
+                    "end ({} s) must be after start ({} s)",
+                    kf.end, kf.start
+                )));
             }
             if let AttributeTarget::RgbaPerMember(v) = &kf.target {
                 if v.len() != kf.members.len() {
-                    return Err(bad(format!("{} colours for {} particles", v.len(), kf.members.len())));
+                    return Err(bad(format!(
+                        "{} colours for {} particles",
+                        v.len(),
+                        kf.members.len()
+                    )));
                 }
             }
             if let Some(&m) = kf.members.iter().find(|&&m| m as usize >= n) {
@@ -246,8 +278,13 @@ impl Simulation {
                 .members
                 .iter()
                 .map(|&m| {
-                    let u = rng::Stream::new(spec.seed, spec.particles.id[m as usize] as u64, 0,
-                        rng::key(Purpose::AttributeDelay, index as u32)).uniform();
+                    let u = rng::Stream::new(
+                        spec.seed,
+                        spec.particles.id[m as usize] as u64,
+                        0,
+                        rng::key(Purpose::AttributeDelay, index as u32),
+                    )
+                    .uniform();
                     kf.start + kf.randomness.clamp(0.0, 1.0) * u * span
                 })
                 .collect();
@@ -267,7 +304,13 @@ impl Simulation {
             seed: spec.seed,
             timing: t,
             dt,
-            control: vec![Control { key: NONE, member: 0 }; n],
+            control: vec![
+                Control {
+                    key: NONE,
+                    member: 0
+                };
+                n
+            ],
             particles: spec.particles,
             groups: spec.groups,
             field: ForceField::new(&spec.forces),
@@ -333,10 +376,16 @@ impl Simulation {
             self.apply_attributes();
             let number = self.frame;
             sink.write_frame(&self.frame_view(number))
-                .map_err(|source| SimError::Sink { frame: number, source })?;
+                .map_err(|source| SimError::Sink {
+                    frame: number,
+                    source,
+                })?;
             progress(number, frames);
         }
-        sink.finish().map_err(|source| SimError::Sink { frame: frames, source })
+        sink.finish().map_err(|source| SimError::Sink {
+            frame: frames,
+            source,
+        })
     }
 
     /// Advance one frame (`substeps` steps), rebuilding keyframe control at
@@ -344,7 +393,12 @@ impl Simulation {
     pub fn advance_frame(&mut self) {
         let frame_end = self.step + self.timing.substeps as u64;
         while self.step < frame_end {
-            let next_event = self.events.iter().copied().find(|&e| e > self.step).unwrap_or(u64::MAX);
+            let next_event = self
+                .events
+                .iter()
+                .copied()
+                .find(|&e| e > self.step)
+                .unwrap_or(u64::MAX);
             let stop = next_event.min(frame_end);
             self.integrate(self.step, stop);
             self.step = stop;
@@ -361,12 +415,21 @@ impl Simulation {
         for key in &mut self.keys {
             if key.start_step == step {
                 if let Some((points, assignment)) = key.pending.take() {
-                    key.targets = resolve_targets(self.seed, key.index, &key.members, &points,
-                        assignment, &self.particles.position);
+                    key.targets = resolve_targets(
+                        self.seed,
+                        key.index,
+                        &key.members,
+                        &points,
+                        assignment,
+                        &self.particles.position,
+                    );
                 }
             }
         }
-        self.control.fill(Control { key: NONE, member: 0 });
+        self.control.fill(Control {
+            key: NONE,
+            member: 0,
+        });
         let mut best: Vec<(i32, u64, u32)> = vec![(i32::MIN, 0, 0); 0];
         best.resize(self.particles.len(), (i32::MIN, 0, 0));
         for (k, key) in self.keys.iter().enumerate() {
@@ -378,7 +441,10 @@ impl Simulation {
                 let c = &mut self.control[i as usize];
                 if c.key == NONE || rank > best[i as usize] {
                     best[i as usize] = rank;
-                    *c = Control { key: k as u32, member: m as u32 };
+                    *c = Control {
+                        key: k as u32,
+                        member: m as u32,
+                    };
                 }
             }
         }
@@ -400,7 +466,17 @@ impl Simulation {
                 for step in from..to {
                     let t = step as f32 * dt;
                     for j in 0..pos.len() {
-                        step_particle(&mut pos[j], &mut vel[j], ctl[j], step, t, dt, field, colliders, keys);
+                        step_particle(
+                            &mut pos[j],
+                            &mut vel[j],
+                            ctl[j],
+                            step,
+                            t,
+                            dt,
+                            field,
+                            colliders,
+                            keys,
+                        );
                     }
                 }
                 let elapsed = (to - from) as f32 * dt;
@@ -429,8 +505,16 @@ impl Simulation {
             }
             for (m, &i) in key.members.iter().enumerate() {
                 let s = key.member_start[m];
-                let x = if key.end > s { (t - s) / (key.end - s) } else { 1.0 };
-                let w = if t >= key.end { 1.0 } else { key.scaling.ease(x) };
+                let x = if key.end > s {
+                    (t - s) / (key.end - s)
+                } else {
+                    1.0
+                };
+                let w = if t >= key.end {
+                    1.0
+                } else {
+                    key.scaling.ease(x)
+                };
                 let from = key.from[m];
                 let i = i as usize;
                 match &key.target {
@@ -496,7 +580,8 @@ fn step_particle(
         let target = key.targets[m];
         if step < key.end_step {
             let left = key.end_step - step;
-            let progress = (step + 1 - key.start_step) as f32 / (key.end_step - key.start_step) as f32;
+            let progress =
+                (step + 1 - key.start_step) as f32 / (key.end_step - key.start_step) as f32;
             let s = key.scaling.physics_weight(progress);
             let steer = match key.arrival_velocity {
                 Some(va) => soft_landing_acceleration(*p, *v, target, va, left, dt),
@@ -512,7 +597,9 @@ fn step_particle(
                     *v = Vec3::ZERO;
                     return;
                 }
-                Hold::Spring { stiffness, damping } => force + stiffness * (target - *p) - damping * *v,
+                Hold::Spring { stiffness, damping } => {
+                    force + stiffness * (target - *p) - damping * *v
+                }
             }
         }
     };
