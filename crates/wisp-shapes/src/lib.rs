@@ -1,0 +1,1 @@
+//! wisp-shapes — target shapes for boundary keyframes (work in progress).
