@@ -1,0 +1,258 @@
+"""A small, independent writer of wisp caches (docs/cache-format.md, format v1), for tests.
+
+It follows the doc to the letter and shares no code with the addon's reader, so the reader's
+tests check the reader against the format and not against itself. numpy only: it runs in a
+plain Python, in Blender's Python and in a bpy venv.
+
+Command line (makes the caches the in-Blender tests use):
+
+    python wisp_fixture.py OUT_DIR --kind anim|shape [--id-encoding f32|u16x2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import struct
+from typing import Dict, List, Optional, Sequence
+
+import numpy as np
+
+FLOAT = 5126
+USHORT = 5123
+
+
+def glb_bytes(
+    positions: np.ndarray,
+    colors: np.ndarray,
+    velocities: Optional[np.ndarray] = None,
+    ids: Optional[np.ndarray] = None,
+    radius: Optional[np.ndarray] = None,
+    age: Optional[np.ndarray] = None,
+    id_encoding: str = "f32",
+    frame: int = 1,
+    time: float = 0.0,
+) -> bytes:
+    """One glb frame: one scene, node, mesh and POINTS primitive; one bufferView per attribute."""
+    n = int(positions.shape[0])
+    bin_parts: List[bytes] = []
+    views: List[dict] = []
+    accessors: List[dict] = []
+    offset = 0
+
+    def add(arr: np.ndarray, acc_type: str, comp: int, minmax: bool = False) -> int:
+        nonlocal offset
+        data = np.ascontiguousarray(arr).tobytes()
+        views.append({"buffer": 0, "byteOffset": offset, "byteLength": len(data)})
+        acc = {"bufferView": len(views) - 1, "componentType": comp, "count": n, "type": acc_type}
+        if minmax:
+            acc["min"] = [float(v) for v in arr.min(axis=0)]
+            acc["max"] = [float(v) for v in arr.max(axis=0)]
+        accessors.append(acc)
+        pad = (-len(data)) % 4  # keep every view 4-byte aligned
+        bin_parts.append(data + b"\0" * pad)
+        offset += len(data) + pad
+        return len(accessors) - 1
+
+    attributes: Dict[str, int] = {}
+    attributes["POSITION"] = add(positions.astype("<f4"), "VEC3", FLOAT, minmax=True)
+    attributes["COLOR_0"] = add(colors.astype("<f4"), "VEC4", FLOAT)
+    if velocities is not None:
+        attributes["_VELOCITY"] = add(velocities.astype("<f4"), "VEC3", FLOAT)
+    if ids is not None:
+        ids = np.asarray(ids, dtype=np.int64)
+        if id_encoding == "f32":
+            attributes["_ID"] = add(ids.astype("<f4"), "SCALAR", FLOAT)
+        else:
+            pairs = np.stack([ids & 0xFFFF, ids >> 16], axis=1).astype("<u2")
+            attributes["_ID"] = add(pairs, "VEC2", USHORT)
+    if radius is not None:
+        attributes["_RADIUS"] = add(radius.astype("<f4"), "SCALAR", FLOAT)
+    if age is not None:
+        attributes["_AGE"] = add(age.astype("<f4"), "SCALAR", FLOAT)
+
+    binary = b"".join(bin_parts)
+    doc = {
+        "asset": {"version": "2.0", "generator": "wisp test fixture"},
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0, "extras": {"wisp_frame": frame, "time": time}}],
+        "meshes": [{"primitives": [{"attributes": attributes, "mode": 0}]}],
+        "accessors": accessors,
+        "bufferViews": views,
+        "buffers": [{"byteLength": len(binary)}],
+    }
+    return assemble_glb(json.dumps(doc).encode("utf-8"), binary)
+
+
+def assemble_glb(json_chunk: bytes, bin_chunk: Optional[bytes]) -> bytes:
+    """Header + JSON chunk (space padded) + BIN chunk (zero padded), lengths filled in."""
+    json_chunk = json_chunk + b" " * ((-len(json_chunk)) % 4)
+    out = struct.pack("<II", len(json_chunk), 0x4E4F534A) + json_chunk
+    if bin_chunk is not None:
+        bin_chunk = bin_chunk + b"\0" * ((-len(bin_chunk)) % 4)
+        out += struct.pack("<II", len(bin_chunk), 0x004E4942) + bin_chunk
+    return struct.pack("<III", 0x46546C67, 2, 12 + len(out)) + out
+
+
+def manifest_dict(
+    frames: Sequence[dict],
+    fps: float = 24.0,
+    frame_start: int = 1,
+    id_encoding: str = "f32",
+    fixed_count: bool = True,
+    extra_formats: Optional[dict] = None,
+) -> dict:
+    """A manifest for ``frames`` (each a dict with positions/colors/... arrays)."""
+    counts = [int(f["positions"].shape[0]) for f in frames]
+    entries = []
+    all_lo, all_hi = [], []
+    for i, f in enumerate(frames):
+        p = f["positions"]
+        entry = {"frame": frame_start + i, "time": i / fps, "count": counts[i]}
+        if counts[i]:
+            lo, hi = p.min(axis=0).tolist(), p.max(axis=0).tolist()
+            entry["bounds"] = {"min": lo, "max": hi}
+            all_lo.append(lo)
+            all_hi.append(hi)
+        entries.append(entry)
+    formats = {"glb": {"pattern": "frame_%04d.glb"}}
+    formats.update(extra_formats or {})
+    return {
+        "format": "wisp-cache",
+        "format_version": 1,
+        "wisp_version": "0.1.0",
+        "scene": "fixture.json",
+        "scene_hash": "sha256:" + "0" * 64,
+        "seed": 42,
+        "fps": fps,
+        "substeps": 4,
+        "frame_start": frame_start,
+        "frame_end": frame_start + len(frames) - 1,
+        "particle_count": max(counts),
+        "fixed_count": fixed_count,
+        "up_axis": "+Y",
+        "units": "m",
+        "groups": [{"name": "smoke", "first": 0, "count": max(counts)}],
+        "attributes": [
+            {"name": "position", "type": "f32x3"},
+            {"name": "color", "type": "f32x4"},
+            {"name": "velocity", "type": "f32x3"},
+            {"name": "id", "type": "u32", "encoding": id_encoding},
+            {"name": "radius", "type": "f32"},
+            {"name": "age", "type": "f32"},
+        ],
+        "formats": formats,
+        "frames": entries,
+        "bounds": {
+            "min": np.min(all_lo, axis=0).tolist() if all_lo else [0.0, 0.0, 0.0],
+            "max": np.max(all_hi, axis=0).tolist() if all_hi else [0.0, 0.0, 0.0],
+        },
+    }
+
+
+def write_cache(
+    out_dir: str,
+    frames: Sequence[dict],
+    fps: float = 24.0,
+    frame_start: int = 1,
+    id_encoding: str = "f32",
+    fixed_count: Optional[bool] = None,
+) -> dict:
+    """Write a complete cache directory; returns the manifest written."""
+    os.makedirs(out_dir, exist_ok=True)
+    counts = {int(f["positions"].shape[0]) for f in frames}
+    if fixed_count is None:
+        fixed_count = len(counts) == 1
+    manifest = manifest_dict(frames, fps, frame_start, id_encoding, fixed_count)
+    for i, f in enumerate(frames):
+        number = frame_start + i
+        blob = glb_bytes(
+            f["positions"], f["colors"], f.get("velocities"), f.get("ids"), f.get("radius"),
+            f.get("age"), id_encoding=id_encoding, frame=number, time=i / fps,
+        )
+        with open(os.path.join(out_dir, "frame_%04d.glb" % number), "wb") as fh:
+            fh.write(blob)
+    # Written last, as the doc requires.
+    with open(os.path.join(out_dir, "manifest.json"), "w", encoding="utf-8") as fh:
+        json.dump(manifest, fh, indent=2)
+    return manifest
+
+
+def anim_frames(n_frames: int = 6, first_count: int = 40, later_count: int = 64, id_offset: int = 0) -> List[dict]:
+    """Frames whose count changes halfway (first_count, then later_count particles).
+
+    Position of particle id i at frame k is a known function so tests can recompute it:
+    x = 0.01 i, y = 0.5 + 0.1 k, z = -0.02 i (distinct x, y and z, so a wrong axis shows).
+    """
+    frames = []
+    for k in range(n_frames):
+        n = first_count if k < n_frames // 2 else later_count
+        ids = np.arange(n, dtype=np.int64) + id_offset
+        local = np.arange(n, dtype=np.float64)
+        pos = np.stack([0.01 * local, 0.5 + 0.1 * k + 0 * local, -0.02 * local], axis=1)
+        col = np.stack([local / max(n - 1, 1), 1.0 - local / max(n - 1, 1), 0.25 + 0 * local, 1.0 + 0 * local], axis=1)
+        vel = np.stack([0 * local + 0.1, 2.4 + 0 * local, 0.3 + 0.01 * local], axis=1)
+        frames.append({
+            "positions": pos.astype(np.float32),
+            "colors": col.astype(np.float32),
+            "velocities": vel.astype(np.float32),
+            "ids": ids,
+            "radius": np.full(n, 0.02, np.float32),
+            "age": np.full(n, k / 24.0, np.float32),
+        })
+    return frames
+
+
+def shape_frames(n_frames: int = 2) -> List[dict]:
+    """A red disc left of the origin and a blue disc right of it, in the plane z = 0 (+Y up).
+
+    Seen from the front (Blender's -Y looking +Y), red is on the left half of the picture and
+    blue on the right. Particles sit on a jittered grid so the discs render solid.
+    """
+    rng = np.random.default_rng(7)
+    pts, cols = [], []
+    for cx, colour in ((-0.5, (0.9, 0.05, 0.05, 1.0)), (0.5, (0.05, 0.1, 0.9, 1.0))):
+        g = np.linspace(-0.3, 0.3, 13)
+        xx, yy = np.meshgrid(g, g)
+        keep = xx ** 2 + yy ** 2 <= 0.3 ** 2
+        p = np.stack([xx[keep] + cx, yy[keep] + 1.0, np.zeros(keep.sum())], axis=1)
+        p += rng.normal(0.0, 0.003, p.shape)
+        pts.append(p)
+        cols.append(np.tile(colour, (p.shape[0], 1)))
+    pos = np.concatenate(pts).astype(np.float32)
+    col = np.concatenate(cols).astype(np.float32)
+    n = pos.shape[0]
+    frames = []
+    for k in range(n_frames):
+        frames.append({
+            "positions": pos + np.array([0.0, 0.01 * k, 0.0], np.float32),
+            "colors": col,
+            "velocities": np.tile(np.array([0.0, 0.24, 0.0], np.float32), (n, 1)),
+            "ids": np.arange(n, dtype=np.int64),
+            "radius": np.full(n, 0.035, np.float32),
+            "age": np.full(n, k / 24.0, np.float32),
+        })
+    return frames
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("out")
+    parser.add_argument("--kind", choices=("anim", "shape"), default="anim")
+    parser.add_argument("--id-encoding", choices=("f32", "u16x2"), default="f32")
+    args = parser.parse_args(argv)
+    if args.kind == "anim":
+        # u16x2 caches are the > 2^24 particle case: offset the ids so both halves are used.
+        offset = (1 << 24) + 5 if args.id_encoding == "u16x2" else 0
+        frames = anim_frames(id_offset=offset)
+    else:
+        frames = shape_frames()
+    write_cache(args.out, frames, id_encoding=args.id_encoding)
+    print(args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
