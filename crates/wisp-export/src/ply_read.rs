@@ -1,0 +1,504 @@
+//! A small, defensive PLY parser: ascii, binary little and big endian, any
+//! elements and properties (lists included), read row by row.
+//!
+//! It never trusts the header: counts are checked against the bytes that are
+//! really there before anything is allocated, so a hostile or truncated file
+//! gives an error, not a panic or an out-of-memory abort.
+
+use std::path::Path;
+
+use crate::ExportError;
+
+/// How the body after `end_header` is stored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Encoding {
+    Ascii,
+    BinaryLe,
+    BinaryBe,
+}
+
+/// A PLY scalar type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Scalar {
+    I8,
+    U8,
+    I16,
+    U16,
+    I32,
+    U32,
+    F32,
+    F64,
+}
+
+impl Scalar {
+    fn parse(word: &str) -> Option<Self> {
+        Some(match word {
+            "char" | "int8" => Self::I8,
+            "uchar" | "uint8" => Self::U8,
+            "short" | "int16" => Self::I16,
+            "ushort" | "uint16" => Self::U16,
+            "int" | "int32" => Self::I32,
+            "uint" | "uint32" => Self::U32,
+            "float" | "float32" => Self::F32,
+            "double" | "float64" => Self::F64,
+            _ => return None,
+        })
+    }
+
+    /// Size in bytes in binary bodies.
+    fn size(self) -> usize {
+        match self {
+            Self::I8 | Self::U8 => 1,
+            Self::I16 | Self::U16 => 2,
+            Self::I32 | Self::U32 | Self::F32 => 4,
+            Self::F64 => 8,
+        }
+    }
+
+    /// Decodes one value from exactly `self.size()` bytes.
+    fn decode(self, b: &[u8], big_endian: bool) -> f64 {
+        macro_rules! num {
+            ($t:ty, $n:literal) => {{
+                let mut a = [0u8; $n];
+                a.copy_from_slice(&b[..$n]);
+                if big_endian {
+                    <$t>::from_be_bytes(a) as f64
+                } else {
+                    <$t>::from_le_bytes(a) as f64
+                }
+            }};
+        }
+        match self {
+            Self::I8 => num!(i8, 1),
+            Self::U8 => num!(u8, 1),
+            Self::I16 => num!(i16, 2),
+            Self::U16 => num!(u16, 2),
+            Self::I32 => num!(i32, 4),
+            Self::U32 => num!(u32, 4),
+            Self::F32 => num!(f32, 4),
+            Self::F64 => num!(f64, 8),
+        }
+    }
+
+    fn is_integer(self) -> bool {
+        !matches!(self, Self::F32 | Self::F64)
+    }
+}
+
+/// A property of an element.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) enum Kind {
+    Scalar(Scalar),
+    List { count: Scalar, item: Scalar },
+}
+
+/// One `property` line.
+#[derive(Debug, Clone)]
+pub(crate) struct Property {
+    pub name: String,
+    pub kind: Kind,
+}
+
+/// One `element` line and its properties.
+#[derive(Debug, Clone)]
+pub(crate) struct Element {
+    pub name: String,
+    pub count: usize,
+    pub props: Vec<Property>,
+}
+
+impl Element {
+    /// Index of the scalar property `name` among this element's scalar
+    /// properties (the positions in the `row` slices handed to callbacks).
+    pub fn scalar_index(&self, name: &str) -> Option<usize> {
+        self.props
+            .iter()
+            .filter(|p| matches!(p.kind, Kind::Scalar(_)))
+            .position(|p| p.name == name)
+    }
+
+    pub fn property(&self, name: &str) -> Option<&Property> {
+        self.props.iter().find(|p| p.name == name)
+    }
+
+    fn scalar_count(&self) -> usize {
+        self.props
+            .iter()
+            .filter(|p| matches!(p.kind, Kind::Scalar(_)))
+            .count()
+    }
+
+    /// Row size in bytes when the element has no list property.
+    fn fixed_row_size(&self) -> Option<usize> {
+        self.props
+            .iter()
+            .map(|p| match p.kind {
+                Kind::Scalar(s) => Some(s.size()),
+                Kind::List { .. } => None,
+            })
+            .sum()
+    }
+
+    /// The smallest number of body bytes one row can take (binary), used to
+    /// reject impossible counts before allocating.
+    fn min_row_size(&self) -> usize {
+        self.props
+            .iter()
+            .map(|p| match p.kind {
+                Kind::Scalar(s) => s.size(),
+                Kind::List { count, .. } => count.size(),
+            })
+            .sum()
+    }
+}
+
+/// A parsed header.
+#[derive(Debug, Clone)]
+pub(crate) struct Header {
+    pub encoding: Encoding,
+    pub elements: Vec<Element>,
+    /// Byte offset of the body.
+    pub body: usize,
+}
+
+impl Header {
+    pub fn element(&self, name: &str) -> Option<(usize, &Element)> {
+        self.elements
+            .iter()
+            .enumerate()
+            .find(|(_, e)| e.name == name)
+    }
+}
+
+/// Parses the header of `bytes`, a whole PLY file read from `path`.
+pub(crate) fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, ExportError> {
+    let bad = |m: String| ExportError::malformed(path, m);
+    let mut pos = 0usize;
+    let mut line_no = 0usize;
+    let mut encoding = None;
+    let mut elements: Vec<Element> = Vec::new();
+    loop {
+        if pos >= bytes.len() {
+            return Err(bad(if line_no == 0 {
+                "empty file, not a PLY file".into()
+            } else {
+                "header has no `end_header` line (truncated file?)".into()
+            }));
+        }
+        let rest = &bytes[pos..];
+        let (raw, next) = match rest.iter().position(|&b| b == b'\n') {
+            Some(i) => (&rest[..i], pos + i + 1),
+            None => (rest, bytes.len()),
+        };
+        line_no += 1;
+        pos = next;
+        let raw = raw.strip_suffix(b"\r").unwrap_or(raw);
+        if line_no == 1 {
+            if raw != b"ply" {
+                return Err(bad("not a PLY file (the first line is not `ply`)".into()));
+            }
+            continue;
+        }
+        let line = std::str::from_utf8(raw)
+            .map_err(|_| bad(format!("header line {line_no} is not text")))?;
+        let mut words = line.split_ascii_whitespace();
+        let Some(keyword) = words.next() else {
+            continue;
+        };
+        let words: Vec<&str> = words.collect();
+        match keyword {
+            "comment" | "obj_info" => {}
+            "format" => {
+                let enc = match words.first().copied() {
+                    Some("ascii") => Encoding::Ascii,
+                    Some("binary_little_endian") => Encoding::BinaryLe,
+                    Some("binary_big_endian") => Encoding::BinaryBe,
+                    other => {
+                        return Err(bad(format!(
+                            "header line {line_no}: unknown format `{}`",
+                            other.unwrap_or("")
+                        )))
+                    }
+                };
+                if words.get(1).is_some_and(|v| *v != "1.0") {
+                    return Err(bad(format!(
+                        "header line {line_no}: PLY version `{}` is not supported (only 1.0)",
+                        words[1]
+                    )));
+                }
+                encoding = Some(enc);
+            }
+            "element" => {
+                let (Some(name), Some(count)) = (words.first(), words.get(1)) else {
+                    return Err(bad(format!(
+                        "header line {line_no}: expected `element NAME COUNT`"
+                    )));
+                };
+                let count: usize = count.parse().map_err(|_| {
+                    bad(format!(
+                        "header line {line_no}: element count `{count}` is not a non-negative integer"
+                    ))
+                })?;
+                elements.push(Element {
+                    name: (*name).to_string(),
+                    count,
+                    props: Vec::new(),
+                });
+            }
+            "property" => {
+                let Some(element) = elements.last_mut() else {
+                    return Err(bad(format!(
+                        "header line {line_no}: property before any element"
+                    )));
+                };
+                let ty = |w: Option<&&str>| -> Result<Scalar, ExportError> {
+                    let w = w.copied().unwrap_or("");
+                    Scalar::parse(w).ok_or_else(|| {
+                        bad(format!(
+                            "header line {line_no}: unknown property type `{w}`"
+                        ))
+                    })
+                };
+                let (kind, name) = if words.first() == Some(&"list") {
+                    let count = ty(words.get(1))?;
+                    if !count.is_integer() {
+                        return Err(bad(format!(
+                            "header line {line_no}: list count type must be an integer type"
+                        )));
+                    }
+                    (
+                        Kind::List {
+                            count,
+                            item: ty(words.get(2))?,
+                        },
+                        words.get(3),
+                    )
+                } else {
+                    (Kind::Scalar(ty(words.first())?), words.get(1))
+                };
+                let Some(name) = name else {
+                    return Err(bad(format!("header line {line_no}: property has no name")));
+                };
+                element.props.push(Property {
+                    name: (*name).to_string(),
+                    kind,
+                });
+            }
+            "end_header" => break,
+            other => {
+                return Err(bad(format!(
+                    "header line {line_no}: unknown keyword `{other}`"
+                )))
+            }
+        }
+    }
+    let encoding = encoding.ok_or_else(|| bad("header has no `format` line".into()))?;
+    Ok(Header {
+        encoding,
+        elements,
+        body: pos,
+    })
+}
+
+/// Walks the body of every element in order and calls `row(values)` for each
+/// row of element `wanted`, with the values of its scalar properties in header
+/// order (list properties are skipped). Other elements are skipped.
+///
+/// `row(i, values)` is called with the row index `i`; the element's count in
+/// the header has been checked against the file size before the first call,
+/// so a caller may reserve that many rows at `i == 0`.
+pub(crate) fn read_rows(
+    path: &Path,
+    bytes: &[u8],
+    header: &Header,
+    wanted: usize,
+    mut row: impl FnMut(usize, &[f64]) -> Result<(), ExportError>,
+) -> Result<(), ExportError> {
+    let body = bytes.get(header.body..).unwrap_or(&[]);
+    match header.encoding {
+        Encoding::Ascii => read_ascii(path, body, header, wanted, &mut row),
+        Encoding::BinaryLe | Encoding::BinaryBe => read_binary(
+            path,
+            body,
+            header,
+            wanted,
+            header.encoding == Encoding::BinaryBe,
+            &mut row,
+        ),
+    }
+}
+
+/// The per-row callback of [`read_rows`].
+type RowFn<'a> = dyn FnMut(usize, &[f64]) -> Result<(), ExportError> + 'a;
+
+fn truncated(path: &Path, el: &Element, i: usize) -> ExportError {
+    ExportError::malformed(
+        path,
+        format!(
+            "truncated file: it ends in {} {} of {} declared by the header",
+            el.name,
+            i + 1,
+            el.count
+        ),
+    )
+}
+
+fn read_binary(
+    path: &Path,
+    body: &[u8],
+    header: &Header,
+    wanted: usize,
+    big: bool,
+    row: &mut RowFn<'_>,
+) -> Result<(), ExportError> {
+    let mut pos = 0usize;
+    for (ei, el) in header.elements.iter().enumerate() {
+        let remaining = body.len() - pos;
+        // A row takes at least min_row_size bytes: reject impossible counts
+        // before looping (or allocating) over them.
+        let min = el.min_row_size();
+        if min > 0 && el.count > remaining / min {
+            let whole = remaining / min;
+            return Err(truncated(path, el, whole.min(el.count)));
+        }
+        let mut values = vec![0f64; el.scalar_count()];
+        if ei != wanted {
+            if let Some(size) = el.fixed_row_size() {
+                // Checked above: count * size <= remaining.
+                pos += el.count * size;
+                continue;
+            }
+        }
+        for i in 0..el.count {
+            let mut vi = 0;
+            for p in &el.props {
+                match p.kind {
+                    Kind::Scalar(s) => {
+                        let b = body
+                            .get(pos..pos + s.size())
+                            .ok_or_else(|| truncated(path, el, i))?;
+                        values[vi] = s.decode(b, big);
+                        vi += 1;
+                        pos += s.size();
+                    }
+                    Kind::List { count, item } => {
+                        let b = body
+                            .get(pos..pos + count.size())
+                            .ok_or_else(|| truncated(path, el, i))?;
+                        let n = count.decode(b, big);
+                        pos += count.size();
+                        if n < 0.0 {
+                            return Err(ExportError::malformed(
+                                path,
+                                format!(
+                                    "{} {}: list `{}` has a negative length",
+                                    el.name,
+                                    i + 1,
+                                    p.name
+                                ),
+                            ));
+                        }
+                        // n came from an integer of at most 32 bits: exact.
+                        let skip = (n as usize).saturating_mul(item.size());
+                        if skip > body.len() - pos {
+                            return Err(truncated(path, el, i));
+                        }
+                        pos += skip;
+                    }
+                }
+            }
+            if ei == wanted {
+                row(i, &values)?;
+            }
+        }
+    }
+    Ok(())
+}
+
+fn read_ascii(
+    path: &Path,
+    body: &[u8],
+    header: &Header,
+    wanted: usize,
+    row: &mut RowFn<'_>,
+) -> Result<(), ExportError> {
+    let mut tokens = body
+        .split(|b| b.is_ascii_whitespace())
+        .filter(|t| !t.is_empty());
+    let bad_number = |el: &Element, i: usize, t: &[u8]| {
+        ExportError::malformed(
+            path,
+            format!(
+                "{} {}: `{}` is not a number",
+                el.name,
+                i + 1,
+                String::from_utf8_lossy(t)
+            ),
+        )
+    };
+    for (ei, el) in header.elements.iter().enumerate() {
+        // Every value takes at least two bytes (a digit and a separator).
+        let min_values = el.props.len().max(1);
+        if el.count > (body.len() / 2 + 1) / min_values {
+            return Err(truncated(
+                path,
+                el,
+                ((body.len() / 2 + 1) / min_values).min(el.count),
+            ));
+        }
+        let mut values = vec![0f64; el.scalar_count()];
+        for i in 0..el.count {
+            let mut vi = 0;
+            for p in &el.props {
+                let t = tokens.next().ok_or_else(|| truncated(path, el, i))?;
+                let v = parse_number(t).ok_or_else(|| bad_number(el, i, t))?;
+                match p.kind {
+                    Kind::Scalar(_) => {
+                        values[vi] = v;
+                        vi += 1;
+                    }
+                    Kind::List { .. } => {
+                        if v < 0.0 || v.fract() != 0.0 {
+                            return Err(ExportError::malformed(
+                                path,
+                                format!(
+                                    "{} {}: list `{}` length `{}` is not a count",
+                                    el.name,
+                                    i + 1,
+                                    p.name,
+                                    String::from_utf8_lossy(t)
+                                ),
+                            ));
+                        }
+                        for _ in 0..(v as u64) {
+                            let t = tokens.next().ok_or_else(|| truncated(path, el, i))?;
+                            parse_number(t).ok_or_else(|| bad_number(el, i, t))?;
+                        }
+                    }
+                }
+            }
+            if ei == wanted {
+                row(i, &values)?;
+            }
+        }
+    }
+    if tokens.next().is_some() {
+        let summary: Vec<String> = header
+            .elements
+            .iter()
+            .map(|e| format!("{} {}", e.count, e.name))
+            .collect();
+        return Err(ExportError::malformed(
+            path,
+            format!(
+                "count mismatch: the header declares {} but more values follow",
+                summary.join(", ")
+            ),
+        ));
+    }
+    Ok(())
+}
+
+fn parse_number(t: &[u8]) -> Option<f64> {
+    std::str::from_utf8(t).ok()?.parse::<f64>().ok()
+}
