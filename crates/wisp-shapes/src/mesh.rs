@@ -1,0 +1,877 @@
+//! Triangle meshes: loading (OBJ, glTF/GLB from bytes), closedness, inside
+//! tests, exact distances, and volume or surface fill.
+//!
+//! Vertices are welded by exact position first, so files that split vertices
+//! for normals or UVs still count as closed. A mesh is **closed** when every
+//! edge is shared by exactly two triangles (their orientations need not
+//! agree). The inside test is ray parity over a BVH: the majority of three rays
+//! in fixed, axis-skewed directions, so a ray grazing an edge or vertex cannot
+//! flip the answer alone. Distances are exact point–triangle distances found
+//! through the same BVH. For volume fill the triangles are re-oriented
+//! consistently outward (per connected shell), which gives the enclosed volume
+//! by the divergence theorem and outward normals for the collider interface.
+
+use crate::bvh::{Aabb, Bvh};
+use crate::{rng::Stream, Shape, ShapeError};
+use glam::{DMat4, DVec3, Mat4, Vec3};
+use std::cell::RefCell;
+use std::collections::{BTreeMap, HashMap};
+use std::io::Cursor;
+
+/// A triangle soup: positions (m) and vertex-index triples.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TriMesh {
+    /// Vertex positions, m.
+    pub positions: Vec<Vec3>,
+    /// Triangles as indices into `positions`.
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// Whether a mesh shape is its enclosed volume or its surface.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Fill {
+    /// The solid the mesh encloses; the mesh must be closed.
+    #[default]
+    Volume,
+    /// The triangles themselves (area-weighted); open meshes are fine.
+    Surface,
+}
+
+fn mesh_err(msg: impl std::fmt::Display) -> ShapeError {
+    ShapeError::Mesh(msg.to_string())
+}
+
+/// Decode the payload of a base64 `data:` URI.
+fn decode_data_uri(uri: &str) -> Result<Vec<u8>, ShapeError> {
+    let (head, data) = uri
+        .split_once(',')
+        .ok_or_else(|| mesh_err("malformed data URI"))?;
+    if !head.ends_with(";base64") {
+        return Err(mesh_err("data URI is not base64"));
+    }
+    let mut out = Vec::with_capacity(data.len() * 3 / 4);
+    let (mut acc, mut bits) = (0u32, 0u32);
+    for c in data.bytes() {
+        let v = match c {
+            b'A'..=b'Z' => c - b'A',
+            b'a'..=b'z' => c - b'a' + 26,
+            b'0'..=b'9' => c - b'0' + 52,
+            b'+' | b'-' => 62,
+            b'/' | b'_' => 63,
+            b'=' | b'\n' | b'\r' | b' ' => continue,
+            _ => return Err(mesh_err("invalid character in base64 data URI")),
+        } as u32;
+        acc = (acc << 6) | v;
+        bits += 6;
+        if bits >= 8 {
+            bits -= 8;
+            out.push((acc >> bits) as u8);
+            acc &= (1 << bits) - 1;
+        }
+    }
+    Ok(out)
+}
+
+impl TriMesh {
+    /// A mesh from positions and triangles. Errors on non-finite positions,
+    /// out-of-range indices, or no triangles.
+    pub fn new(positions: Vec<Vec3>, triangles: Vec<[u32; 3]>) -> Result<TriMesh, ShapeError> {
+        if let Some(i) = positions.iter().position(|p| !p.is_finite()) {
+            return Err(ShapeError::NotFinite {
+                what: format!("mesh vertex {i}"),
+            });
+        }
+        if let Some(t) = triangles
+            .iter()
+            .position(|t| t.iter().any(|&i| i as usize >= positions.len()))
+        {
+            return Err(mesh_err(format!(
+                "triangle {t} refers to a vertex past the {} vertices",
+                positions.len()
+            )));
+        }
+        if triangles.is_empty() {
+            return Err(ShapeError::EmptyMesh);
+        }
+        Ok(TriMesh {
+            positions,
+            triangles,
+        })
+    }
+
+    /// Parse an OBJ file's bytes (all objects, faces triangulated). `resolve`
+    /// gets the name of a referenced .mtl file and returns its bytes if it can;
+    /// materials are not needed for the geometry, so a missing one is not an error.
+    pub fn from_obj(
+        bytes: &[u8],
+        resolve: impl FnMut(&str) -> Option<Vec<u8>>,
+    ) -> Result<TriMesh, ShapeError> {
+        let resolve = RefCell::new(resolve);
+        let opts = tobj::LoadOptions {
+            triangulate: true,
+            single_index: true,
+            ..Default::default()
+        };
+        let (models, _materials) = tobj::load_obj_buf(&mut Cursor::new(bytes), &opts, |path| {
+            let name = path.to_string_lossy();
+            match (resolve.borrow_mut())(&name) {
+                Some(mtl) => tobj::load_mtl_buf(&mut Cursor::new(mtl)),
+                None => Err(tobj::LoadError::OpenFileFailed),
+            }
+        })
+        .map_err(|e| mesh_err(format!("OBJ: {e}")))?;
+        let mut positions = Vec::new();
+        let mut triangles = Vec::new();
+        for m in &models {
+            let base = positions.len() as u32;
+            let mesh = &m.mesh;
+            positions.extend(
+                mesh.positions
+                    .chunks_exact(3)
+                    .map(|c| Vec3::new(c[0], c[1], c[2])),
+            );
+            triangles.extend(
+                mesh.indices
+                    .chunks_exact(3)
+                    .map(|c| [base + c[0], base + c[1], base + c[2]]),
+            );
+        }
+        TriMesh::new(positions, triangles)
+    }
+
+    /// Parse a glTF (.gltf JSON) or GLB file's bytes: every triangle primitive
+    /// (triangles, strips, fans) of every mesh instance in the default scene
+    /// (or the first scene; or every mesh untransformed when there is none),
+    /// with node transforms applied. `resolve` gets the URI of an external
+    /// buffer and returns its bytes; base64 `data:` URIs are decoded here.
+    pub fn from_gltf(
+        bytes: &[u8],
+        mut resolve: impl FnMut(&str) -> Option<Vec<u8>>,
+    ) -> Result<TriMesh, ShapeError> {
+        let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| mesh_err(format!("glTF: {e}")))?;
+        let mut buffers: Vec<Vec<u8>> = Vec::new();
+        for b in gltf.buffers() {
+            let data = match b.source() {
+                gltf::buffer::Source::Bin => gltf
+                    .blob
+                    .clone()
+                    .ok_or_else(|| mesh_err("glTF buffer refers to a missing GLB binary chunk"))?,
+                gltf::buffer::Source::Uri(uri) if uri.starts_with("data:") => decode_data_uri(uri)?,
+                gltf::buffer::Source::Uri(uri) => resolve(uri)
+                    .ok_or_else(|| mesh_err(format!("glTF buffer {uri:?} could not be read")))?,
+            };
+            if data.len() < b.length() {
+                return Err(mesh_err(format!(
+                    "glTF buffer {} has {} bytes, {} declared",
+                    b.index(),
+                    data.len(),
+                    b.length()
+                )));
+            }
+            buffers.push(data);
+        }
+        // Instances: (mesh, world transform).
+        let mut instances: Vec<(gltf::Mesh<'_>, DMat4)> = Vec::new();
+        let scene = gltf.default_scene().or_else(|| gltf.scenes().next());
+        if let Some(scene) = scene {
+            let mut stack: Vec<(gltf::Node<'_>, DMat4, usize)> =
+                scene.nodes().map(|n| (n, DMat4::IDENTITY, 0)).collect();
+            while let Some((node, parent, depth)) = stack.pop() {
+                if depth > 256 {
+                    return Err(mesh_err(
+                        "glTF node hierarchy is deeper than 256 (a cycle?)",
+                    ));
+                }
+                let m = parent * Mat4::from_cols_array_2d(&node.transform().matrix()).as_dmat4();
+                if let Some(mesh) = node.mesh() {
+                    instances.push((mesh, m));
+                }
+                stack.extend(node.children().map(|c| (c, m, depth + 1)));
+            }
+        } else {
+            instances.extend(gltf.meshes().map(|m| (m, DMat4::IDENTITY)));
+        }
+        let mut positions = Vec::new();
+        let mut triangles = Vec::new();
+        let read = std::panic::catch_unwind(std::panic::AssertUnwindSafe(
+            || -> Result<(), ShapeError> {
+                for (mesh, m) in &instances {
+                    for prim in mesh.primitives() {
+                        let mode = prim.mode();
+                        if !matches!(
+                            mode,
+                            gltf::mesh::Mode::Triangles
+                                | gltf::mesh::Mode::TriangleStrip
+                                | gltf::mesh::Mode::TriangleFan
+                        ) {
+                            continue;
+                        }
+                        let reader = prim.reader(|b| buffers.get(b.index()).map(|d| d.as_slice()));
+                        let Some(pos) = reader.read_positions() else {
+                            continue;
+                        };
+                        let base = positions.len() as u32;
+                        let local: Vec<Vec3> = pos
+                            .map(|p| m.transform_point3(Vec3::from(p).as_dvec3()).as_vec3())
+                            .collect();
+                        let count = local.len() as u32;
+                        positions.extend(local);
+                        let idx: Vec<u32> = match reader.read_indices() {
+                            Some(i) => i.into_u32().collect(),
+                            None => (0..count).collect(),
+                        };
+                        if let Some(bad) = idx.iter().find(|&&i| i >= count) {
+                            return Err(mesh_err(format!(
+                                "glTF index {bad} past the {count} vertices of its primitive"
+                            )));
+                        }
+                        let tri = |a: u32, b: u32, c: u32| [base + a, base + b, base + c];
+                        match mode {
+                            gltf::mesh::Mode::Triangles => {
+                                triangles.extend(idx.chunks_exact(3).map(|c| tri(c[0], c[1], c[2])))
+                            }
+                            gltf::mesh::Mode::TriangleStrip => {
+                                triangles.extend((2..idx.len()).map(|i| {
+                                    if i % 2 == 0 {
+                                        tri(idx[i - 2], idx[i - 1], idx[i])
+                                    } else {
+                                        tri(idx[i - 1], idx[i - 2], idx[i])
+                                    }
+                                }))
+                            }
+                            _ => triangles
+                                .extend((2..idx.len()).map(|i| tri(idx[0], idx[i - 1], idx[i]))),
+                        }
+                    }
+                }
+                Ok(())
+            },
+        ));
+        match read {
+            Ok(r) => r?,
+            Err(_) => {
+                return Err(mesh_err(
+                    "glTF accessor data is inconsistent with its buffers",
+                ))
+            }
+        }
+        TriMesh::new(positions, triangles)
+    }
+
+    /// The mesh scaled about the origin (per axis), then translated, m.
+    pub fn transformed(&self, scale: Vec3, translate: Vec3) -> TriMesh {
+        TriMesh {
+            positions: self
+                .positions
+                .iter()
+                .map(|p| *p * scale + translate)
+                .collect(),
+            triangles: self.triangles.clone(),
+        }
+    }
+
+    /// Weld vertices with identical positions and drop triangles that collapse.
+    fn welded(&self) -> (Vec<DVec3>, Vec<[u32; 3]>) {
+        let mut map: HashMap<[u32; 3], u32> = HashMap::with_capacity(self.positions.len());
+        let mut positions = Vec::new();
+        let remap: Vec<u32> = self
+            .positions
+            .iter()
+            .map(|p| {
+                // +0.0 and -0.0 are the same point.
+                let key = (*p + Vec3::ZERO).to_array().map(f32::to_bits);
+                *map.entry(key).or_insert_with(|| {
+                    positions.push(p.as_dvec3());
+                    positions.len() as u32 - 1
+                })
+            })
+            .collect();
+        let triangles = self
+            .triangles
+            .iter()
+            .map(|t| t.map(|i| remap[i as usize]))
+            .filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
+            .collect();
+        (positions, triangles)
+    }
+
+    /// Edges (after welding) not shared by exactly two triangles; 0 for a closed mesh.
+    pub fn open_edge_count(&self) -> usize {
+        let (_, tris) = self.welded();
+        open_edges(&tris)
+    }
+}
+
+fn edge_key(a: u32, b: u32) -> (u32, u32) {
+    (a.min(b), a.max(b))
+}
+
+fn edge_map(tris: &[[u32; 3]]) -> BTreeMap<(u32, u32), Vec<u32>> {
+    let mut m: BTreeMap<(u32, u32), Vec<u32>> = BTreeMap::new();
+    for (ti, t) in tris.iter().enumerate() {
+        for k in 0..3 {
+            m.entry(edge_key(t[k], t[(k + 1) % 3]))
+                .or_default()
+                .push(ti as u32);
+        }
+    }
+    m
+}
+
+fn open_edges(tris: &[[u32; 3]]) -> usize {
+    edge_map(tris).values().filter(|v| v.len() != 2).count()
+}
+
+/// Closest point to `p` on triangle (a, b, c) (Ericson, Real-Time Collision Detection 5.1.5).
+fn closest_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
+    let ab = b - a;
+    let ac = c - a;
+    let ap = p - a;
+    let d1 = ab.dot(ap);
+    let d2 = ac.dot(ap);
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return a;
+    }
+    let bp = p - b;
+    let d3 = ab.dot(bp);
+    let d4 = ac.dot(bp);
+    if d3 >= 0.0 && d4 <= d3 {
+        return b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        let v = d1 / (d1 - d3);
+        return a + ab * v;
+    }
+    let cp = p - c;
+    let d5 = ab.dot(cp);
+    let d6 = ac.dot(cp);
+    if d6 >= 0.0 && d5 <= d6 {
+        return c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        let w = d2 / (d2 - d6);
+        return a + ac * w;
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return b + (c - b) * w;
+    }
+    let denom = 1.0 / (va + vb + vc);
+    let v = vb * denom;
+    let w = vc * denom;
+    a + ab * v + ac * w
+}
+
+/// Ray directions for the parity vote: skewed off the axes so that the
+/// axis-aligned edges and vertices common in models are never grazed.
+const RAYS: [DVec3; 3] = [
+    DVec3::new(0.931_532, 0.346_287, 0.111_337),
+    DVec3::new(-0.213_921, 0.925_663, 0.312_194),
+    DVec3::new(0.327_104, -0.170_552, 0.929_472),
+];
+
+/// A mesh as a shape: its enclosed volume or its surface.
+///
+/// Volume: `contains` is ray parity (majority of three rays), `signed_distance`
+/// is exact (nearest triangle, signed by `contains`). Surface: `contains` means
+/// within a tolerance (1e-6 of the mesh size) of a triangle and
+/// `signed_distance` is the exact unsigned distance.
+#[derive(Debug, Clone)]
+pub struct MeshShape {
+    fill: Fill,
+    /// Triangles, oriented outward for volume fill.
+    tris: Vec<[DVec3; 3]>,
+    bvh: Bvh,
+    cdf: Vec<f64>,
+    area: f64,
+    volume: f64,
+    bounds: Aabb,
+    tol: f64,
+    /// Volume fill: a coarse grid over the bounds; cells are 0 outside,
+    /// 1 inside, 2 crossed by the surface. Uniform sampling draws cells that
+    /// are not outside and tests points only in crossed cells.
+    cells: Vec<u8>,
+    dims: [usize; 3],
+    cell: DVec3,
+    /// Volume fill: cells to draw from (inside or crossed).
+    draw: Vec<u32>,
+    /// A point known to be inside (fallback for pathological sampling).
+    interior: DVec3,
+}
+
+impl MeshShape {
+    /// The shape of `mesh` filled as `fill`.
+    ///
+    /// Errors: no non-degenerate triangle, a zero-area surface, and for volume
+    /// fill a mesh that is not closed ([`ShapeError::NotClosed`] with the
+    /// number of open edges) or encloses no volume.
+    pub fn new(mesh: &TriMesh, fill: Fill) -> Result<MeshShape, ShapeError> {
+        if let Some(i) = mesh.positions.iter().position(|p| !p.is_finite()) {
+            return Err(ShapeError::NotFinite {
+                what: format!("mesh vertex {i}"),
+            });
+        }
+        let (pos, mut idx) = mesh.welded();
+        if idx.is_empty() {
+            return Err(ShapeError::EmptyMesh);
+        }
+        if fill == Fill::Volume {
+            let open = open_edges(&idx);
+            if open > 0 {
+                return Err(ShapeError::NotClosed { open_edges: open });
+            }
+        }
+        let bounds = Aabb::from_points(&pos);
+        let diag = (bounds.max - bounds.min).length();
+        let scale = diag
+            .max(bounds.min.abs().max_element())
+            .max(bounds.max.abs().max_element());
+        let tol = (scale * 1e-6).max(f64::MIN_POSITIVE);
+        let mut shape = MeshShape {
+            fill,
+            tris: Vec::new(),
+            bvh: Bvh::build(&[]),
+            cdf: Vec::new(),
+            area: 0.0,
+            volume: 0.0,
+            bounds,
+            tol,
+            cells: Vec::new(),
+            dims: [1, 1, 1],
+            cell: DVec3::ONE,
+            draw: Vec::new(),
+            interior: (bounds.min + bounds.max) * 0.5,
+        };
+        if fill == Fill::Volume {
+            shape.tris = idx.iter().map(|t| t.map(|i| pos[i as usize])).collect();
+            shape.bvh = Bvh::build(
+                &shape
+                    .tris
+                    .iter()
+                    .map(|t| Aabb::from_points(t))
+                    .collect::<Vec<_>>(),
+            );
+            shape.orient_outward(&mut idx, &pos);
+        }
+        shape.tris = idx.iter().map(|t| t.map(|i| pos[i as usize])).collect();
+        shape.bvh = Bvh::build(
+            &shape
+                .tris
+                .iter()
+                .map(|t| Aabb::from_points(t))
+                .collect::<Vec<_>>(),
+        );
+        let mut acc = 0.0;
+        shape.cdf = shape
+            .tris
+            .iter()
+            .map(|t| {
+                acc += 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length();
+                acc
+            })
+            .collect();
+        shape.area = acc;
+        if acc <= diag * diag * 1e-12 {
+            return Err(ShapeError::ZeroArea {
+                what: "the mesh surface".into(),
+            });
+        }
+        if fill == Fill::Volume {
+            shape.volume = shape
+                .tris
+                .iter()
+                .map(|t| t[0].dot(t[1].cross(t[2])))
+                .sum::<f64>()
+                / 6.0;
+            if shape.volume <= diag * diag * diag * 1e-12 {
+                return Err(ShapeError::ZeroArea {
+                    what: "the mesh (it encloses no volume)".into(),
+                });
+            }
+            shape.build_cells();
+        }
+        Ok(shape)
+    }
+
+    /// The fill mode.
+    pub fn fill(&self) -> Fill {
+        self.fill
+    }
+
+    /// Surface area, m².
+    pub fn area(&self) -> f64 {
+        self.area
+    }
+
+    /// Enclosed volume, m³ (0 for surface fill).
+    pub fn volume(&self) -> f64 {
+        self.volume
+    }
+
+    /// Number of (welded, non-degenerate) triangles.
+    pub fn triangle_count(&self) -> usize {
+        self.tris.len()
+    }
+
+    /// Ray parity along one direction.
+    fn parity(&self, p: DVec3, dir: DVec3) -> bool {
+        let inv = dir.recip();
+        let mut inside = false;
+        self.bvh.traverse(
+            |b| b.hit_by_ray(p, inv),
+            |id| {
+                let [a, b, c] = self.tris[id as usize];
+                // Möller–Trumbore; only hits in front of the origin count.
+                let e1 = b - a;
+                let e2 = c - a;
+                let h = dir.cross(e2);
+                let det = e1.dot(h);
+                if det.abs() > 1e-300 {
+                    let f = 1.0 / det;
+                    let s = p - a;
+                    let u = f * s.dot(h);
+                    if (0.0..=1.0).contains(&u) {
+                        let q = s.cross(e1);
+                        let v = f * dir.dot(q);
+                        if v >= 0.0 && u + v <= 1.0 && f * e2.dot(q) > 0.0 {
+                            inside = !inside;
+                        }
+                    }
+                }
+                true
+            },
+        );
+        inside
+    }
+
+    /// Inside by the majority of the three parity rays.
+    fn inside_parity(&self, p: DVec3) -> bool {
+        if !self.bounds.contains(p) {
+            return false;
+        }
+        let a = self.parity(p, RAYS[0]);
+        let b = self.parity(p, RAYS[1]);
+        if a == b {
+            a
+        } else {
+            self.parity(p, RAYS[2])
+        }
+    }
+
+    /// Nearest triangle and the closest point on it.
+    fn nearest(&self, p: DVec3) -> Option<(u32, DVec3)> {
+        self.bvh
+            .nearest(p, |id| {
+                let [a, b, c] = self.tris[id as usize];
+                closest_on_triangle(p, a, b, c).distance_squared(p)
+            })
+            .map(|(id, _)| {
+                let [a, b, c] = self.tris[id as usize];
+                (id, closest_on_triangle(p, a, b, c))
+            })
+    }
+
+    /// Make every triangle of every shell face outward (volume fill; the mesh is closed).
+    fn orient_outward(&mut self, idx: &mut [[u32; 3]], pos: &[DVec3]) {
+        let edges = edge_map(idx);
+        let n = idx.len();
+        let mut flip = vec![false; n];
+        let mut seen = vec![false; n];
+        for start in 0..n {
+            if seen[start] {
+                continue;
+            }
+            // Breadth-first over one shell, flipping neighbours to agree.
+            let mut component = vec![start as u32];
+            seen[start] = true;
+            let mut head = 0;
+            while head < component.len() {
+                let t = component[head] as usize;
+                head += 1;
+                let tv = if flip[t] {
+                    [idx[t][0], idx[t][2], idx[t][1]]
+                } else {
+                    idx[t]
+                };
+                for k in 0..3 {
+                    let (a, b) = (tv[k], tv[(k + 1) % 3]);
+                    let Some(adj) = edges.get(&edge_key(a, b)) else {
+                        continue;
+                    };
+                    for &o in adj {
+                        let o = o as usize;
+                        if o == t || seen[o] {
+                            continue;
+                        }
+                        // A consistent neighbour runs the shared edge as b → a.
+                        let ov = idx[o];
+                        let same_dir = (0..3).any(|j| ov[j] == a && ov[(j + 1) % 3] == b);
+                        flip[o] = same_dir;
+                        seen[o] = true;
+                        component.push(o as u32);
+                    }
+                }
+            }
+            for &t in &component {
+                if flip[t as usize] {
+                    let v = &mut idx[t as usize];
+                    v.swap(1, 2);
+                }
+            }
+            // Decide outward by probing just behind and in front of the largest face.
+            let (big, big_area) = component
+                .iter()
+                .map(|&t| {
+                    let [a, b, c] = idx[t as usize].map(|i| pos[i as usize]);
+                    (t, (b - a).cross(c - a).length())
+                })
+                .fold(
+                    (component[0], -1.0),
+                    |acc, x| if x.1 > acc.1 { x } else { acc },
+                );
+            let [a, b, c] = idx[big as usize].map(|i| pos[i as usize]);
+            let normal = (b - a).cross(c - a).normalize_or_zero();
+            let centroid = (a + b + c) / 3.0;
+            let eps = (big_area.sqrt() * 1e-3).max(self.tol);
+            let behind = self.inside_parity(centroid - normal * eps);
+            let front = self.inside_parity(centroid + normal * eps);
+            let outward = if behind != front {
+                if behind {
+                    self.interior = centroid - normal * eps;
+                } else {
+                    self.interior = centroid + normal * eps;
+                }
+                behind
+            } else {
+                // Ambiguous probe (a face inside another solid): fall back to the shell's own volume sign.
+                component
+                    .iter()
+                    .map(|&t| {
+                        let [a, b, c] = idx[t as usize].map(|i| pos[i as usize]);
+                        a.dot(b.cross(c))
+                    })
+                    .sum::<f64>()
+                    >= 0.0
+            };
+            if !outward {
+                for &t in &component {
+                    idx[t as usize].swap(1, 2);
+                }
+            }
+        }
+    }
+
+    /// Classify a coarse grid for volume sampling (see the `cells` field).
+    fn build_cells(&mut self) {
+        let ext = (self.bounds.max - self.bounds.min).max(DVec3::splat(self.tol));
+        let side = ext.max_element() / 48.0;
+        let dims = [0, 1, 2].map(|a| ((ext[a] / side).ceil() as usize).clamp(1, 48));
+        let cell = DVec3::new(
+            ext.x / dims[0] as f64,
+            ext.y / dims[1] as f64,
+            ext.z / dims[2] as f64,
+        );
+        let index = |x: usize, y: usize, z: usize| (z * dims[1] + y) * dims[0] + x;
+        let mut cells = vec![0u8; dims[0] * dims[1] * dims[2]];
+        let to_cell = |p: DVec3| {
+            let q = (p - self.bounds.min) / cell;
+            [0, 1, 2].map(|a| (q[a].max(0.0) as usize).min(dims[a] - 1))
+        };
+        // Cells a triangle's box touches may hold surface (a conservative test).
+        for t in &self.tris {
+            let b = Aabb::from_points(t);
+            let (lo, hi) = (
+                to_cell(b.min - DVec3::splat(self.tol)),
+                to_cell(b.max + DVec3::splat(self.tol)),
+            );
+            for z in lo[2]..=hi[2] {
+                for y in lo[1]..=hi[1] {
+                    for x in lo[0]..=hi[0] {
+                        cells[index(x, y, z)] = 2;
+                    }
+                }
+            }
+        }
+        // Surface-free cells connected to each other lie on one side: flood
+        // fill each such region and classify it by one parity test.
+        const UNKNOWN: u8 = 0;
+        let mut region = vec![u8::MAX; cells.len()];
+        for s in 0..cells.len() {
+            if cells[s] != UNKNOWN || region[s] != u8::MAX {
+                continue;
+            }
+            let (x, y, z) = (
+                s % dims[0],
+                (s / dims[0]) % dims[1],
+                s / (dims[0] * dims[1]),
+            );
+            let center = self.bounds.min + (DVec3::new(x as f64, y as f64, z as f64) + 0.5) * cell;
+            let side = if self.inside_parity(center) { 1u8 } else { 0u8 };
+            let mut stack = vec![s];
+            region[s] = side;
+            while let Some(c) = stack.pop() {
+                let (x, y, z) = (
+                    c % dims[0],
+                    (c / dims[0]) % dims[1],
+                    c / (dims[0] * dims[1]),
+                );
+                let mut push = |nx: usize, ny: usize, nz: usize| {
+                    let ni = index(nx, ny, nz);
+                    if cells[ni] == UNKNOWN && region[ni] == u8::MAX {
+                        region[ni] = side;
+                        stack.push(ni);
+                    }
+                };
+                if x > 0 {
+                    push(x - 1, y, z);
+                }
+                if x + 1 < dims[0] {
+                    push(x + 1, y, z);
+                }
+                if y > 0 {
+                    push(x, y - 1, z);
+                }
+                if y + 1 < dims[1] {
+                    push(x, y + 1, z);
+                }
+                if z > 0 {
+                    push(x, y, z - 1);
+                }
+                if z + 1 < dims[2] {
+                    push(x, y, z + 1);
+                }
+            }
+        }
+        for (c, r) in cells.iter_mut().zip(&region) {
+            if *c == UNKNOWN {
+                *c = *r;
+            }
+        }
+        self.draw = (0..cells.len() as u32)
+            .filter(|&i| cells[i as usize] != 0)
+            .collect();
+        self.cells = cells;
+        self.dims = dims;
+        self.cell = cell;
+    }
+}
+
+impl Shape for MeshShape {
+    fn contains(&self, p: Vec3) -> bool {
+        let q = p.as_dvec3();
+        match self.fill {
+            Fill::Volume => {
+                self.inside_parity(q)
+                    || self
+                        .nearest(q)
+                        .is_some_and(|(_, c)| c.distance(q) <= self.tol)
+            }
+            Fill::Surface => self
+                .nearest(q)
+                .is_some_and(|(_, c)| c.distance(q) <= self.tol),
+        }
+    }
+
+    fn signed_distance(&self, p: Vec3) -> f32 {
+        let q = p.as_dvec3();
+        let d = self
+            .nearest(q)
+            .map_or(f64::INFINITY, |(_, c)| c.distance(q));
+        if self.fill == Fill::Volume && self.inside_parity(q) {
+            -d as f32
+        } else {
+            d as f32
+        }
+    }
+
+    fn bounds(&self) -> (Vec3, Vec3) {
+        (self.bounds.min.as_vec3(), self.bounds.max.as_vec3())
+    }
+
+    fn measure(&self) -> f32 {
+        match self.fill {
+            Fill::Volume => self.volume as f32,
+            Fill::Surface => self.area as f32,
+        }
+    }
+
+    fn dimension(&self) -> u8 {
+        match self.fill {
+            Fill::Volume => 3,
+            Fill::Surface => 2,
+        }
+    }
+
+    fn uniform_point(&self, seed: u64, index: u64) -> Vec3 {
+        let mut s = Stream::new(seed, index);
+        match self.fill {
+            Fill::Surface => {
+                let target = s.uniform() * self.area;
+                let i = self
+                    .cdf
+                    .partition_point(|&c| c <= target)
+                    .min(self.tris.len() - 1);
+                let [a, b, c] = self.tris[i];
+                let (mut u, mut v) = (s.uniform(), s.uniform());
+                if u + v > 1.0 {
+                    u = 1.0 - u;
+                    v = 1.0 - v;
+                }
+                (a + (b - a) * u + (c - a) * v).as_vec3()
+            }
+            Fill::Volume => {
+                // Uniform over the drawable cells, kept when inside: uniform in the volume.
+                for _ in 0..100_000 {
+                    let k =
+                        ((s.uniform() * self.draw.len() as f64) as usize).min(self.draw.len() - 1);
+                    let ci = self.draw[k] as usize;
+                    let (x, y, z) = (
+                        ci % self.dims[0],
+                        (ci / self.dims[0]) % self.dims[1],
+                        ci / (self.dims[0] * self.dims[1]),
+                    );
+                    let t = DVec3::new(
+                        x as f64 + s.uniform(),
+                        y as f64 + s.uniform(),
+                        z as f64 + s.uniform(),
+                    );
+                    // Test the f32 point that is returned, so rounding cannot put it outside.
+                    let p = (self.bounds.min + t * self.cell).as_vec3();
+                    if self.cells[ci] == 1 || self.inside_parity(p.as_dvec3()) {
+                        return p;
+                    }
+                }
+                self.interior.as_vec3()
+            }
+        }
+    }
+}
+
+impl wisp_core::colliders::SolidSdf for MeshShape {
+    /// Exact signed distance and the outward normal of the nearest surface
+    /// point (the face normal when `p` is on the surface). For surface fill
+    /// the distance is unsigned (a thin shell).
+    fn distance_and_normal(&self, p: Vec3) -> (f32, Vec3) {
+        let q = p.as_dvec3();
+        let Some((id, c)) = self.nearest(q) else {
+            return (f32::INFINITY, Vec3::Y);
+        };
+        let d = c.distance(q);
+        let inside = self.fill == Fill::Volume && self.inside_parity(q);
+        let [a, b, cc] = self.tris[id as usize];
+        let face = (b - a).cross(cc - a).normalize_or(DVec3::Y);
+        let n = if d > self.tol * 1e-3 {
+            if inside {
+                (c - q) / d
+            } else {
+                (q - c) / d
+            }
+        } else {
+            face
+        };
+        (if inside { -d as f32 } else { d as f32 }, n.as_vec3())
+    }
+}
