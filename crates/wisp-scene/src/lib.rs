@@ -1,1 +1,60 @@
-//! (being written)
+//! wisp-scene — the scene file of wisp.
+//!
+//! A scene is one JSON file (format v1, see `docs/scene-format.md`): particle
+//! groups and their emitters, forces, colliders, keyframes and output
+//! settings. This crate
+//! - defines the serde types of the format ([`Scene`] and everything under
+//!   it), every struct refusing unknown fields;
+//! - generates the JSON Schema from those types ([`json_schema`]);
+//! - parses ([`parse`]) and validates ([`validate`]) with errors that name the
+//!   file, the JSON path, the line and the column, on one line:
+//!   `howdy.json: keyframes[0].boundary.end (line 31, col 14): end (1.0 s) must be after start (2.0 s)`;
+//! - loads a file ([`load`]) and builds the solver's [`wisp_core::SimSpec`]
+//!   from it ([`build`]): deterministic emission, forces, colliders, keyframes.
+//!
+//! ```
+//! let text = r#"{ "wisp": 1, "frames": 48,
+//!   "groups": [ { "name": "smoke", "count": 1000,
+//!                 "emit": { "sphere": { "center": [0, 1, 0], "radius": 0.5 } } } ],
+//!   "keyframes": [ { "position": { "group": "smoke", "start": 0.5, "end": 1.5, "target": "initial" } } ] }"#;
+//! let loaded = wisp_scene::LoadedScene::from_bytes(text.as_bytes().to_vec(), "demo.json".as_ref())?;
+//! let spec = wisp_scene::build(&loaded)?;
+//! assert_eq!(spec.particles.len(), 1000);
+//! assert_eq!(spec.position_keyframes[0].label, "keyframes[0].position");
+//! # Ok::<(), wisp_scene::SceneError>(())
+//! ```
+//!
+//! Shapes other than spheres and boxes, boundary and density keyframes, image
+//! colours and targets, mesh colliders and plausibility tests come from
+//! `wisp-shapes`; until it is wired in, [`build`] reports them as "not
+//! available yet" at their field.
+
+mod de;
+mod error;
+mod load;
+mod parse;
+mod span;
+mod spec;
+pub mod types;
+mod validate;
+
+pub use error::{ErrorKind, Location, SceneError};
+pub use load::{load, LoadedScene, OutputSettings};
+pub use parse::parse;
+pub use spec::build;
+pub use types::*;
+pub use validate::{validate, MAX_GROUPS, MAX_PARTICLES, MAX_SUBSTEPS};
+
+/// The JSON Schema (draft 2020-12) of scene files, generated from the types:
+/// every field's doc comment is its description, with its unit and default.
+pub fn json_schema() -> serde_json::Value {
+    let schema = schemars::generate::SchemaSettings::draft2020_12()
+        .for_deserialize()
+        .into_generator()
+        .into_root_schema_for::<Scene>();
+    let mut value = schema.to_value();
+    if let Some(obj) = value.as_object_mut() {
+        obj.insert("title".into(), "wisp scene, format v1".into());
+    }
+    value
+}

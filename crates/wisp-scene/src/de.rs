@@ -1,0 +1,312 @@
+//! Hand-written (de)serialisation for the contract's value forms that serde's
+//! derives cannot express with good messages: colours of 3 or 4 numbers, a
+//! hold that is a number or an object, `"zero"` or a vector, and a collider
+//! whose geometry key sits beside its contact fields.
+//!
+//! Every visitor reads through the `SeqAccess`/`MapAccess` it is given, so
+//! `serde_path_to_error` still sees each element and key and errors keep their
+//! JSON path.
+
+use crate::types::*;
+use schemars::{json_schema, JsonSchema, Schema, SchemaGenerator};
+use serde::de::{self, value::MapAccessDeserializer, Deserializer, MapAccess, SeqAccess, Visitor};
+use serde::{Deserialize, Serialize, Serializer};
+use std::borrow::Cow;
+use std::fmt;
+
+const COLOR_EXPECTED: &str = "an RGB or RGBA colour: 3 or 4 numbers";
+
+fn color_from_seq<'de, A: SeqAccess<'de>>(mut seq: A) -> Result<Color, A::Error> {
+    let mut c = [0.0f32; 4];
+    let mut n = 0usize;
+    while let Some(x) = seq.next_element::<f32>()? {
+        if n == 4 {
+            return Err(de::Error::invalid_length(5, &COLOR_EXPECTED));
+        }
+        c[n] = x;
+        n += 1;
+    }
+    match n {
+        3 => Ok(Color::Rgb([c[0], c[1], c[2]])),
+        4 => Ok(Color::Rgba(c)),
+        _ => Err(de::Error::invalid_length(n, &COLOR_EXPECTED)),
+    }
+}
+
+impl<'de> Deserialize<'de> for Color {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = Color;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str(COLOR_EXPECTED)
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, seq: A) -> Result<Color, A::Error> {
+                color_from_seq(seq)
+            }
+        }
+        d.deserialize_seq(V)
+    }
+}
+
+impl<'de> Deserialize<'de> for Paint {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = Paint;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("an RGB or RGBA colour (3 or 4 numbers) or { \"image\": { ... } }")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, seq: A) -> Result<Paint, A::Error> {
+                color_from_seq(seq).map(Paint::Constant)
+            }
+            fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Paint, A::Error> {
+                let mut image = None;
+                while let Some(key) = map.next_key::<String>()? {
+                    if key != "image" {
+                        return Err(de::Error::unknown_field(&key, &["image"]));
+                    }
+                    if image.is_some() {
+                        return Err(de::Error::duplicate_field("image"));
+                    }
+                    image = Some(map.next_value::<ImageShape>()?);
+                }
+                image
+                    .map(|image| Paint::Image { image })
+                    .ok_or_else(|| de::Error::missing_field("image"))
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+impl<'de> Deserialize<'de> for Hold {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = Hold;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str(
+                    "seconds (a number) or { \"duration\": s, \"spring\": k, \"damping\": d }",
+                )
+            }
+            fn visit_f64<E: de::Error>(self, v: f64) -> Result<Hold, E> {
+                Ok(Hold::Seconds(v as f32))
+            }
+            fn visit_u64<E: de::Error>(self, v: u64) -> Result<Hold, E> {
+                Ok(Hold::Seconds(v as f32))
+            }
+            fn visit_i64<E: de::Error>(self, v: i64) -> Result<Hold, E> {
+                Ok(Hold::Seconds(v as f32))
+            }
+            fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<Hold, A::Error> {
+                SpringHold::deserialize(MapAccessDeserializer::new(map)).map(Hold::Spring)
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+impl<'de> Deserialize<'de> for ArrivalVelocity {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = ArrivalVelocity;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a velocity [x, y, z] or \"zero\"")
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> Result<ArrivalVelocity, E> {
+                match v {
+                    "zero" => Ok(ArrivalVelocity::Zero),
+                    other => Err(E::unknown_variant(other, &["zero"])),
+                }
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, seq: A) -> Result<ArrivalVelocity, A::Error> {
+                <[f32; 3]>::deserialize(de::value::SeqAccessDeserializer::new(seq))
+                    .map(ArrivalVelocity::Velocity)
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+impl Serialize for ArrivalVelocity {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            ArrivalVelocity::Zero => s.serialize_str("zero"),
+            ArrivalVelocity::Velocity(v) => v.serialize(s),
+        }
+    }
+}
+
+impl JsonSchema for ArrivalVelocity {
+    fn schema_name() -> Cow<'static, str> {
+        "ArrivalVelocity".into()
+    }
+    fn json_schema(generator: &mut SchemaGenerator) -> Schema {
+        let vector = generator.subschema_for::<Vec3>();
+        json_schema!({
+            "description": "Velocity to arrive with (soft landing): [x, y, z] m/s, or \"zero\" to arrive at rest.",
+            "oneOf": [ { "const": "zero" }, vector ]
+        })
+    }
+}
+
+impl<'de> Deserialize<'de> for Refine {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = Refine;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str(
+                    "\"none\", \"random\" or { \"schedule\": \"linear\" | \"late\", \"leaf\": n }",
+                )
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> Result<Refine, E> {
+                match v {
+                    "none" => Ok(Refine::None),
+                    "random" => Ok(Refine::Random),
+                    other => Err(E::unknown_variant(other, &["none", "random"])),
+                }
+            }
+            fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<Refine, A::Error> {
+                RefineTree::deserialize(MapAccessDeserializer::new(map)).map(Refine::Tree)
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+impl Serialize for Refine {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Refine::None => s.serialize_str("none"),
+            Refine::Random => s.serialize_str("random"),
+            Refine::Tree(t) => t.serialize(s),
+        }
+    }
+}
+
+impl JsonSchema for Refine {
+    fn schema_name() -> Cow<'static, str> {
+        "Refine".into()
+    }
+    fn json_schema(generator: &mut SchemaGenerator) -> Schema {
+        let tree = generator.subschema_for::<RefineTree>();
+        json_schema!({
+            "description": "Path refinement of a density keyframe: { \"schedule\", \"leaf\" } (adaptive kd-tree), \"none\" (centre of mass only) or \"random\" (each particle its own random destination). Default { \"schedule\": \"linear\", \"leaf\": 1 }.",
+            "oneOf": [ { "enum": ["none", "random"] }, tree ]
+        })
+    }
+}
+
+const COLLIDER_FIELDS: &[&str] = &["plane", "sphere", "box", "mesh", "bounce", "friction"];
+
+impl<'de> Deserialize<'de> for Collider {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = Collider;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a collider: { \"plane\" | \"sphere\" | \"box\" | \"mesh\": { ... }, \"bounce\", \"friction\" }")
+            }
+            fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Collider, A::Error> {
+                let mut shape: Option<ColliderShape> = None;
+                let mut bounce = None;
+                let mut friction = None;
+                while let Some(key) = map.next_key::<String>()? {
+                    match key.as_str() {
+                        "bounce" | "friction" => {
+                            let slot = if key == "bounce" {
+                                &mut bounce
+                            } else {
+                                &mut friction
+                            };
+                            if slot.is_some() {
+                                return Err(de::Error::custom(format_args!(
+                                    "duplicate field `{key}`"
+                                )));
+                            }
+                            *slot = Some(map.next_value::<f32>()?);
+                        }
+                        "plane" | "sphere" | "box" | "mesh" => {
+                            if let Some(prev) = &shape {
+                                return Err(de::Error::custom(format_args!(
+                                    "a collider has one geometry, found both `{}` and `{key}`",
+                                    prev.kind()
+                                )));
+                            }
+                            shape = Some(match key.as_str() {
+                                "plane" => ColliderShape::Plane(map.next_value()?),
+                                "sphere" => ColliderShape::Sphere(map.next_value()?),
+                                "box" => ColliderShape::Box(map.next_value()?),
+                                _ => ColliderShape::Mesh(map.next_value()?),
+                            });
+                        }
+                        other => return Err(de::Error::unknown_field(other, COLLIDER_FIELDS)),
+                    }
+                }
+                let shape = shape.ok_or_else(|| {
+                    de::Error::custom(
+                        "a collider needs a geometry: `plane`, `sphere`, `box` or `mesh`",
+                    )
+                })?;
+                Ok(Collider {
+                    shape,
+                    bounce: bounce.unwrap_or(DEFAULT_BOUNCE),
+                    friction: friction.unwrap_or(DEFAULT_FRICTION),
+                })
+            }
+        }
+        d.deserialize_map(V)
+    }
+}
+
+impl JsonSchema for Collider {
+    fn schema_name() -> Cow<'static, str> {
+        "Collider".into()
+    }
+    fn json_schema(generator: &mut SchemaGenerator) -> Schema {
+        let plane = generator.subschema_for::<PlaneCollider>();
+        let sphere = generator.subschema_for::<SphereShape>();
+        let cube = generator.subschema_for::<BoxShape>();
+        let mesh = generator.subschema_for::<MeshCollider>();
+        let geometry = |key: &str, desc: &str, schema: Schema| {
+            json_schema!({
+                "type": "object",
+                "description": desc,
+                "required": [key],
+                "properties": {
+                    key: schema,
+                    "bounce": { "$ref": "#/$defs/ColliderBounce" },
+                    "friction": { "$ref": "#/$defs/ColliderFriction" }
+                },
+                "additionalProperties": false
+            })
+        };
+        let defs = generator.definitions_mut();
+        defs.insert(
+            "ColliderBounce".into(),
+            serde_json::json!({
+                "description": "Restitution of the normal velocity, 0 (none) to 1 (elastic). Default 0.2.",
+                "type": "number", "minimum": 0.0, "maximum": 1.0, "default": DEFAULT_BOUNCE
+            }),
+        );
+        defs.insert(
+            "ColliderFriction".into(),
+            serde_json::json!({
+                "description": "Fraction of the tangential velocity lost on contact, 0 to 1. Default 0.3.",
+                "type": "number", "minimum": 0.0, "maximum": 1.0, "default": DEFAULT_FRICTION
+            }),
+        );
+        json_schema!({
+            "description": "A solid obstacle: one geometry key (plane, sphere, box or mesh) beside its contact response (bounce, friction).",
+            "oneOf": [
+                geometry("plane", "The solid half-space below a plane.", plane),
+                geometry("sphere", "A solid ball.", sphere),
+                geometry("box", "A solid axis-aligned box.", cube),
+                geometry("mesh", "A closed triangle mesh.", mesh)
+            ]
+        })
+    }
+}

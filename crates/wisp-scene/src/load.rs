@@ -1,0 +1,133 @@
+//! Reading a scene file: text, hash, parse and validation, and the settings
+//! derived from where the file is.
+
+use crate::error::{ErrorKind, Location, SceneError};
+use crate::types::{Attribute, Format, Scene};
+use sha2::{Digest, Sha256};
+use std::path::{Path, PathBuf};
+use wisp_core::SimError;
+
+/// A parsed and validated scene with what is needed to resolve its paths and
+/// locate its errors.
+#[derive(Debug, Clone)]
+pub struct LoadedScene {
+    /// The scene.
+    pub scene: Scene,
+    /// The scene file as given.
+    pub file: PathBuf,
+    /// The folder relative paths in the scene resolve against (`.` for a bare file name).
+    pub folder: PathBuf,
+    /// The file's text, for locating errors found after parsing.
+    pub text: String,
+    /// `sha256:<hex>` of the file's bytes.
+    pub scene_hash: String,
+}
+
+/// Where and what a run writes, with the folder resolved.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct OutputSettings {
+    /// Cache formats, in the scene's order.
+    pub formats: Vec<Format>,
+    /// Cache folder: `output.dir` against the scene's folder, or the scene
+    /// file's name without extension beside it.
+    pub dir: PathBuf,
+    /// Attributes written beside position and colour, in the scene's order.
+    pub attributes: Vec<Attribute>,
+}
+
+/// Read, parse and validate a scene file. A missing or unreadable file is a
+/// [`SceneError::Read`] naming it.
+pub fn load(path: &Path) -> Result<LoadedScene, SceneError> {
+    let bytes = std::fs::read(path).map_err(|source| SceneError::Read {
+        file: path.to_path_buf(),
+        source,
+    })?;
+    LoadedScene::from_bytes(bytes, path)
+}
+
+impl LoadedScene {
+    /// Parse and validate a scene from its bytes, as if read from `file`
+    /// (which names it in errors and anchors its relative paths).
+    pub fn from_bytes(bytes: Vec<u8>, file: &Path) -> Result<Self, SceneError> {
+        let scene_hash = format!("sha256:{:x}", Sha256::digest(&bytes));
+        let text = String::from_utf8(bytes).map_err(|e| {
+            let valid = e.utf8_error().valid_up_to();
+            let prefix = String::from_utf8_lossy(&e.as_bytes()[..valid]).into_owned();
+            let (line, column) = crate::span::line_col(&prefix, valid);
+            SceneError::At {
+                file: file.to_path_buf(),
+                at: Location {
+                    path: String::new(),
+                    line: Some(line),
+                    column: Some(column),
+                },
+                kind: ErrorKind::Syntax,
+                message: "the file is not UTF-8 text".into(),
+            }
+        })?;
+        let scene = crate::parse(&text, file)?;
+        crate::validate(&scene).map_err(|e| e.locate(file, &text))?;
+        let folder = match file.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        Ok(LoadedScene {
+            scene,
+            file: file.to_path_buf(),
+            folder,
+            text,
+            scene_hash,
+        })
+    }
+
+    /// A path from the scene, resolved against the scene file's folder
+    /// (absolute paths stay as they are).
+    pub fn resolve(&self, path: &Path) -> PathBuf {
+        self.folder.join(path)
+    }
+
+    /// The output settings with the cache folder resolved.
+    pub fn output(&self) -> OutputSettings {
+        let o = &self.scene.output;
+        let dir = match &o.dir {
+            Some(d) => self.resolve(d),
+            None => {
+                let stem = self
+                    .file
+                    .file_stem()
+                    .map(PathBuf::from)
+                    .unwrap_or_else(|| PathBuf::from("wisp-cache"));
+                self.folder.join(stem)
+            }
+        };
+        OutputSettings {
+            formats: o.formats.clone(),
+            dir,
+            attributes: o.attributes.clone(),
+        }
+    }
+
+    /// Give an error found at a JSON path this scene's file name, line and column.
+    pub fn locate(&self, error: SceneError) -> SceneError {
+        error.locate(&self.file, &self.text)
+    }
+
+    /// Map a solver error back to the place in the scene it comes from: keyframe
+    /// errors carry the keyframe's JSON path as their label. `None` for errors
+    /// that are not about the scene (a failing frame sink).
+    pub fn locate_sim_error(&self, error: &SimError) -> Option<SceneError> {
+        let e = match error {
+            SimError::Keyframe { label, message } => {
+                SceneError::invalid(label.clone(), message.clone())
+            }
+            SimError::Timing(message) => SceneError::invalid("", message.clone()),
+            SimError::Sink { .. } => return None,
+        };
+        Some(self.locate(e))
+    }
+
+    /// Build the simulation: see [`crate::build`].
+    pub fn build(&self) -> Result<wisp_core::SimSpec, SceneError> {
+        crate::build(self)
+    }
+}

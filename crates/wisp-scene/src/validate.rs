@@ -1,0 +1,588 @@
+//! Checks on a parsed [`Scene`] that types cannot express: ranges, finiteness,
+//! references between fields, and limits. The first problem in file order is
+//! reported, at the JSON path of the offending value.
+
+use crate::error::SceneError;
+use crate::types::*;
+use std::collections::BTreeMap;
+
+/// Particles a scene may hold in total: ids are `u32` and the solver indexes
+/// with `u32`, and past this the particle state alone needs well over 100 GB.
+pub const MAX_PARTICLES: u64 = 1 << 31;
+
+/// Bytes of particle state per particle in the solver (position, velocity,
+/// colour, radius, id, age, group, initial position), for the memory estimate.
+pub(crate) const BYTES_PER_PARTICLE: u64 = 12 + 12 + 16 + 4 + 4 + 4 + 2 + 12;
+
+/// Groups a scene may hold: `Particles::group` is a `u16`.
+pub const MAX_GROUPS: usize = u16::MAX as usize + 1;
+
+/// Largest `substeps`.
+pub const MAX_SUBSTEPS: u32 = 1000;
+
+type R = Result<(), SceneError>;
+
+fn last_key(path: &str) -> &str {
+    path.rsplit('.').next().unwrap_or(path)
+}
+
+fn finite(path: &str, v: f32) -> R {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(SceneError::invalid(
+            path,
+            format!("`{}` must be a finite number, got {v}", last_key(path)),
+        ))
+    }
+}
+
+fn positive(path: &str, v: f32) -> R {
+    finite(path, v)?;
+    if v > 0.0 {
+        Ok(())
+    } else {
+        Err(SceneError::invalid(
+            path,
+            format!("`{}` must be greater than 0, got {v:?}", last_key(path)),
+        ))
+    }
+}
+
+fn non_negative(path: &str, v: f32) -> R {
+    finite(path, v)?;
+    if v >= 0.0 {
+        Ok(())
+    } else {
+        Err(SceneError::invalid(
+            path,
+            format!("`{}` must not be negative, got {v:?}", last_key(path)),
+        ))
+    }
+}
+
+fn unit_range(path: &str, v: f32) -> R {
+    finite(path, v)?;
+    if (0.0..=1.0).contains(&v) {
+        Ok(())
+    } else {
+        Err(SceneError::invalid(
+            path,
+            format!("`{}` must be between 0 and 1, got {v:?}", last_key(path)),
+        ))
+    }
+}
+
+fn finite_vec(path: &str, v: &[f32]) -> R {
+    for (i, x) in v.iter().enumerate() {
+        finite(&format!("{path}[{i}]"), *x)?;
+    }
+    Ok(())
+}
+
+fn nonzero_vec(path: &str, v: &Vec3) -> R {
+    finite_vec(path, v)?;
+    if v.iter().any(|x| *x != 0.0) {
+        Ok(())
+    } else {
+        Err(SceneError::invalid(
+            path,
+            format!("`{}` must not be the zero vector", last_key(path)),
+        ))
+    }
+}
+
+fn non_empty_path(path: &str, p: &std::path::Path) -> R {
+    if p.as_os_str().is_empty() {
+        Err(SceneError::invalid(path, "the file path is empty"))
+    } else {
+        Ok(())
+    }
+}
+
+fn color(path: &str, c: &Color) -> R {
+    for (i, x) in c.components().iter().enumerate() {
+        let p = format!("{path}[{i}]");
+        if i == 3 {
+            unit_range(&p, *x)?;
+        } else {
+            non_negative(&p, *x)?;
+        }
+    }
+    Ok(())
+}
+
+fn paint(path: &str, p: &Paint) -> R {
+    match p {
+        Paint::Constant(c) => color(path, c),
+        Paint::Image { image } => image_shape(&format!("{path}.image"), image),
+    }
+}
+
+fn image_shape(path: &str, s: &ImageShape) -> R {
+    non_empty_path(&format!("{path}.path"), &s.path)?;
+    positive(&format!("{path}.width"), s.width)?;
+    finite_vec(&format!("{path}.center"), &s.center)?;
+    unit_range(&format!("{path}.threshold"), s.threshold)?;
+    non_negative(&format!("{path}.depth"), s.depth)
+}
+
+fn outline(path: &str, pts: &[Vec2]) -> R {
+    if pts.len() < 3 {
+        return Err(SceneError::invalid(
+            path,
+            format!("an outline needs at least 3 points, got {}", pts.len()),
+        ));
+    }
+    for (i, p) in pts.iter().enumerate() {
+        finite_vec(&format!("{path}[{i}]"), p)?;
+    }
+    Ok(())
+}
+
+fn box_shape(path: &str, b: &BoxShape) -> R {
+    finite_vec(&format!("{path}.min"), &b.min)?;
+    finite_vec(&format!("{path}.max"), &b.max)?;
+    for axis in 0..3 {
+        if b.max[axis] < b.min[axis] {
+            return Err(SceneError::invalid(
+                format!("{path}.max[{axis}]"),
+                format!(
+                    "max ({:?}) must not be below min ({:?}) on axis {}",
+                    b.max[axis],
+                    b.min[axis],
+                    ["x", "y", "z"][axis]
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn sphere_shape(path: &str, s: &SphereShape) -> R {
+    finite_vec(&format!("{path}.center"), &s.center)?;
+    positive(&format!("{path}.radius"), s.radius)
+}
+
+/// Check a shape at `path` (the path of the value holding `{ "kind": ... }`).
+pub(crate) fn shape(path: &str, s: &Shape) -> R {
+    let p = format!("{path}.{}", s.kind());
+    match s {
+        Shape::Sphere(s) => sphere_shape(&p, s),
+        Shape::Box(b) => box_shape(&p, b),
+        Shape::Polygon(poly) => {
+            outline(&format!("{p}.points"), &poly.points)?;
+            for (i, h) in poly.holes.iter().enumerate() {
+                outline(&format!("{p}.holes[{i}]"), h)?;
+            }
+            finite_vec(&format!("{p}.center"), &poly.center)?;
+            non_negative(&format!("{p}.depth"), poly.depth)
+        }
+        Shape::Text(t) => {
+            if t.text.trim().is_empty() {
+                return Err(SceneError::invalid(
+                    format!("{p}.text"),
+                    "the text is empty",
+                ));
+            }
+            if let Some(font) = &t.font {
+                non_empty_path(&format!("{p}.font"), font)?;
+            }
+            positive(&format!("{p}.size"), t.size)?;
+            finite_vec(&format!("{p}.center"), &t.center)?;
+            non_negative(&format!("{p}.depth"), t.depth)
+        }
+        Shape::Image(img) => image_shape(&p, img),
+        Shape::Mesh(m) => {
+            non_empty_path(&format!("{p}.path"), &m.path)?;
+            positive(&format!("{p}.scale"), m.scale)?;
+            finite_vec(&format!("{p}.translate"), &m.translate)
+        }
+        Shape::File(f) => non_empty_path(&p, f),
+    }
+}
+
+/// Validate a parsed scene. Errors carry the JSON path of the offending value
+/// but no file or line: [`SceneError::locate`] adds those (as [`crate::load`]
+/// does).
+pub fn validate(scene: &Scene) -> Result<(), SceneError> {
+    if scene.wisp != 1 {
+        return Err(SceneError::invalid(
+            "wisp",
+            format!(
+                "this wisp reads scene format version 1, the file says {}",
+                scene.wisp
+            ),
+        ));
+    }
+    positive("fps", scene.fps)?;
+    if !(1..=MAX_SUBSTEPS).contains(&scene.substeps) {
+        return Err(SceneError::invalid(
+            "substeps",
+            format!(
+                "`substeps` must be between 1 and {MAX_SUBSTEPS}, got {}",
+                scene.substeps
+            ),
+        ));
+    }
+    if scene.frames == 0 {
+        return Err(SceneError::invalid("frames", "`frames` must be at least 1"));
+    }
+
+    let counts = groups(scene)?;
+
+    for (i, f) in scene.forces.iter().enumerate() {
+        force(&format!("forces[{i}].{}", f.kind()), f)?;
+    }
+    for (i, c) in scene.colliders.iter().enumerate() {
+        collider(&format!("colliders[{i}]"), c)?;
+    }
+    // Steps per second, as the solver's `Timing::step_at` computes them.
+    let rate = scene.fps as f64 * scene.substeps as f64;
+    for (i, k) in scene.keyframes.iter().enumerate() {
+        keyframe(&format!("keyframes[{i}].{}", k.kind()), k, &counts, rate)?;
+    }
+    output(&scene.output)
+}
+
+/// Group checks; returns each group's count by name (`None`: one per pixel,
+/// not known before the image is read).
+fn groups(scene: &Scene) -> Result<BTreeMap<&str, (usize, Option<u64>)>, SceneError> {
+    if scene.groups.is_empty() {
+        return Err(SceneError::invalid(
+            "groups",
+            "a scene needs at least one group",
+        ));
+    }
+    if scene.groups.len() > MAX_GROUPS {
+        return Err(SceneError::invalid(
+            "groups",
+            format!("at most {MAX_GROUPS} groups, got {}", scene.groups.len()),
+        ));
+    }
+    let mut by_name: BTreeMap<&str, (usize, Option<u64>)> = BTreeMap::new();
+    let mut total: u64 = 0;
+    for (i, g) in scene.groups.iter().enumerate() {
+        let p = format!("groups[{i}]");
+        if g.name.trim().is_empty() {
+            return Err(SceneError::invalid(
+                format!("{p}.name"),
+                "the group name is empty",
+            ));
+        }
+        if let Some((first, _)) = by_name.get(g.name.as_str()) {
+            return Err(SceneError::invalid(
+                format!("{p}.name"),
+                format!("duplicate group name \"{}\" (also groups[{first}])", g.name),
+            ));
+        }
+        match g.count {
+            Some(0) => return Err(SceneError::invalid(format!("{p}.count"), "`count` must be at least 1")),
+            Some(n) => {
+                total = total.saturating_add(n);
+                if total > MAX_PARTICLES {
+                    let gb = total.saturating_mul(BYTES_PER_PARTICLE) as f64 / 1e9;
+                    return Err(SceneError::invalid(
+                        format!("{p}.count"),
+                        format!(
+                            "{total} particles in total is more than the limit of {MAX_PARTICLES} \
+                             (the particle state alone would need about {gb:.0} GB)"
+                        ),
+                    ));
+                }
+            }
+            None if !matches!(g.emit, Shape::Image(_)) => {
+                return Err(SceneError::invalid(
+                    format!("{p}.count"),
+                    "`count` is required (only an image emitter may leave it out: one particle per pixel)",
+                ))
+            }
+            None => {}
+        }
+        shape(&format!("{p}.emit"), &g.emit)?;
+        finite_vec(&format!("{p}.velocity"), &g.velocity)?;
+        non_negative(&format!("{p}.velocity_jitter"), g.velocity_jitter)?;
+        paint(&format!("{p}.color"), &g.color)?;
+        positive(&format!("{p}.radius"), g.radius)?;
+        by_name.insert(&g.name, (i, g.count));
+    }
+    Ok(by_name)
+}
+
+fn force(p: &str, f: &Force) -> R {
+    let at = |k: &str| format!("{p}.{k}");
+    match f {
+        Force::Gravity(g) => finite_vec(&at("acceleration"), &g.acceleration),
+        Force::Buoyancy(b) => finite_vec(&at("acceleration"), &b.acceleration),
+        Force::Drag(d) => {
+            non_negative(&at("linear"), d.linear)?;
+            non_negative(&at("quadratic"), d.quadratic)
+        }
+        Force::Wind(w) => {
+            finite_vec(&at("velocity"), &w.velocity)?;
+            non_negative(&at("strength"), w.strength)
+        }
+        Force::Turbulence(t) => {
+            finite(&at("amplitude"), t.amplitude)?;
+            positive(&at("frequency"), t.frequency)?;
+            non_negative(&at("evolution"), t.evolution)
+        }
+        Force::Vortex(v) => {
+            finite_vec(&at("center"), &v.center)?;
+            nonzero_vec(&at("axis"), &v.axis)?;
+            finite(&at("strength"), v.strength)?;
+            non_negative(&at("falloff"), v.falloff)
+        }
+        Force::Attractor(a) => {
+            finite_vec(&at("center"), &a.center)?;
+            finite(&at("strength"), a.strength)?;
+            non_negative(&at("falloff"), a.falloff)
+        }
+    }
+}
+
+fn collider(p: &str, c: &Collider) -> R {
+    let g = format!("{p}.{}", c.shape.kind());
+    match &c.shape {
+        ColliderShape::Plane(pl) => {
+            finite_vec(&format!("{g}.point"), &pl.point)?;
+            nonzero_vec(&format!("{g}.normal"), &pl.normal)?;
+        }
+        ColliderShape::Sphere(s) => sphere_shape(&g, s)?,
+        ColliderShape::Box(b) => box_shape(&g, b)?,
+        ColliderShape::Mesh(m) => {
+            non_empty_path(&format!("{g}.path"), &m.path)?;
+            positive(&format!("{g}.scale"), m.scale)?;
+            finite_vec(&format!("{g}.translate"), &m.translate)?;
+        }
+    }
+    unit_range(&format!("{p}.bounce"), c.bounce)?;
+    unit_range(&format!("{p}.friction"), c.friction)
+}
+
+/// The step index nearest to `t`, as the solver's `Timing::step_at` computes it.
+fn step_at(t: f32, rate: f64) -> i64 {
+    (t as f64 * rate).round() as i64
+}
+
+fn keyframe(p: &str, k: &Keyframe, groups: &BTreeMap<&str, (usize, Option<u64>)>, rate: f64) -> R {
+    let c = k.common();
+    let at = |f: &str| format!("{p}.{f}");
+    let group_count = match groups.get(c.group) {
+        Some((_, n)) => *n,
+        None => {
+            let names: Vec<String> = groups.keys().map(|n| format!("\"{n}\"")).collect();
+            return Err(SceneError::invalid(
+                at("group"),
+                format!(
+                    "unknown group \"{}\" (the scene's groups: {})",
+                    c.group,
+                    names.join(", ")
+                ),
+            ));
+        }
+    };
+    non_negative(&at("start"), c.start)?;
+    finite(&at("end"), c.end)?;
+    if c.end <= c.start {
+        return Err(SceneError::invalid(
+            at("end"),
+            format!("end ({:?} s) must be after start ({:?} s)", c.end, c.start),
+        ));
+    }
+    if step_at(c.end, rate) <= step_at(c.start, rate) {
+        return Err(SceneError::invalid(
+            at("end"),
+            format!(
+                "end ({:?} s) must be at least one integration step ({:.4} s = 1/(fps·substeps)) after start ({:?} s)",
+                c.end,
+                1.0 / rate,
+                c.start
+            ),
+        ));
+    }
+    match &c.hold {
+        Hold::Seconds(s) => non_negative(&at("hold"), *s)?,
+        Hold::Spring(s) => {
+            non_negative(&at("hold.duration"), s.duration)?;
+            positive(&at("hold.spring"), s.spring)?;
+            if let Some(d) = s.damping {
+                non_negative(&at("hold.damping"), d)?;
+            }
+        }
+    }
+    unit_range(&at("randomness"), c.randomness)?;
+
+    // How many particles the keyframe acts on, when known.
+    let mut members = group_count;
+    match c.select {
+        None => {}
+        Some(Select::Fraction(f)) => {
+            let sp = at("select.fraction");
+            finite(&sp, f)?;
+            if !(f > 0.0 && f <= 1.0) {
+                return Err(SceneError::invalid(
+                    sp,
+                    format!("`fraction` must be in (0, 1], got {f:?}"),
+                ));
+            }
+            members = group_count.map(|n| ((n as f64 * f as f64).round() as u64).clamp(1, n));
+        }
+        Some(Select::Count(n)) => {
+            let sp = at("select.count");
+            if n == 0 {
+                return Err(SceneError::invalid(sp, "`count` must be at least 1"));
+            }
+            if let Some(total) = group_count {
+                if n > total {
+                    return Err(SceneError::invalid(
+                        sp,
+                        format!(
+                            "selects {n} particles but group \"{}\" has {total}",
+                            c.group
+                        ),
+                    ));
+                }
+            }
+            members = Some(n);
+        }
+    }
+
+    if k.moves_particles() {
+        if let Some(pl) = c.plausibility {
+            plausibility(&at("plausibility"), pl)?;
+        }
+    } else {
+        // These fields steer particle paths; on an attribute keyframe they
+        // would silently do nothing, so say so.
+        let kind = k.kind();
+        if c.hold != Hold::default() {
+            return Err(SceneError::invalid(
+                at("hold"),
+                format!("`hold` does not apply to {kind} keyframes"),
+            ));
+        }
+        if c.plausibility.is_some() {
+            return Err(SceneError::invalid(
+                at("plausibility"),
+                format!("`plausibility` does not apply to {kind} keyframes"),
+            ));
+        }
+        if c.priority.is_some() {
+            return Err(SceneError::invalid(
+                at("priority"),
+                format!("`priority` does not apply to {kind} keyframes (later ones apply over earlier ones)"),
+            ));
+        }
+    }
+
+    match k {
+        Keyframe::Position(pk) => {
+            match &pk.target {
+                PositionTarget::Initial => {}
+                PositionTarget::Image(img) => image_shape(&at("target.image"), img)?,
+                PositionTarget::Points(f) => non_empty_path(&at("target.points"), f)?,
+            }
+            if let Some(ArrivalVelocity::Velocity(v)) = &pk.arrival_velocity {
+                finite_vec(&at("arrival_velocity"), v)?;
+            }
+        }
+        Keyframe::Boundary(b) => {
+            shape(&at("shape"), &b.shape)?;
+            if let Some(m) = &b.morph_from {
+                shape(&at("morph_from"), m)?;
+            }
+        }
+        Keyframe::Density(d) => {
+            shape(&at("source"), &d.source)?;
+            if d.targets.is_empty() {
+                return Err(SceneError::invalid(
+                    at("targets"),
+                    "a density keyframe needs at least one target",
+                ));
+            }
+            let mut sum: u64 = 0;
+            for (i, t) in d.targets.iter().enumerate() {
+                shape(&at(&format!("targets[{i}].region")), &t.region)?;
+                if t.count == 0 {
+                    return Err(SceneError::invalid(
+                        at(&format!("targets[{i}].count")),
+                        "`count` must be at least 1",
+                    ));
+                }
+                sum = sum.saturating_add(t.count);
+            }
+            if let Some(n) = members {
+                if sum > n {
+                    return Err(SceneError::invalid(
+                        at("targets"),
+                        format!("the targets ask for {sum} particles but the keyframe acts on {n}"),
+                    ));
+                }
+            }
+            if let Refine::Tree(t) = d.refine {
+                if t.leaf == 0 {
+                    return Err(SceneError::invalid(
+                        at("refine.leaf"),
+                        "`leaf` must be at least 1",
+                    ));
+                }
+            }
+        }
+        Keyframe::Color(ck) => paint(&at("to"), &ck.to)?,
+        Keyframe::Alpha(a) => unit_range(&at("to"), a.to)?,
+        Keyframe::Radius(r) => positive(&at("to"), r.to)?,
+        Keyframe::Velocity(v) => finite_vec(&at("to"), &v.to)?,
+    }
+    Ok(())
+}
+
+fn plausibility(p: &str, pl: &Plausibility) -> R {
+    if pl.attempts == 0 {
+        return Err(SceneError::invalid(
+            format!("{p}.attempts"),
+            "`attempts` must be at least 1",
+        ));
+    }
+    if pl.lookahead == 0 {
+        return Err(SceneError::invalid(
+            format!("{p}.lookahead"),
+            "`lookahead` must be at least 1",
+        ));
+    }
+    positive(&format!("{p}.accept"), pl.accept)?;
+    positive(&format!("{p}.sigma_d"), pl.sigma_d)?;
+    // k = 0 or c = 0 switch a criterion off, which is meaningful; negative
+    // values would reward what the criteria penalise.
+    non_negative(&format!("{p}.k"), pl.k)?;
+    non_negative(&format!("{p}.c"), pl.c)
+}
+
+fn output(o: &Output) -> R {
+    if o.formats.is_empty() {
+        return Err(SceneError::invalid(
+            "output.formats",
+            "at least one format is needed",
+        ));
+    }
+    for (i, f) in o.formats.iter().enumerate() {
+        if o.formats[..i].contains(f) {
+            return Err(SceneError::invalid(
+                format!("output.formats[{i}]"),
+                format!("format \"{}\" is listed twice", f.as_str()),
+            ));
+        }
+    }
+    for (i, a) in o.attributes.iter().enumerate() {
+        if o.attributes[..i].contains(a) {
+            return Err(SceneError::invalid(
+                format!("output.attributes[{i}]"),
+                format!("attribute \"{}\" is listed twice", a.as_str()),
+            ));
+        }
+    }
+    if let Some(d) = &o.dir {
+        non_empty_path("output.dir", d)?;
+    }
+    Ok(())
+}
