@@ -4,12 +4,17 @@
 //! A region is given as rings (closed polylines) filled by the **even-odd**
 //! rule: a point is inside when a ray from it crosses the rings an odd number
 //! of times. Winding direction is ignored, so holes need no particular
-//! orientation and self-intersecting rings are well defined. The rings go into
-//! spade's constrained Delaunay triangulation with
-//! `add_constraint_and_split`, which splits crossing edges at their
-//! intersection instead of panicking; each triangle is then kept when its
-//! centroid is inside by the even-odd rule over the final (split) edges.
-//! Edges that occur twice (two rings sharing a side) cancel, as even-odd says.
+//! orientation and self-intersecting rings are well defined.
+//!
+//! Repair: edges are first split where they cross or touch (one shared
+//! crossing point per pair, repeated until no crossings remain), and pieces
+//! that coincide cancel in pairs, as even-odd says (two rings sharing a side).
+//! The pieces, which no longer cross, go into spade's constrained Delaunay
+//! triangulation (`try_add_constraint`, falling back to
+//! `add_constraint_and_split` for the rare piece spade's exact predicates
+//! still see crossing; plain `add_constraint_edges` would panic). Each
+//! triangle is kept when its centroid is inside by the even-odd rule over the
+//! final constraint edges.
 
 use crate::bvh::{Aabb, Bvh};
 use crate::{finite, finite3, rng::Stream, Shape, ShapeError};
@@ -104,32 +109,188 @@ pub(crate) fn triangulate_even_odd(rings: &[Vec<DVec2>]) -> Result<Region, Shape
         })
 }
 
-fn triangulate_inner(rings: &[Vec<DVec2>]) -> Result<Region, ShapeError> {
-    let mut cdt: ConstrainedDelaunayTriangulation<Point2<f64>> =
-        ConstrainedDelaunayTriangulation::new();
-    let mut edge_count: BTreeMap<(usize, usize), u32> = BTreeMap::new();
-    for ring in rings {
-        let mut handles = Vec::with_capacity(ring.len());
-        for p in ring {
-            let h = cdt.insert(Point2::new(p.x, p.y)).map_err(|e| {
-                ShapeError::Triangulation(format!("point ({}, {}): {e:?}", p.x, p.y))
-            })?;
-            handles.push(h.index());
+#[inline]
+fn orient(a: DVec2, b: DVec2, c: DVec2) -> f64 {
+    (b - a).perp_dot(c - a)
+}
+
+/// Whether `p`, known to be on the line through `a` and `b`, lies strictly between them.
+#[inline]
+fn strictly_between(a: DVec2, b: DVec2, p: DVec2) -> bool {
+    let t = (p - a).dot(b - a);
+    p != a && p != b && t > 0.0 && t < (b - a).length_squared()
+}
+
+#[inline]
+fn point_key(p: DVec2) -> (u64, u64) {
+    // +0.0 and -0.0 are one point.
+    ((p.x + 0.0).to_bits(), (p.y + 0.0).to_bits())
+}
+
+type SegKey = ((u64, u64), (u64, u64));
+
+#[inline]
+fn seg_key(s: &[DVec2; 2]) -> SegKey {
+    let (ka, kb) = (point_key(s[0]), point_key(s[1]));
+    if ka <= kb {
+        (ka, kb)
+    } else {
+        (kb, ka)
+    }
+}
+
+/// Segments (endpoints in canonical order) that occur an odd number of times,
+/// in a deterministic order: even-odd cancels pairs of identical edges.
+fn odd_segments(segs: impl IntoIterator<Item = [DVec2; 2]>) -> Vec<[DVec2; 2]> {
+    let mut count: BTreeMap<SegKey, ([DVec2; 2], u32)> = BTreeMap::new();
+    for s in segs {
+        let s = if point_key(s[0]) <= point_key(s[1]) {
+            s
+        } else {
+            [s[1], s[0]]
+        };
+        count.entry(seg_key(&s)).or_insert((s, 0)).1 += 1;
+    }
+    count
+        .into_values()
+        .filter(|(_, n)| n % 2 == 1)
+        .map(|(s, _)| s)
+        .collect()
+}
+
+/// Split segments where they touch each other (an endpoint on another
+/// segment: T-junctions, collinear overlaps) and, with `crossings`, where they
+/// cross, so that no two remaining segments cross. Crossing points are computed once and shared by
+/// both segments; rounding of those points can create new near-crossings, so
+/// the pass repeats until nothing changes (rarely more than twice).
+fn split_segments(mut segs: Vec<[DVec2; 2]>, crossings: bool) -> Vec<[DVec2; 2]> {
+    for _round in 0..6 {
+        let bvh = Bvh::build(&segs.iter().map(seg_box).collect::<Vec<_>>());
+        let mut splits: Vec<Vec<DVec2>> = vec![Vec::new(); segs.len()];
+        let mut any = false;
+        for (i, s) in segs.iter().enumerate() {
+            let bi = seg_box(s);
+            let [a, b] = *s;
+            bvh.traverse(
+                |bb| {
+                    bb.min.x <= bi.max.x
+                        && bb.max.x >= bi.min.x
+                        && bb.min.y <= bi.max.y
+                        && bb.max.y >= bi.min.y
+                },
+                |j| {
+                    let j = j as usize;
+                    if j <= i {
+                        return true;
+                    }
+                    let [c, d] = segs[j];
+                    let (d1, d2) = (orient(c, d, a), orient(c, d, b));
+                    let (d3, d4) = (orient(a, b, c), orient(a, b, d));
+                    if crossings
+                        && ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0))
+                        && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0))
+                    {
+                        // Compute the point from the canonically smaller segment so that
+                        // the same geometric pair always yields the same point.
+                        let x = if seg_key(&segs[i]) <= seg_key(&segs[j]) {
+                            a + (b - a) * (d1 / (d1 - d2))
+                        } else {
+                            c + (d - c) * (d3 / (d3 - d4))
+                        };
+                        // Rounding may land the point on an endpoint: then nothing to split.
+                        if x != a && x != b {
+                            splits[i].push(x);
+                        }
+                        if x != c && x != d {
+                            splits[j].push(x);
+                        }
+                    }
+                    // Touching (T-junctions, collinear overlaps): split at the touching endpoint.
+                    if d3 == 0.0 && strictly_between(a, b, c) {
+                        splits[i].push(c);
+                    }
+                    if d4 == 0.0 && strictly_between(a, b, d) {
+                        splits[i].push(d);
+                    }
+                    if d1 == 0.0 && strictly_between(c, d, a) {
+                        splits[j].push(a);
+                    }
+                    if d2 == 0.0 && strictly_between(c, d, b) {
+                        splits[j].push(b);
+                    }
+                    true
+                },
+            );
         }
-        for i in 0..handles.len() {
-            let (a, b) = (handles[i], handles[(i + 1) % handles.len()]);
+        let mut out = Vec::with_capacity(segs.len());
+        for (s, mut pts) in segs.iter().zip(splits) {
+            if pts.is_empty() {
+                out.push(*s);
+                continue;
+            }
+            any = true;
+            let [a, b] = *s;
+            let dir = b - a;
+            pts.sort_by(|p, q| (*p - a).dot(dir).total_cmp(&(*q - a).dot(dir)));
+            let mut prev = a;
+            for p in pts.into_iter().chain(std::iter::once(b)) {
+                if p != prev {
+                    out.push([prev, p]);
+                    prev = p;
+                }
+            }
+        }
+        segs = out;
+        if !any {
+            break;
+        }
+    }
+    segs
+}
+
+fn triangulate_inner(rings: &[Vec<DVec2>]) -> Result<Region, ShapeError> {
+    let mut segs = Vec::new();
+    for ring in rings {
+        for i in 0..ring.len() {
+            let (a, b) = (ring[i], ring[(i + 1) % ring.len()]);
             if a != b {
-                *edge_count.entry((a.min(b), a.max(b))).or_insert(0) += 1;
+                segs.push([a, b]);
             }
         }
     }
-    for (&(a, b), &count) in &edge_count {
-        if count % 2 == 1 {
-            cdt.add_constraint_and_split(
-                FixedVertexHandle::from_index(a),
-                FixedVertexHandle::from_index(b),
-                |p| p,
-            );
+    // Identical edges cancel before splitting (so their crossings are not
+    // computed twice); after splitting, overlapping edges have become
+    // identical pieces, which cancel in pairs too.
+    // Overlaps are resolved before crossings: two overlapping edges would
+    // otherwise meet a third edge at two slightly different rounded points.
+    let pieces = odd_segments(split_segments(odd_segments(segs), false));
+    let pieces = odd_segments(split_segments(pieces, true));
+    let mut cdt: ConstrainedDelaunayTriangulation<Point2<f64>> =
+        ConstrainedDelaunayTriangulation::new();
+    let mut handles: BTreeMap<(u64, u64), FixedVertexHandle> = BTreeMap::new();
+    let mut constraints = Vec::new();
+    for s in &pieces {
+        let mut h = [FixedVertexHandle::from_index(0); 2];
+        for (k, p) in s.iter().enumerate() {
+            h[k] = match handles.get(&point_key(*p)) {
+                Some(h) => *h,
+                None => {
+                    let v = cdt.insert(Point2::new(p.x, p.y)).map_err(|e| {
+                        ShapeError::Triangulation(format!("point ({}, {}): {e:?}", p.x, p.y))
+                    })?;
+                    handles.insert(point_key(*p), v);
+                    v
+                }
+            };
+        }
+        constraints.push(h);
+    }
+    // Segments no longer cross, so plain insertion succeeds; spade's robust
+    // predicates may still see a crossing our f64 test missed, and those few
+    // edges go through its splitting insertion.
+    for [a, b] in constraints {
+        if a != b && cdt.try_add_constraint(a, b).is_empty() && !cdt.exists_constraint(a, b) {
+            cdt.add_constraint_and_split(a, b, |p| p);
         }
     }
     let edges: Vec<[DVec2; 2]> = cdt
