@@ -202,34 +202,29 @@ impl Font {
     /// Pair kerning in font units: GPOS `kern` pair adjustment, else the `kern` table.
     fn kerning_units(face: &Face<'_>, left: GlyphId, right: GlyphId) -> i32 {
         if let Some(gpos) = face.tables().gpos {
-            if let Some(feature) = gpos
+            // Every `kern` feature (one per script/language system), each lookup once.
+            let mut lookups: Vec<u16> = gpos
                 .features
                 .into_iter()
-                .find(|f| f.tag == Tag::from_bytes(b"kern"))
-            {
-                for li in feature.lookup_indices {
-                    let Some(lookup) = gpos.lookups.get(li) else {
-                        continue;
-                    };
+                .filter(|f| f.tag == Tag::from_bytes(b"kern"))
+                .flat_map(|f| f.lookup_indices)
+                .collect();
+            if !lookups.is_empty() {
+                lookups.sort_unstable();
+                lookups.dedup();
+                for li in lookups {
+                    let Some(lookup) = gpos.lookups.get(li) else { continue };
                     for sub in lookup.subtables.into_iter::<PositioningSubtable>() {
-                        let PositioningSubtable::Pair(pair) = sub else {
-                            continue;
-                        };
+                        let PositioningSubtable::Pair(pair) = sub else { continue };
                         let adj = match pair {
                             PairAdjustment::Format1 { coverage, sets } => coverage
                                 .get(left)
                                 .and_then(|i| sets.get(i))
                                 .and_then(|set| set.get(right))
                                 .map(|(a, _)| a.x_advance),
-                            PairAdjustment::Format2 {
-                                coverage,
-                                classes,
-                                matrix,
-                            } => {
+                            PairAdjustment::Format2 { coverage, classes, matrix } => {
                                 if coverage.contains(left) {
-                                    matrix
-                                        .get((classes.0.get(left), classes.1.get(right)))
-                                        .map(|(a, _)| a.x_advance)
+                                    matrix.get((classes.0.get(left), classes.1.get(right))).map(|(a, _)| a.x_advance)
                                 } else {
                                     None
                                 }
