@@ -157,6 +157,8 @@ impl Element {
 pub(crate) struct Header {
     pub encoding: Encoding,
     pub elements: Vec<Element>,
+    /// The text of the `comment` lines, in order.
+    pub comments: Vec<String>,
     /// Byte offset of the body.
     pub body: usize,
 }
@@ -177,6 +179,7 @@ pub(crate) fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, ExportEr
     let mut line_no = 0usize;
     let mut encoding = None;
     let mut elements: Vec<Element> = Vec::new();
+    let mut comments = Vec::new();
     loop {
         if pos >= bytes.len() {
             return Err(bad(if line_no == 0 {
@@ -207,7 +210,8 @@ pub(crate) fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, ExportEr
         };
         let words: Vec<&str> = words.collect();
         match keyword {
-            "comment" | "obj_info" => {}
+            "comment" => comments.push(line.trim_start()["comment".len()..].trim().to_string()),
+            "obj_info" => {}
             "format" => {
                 let enc = match words.first().copied() {
                     Some("ascii") => Encoding::Ascii,
@@ -296,6 +300,7 @@ pub(crate) fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, ExportEr
     Ok(Header {
         encoding,
         elements,
+        comments,
         body: pos,
     })
 }

@@ -1,0 +1,525 @@
+//! glb frames (docs/cache-format.md): one scene, one node, one mesh, one
+//! POINTS primitive; written by hand so that every byte is fixed by the frame
+//! (serde structs fix the JSON key order whatever serde_json's features).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use glam::{Vec3, Vec4};
+use gltf::accessor::{DataType, Dimensions};
+use serde::Serialize;
+use wisp_core::Frame;
+
+use crate::encoder::{
+    extend_f32_le, write_file, EncoderConfig, FileInfo, FrameEncoder, IdEncoding, F32_EXACT_IDS,
+};
+use crate::manifest::FormatEntry;
+use crate::{gltf_read, ExportError, FrameData};
+
+/// The glb file pattern.
+pub const GLB_PATTERN: &str = "frame_%04d.glb";
+
+const FLOAT: u32 = 5126;
+const UNSIGNED_SHORT: u32 = 5123;
+const ARRAY_BUFFER: u32 = 34962;
+const POINTS: u32 = 0;
+
+/// The `glb` format.
+#[derive(Debug)]
+pub struct GlbEncoder {
+    config: EncoderConfig,
+    /// Reused from frame to frame: no allocation once warmed up.
+    bin: Vec<u8>,
+    out: Vec<u8>,
+}
+
+impl GlbEncoder {
+    /// An encoder writing the attributes and id encoding of `config`.
+    pub fn new(config: &EncoderConfig) -> Self {
+        Self {
+            config: config.clone(),
+            bin: Vec::new(),
+            out: Vec::new(),
+        }
+    }
+
+    /// Encodes `frame` into `out` (cleared first): a complete .glb file.
+    ///
+    /// # Errors
+    /// [`ExportError::InvalidInput`] when the frame's slices differ in length,
+    /// a position is not finite, or an id does not fit the id encoding.
+    pub fn encode_to(&mut self, frame: &Frame<'_>, out: &mut Vec<u8>) -> Result<(), ExportError> {
+        encode_glb(frame, &self.config, &mut self.bin, out)
+    }
+}
+
+impl FrameEncoder for GlbEncoder {
+    fn name(&self) -> &str {
+        "glb"
+    }
+
+    fn manifest_entry(&self) -> FormatEntry {
+        FormatEntry::new(GLB_PATTERN)
+    }
+
+    fn encode(&mut self, frame: &Frame<'_>, dir: &Path) -> Result<Vec<FileInfo>, ExportError> {
+        let mut out = std::mem::take(&mut self.out);
+        let r = self.encode_to(frame, &mut out);
+        let r = r.and_then(|()| {
+            let name =
+                crate::manifest::expand_pattern(GLB_PATTERN, frame.number).unwrap_or_default();
+            write_file(dir, &name, &out)
+        });
+        self.out = out;
+        Ok(vec![r?])
+    }
+}
+
+#[derive(Serialize)]
+struct Root<'a> {
+    asset: Asset<'a>,
+    scene: u32,
+    scenes: [SceneJ; 1],
+    nodes: [NodeJ; 1],
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    meshes: Vec<MeshJ>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    accessors: Vec<AccessorJ>,
+    #[serde(rename = "bufferViews", skip_serializing_if = "Vec::is_empty")]
+    buffer_views: Vec<ViewJ>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    buffers: Vec<BufferJ>,
+}
+
+#[derive(Serialize)]
+struct Asset<'a> {
+    version: &'static str,
+    generator: &'a str,
+}
+
+#[derive(Serialize)]
+struct SceneJ {
+    nodes: [u32; 1],
+}
+
+#[derive(Serialize)]
+struct NodeJ {
+    name: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    mesh: Option<u32>,
+    extras: NodeExtras,
+}
+
+#[derive(Serialize, serde::Deserialize)]
+struct NodeExtras {
+    wisp_frame: u32,
+    time: f32,
+}
+
+#[derive(Serialize)]
+struct MeshJ {
+    primitives: [PrimJ; 1],
+}
+
+#[derive(Serialize)]
+struct PrimJ {
+    attributes: BTreeMap<&'static str, u32>,
+    mode: u32,
+}
+
+#[derive(Serialize)]
+struct AccessorJ {
+    #[serde(rename = "bufferView")]
+    buffer_view: u32,
+    #[serde(rename = "componentType")]
+    component_type: u32,
+    count: usize,
+    #[serde(rename = "type")]
+    ty: &'static str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    min: Option<[f32; 3]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    max: Option<[f32; 3]>,
+}
+
+#[derive(Serialize)]
+struct ViewJ {
+    buffer: u32,
+    #[serde(rename = "byteOffset")]
+    byte_offset: usize,
+    #[serde(rename = "byteLength")]
+    byte_length: usize,
+    target: u32,
+}
+
+#[derive(Serialize)]
+struct BufferJ {
+    #[serde(rename = "byteLength")]
+    byte_length: usize,
+}
+
+/// Checks that every slice of `frame` has the particle count.
+pub(crate) fn check_lengths(frame: &Frame<'_>) -> Result<(), ExportError> {
+    let n = frame.len();
+    let lens = [
+        ("velocity", frame.velocity.len()),
+        ("color", frame.color.len()),
+        ("radius", frame.radius.len()),
+        ("id", frame.id.len()),
+        ("age", frame.age.len()),
+    ];
+    for (name, len) in lens {
+        if len != n {
+            return Err(ExportError::InvalidInput(format!(
+                "frame {}: {name} has {len} values for {n} positions",
+                frame.number
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The min and max of the positions; an error naming the first non-finite one.
+pub(crate) fn position_bounds(frame: &Frame<'_>) -> Result<Option<(Vec3, Vec3)>, ExportError> {
+    if let Some(i) = frame.position.iter().position(|p| !p.is_finite()) {
+        return Err(ExportError::InvalidInput(format!(
+            "frame {}: particle {i} (id {}) has a non-finite position {}",
+            frame.number,
+            frame.id.get(i).copied().unwrap_or(0),
+            frame.position[i]
+        )));
+    }
+    let Some(&first) = frame.position.first() else {
+        return Ok(None);
+    };
+    let (lo, hi) = frame
+        .position
+        .iter()
+        .fold((first, first), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+    Ok(Some((lo, hi)))
+}
+
+fn encode_glb(
+    frame: &Frame<'_>,
+    config: &EncoderConfig,
+    bin: &mut Vec<u8>,
+    out: &mut Vec<u8>,
+) -> Result<(), ExportError> {
+    check_lengths(frame)?;
+    let bounds = position_bounds(frame)?;
+    let n = frame.len();
+    let a = config.attributes;
+    bin.clear();
+    let mut accessors = Vec::new();
+    let mut views = Vec::new();
+    let mut attributes = BTreeMap::new();
+    // One tightly packed bufferView per attribute; every element size is a
+    // multiple of 4, so every view stays 4-byte aligned without padding.
+    let mut add = |bin: &mut Vec<u8>,
+                   name: &'static str,
+                   ty: &'static str,
+                   component_type: u32,
+                   bytes: &dyn Fn(&mut Vec<u8>),
+                   minmax: Option<(Vec3, Vec3)>| {
+        let start = bin.len();
+        bytes(bin);
+        let index = accessors.len() as u32;
+        views.push(ViewJ {
+            buffer: 0,
+            byte_offset: start,
+            byte_length: bin.len() - start,
+            target: ARRAY_BUFFER,
+        });
+        accessors.push(AccessorJ {
+            buffer_view: index,
+            component_type,
+            count: n,
+            ty,
+            min: minmax.map(|m| m.0.to_array()),
+            max: minmax.map(|m| m.1.to_array()),
+        });
+        attributes.insert(name, index);
+    };
+    if n > 0 {
+        add(
+            bin,
+            "POSITION",
+            "VEC3",
+            FLOAT,
+            &|b| extend_f32_le(b, bytemuck::cast_slice::<Vec3, f32>(frame.position)),
+            bounds,
+        );
+        add(
+            bin,
+            "COLOR_0",
+            "VEC4",
+            FLOAT,
+            &|b| extend_f32_le(b, bytemuck::cast_slice::<Vec4, f32>(frame.color)),
+            None,
+        );
+        if a.velocity {
+            add(
+                bin,
+                "_VELOCITY",
+                "VEC3",
+                FLOAT,
+                &|b| extend_f32_le(b, bytemuck::cast_slice::<Vec3, f32>(frame.velocity)),
+                None,
+            );
+        }
+        if a.id {
+            match config.id_encoding {
+                IdEncoding::F32 => {
+                    if let Some(&id) = frame.id.iter().find(|&&id| id >= F32_EXACT_IDS) {
+                        return Err(ExportError::InvalidInput(format!(
+                            "frame {}: particle id {id} is not below 2^24, so it cannot be \
+                             stored exactly in this cache's f32 ids (the run's groups cover \
+                             fewer ids than the solver emitted)",
+                            frame.number
+                        )));
+                    }
+                    add(
+                        bin,
+                        "_ID",
+                        "SCALAR",
+                        FLOAT,
+                        &|b| {
+                            b.reserve(n * 4);
+                            for &id in frame.id {
+                                b.extend_from_slice(&(id as f32).to_le_bytes());
+                            }
+                        },
+                        None,
+                    );
+                }
+                IdEncoding::U16x2 => add(
+                    bin,
+                    "_ID",
+                    "VEC2",
+                    UNSIGNED_SHORT,
+                    &|b| {
+                        b.reserve(n * 4);
+                        for &id in frame.id {
+                            b.extend_from_slice(&((id & 0xFFFF) as u16).to_le_bytes());
+                            b.extend_from_slice(&((id >> 16) as u16).to_le_bytes());
+                        }
+                    },
+                    None,
+                ),
+            }
+        }
+        if a.radius {
+            add(
+                bin,
+                "_RADIUS",
+                "SCALAR",
+                FLOAT,
+                &|b| extend_f32_le(b, frame.radius),
+                None,
+            );
+        }
+        if a.age {
+            add(
+                bin,
+                "_AGE",
+                "SCALAR",
+                FLOAT,
+                &|b| extend_f32_le(b, frame.age),
+                None,
+            );
+        }
+    }
+    let generator = format!("wisp {}", config.run.wisp_version);
+    // glTF accessors may not have count 0: an empty frame is a node without a mesh.
+    let root = Root {
+        asset: Asset {
+            version: "2.0",
+            generator: &generator,
+        },
+        scene: 0,
+        scenes: [SceneJ { nodes: [0] }],
+        nodes: [NodeJ {
+            name: format!("wisp_frame_{:04}", frame.number),
+            mesh: (n > 0).then_some(0),
+            extras: NodeExtras {
+                wisp_frame: frame.number,
+                time: frame.time,
+            },
+        }],
+        meshes: if n > 0 {
+            vec![MeshJ {
+                primitives: [PrimJ {
+                    attributes,
+                    mode: POINTS,
+                }],
+            }]
+        } else {
+            Vec::new()
+        },
+        accessors,
+        buffer_views: views,
+        buffers: if n > 0 {
+            vec![BufferJ {
+                byte_length: bin.len(),
+            }]
+        } else {
+            Vec::new()
+        },
+    };
+    let mut json = serde_json::to_vec(&root)
+        .map_err(|e| ExportError::InvalidInput(format!("glb JSON: {e}")))?;
+    while json.len() % 4 != 0 {
+        json.push(b' ');
+    }
+    let bin_chunk = if bin.is_empty() { 0 } else { 8 + bin.len() };
+    let total = 12 + 8 + json.len() + bin_chunk;
+    let total32 = u32::try_from(total).map_err(|_| {
+        ExportError::InvalidInput(format!(
+            "frame {}: {n} particles make a {total}-byte glb, over glTF's 4 GiB limit",
+            frame.number
+        ))
+    })?;
+    out.clear();
+    out.reserve(total);
+    out.extend_from_slice(b"glTF");
+    out.extend_from_slice(&2u32.to_le_bytes());
+    out.extend_from_slice(&total32.to_le_bytes());
+    out.extend_from_slice(&(json.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"JSON");
+    out.extend_from_slice(&json);
+    if !bin.is_empty() {
+        out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
+        out.extend_from_slice(b"BIN\0");
+        out.extend_from_slice(bin);
+    }
+    Ok(())
+}
+
+/// Reads one glb frame written by wisp (or any glTF whose first mesh node's
+/// first primitive has a float `POSITION` and `COLOR_0`, and wisp's
+/// underscore attributes).
+///
+/// `_ID` may be SCALAR float (integral, `0 ≤ id < 2²⁴`) or VEC2 unsigned short.
+/// A scene whose node has no mesh reads as an empty frame.
+///
+/// # Errors
+/// [`ExportError::Io`] or [`ExportError::Malformed`] naming the file and the
+/// problem. Never panics, whatever the bytes.
+pub fn read_glb_frame(path: &Path) -> Result<FrameData, ExportError> {
+    let bytes = std::fs::read(path).map_err(|e| ExportError::io(path, e))?;
+    parse_glb_frame(path, &bytes)
+}
+
+fn parse_glb_frame(path: &Path, bytes: &[u8]) -> Result<FrameData, ExportError> {
+    let bad = |m: String| ExportError::malformed(path, m);
+    let loaded = gltf_read::load(path, bytes)?;
+    let scene = gltf_read::main_scene(path, &loaded.doc)?;
+    let mut first_node = None;
+    let mut mesh_node = None;
+    gltf_read::walk_scene(path, &loaded.doc, &scene, &mut |node, _| {
+        if first_node.is_none() {
+            first_node = Some(node.index());
+        }
+        if mesh_node.is_none() && node.mesh().is_some() {
+            mesh_node = Some(node.index());
+        }
+        Ok(())
+    })?;
+    let mut data = FrameData::default();
+    let node_index = mesh_node.or(first_node);
+    if let Some(node) = node_index.and_then(|i| loaded.doc.nodes().nth(i)) {
+        if let Some(raw) = node.extras() {
+            if let Ok(x) = serde_json::from_str::<NodeExtras>(raw.get()) {
+                data.number = Some(x.wisp_frame);
+                data.time = Some(x.time);
+            }
+        }
+    }
+    let Some(mesh) = mesh_node
+        .and_then(|i| loaded.doc.nodes().nth(i))
+        .and_then(|n| n.mesh())
+    else {
+        return Ok(data);
+    };
+    let prim = mesh
+        .primitives()
+        .next()
+        .ok_or_else(|| bad("the mesh has no primitive".into()))?;
+    let get = |name: &str| {
+        prim.attributes()
+            .find(|(s, _)| s.to_string() == name)
+            .map(|(_, a)| a)
+    };
+    let pos = get("POSITION").ok_or_else(|| bad("the primitive has no POSITION".into()))?;
+    let p = loaded.read_f32(path, &pos, Dimensions::Vec3, "POSITION")?;
+    data.positions = p
+        .chunks_exact(3)
+        .map(|c| Vec3::new(c[0], c[1], c[2]))
+        .collect();
+    let n = data.positions.len();
+    let same = |len: usize, name: &str| {
+        if len == n {
+            Ok(())
+        } else {
+            Err(bad(format!("{name} has {len} elements, POSITION has {n}")))
+        }
+    };
+    let col = get("COLOR_0").ok_or_else(|| bad("the primitive has no COLOR_0".into()))?;
+    data.colors = if col.dimensions() == Dimensions::Vec3 {
+        let c = loaded.read_f32(path, &col, Dimensions::Vec3, "COLOR_0")?;
+        c.chunks_exact(3)
+            .map(|c| Vec4::new(c[0], c[1], c[2], 1.0))
+            .collect()
+    } else {
+        let c = loaded.read_f32(path, &col, Dimensions::Vec4, "COLOR_0")?;
+        c.chunks_exact(4)
+            .map(|c| Vec4::new(c[0], c[1], c[2], c[3]))
+            .collect()
+    };
+    same(data.colors.len(), "COLOR_0")?;
+    if let Some(acc) = get("_VELOCITY") {
+        let v = loaded.read_f32(path, &acc, Dimensions::Vec3, "_VELOCITY")?;
+        let v: Vec<Vec3> = v
+            .chunks_exact(3)
+            .map(|c| Vec3::new(c[0], c[1], c[2]))
+            .collect();
+        same(v.len(), "_VELOCITY")?;
+        data.velocities = Some(v);
+    }
+    if let Some(acc) = get("_ID") {
+        let ids = if acc.dimensions() == Dimensions::Vec2 && acc.data_type() == DataType::U16 {
+            if acc.normalized() {
+                return Err(bad("_ID: u16x2 ids must not be normalized".into()));
+            }
+            let b = loaded.accessor_bytes(path, &acc)?;
+            b.chunks_exact(4)
+                .map(|c| {
+                    u32::from(u16::from_le_bytes([c[0], c[1]]))
+                        | (u32::from(u16::from_le_bytes([c[2], c[3]])) << 16)
+                })
+                .collect::<Vec<u32>>()
+        } else {
+            let f = loaded.read_f32(path, &acc, Dimensions::Scalar, "_ID (or u16x2)")?;
+            let mut ids = Vec::with_capacity(f.len());
+            for (i, v) in f.into_iter().enumerate() {
+                if !(0.0..F32_EXACT_IDS as f32).contains(&v) || v.fract() != 0.0 {
+                    return Err(bad(format!(
+                        "_ID {i} is {v}: f32 ids must be integers in 0..2^24"
+                    )));
+                }
+                ids.push(v as u32);
+            }
+            ids
+        };
+        same(ids.len(), "_ID")?;
+        data.ids = Some(ids);
+    }
+    for (name, slot) in [("_RADIUS", &mut data.radii), ("_AGE", &mut data.ages)] {
+        if let Some(acc) = get(name) {
+            let v = loaded.read_f32(path, &acc, Dimensions::Scalar, name)?;
+            same(v.len(), name)?;
+            *slot = Some(v);
+        }
+    }
+    Ok(data)
+}

@@ -1,0 +1,296 @@
+//! `manifest.json`: what a cache holds (docs/cache-format.md), and its reader.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::ExportError;
+
+/// The value of the manifest's `format` field.
+pub const FORMAT_NAME: &str = "wisp-cache";
+/// The cache format version this crate writes and reads.
+pub const FORMAT_VERSION: u32 = 1;
+/// The manifest's file name inside a cache directory.
+pub const MANIFEST_FILE: &str = "manifest.json";
+
+/// An axis-aligned box, metres.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Bounds {
+    /// Smallest x, y, z.
+    pub min: [f32; 3],
+    /// Largest x, y, z.
+    pub max: [f32; 3],
+}
+
+impl Bounds {
+    /// The box around `points`; `None` when there are none.
+    pub fn of(points: &[glam::Vec3]) -> Option<Self> {
+        let first = *points.first()?;
+        let (lo, hi) = points
+            .iter()
+            .fold((first, first), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+        Some(Self {
+            min: lo.to_array(),
+            max: hi.to_array(),
+        })
+    }
+
+    /// The box around both boxes.
+    pub fn union(self, other: Self) -> Self {
+        let lo = glam::Vec3::from(self.min).min(other.min.into());
+        let hi = glam::Vec3::from(self.max).max(other.max.into());
+        Self {
+            min: lo.to_array(),
+            max: hi.to_array(),
+        }
+    }
+}
+
+/// A named particle group: particles `first .. first + count` by id.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Group {
+    /// The group's name in the scene.
+    pub name: String,
+    /// Id of the group's first particle.
+    pub first: u32,
+    /// Number of particles in the group.
+    pub count: u32,
+}
+
+/// One per-point attribute a cache's frames carry.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct AttributeEntry {
+    /// `position`, `color`, `velocity`, `id`, `radius` or `age`.
+    pub name: String,
+    /// Element type: `f32`, `f32x3`, `f32x4`, `u32`.
+    #[serde(rename = "type")]
+    pub ty: String,
+    /// For `id` only: how glb frames store it, `f32` or `u16x2`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub encoding: Option<String>,
+}
+
+/// How one output format names its files, plus anything format-specific.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FormatEntry {
+    /// printf-style file name with one integer conversion: `pattern % frame`.
+    pub pattern: String,
+    /// Format-specific fields (e.g. a VDB density grid pattern), kept as given.
+    #[serde(flatten)]
+    pub extra: BTreeMap<String, serde_json::Value>,
+}
+
+impl FormatEntry {
+    /// An entry with only a pattern.
+    pub fn new(pattern: impl Into<String>) -> Self {
+        Self {
+            pattern: pattern.into(),
+            extra: BTreeMap::new(),
+        }
+    }
+
+    /// The file name of `frame`: `pattern` with its `%d`/`%0Nd` conversion
+    /// replaced by the frame number; `None` when the pattern has no such
+    /// conversion (or more than one).
+    pub fn file_name(&self, frame: u32) -> Option<String> {
+        expand_pattern(&self.pattern, frame)
+    }
+}
+
+/// Expands a printf pattern holding exactly one `%d` or `%0Nd` (and any `%%`).
+pub fn expand_pattern(pattern: &str, frame: u32) -> Option<String> {
+    let mut out = String::with_capacity(pattern.len() + 8);
+    let mut chars = pattern.chars().peekable();
+    let mut used = false;
+    while let Some(c) = chars.next() {
+        if c != '%' {
+            out.push(c);
+            continue;
+        }
+        if chars.peek() == Some(&'%') {
+            chars.next();
+            out.push('%');
+            continue;
+        }
+        let mut spec = String::new();
+        while let Some(&d) = chars.peek() {
+            if d.is_ascii_digit() {
+                spec.push(d);
+                chars.next();
+            } else {
+                break;
+            }
+        }
+        if chars.next() != Some('d') || used || (spec.len() > 1 && !spec.starts_with('0')) {
+            return None;
+        }
+        let width: usize = if spec.is_empty() {
+            0
+        } else {
+            spec.parse().ok()?
+        };
+        if width > 32 {
+            return None;
+        }
+        used = true;
+        out.push_str(&format!("{frame:0width$}"));
+    }
+    used.then_some(out)
+}
+
+/// One frame's entry in the manifest.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameEntry {
+    /// Frame number.
+    pub frame: u32,
+    /// Simulation time, seconds.
+    pub time: f32,
+    /// Particles in the frame.
+    pub count: u32,
+    /// Box around the frame's positions; absent for an empty frame.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bounds: Option<Bounds>,
+}
+
+/// The content of `manifest.json` (format version 1).
+///
+/// Reading ignores fields this version does not know (later versions of
+/// format 1 may add some) and refuses any other `format_version`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    /// Always `"wisp-cache"`.
+    pub format: String,
+    /// Always [`FORMAT_VERSION`] for what this crate writes and reads.
+    pub format_version: u32,
+    /// Version of wisp that wrote the cache.
+    pub wisp_version: String,
+    /// File name of the scene the cache was simulated from.
+    pub scene: String,
+    /// `sha256:<hex>` of the scene file's bytes.
+    pub scene_hash: String,
+    /// The run's random seed.
+    pub seed: u64,
+    /// Frames per second.
+    pub fps: f32,
+    /// Integration steps per frame.
+    pub substeps: u32,
+    /// First frame number.
+    pub frame_start: u32,
+    /// Last frame number (inclusive).
+    pub frame_end: u32,
+    /// The largest particle count of any frame.
+    pub particle_count: u32,
+    /// True when every frame holds `particle_count` particles with the same
+    /// ids in the same, increasing order.
+    pub fixed_count: bool,
+    /// Always `"+Y"`.
+    pub up_axis: String,
+    /// Always `"m"`.
+    pub units: String,
+    /// Particle groups by id range.
+    pub groups: Vec<Group>,
+    /// Per-point attributes every frame carries.
+    pub attributes: Vec<AttributeEntry>,
+    /// Output formats by name, with their file patterns.
+    pub formats: BTreeMap<String, FormatEntry>,
+    /// One entry per frame, in order.
+    pub frames: Vec<FrameEntry>,
+    /// Box around all frames; absent when every frame is empty.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bounds: Option<Bounds>,
+}
+
+impl Manifest {
+    /// The attribute entry called `name`.
+    pub fn attribute(&self, name: &str) -> Option<&AttributeEntry> {
+        self.attributes.iter().find(|a| a.name == name)
+    }
+
+    /// The path of `frame`'s file in `format`, inside cache directory `dir`.
+    pub fn frame_path(&self, dir: &Path, format: &str, frame: u32) -> Option<PathBuf> {
+        Some(dir.join(self.formats.get(format)?.file_name(frame)?))
+    }
+
+    /// Serialises the manifest as written to disk (pretty JSON, newline-terminated).
+    pub fn to_json(&self) -> Result<String, ExportError> {
+        let mut s = serde_json::to_string_pretty(self).map_err(|e| {
+            ExportError::InvalidInput(format!("manifest cannot be serialised: {e}"))
+        })?;
+        s.push('\n');
+        Ok(s)
+    }
+}
+
+/// Reads and checks `manifest.json` of cache directory `dir` (or the manifest
+/// file itself, when `dir` is a file).
+///
+/// # Errors
+/// [`ExportError::Io`] when it cannot be read, [`ExportError::UnsupportedVersion`]
+/// for another `format_version`, [`ExportError::Malformed`] naming the JSON
+/// path of a missing or mistyped field, or a pattern without its frame number.
+pub fn read_manifest(dir: &Path) -> Result<Manifest, ExportError> {
+    let path = if dir.is_file() {
+        dir.to_path_buf()
+    } else {
+        dir.join(MANIFEST_FILE)
+    };
+    let text = std::fs::read_to_string(&path).map_err(|e| ExportError::io(&path, e))?;
+    parse_manifest(&path, &text)
+}
+
+/// Parses manifest text read from `path` (named in errors).
+pub fn parse_manifest(path: &Path, text: &str) -> Result<Manifest, ExportError> {
+    let value: serde_json::Value = serde_json::from_str(text)
+        .map_err(|e| ExportError::malformed(path, format!("not JSON: {e}")))?;
+    // Check identity and version before the fields, so a newer cache gets a
+    // version error rather than a confusing field error.
+    match value.get("format").and_then(|f| f.as_str()) {
+        Some(FORMAT_NAME) => {}
+        other => {
+            return Err(ExportError::malformed(
+                path,
+                format!(
+                    "format: expected \"{FORMAT_NAME}\", got {}",
+                    other.map_or("nothing".to_string(), |o| format!("\"{o}\""))
+                ),
+            ))
+        }
+    }
+    let version = value
+        .get("format_version")
+        .and_then(|v| v.as_u64())
+        .ok_or_else(|| {
+            ExportError::malformed(path, "format_version: expected a non-negative integer")
+        })?;
+    if version != u64::from(FORMAT_VERSION) {
+        return Err(ExportError::UnsupportedVersion {
+            path: path.to_path_buf(),
+            found: version,
+            supported: FORMAT_VERSION,
+        });
+    }
+    let manifest: Manifest = serde_path_to_error::deserialize(value)
+        .map_err(|e| ExportError::malformed(path, format!("{}: {}", e.path(), e.inner())))?;
+    for (name, f) in &manifest.formats {
+        if f.pattern.contains(['/', '\\']) || f.pattern.starts_with('.') {
+            return Err(ExportError::malformed(
+                path,
+                format!(
+                    "formats.{name}.pattern: \"{}\" must be a plain file name inside the cache",
+                    f.pattern
+                ),
+            ));
+        }
+        if f.file_name(manifest.frame_start).is_none() {
+            return Err(ExportError::malformed(
+                path,
+                format!(
+                    "formats.{name}.pattern: \"{}\" must hold one %d or %0Nd conversion",
+                    f.pattern
+                ),
+            ));
+        }
+    }
+    Ok(manifest)
+}

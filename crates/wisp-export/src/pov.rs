@@ -1,0 +1,490 @@
+//! POV-Ray 3.7 scenes: per frame a `.pov` (camera framing the frame, lights)
+//! and an `.inc` holding the particles, plus one `.pov`/`.ini` pair at the
+//! end that renders the whole sequence.
+//!
+//! Three styles, each its own format name so they can be written side by side:
+//!
+//! | format      | files per frame                         | particles as                          |
+//! |-------------|-----------------------------------------|---------------------------------------|
+//! | `pov`       | `pov_0001.pov`, `pov_0001.inc`          | spheres, colour and radius per particle |
+//! | `pov-blob`  | `pov_blob_0001.pov`, `.inc`             | one `blob`, components merge smoothly |
+//! | `pov-smoke` | `pov_smoke_0001.pov`, `.inc`, `.df3`    | `media` in a box, 16-bit density file |
+//!
+//! and once: `<prefix>_sequence.pov` (camera framing every frame) and
+//! `<prefix>_sequence.ini`. POV-Ray (Debian's `povray.conf`) reads files only
+//! from the current folder and a few others, so render from inside the cache
+//! folder: `cd CACHE && povray pov_sequence.ini`.
+//!
+//! POV-Ray is left-handed; wisp is right-handed, +Y up. Writing `z` negated
+//! keeps the picture unmirrored: the camera looks from +Z toward −Z in wisp
+//! space, as glTF's default front view.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use glam::{Vec3, Vec4};
+use wisp_core::Frame;
+
+use crate::encoder::{write_file, EncoderConfig, FileInfo, FrameEncoder};
+use crate::manifest::FormatEntry;
+use crate::vdb::{rasterize_density, DensityOptions, SequenceVoxelSize, SparseDensity};
+use crate::ExportError;
+
+/// How particles appear in POV-Ray.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PovStyle {
+    /// One sphere per particle (format `pov`).
+    Spheres,
+    /// One `blob` whose components are the particles (format `pov-blob`).
+    Blobs,
+    /// Participating media from a 16-bit `.df3` density (format `pov-smoke`).
+    Smoke,
+}
+
+impl PovStyle {
+    /// The format name (`pov`, `pov-blob`, `pov-smoke`).
+    pub fn format_name(self) -> &'static str {
+        match self {
+            PovStyle::Spheres => "pov",
+            PovStyle::Blobs => "pov-blob",
+            PovStyle::Smoke => "pov-smoke",
+        }
+    }
+
+    /// File name prefix (`pov`, `pov_blob`, `pov_smoke`).
+    pub fn prefix(self) -> &'static str {
+        match self {
+            PovStyle::Spheres => "pov",
+            PovStyle::Blobs => "pov_blob",
+            PovStyle::Smoke => "pov_smoke",
+        }
+    }
+}
+
+/// Options of the POV-Ray encoders.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PovOptions {
+    /// Spheres, blob or smoke. Default spheres.
+    pub style: PovStyle,
+    /// Image width in pixels written to the `.ini`. Default 640.
+    pub width: u32,
+    /// Image height in pixels written to the `.ini`. Default 480.
+    pub height: u32,
+    /// Horizontal field of view, degrees. Default 40.
+    pub fov_degrees: f64,
+    /// Background colour, linear RGB. Default a near-black blue-grey.
+    pub background: [f32; 3],
+    /// Blob threshold (0–1 exclusive); each component's radius is set so an
+    /// isolated particle's surface lies at its radius. Default 0.5.
+    pub blob_threshold: f64,
+    /// How smoke density is made from the particles (as for VDB density).
+    pub density: DensityOptions,
+    /// Smoke extinction coefficient (1/m) per unit of density (mass/m³).
+    /// Default `None`: chosen on the first non-empty frame so that the mean
+    /// density gives an optical depth of 4 across the smoke's longest side,
+    /// then kept for the whole sequence (smoke does not flicker).
+    pub smoke_extinction: Option<f64>,
+    /// `samples` of the smoke media. Default 40.
+    pub smoke_samples: u32,
+}
+
+impl Default for PovOptions {
+    fn default() -> Self {
+        Self {
+            style: PovStyle::Spheres,
+            width: 640,
+            height: 480,
+            fov_degrees: 40.0,
+            background: [0.02, 0.02, 0.03],
+            blob_threshold: 0.5,
+            density: DensityOptions::default(),
+            smoke_extinction: None,
+            smoke_samples: 40,
+        }
+    }
+}
+
+/// Largest `.df3` written: 512³ voxels (256 MiB at 16 bits).
+const MAX_DF3_VOXELS: u64 = 512 * 512 * 512;
+
+/// A right-handed wisp point in POV-Ray's left-handed frame.
+fn pov(p: Vec3) -> String {
+    format!("<{}, {}, {}>", p.x, p.y, -p.z)
+}
+
+/// Camera, lights and background framing the box `lo..hi` (wisp space).
+fn scene_header(lo: Vec3, hi: Vec3, o: &PovOptions, comment: &str) -> String {
+    let c = (lo + hi) * 0.5;
+    let r = ((hi - lo).length() * 0.5).max(1e-3);
+    let aspect = f64::from(o.width.max(1)) / f64::from(o.height.max(1));
+    let tan_h = (o.fov_degrees.to_radians() * 0.5).tan();
+    let half = tan_h.atan().min((tan_h / aspect).atan());
+    let dist = (f64::from(r) / half.sin() * 1.05) as f32;
+    let dir = Vec3::new(0.0, 0.25, 1.0).normalize();
+    let eye = c + dir * dist;
+    let key = c + Vec3::new(-3.0, 5.0, 4.0) * r * 2.0;
+    let fill = c + Vec3::new(4.0, 1.5, 3.0) * r * 2.0;
+    let [br, bg, bb] = o.background;
+    let mut s = String::new();
+    let _ = write!(
+        s,
+        "// {comment}\n\
+         // Written by wisp. Render from inside the cache folder (POV-Ray reads\n\
+         // files only from the current folder), e.g.\n\
+         //   povray +I<this file> +O<image>.png +W{w} +H{h} -D +FN\n\
+         #version 3.7;\n\
+         global_settings {{ assumed_gamma 1.0 }}\n\
+         background {{ rgb <{br}, {bg}, {bb}> }}\n\
+         camera {{\n  perspective\n  location {eye}\n  look_at {at}\n  right x * {aspect:.6}\n  up y\n  angle {fov}\n}}\n\
+         light_source {{ {key} color rgb <1, 0.97, 0.92> }}\n\
+         light_source {{ {fill} color rgb <0.3, 0.32, 0.38> shadowless }}\n\
+         #declare Wisp_Finish = finish {{ ambient 0.12 diffuse 0.8 specular 0.2 }};\n",
+        w = o.width,
+        h = o.height,
+        eye = pov(eye),
+        at = pov(c),
+        fov = o.fov_degrees,
+        key = pov(key),
+        fill = pov(fill),
+    );
+    s
+}
+
+/// What the `.pov` files append after the header to show the frame.
+const PLACE_OBJECT: &str = "#if (Wisp_Count > 0)\n  object { Wisp_Particles }\n#end\n";
+
+fn rgbt(c: Vec4) -> String {
+    let t = (1.0 - c.w).clamp(0.0, 1.0);
+    format!("<{}, {}, {}, {}>", c.x.max(0.0), c.y.max(0.0), c.z.max(0.0), t)
+}
+
+/// A frame's box around its particles' spheres; `None` when it draws nothing.
+fn sphere_bounds(frame: &Frame<'_>) -> Option<(Vec3, Vec3)> {
+    let mut lo = Vec3::INFINITY;
+    let mut hi = Vec3::NEG_INFINITY;
+    for (&p, &r) in frame.position.iter().zip(frame.radius) {
+        if r > 0.0 {
+            lo = lo.min(p - Vec3::splat(r));
+            hi = hi.max(p + Vec3::splat(r));
+        }
+    }
+    (lo.x <= hi.x).then_some((lo, hi))
+}
+
+/// The smoke box of a grid (wisp space, voxel faces), `None` when empty.
+fn grid_box(g: &SparseDensity) -> Option<(Vec3, Vec3, [i32; 3], [i32; 3])> {
+    let (lo, hi) = g.index_bounds()?;
+    let vs = g.voxel_size;
+    let corner = |c: [i32; 3], off: f64| {
+        Vec3::new(
+            ((f64::from(c[0]) + off) * vs) as f32,
+            ((f64::from(c[1]) + off) * vs) as f32,
+            ((f64::from(c[2]) + off) * vs) as f32,
+        )
+    };
+    Some((corner(lo, -0.5), corner(hi, 0.5), lo, hi))
+}
+
+/// The `.df3` bytes of `g` over index box `lo..=hi`: big-endian u16 sizes,
+/// then big-endian u16 voxels scaled so `max` is 65535, x fastest, then y,
+/// then z. The z layers are reversed: POV-Ray's z is wisp's −z.
+fn df3_bytes(g: &SparseDensity, lo: [i32; 3], hi: [i32; 3], max: f32) -> Result<Vec<u8>, ExportError> {
+    let n: [u64; 3] = std::array::from_fn(|a| (i64::from(hi[a]) - i64::from(lo[a]) + 1) as u64);
+    let total = n[0] * n[1] * n[2];
+    if n.iter().any(|&d| d > u64::from(u16::MAX)) || total > MAX_DF3_VOXELS {
+        return Err(ExportError::InvalidInput(format!(
+            "pov-smoke: the density grid is {}×{}×{} voxels, more than a .df3 may hold here \
+             ({MAX_DF3_VOXELS} voxels); use a larger voxel size",
+            n[0], n[1], n[2]
+        )));
+    }
+    let mut dense = vec![0u16; total as usize];
+    let scale = if max > 0.0 { 65535.0 / f64::from(max) } else { 0.0 };
+    for (c, &v) in g.ijk.iter().zip(&g.values) {
+        let x = (c[0] - lo[0]) as u64;
+        let y = (c[1] - lo[1]) as u64;
+        let z = (hi[2] - c[2]) as u64;
+        let q = (f64::from(v) * scale).round().clamp(0.0, 65535.0) as u16;
+        dense[((z * n[1] + y) * n[0] + x) as usize] = q;
+    }
+    let mut out = Vec::with_capacity(6 + 2 * dense.len());
+    for d in n {
+        out.extend_from_slice(&(d as u16).to_be_bytes());
+    }
+    for v in dense {
+        out.extend_from_slice(&v.to_be_bytes());
+    }
+    Ok(out)
+}
+
+/// Writes POV-Ray scenes for every frame and the sequence files at the end.
+#[derive(Debug)]
+pub struct PovEncoder {
+    options: PovOptions,
+    voxel: SequenceVoxelSize,
+    extinction: Option<f64>,
+    /// Box around everything drawn so far (for the sequence camera).
+    bounds: Option<(Vec3, Vec3)>,
+    first_frame: Option<u32>,
+    last_frame: Option<u32>,
+    fallback_frames: (u32, u32),
+}
+
+impl PovEncoder {
+    /// An encoder of `options.style`.
+    ///
+    /// # Errors
+    /// [`ExportError::InvalidInput`] for a zero image size, a field of view
+    /// outside (0°, 180°), a blob threshold outside (0, 1) or a non-positive
+    /// smoke extinction.
+    pub fn new(config: &EncoderConfig, options: PovOptions) -> Result<Self, ExportError> {
+        let bad = |m: String| Err(ExportError::InvalidInput(format!("{}: {m}", options.style.format_name())));
+        if options.width == 0 || options.height == 0 {
+            return bad(format!("image size {}×{} must be positive", options.width, options.height));
+        }
+        if !(options.fov_degrees > 0.0 && options.fov_degrees < 180.0) {
+            return bad(format!("field of view {}° must be between 0 and 180", options.fov_degrees));
+        }
+        if !(options.blob_threshold > 0.0 && options.blob_threshold < 1.0) {
+            return bad(format!("blob threshold {} must be between 0 and 1", options.blob_threshold));
+        }
+        if let Some(e) = options.smoke_extinction.filter(|e| !(e.is_finite() && *e > 0.0)) {
+            return bad(format!("smoke extinction {e} must be positive"));
+        }
+        Ok(Self {
+            extinction: options.smoke_extinction,
+            options,
+            voxel: SequenceVoxelSize::default(),
+            bounds: None,
+            first_frame: None,
+            last_frame: None,
+            fallback_frames: (config.run.frame_start, config.run.frame_end),
+        })
+    }
+
+    fn name(&self, frame: u32, ext: &str) -> String {
+        format!("{}_{frame:04}.{ext}", self.options.style.prefix())
+    }
+
+    fn particles_inc(&self, frame: &Frame<'_>, out: &mut String) {
+        let blob = self.options.style == PovStyle::Blobs;
+        // Blob field: s (1 - (d/R)²)²; with strength 1 the surface of a lone
+        // component is at d = R sqrt(1 - sqrt(threshold)).
+        let grow = 1.0 / (1.0 - self.options.blob_threshold.sqrt()).sqrt();
+        let drawn = frame.radius.iter().filter(|&&r| r > 0.0).count();
+        let _ = writeln!(out, "#declare Wisp_Count = {drawn};");
+        if drawn == 0 {
+            return;
+        }
+        if blob {
+            let _ = writeln!(
+                out,
+                "#declare Wisp_Particles = blob {{\n  threshold {}",
+                self.options.blob_threshold
+            );
+        } else {
+            out.push_str("#declare Wisp_Particles = union {\n");
+        }
+        for ((&p, &r), &c) in frame.position.iter().zip(frame.radius).zip(frame.color) {
+            if r <= 0.0 {
+                continue;
+            }
+            if blob {
+                let _ = writeln!(
+                    out,
+                    "  sphere {{ {}, {}, 1 texture {{ pigment {{ rgbt {} }} finish {{ Wisp_Finish }} }} }}",
+                    pov(p),
+                    (f64::from(r) * grow) as f32,
+                    rgbt(c)
+                );
+            } else {
+                let _ = writeln!(
+                    out,
+                    "  sphere {{ {}, {} texture {{ pigment {{ rgbt {} }} finish {{ Wisp_Finish }} }} }}",
+                    pov(p),
+                    r,
+                    rgbt(c)
+                );
+            }
+        }
+        out.push_str("}\n");
+    }
+
+    /// The smoke `.inc` and `.df3` of a frame, and the box it fills.
+    fn smoke(
+        &mut self,
+        frame: &Frame<'_>,
+        df3_name: &str,
+        out: &mut String,
+    ) -> Result<(Vec<u8>, Option<(Vec3, Vec3)>), ExportError> {
+        let dopt = &self.options.density;
+        let vs = self.voxel.get(frame, dopt);
+        let grid = rasterize_density(frame.position, frame.radius, vs, dopt)?;
+        let Some((blo, bhi, lo, hi)) = grid_box(&grid) else {
+            let _ = writeln!(out, "#declare Wisp_Count = 0;");
+            // A 1×1×1 empty density keeps one .df3 per frame.
+            return Ok((vec![0, 1, 0, 1, 0, 1, 0, 0], None));
+        };
+        let max = grid.max_value();
+        let size = bhi - blo;
+        let extinction = *self.extinction.get_or_insert_with(|| {
+            let mean = grid.values.iter().map(|&v| f64::from(v)).sum::<f64>() / grid.values.len() as f64;
+            4.0 / (mean * f64::from(size.max_element())).max(f64::MIN_POSITIVE)
+        });
+        let df3 = df3_bytes(&grid, lo, hi, max)?;
+        let n = frame.len().max(1) as f32;
+        let mean_color = frame.color.iter().fold(Vec4::ZERO, |a, &c| a + c) / n;
+        let albedo = mean_color.truncate().clamp(Vec3::ZERO, Vec3::ONE);
+        let absorb = Vec3::ONE - albedo;
+        // The .df3 holds density / max; the colour map scales it back and to
+        // an extinction coefficient, so every frame shares one physical scale.
+        let k = f64::from(max) * extinction;
+        let pov_min = Vec3::new(blo.x, blo.y, -bhi.z);
+        let _ = write!(
+            out,
+            "#declare Wisp_Count = {count};\n\
+             // peak density {max} (mass/m^3), extinction {extinction} 1/m per unit density\n\
+             #declare Wisp_Particles = box {{\n  <0, 0, 0>, <1, 1, 1>\n  \
+             texture {{ pigment {{ rgbt 1 }} }}\n  hollow\n  interior {{\n    media {{\n      \
+             method 3\n      samples {samples}\n      intervals 1\n      \
+             scattering {{ 1, <{ar}, {ag}, {ab}> }}\n      absorption <{xr}, {xg}, {xb}>\n      \
+             density {{\n        density_file df3 \"{df3_name}\" interpolate 1\n        \
+             color_map {{ [0 rgb 0] [1 rgb {k}] }}\n      }}\n    }}\n  }}\n  \
+             scale <{sx}, {sy}, {sz}>\n  translate <{tx}, {ty}, {tz}>\n}}\n",
+            count = grid.values.len(),
+            samples = self.options.smoke_samples.max(1),
+            ar = albedo.x,
+            ag = albedo.y,
+            ab = albedo.z,
+            xr = absorb.x,
+            xg = absorb.y,
+            xb = absorb.z,
+            sx = size.x,
+            sy = size.y,
+            sz = size.z,
+            tx = pov_min.x,
+            ty = pov_min.y,
+            tz = pov_min.z,
+        );
+        Ok((df3, Some((blo, bhi))))
+    }
+}
+
+impl FrameEncoder for PovEncoder {
+    fn name(&self) -> &str {
+        self.options.style.format_name()
+    }
+
+    fn manifest_entry(&self) -> FormatEntry {
+        let p = self.options.style.prefix();
+        let mut e = FormatEntry::new(format!("{p}_%04d.pov"));
+        e.extra.insert("include".into(), format!("{p}_%04d.inc").into());
+        if self.options.style == PovStyle::Smoke {
+            e.extra.insert("df3".into(), format!("{p}_%04d.df3").into());
+        }
+        e.extra.insert("sequence".into(), format!("{p}_sequence.pov").into());
+        e.extra.insert("ini".into(), format!("{p}_sequence.ini").into());
+        e
+    }
+
+    fn encode(&mut self, frame: &Frame<'_>, dir: &Path) -> Result<Vec<FileInfo>, ExportError> {
+        if let Some(i) = frame.position.iter().position(|p| !p.is_finite()) {
+            return Err(ExportError::InvalidInput(format!(
+                "{}: frame {}: particle {i} has a non-finite position",
+                self.options.style.format_name(),
+                frame.number
+            )));
+        }
+        let inc_name = self.name(frame.number, "inc");
+        let mut inc = format!(
+            "// wisp frame {}, t = {} s, {} particles ({})\n",
+            frame.number,
+            frame.time,
+            frame.len(),
+            self.options.style.format_name()
+        );
+        let mut files = Vec::new();
+        let bounds = if self.options.style == PovStyle::Smoke {
+            let df3_name = self.name(frame.number, "df3");
+            let (df3, b) = self.smoke(frame, &df3_name, &mut inc)?;
+            files.push(write_file(dir, &df3_name, &df3)?);
+            b
+        } else {
+            self.particles_inc(frame, &mut inc);
+            sphere_bounds(frame)
+        };
+        files.insert(0, write_file(dir, &inc_name, inc.as_bytes())?);
+
+        if let Some((lo, hi)) = bounds {
+            self.bounds = Some(match self.bounds {
+                Some((a, b)) => (a.min(lo), b.max(hi)),
+                None => (lo, hi),
+            });
+        }
+        let (lo, hi) = bounds.unwrap_or((Vec3::splat(-1.0), Vec3::ONE));
+        let mut scene = scene_header(lo, hi, &self.options, &format!("wisp frame {}", frame.number));
+        let _ = writeln!(scene, "#include \"{inc_name}\"");
+        scene.push_str(PLACE_OBJECT);
+        files.insert(0, write_file(dir, &self.name(frame.number, "pov"), scene.as_bytes())?);
+
+        self.first_frame.get_or_insert(frame.number);
+        self.last_frame = Some(frame.number);
+        Ok(files)
+    }
+
+    fn finish(&mut self, dir: &Path) -> Result<Vec<FileInfo>, ExportError> {
+        let p = self.options.style.prefix();
+        let first = self.first_frame.unwrap_or(self.fallback_frames.0);
+        let last = self.last_frame.unwrap_or(self.fallback_frames.1);
+        let (lo, hi) = self.bounds.unwrap_or((Vec3::splat(-1.0), Vec3::ONE));
+        let mut scene = scene_header(
+            lo,
+            hi,
+            &self.options,
+            &format!("wisp sequence, frames {first}-{last}: povray {p}_sequence.ini"),
+        );
+        let _ = writeln!(scene, "#include concat(\"{p}_\", str(frame_number, -4, 0), \".inc\")");
+        scene.push_str(PLACE_OBJECT);
+        let ini = format!(
+            "; wisp: renders frames {first}-{last}. Run from inside the cache folder:\n\
+             ;   povray {p}_sequence.ini\n\
+             Input_File_Name={p}_sequence.pov\n\
+             Output_File_Name={p}_render_\n\
+             Output_File_Type=N\n\
+             Width={w}\nHeight={h}\n\
+             Antialias=On\n\
+             Display=Off\n\
+             Initial_Frame={first}\nFinal_Frame={last}\n",
+            w = self.options.width,
+            h = self.options.height,
+        );
+        Ok(vec![
+            write_file(dir, &format!("{p}_sequence.pov"), scene.as_bytes())?,
+            write_file(dir, &format!("{p}_sequence.ini"), ini.as_bytes())?,
+        ])
+    }
+}
+
+/// Makes a POV-Ray encoder of `style` with default options.
+pub fn factory_for(style: PovStyle, config: &EncoderConfig) -> Result<Box<dyn FrameEncoder>, ExportError> {
+    let options = PovOptions {
+        style,
+        ..Default::default()
+    };
+    Ok(Box::new(PovEncoder::new(config, options)?))
+}
+
+/// Factory of format `pov` (spheres).
+pub fn factory(config: &EncoderConfig) -> Result<Box<dyn FrameEncoder>, ExportError> {
+    factory_for(PovStyle::Spheres, config)
+}
+
+/// Factory of format `pov-blob`.
+pub fn factory_blob(config: &EncoderConfig) -> Result<Box<dyn FrameEncoder>, ExportError> {
+    factory_for(PovStyle::Blobs, config)
+}
+
+/// Factory of format `pov-smoke`.
+pub fn factory_smoke(config: &EncoderConfig) -> Result<Box<dyn FrameEncoder>, ExportError> {
+    factory_for(PovStyle::Smoke, config)
+}

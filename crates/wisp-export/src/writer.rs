@@ -1,0 +1,637 @@
+//! [`CacheWriter`]: the [`FrameSink`] that writes a cache directory.
+//!
+//! The solver thread only checks a frame and copies its slices into a
+//! recycled buffer; a background thread computes the frame's statistics and
+//! runs the encoders (in parallel with each other). A bounded queue between
+//! the two keeps memory bounded whatever the frame count: at most
+//! `queue_depth + 2` frame buffers ever exist.
+//!
+//! Everything goes into a hidden sibling folder, `.NAME.partial-<pid>`; the
+//! manifest is written last and the folder renamed into place, so a cache
+//! directory is either complete or absent.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+
+use glam::{Vec3, Vec4};
+use rayon::prelude::*;
+use wisp_core::{Frame, FrameSink, SinkError};
+
+use crate::encoder::{
+    Attributes, EncoderConfig, EncoderRegistry, FileInfo, FrameEncoder, IdEncoding, RunInfo,
+};
+use crate::glb::{check_lengths, position_bounds};
+use crate::manifest::{
+    Bounds, FormatEntry, FrameEntry, Manifest, FORMAT_NAME, FORMAT_VERSION, MANIFEST_FILE,
+};
+use crate::ExportError;
+
+/// Tuning of a [`CacheWriter`]; `Default` is right for `wisp run`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct WriterOptions {
+    /// Frames that may wait between the solver and the writer thread.
+    /// Larger smooths out slow disks at `48 bytes × particles` per frame.
+    /// Default: 2.
+    pub queue_depth: usize,
+    /// Force an id encoding; `None` (the default) picks `f32` when the run's
+    /// groups hold at most 2²⁴ ids, else `u16x2`.
+    pub id_encoding: Option<IdEncoding>,
+}
+
+impl Default for WriterOptions {
+    fn default() -> Self {
+        Self {
+            queue_depth: 2,
+            id_encoding: None,
+        }
+    }
+}
+
+/// What a completed cache holds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CacheSummary {
+    /// The cache directory.
+    pub dir: PathBuf,
+    /// The manifest as written.
+    pub manifest: Manifest,
+    /// Files written, manifest included.
+    pub files: u64,
+    /// Bytes written, manifest included.
+    pub bytes: u64,
+}
+
+/// An owned copy of a frame's slices, reused from frame to frame.
+#[derive(Default)]
+struct FrameBuf {
+    number: u32,
+    time: f32,
+    position: Vec<Vec3>,
+    velocity: Vec<Vec3>,
+    color: Vec<Vec4>,
+    radius: Vec<f32>,
+    id: Vec<u32>,
+    age: Vec<f32>,
+}
+
+impl FrameBuf {
+    fn fill(&mut self, f: &Frame<'_>) {
+        fn copy<T: Copy>(dst: &mut Vec<T>, src: &[T]) {
+            dst.clear();
+            dst.extend_from_slice(src);
+        }
+        self.number = f.number;
+        self.time = f.time;
+        copy(&mut self.position, f.position);
+        copy(&mut self.velocity, f.velocity);
+        copy(&mut self.color, f.color);
+        copy(&mut self.radius, f.radius);
+        copy(&mut self.id, f.id);
+        copy(&mut self.age, f.age);
+    }
+
+    fn frame(&self) -> Frame<'_> {
+        Frame {
+            number: self.number,
+            time: self.time,
+            position: &self.position,
+            velocity: &self.velocity,
+            color: &self.color,
+            radius: &self.radius,
+            id: &self.id,
+            age: &self.age,
+        }
+    }
+}
+
+/// What the writer thread hands back when the queue closes.
+struct WorkerOutput {
+    encoders: Vec<Box<dyn FrameEncoder>>,
+    frames: Vec<FrameEntry>,
+    /// Ids of the first frame, while every frame so far has had exactly them.
+    fixed_ids: Option<Vec<u32>>,
+    files: u64,
+    bytes: u64,
+}
+
+struct Worker {
+    tx: Option<SyncSender<FrameBuf>>,
+    recycled: Receiver<FrameBuf>,
+    abort: Arc<AtomicBool>,
+    handle: Option<JoinHandle<Result<WorkerOutput, ExportError>>>,
+}
+
+impl Worker {
+    /// Closes the queue and waits for the thread.
+    fn join(&mut self) -> Result<WorkerOutput, ExportError> {
+        self.tx = None;
+        let handle = self
+            .handle
+            .take()
+            .ok_or_else(|| ExportError::WriterStopped("already joined".into()))?;
+        match handle.join() {
+            Ok(r) => r,
+            Err(panic) => Err(ExportError::WriterStopped(
+                panic
+                    .downcast_ref::<&str>()
+                    .map(|s| (*s).to_string())
+                    .or_else(|| panic.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "it panicked".into()),
+            )),
+        }
+    }
+}
+
+/// Writes a wisp cache directory; the [`FrameSink`] for `wisp run`.
+///
+/// Frames must arrive numbered `run.frame_start ..= run.frame_end` in order;
+/// [`FrameSink::finish`] (or [`CacheWriter::commit`]) writes the manifest and
+/// moves the cache into place, replacing an older cache at that path.
+/// Dropped before that (an error, a panic, an interrupted run), it removes
+/// everything it wrote. It never replaces a directory that is not a wisp
+/// cache (or empty).
+pub struct CacheWriter {
+    dir: PathBuf,
+    temp: PathBuf,
+    config: EncoderConfig,
+    formats: BTreeMap<String, FormatEntry>,
+    next_frame: u64,
+    worker: Option<Worker>,
+    committed: bool,
+}
+
+impl std::fmt::Debug for CacheWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CacheWriter")
+            .field("dir", &self.dir)
+            .field("temp", &self.temp)
+            .field("formats", &self.formats.keys().collect::<Vec<_>>())
+            .field("next_frame", &self.next_frame)
+            .field("committed", &self.committed)
+            .finish()
+    }
+}
+
+impl CacheWriter {
+    /// A writer of the built-in formats (`glb`, `ply`) with default options.
+    ///
+    /// # Errors
+    /// See [`CacheWriter::with_registry`].
+    pub fn new(
+        dir: impl Into<PathBuf>,
+        formats: &[&str],
+        attributes: Attributes,
+        run: RunInfo,
+    ) -> Result<Self, ExportError> {
+        Self::with_registry(
+            dir,
+            formats,
+            attributes,
+            run,
+            &EncoderRegistry::builtin(),
+            WriterOptions::default(),
+        )
+    }
+
+    /// A writer of `formats`, looked up in `registry`.
+    ///
+    /// Checks everything it can before the simulation starts: the run's
+    /// numbers, the format names, and that `dir` is absent, empty or a wisp
+    /// cache. Creates the hidden temporary folder beside `dir` (and `dir`'s
+    /// parents), removing stale temporary folders of dead wisp processes.
+    ///
+    /// # Errors
+    /// [`ExportError::UnknownFormat`], [`ExportError::InvalidInput`] for bad
+    /// run numbers or a `dir` that must not be replaced, [`ExportError::Io`].
+    pub fn with_registry(
+        dir: impl Into<PathBuf>,
+        formats: &[&str],
+        attributes: Attributes,
+        run: RunInfo,
+        registry: &EncoderRegistry,
+        options: WriterOptions,
+    ) -> Result<Self, ExportError> {
+        let dir: PathBuf = dir.into();
+        check_run(&run)?;
+        if formats.is_empty() {
+            return Err(ExportError::InvalidInput(
+                "no output format asked for".into(),
+            ));
+        }
+        let id_encoding = options
+            .id_encoding
+            .unwrap_or_else(|| IdEncoding::for_id_limit(run.id_limit()));
+        let config = EncoderConfig {
+            attributes,
+            id_encoding,
+            run,
+        };
+        let mut encoders = Vec::with_capacity(formats.len());
+        let mut entries = BTreeMap::new();
+        let mut patterns = BTreeMap::new();
+        for &name in formats {
+            if entries.contains_key(name) {
+                return Err(ExportError::InvalidInput(format!(
+                    "output format \"{name}\" is asked for twice"
+                )));
+            }
+            let enc = registry.create(name, &config)?;
+            let entry = enc.manifest_entry();
+            if entry.file_name(config.run.frame_start).is_none()
+                || entry.pattern.contains(['/', '\\'])
+                || entry.pattern.starts_with('.')
+            {
+                return Err(ExportError::InvalidInput(format!(
+                    "format \"{name}\": file pattern \"{}\" must be a plain file name with one %d",
+                    entry.pattern
+                )));
+            }
+            if let Some(other) = patterns.insert(entry.pattern.clone(), name.to_string()) {
+                return Err(ExportError::InvalidInput(format!(
+                    "formats \"{other}\" and \"{name}\" both write \"{}\"",
+                    entry.pattern
+                )));
+            }
+            entries.insert(name.to_string(), entry);
+            encoders.push(enc);
+        }
+        let name = dir
+            .file_name()
+            .ok_or_else(|| {
+                ExportError::InvalidInput(format!(
+                    "{}: the output path must name a folder",
+                    dir.display()
+                ))
+            })?
+            .to_string_lossy()
+            .into_owned();
+        check_replaceable(&dir)?;
+        let parent = match dir.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        std::fs::create_dir_all(&parent).map_err(|e| ExportError::io(&parent, e))?;
+        remove_stale_siblings(&parent, &name);
+        let temp = parent.join(format!(".{name}.partial-{}", std::process::id()));
+        if temp.exists() {
+            std::fs::remove_dir_all(&temp).map_err(|e| ExportError::io(&temp, e))?;
+        }
+        std::fs::create_dir(&temp).map_err(|e| ExportError::io(&temp, e))?;
+        let worker = match spawn_worker(encoders, temp.clone(), options.queue_depth) {
+            Ok(w) => w,
+            Err(e) => {
+                let _ = std::fs::remove_dir_all(&temp);
+                return Err(e);
+            }
+        };
+        Ok(Self {
+            dir,
+            temp,
+            next_frame: u64::from(config.run.frame_start),
+            config,
+            formats: entries,
+            worker: Some(worker),
+            committed: false,
+        })
+    }
+
+    /// The final cache directory.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// The hidden folder frames are written into until [`CacheWriter::commit`].
+    pub fn temp_dir(&self) -> &Path {
+        &self.temp
+    }
+
+    /// The id encoding glb frames use.
+    pub fn id_encoding(&self) -> IdEncoding {
+        self.config.id_encoding
+    }
+
+    /// Queues one frame for writing.
+    ///
+    /// # Errors
+    /// [`ExportError::InvalidInput`] for a frame out of order or past
+    /// `frame_end`, or with slices of different lengths; the writer thread's
+    /// error (a bad position, a full disk, ...) once it has stopped on one.
+    pub fn push(&mut self, frame: &Frame<'_>) -> Result<(), ExportError> {
+        let worker = self.worker.as_mut().ok_or_else(|| {
+            ExportError::InvalidInput("frame written after the cache was finished".into())
+        })?;
+        check_lengths(frame)?;
+        let run = &self.config.run;
+        if u64::from(frame.number) != self.next_frame || frame.number > run.frame_end {
+            return Err(ExportError::InvalidInput(format!(
+                "frame {} arrived, expected frame {} (the cache holds frames {}..={})",
+                frame.number, self.next_frame, run.frame_start, run.frame_end
+            )));
+        }
+        let mut buf = worker.recycled.try_recv().unwrap_or_default();
+        buf.fill(frame);
+        let sent = worker.tx.as_ref().is_some_and(|tx| tx.send(buf).is_ok());
+        if !sent {
+            // The thread stopped: its result says why.
+            let out = worker.join();
+            self.worker = None;
+            return Err(match out {
+                Err(e) => e,
+                Ok(_) => ExportError::WriterStopped("it stopped taking frames".into()),
+            });
+        }
+        self.next_frame += 1;
+        Ok(())
+    }
+
+    /// Waits for every frame to be written, writes `manifest.json` and moves
+    /// the cache into place (an older cache there is moved aside, then deleted).
+    ///
+    /// # Errors
+    /// [`ExportError::InvalidInput`] when frames are missing, or the writer's
+    /// or the file system's error; the temporary folder is removed when the
+    /// writer is dropped.
+    pub fn commit(&mut self) -> Result<CacheSummary, ExportError> {
+        let mut worker = self.worker.take().ok_or_else(|| {
+            ExportError::InvalidInput("the cache was already finished (or failed)".into())
+        })?;
+        let run = &self.config.run;
+        let out = worker.join()?;
+        if self.next_frame != u64::from(run.frame_end) + 1 {
+            return Err(ExportError::InvalidInput(format!(
+                "only frames {}..{} of {}..={} were written",
+                run.frame_start, self.next_frame, run.frame_start, run.frame_end
+            )));
+        }
+        let WorkerOutput {
+            mut encoders,
+            frames,
+            fixed_ids,
+            mut files,
+            mut bytes,
+        } = out;
+        for enc in &mut encoders {
+            for f in enc.finish(&self.temp)? {
+                files += 1;
+                bytes += f.bytes;
+            }
+        }
+        let particle_count = frames.iter().map(|f| f.count).max().unwrap_or(0);
+        let bounds = frames.iter().filter_map(|f| f.bounds).reduce(Bounds::union);
+        let manifest = Manifest {
+            format: FORMAT_NAME.into(),
+            format_version: FORMAT_VERSION,
+            wisp_version: run.wisp_version.clone(),
+            scene: run.scene.clone(),
+            scene_hash: run.scene_hash.clone(),
+            seed: run.seed,
+            fps: run.fps,
+            substeps: run.substeps,
+            frame_start: run.frame_start,
+            frame_end: run.frame_end,
+            particle_count,
+            fixed_count: fixed_ids.is_some(),
+            up_axis: "+Y".into(),
+            units: "m".into(),
+            groups: run.groups.clone(),
+            attributes: self.config.attribute_entries(),
+            formats: self.formats.clone(),
+            frames,
+            bounds,
+        };
+        let text = manifest.to_json()?;
+        let info = crate::encoder::write_file(&self.temp, MANIFEST_FILE, text.as_bytes())?;
+        files += 1;
+        bytes += info.bytes;
+        install(&self.temp, &self.dir)?;
+        self.committed = true;
+        Ok(CacheSummary {
+            dir: self.dir.clone(),
+            manifest,
+            files,
+            bytes,
+        })
+    }
+}
+
+impl FrameSink for CacheWriter {
+    fn write_frame(&mut self, frame: &Frame<'_>) -> Result<(), SinkError> {
+        Ok(self.push(frame)?)
+    }
+
+    fn finish(&mut self) -> Result<(), SinkError> {
+        self.commit()?;
+        Ok(())
+    }
+}
+
+impl Drop for CacheWriter {
+    fn drop(&mut self) {
+        if let Some(mut w) = self.worker.take() {
+            w.abort.store(true, Ordering::Relaxed);
+            let _ = w.join();
+        }
+        if !self.committed {
+            let _ = std::fs::remove_dir_all(&self.temp);
+        }
+    }
+}
+
+fn check_run(run: &RunInfo) -> Result<(), ExportError> {
+    let bad = |m: String| Err(ExportError::InvalidInput(m));
+    if !(run.fps.is_finite() && run.fps > 0.0) {
+        return bad(format!("fps must be a positive number, got {}", run.fps));
+    }
+    if run.substeps == 0 {
+        return bad("substeps must be at least 1".into());
+    }
+    if run.frame_end < run.frame_start {
+        return bad(format!(
+            "frame_end {} is before frame_start {}",
+            run.frame_end, run.frame_start
+        ));
+    }
+    Ok(())
+}
+
+/// Is `path` a directory holding a wisp manifest?
+fn is_cache(path: &Path) -> bool {
+    std::fs::read(path.join(MANIFEST_FILE))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        .is_some_and(|v| v.get("format").and_then(|f| f.as_str()) == Some(FORMAT_NAME))
+}
+
+/// Refuses to replace anything but nothing, an empty folder or a wisp cache:
+/// `--out ~/Documents` must not delete someone's documents.
+fn check_replaceable(dir: &Path) -> Result<(), ExportError> {
+    let meta = match std::fs::symlink_metadata(dir) {
+        Ok(m) => m,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(ExportError::io(dir, e)),
+    };
+    if !meta.is_dir() {
+        return Err(ExportError::InvalidInput(format!(
+            "{}: exists and is not a folder; refusing to replace it with a cache",
+            dir.display()
+        )));
+    }
+    let empty = std::fs::read_dir(dir)
+        .map_err(|e| ExportError::io(dir, e))?
+        .next()
+        .is_none();
+    if empty || is_cache(dir) {
+        Ok(())
+    } else {
+        Err(ExportError::InvalidInput(format!(
+            "{}: exists and is not a wisp cache (no wisp manifest.json); refusing to replace it",
+            dir.display()
+        )))
+    }
+}
+
+/// Removes `.NAME.partial-PID` and `.NAME.old-PID` folders left by wisp
+/// processes that no longer run (killed before they could clean up). Only
+/// where liveness can be checked (`/proc`); best effort.
+fn remove_stale_siblings(parent: &Path, name: &str) {
+    if !Path::new("/proc/self").exists() {
+        return;
+    }
+    let Ok(entries) = std::fs::read_dir(parent) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let file = entry.file_name();
+        let file = file.to_string_lossy();
+        let Some(rest) = file.strip_prefix(&format!(".{name}.")) else {
+            continue;
+        };
+        let pid = rest
+            .strip_prefix("partial-")
+            .or_else(|| rest.strip_prefix("old-"))
+            .and_then(|p| p.parse::<u32>().ok());
+        if let Some(pid) = pid {
+            if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+                let _ = std::fs::remove_dir_all(entry.path());
+            }
+        }
+    }
+}
+
+/// Moves `temp` to `dir`; an existing `dir` is moved aside first and deleted
+/// after, and put back if the move fails.
+fn install(temp: &Path, dir: &Path) -> Result<(), ExportError> {
+    check_replaceable(dir)?;
+    if std::fs::symlink_metadata(dir).is_err() {
+        return std::fs::rename(temp, dir).map_err(|e| ExportError::io(dir, e));
+    }
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let old = temp.with_file_name(format!(".{name}.old-{}", std::process::id()));
+    if old.exists() {
+        std::fs::remove_dir_all(&old).map_err(|e| ExportError::io(&old, e))?;
+    }
+    std::fs::rename(dir, &old).map_err(|e| ExportError::io(dir, e))?;
+    if let Err(e) = std::fs::rename(temp, dir) {
+        let _ = std::fs::rename(&old, dir);
+        return Err(ExportError::io(dir, e));
+    }
+    // The new cache is in place; a failure to delete the old one only leaves
+    // a hidden folder that the next run removes.
+    let _ = std::fs::remove_dir_all(&old);
+    Ok(())
+}
+
+fn spawn_worker(
+    encoders: Vec<Box<dyn FrameEncoder>>,
+    dir: PathBuf,
+    queue_depth: usize,
+) -> Result<Worker, ExportError> {
+    let (tx, rx) = sync_channel::<FrameBuf>(queue_depth);
+    // One slot per buffer that can be in flight, so returning one never blocks.
+    let (back_tx, back_rx) = sync_channel::<FrameBuf>(queue_depth + 2);
+    let abort = Arc::new(AtomicBool::new(false));
+    let stop = abort.clone();
+    let handle = std::thread::Builder::new()
+        .name("wisp-cache-writer".into())
+        .spawn(move || run_worker(encoders, &dir, &rx, &back_tx, &stop));
+    let handle = handle.map_err(|e| {
+        ExportError::WriterStopped(format!("the writer thread could not start: {e}"))
+    })?;
+    Ok(Worker {
+        tx: Some(tx),
+        recycled: back_rx,
+        abort,
+        handle: Some(handle),
+    })
+}
+
+fn run_worker(
+    mut encoders: Vec<Box<dyn FrameEncoder>>,
+    dir: &Path,
+    rx: &Receiver<FrameBuf>,
+    back: &SyncSender<FrameBuf>,
+    abort: &AtomicBool,
+) -> Result<WorkerOutput, ExportError> {
+    let mut frames = Vec::new();
+    let mut fixed_ids: Option<Vec<u32>> = None;
+    let mut first = true;
+    let (mut files, mut bytes) = (0u64, 0u64);
+    while let Ok(buf) = rx.recv() {
+        if abort.load(Ordering::Relaxed) {
+            break;
+        }
+        let frame = buf.frame();
+        let bounds = position_bounds(&frame)?.map(|(lo, hi)| Bounds {
+            min: lo.to_array(),
+            max: hi.to_array(),
+        });
+        let count = u32::try_from(frame.len()).map_err(|_| {
+            ExportError::InvalidInput(format!(
+                "frame {}: {} particles is more than a cache holds (2^32 - 1)",
+                frame.number,
+                frame.len()
+            ))
+        })?;
+        if first {
+            first = false;
+            // Fixed-count caches store particles in increasing id order.
+            if frame.id.windows(2).all(|w| w[0] < w[1]) {
+                fixed_ids = Some(frame.id.to_vec());
+            }
+        } else if fixed_ids.as_deref().is_some_and(|ids| ids != frame.id) {
+            fixed_ids = None;
+        }
+        frames.push(FrameEntry {
+            frame: frame.number,
+            time: frame.time,
+            count,
+            bounds,
+        });
+        // Each encoder is sequential in frames; different formats run in
+        // parallel. Errors are reported in format order, whatever finished first.
+        let results: Vec<Result<Vec<FileInfo>, ExportError>> = encoders
+            .par_iter_mut()
+            .map(|e| e.encode(&frame, dir))
+            .collect();
+        for r in results {
+            for f in r? {
+                files += 1;
+                bytes += f.bytes;
+            }
+        }
+        let _ = back.try_send(buf);
+    }
+    Ok(WorkerOutput {
+        encoders,
+        frames,
+        fixed_ids,
+        files,
+        bytes,
+    })
+}
