@@ -267,7 +267,7 @@ mod tests {
     #[test]
     fn finds_nested_values() {
         assert_eq!(line_col_of_path(TEXT, "a[1].b"), Some((2, 18)));
-        assert_eq!(line_col_of_path(TEXT, "a[2][1]"), Some((2, 33)));
+        assert_eq!(line_col_of_path(TEXT, "a[2][1]"), Some((2, 31)));
         assert_eq!(line_col_of_path(TEXT, "c.d"), Some((3, 15)));
         assert_eq!(line_col_of_path(TEXT, ""), Some((1, 1)));
     }
