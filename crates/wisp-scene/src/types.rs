@@ -257,10 +257,11 @@ pub struct ImageShape {
     /// Centre of the placed image, m. Default [0, 0, 0].
     #[serde(default)]
     pub center: Vec3,
-    /// A pixel belongs to the shape when alpha × luminance is above this, 0–1. Default 0.5.
+    /// A pixel belongs to the shape when alpha × luminance is above this, 0–1
+    /// (0.5 splits at perceptual mid-grey). Default 0.5.
     #[serde(default = "default_threshold")]
     pub threshold: f32,
-    /// Take the pixels at or below the threshold instead. Default false.
+    /// Use alpha × (1 − luminance) instead: dark pixels form the shape. Default false.
     #[serde(default)]
     pub invert: bool,
     /// Extrusion thickness, m, ≥ 0; 0 = flat. Default 0.
