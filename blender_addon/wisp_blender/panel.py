@@ -1,0 +1,48 @@
+"""3D View > Sidebar > wisp: settings of the selected wisp cache."""
+
+import bpy
+
+from .operators import WISP_OT_import_cache, WISP_OT_reload, wisp_points_object
+
+
+class WISP_PT_cache(bpy.types.Panel):
+    bl_label = "wisp"
+    bl_idname = "WISP_PT_cache"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "wisp"
+
+    def draw(self, context):
+        layout = self.layout
+        obj = wisp_points_object(context)
+        if obj is None:
+            layout.label(text="Select a wisp points or smoke object")
+            layout.operator(WISP_OT_import_cache.bl_idname, icon="IMPORT")
+            return
+        settings = obj.wisp
+        col = layout.column()
+        col.label(text=bpy.path.basename(bpy.path.abspath(settings.cache_path).rstrip("/\\")))
+        col.label(text=f"Cache frame {settings.loaded_frame}, {len(obj.data.vertices)} points")
+        if settings.last_error:
+            box = layout.box()
+            box.alert = True
+            box.label(text=settings.last_error, icon="ERROR")
+        layout.use_property_split = True
+        layout.prop(settings, "radius_scale")
+        layout.prop(settings, "color_source")
+        if settings.color_source == "SINGLE":
+            layout.prop(settings, "single_color")
+        layout.prop(settings, "frame_offset")
+        if settings.smoke_object is not None:
+            layout.prop(settings, "smoke_density")
+            if settings.smoke_object.type != "VOLUME":
+                layout.prop(settings, "smoke_radius")
+        layout.operator(WISP_OT_reload.bl_idname, icon="FILE_REFRESH", text="Reload")
+
+
+def register():
+    bpy.utils.register_class(WISP_PT_cache)
+
+
+def unregister():
+    bpy.utils.unregister_class(WISP_PT_cache)
