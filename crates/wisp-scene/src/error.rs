@@ -93,10 +93,12 @@ impl fmt::Display for AtDisplay<'_> {
             }
             head.push_str(&format!("(line {l}, col {c})"));
         }
+        // One line, whatever a nested error (a points file's, say) put in it.
+        let message = self.message.replace(['\r', '\n'], " ");
         if head.is_empty() {
-            f.write_str(self.message)
+            f.write_str(&message)
         } else {
-            write!(f, "{head}: {}", self.message)
+            write!(f, "{head}: {message}")
         }
     }
 }

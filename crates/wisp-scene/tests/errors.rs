@@ -732,6 +732,16 @@ fn forces_and_colliders_checks() {
 }
 
 #[test]
+fn messages_with_line_breaks_still_display_on_one_line() {
+    let e = SceneError::at("fps", ErrorKind::Reference, "first\nsecond")
+        .locate(Path::new("howdy.json"), &scene(""));
+    assert_eq!(
+        e.to_string(),
+        "howdy.json: fps (line 1, col 1): first second"
+    );
+}
+
+#[test]
 fn validate_alone_gives_paths_and_locate_adds_the_rest() {
     let text = scene(",\n  \"fps\": -2");
     let parsed = wisp_scene::parse(&text, Path::new("howdy.json")).expect("parses");
