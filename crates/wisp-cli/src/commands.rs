@@ -1,0 +1,315 @@
+//! The subcommands. Each parses nothing itself: it calls the libraries and
+//! turns their errors into [`CliError`]s.
+
+use crate::bench;
+use crate::error::CliError;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use wisp_scene::{LoadedScene, SceneError};
+
+fn scene_error(e: SceneError) -> CliError {
+    CliError::user(e.to_string())
+}
+
+/// Load, validate and build a scene; errors are the user's.
+fn load_and_build(path: &Path) -> Result<(LoadedScene, wisp_core::SimSpec), CliError> {
+    let loaded = wisp_scene::load(path).map_err(scene_error)?;
+    let spec = loaded.build().map_err(scene_error)?;
+    Ok((loaded, spec))
+}
+
+/// Prepare the solver; keyframe problems are located in the scene.
+fn new_simulation(
+    loaded: &LoadedScene,
+    spec: wisp_core::SimSpec,
+) -> Result<wisp_core::Simulation, CliError> {
+    wisp_core::Simulation::new(spec).map_err(|e| match loaded.locate_sim_error(&e) {
+        Some(located) => scene_error(located),
+        None => CliError::internal(e.to_string()),
+    })
+}
+
+/// `wisp validate`.
+pub fn validate(scene: &Path) -> Result<(), CliError> {
+    let (loaded, spec) = load_and_build(scene)?;
+    let n = spec.particles.len();
+    let frames = spec.timing.frames;
+    new_simulation(&loaded, spec)?;
+    println!("{}: ok ({n} particles, {frames} frames)", scene.display());
+    Ok(())
+}
+
+/// `wisp schema`.
+pub fn schema() -> Result<(), CliError> {
+    let text = serde_json::to_string_pretty(&wisp_scene::json_schema())
+        .map_err(|e| CliError::internal(format!("serialising the schema: {e}")))?;
+    println!("{text}");
+    Ok(())
+}
+
+/// Progress on a terminal: a bar; otherwise plain log lines every ~10 %.
+struct Progress {
+    bar: Option<ProgressBar>,
+    quiet: bool,
+    started: Instant,
+    particles: usize,
+    last_logged: u32,
+}
+
+impl Progress {
+    fn new(frames: u32, particles: usize, quiet: bool) -> Self {
+        let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
+            let bar = ProgressBar::new(frames as u64);
+            if let Ok(style) = ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {bar:40.cyan/blue} frame {pos}/{len} · {msg} · ETA {eta}",
+            ) {
+                bar.set_style(style.progress_chars("=> "));
+            }
+            bar.set_message(format!("{particles} particles"));
+            bar
+        });
+        Self {
+            bar,
+            quiet,
+            started: Instant::now(),
+            particles,
+            last_logged: 0,
+        }
+    }
+
+    fn frame(&mut self, frame: u32, frames: u32) {
+        if let Some(bar) = &self.bar {
+            bar.set_position(frame as u64);
+        } else if !self.quiet {
+            let step = (frames / 10).max(1);
+            if frame == frames || frame >= self.last_logged + step {
+                self.last_logged = frame;
+                eprintln!(
+                    "wisp: frame {frame}/{frames} ({} particles, {:.1} s)",
+                    self.particles,
+                    self.started.elapsed().as_secs_f64()
+                );
+            }
+        }
+    }
+
+    fn done(&self) {
+        if let Some(bar) = &self.bar {
+            bar.finish_and_clear();
+        }
+    }
+}
+
+/// `wisp run`.
+pub fn run(
+    scene: &Path,
+    out: Option<PathBuf>,
+    formats: Option<Vec<String>>,
+    quiet: bool,
+) -> Result<(), CliError> {
+    let started = Instant::now();
+    let (loaded, spec) = load_and_build(scene)?;
+    let mut output = loaded.output();
+    if let Some(dir) = out {
+        output.dir = dir;
+    }
+    let format_names: Vec<String> = match formats {
+        Some(names) => names
+            .into_iter()
+            .map(|s| s.trim().to_string())
+            .filter(|s| !s.is_empty())
+            .collect(),
+        None => output
+            .formats
+            .iter()
+            .map(|f| f.as_str().to_string())
+            .collect(),
+    };
+    let particles = spec.particles.len();
+    let frames = spec.timing.frames;
+    let groups = group_ranges(&spec);
+    let timing = spec.timing;
+    let mut sim = new_simulation(&loaded, spec)?;
+    let mut writer = crate::cache::open(&loaded, &output, &format_names, &groups, timing)?;
+    let mut progress = Progress::new(frames, particles, quiet);
+    let result = sim.run(&mut writer, &mut |f, n| progress.frame(f, n));
+    progress.done();
+    result.map_err(|e| crate::cache::sim_error(&loaded, e))?;
+    if !quiet {
+        eprintln!(
+            "wisp: wrote {} ({frames} frames, {particles} particles, {}) in {:.2} s",
+            output.dir.display(),
+            format_names.join(", "),
+            started.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
+}
+
+/// Groups as (name, first index, count), assuming particles are grouped
+/// contiguously as the scene builder emits them.
+fn group_ranges(spec: &wisp_core::SimSpec) -> Vec<(String, u32, u32)> {
+    let mut ranges: Vec<(String, u32, u32)> = Vec::new();
+    for (i, &g) in spec.particles.group.iter().enumerate() {
+        match ranges.last_mut() {
+            Some(last) if last.0 == spec.groups[g as usize] => last.2 += 1,
+            _ => ranges.push((spec.groups[g as usize].clone(), i as u32, 1)),
+        }
+    }
+    ranges
+}
+
+/// `wisp bench`.
+pub fn bench(n: usize, runs: usize, json: bool) -> Result<(), CliError> {
+    if n == 0 || runs == 0 {
+        return Err(CliError::user("--n and --runs must be at least 1"));
+    }
+    let mut results = Vec::with_capacity(runs);
+    for _ in 0..runs {
+        let r = bench::measure("position_keyframe", || bench::position_keyframe_spec(n, 1))
+            .map_err(|e| CliError::internal(e.to_string()))?;
+        results.push(r);
+    }
+    results.sort_by(|a, b| {
+        a.particle_substeps_per_second
+            .total_cmp(&b.particle_substeps_per_second)
+    });
+    let median = results[results.len() / 2].clone();
+    if json {
+        let line = serde_json::to_string(&median).map_err(|e| CliError::internal(e.to_string()))?;
+        println!("{line}");
+    } else {
+        println!(
+            "{:<22} {:>12} {:>10} {:>16} {:>10} {:>12} {:>8}",
+            "scenario", "particles", "steps", "particle-steps/s", "wall s", "peak MiB", "threads"
+        );
+        println!(
+            "{:<22} {:>12} {:>10} {:>16.3e} {:>10.3} {:>12.1} {:>8}",
+            median.name,
+            median.particles,
+            median.steps,
+            median.particle_substeps_per_second,
+            median.wall_seconds,
+            median.peak_memory_bytes.unwrap_or(0) as f64 / (1024.0 * 1024.0),
+            median.threads
+        );
+    }
+    Ok(())
+}
+
+/// `wisp inspect`: the manifest's summary and, with `--frame`, what that
+/// frame's files actually hold.
+pub fn inspect(dir: &Path, frame: Option<u32>, json: bool) -> Result<(), CliError> {
+    let manifest = wisp_export::read_manifest(dir).map_err(|e| CliError::user(e.to_string()))?;
+    let mut frame_report = Vec::new();
+    if let Some(n) = frame {
+        if n < manifest.frame_start || n > manifest.frame_end {
+            return Err(CliError::user(format!(
+                "--frame {n}: the cache holds frames {}..{}",
+                manifest.frame_start, manifest.frame_end
+            )));
+        }
+        for format in manifest.formats.keys() {
+            let Some(path) = manifest.frame_path(dir, format, n) else {
+                continue;
+            };
+            let data = match format.as_str() {
+                "glb" => wisp_export::read_glb_frame(&path),
+                "ply" => wisp_export::read_ply_frame(&path),
+                _ => continue,
+            }
+            .map_err(|e| CliError::user(e.to_string()))?;
+            let bounds = wisp_export::manifest::Bounds::of(&data.positions);
+            let mut attrs = vec!["position", "color"];
+            for (name, present) in [
+                ("velocity", data.velocities.is_some()),
+                ("id", data.ids.is_some()),
+                ("radius", data.radii.is_some()),
+                ("age", data.ages.is_some()),
+            ] {
+                if present {
+                    attrs.push(name);
+                }
+            }
+            frame_report.push(serde_json::json!({
+                "format": format, "file": path.file_name().map(|f| f.to_string_lossy().into_owned()),
+                "count": data.len(), "bounds": bounds, "attributes": attrs,
+            }));
+        }
+    }
+    if json {
+        let v = serde_json::json!({
+            "dir": dir, "scene": manifest.scene, "wisp_version": manifest.wisp_version,
+            "fps": manifest.fps, "frame_start": manifest.frame_start, "frame_end": manifest.frame_end,
+            "particle_count": manifest.particle_count, "fixed_count": manifest.fixed_count,
+            "groups": manifest.groups, "attributes": manifest.attributes,
+            "formats": manifest.formats, "bounds": manifest.bounds, "frame": frame_report,
+        });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).map_err(|e| CliError::internal(e.to_string()))?
+        );
+        return Ok(());
+    }
+    let fmt_bounds = |b: &Option<wisp_export::manifest::Bounds>| match b {
+        Some(b) => format!(
+            "[{:.3}, {:.3}, {:.3}] .. [{:.3}, {:.3}, {:.3}]",
+            b.min[0], b.min[1], b.min[2], b.max[0], b.max[1], b.max[2]
+        ),
+        None => "empty".to_string(),
+    };
+    println!("cache       {}", dir.display());
+    println!("scene       {} ({})", manifest.scene, manifest.scene_hash);
+    println!("written by  wisp {}", manifest.wisp_version);
+    println!(
+        "frames      {}..{} at {} fps ({:.2} s), {} substeps",
+        manifest.frame_start,
+        manifest.frame_end,
+        manifest.fps,
+        (manifest.frame_end - manifest.frame_start) as f32 / manifest.fps,
+        manifest.substeps
+    );
+    println!(
+        "particles   {}{}",
+        manifest.particle_count,
+        if manifest.fixed_count {
+            " (fixed count)"
+        } else {
+            " (varying)"
+        }
+    );
+    for g in &manifest.groups {
+        println!(
+            "  group     {} (ids {}..{})",
+            g.name,
+            g.first,
+            g.first as u64 + g.count as u64
+        );
+    }
+    let attrs: Vec<String> = manifest
+        .attributes
+        .iter()
+        .map(|a| match &a.encoding {
+            Some(enc) => format!("{} {} ({enc})", a.name, a.ty),
+            None => format!("{} {}", a.name, a.ty),
+        })
+        .collect();
+    println!("attributes  {}", attrs.join(", "));
+    for (name, f) in &manifest.formats {
+        println!("format      {name}: {}", f.pattern);
+    }
+    println!("bounds      {}", fmt_bounds(&manifest.bounds));
+    for r in frame_report {
+        println!(
+            "frame {}    {}: {} particles, bounds {}, attributes {}",
+            frame.unwrap_or(0),
+            r["file"].as_str().unwrap_or(""),
+            r["count"],
+            serde_json::to_string(&r["bounds"]).unwrap_or_default(),
+            serde_json::to_string(&r["attributes"]).unwrap_or_default()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,53 @@
+//! Errors of the command line, sorted into the user's and ours.
+
+use std::fmt;
+
+/// Whose fault: decides the exit code.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// Bad input: exit 2.
+    User,
+    /// A bug or an environment failure: exit 1.
+    Internal,
+}
+
+/// A one-line error for the terminal.
+#[derive(Debug)]
+pub struct CliError {
+    kind: Kind,
+    message: String,
+}
+
+impl CliError {
+    /// Bad input.
+    pub fn user(message: impl Into<String>) -> Self {
+        Self {
+            kind: Kind::User,
+            message: message.into(),
+        }
+    }
+
+    /// Our fault or the machine's.
+    pub fn internal(message: impl Into<String>) -> Self {
+        Self {
+            kind: Kind::Internal,
+            message: message.into(),
+        }
+    }
+
+    /// 2 for user errors, 1 otherwise.
+    pub fn exit_code(&self) -> u8 {
+        match self.kind {
+            Kind::User => 2,
+            Kind::Internal => 1,
+        }
+    }
+}
+
+impl fmt::Display for CliError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        // Keep it to one line whatever the source said.
+        let one_line = self.message.replace('\n', " ");
+        f.write_str(one_line.trim())
+    }
+}

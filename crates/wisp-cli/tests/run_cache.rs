@@ -1,0 +1,149 @@
+//! `wisp run` end to end: determinism across thread counts and runs, the
+//! Khronos glTF-Validator on every frame, and the sample's keyframe landing.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn wisp(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_wisp"))
+        .args(args)
+        .output()
+        .expect("run wisp")
+}
+
+fn run_sample(out: &Path, threads: &str, formats: &str) {
+    let scene = root().join("samples/drift_and_return.json");
+    let o = wisp(&[
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--threads",
+        threads,
+        "--format",
+        formats,
+        "--quiet",
+    ]);
+    assert!(
+        o.status.success(),
+        "wisp run failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// Every file of a cache, by name, with its bytes.
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            (
+                e.file_name().into_string().unwrap(),
+                std::fs::read(e.path()).unwrap(),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn caches_are_byte_identical_for_any_thread_count_and_across_runs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut reference: Option<Vec<(String, Vec<u8>)>> = None;
+    for (i, threads) in ["1", "2", "8", "2"].iter().enumerate() {
+        let out = tmp.path().join(format!("cache{i}"));
+        run_sample(&out, threads, "glb,ply");
+        let got = files(&out);
+        assert!(got.len() > 145 * 2, "only {} files", got.len());
+        match &reference {
+            None => reference = Some(got),
+            Some(r) => {
+                assert_eq!(r.len(), got.len());
+                for ((na, a), (nb, b)) in r.iter().zip(&got) {
+                    assert_eq!(na, nb);
+                    assert!(a == b, "{na} differs with --threads {threads}");
+                }
+            }
+        }
+        // Nothing but the cache itself was left beside it.
+        let siblings: Vec<_> = std::fs::read_dir(tmp.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(siblings.len(), i + 1, "{siblings:?}");
+    }
+}
+
+#[test]
+fn sample_returns_home_exactly_and_every_glb_passes_the_khronos_validator() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("drift");
+    run_sample(&out, "2", "glb");
+
+    // The position keyframe ends at t = 3 s = frame 73 with target "initial".
+    let first = wisp_export::read_glb_frame(&out.join("frame_0001.glb")).unwrap();
+    let landed = wisp_export::read_glb_frame(&out.join("frame_0073.glb")).unwrap();
+    let drifted = wisp_export::read_glb_frame(&out.join("frame_0037.glb")).unwrap();
+    let max_err = first
+        .positions
+        .iter()
+        .zip(&landed.positions)
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0f32, f32::max);
+    assert!(max_err < 1e-4, "landing error {max_err} m");
+    let mean_drift = first
+        .positions
+        .iter()
+        .zip(&drifted.positions)
+        .map(|(a, b)| a.distance(*b))
+        .sum::<f32>()
+        / first.positions.len() as f32;
+    assert!(
+        mean_drift > 0.3,
+        "the wind should have blown the ball apart (mean drift {mean_drift} m)"
+    );
+    // Held until 4 s (frame 97), then released.
+    let held = wisp_export::read_glb_frame(&out.join("frame_0097.glb")).unwrap();
+    assert_eq!(held.positions, landed.positions);
+    let released = wisp_export::read_glb_frame(&out.join("frame_0110.glb")).unwrap();
+    assert_ne!(released.positions, landed.positions);
+
+    let validator = root().join("tools/validate-gltf.js");
+    assert!(
+        root().join("tools/node_modules/gltf-validator").exists(),
+        "the glTF-Validator is not installed: run scripts/install-test-tools.sh (scripts/test.sh does)"
+    );
+    let mut glbs: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "glb"))
+        .map(|p| p.to_string_lossy().into_owned())
+        .collect();
+    glbs.sort();
+    assert_eq!(glbs.len(), 145);
+    let o = Command::new("node")
+        .arg(&validator)
+        .args(&glbs)
+        .output()
+        .expect("run node");
+    let report = String::from_utf8_lossy(&o.stdout);
+    let mut checked = 0;
+    for line in report.lines() {
+        let v: serde_json::Value = serde_json::from_str(line).expect("validator JSON line");
+        assert_eq!(v["errors"], 0, "{line}");
+        assert_eq!(v["warnings"], 0, "{line}");
+        checked += 1;
+    }
+    assert_eq!(
+        checked,
+        145,
+        "validator stderr: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(o.status.success());
+}
