@@ -72,6 +72,16 @@ def parse_args(argv):
     return args
 
 
+def _script_args():
+    """sys.argv minus the program: Blender's whole command line under blender (parse_args
+    keeps what follows "--"), the script's arguments under python."""
+    if "--" in sys.argv:
+        return sys.argv
+    if sys.argv and sys.argv[0].endswith(".py"):
+        return sys.argv[1:]
+    return []
+
+
 def _look_at(obj, target):
     from mathutils import Vector
 
@@ -142,7 +152,7 @@ def setup_render(scene, width, height, samples, denoise):
 
 def main(argv=None):
     """Render the frames; returns the process exit code."""
-    args = parse_args(sys.argv[1:] if argv is None else argv)
+    args = parse_args(_script_args() if argv is None else argv)
     addon = _addon_after_reset()
     try:
         return _render(addon, args)

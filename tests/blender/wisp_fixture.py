@@ -6,7 +6,7 @@ plain Python, in Blender's Python and in a bpy venv.
 
 Command line (makes the caches the in-Blender tests use):
 
-    python wisp_fixture.py OUT_DIR --kind anim|shape [--id-encoding f32|u16x2]
+    python wisp_fixture.py OUT_DIR --kind anim|shape [--id-encoding f32|u16x2] [--vdb]
 """
 
 from __future__ import annotations
@@ -237,11 +237,39 @@ def shape_frames(n_frames: int = 2) -> List[dict]:
     return frames
 
 
+def add_density_vdbs(cache_dir: str, voxel: float = 0.05) -> None:
+    """Give a cache VDB density grids (``density_%04d.vdb``, a float grid named ``density``)
+    and list them in its manifest as ``formats.vdb.density``. Needs pyopenvdb.
+
+    Each frame's grid is a small block of voxels whose z index is the frame number, so a
+    test can tell which file a frame shows.
+    """
+    import pyopenvdb as vdb  # Debian's python3-openvdb; only the system Python has it
+
+    path = os.path.join(cache_dir, "manifest.json")
+    with open(path, encoding="utf-8") as fh:
+        manifest = json.load(fh)
+    for entry in manifest["frames"]:
+        grid = vdb.FloatGrid()
+        grid.name = "density"
+        grid.gridClass = vdb.GridClass.FOG_VOLUME
+        grid.transform = vdb.createLinearTransform(voxelSize=voxel)
+        acc = grid.getAccessor()
+        for i in range(-3, 4):
+            for j in range(17, 23):
+                acc.setValueOn((i, j, entry["frame"]), 1.0)
+        vdb.write(os.path.join(cache_dir, "density_%04d.vdb" % entry["frame"]), grids=[grid])
+    manifest["formats"]["vdb"] = {"density": "density_%04d.vdb"}
+    with open(path, "w", encoding="utf-8") as fh:
+        json.dump(manifest, fh, indent=2)
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out")
     parser.add_argument("--kind", choices=("anim", "shape"), default="anim")
     parser.add_argument("--id-encoding", choices=("f32", "u16x2"), default="f32")
+    parser.add_argument("--vdb", action="store_true", help="add VDB density grids (needs pyopenvdb)")
     args = parser.parse_args(argv)
     if args.kind == "anim":
         # u16x2 caches are the > 2^24 particle case: offset the ids so both halves are used.
@@ -250,6 +278,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     else:
         frames = shape_frames()
     write_cache(args.out, frames, id_encoding=args.id_encoding)
+    if args.vdb:
+        add_density_vdbs(args.out)
     print(args.out)
     return 0
 
