@@ -213,18 +213,28 @@ impl Font {
                 lookups.sort_unstable();
                 lookups.dedup();
                 for li in lookups {
-                    let Some(lookup) = gpos.lookups.get(li) else { continue };
+                    let Some(lookup) = gpos.lookups.get(li) else {
+                        continue;
+                    };
                     for sub in lookup.subtables.into_iter::<PositioningSubtable>() {
-                        let PositioningSubtable::Pair(pair) = sub else { continue };
+                        let PositioningSubtable::Pair(pair) = sub else {
+                            continue;
+                        };
                         let adj = match pair {
                             PairAdjustment::Format1 { coverage, sets } => coverage
                                 .get(left)
                                 .and_then(|i| sets.get(i))
                                 .and_then(|set| set.get(right))
                                 .map(|(a, _)| a.x_advance),
-                            PairAdjustment::Format2 { coverage, classes, matrix } => {
+                            PairAdjustment::Format2 {
+                                coverage,
+                                classes,
+                                matrix,
+                            } => {
                                 if coverage.contains(left) {
-                                    matrix.get((classes.0.get(left), classes.1.get(right))).map(|(a, _)| a.x_advance)
+                                    matrix
+                                        .get((classes.0.get(left), classes.1.get(right)))
+                                        .map(|(a, _)| a.x_advance)
                                 } else {
                                     None
                                 }
