@@ -290,11 +290,28 @@ impl EncoderRegistry {
 
 /// Writes `bytes` to `dir/name` and reports it.
 pub(crate) fn write_file(dir: &Path, name: &str, bytes: &[u8]) -> Result<FileInfo, ExportError> {
+    write_file_parts(dir, name, &[bytes])
+}
+
+/// Writes the concatenation of `parts` to `dir/name` and reports it.
+pub(crate) fn write_file_parts(
+    dir: &Path,
+    name: &str,
+    parts: &[&[u8]],
+) -> Result<FileInfo, ExportError> {
+    use std::io::Write;
     let path = dir.join(name);
-    std::fs::write(&path, bytes).map_err(|e| ExportError::io(&path, e))?;
+    let write = || -> std::io::Result<()> {
+        let mut f = std::fs::File::create(&path)?;
+        for p in parts {
+            f.write_all(p)?;
+        }
+        Ok(())
+    };
+    write().map_err(|e| ExportError::io(&path, e))?;
     Ok(FileInfo {
         path,
-        bytes: bytes.len() as u64,
+        bytes: parts.iter().map(|p| p.len() as u64).sum(),
     })
 }
 

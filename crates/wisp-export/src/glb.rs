@@ -11,7 +11,8 @@ use serde::Serialize;
 use wisp_core::Frame;
 
 use crate::encoder::{
-    extend_f32_le, write_file, EncoderConfig, FileInfo, FrameEncoder, IdEncoding, F32_EXACT_IDS,
+    extend_f32_le, write_file_parts, EncoderConfig, FileInfo, FrameEncoder, IdEncoding,
+    F32_EXACT_IDS,
 };
 use crate::manifest::FormatEntry;
 use crate::{gltf_read, ExportError, FrameData};
@@ -49,7 +50,9 @@ impl GlbEncoder {
     /// [`ExportError::InvalidInput`] when the frame's slices differ in length,
     /// a position is not finite, or an id does not fit the id encoding.
     pub fn encode_to(&mut self, frame: &Frame<'_>, out: &mut Vec<u8>) -> Result<(), ExportError> {
-        encode_glb(frame, &self.config, &mut self.bin, out)
+        encode_glb(frame, &self.config, &mut self.bin, out)?;
+        out.extend_from_slice(&self.bin);
+        Ok(())
     }
 }
 
@@ -63,15 +66,10 @@ impl FrameEncoder for GlbEncoder {
     }
 
     fn encode(&mut self, frame: &Frame<'_>, dir: &Path) -> Result<Vec<FileInfo>, ExportError> {
-        let mut out = std::mem::take(&mut self.out);
-        let r = self.encode_to(frame, &mut out);
-        let r = r.and_then(|()| {
-            let name =
-                crate::manifest::expand_pattern(GLB_PATTERN, frame.number).unwrap_or_default();
-            write_file(dir, &name, &out)
-        });
-        self.out = out;
-        Ok(vec![r?])
+        encode_glb(frame, &self.config, &mut self.bin, &mut self.out)?;
+        let name = crate::manifest::expand_pattern(GLB_PATTERN, frame.number).unwrap_or_default();
+        // Head and BIN written one after the other: no copy of the big part.
+        Ok(vec![write_file_parts(dir, &name, &[&self.out, &self.bin])?])
     }
 }
 
@@ -181,24 +179,39 @@ pub(crate) fn check_lengths(frame: &Frame<'_>) -> Result<(), ExportError> {
 
 /// The min and max of the positions; an error naming the first non-finite one.
 pub(crate) fn position_bounds(frame: &Frame<'_>) -> Result<Option<(Vec3, Vec3)>, ExportError> {
-    if let Some(i) = frame.position.iter().position(|p| !p.is_finite()) {
+    if frame.position.is_empty() {
+        return Ok(None);
+    }
+    // One branch-free pass (it vectorises): `abs() <= MAX` is false for NaN and ±inf.
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    let mut finite = true;
+    for p in frame.position {
+        let p = p.to_array();
+        for k in 0..3 {
+            lo[k] = if p[k] < lo[k] { p[k] } else { lo[k] };
+            hi[k] = if p[k] > hi[k] { p[k] } else { hi[k] };
+            finite &= p[k].abs() <= f32::MAX;
+        }
+    }
+    if !finite {
+        let i = frame
+            .position
+            .iter()
+            .position(|p| !p.is_finite())
+            .unwrap_or(0);
         return Err(ExportError::InvalidInput(format!(
             "frame {}: particle {i} (id {}) has a non-finite position {}",
             frame.number,
             frame.id.get(i).copied().unwrap_or(0),
-            frame.position[i]
+            frame.position.get(i).copied().unwrap_or(Vec3::NAN)
         )));
     }
-    let Some(&first) = frame.position.first() else {
-        return Ok(None);
-    };
-    let (lo, hi) = frame
-        .position
-        .iter()
-        .fold((first, first), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
-    Ok(Some((lo, hi)))
+    Ok(Some((Vec3::from(lo), Vec3::from(hi))))
 }
 
+/// Encodes `frame`: the BIN chunk's content into `bin`, everything before it
+/// (header, JSON chunk, BIN chunk header) into `out`; the file is `out ++ bin`.
 fn encode_glb(
     frame: &Frame<'_>,
     config: &EncoderConfig,
@@ -380,7 +393,7 @@ fn encode_glb(
         ))
     })?;
     out.clear();
-    out.reserve(total);
+    out.reserve(total - bin.len());
     out.extend_from_slice(b"glTF");
     out.extend_from_slice(&2u32.to_le_bytes());
     out.extend_from_slice(&total32.to_le_bytes());
@@ -390,7 +403,6 @@ fn encode_glb(
     if !bin.is_empty() {
         out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
         out.extend_from_slice(b"BIN\0");
-        out.extend_from_slice(bin);
     }
     Ok(())
 }

@@ -1,4 +1,4 @@
-//! PC2 point caches (`particles.pc2`) for fixed-count runs: what Blender's
+//! PC2 point caches for fixed-count runs: what Blender's
 //! Mesh Cache modifier (and 3ds Max / Maya point-cache tools) read onto a
 //! mesh with one vertex per particle.
 //!
@@ -10,8 +10,11 @@
 //! (1 for a whole run); Blender's modifier in Frame mode needs its
 //! `frame_start` set to match.
 //!
-//! One file for the whole run, streamed: the header is written with the
-//! first frame and its sample count patched in `finish`.
+//! One file for the whole run, `particles_from_0001.pc2`, named after its
+//! first frame (a shard of a run starting at frame 49 writes
+//! `particles_from_0049.pc2`); the manifest entry says `"single_file": true`.
+//! It is streamed: the header is written with the first frame and its sample
+//! count patched in `finish`.
 
 use std::fs::File;
 use std::io::{BufWriter, Seek, SeekFrom, Write};
@@ -23,8 +26,8 @@ use crate::encoder::{extend_f32_le, EncoderConfig, FileInfo, FrameEncoder};
 use crate::manifest::FormatEntry;
 use crate::ExportError;
 
-/// The file the `pc2` format writes.
-pub const PC2_FILE: &str = "particles.pc2";
+/// File pattern of the `pc2` format: `%04d` is the first frame of the file.
+pub const PC2_PATTERN: &str = "particles_from_%04d.pc2";
 
 /// The PC2 signature.
 pub const PC2_MAGIC: &[u8; 12] = b"POINTCACHE2\0";
@@ -81,7 +84,7 @@ impl Pc2Header {
     }
 }
 
-/// Writes `particles.pc2`.
+/// Writes one PC2 file for the run.
 #[derive(Debug)]
 pub struct Pc2Encoder {
     out: Option<(PathBuf, BufWriter<File>)>,
@@ -105,7 +108,7 @@ impl Pc2Encoder {
     }
 
     fn open(&mut self, dir: &Path, points: u32, start: u32) -> Result<(), ExportError> {
-        let path = dir.join(PC2_FILE);
+        let path = dir.join(format!("particles_from_{start:04}.pc2"));
         let file = File::create(&path).map_err(|e| ExportError::io(&path, e))?;
         let mut w = BufWriter::new(file);
         let header = Pc2Header {
@@ -127,7 +130,7 @@ impl FrameEncoder for Pc2Encoder {
     }
 
     fn manifest_entry(&self) -> FormatEntry {
-        let mut e = FormatEntry::new(PC2_FILE);
+        let mut e = FormatEntry::new(PC2_PATTERN);
         e.extra.insert("single_file".into(), true.into());
         e
     }
@@ -200,4 +203,78 @@ impl FrameEncoder for Pc2Encoder {
 /// Factory of format `pc2`.
 pub fn factory(config: &EncoderConfig) -> Result<Box<dyn FrameEncoder>, ExportError> {
     Ok(Box::new(Pc2Encoder::new(config)))
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use glam::Vec3;
+
+    use super::*;
+    use crate::vdb::test_support::{ball, config, unwritable_dir, Particles};
+
+    #[test]
+    fn header_and_positions_round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let frames: Vec<Particles> = (0..3)
+            .map(|k| Particles::new(ball(7, Vec3::new(k as f32, -1.0, 2.5), 0.5), 0.01))
+            .collect();
+        let mut enc = Pc2Encoder::new(&config(7, 3));
+        for (k, p) in frames.iter().enumerate() {
+            assert!(enc.encode(&p.frame(k as u32 + 1), dir.path()).unwrap().is_empty());
+        }
+        let files = enc.finish(dir.path()).unwrap();
+        assert_eq!(files.len(), 1);
+        let path = dir.path().join("particles_from_0001.pc2");
+        assert_eq!(files[0].path, path);
+        let b = std::fs::read(&path).unwrap();
+        assert_eq!(files[0].bytes, b.len() as u64);
+        assert_eq!(b.len(), PC2_HEADER_LEN + 3 * 7 * 12);
+        let h = Pc2Header::parse(&b).unwrap();
+        assert_eq!(h, Pc2Header { points: 7, start: 1.0, sampling: 1.0, samples: 3 });
+        assert_eq!(&b[..12], b"POINTCACHE2\0");
+        let data: Vec<f32> = b[PC2_HEADER_LEN..]
+            .chunks(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        let want: Vec<f32> = frames.iter().flat_map(|p| p.position.iter().flat_map(|v| v.to_array())).collect();
+        assert_eq!(data, want);
+        assert_eq!(Pc2Header::parse(&h.to_bytes()), Some(h));
+        assert_eq!(Pc2Header::parse(&b[..20]), None);
+    }
+
+    #[test]
+    fn changing_particle_count_or_order_is_an_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let a = Particles::new(ball(5, Vec3::ZERO, 1.0), 0.1);
+        let b = Particles::new(ball(4, Vec3::ZERO, 1.0), 0.1);
+        let mut enc = Pc2Encoder::new(&config(5, 3));
+        enc.encode(&a.frame(1), dir.path()).unwrap();
+        let err = enc.encode(&b.frame(2), dir.path()).unwrap_err();
+        assert!(err.to_string().contains("frame 2 has 4 particles, frame 1 had 5"), "{err}");
+        let mut c = Particles::new(ball(5, Vec3::ZERO, 1.0), 0.1);
+        c.id.swap(0, 1);
+        let err = enc.encode(&c.frame(2), dir.path()).unwrap_err();
+        assert!(err.to_string().contains("same order"), "{err}");
+    }
+
+    #[test]
+    fn no_frames_gives_an_empty_valid_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut enc = Pc2Encoder::new(&config(5, 1));
+        let files = enc.finish(dir.path()).unwrap();
+        let b = std::fs::read(&files[0].path).unwrap();
+        assert_eq!(Pc2Header::parse(&b), Some(Pc2Header { points: 0, start: 1.0, sampling: 1.0, samples: 0 }));
+    }
+
+    #[test]
+    fn unwritable_folder_is_an_error() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = unwritable_dir(tmp.path());
+        let p = Particles::new(ball(5, Vec3::ZERO, 1.0), 0.1);
+        let mut enc = Pc2Encoder::new(&config(5, 1));
+        let err = enc.encode(&p.frame(1), &dir).unwrap_err();
+        assert!(matches!(err, ExportError::Io { .. }), "{err}");
+        assert!(enc.finish(&dir).is_err());
+    }
 }

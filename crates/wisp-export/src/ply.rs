@@ -126,15 +126,30 @@ fn write_row(frame: &Frame<'_>, a: Attributes, i: usize, dst: &mut [u8]) {
     }
 }
 
-/// A linear channel in [0, 1] (clamped; NaN gives 0) as 8-bit sRGB.
+/// A linear channel in [0, 1] (clamped; NaN gives 0) as the nearest 8-bit
+/// sRGB code.
+///
+/// Found by binary search over the 255 linear values halfway between codes
+/// (computed once in f64), which is exact and much cheaper than `powf`.
 pub fn linear_to_srgb8(c: f32) -> u8 {
-    let c = if c.is_nan() { 0.0 } else { c.clamp(0.0, 1.0) };
-    let s = if c <= 0.003_130_8 {
-        12.92 * c
-    } else {
-        1.055 * c.powf(1.0 / 2.4) - 0.055
-    };
-    unit_to_u8(s)
+    static THRESHOLDS: std::sync::OnceLock<[f32; 255]> = std::sync::OnceLock::new();
+    let t = THRESHOLDS.get_or_init(|| {
+        let mut t = [0f32; 255];
+        for (k, v) in t.iter_mut().enumerate() {
+            let s = (k as f64 + 0.5) / 255.0;
+            *v = if s <= 0.040_45 {
+                s / 12.92
+            } else {
+                ((s + 0.055) / 1.055).powf(2.4)
+            } as f32;
+        }
+        t
+    });
+    if c.is_nan() {
+        return 0;
+    }
+    // Codes whose lower threshold is at or below c; partition_point is a binary search.
+    t.partition_point(|&x| x <= c) as u8
 }
 
 /// An 8-bit sRGB channel as linear, in [0, 1].

@@ -488,3 +488,295 @@ pub fn factory_blob(config: &EncoderConfig) -> Result<Box<dyn FrameEncoder>, Exp
 pub fn factory_smoke(config: &EncoderConfig) -> Result<Box<dyn FrameEncoder>, ExportError> {
     factory_for(PovStyle::Smoke, config)
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use std::path::Path;
+    use std::process::Command;
+
+    use glam::Vec3;
+
+    use super::*;
+    use crate::vdb::test_support::{ball, config, unwritable_dir, Particles};
+
+    /// An 8-bit RGB picture.
+    struct Picture {
+        w: usize,
+        h: usize,
+        rgb: Vec<u8>,
+    }
+
+    impl Picture {
+        fn at(&self, x: usize, y: usize) -> [u8; 3] {
+            let i = 3 * (y * self.w + x);
+            [self.rgb[i], self.rgb[i + 1], self.rgb[i + 2]]
+        }
+    }
+
+    /// Binary PPM (P6, 8 bit), what `+FP` writes.
+    fn read_ppm(path: &Path) -> Picture {
+        let b = std::fs::read(path).unwrap();
+        let mut fields = Vec::new();
+        let mut i = 0;
+        while fields.len() < 4 {
+            while b[i].is_ascii_whitespace() {
+                i += 1;
+            }
+            if b[i] == b'#' {
+                while b[i] != b'\n' {
+                    i += 1;
+                }
+                continue;
+            }
+            let s = i;
+            while !b[i].is_ascii_whitespace() {
+                i += 1;
+            }
+            fields.push(String::from_utf8_lossy(&b[s..i]).into_owned());
+        }
+        assert_eq!(fields[0], "P6");
+        assert_eq!(fields[3], "255");
+        let (w, h): (usize, usize) = (fields[1].parse().unwrap(), fields[2].parse().unwrap());
+        let rgb = b[i + 1..].to_vec();
+        assert_eq!(rgb.len(), w * h * 3);
+        Picture { w, h, rgb }
+    }
+
+    /// Renders `scene` inside `dir` (POV-Ray reads only from the current
+    /// folder) as the brief's `povray +I.. +O.. +W160 +H120 -D`, in PPM.
+    fn render(dir: &Path, scene: &str, w: usize, h: usize) -> Picture {
+        let out = Command::new("povray")
+            .current_dir(dir)
+            .args([
+                format!("+I{scene}"),
+                "+Oout.ppm".into(),
+                format!("+W{w}"),
+                format!("+H{h}"),
+                "-D".into(),
+                "+FP".into(),
+            ])
+            .output()
+            .unwrap_or_else(|e| panic!("povray not runnable ({e}): run scripts/install-vdb-deps.sh"));
+        assert!(
+            out.status.success(),
+            "povray failed on {scene}:\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        read_ppm(&dir.join("out.ppm"))
+    }
+
+    /// Pixel of wisp-space point `p` seen by the camera `scene_header` sets
+    /// up for box `lo..hi`, replicating POV-Ray's perspective camera.
+    fn project(p: Vec3, lo: Vec3, hi: Vec3, o: &PovOptions, w: usize, h: usize) -> (f32, f32) {
+        let c = (lo + hi) * 0.5;
+        let r = ((hi - lo).length() * 0.5).max(1e-3);
+        let aspect = w as f64 / h as f64;
+        let tan_h = (o.fov_degrees.to_radians() * 0.5).tan();
+        let half = tan_h.atan().min((tan_h / aspect).atan());
+        let dist = (f64::from(r) / half.sin() * 1.05) as f32;
+        let eye = c + Vec3::new(0.0, 0.25, 1.0).normalize() * dist;
+        let to_pov = |v: Vec3| Vec3::new(v.x, v.y, -v.z);
+        let (eye, target, q) = (to_pov(eye), to_pov(c), to_pov(p));
+        let f = (target - eye).normalize();
+        let right = Vec3::Y.cross(f).normalize();
+        let up = f.cross(right);
+        let d = q - eye;
+        let dlen = 0.5 * aspect as f32 / tan_h as f32;
+        let a = d.dot(right) / d.dot(f) * dlen;
+        let b = d.dot(up) / d.dot(f) * dlen;
+        ((a / aspect as f32 + 0.5) * w as f32, (0.5 - b) * h as f32)
+    }
+
+    fn differs(a: [u8; 3], b: [u8; 3], by: i32) -> bool {
+        (0..3).any(|k| (i32::from(a[k]) - i32::from(b[k])).abs() > by)
+    }
+
+    /// Two separated balls of particles: a shape with known empty space.
+    fn two_balls() -> Particles {
+        let mut pos = ball(150, Vec3::new(-0.6, 0.5, 0.0), 0.18);
+        pos.extend(ball(150, Vec3::new(0.6, 0.5, 0.0), 0.18));
+        Particles::new(pos, 0.04)
+    }
+
+    fn encode_one(style: PovStyle, p: &Particles, dir: &Path) -> PovOptions {
+        let options = PovOptions { style, width: 160, height: 120, ..Default::default() };
+        let mut enc = PovEncoder::new(&config(p.position.len() as u32, 1), options.clone()).unwrap();
+        enc.encode(&p.frame(1), dir).unwrap();
+        enc.finish(dir).unwrap();
+        options
+    }
+
+    fn check_particles_picture(style: PovStyle) {
+        let dir = tempfile::tempdir().unwrap();
+        let p = two_balls();
+        let o = encode_one(style, &p, dir.path());
+        let pic = render(dir.path(), &format!("{}_0001.pov", style.prefix()), 160, 120);
+        let bg = pic.at(0, 0);
+        // Linear 0.02-0.03 is about 39-48 once POV-Ray applies the sRGB curve.
+        assert!(bg.iter().all(|&c| c < 60), "dark background expected, got {bg:?}");
+        let (lo, hi) = sphere_bounds(&p.frame(1)).unwrap();
+        let px: Vec<(f32, f32)> = p.position.iter().map(|&x| project(x, lo, hi, &o, 160, 120)).collect();
+        // Where the particles are: the projections of the ball centres are lit.
+        for c in [Vec3::new(-0.6, 0.5, 0.0), Vec3::new(0.6, 0.5, 0.0)] {
+            let (x, y) = project(c, lo, hi, &o, 160, 120);
+            let v = pic.at(x as usize, y as usize);
+            assert!(differs(v, bg, 30), "{style:?}: pixel ({x}, {y}) is background {v:?}");
+        }
+        // Far from every particle's projection, the background is untouched.
+        let spread = 0.04 * 2.0 / ((hi - lo).length() * 0.5) * 60.0 + 6.0;
+        let mut far = 0;
+        for y in 0..pic.h {
+            for x in 0..pic.w {
+                let near = px.iter().any(|&(u, v)| {
+                    ((u - x as f32).powi(2) + (v - y as f32).powi(2)).sqrt() < spread
+                });
+                if !near {
+                    far += 1;
+                    assert_eq!(pic.at(x, y), bg, "{style:?}: pixel ({x}, {y}) far from particles");
+                }
+            }
+        }
+        assert!(far > pic.w * pic.h / 3, "most of the picture is away from the balls: {far}");
+        // The gap between the balls is background too.
+        let (gx, gy) = project(Vec3::new(0.0, 0.5, 0.0), lo, hi, &o, 160, 120);
+        assert_eq!(pic.at(gx as usize, gy as usize), bg);
+    }
+
+    #[test]
+    fn spheres_render_where_the_particles_are() {
+        check_particles_picture(PovStyle::Spheres);
+    }
+
+    #[test]
+    fn blobs_render_where_the_particles_are() {
+        check_particles_picture(PovStyle::Blobs);
+    }
+
+    #[test]
+    fn smoke_renders_inside_its_box_only() {
+        let dir = tempfile::tempdir().unwrap();
+        let center = Vec3::new(0.2, 1.0, -0.3);
+        let p = Particles::new(ball(400, center, 0.3), 0.06);
+        let o = encode_one(PovStyle::Smoke, &p, dir.path());
+        let df3 = std::fs::read(dir.path().join("pov_smoke_0001.df3")).unwrap();
+        let dims: Vec<usize> = (0..3).map(|i| usize::from(u16::from_be_bytes([df3[2 * i], df3[2 * i + 1]]))).collect();
+        assert_eq!(df3.len(), 6 + 2 * dims.iter().product::<usize>());
+        assert!(df3[6..].chunks(2).any(|c| c == [0xff, 0xff]), "peak voxel at 65535");
+
+        let pic = render(dir.path(), "pov_smoke_0001.pov", 160, 120);
+        let bg = pic.at(0, 0);
+        let (x, y) = project(center, center - 0.36, center + 0.36, &o, 160, 120);
+        // The smoke box is the grid's box, not the particle box; the ball's
+        // centre still projects near the picture's centre.
+        assert!((x - 80.0).abs() < 8.0 && (y - 60.0).abs() < 8.0, "({x}, {y})");
+        let v = pic.at(80, 60);
+        assert!(differs(v, bg, 20), "smoke centre {v:?} vs background {bg:?}");
+        for (cx, cy) in [(0, 0), (159, 0), (0, 119), (159, 119), (2, 60), (157, 60)] {
+            assert_eq!(pic.at(cx, cy), bg, "({cx}, {cy}) outside the smoke");
+        }
+    }
+
+    #[test]
+    fn sequence_ini_renders_every_frame() {
+        let dir = tempfile::tempdir().unwrap();
+        let a = Particles::new(ball(50, Vec3::ZERO, 0.2), 0.03);
+        let b = Particles::new(ball(50, Vec3::new(0.3, 0.1, 0.0), 0.2), 0.03);
+        let mut enc = PovEncoder::new(&config(50, 2), PovOptions::default()).unwrap();
+        enc.encode(&a.frame(1), dir.path()).unwrap();
+        enc.encode(&b.frame(2), dir.path()).unwrap();
+        let files = enc.finish(dir.path()).unwrap();
+        assert_eq!(files.len(), 2);
+        let ini = std::fs::read_to_string(dir.path().join("pov_sequence.ini")).unwrap();
+        assert!(ini.contains("Initial_Frame=1\nFinal_Frame=2\n"), "{ini}");
+        let out = Command::new("povray")
+            .current_dir(dir.path())
+            .args(["pov_sequence.ini", "+W64", "+H48", "+FP", "-A"])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let mut rendered: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with("pov_render_"))
+            .collect();
+        rendered.sort();
+        assert_eq!(rendered, ["pov_render_1.ppm", "pov_render_2.ppm"]);
+        // Different frames, different pictures.
+        let (p1, p2) = (
+            read_ppm(&dir.path().join(&rendered[0])),
+            read_ppm(&dir.path().join(&rendered[1])),
+        );
+        assert_ne!(p1.rgb, p2.rgb);
+    }
+
+    #[test]
+    fn scene_text_is_deterministic_and_mirrors_z() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = Particles::new(vec![Vec3::new(0.25, 0.5, 2.0)], 0.125);
+        let mut enc = PovEncoder::new(&config(1, 1), PovOptions::default()).unwrap();
+        enc.encode(&p.frame(1), dir.path()).unwrap();
+        let inc = std::fs::read_to_string(dir.path().join("pov_0001.inc")).unwrap();
+        let c = p.color[0];
+        let want = format!(
+            "  sphere {{ <0.25, 0.5, -2>, 0.125 texture {{ pigment {{ rgbt <{}, {}, {}, 0> }} finish {{ Wisp_Finish }} }} }}\n",
+            c.x, c.y, c.z
+        );
+        assert!(inc.contains(&want), "{inc}");
+        assert!(inc.contains("#declare Wisp_Count = 1;"));
+        let scene = std::fs::read_to_string(dir.path().join("pov_0001.pov")).unwrap();
+        assert!(scene.contains("#include \"pov_0001.inc\""));
+        let again = tempfile::tempdir().unwrap();
+        let mut enc = PovEncoder::new(&config(1, 1), PovOptions::default()).unwrap();
+        enc.encode(&p.frame(1), again.path()).unwrap();
+        assert_eq!(scene, std::fs::read_to_string(again.path().join("pov_0001.pov")).unwrap());
+    }
+
+    #[test]
+    fn df3_layout_is_x_fastest_with_z_reversed() {
+        let g = SparseDensity {
+            voxel_size: 0.1,
+            ijk: vec![[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]],
+            values: vec![4.0, 1.0, 2.0, 3.0],
+        };
+        let b = df3_bytes(&g, [0, 0, 0], [1, 1, 1], 4.0).unwrap();
+        assert_eq!(&b[..6], &[0, 2, 0, 2, 0, 2]);
+        let v: Vec<u16> = b[6..].chunks(2).map(|c| u16::from_be_bytes([c[0], c[1]])).collect();
+        // POV layer 0 is wisp k = 1 (z mirrored), then k = 0.
+        assert_eq!(v, [49151, 0, 0, 0, 65535, 16384, 32768, 0]);
+    }
+
+    #[test]
+    fn empty_frames_and_bad_input() {
+        let dir = tempfile::tempdir().unwrap();
+        let empty = Particles::new(Vec::new(), 0.1);
+        for style in [PovStyle::Spheres, PovStyle::Smoke] {
+            let mut enc = PovEncoder::new(&config(0, 1), PovOptions { style, ..Default::default() }).unwrap();
+            enc.encode(&empty.frame(1), dir.path()).unwrap();
+            enc.finish(dir.path()).unwrap();
+            // An empty frame still parses and renders (the background only).
+            let pic = render(dir.path(), &format!("{}_0001.pov", style.prefix()), 32, 24);
+            assert!(pic.rgb.chunks(3).all(|c| c == &pic.rgb[..3]));
+        }
+        let mut bad = Particles::new(vec![Vec3::ZERO, Vec3::new(f32::INFINITY, 0.0, 0.0)], 0.1);
+        bad.radius[0] = 0.2;
+        let mut enc = PovEncoder::new(&config(2, 1), PovOptions::default()).unwrap();
+        let err = enc.encode(&bad.frame(1), dir.path()).unwrap_err();
+        assert!(err.to_string().contains("particle 1"), "{err}");
+        let err = PovEncoder::new(&config(2, 1), PovOptions { blob_threshold: 1.0, ..Default::default() }).unwrap_err();
+        assert!(err.to_string().contains("threshold"), "{err}");
+    }
+
+    #[test]
+    fn unwritable_folder_is_an_error() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = unwritable_dir(tmp.path());
+        let p = two_balls();
+        for style in [PovStyle::Spheres, PovStyle::Smoke] {
+            let mut enc = PovEncoder::new(&config(300, 1), PovOptions { style, ..Default::default() }).unwrap();
+            let err = enc.encode(&p.frame(1), &dir).unwrap_err();
+            assert!(matches!(err, ExportError::Io { .. }), "{err}");
+            assert!(enc.finish(&dir).is_err());
+        }
+    }
+}

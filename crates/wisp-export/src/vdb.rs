@@ -706,3 +706,266 @@ mod tests {
         assert_eq!(auto_voxel_size(&[Vec3::ONE], &[0.0], &DensityOptions::default()), 0.01);
     }
 }
+
+/// Frames and configurations for the encoders' tests.
+#[cfg(test)]
+pub(crate) mod test_support {
+    use glam::{Vec3, Vec4};
+    use wisp_core::Frame;
+
+    use crate::encoder::{Attributes, EncoderConfig, IdEncoding, RunInfo};
+    use crate::manifest::Group;
+
+    /// Owned particle arrays that lend themselves out as a [`Frame`].
+    pub(crate) struct Particles {
+        pub position: Vec<Vec3>,
+        pub velocity: Vec<Vec3>,
+        pub color: Vec<Vec4>,
+        pub radius: Vec<f32>,
+        pub id: Vec<u32>,
+        pub age: Vec<f32>,
+    }
+
+    impl Particles {
+        /// `position` with the given radius and varied, known other attributes.
+        pub(crate) fn new(position: Vec<Vec3>, radius: f32) -> Self {
+            let n = position.len();
+            let f = |i: usize, k: usize| ((i * 31 + k * 17) % 97) as f32 / 97.0;
+            Self {
+                velocity: (0..n).map(|i| Vec3::new(f(i, 0) - 0.5, f(i, 1), -f(i, 2))).collect(),
+                color: (0..n).map(|i| Vec4::new(0.5 + 0.5 * f(i, 3), 0.8, 0.3 + 0.7 * f(i, 4), 1.0)).collect(),
+                radius: vec![radius; n],
+                id: (0..n as u32).collect(),
+                age: (0..n).map(|i| f(i, 5) * 3.0).collect(),
+                position,
+            }
+        }
+
+        pub(crate) fn frame(&self, number: u32) -> Frame<'_> {
+            Frame {
+                number,
+                time: (number - 1) as f32 / 24.0,
+                position: &self.position,
+                velocity: &self.velocity,
+                color: &self.color,
+                radius: &self.radius,
+                id: &self.id,
+                age: &self.age,
+            }
+        }
+    }
+
+    /// `n` points filling a ball (deterministic, roughly uniform).
+    pub(crate) fn ball(n: usize, center: Vec3, radius: f32) -> Vec<Vec3> {
+        (0..n)
+            .map(|i| {
+                let t = (i as f32 + 0.5) / n as f32;
+                let phi = i as f32 * 2.399_963;
+                let y = 1.0 - 2.0 * t;
+                let r = (1.0 - y * y).max(0.0).sqrt();
+                let s = radius * (((i * 37) % 101) as f32 / 101.0 + 0.005).cbrt();
+                center + Vec3::new(r * phi.cos(), y, r * phi.sin()) * s
+            })
+            .collect()
+    }
+
+    pub(crate) fn config(count: u32, frames: u32) -> EncoderConfig {
+        EncoderConfig {
+            attributes: Attributes::ALL,
+            id_encoding: IdEncoding::F32,
+            run: RunInfo {
+                scene: "test.json".into(),
+                scene_hash: "sha256:00".into(),
+                seed: 1,
+                fps: 24.0,
+                substeps: 1,
+                frame_start: 1,
+                frame_end: frames,
+                groups: vec![Group {
+                    name: "smoke".into(),
+                    first: 0,
+                    count,
+                }],
+                wisp_version: "0.1.0".into(),
+            },
+        }
+    }
+
+    /// A path that cannot be created even by root: under a regular file.
+    pub(crate) fn unwritable_dir(tmp: &std::path::Path) -> std::path::PathBuf {
+        let file = tmp.join("plain_file");
+        std::fs::write(&file, b"x").ok();
+        file.join("cache")
+    }
+
+    /// Debian's pyopenvdb through the system interpreter (a pyenv or venv
+    /// `python3` first on PATH does not see it); panics with the fix if absent.
+    pub(crate) fn pyopenvdb(script: &str, args: &[&std::path::Path]) -> String {
+        use std::process::Command;
+        let python = ["/usr/bin/python3", "python3"]
+            .into_iter()
+            .find(|p| {
+                Command::new(p)
+                    .args(["-c", "import pyopenvdb"])
+                    .output()
+                    .is_ok_and(|o| o.status.success())
+            })
+            .unwrap_or_else(|| {
+                panic!("pyopenvdb not importable: run scripts/install-vdb-deps.sh (python3-openvdb)")
+            });
+        let out = Command::new(python)
+            .arg("-c")
+            .arg(script)
+            .args(args)
+            .output()
+            .unwrap_or_else(|e| panic!("cannot run {python}: {e}"));
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    }
+}
+
+#[cfg(all(test, not(feature = "vdb")))]
+mod disabled_tests {
+    #![allow(clippy::unwrap_used)]
+    use super::test_support::config;
+
+    #[test]
+    fn vdb_without_the_feature_says_how_to_enable_it() {
+        let registry = crate::EncoderRegistry::builtin();
+        let err = registry.create("vdb", &config(10, 1)).err().unwrap();
+        let msg = err.to_string();
+        assert!(msg.contains("cargo build --features vdb"), "{msg}");
+        assert!(msg.contains("libopenvdb-dev"), "{msg}");
+    }
+}
+
+#[cfg(all(test, feature = "vdb"))]
+mod encoder_tests {
+    #![allow(clippy::unwrap_used)]
+    use glam::Vec3;
+
+    use super::test_support::{ball, config, pyopenvdb, unwritable_dir, Particles};
+    use super::*;
+    use crate::EncoderRegistry;
+
+    #[test]
+    fn points_read_back_with_every_attribute() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = Particles::new(ball(2000, Vec3::new(1.0, 2.0, -0.5), 0.4), 0.03);
+        let mut enc = EncoderRegistry::builtin().create("vdb", &config(2000, 1)).unwrap();
+        let files = enc.encode(&p.frame(1), dir.path()).unwrap();
+        let names: Vec<_> = files
+            .iter()
+            .map(|f| f.path.file_name().unwrap().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(names, ["points_0001.vdb", "density_0001.vdb"]);
+        assert!(files.iter().all(|f| f.bytes > 100));
+
+        let back = wisp_vdb_sys::read_points(&dir.path().join("points_0001.vdb"), Some("points")).unwrap();
+        assert_eq!(back.len(), 2000);
+        let ids = back.id.as_ref().unwrap();
+        let mut max_err = 0.0f32;
+        for (k, &id) in ids.iter().enumerate() {
+            let i = id as usize;
+            max_err = max_err.max((Vec3::from(back.position[k]) - p.position[i]).abs().max_element());
+            assert_eq!(back.velocity.as_ref().unwrap()[k], p.velocity[i].to_array());
+            let c = p.color[i];
+            assert_eq!(back.color.as_ref().unwrap()[k], [c.x, c.y, c.z]);
+            assert_eq!(back.alpha.as_ref().unwrap()[k], c.w);
+            assert_eq!(back.pscale.as_ref().unwrap()[k], p.radius[i]);
+            assert_eq!(back.age.as_ref().unwrap()[k], p.age[i]);
+        }
+        let mut sorted = ids.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, (0..2000).collect::<Vec<i32>>());
+        assert!(max_err < 1e-6, "position error {max_err}");
+    }
+
+    #[test]
+    fn density_total_and_bounds_in_pyopenvdb() {
+        let dir = tempfile::tempdir().unwrap();
+        let n = 3000;
+        let center = Vec3::new(-0.3, 1.2, 0.4);
+        let p = Particles::new(ball(n, center, 0.5), 0.04);
+        let mut enc = EncoderRegistry::builtin().create("vdb", &config(n as u32, 2)).unwrap();
+        enc.encode(&p.frame(1), dir.path()).unwrap();
+        // Frame 2: the cloud has spread; the voxel size must stay the same.
+        let spread = Particles::new(p.position.iter().map(|&x| center + (x - center) * 1.7).collect(), 0.04);
+        enc.encode(&spread.frame(2), dir.path()).unwrap();
+
+        let script = r#"
+import sys, pyopenvdb as vdb
+for path in sys.argv[1:]:
+    names = [g.name for g in vdb.readAllGridMetadata(path)]
+    g = vdb.read(path, "density")
+    total = sum(v.value * v.count for v in g.citerOnValues())
+    lo, hi = g.evalActiveVoxelBoundingBox()
+    print(",".join(names), type(g).__name__, g.gridClass.replace(" ", "_"), g.activeVoxelCount(),
+          repr(total), *lo, *hi, repr(g.transform.voxelSize()[0]))
+"#;
+        let d1 = dir.path().join("density_0001.vdb");
+        let d2 = dir.path().join("density_0002.vdb");
+        let out = pyopenvdb(script, &[&d1, &d2]);
+        let lines: Vec<Vec<&str>> = out.lines().map(|l| l.split_whitespace().collect()).collect();
+        assert_eq!(lines.len(), 2, "{out}");
+        let vs0: f64 = lines[0][11].parse().unwrap();
+        for (f, frame) in lines.iter().zip([&p, &spread]) {
+            assert_eq!(f[0], "density", "only the density grid: {out}");
+            assert_eq!(f[1], "FloatGrid");
+            assert_eq!(f[2], "fog_volume");
+            let vs: f64 = f[11].parse().unwrap();
+            assert_eq!(vs, vs0, "one voxel size for the sequence");
+            assert!((vs - 0.04 / MIN_SUPPORT_VOXELS).abs() < 1e-6, "auto voxel size {vs}");
+            let total: f64 = f[4].parse().unwrap();
+            let mass = total * vs.powi(3);
+            // Each splat is normalised on the lattice: only f32 rounding of
+            // the stored voxels separates the total from the count.
+            assert!(((mass - n as f64) / n as f64).abs() < 1e-5, "mass {mass} for {n} particles");
+            let lo: Vec<f64> = f[5..8].iter().map(|s| s.parse::<f64>().unwrap() * vs).collect();
+            let hi: Vec<f64> = f[8..11].iter().map(|s| s.parse::<f64>().unwrap() * vs).collect();
+            let (plo, phi) = frame.position.iter().fold(
+                (Vec3::INFINITY, Vec3::NEG_INFINITY),
+                |(a, b), &x| (a.min(x), b.max(x)),
+            );
+            for a in 0..3 {
+                let (pl, ph) = (f64::from(plo[a]), f64::from(phi[a]));
+                assert!(lo[a] <= pl && hi[a] >= ph, "axis {a}: voxels {lo:?}..{hi:?} vs particles {plo}..{phi}");
+                // ... and not much more: at most the splat radius plus a voxel.
+                assert!(lo[a] >= pl - 0.04 - vs && hi[a] <= ph + 0.04 + vs, "axis {a}: too wide");
+            }
+        }
+    }
+
+    #[test]
+    fn vdb_files_are_deterministic() {
+        let p = Particles::new(ball(1500, Vec3::ZERO, 0.3), 0.02);
+        let write = || {
+            let dir = tempfile::tempdir().unwrap();
+            let mut enc = EncoderRegistry::builtin().create("vdb", &config(1500, 1)).unwrap();
+            enc.encode(&p.frame(1), dir.path()).unwrap();
+            let pts = std::fs::read(dir.path().join("points_0001.vdb")).unwrap();
+            let den = std::fs::read(dir.path().join("density_0001.vdb")).unwrap();
+            (pts, den)
+        };
+        assert!(write() == write());
+    }
+
+    #[test]
+    fn unwritable_folder_is_an_error() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = unwritable_dir(tmp.path());
+        let p = Particles::new(ball(10, Vec3::ZERO, 0.3), 0.02);
+        let mut enc = EncoderRegistry::builtin().create("vdb", &config(10, 1)).unwrap();
+        let err = enc.encode(&p.frame(1), &dir).unwrap_err();
+        assert!(matches!(err, crate::ExportError::Io { .. }), "{err}");
+        assert!(err.to_string().contains("plain_file"), "{err}");
+    }
+
+    #[test]
+    fn ids_beyond_i32_are_refused_up_front() {
+        let mut c = config(10, 1);
+        c.run.groups[0].first = u32::MAX - 20;
+        let err = EncoderRegistry::builtin().create("vdb", &c).err().unwrap();
+        assert!(err.to_string().contains("32-bit"), "{err}");
+    }
+}
