@@ -52,7 +52,7 @@ _TYPE_WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}
 
 # A manifest pattern holds one integer conversion such as %04d; anything else is refused
 # before it is ever used with the % operator.
-_PATTERN_RE = re.compile(r"^[^%]*%0?\d*d[^%]*$")
+_PATTERN_RE = re.compile(r"^(?:[^%]|%%)*%0?\d*d(?:[^%]|%%)*$")
 
 
 class CacheError(Exception):

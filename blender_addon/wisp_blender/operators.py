@@ -14,7 +14,7 @@ class WISP_OT_import_cache(bpy.types.Operator, ImportHelper):
 
     bl_idname = "wisp.import_cache"
     bl_label = "Import wisp Cache"
-    bl_options = {"REGISTER", "UNDO", "PRESET"}
+    bl_options = {"REGISTER", "UNDO"}
 
     filename_ext = ".json"
     filter_glob: StringProperty(default="manifest.json;*.json", options={"HIDDEN"})

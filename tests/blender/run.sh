@@ -1,0 +1,119 @@
+#!/usr/bin/env bash
+# The Blender test suite: installs the three Blenders (scripts/blender/install.sh), then runs
+#   1. the bpy-free unit tests of the cache reader (pytest);
+#   2. the in-Blender tests on Debian's Blender 3.4, bpy 4.5 and bpy 5.0, on
+#      - a real cache made by `wisp run` from tests/blender/scenes/blender_small.json,
+#      - fixture caches (count changing halfway; both _ID encodings),
+#      - with VDB density grids when the system Python has pyopenvdb;
+#   3. installing the built zip (extension on 4.2+, legacy add-on on 3.4).
+# Fails if any of them fails.
+#
+# Environment:
+#   WISP_TOOLS                where install.sh keeps the venvs (default ~/.cache/wisp-tools)
+#   WISP_BIN                  the wisp binary (default: target/release/wisp, built if missing)
+#   WISP_BLENDER_NO_REAL=1    skip the real cache (fixtures only)
+#   WISP_BLENDER_TIMEOUT      seconds per Blender run (default 900)
+set -uo pipefail
+
+root="$(cd "$(dirname "$0")/../.." && pwd)"
+here="$root/tests/blender"
+tools="${WISP_TOOLS:-$HOME/.cache/wisp-tools}"
+limit="${WISP_BLENDER_TIMEOUT:-900}"
+cd "$root"
+
+bash "$root/scripts/blender/install.sh" || { echo "tests/blender/run.sh: install failed" >&2; exit 1; }
+
+work="$(mktemp -d "${TMPDIR:-/tmp}/wisp-blender-run.XXXXXX")"
+trap 'rm -rf "$work"' EXIT
+passed=0
+failed=0
+failures=()
+
+# step NAME CMD... : run one suite, count it.
+step() {
+    local name="$1"
+    shift
+    echo "== $name"
+    if "$@"; then
+        passed=$((passed + 1))
+    else
+        failed=$((failed + 1))
+        failures+=("$name")
+        echo "!! $name failed" >&2
+    fi
+}
+
+# --- 1. unit tests -------------------------------------------------------------------
+step "cache reader unit tests (pytest)" \
+    "$tools/py-tests/bin/python" -m pytest -q -p no:cacheprovider "$here/test_cache.py"
+
+# --- caches ---------------------------------------------------------------------------
+fixture_py="$tools/py-tests/bin/python"
+"$fixture_py" "$here/wisp_fixture.py" "$work/anim_f32" --kind anim >/dev/null
+"$fixture_py" "$here/wisp_fixture.py" "$work/anim_u16x2" --kind anim --id-encoding u16x2 >/dev/null
+caches=("$work/anim_f32" "$work/anim_u16x2")
+
+vdb_args=()
+if /usr/bin/python3 -c "import pyopenvdb, numpy" >/dev/null 2>&1; then
+    /usr/bin/python3 "$here/wisp_fixture.py" "$work/shape_vdb" --kind shape --vdb >/dev/null \
+        && vdb_args=(--vdb "$work/shape_vdb")
+else
+    echo "note: the system python3 has no pyopenvdb (Debian python3-openvdb): VDB smoke tests skip"
+fi
+
+if [ "${WISP_BLENDER_NO_REAL:-0}" != 1 ]; then
+    wisp="${WISP_BIN:-$root/target/release/wisp}"
+    if [ -z "${WISP_BIN:-}" ] && [ ! -x "$wisp" ]; then
+        echo "== building wisp (cargo build --release -p wisp-cli)"
+        cargo build --release -q -p wisp-cli || { failed=$((failed + 1)); failures+=("build wisp"); }
+    fi
+    if [ -x "$wisp" ]; then
+        if "$wisp" run "$here/scenes/blender_small.json" --out "$work/real" >"$work/wisp-run.log" 2>&1; then
+            caches=("$work/real" "${caches[@]}")
+        else
+            cat "$work/wisp-run.log" >&2
+            failed=$((failed + 1))
+            failures+=("wisp run tests/blender/scenes/blender_small.json")
+        fi
+    fi
+fi
+
+# --- 2. in-Blender tests ----------------------------------------------------------------
+blender_cmd() { # blender_cmd VERSION SCRIPT ARGS... : the script under that Blender
+    local version="$1" script="$2"
+    shift 2
+    if [ "$version" = 3.4 ]; then
+        timeout "$limit" blender -b --factory-startup --python-exit-code 1 -P "$script" -- "$@"
+    else
+        timeout "$limit" "$tools/bpy-$version/bin/python" "$script" "$@"
+    fi
+}
+
+for version in 3.4 4.5 5.0; do
+    for c in "${caches[@]}"; do
+        step "Blender $version: $(basename "$c")" \
+            blender_cmd "$version" "$here/test_in_blender.py" "$c" "${vdb_args[@]}"
+    done
+done
+
+# --- 3. the installable zip ---------------------------------------------------------------
+# install_check VERSION ZIP : install the zip into a scratch user folder, never the user's own.
+install_check() (
+    user="$work/user-$1"
+    mkdir -p "$user"
+    export BLENDER_USER_CONFIG="$user/config" BLENDER_USER_SCRIPTS="$user/scripts" \
+        BLENDER_USER_EXTENSIONS="$user/extensions" BLENDER_USER_DATAFILES="$user/datafiles" \
+        BLENDER_USER_RESOURCES="$user/resources"
+    blender_cmd "$1" "$here/test_install_zip.py" "$2"
+)
+
+zip="$(python3 "$root/scripts/blender/build_zip.py" --out "$work/dist")"
+for version in 3.4 4.5 5.0; do
+    step "Blender $version: install $(basename "$zip")" install_check "$version" "$zip"
+done
+
+echo "== Blender suites: $passed passed, $failed failed"
+for f in "${failures[@]}"; do
+    echo "   failed: $f"
+done
+[ "$failed" -eq 0 ]
