@@ -85,9 +85,10 @@ pub struct Samples {
 /// Implementations are immutable after construction and `Send + Sync`, so one
 /// shape can be shared (`Arc<dyn Shape>`) by the solver's threads.
 pub trait Shape: Send + Sync {
-    /// Whether `p` is inside (boundary points count as inside). For flat
-    /// shapes: on the plane (within 1e-6 of the shape's size) and inside the
-    /// 2D region; for surface meshes: within that tolerance of the surface.
+    /// Whether `p` is inside. Points within a tolerance of the boundary count
+    /// as inside (about 1e-6 of the shape's size and position, so that f32
+    /// rounding of a sample never puts it outside). For flat shapes: on the
+    /// plane and inside the 2D region; for surface meshes: on the surface.
     fn contains(&self, p: Vec3) -> bool;
 
     /// Signed distance to the boundary, metres, negative inside. Each shape

@@ -1,3 +1,4 @@
+//! Integration tests: morph shapes.
 use glam::{Vec2, Vec3};
 use std::sync::Arc;
 use wisp_shapes::{blend, Font, MorphShape, PlanarShape, Shape, TextOptions};

@@ -1,3 +1,4 @@
+//! Integration tests: polygon shapes.
 mod common;
 
 use common::{edge_distance, even_odd};

@@ -1,3 +1,4 @@
+//! Integration tests: sampling shapes.
 use glam::{Vec2, Vec3};
 use wisp_shapes::{
     ideal_spacing, min_pairwise_distance, Cuboid, Font, PlanarShape, Sampling, Shape, Sphere,

@@ -1,3 +1,4 @@
+//! Integration tests: text shapes.
 mod common;
 
 use common::{edge_distance, even_odd, even_odd_area};

@@ -1,0 +1,384 @@
+//! Integration tests: mesh shapes.
+use glam::Vec3;
+use std::f32::consts::TAU;
+use wisp_core::colliders::SolidSdf;
+use wisp_shapes::{Fill, MeshShape, Sampling, Shape, ShapeError, TriMesh};
+
+/// A unit cube centred at the origin, as OBJ quads. Two faces wind the wrong
+/// way: closedness and inside tests must not care.
+const CUBE_OBJ: &str = "mtllib cube.mtl
+v -0.5 -0.5 -0.5
+v 0.5 -0.5 -0.5
+v 0.5 0.5 -0.5
+v -0.5 0.5 -0.5
+v -0.5 -0.5 0.5
+v 0.5 -0.5 0.5
+v 0.5 0.5 0.5
+v -0.5 0.5 0.5
+f 1 4 3 2
+f 5 6 7 8
+f 1 2 6 5
+f 4 8 7 3
+f 1 5 8 4
+f 3 7 6 2
+";
+
+fn no_files(_: &str) -> Option<Vec<u8>> {
+    None
+}
+
+fn torus_obj(big: f32, small: f32, nu: usize, nv: usize) -> String {
+    let mut s = String::from("o torus\n");
+    for i in 0..nu {
+        for j in 0..nv {
+            let (u, v) = (TAU * i as f32 / nu as f32, TAU * j as f32 / nv as f32);
+            let rr = big + small * v.cos();
+            s += &format!("v {} {} {}\n", rr * u.cos(), small * v.sin(), rr * u.sin());
+        }
+    }
+    let id = |i: usize, j: usize| (i % nu) * nv + (j % nv) + 1;
+    for i in 0..nu {
+        for j in 0..nv {
+            s += &format!(
+                "f {} {} {} {}\n",
+                id(i, j),
+                id(i + 1, j),
+                id(i + 1, j + 1),
+                id(i, j + 1)
+            );
+        }
+    }
+    s
+}
+
+fn torus_sdf(p: Vec3, big: f32, small: f32) -> f32 {
+    let q = glam::Vec2::new(glam::Vec2::new(p.x, p.z).length() - big, p.y);
+    q.length() - small
+}
+
+#[test]
+fn cube_inside_distance_volume_and_samples() {
+    let mesh = TriMesh::from_obj(CUBE_OBJ.as_bytes(), no_files).unwrap();
+    assert_eq!(mesh.triangles.len(), 12);
+    assert_eq!(mesh.open_edge_count(), 0);
+    let cube = MeshShape::new(&mesh, Fill::Volume).unwrap();
+    assert!(
+        (cube.volume() - 1.0).abs() < 1e-9,
+        "volume {}",
+        cube.volume()
+    );
+    assert!((cube.area() - 6.0).abs() < 1e-9);
+    assert_eq!(cube.dimension(), 3);
+    assert!(cube.contains(Vec3::ZERO));
+    assert!(cube.contains(Vec3::new(0.49, -0.49, 0.49)));
+    assert!(!cube.contains(Vec3::new(0.51, 0.0, 0.0)));
+    // Points on the axes hit edges and vertices with axis rays; the skewed rays do not care.
+    for p in [
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(0.25, 0.25, 0.25),
+        Vec3::new(-0.3, 0.0, 0.0),
+    ] {
+        assert!(cube.contains(p), "{p}");
+    }
+    let sd = |p: Vec3| cube.signed_distance(p);
+    assert!((sd(Vec3::ZERO) + 0.5).abs() < 1e-6);
+    assert!((sd(Vec3::new(0.3, 0.1, 0.0)) + 0.2).abs() < 1e-6);
+    assert!((sd(Vec3::new(1.5, 0.0, 0.0)) - 1.0).abs() < 1e-6);
+    assert!((sd(Vec3::new(1.5, 1.5, 0.0)) - 2f32.sqrt()).abs() < 1e-6);
+    assert!((sd(Vec3::new(1.5, 1.5, 1.5)) - 3f32.sqrt()).abs() < 1e-6);
+    let pts = cube.sample(20_000, 4, Sampling::Uniform);
+    assert!(
+        pts.iter().all(|p| p.abs().max_element() <= 0.5),
+        "independent inside test"
+    );
+    let mean = pts.iter().copied().sum::<Vec3>() / pts.len() as f32;
+    assert!(mean.length() < 0.01, "uniform: mean {mean}");
+    let octant = pts
+        .iter()
+        .filter(|p| p.x > 0.0 && p.y > 0.0 && p.z > 0.0)
+        .count() as f32
+        / pts.len() as f32;
+    assert!((octant - 0.125).abs() < 0.01, "{octant}");
+    let blue = cube.sample(5_000, 4, Sampling::BlueNoise);
+    assert!(blue.iter().all(|p| p.abs().max_element() <= 0.5));
+}
+
+#[test]
+fn cube_is_a_collider() {
+    let cube = MeshShape::new(
+        &TriMesh::from_obj(CUBE_OBJ.as_bytes(), no_files).unwrap(),
+        Fill::Volume,
+    )
+    .unwrap();
+    let (d, n) = cube.distance_and_normal(Vec3::new(2.0, 0.1, 0.0));
+    assert!(
+        (d - 1.5).abs() < 1e-6 && (n - Vec3::X).length() < 1e-6,
+        "{d} {n}"
+    );
+    let (d, n) = cube.distance_and_normal(Vec3::new(0.0, 0.4, 0.0));
+    assert!(
+        (d + 0.1).abs() < 1e-6 && (n - Vec3::Y).length() < 1e-6,
+        "inside: {d} {n}"
+    );
+    // On the surface the (outward) face normal, even for the faces the file wound inward.
+    let (d, n) = cube.distance_and_normal(Vec3::new(0.1, 0.2, -0.5));
+    assert!(
+        d.abs() < 1e-6 && (n - Vec3::NEG_Z).length() < 1e-6,
+        "surface: {d} {n}"
+    );
+    let collider = wisp_core::ColliderShape::Solid(std::sync::Arc::new(cube));
+    assert!((collider.distance_and_normal(Vec3::new(0.0, -1.0, 0.0)).0 - 0.5).abs() < 1e-6);
+}
+
+#[test]
+fn torus_inside_distance_and_samples() {
+    let (big, small) = (1.0, 0.3);
+    let mesh = TriMesh::from_obj(torus_obj(big, small, 48, 24).as_bytes(), no_files).unwrap();
+    let torus = MeshShape::new(&mesh, Fill::Volume).unwrap();
+    let exact = 2.0 * std::f64::consts::PI.powi(2) * big as f64 * (small as f64).powi(2);
+    assert!(
+        (torus.volume() - exact).abs() / exact < 0.02,
+        "{} vs {exact}",
+        torus.volume()
+    );
+    assert!(!torus.contains(Vec3::ZERO), "the hole");
+    assert!(torus.contains(Vec3::new(1.0, 0.0, 0.0)));
+    assert!(torus.contains(Vec3::new(0.0, 0.1, -1.1)));
+    assert!(!torus.contains(Vec3::new(0.0, 0.35, 1.0)));
+    // Against the analytic torus, within the faceting error (< 0.3 (1 - cos(π/24)) ≈ 0.0026 plus the ring's).
+    for p in [
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(2.0, 0.0, 0.0),
+        Vec3::ZERO,
+        Vec3::new(0.0, 1.0, -1.0),
+        Vec3::new(0.7, 0.1, 0.7),
+    ] {
+        let (got, want) = (torus.signed_distance(p), torus_sdf(p, big, small));
+        assert!((got - want).abs() < 0.01, "{p}: {got} vs {want}");
+    }
+    let pts = torus.sample(20_000, 8, Sampling::Uniform);
+    let worst = pts
+        .iter()
+        .map(|p| torus_sdf(*p, big, small))
+        .fold(f32::MIN, f32::max);
+    assert!(
+        worst < 0.005,
+        "samples outside the analytic torus by {worst}"
+    );
+    let right = pts.iter().filter(|p| p.x > 0.0).count() as f32 / pts.len() as f32;
+    assert!((right - 0.5).abs() < 0.02, "{right}");
+    // Surface fill of the same mesh: samples lie on the surface.
+    let surf = MeshShape::new(&mesh, Fill::Surface).unwrap();
+    assert_eq!(surf.dimension(), 2);
+    for p in surf.sample(2000, 1, Sampling::BlueNoise) {
+        assert!(surf.contains(p), "{p}");
+        // Faceting: ring sagitta 1.3 (1 - cos(π/48)) + tube sagitta 0.3 (1 - cos(π/24)) ≈ 0.0054.
+        assert!(
+            torus_sdf(p, big, small).abs() < 0.006,
+            "{p}: {}",
+            torus_sdf(p, big, small)
+        );
+    }
+}
+
+#[test]
+fn open_box_fails_volume_fill_but_fills_its_surface() {
+    // The cube without its top face (+Y).
+    let open = CUBE_OBJ.replace("f 4 8 7 3\n", "");
+    let mesh = TriMesh::from_obj(open.as_bytes(), no_files).unwrap();
+    assert_eq!(mesh.open_edge_count(), 4);
+    let err = MeshShape::new(&mesh, Fill::Volume).unwrap_err();
+    assert_eq!(err, ShapeError::NotClosed { open_edges: 4 });
+    assert!(err.to_string().contains("4 edge(s)"), "{err}");
+    let surf = MeshShape::new(&mesh, Fill::Surface).unwrap();
+    assert!((surf.measure() - 5.0).abs() < 1e-6);
+    assert!(surf
+        .sample(1000, 2, Sampling::Uniform)
+        .iter()
+        .all(|p| p.y < 0.5 - 1e-7 || p.y.abs() <= 0.5));
+    assert!(
+        (surf.signed_distance(Vec3::ZERO) - 0.5).abs() < 1e-6,
+        "surface distance is unsigned"
+    );
+}
+
+#[test]
+fn bad_meshes_are_errors() {
+    let nan = "v 0 0 0\nv 1 0 0\nv nan 1 0\nf 1 2 3\n";
+    assert!(matches!(
+        TriMesh::from_obj(nan.as_bytes(), no_files),
+        Err(ShapeError::NotFinite { .. })
+    ));
+    assert_eq!(
+        TriMesh::from_obj(b"# nothing\n", no_files).unwrap_err(),
+        ShapeError::EmptyMesh
+    );
+    let only_points = "v 0 0 0\nv 1 0 0\nv 0 1 0\n";
+    assert_eq!(
+        TriMesh::from_obj(only_points.as_bytes(), no_files).unwrap_err(),
+        ShapeError::EmptyMesh
+    );
+    let collapsed = TriMesh::new(vec![Vec3::ZERO, Vec3::ZERO, Vec3::X], vec![[0, 1, 2]]).unwrap();
+    assert_eq!(
+        MeshShape::new(&collapsed, Fill::Surface).unwrap_err(),
+        ShapeError::EmptyMesh
+    );
+    let flat = TriMesh::new(vec![Vec3::ZERO, Vec3::X, Vec3::X * 2.0], vec![[0, 1, 2]]).unwrap();
+    assert!(matches!(
+        MeshShape::new(&flat, Fill::Surface),
+        Err(ShapeError::ZeroArea { .. })
+    ));
+    assert!(TriMesh::new(vec![Vec3::ZERO], vec![[0, 1, 2]]).is_err());
+    assert!(TriMesh::from_gltf(b"{ not json", no_files).is_err());
+    assert!(TriMesh::from_gltf(b"glTF\x02\0\0\0garbage", no_files).is_err());
+    // A missing .mtl is fine; a resolvable one is read.
+    assert!(TriMesh::from_obj(CUBE_OBJ.as_bytes(), no_files).is_ok());
+    let mtl = |name: &str| (name == "cube.mtl").then(|| b"newmtl grey\nKd 0.5 0.5 0.5\n".to_vec());
+    assert!(TriMesh::from_obj(CUBE_OBJ.as_bytes(), mtl).is_ok());
+}
+
+/// The 8 corners and 12 triangles of the unit cube centred at the origin.
+fn cube_buffers() -> (Vec<u8>, usize) {
+    let mut bin = Vec::new();
+    for i in 0..8u32 {
+        for axis in 0..3 {
+            let v: f32 = if i >> axis & 1 == 1 { 0.5 } else { -0.5 };
+            bin.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    // Quads as vertex bit patterns: x faces, y faces, z faces.
+    let quads: [[u16; 4]; 6] = [
+        [0, 2, 6, 4],
+        [1, 5, 7, 3],
+        [0, 4, 5, 1],
+        [2, 3, 7, 6],
+        [0, 1, 3, 2],
+        [4, 6, 7, 5],
+    ];
+    for q in quads {
+        for i in [q[0], q[1], q[2], q[0], q[2], q[3]] {
+            bin.extend_from_slice(&i.to_le_bytes());
+        }
+    }
+    (bin, 96)
+}
+
+fn gltf_json(uri: Option<&str>, len: usize) -> serde_json::Value {
+    let mut buffer = serde_json::json!({ "byteLength": len });
+    if let Some(u) = uri {
+        buffer["uri"] = serde_json::Value::String(u.to_string());
+    }
+    serde_json::json!({
+        "asset": { "version": "2.0" },
+        "scene": 0,
+        "scenes": [ { "nodes": [0] } ],
+        "nodes": [
+            { "translation": [5.0, 0.0, 0.0], "children": [1] },
+            { "scale": [2.0, 2.0, 2.0], "mesh": 0 }
+        ],
+        "meshes": [ { "primitives": [ { "attributes": { "POSITION": 0 }, "indices": 1 } ] } ],
+        "buffers": [ buffer ],
+        "bufferViews": [
+            { "buffer": 0, "byteOffset": 0, "byteLength": 96 },
+            { "buffer": 0, "byteOffset": 96, "byteLength": 72 }
+        ],
+        "accessors": [
+            { "bufferView": 0, "componentType": 5126, "count": 8, "type": "VEC3",
+              "min": [-0.5, -0.5, -0.5], "max": [0.5, 0.5, 0.5] },
+            { "bufferView": 1, "componentType": 5123, "count": 36, "type": "SCALAR" }
+        ]
+    })
+}
+
+fn glb(json: &serde_json::Value, bin: &[u8]) -> Vec<u8> {
+    let mut j = serde_json::to_vec(json).unwrap();
+    while j.len() % 4 != 0 {
+        j.push(b' ');
+    }
+    let mut b = bin.to_vec();
+    while b.len() % 4 != 0 {
+        b.push(0);
+    }
+    let total = 12 + 8 + j.len() + 8 + b.len();
+    let mut out = Vec::new();
+    out.extend_from_slice(b"glTF");
+    out.extend_from_slice(&2u32.to_le_bytes());
+    out.extend_from_slice(&(total as u32).to_le_bytes());
+    out.extend_from_slice(&(j.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"JSON");
+    out.extend_from_slice(&j);
+    out.extend_from_slice(&(b.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"BIN\0");
+    out.extend_from_slice(&b);
+    out
+}
+
+fn check_transformed_cube(mesh: &TriMesh) {
+    let shape = MeshShape::new(mesh, Fill::Volume).unwrap();
+    let (lo, hi) = shape.bounds();
+    assert_eq!(
+        (lo, hi),
+        (Vec3::new(4.0, -1.0, -1.0), Vec3::new(6.0, 1.0, 1.0)),
+        "node transforms applied"
+    );
+    assert!((shape.volume() - 8.0).abs() < 1e-6);
+    assert!(shape.contains(Vec3::new(5.0, 0.0, 0.0)) && !shape.contains(Vec3::ZERO));
+}
+
+#[test]
+fn glb_with_node_transforms() {
+    let (bin, _) = cube_buffers();
+    let bytes = glb(&gltf_json(None, bin.len()), &bin);
+    let mesh = TriMesh::from_gltf(&bytes, no_files).unwrap();
+    assert_eq!(mesh.triangles.len(), 12);
+    check_transformed_cube(&mesh);
+    // Scale and translate on top of the file's transforms.
+    let moved = MeshShape::new(
+        &mesh.transformed(Vec3::splat(0.5), Vec3::new(0.0, 3.0, 0.0)),
+        Fill::Volume,
+    )
+    .unwrap();
+    assert_eq!(
+        moved.bounds(),
+        (Vec3::new(2.0, 2.5, -0.5), Vec3::new(3.0, 3.5, 0.5))
+    );
+}
+
+#[test]
+fn gltf_with_external_and_embedded_buffers() {
+    let (bin, _) = cube_buffers();
+    let json = serde_json::to_vec(&gltf_json(Some("cube.bin"), bin.len())).unwrap();
+    let resolve = |uri: &str| (uri == "cube.bin").then(|| bin.clone());
+    check_transformed_cube(&TriMesh::from_gltf(&json, resolve).unwrap());
+    let err = TriMesh::from_gltf(&json, no_files).unwrap_err();
+    assert!(err.to_string().contains("cube.bin"), "{err}");
+    // A buffer shorter than declared is an error, not a panic.
+    let short = |_: &str| Some(bin[..50].to_vec());
+    assert!(TriMesh::from_gltf(&json, short).is_err());
+    // Base64 data URI.
+    let b64 = base64(&bin);
+    let json = serde_json::to_vec(&gltf_json(
+        Some(&format!("data:application/octet-stream;base64,{b64}")),
+        bin.len(),
+    ))
+    .unwrap();
+    check_transformed_cube(&TriMesh::from_gltf(&json, no_files).unwrap());
+}
+
+fn base64(data: &[u8]) -> String {
+    const A: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut s = String::new();
+    for c in data.chunks(3) {
+        let n = (c[0] as u32) << 16
+            | (*c.get(1).unwrap_or(&0) as u32) << 8
+            | *c.get(2).unwrap_or(&0) as u32;
+        for k in 0..4 {
+            if k <= c.len() {
+                s.push(A[(n >> (18 - 6 * k) & 63) as usize] as char);
+            } else {
+                s.push('=');
+            }
+        }
+    }
+    s
+}
