@@ -325,6 +325,8 @@ def _import_smoke(context, manifest, points_obj, collection):
     material = _volume_material(manifest.name + "_smoke", points_obj.wisp.smoke_density)
     if density is not None and os.path.isfile(density):
         smoke = _import_vdb(context, manifest, collection)
+        volume_node = material.node_tree.nodes[_VOLUME]
+        volume_node.inputs["Density Attribute"].default_value = cache.vdb_density_grid(manifest)
         smoke.data.materials.append(material)
         # The grids are stored +Y up; rotating +90 degrees about X maps (x, y, z) to (x, -z, y).
         smoke.rotation_euler = (math.pi / 2.0, 0.0, 0.0)

@@ -320,6 +320,13 @@ def vdb_density_pattern(manifest: Manifest) -> Optional[str]:
     return None
 
 
+def vdb_density_grid(manifest: Manifest) -> str:
+    """Name of the density grid in the VDB files: ``formats.vdb.density_grid``, else ``density``."""
+    vdb = manifest.formats.get("vdb") or {}
+    name = vdb.get("density_grid")
+    return name if isinstance(name, str) and name else "density"
+
+
 class _Ctx:
     """Field checks that name the manifest and the JSON path in their errors."""
 

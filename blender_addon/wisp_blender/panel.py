@@ -1,5 +1,8 @@
 """3D View > Sidebar > wisp: settings of the selected wisp cache."""
 
+import os
+import textwrap
+
 import bpy
 
 from .operators import WISP_OT_import_cache, WISP_OT_reload, wisp_points_object
@@ -21,13 +24,18 @@ class WISP_PT_cache(bpy.types.Panel):
             return
         settings = obj.wisp
         col = layout.column()
-        col.label(text=bpy.path.basename(bpy.path.abspath(settings.cache_path).rstrip("/\\")))
+        manifest = bpy.path.abspath(settings.cache_path)
+        col.label(text=os.path.basename(os.path.dirname(manifest)), icon="PARTICLES")
         col.label(text=f"Cache frame {settings.loaded_frame}, {len(obj.data.vertices)} points")
         if settings.last_error:
             box = layout.box()
             box.alert = True
-            box.label(text=settings.last_error, icon="ERROR")
-        layout.use_property_split = True
+            # Messages start with a full path: show the file name and wrap the rest.
+            path, sep, reason = settings.last_error.partition(": ")
+            lines = textwrap.wrap(os.path.basename(path) + sep + reason, 28) or [""]
+            box.label(text=lines[0], icon="ERROR")
+            for line in lines[1:]:
+                box.label(text=line)
         layout.prop(settings, "radius_scale")
         layout.prop(settings, "color_source")
         if settings.color_source == "SINGLE":

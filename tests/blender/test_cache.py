@@ -21,7 +21,7 @@ from wisp_blender.cache import CacheError  # noqa: E402
 
 @pytest.fixture
 def anim_cache(tmp_path):
-    frames = fx.anim_frames()
+    frames = fx.anim_frames(empty_last=True)
     fx.write_cache(str(tmp_path / "anim"), frames)
     return tmp_path / "anim", frames
 
@@ -54,9 +54,10 @@ def test_manifest_fields_read(anim_cache):
     path, frames = anim_cache
     m = cache.load_manifest(str(path))
     assert m.name == "anim"
-    assert (m.frame_start, m.frame_end, m.fps) == (1, 6, 24.0)
+    assert (m.frame_start, m.frame_end, m.fps) == (1, 7, 24.0)
     assert m.particle_count == 64 and m.fixed_count is False
-    assert [f.count for f in m.frames] == [40, 40, 40, 64, 64, 64]
+    assert [f.count for f in m.frames] == [40, 40, 40, 64, 64, 64, 0]
+    assert m.frames[6].bounds is None and m.frames[5].bounds is not None
     assert m.id_encoding == "f32"
     assert m.frame_path(3) == os.path.join(str(path), "frame_0003.glb")
     assert m.bounds.max[1] == pytest.approx(0.5 + 0.1 * 5)
@@ -105,6 +106,7 @@ def test_unknown_fields_ignored(tmp_path):
         (lambda m: m["formats"].pop("glb"), r"formats\.glb: missing"),
         (lambda m: m["formats"]["glb"].update(pattern="../x_%04d.glb"), r"plain file name"),
         (lambda m: m["formats"]["glb"].update(pattern="frame_%s.glb"), r"one %d conversion"),
+        (lambda m: m["formats"]["glb"].update(pattern="f_%04d_%d.glb"), r"one %d conversion"),
         (lambda m: m["bounds"].update(min=[0, "a", 0]), r"bounds\.min: expected three finite numbers"),
         (lambda m: m["attributes"][3].update(encoding="u8"), r"encoding: expected 'f32' or 'u16x2'"),
     ],
@@ -113,6 +115,11 @@ def test_bad_manifest_fields(tmp_path, edit, message):
     d = write_manifest(tmp_path, edit)
     with pytest.raises(CacheError, match=message):
         cache.load_manifest(str(d))
+
+
+def test_percent_escape_in_pattern(tmp_path):
+    d = write_manifest(tmp_path, lambda m: m["formats"]["glb"].update(pattern="f_100%%_%04d.glb"))
+    assert cache.load_manifest(str(d)).frame_path(2).endswith("f_100%_0002.glb")
 
 
 def test_missing_and_invalid_manifest(tmp_path):
@@ -128,8 +135,15 @@ def test_vdb_density_pattern(tmp_path):
         vdb={"pattern": "frame_%04d.vdb", "density": "density_%04d.vdb"}))
     m = cache.load_manifest(str(d))
     assert m.density_path(2) == os.path.join(str(d), "density_0002.vdb")
+    assert cache.vdb_density_grid(m) == "density"
     d2 = write_manifest(tmp_path / "b", lambda m: m["formats"].update(vdb={"pattern": "frame_%04d.vdb"}))
     assert cache.load_manifest(str(d2)).density_path(2) is None
+    # As wisp-export writes it: points pattern, density pattern and grid name side by side.
+    d3 = write_manifest(tmp_path / "c", lambda m: m["formats"].update(vdb={
+        "pattern": "points_%04d.vdb", "density": "density_%04d.vdb", "density_grid": "smoke"}))
+    m3 = cache.load_manifest(str(d3))
+    assert m3.density_path(3).endswith("density_0003.vdb") and cache.vdb_density_grid(m3) == "smoke"
+    assert m3.frame_path(3, "vdb").endswith("points_0003.vdb")
 
 
 # --- glb frames --------------------------------------------------------------------------
@@ -137,6 +151,8 @@ def test_vdb_density_pattern(tmp_path):
 def test_frames_read_exactly(anim_cache):
     path, frames = anim_cache
     m = cache.load_manifest(str(path))
+    empty = cache.read_frame(m, 7)  # no mesh, no buffer
+    assert empty.count == 0 and empty.positions.shape == (0, 3) and empty.colors.shape == (0, 4)
     for k in (1, 3, 4, 6):  # 3 -> 4 is where the count changes
         data = cache.read_frame(m, k)
         src = frames[k - 1]
@@ -212,7 +228,7 @@ def test_missing_frame_file(anim_cache):
     m = cache.load_manifest(str(path))
     with pytest.raises(CacheError, match=r"frame_0005\.glb: frame file missing"):
         cache.read_frame(m, 5)
-    with pytest.raises(CacheError, match=r"no frame 9 \(the cache holds frames 1\.\.6\)"):
+    with pytest.raises(CacheError, match=r"no frame 9 \(the cache holds frames 1\.\.7\)"):
         cache.read_frame(m, 9)
 
 

@@ -454,7 +454,7 @@ def main(argv):
             cache_dir = os.path.abspath(args.cache)
         else:
             cache_dir = os.path.join(tmp, "anim")
-            fx.write_cache(cache_dir, fx.anim_frames())
+            fx.write_cache(cache_dir, fx.anim_frames(empty_last=True))
         fx.write_cache(os.path.join(tmp, "shape"), fx.shape_frames())
         ctx = Context(cache_dir, tmp, os.path.abspath(args.vdb) if args.vdb else None)
         print(f"{label}: testing with cache {cache_dir}")

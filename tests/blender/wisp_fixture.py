@@ -119,7 +119,7 @@ def manifest_dict(
         entries.append(entry)
     formats = {"glb": {"pattern": "frame_%04d.glb"}}
     formats.update(extra_formats or {})
-    return {
+    manifest = {
         "format": "wisp-cache",
         "format_version": 1,
         "wisp_version": "0.1.0",
@@ -145,11 +145,13 @@ def manifest_dict(
         ],
         "formats": formats,
         "frames": entries,
-        "bounds": {
-            "min": np.min(all_lo, axis=0).tolist() if all_lo else [0.0, 0.0, 0.0],
-            "max": np.max(all_hi, axis=0).tolist() if all_hi else [0.0, 0.0, 0.0],
-        },
     }
+    if all_lo:  # left out when every frame is empty
+        manifest["bounds"] = {
+            "min": np.min(all_lo, axis=0).tolist(),
+            "max": np.max(all_hi, axis=0).tolist(),
+        }
+    return manifest
 
 
 def write_cache(
@@ -168,10 +170,13 @@ def write_cache(
     manifest = manifest_dict(frames, fps, frame_start, id_encoding, fixed_count)
     for i, f in enumerate(frames):
         number = frame_start + i
-        blob = glb_bytes(
-            f["positions"], f["colors"], f.get("velocities"), f.get("ids"), f.get("radius"),
-            f.get("age"), id_encoding=id_encoding, frame=number, time=i / fps,
-        )
+        if f["positions"].shape[0] == 0:
+            blob = empty_glb_bytes(number, i / fps)
+        else:
+            blob = glb_bytes(
+                f["positions"], f["colors"], f.get("velocities"), f.get("ids"), f.get("radius"),
+                f.get("age"), id_encoding=id_encoding, frame=number, time=i / fps,
+            )
         with open(os.path.join(out_dir, "frame_%04d.glb" % number), "wb") as fh:
             fh.write(blob)
     # Written last, as the doc requires.
@@ -180,8 +185,12 @@ def write_cache(
     return manifest
 
 
-def anim_frames(n_frames: int = 6, first_count: int = 40, later_count: int = 64, id_offset: int = 0) -> List[dict]:
-    """Frames whose count changes halfway (first_count, then later_count particles).
+def anim_frames(
+    n_frames: int = 6, first_count: int = 40, later_count: int = 64, id_offset: int = 0,
+    empty_last: bool = False,
+) -> List[dict]:
+    """Frames whose count changes halfway (first_count, then later_count particles), and
+    with ``empty_last`` one more frame holding no particles.
 
     Position of particle id i at frame k is a known function so tests can recompute it:
     x = 0.01 i, y = 0.5 + 0.1 k, z = -0.02 i (distinct x, y and z, so a wrong axis shows).
@@ -202,7 +211,21 @@ def anim_frames(n_frames: int = 6, first_count: int = 40, later_count: int = 64,
             "radius": np.full(n, 0.02, np.float32),
             "age": np.full(n, k / 24.0, np.float32),
         })
+    if empty_last:
+        frames.append({"positions": np.zeros((0, 3), np.float32), "colors": np.zeros((0, 4), np.float32)})
     return frames
+
+
+def empty_glb_bytes(frame: int, time: float) -> bytes:
+    """A frame with no particles: the scene and the node with its extras, no mesh and no
+    buffer (glTF accessors may not have count 0)."""
+    doc = {
+        "asset": {"version": "2.0", "generator": "wisp test fixture"},
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"name": "wisp_frame_%04d" % frame, "extras": {"wisp_frame": frame, "time": time}}],
+    }
+    return assemble_glb(json.dumps(doc).encode("utf-8"), None)
 
 
 def shape_frames(n_frames: int = 2) -> List[dict]:
@@ -259,7 +282,14 @@ def add_density_vdbs(cache_dir: str, voxel: float = 0.05) -> None:
             for j in range(17, 23):
                 acc.setValueOn((i, j, entry["frame"]), 1.0)
         vdb.write(os.path.join(cache_dir, "density_%04d.vdb" % entry["frame"]), grids=[grid])
-    manifest["formats"]["vdb"] = {"density": "density_%04d.vdb"}
+    # As wisp-export's vdb encoder lists it (points files are not written here).
+    manifest["formats"]["vdb"] = {
+        "pattern": "points_%04d.vdb",
+        "points_grid": "points",
+        "points_written": False,
+        "density": "density_%04d.vdb",
+        "density_grid": "density",
+    }
     with open(path, "w", encoding="utf-8") as fh:
         json.dump(manifest, fh, indent=2)
 
@@ -274,7 +304,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.kind == "anim":
         # u16x2 caches are the > 2^24 particle case: offset the ids so both halves are used.
         offset = (1 << 24) + 5 if args.id_encoding == "u16x2" else 0
-        frames = anim_frames(id_offset=offset)
+        frames = anim_frames(id_offset=offset, empty_last=True)
     else:
         frames = shape_frames()
     write_cache(args.out, frames, id_encoding=args.id_encoding)
