@@ -279,6 +279,69 @@ mod tests {
         assert_eq!(line_col_of_path(TEXT, "a[7]"), Some((2, 8)));
     }
 
+    use proptest::prelude::*;
+    use serde_json::Value;
+
+    fn json() -> impl Strategy<Value = Value> {
+        let leaf = prop_oneof![
+            Just(Value::Null),
+            any::<bool>().prop_map(Value::Bool),
+            any::<i32>().prop_map(Value::from),
+            // Eighths print and parse back exactly (serde_json's default float
+            // parsing is not always round-trip exact).
+            (-1e6f64..1e6).prop_map(|x| Value::from((x * 8.0).round() / 8.0)),
+            "[a-z\"\\\\é\n ]{0,6}".prop_map(Value::String),
+        ];
+        leaf.prop_recursive(4, 40, 5, |inner| {
+            prop_oneof![
+                prop::collection::vec(inner.clone(), 0..5).prop_map(Value::Array),
+                prop::collection::btree_map("[a-z_]{1,6}", inner, 0..5)
+                    .prop_map(|m| Value::Object(m.into_iter().collect())),
+            ]
+        })
+    }
+
+    /// Every value's path and the value itself.
+    fn paths(v: &Value, at: String, out: &mut Vec<(String, Value)>) {
+        out.push((at.clone(), v.clone()));
+        match v {
+            Value::Array(items) => {
+                for (i, x) in items.iter().enumerate() {
+                    paths(x, format!("{at}[{i}]"), out);
+                }
+            }
+            Value::Object(map) => {
+                for (k, x) in map {
+                    let p = if at.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{at}.{k}")
+                    };
+                    paths(x, p, out);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    proptest! {
+        /// The offset found for any path is where that very value starts, in
+        /// compact and in pretty-printed text.
+        #[test]
+        fn every_path_leads_to_its_value(v in json(), pretty in any::<bool>()) {
+            let text = if pretty { serde_json::to_string_pretty(&v) } else { serde_json::to_string(&v) }
+                .map_err(|e| TestCaseError::fail(e.to_string()))?;
+            let mut all = Vec::new();
+            paths(&v, String::new(), &mut all);
+            for (path, expected) in all {
+                let o = offset_of_path(&text, &path);
+                let mut values = serde_json::Deserializer::from_str(&text[o..]).into_iter::<Value>();
+                let found = values.next().and_then(Result::ok);
+                prop_assert_eq!(found.as_ref(), Some(&expected), "path {} in {}", path, text);
+            }
+        }
+    }
+
     #[test]
     fn columns_count_characters() {
         let t = "{\"é\": 1, \"k\": 2}";
