@@ -157,7 +157,7 @@ impl Loaded {
                 }
                 let total = count
                     .checked_mul(elem)
-                    .filter(|&n| n <= 1 << 30)
+                    .filter(|&n| n <= 1 << 28)
                     .ok_or_else(|| {
                         ExportError::malformed(path, format!("{what}: count {count} is too large"))
                     })?;

@@ -14,6 +14,49 @@
 //!
 //! Nothing here panics on file content: every reader returns an
 //! [`ExportError`] naming the file and the problem.
+//!
+//! ```
+//! use wisp_core::{Frame, FrameSink, Vec3, Vec4};
+//! use wisp_export::{manifest::Group, read_glb_frame, read_manifest, Attributes, CacheWriter, RunInfo};
+//!
+//! # fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+//! let tmp = tempfile::tempdir()?;
+//! let dir = tmp.path().join("howdy");
+//! let run = RunInfo {
+//!     scene: "howdy.json".into(),
+//!     scene_hash: "sha256:…".into(),
+//!     seed: 42,
+//!     fps: 24.0,
+//!     substeps: 4,
+//!     frame_start: 1,
+//!     frame_end: 2,
+//!     groups: vec![Group { name: "smoke".into(), first: 0, count: 2 }],
+//!     wisp_version: "0.1.0".into(),
+//! };
+//! let mut sink = CacheWriter::new(&dir, &["glb", "ply"], Attributes::default(), run)?;
+//! let position = [Vec3::ZERO, Vec3::Y];
+//! for number in 1..=2 {
+//!     sink.write_frame(&Frame {
+//!         number,
+//!         time: (number - 1) as f32 / 24.0,
+//!         position: &position,
+//!         velocity: &[Vec3::ZERO; 2],
+//!         color: &[Vec4::ONE; 2],
+//!         radius: &[0.01; 2],
+//!         id: &[0, 1],
+//!         age: &[0.0; 2],
+//!     })?;
+//! }
+//! sink.finish()?; // manifest.json last, then the folder is renamed into place
+//!
+//! let manifest = read_manifest(&dir)?;
+//! assert_eq!(manifest.frames.len(), 2);
+//! let frame = read_glb_frame(&dir.join("frame_0002.glb"))?;
+//! assert_eq!(frame.positions, position);
+//! assert_eq!(frame.ids, Some(vec![0, 1]));
+//! # Ok(())
+//! # }
+//! ```
 
 mod encoder;
 mod error;

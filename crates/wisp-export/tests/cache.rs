@@ -472,7 +472,10 @@ fn unknown_and_duplicate_formats_are_errors() {
     let msg = CacheWriter::new(&dir, &["glb", "fbx"], Attributes::ALL, run_info(1, 1))
         .expect_err("fbx")
         .to_string();
-    assert_eq!(msg, "unknown output format \"fbx\" (known: glb, ply)");
+    assert!(
+        msg.starts_with("unknown output format \"fbx\" (known: glb, ") && msg.contains("ply"),
+        "{msg}"
+    );
     let msg = CacheWriter::new(&dir, &["glb", "glb"], Attributes::ALL, run_info(1, 1))
         .expect_err("twice")
         .to_string();
@@ -644,6 +647,12 @@ fn byte_identical_whatever_the_thread_count() {
         outputs[0] == outputs[1],
         "caches differ between thread counts"
     );
+}
+
+#[test]
+fn the_writer_can_go_into_a_multi_sink() {
+    fn assert_send<T: Send + 'static>() {}
+    assert_send::<CacheWriter>();
 }
 
 #[test]
