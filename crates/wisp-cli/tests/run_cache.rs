@@ -109,9 +109,12 @@ fn sample_returns_home_exactly_and_every_glb_passes_the_khronos_validator() {
     );
     // Held until 4 s (frame 97), then released.
     let held = wisp_export::read_glb_frame(&out.join("frame_0097.glb")).unwrap();
-    assert_eq!(held.positions, landed.positions);
+    assert!(held.positions == landed.positions, "held particles moved");
     let released = wisp_export::read_glb_frame(&out.join("frame_0110.glb")).unwrap();
-    assert_ne!(released.positions, landed.positions);
+    assert!(
+        released.positions != landed.positions,
+        "particles were not released"
+    );
 
     let validator = root().join("tools/validate-gltf.js");
     assert!(

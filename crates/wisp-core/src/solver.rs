@@ -571,7 +571,6 @@ fn step_particle(
     keys: &[PositionKey],
 ) {
     let force = field.acceleration(*p, *v, t);
-    let mut collide = true;
     let a = if ctl.key == NONE {
         force
     } else {
@@ -587,8 +586,19 @@ fn step_particle(
                 Some(va) => soft_landing_acceleration(*p, *v, target, va, left, dt),
                 None => arrival_acceleration(*p, *v, target, left, dt),
             };
-            // On the last step arrival wins over contact.
-            collide = left > 1;
+            if left == 1 {
+                // The plan lands on the target to float rounding; snap so
+                // arrival is exact, and let arrival win over contact.
+                *v += steer * dt;
+                debug_assert!(
+                    (*p + *v * dt - target).length()
+                        <= 1e-4 * (1.0 + p.length() + target.length() + v.length() * dt),
+                    "the arrival plan missed: {} vs {target}",
+                    *p + *v * dt
+                );
+                *p = target;
+                return;
+            }
             key.r[m] * s * force + steer
         } else {
             match key.hold_mode {
@@ -605,9 +615,7 @@ fn step_particle(
     };
     *v += a * dt;
     *p += *v * dt;
-    if collide {
-        for c in colliders {
-            c.resolve(p, v);
-        }
+    for c in colliders {
+        c.resolve(p, v);
     }
 }
