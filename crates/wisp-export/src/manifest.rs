@@ -98,7 +98,17 @@ impl FormatEntry {
     }
 }
 
-/// Expands a printf pattern holding exactly one `%d` or `%0Nd` (and any `%%`).
+/// Expands a printf pattern holding exactly one `%d` or `%0Nd` (and any `%%`);
+/// `None` for any other pattern.
+///
+/// ```
+/// use wisp_export::manifest::expand_pattern;
+/// assert_eq!(expand_pattern("frame_%04d.glb", 7).as_deref(), Some("frame_0007.glb"));
+/// assert_eq!(expand_pattern("f%d_100%%.ply", 12).as_deref(), Some("f12_100%.ply"));
+/// assert_eq!(expand_pattern("frame_%4d.glb", 7), None); // space padding: refused
+/// assert_eq!(expand_pattern("a%d_%d", 7), None);
+/// assert_eq!(expand_pattern("static.glb", 7), None);
+/// ```
 pub fn expand_pattern(pattern: &str, frame: u32) -> Option<String> {
     let mut out = String::with_capacity(pattern.len() + 8);
     let mut chars = pattern.chars().peekable();
@@ -122,7 +132,8 @@ pub fn expand_pattern(pattern: &str, frame: u32) -> Option<String> {
                 break;
             }
         }
-        if chars.next() != Some('d') || used || (spec.len() > 1 && !spec.starts_with('0')) {
+        // Only `%d` and `%0Nd`: `%Nd` pads with spaces in printf and Python.
+        if chars.next() != Some('d') || used || (!spec.is_empty() && !spec.starts_with('0')) {
             return None;
         }
         let width: usize = if spec.is_empty() {

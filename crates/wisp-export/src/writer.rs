@@ -324,6 +324,12 @@ impl CacheWriter {
             ExportError::InvalidInput("frame written after the cache was finished".into())
         })?;
         check_lengths(frame)?;
+        if !frame.time.is_finite() {
+            return Err(ExportError::InvalidInput(format!(
+                "frame {}: time {} is not a finite number",
+                frame.number, frame.time
+            )));
+        }
         let run = &self.config.run;
         if u64::from(frame.number) != self.next_frame || frame.number > run.frame_end {
             return Err(ExportError::InvalidInput(format!(
