@@ -247,10 +247,15 @@ def apply_smoke_density(obj):
 
 def apply_frame_offset(obj):
     """Keep a VDB smoke sequence in step with the points: scene frame F -> cache F - offset."""
+    from . import handlers
+
     smoke = obj.wisp.smoke_object
     if smoke is None or smoke.type != "VOLUME":
         return
-    manifest = cache.load_manifest(obj.wisp.cache_path)
+    try:
+        manifest = handlers.manifest_for(obj.wisp.cache_path)
+    except cache.CacheError:
+        return  # refresh_object, called next by the update callback, reports it
     _time_volume(smoke.data, manifest, obj.wisp.frame_offset)
 
 

@@ -42,6 +42,12 @@ def _update_offset(settings, context):
     handlers.refresh_object(obj, context.scene, force=True)
 
 
+def _update_default_radius(settings, context):
+    from . import handlers
+
+    handlers.refresh_object(_points_object(settings), context.scene, force=True)
+
+
 class WispObjectSettings(bpy.types.PropertyGroup):
     """What the addon keeps on an object it made: which cache, how to show it."""
 
@@ -117,7 +123,7 @@ class WispObjectSettings(bpy.types.PropertyGroup):
         default=0.01,
         min=0.0,
         unit="LENGTH",
-        update=_update_offset,
+        update=_update_default_radius,
     )
     loaded_frame: IntProperty(name="Loaded Frame", default=-(2 ** 31) + 1)
     last_error: StringProperty(name="Last Error")
