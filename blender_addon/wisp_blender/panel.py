@@ -32,7 +32,7 @@ class WISP_PT_cache(bpy.types.Panel):
             box.alert = True
             # Messages start with a full path: show the file name and wrap the rest.
             path, sep, reason = settings.last_error.partition(": ")
-            lines = textwrap.wrap(os.path.basename(path) + sep + reason, 28) or [""]
+            lines = textwrap.wrap(os.path.basename(path) + sep + reason, 24) or [""]
             box.label(text=lines[0], icon="ERROR")
             for line in lines[1:]:
                 box.label(text=line)
