@@ -250,11 +250,18 @@ impl EncoderRegistry {
         }
     }
 
-    /// The formats this crate implements: `glb`, `ply`.
+    /// The formats this crate implements: `glb`, `ply`, `pc2`, `pov`,
+    /// `pov-blob`, `pov-smoke` and `vdb` (an error without the `vdb` feature).
     pub fn builtin() -> Self {
         let mut r = Self::empty();
         r.register("glb", |c| Ok(Box::new(crate::glb::GlbEncoder::new(c))));
         r.register("ply", |c| Ok(Box::new(crate::ply::PlyEncoder::new(c))));
+        r.register("pc2", crate::pc2::factory);
+        r.register("pov", crate::pov::factory);
+        r.register("pov-blob", crate::pov::factory_blob);
+        r.register("pov-smoke", crate::pov::factory_smoke);
+        // Registered even without the `vdb` feature, to say how to enable it.
+        r.register("vdb", crate::vdb::factory);
         r
     }
 

@@ -7,7 +7,9 @@
 //!   `manifest.json` last and moves the folder into place;
 //! - defines the encoder interface: a [`FrameEncoder`] per format, made by
 //!   name from an [`EncoderRegistry`] (built in: [`GlbEncoder`] `glb`,
-//!   [`PlyEncoder`] `ply`);
+//!   [`PlyEncoder`] `ply`, [`pc2::Pc2Encoder`] `pc2`, [`pov::PovEncoder`]
+//!   `pov` / `pov-blob` / `pov-smoke`, and `vdb` with the `vdb` cargo feature:
+//!   OpenVDB points and density through `wisp-vdb-sys`);
 //! - reads caches back: [`read_manifest`], [`read_glb_frame`], [`read_ply_frame`]
 //!   into [`FrameData`];
 //! - reads target point sets: [`read_points`] (PLY, glb, gltf).
@@ -64,9 +66,12 @@ mod frame_data;
 pub mod glb;
 mod gltf_read;
 pub mod manifest;
+pub mod pc2;
 pub mod ply;
 mod ply_read;
 pub mod points;
+pub mod pov;
+pub mod vdb;
 mod writer;
 
 pub use encoder::{
