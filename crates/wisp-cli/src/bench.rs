@@ -72,6 +72,7 @@ pub fn position_keyframe_spec(n: usize, seed: u64) -> SimSpec {
             label: "bench".into(),
             members: (0..n as u32).collect(),
             targets: Targets::Points {
+                colors: None,
                 points: targets,
                 assignment: Assignment::Random,
             },

@@ -15,19 +15,27 @@ pub fn random_permutation(n: usize, seed: u64, purpose: u64) -> Vec<u32> {
     keyed.into_iter().map(|(_, i)| i).collect()
 }
 
-/// `m` destinations from `points` in a random order: a random subset when
-/// there are more points than needed, the points reused cyclically (each
-/// cycle in a fresh order) when there are fewer. `points` must not be empty.
-pub fn fit_destinations(points: &[Vec3], m: usize, seed: u64, purpose: u64) -> Vec<Vec3> {
+/// Indices of `m` destinations drawn from `n` points in a random order: a
+/// random subset when there are more points than needed, the points reused
+/// cyclically (each cycle in a fresh order) when there are fewer. `n > 0`.
+pub fn fit_indices(n: usize, m: usize, seed: u64, purpose: u64) -> Vec<u32> {
     let mut out = Vec::with_capacity(m);
     let mut cycle = 0u64;
     while out.len() < m {
-        let perm = random_permutation(points.len(), seed, purpose ^ (cycle << 48));
-        let take = (m - out.len()).min(points.len());
-        out.extend(perm[..take].iter().map(|&j| points[j as usize]));
+        let perm = random_permutation(n, seed, purpose ^ (cycle << 48));
+        let take = (m - out.len()).min(n);
+        out.extend_from_slice(&perm[..take]);
         cycle += 1;
     }
     out
+}
+
+/// `m` destinations from `points`, chosen as [`fit_indices`] does.
+pub fn fit_destinations(points: &[Vec3], m: usize, seed: u64, purpose: u64) -> Vec<Vec3> {
+    fit_indices(points.len(), m, seed, purpose)
+        .into_iter()
+        .map(|j| points[j as usize])
+        .collect()
 }
 
 /// Index along a 3D Hilbert curve of a point with `BITS`-bit coordinates

@@ -78,6 +78,10 @@ pub enum Targets {
     Points {
         /// Destinations, m.
         points: Vec<Vec3>,
+        /// Optional colour per destination (for example an image's pixels):
+        /// members blend to their destination's colour over the keyframe,
+        /// with its scaling.
+        colors: Option<Vec<Vec4>>,
         /// Matching strategy.
         assignment: Assignment,
     },

@@ -97,7 +97,9 @@ struct PositionKey {
     members: Vec<u32>,
     /// Per member target; filled at `start_step` for deferred assignment.
     targets: Vec<Vec3>,
-    pending: Option<(Vec<Vec3>, Assignment)>,
+    pending: Option<(Vec<Vec3>, Option<Vec<Vec4>>, Assignment)>,
+    /// Per member destination colour and the colour it started from.
+    colors: Option<(Vec<Vec4>, Vec<Vec4>)>,
     /// Per member `r_i`.
     r: Vec<f32>,
     start_step: u64,
@@ -205,14 +207,21 @@ impl Simulation {
                         .collect(),
                     None,
                 ),
-                Targets::Points { points, assignment } => {
+                Targets::Points {
+                    points,
+                    colors,
+                    assignment,
+                } => {
                     if points.is_empty() && !kf.members.is_empty() {
                         return Err(bad("no target points".into()));
+                    }
+                    if colors.as_ref().is_some_and(|c| c.len() != points.len()) {
+                        return Err(bad("target colours and points differ in number".into()));
                     }
                     if let Some(p) = points.iter().find(|p| !p.is_finite()) {
                         return Err(bad(format!("target point {p} is not finite")));
                     }
-                    (Vec::new(), Some((points, assignment)))
+                    (Vec::new(), Some((points, colors, assignment)))
                 }
             };
             let r = kf
@@ -234,6 +243,7 @@ impl Simulation {
                 members: kf.members,
                 targets,
                 pending,
+                colors: None,
                 r,
                 start_step,
                 end_step,
@@ -414,8 +424,8 @@ impl Simulation {
         let step = self.step;
         for key in &mut self.keys {
             if key.start_step == step {
-                if let Some((points, assignment)) = key.pending.take() {
-                    key.targets = resolve_targets(
+                if let Some((points, colors, assignment)) = key.pending.take() {
+                    let chosen = resolve_targets(
                         self.seed,
                         key.index,
                         &key.members,
@@ -423,6 +433,16 @@ impl Simulation {
                         assignment,
                         &self.particles.position,
                     );
+                    key.targets = chosen.iter().map(|&j| points[j as usize]).collect();
+                    key.colors = colors.map(|c| {
+                        let to = chosen.iter().map(|&j| c[j as usize]).collect();
+                        let from = key
+                            .members
+                            .iter()
+                            .map(|&i| self.particles.color[i as usize])
+                            .collect();
+                        (to, from)
+                    });
                 }
             }
         }
@@ -488,6 +508,19 @@ impl Simulation {
     fn apply_attributes(&mut self) {
         let t = self.step as f32 * self.dt;
         let p = &mut self.particles;
+        for key in &self.keys {
+            let Some((to, from)) = &key.colors else {
+                continue;
+            };
+            if self.step < key.start_step {
+                continue;
+            }
+            let x = (self.step - key.start_step) as f32 / (key.end_step - key.start_step) as f32;
+            let w = key.scaling.ease(x);
+            for (m, &i) in key.members.iter().enumerate() {
+                p.color[i as usize] = from[m].lerp(to[m], w);
+            }
+        }
         for key in &mut self.attrs {
             if t < key.start {
                 continue;
@@ -532,7 +565,8 @@ impl Simulation {
     }
 }
 
-/// Match destinations to members when a keyframe starts.
+/// Match destinations to members when a keyframe starts: the index of the
+/// destination point each member gets.
 fn resolve_targets(
     seed: u64,
     index: u32,
@@ -540,18 +574,21 @@ fn resolve_targets(
     points: &[Vec3],
     assignment: Assignment,
     positions: &[Vec3],
-) -> Vec<Vec3> {
+) -> Vec<u32> {
     let purpose = rng::key(Purpose::Assign, index);
     match assignment {
-        Assignment::InOrder if points.len() >= members.len() => points[..members.len()].to_vec(),
+        Assignment::InOrder if points.len() >= members.len() => (0..members.len() as u32).collect(),
         Assignment::InOrder | Assignment::Random => {
-            assign::fit_destinations(points, members.len(), seed, purpose)
+            assign::fit_indices(points.len(), members.len(), seed, purpose)
         }
         Assignment::Nearest => {
-            let dest = assign::fit_destinations(points, members.len(), seed, purpose);
+            let chosen = assign::fit_indices(points.len(), members.len(), seed, purpose);
+            let dest: Vec<Vec3> = chosen.iter().map(|&j| points[j as usize]).collect();
             let src: Vec<Vec3> = members.iter().map(|&i| positions[i as usize]).collect();
-            let matching = assign::nearest(&src, &dest);
-            matching.iter().map(|&j| dest[j as usize]).collect()
+            assign::nearest(&src, &dest)
+                .iter()
+                .map(|&k| chosen[k as usize])
+                .collect()
         }
     }
 }

@@ -116,7 +116,7 @@ proptest! {
             position_keyframes: vec![PositionKeyframe {
                 label: "keyframes[0]".into(),
                 members: (0..n).collect(),
-                targets: Targets::Points { points: targets.iter().map(|t| v3(*t)).collect(), assignment: Assignment::InOrder },
+                targets: Targets::Points { colors: None, points: targets.iter().map(|t| v3(*t)).collect(), assignment: Assignment::InOrder },
                 start: start_frame as f32 / fps,
                 end: end_frame as f32 / fps,
                 hold: 0.0,

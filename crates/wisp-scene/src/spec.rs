@@ -333,6 +333,7 @@ fn position_keyframe(
                 ));
             }
             Targets::Points {
+                colors: None,
                 points,
                 assignment: assignment(pk.assignment),
             }
