@@ -1,11 +1,20 @@
 #!/usr/bin/env bash
-# The project's test command: installs what the tests need, then runs every
-# test (Rust unit, property and end-to-end tests against real consumers).
+# The project's test command: installs what the tests need (skipping what is
+# present), then runs every test: Rust unit, property and end-to-end tests
+# against real consumers (glTF-Validator, OpenVDB, POV-Ray), and the Blender
+# addon's tests on Debian's Blender 3.4 and bpy 4.5 and 5.0.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 cd "$root"
 
+echo "== installing test tools"
 bash scripts/install-test-tools.sh
+bash scripts/install-vdb-deps.sh
 
-echo "== cargo test (workspace)"
-cargo test --workspace --release
+echo "== cargo test (workspace, all features)"
+cargo test --workspace --all-features --release
+
+if [ -x tests/blender/run.sh ] || [ -f tests/blender/run.sh ]; then
+  echo "== Blender addon"
+  bash tests/blender/run.sh
+fi
