@@ -1045,3 +1045,56 @@ for path in sys.argv[1:]:
         assert!(err.to_string().contains("32-bit"), "{err}");
     }
 }
+
+/// The encoders through the real [`crate::CacheWriter`]: names, patterns and
+/// manifest entries are accepted and every announced file is there.
+#[cfg(test)]
+mod cache_tests {
+    #![allow(clippy::unwrap_used)]
+    use glam::Vec3;
+    use wisp_core::FrameSink;
+
+    use super::test_support::{ball, config, Particles};
+    use crate::manifest::expand_pattern;
+    use crate::{read_manifest, Attributes, CacheWriter};
+
+    #[test]
+    fn pov_pc2_and_vdb_in_a_cache() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("cache");
+        let mut formats = vec!["glb", "pc2", "pov", "pov-blob", "pov-smoke"];
+        if cfg!(feature = "vdb") {
+            formats.push("vdb");
+        }
+        let run = config(200, 3).run;
+        let mut sink = CacheWriter::new(&dir, &formats, Attributes::ALL, run).unwrap();
+        for n in 1..=3u32 {
+            let p = Particles::new(ball(200, Vec3::new(0.0, n as f32 * 0.1, 0.0), 0.3), 0.03);
+            sink.write_frame(&p.frame(n)).unwrap();
+        }
+        sink.finish().unwrap();
+        let m = read_manifest(&dir).unwrap();
+        for name in &formats {
+            let entry = &m.formats[*name];
+            for n in 1..=3 {
+                let file = expand_pattern(&entry.pattern, n).unwrap();
+                let exists = dir.join(&file).is_file();
+                // pc2 is one file, named after the first frame.
+                assert_eq!(exists, *name != "pc2" || n == 1, "{name}: {file}");
+            }
+        }
+        let smoke = &m.formats["pov-smoke"];
+        assert_eq!(smoke.extra["df3"], "pov_smoke_%04d.df3");
+        for f in [
+            "pov_smoke_0003.df3",
+            "pov_sequence.ini",
+            "pov_blob_sequence.pov",
+        ] {
+            assert!(dir.join(f).is_file(), "{f}");
+        }
+        if cfg!(feature = "vdb") {
+            assert_eq!(m.formats["vdb"].extra["density"], "density_%04d.vdb");
+            assert!(dir.join("density_0003.vdb").is_file());
+        }
+    }
+}
