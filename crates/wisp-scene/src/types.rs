@@ -23,6 +23,7 @@ pub type Vec2 = [f32; 2];
 #[serde(deny_unknown_fields)]
 pub struct Scene {
     /// Scene format version. Must be 1.
+    #[schemars(range(min = 1, max = 1))]
     pub wisp: u32,
     /// Seed of every random draw (emission, selection, assignment, randomness,
     /// turbulence): the same scene and seed give bit-identical caches. Default 0.
@@ -34,12 +35,15 @@ pub struct Scene {
     /// Integration steps per frame, 1 to 1000; the step is `1 / (fps · substeps)` seconds.
     /// Default 4.
     #[serde(default = "default_substeps")]
+    #[schemars(range(min = 1, max = 1000))]
     pub substeps: u32,
     /// Number of frames written, ≥ 1. Frame 1 is the state at t = 0, so the scene
     /// lasts `(frames - 1) / fps` seconds. Required.
+    #[schemars(range(min = 1))]
     pub frames: u32,
     /// Particle groups, emitted at t = 0 in this order (their particles get
     /// consecutive ids). At least one; names must be unique.
+    #[schemars(length(min = 1))]
     pub groups: Vec<Group>,
     /// Forces acting on every particle (unit mass, so accelerations). Default none.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -72,6 +76,7 @@ pub struct Group {
     /// Number of particles, ≥ 1. May be omitted only when `emit` is an image
     /// (one particle per pixel over the threshold).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(range(min = 1))]
     pub count: Option<u64>,
     /// The shape the particles start in, uniformly distributed inside it.
     pub emit: Shape,
@@ -80,6 +85,7 @@ pub struct Group {
     pub velocity: Vec3,
     /// Random extra initial velocity, uniform in a ball of this radius, m/s. Default 0.
     #[serde(default)]
+    #[schemars(range(min = 0.0))]
     pub velocity_jitter: f32,
     /// Colour: an RGB or RGBA constant (linear, 0–1), or `{ "image": ... }` where
     /// each particle takes the colour of the pixel it started on. Default [1, 1, 1, 1].
@@ -214,6 +220,7 @@ pub struct BoxShape {
 #[serde(deny_unknown_fields)]
 pub struct PolygonShape {
     /// Outline, at least 3 points `[x, y]`, m, relative to `center`. Required.
+    #[schemars(length(min = 3))]
     pub points: Vec<Vec2>,
     /// Holes, each an outline of at least 3 points. Default none.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -260,6 +267,7 @@ pub struct ImageShape {
     /// A pixel belongs to the shape when alpha × luminance is above this, 0–1
     /// (0.5 splits at perceptual mid-grey). Default 0.5.
     #[serde(default = "default_threshold")]
+    #[schemars(range(min = 0.0, max = 1.0))]
     pub threshold: f32,
     /// Use alpha × (1 − luminance) instead: dark pixels form the shape. Default false.
     #[serde(default)]
@@ -600,9 +608,11 @@ pub enum Scaling {
 pub struct Plausibility {
     /// Candidate paths per particle, ≥ 1. Default 4.
     #[serde(default = "default_attempts")]
+    #[schemars(range(min = 1))]
     pub attempts: u32,
     /// Steps simulated ahead, ≥ 1; longer than the keyframe means whole-path testing. Default 8.
     #[serde(default = "default_lookahead")]
+    #[schemars(range(min = 1))]
     pub lookahead: u32,
     /// Acceptance ratio `g(cand)/g(curr)` above which a candidate wins, > 0. Default 0.5.
     #[serde(default = "default_accept")]
@@ -743,6 +753,7 @@ pub struct RefineTree {
     pub schedule: RefineSchedule,
     /// Particles per leaf at `end`, ≥ 1. Default 1.
     #[serde(default = "one_u32")]
+    #[schemars(range(min = 1))]
     pub leaf: u32,
 }
 
@@ -803,6 +814,8 @@ macro_rules! keyframe_struct {
             pub scaling: Scaling,
             /// 0: every particle's `r_i` is 1; 1: `r_i` uniform in (0, 1]. Range 0–1. Default 0.
             #[serde(default)]
+            #[schemars(range(min = 0.0, max = 1.0))]
+
             pub randomness: f32,
             /// Path plausibility testing. Default: off.
             #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -1020,6 +1033,7 @@ impl Keyframe {
 pub struct Output {
     /// Cache formats, each written for every frame. Default `["glb"]`.
     #[serde(default = "default_formats")]
+    #[schemars(length(min = 1))]
     pub formats: Vec<Format>,
     /// Cache folder, relative to the scene file's folder (`wisp run --out`
     /// overrides it). Default: the scene file's name without extension, beside it.

@@ -289,6 +289,7 @@ fn points_targets_are_read_relative_to_the_scene() {
         spec.position_keyframes[0].targets,
         Targets::Points {
             points: vec![Vec3::ZERO, Vec3::X, Vec3::new(0.0, 2.0, 0.0)],
+            colors: None,
             assignment: wisp_core::Assignment::Nearest
         }
     );

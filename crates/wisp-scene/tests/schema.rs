@@ -39,6 +39,18 @@ fn top_level_fields_defaults_and_required() {
         .as_str()
         .expect("text")
         .contains("Default 24"));
+    // Ranges an editor can check as you type.
+    assert_eq!(
+        (&props["substeps"]["minimum"], &props["substeps"]["maximum"]),
+        (&1.into(), &1000.into())
+    );
+    assert_eq!(props["frames"]["minimum"], 1);
+    assert_eq!(props["groups"]["minItems"], 1);
+    let randomness = &defs(&s)["PositionKeyframe"]["properties"]["randomness"];
+    assert_eq!(
+        (&randomness["minimum"], &randomness["maximum"]),
+        (&0.0.into(), &1.0.into())
+    );
     let group = &defs(&s)["Group"]["properties"];
     assert_eq!(group["radius"]["default"], 0.01_f32 as f64);
     assert!(group["velocity_jitter"]["description"]
