@@ -297,7 +297,7 @@ impl PovEncoder {
         })
     }
 
-    fn name(&self, frame: u32, ext: &str) -> String {
+    fn file_name(&self, frame: u32, ext: &str) -> String {
         format!("{}_{frame:04}.{ext}", self.options.style.prefix())
     }
 
@@ -434,7 +434,7 @@ impl FrameEncoder for PovEncoder {
                 frame.number
             )));
         }
-        let inc_name = self.name(frame.number, "inc");
+        let inc_name = self.file_name(frame.number, "inc");
         let mut inc = format!(
             "// wisp frame {}, t = {} s, {} particles ({})\n",
             frame.number,
@@ -444,7 +444,7 @@ impl FrameEncoder for PovEncoder {
         );
         let mut files = Vec::new();
         let bounds = if self.options.style == PovStyle::Smoke {
-            let df3_name = self.name(frame.number, "df3");
+            let df3_name = self.file_name(frame.number, "df3");
             let (df3, b) = self.smoke(frame, &df3_name, &mut inc)?;
             files.push(write_file(dir, &df3_name, &df3)?);
             b
@@ -471,7 +471,7 @@ impl FrameEncoder for PovEncoder {
         scene.push_str(PLACE_OBJECT);
         files.insert(
             0,
-            write_file(dir, &self.name(frame.number, "pov"), scene.as_bytes())?,
+            write_file(dir, &self.file_name(frame.number, "pov"), scene.as_bytes())?,
         );
 
         self.first_frame.get_or_insert(frame.number);
