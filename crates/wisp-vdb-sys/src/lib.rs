@@ -19,6 +19,20 @@
 //! random UUID, which this crate replaces with one derived from the file's
 //! contents.
 //!
+//! ```
+//! use wisp_vdb_sys::{read_points, write_points, PointAttributes, PointsOptions};
+//!
+//! let dir = tempfile::tempdir()?;
+//! let path = dir.path().join("points_0001.vdb");
+//! let position = [[0.0, 1.0, 0.0], [0.5, 1.0, -0.5]];
+//! let pscale = [0.01, 0.02];
+//! let points = PointAttributes { position: &position, pscale: Some(&pscale), ..Default::default() };
+//! write_points(&path, &points, &PointsOptions::default())?;
+//! let back = read_points(&path, Some("points"))?;
+//! assert_eq!(back.len(), 2);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
 //! Building needs `libopenvdb-dev libboost-dev libtbb-dev libclang-dev`
 //! (`scripts/install-vdb-deps.sh`); the crate is left out of the workspace's
 //! default members so a plain `cargo build` needs no C++.

@@ -364,3 +364,24 @@ print(type(g).__name__, g.gridClass, g.activeVoxelCount(), repr(total), *lo, *hi
     assert_eq!(bounds, [-20, 10, -3, -13, 13, 4]);
     assert_eq!(f[10].parse::<f64>().unwrap(), 0.05);
 }
+
+#[test]
+fn single_and_coincident_points_round_trip() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("p.vdb");
+    for pos in [vec![[0.5f32, -2.0, 3.0]], vec![[1.0f32, 1.0, 1.0]; 5]] {
+        let id: Vec<i32> = (0..pos.len() as i32).collect();
+        let pts = PointAttributes {
+            position: &pos,
+            id: Some(&id),
+            ..Default::default()
+        };
+        write_points(&path, &pts, &PointsOptions::default()).unwrap();
+        let back = read_points(&path, None).unwrap();
+        assert_eq!(back.position, pos);
+        let mut got = back.id.unwrap();
+        got.sort_unstable();
+        assert_eq!(got, id);
+        assert!(back.voxel_size > 0.0 && back.voxel_size.is_finite());
+    }
+}
