@@ -24,23 +24,29 @@
 //! # Ok::<(), wisp_scene::SceneError>(())
 //! ```
 //!
-//! Shapes other than spheres and boxes, boundary and density keyframes, image
-//! colours and targets, mesh colliders and plausibility tests come from
-//! `wisp-shapes`; until it is wired in, [`build`] reports them as "not
-//! available yet" at their field.
+//! Shapes come from `wisp-shapes` ([`build_shape`]; the files they name are
+//! read here, relative to the scene's folder): emitters of every kind, boundary
+//! keyframes (a position keyframe toward samples of the shape), image colours
+//! and image targets, mesh colliders, and saved targets ([`target`]: the
+//! `.glb` files of `wisp boundary` and `wisp text`). Density keyframes, morph
+//! confinement and plausibility tests are reported as "not available yet" at
+//! their field.
 
 mod de;
 mod error;
 mod load;
 mod parse;
+mod shapes;
 mod span;
 mod spec;
+pub mod target;
 pub mod types;
 mod validate;
 
 pub use error::{ErrorKind, Location, SceneError};
 pub use load::{load, LoadedScene, OutputSettings};
 pub use parse::parse;
+pub use shapes::{build_shape, BuiltShape};
 pub use spec::build;
 pub use types::*;
 pub use validate::{validate, MAX_GROUPS, MAX_PARTICLES, MAX_SUBSTEPS};

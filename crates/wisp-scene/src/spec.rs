@@ -3,35 +3,57 @@
 
 use crate::error::{ErrorKind, SceneError};
 use crate::load::LoadedScene;
+use crate::shapes::{self, BuiltShape};
 use crate::types::{self, *};
 use glam::{Vec3 as V3, Vec4};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
+use std::sync::Arc;
 use wisp_core::rng::{self, Purpose, Stream};
 use wisp_core::{
     AttributeKeyframe, AttributeTarget, Collider as CoreCollider,
     ColliderShape as CoreColliderShape, Force as CoreForce, Particles,
     PositionKeyframe as CorePositionKeyframe, SimSpec, Targets, Timing,
 };
+use wisp_shapes::{ImageShape, Shape as _};
 
-/// Emitters this crate samples itself; the other shape kinds come from
-/// `wisp-shapes`.
-#[derive(Debug, Clone, Copy)]
+/// Where a group's particles start.
+#[derive(Clone)]
 enum Emitter {
-    Sphere { center: V3, radius: f32 },
-    Box { min: V3, max: V3 },
+    /// Spheres and boxes are sampled here, from each particle's own stream
+    /// (the emission of scenes written before `wisp-shapes` stays as it was).
+    Sphere {
+        center: V3,
+        radius: f32,
+    },
+    Box {
+        min: V3,
+        max: V3,
+    },
+    /// Any other shape: `uniform_point(seed, id)`, a pure function of the id.
+    Shape {
+        shape: Arc<dyn wisp_shapes::Shape>,
+        seed: u64,
+    },
+    /// An image with `count` left out: one particle on each qualifying
+    /// pixel's centre, row by row from the top-left.
+    Pixels(Vec<V3>),
 }
 
 impl Emitter {
-    /// A point uniform inside the emitter, from the particle's own stream.
+    /// The position of particle `id` (the `k`-th of its group).
     #[inline]
-    fn sample(&self, s: &mut Stream) -> V3 {
-        match *self {
-            Emitter::Sphere { center, radius } => center + radius * s.in_unit_ball(),
+    fn sample(&self, seed: u64, id: u32, k: usize) -> V3 {
+        let s = || Stream::new(seed, id as u64, 0, rng::key(Purpose::EmitPosition, 0));
+        match self {
+            Emitter::Sphere { center, radius } => *center + *radius * s().in_unit_ball(),
             Emitter::Box { min, max } => {
+                let mut s = s();
                 let u = V3::new(s.uniform(), s.uniform(), s.uniform());
-                min + (max - min) * u
+                *min + (*max - *min) * u
             }
+            Emitter::Shape { shape, seed } => shape.uniform_point(*seed, id as u64),
+            Emitter::Pixels(p) => p[k],
         }
     }
 }
@@ -44,22 +66,54 @@ fn not_available(path: String, what: &str) -> SceneError {
     SceneError::unavailable(path, format!("{what} are not available yet"))
 }
 
-/// The emitter for a shape at `path`, or the error for shapes that need `wisp-shapes`.
-fn emitter(path: &str, shape: &Shape) -> Result<Emitter, SceneError> {
-    match shape {
-        Shape::Sphere(s) => Ok(Emitter::Sphere {
-            center: v3(s.center),
-            radius: s.radius,
-        }),
-        Shape::Box(b) => Ok(Emitter::Box {
-            min: v3(b.min),
-            max: v3(b.max),
-        }),
-        other => Err(not_available(
-            format!("{path}.{}", other.kind()),
-            &format!("{} shapes", other.kind()),
-        )),
-    }
+/// The emitter of group `gi` whose `emit` is at `path`, and its particle count.
+fn emitter(
+    loaded: &LoadedScene,
+    gi: usize,
+    path: &str,
+    shape: &Shape,
+    count: Option<u64>,
+) -> Result<(Emitter, u64), SceneError> {
+    let count_or = |n: u64| count.unwrap_or(n);
+    Ok(match shape {
+        Shape::Sphere(s) => (
+            Emitter::Sphere {
+                center: v3(s.center),
+                radius: s.radius,
+            },
+            count_or(0),
+        ),
+        // Flat boxes are valid emitters (a sheet), so boxes are not built as shapes.
+        Shape::Box(b) => (
+            Emitter::Box {
+                min: v3(b.min),
+                max: v3(b.max),
+            },
+            count_or(0),
+        ),
+        other => {
+            let built = shapes::build_unlocated(loaded, path, other)?;
+            match (&built.image, count) {
+                (Some(img), None) => {
+                    let pixels: Vec<V3> = img.pixel_points().iter().map(|p| p.position).collect();
+                    let n = pixels.len() as u64;
+                    (Emitter::Pixels(pixels), n)
+                }
+                _ => (
+                    Emitter::Shape {
+                        shape: built.shape,
+                        seed: rng::hash(
+                            loaded.scene.seed,
+                            gi as u64,
+                            0,
+                            rng::key(Purpose::EmitPosition, 1),
+                        ),
+                    },
+                    count_or(0),
+                ),
+            }
+        }
+    })
 }
 
 /// The particles of one group: where they are in `Particles`.
@@ -90,7 +144,7 @@ fn build_spec(loaded: &LoadedScene) -> Result<SimSpec, SceneError> {
         substeps: scene.substeps,
         frames: scene.frames,
     };
-    let (particles, spans) = emit(scene)?;
+    let (particles, spans) = emit(loaded)?;
     let by_name: BTreeMap<&str, Span> = scene
         .groups
         .iter()
@@ -98,8 +152,6 @@ fn build_spec(loaded: &LoadedScene) -> Result<SimSpec, SceneError> {
         .map(|(g, s)| (g.name.as_str(), *s))
         .collect();
 
-    // Shapes and keyframes before forces and colliders: they are what a
-    // scene is about, and what `wisp-shapes` will be wired into first.
     let mut position_keyframes = Vec::new();
     let mut attribute_keyframes = Vec::new();
     for (index, kf) in scene.keyframes.iter().enumerate() {
@@ -117,16 +169,18 @@ fn build_spec(loaded: &LoadedScene) -> Result<SimSpec, SceneError> {
                 position_keyframes.push(position_keyframe(loaded, &label, index, pk, span)?);
             }
             Keyframe::Boundary(b) => {
-                emitter(&format!("{label}.shape"), &b.shape)?;
-                if let Some(m) = &b.morph_from {
-                    emitter(&format!("{label}.morph_from"), m)?;
-                }
-                return Err(not_available(label, "boundary keyframes"));
+                position_keyframes.push(boundary_keyframe(loaded, &label, index, b, span)?);
             }
             Keyframe::Density(d) => {
-                emitter(&format!("{label}.source"), &d.source)?;
+                // The regions are built (so their files and geometry are
+                // checked); the keyframe itself needs the density solver.
+                shapes::build_unlocated(loaded, &format!("{label}.source"), &d.source)?;
                 for (i, t) in d.targets.iter().enumerate() {
-                    emitter(&format!("{label}.targets[{i}].region"), &t.region)?;
+                    shapes::build_unlocated(
+                        loaded,
+                        &format!("{label}.targets[{i}].region"),
+                        &t.region,
+                    )?;
                 }
                 return Err(not_available(label, "density keyframes"));
             }
@@ -134,8 +188,27 @@ fn build_spec(loaded: &LoadedScene) -> Result<SimSpec, SceneError> {
                 let target = match &ck.to {
                     Paint::Constant(Color::Rgb(c)) => AttributeTarget::Rgb(v3(*c)),
                     Paint::Constant(Color::Rgba(c)) => AttributeTarget::Rgba(Vec4::from_array(*c)),
-                    Paint::Image { .. } => {
-                        return Err(not_available(format!("{label}.to.image"), "image colours"))
+                    Paint::Image { image } => {
+                        let img = shapes::image(loaded, &format!("{label}.to.image"), image)?;
+                        let m = members(scene.seed, index, c.select, span);
+                        // Each member takes the pixel under where it was
+                        // emitted (projected along Z, clamped to the image):
+                        // fixed at build time, so it does not depend on where
+                        // physics has taken the particle by `start`.
+                        let colors = m
+                            .iter()
+                            .map(|&i| pixel_color(&img, particles.initial_position[i as usize]))
+                            .collect();
+                        attribute_keyframes.push(AttributeKeyframe {
+                            label: label.clone(),
+                            members: m,
+                            target: AttributeTarget::RgbaPerMember(colors),
+                            start: c.start,
+                            end: c.end,
+                            scaling: scaling(c.scaling),
+                            randomness: c.randomness,
+                        });
+                        continue;
                     }
                 };
                 attribute_keyframes.push(attribute_keyframe(
@@ -174,7 +247,7 @@ fn build_spec(loaded: &LoadedScene) -> Result<SimSpec, SceneError> {
         .colliders
         .iter()
         .enumerate()
-        .map(|(i, c)| collider(i, c))
+        .map(|(i, c)| collider(loaded, i, c))
         .collect::<Result<Vec<_>, _>>()?;
 
     Ok(SimSpec {
@@ -189,27 +262,36 @@ fn build_spec(loaded: &LoadedScene) -> Result<SimSpec, SceneError> {
     })
 }
 
+/// The colour of the pixel of `img` under `p`, projected along Z onto the
+/// image and clamped to its border.
+fn pixel_color(img: &ImageShape, p: V3) -> Vec4 {
+    img.color_at(p).unwrap_or(Vec4::ONE)
+}
+
 /// Emit every group, in order; particle ids are consecutive across groups.
-fn emit(scene: &Scene) -> Result<(Particles, Vec<Span>), SceneError> {
+fn emit(loaded: &LoadedScene) -> Result<(Particles, Vec<Span>), SceneError> {
+    let scene = &loaded.scene;
     let mut plan = Vec::with_capacity(scene.groups.len());
     let mut total: u64 = 0;
     for (i, g) in scene.groups.iter().enumerate() {
         let path = format!("groups[{i}]");
-        let emitter = emitter(&format!("{path}.emit"), &g.emit)?;
+        let (emitter, count) = emitter(loaded, i, &format!("{path}.emit"), &g.emit, g.count)?;
         let color = match &g.color {
-            Paint::Constant(c) => Vec4::from_array(c.rgba()),
-            Paint::Image { .. } => {
-                return Err(not_available(
-                    format!("{path}.color.image"),
-                    "image colours",
-                ))
-            }
+            Paint::Constant(c) => GroupColor::Constant(Vec4::from_array(c.rgba())),
+            Paint::Image { image } => GroupColor::Image(shapes::image(
+                loaded,
+                &format!("{path}.color.image"),
+                image,
+            )?),
         };
-        // Validation requires a count for every emitter but images, and image
-        // emitters were refused above.
-        let count = g
-            .count
-            .ok_or_else(|| SceneError::invalid(format!("{path}.count"), "`count` is required"))?;
+        // Validation requires a count for every emitter but images, and an
+        // image without one gave its pixel count.
+        if count == 0 {
+            return Err(SceneError::invalid(
+                format!("{path}.count"),
+                "`count` must be at least 1",
+            ));
+        }
         if total + count > crate::validate::MAX_PARTICLES {
             return Err(SceneError::invalid(
                 format!("{path}.count"),
@@ -231,14 +313,11 @@ fn emit(scene: &Scene) -> Result<(Particles, Vec<Span>), SceneError> {
         let base_velocity = v3(g.velocity);
         // Each particle's draws depend only on (seed, id): rayon's split of
         // the range cannot change any value, and collect keeps the order.
-        p.position.par_extend(ids.clone().into_par_iter().map(|id| {
-            emitter.sample(&mut Stream::new(
-                seed,
-                id as u64,
-                0,
-                rng::key(Purpose::EmitPosition, 0),
-            ))
-        }));
+        p.position.par_extend(
+            ids.clone()
+                .into_par_iter()
+                .map(|id| emitter.sample(seed, id, (id - first) as usize)),
+        );
         p.velocity.par_extend(ids.clone().into_par_iter().map(|id| {
             if jitter > 0.0 {
                 let mut s = Stream::new(seed, id as u64, 0, rng::key(Purpose::EmitVelocity, 0));
@@ -247,7 +326,17 @@ fn emit(scene: &Scene) -> Result<(Particles, Vec<Span>), SceneError> {
                 base_velocity
             }
         }));
-        p.color.resize(p.position.len(), color);
+        match color {
+            GroupColor::Constant(c) => p.color.resize(p.position.len(), c),
+            GroupColor::Image(img) => {
+                let start = p.color.len();
+                let colors: Vec<Vec4> = p.position[start..]
+                    .par_iter()
+                    .map(|q| pixel_color(&img, *q))
+                    .collect();
+                p.color.extend(colors);
+            }
+        }
         p.radius.resize(p.position.len(), g.radius);
         p.id.extend(ids);
         p.age.resize(p.position.len(), 0.0);
@@ -256,6 +345,12 @@ fn emit(scene: &Scene) -> Result<(Particles, Vec<Span>), SceneError> {
     }
     p.initial_position = p.position.clone();
     Ok((p, spans))
+}
+
+/// A group's colour, resolved.
+enum GroupColor {
+    Constant(Vec4),
+    Image(Arc<ImageShape>),
 }
 
 /// The particles a keyframe acts on: the group, or a deterministic random
@@ -310,11 +405,19 @@ fn position_keyframe(
     }
     let targets = match &pk.target {
         PositionTarget::Initial => Targets::Initial,
-        PositionTarget::Image(_) => {
-            return Err(not_available(
-                format!("{label}.target.image"),
-                "image targets",
-            ))
+        PositionTarget::Image(img) => {
+            // One destination per qualifying pixel, with its colour.
+            let img = shapes::image(loaded, &format!("{label}.target.image"), img)?;
+            let (points, colors) = img
+                .pixel_points()
+                .iter()
+                .map(|p| (p.position, p.color))
+                .unzip();
+            Targets::Points {
+                points,
+                colors: Some(colors),
+                assignment: assignment(pk.assignment),
+            }
         }
         PositionTarget::Points(file) => {
             let path = loaded.resolve(file);
@@ -339,6 +442,85 @@ fn position_keyframe(
             }
         }
     };
+    let seed = loaded.scene.seed;
+    Ok(steering_keyframe(
+        label,
+        &c,
+        members(seed, index, c.select, span),
+        targets,
+        pk.arrival_velocity.map(|a| v3(a.vector())),
+        POSITION_PRIORITY,
+    ))
+}
+
+/// A boundary keyframe (paper §5) is a position keyframe whose destinations
+/// are samples of its shape, one per member, drawn from
+/// `(seed, keyframe index)`; image shapes give each destination its colour.
+fn boundary_keyframe(
+    loaded: &LoadedScene,
+    label: &str,
+    index: usize,
+    b: &types::BoundaryKeyframe,
+    span: Span,
+) -> Result<CorePositionKeyframe, SceneError> {
+    let c = b.common();
+    let shape: BuiltShape = shapes::build_unlocated(loaded, &format!("{label}.shape"), &b.shape)?;
+    if let Some(m) = &b.morph_from {
+        // Built so its files and geometry are checked; confining particles
+        // to the morph needs plausibility testing.
+        shapes::build_unlocated(loaded, &format!("{label}.morph_from"), m)?;
+    }
+    if c.plausibility.is_some() {
+        return Err(not_available(
+            format!("{label}.plausibility"),
+            "plausibility tests",
+        ));
+    }
+    if b.morph_from.is_some() {
+        return Err(SceneError::unavailable(
+            format!("{label}.morph_from"),
+            "morph confinement is not available yet (it is scored by plausibility tests)",
+        ));
+    }
+    let seed = loaded.scene.seed;
+    let members = members(seed, index, c.select, span);
+    let sampling = match b.sampling {
+        types::Sampling::Uniform => wisp_shapes::Sampling::Uniform,
+        types::Sampling::BlueNoise => wisp_shapes::Sampling::BlueNoise,
+    };
+    let sample_seed = rng::hash(
+        seed,
+        index as u64,
+        0,
+        rng::key(Purpose::Sample, index as u32),
+    );
+    let samples = shape
+        .shape
+        .sample_with_colors(members.len(), sample_seed, sampling);
+    let targets = Targets::Points {
+        points: samples.points,
+        colors: samples.colors,
+        assignment: assignment(b.assignment),
+    };
+    Ok(steering_keyframe(
+        label,
+        &c,
+        members,
+        targets,
+        None,
+        BOUNDARY_PRIORITY,
+    ))
+}
+
+/// The solver keyframe with the fields every steering keyframe shares.
+fn steering_keyframe(
+    label: &str,
+    c: &KeyframeCommon<'_>,
+    members: Vec<u32>,
+    targets: Targets,
+    arrival_velocity: Option<V3>,
+    default_priority: i32,
+) -> CorePositionKeyframe {
     let (hold, hold_mode) = match c.hold {
         Hold::Seconds(s) => (s, wisp_core::Hold::Pin),
         Hold::Spring(s) => (
@@ -349,9 +531,9 @@ fn position_keyframe(
             },
         ),
     };
-    Ok(CorePositionKeyframe {
+    CorePositionKeyframe {
         label: label.to_string(),
-        members: members(loaded.scene.seed, index, c.select, span),
+        members,
         targets,
         start: c.start,
         end: c.end,
@@ -359,9 +541,9 @@ fn position_keyframe(
         hold_mode,
         scaling: scaling(c.scaling),
         randomness: c.randomness,
-        arrival_velocity: pk.arrival_velocity.map(|a| v3(a.vector())),
-        priority: c.priority.unwrap_or(POSITION_PRIORITY),
-    })
+        arrival_velocity,
+        priority: c.priority.unwrap_or(default_priority),
+    }
 }
 
 fn attribute_keyframe(
@@ -422,7 +604,7 @@ fn force(seed: u64, index: usize, f: &Force) -> CoreForce {
     }
 }
 
-fn collider(index: usize, c: &Collider) -> Result<CoreCollider, SceneError> {
+fn collider(loaded: &LoadedScene, index: usize, c: &Collider) -> Result<CoreCollider, SceneError> {
     let shape = match &c.shape {
         ColliderShape::Plane(p) => CoreColliderShape::Plane {
             point: v3(p.point),
@@ -436,12 +618,13 @@ fn collider(index: usize, c: &Collider) -> Result<CoreCollider, SceneError> {
             min: v3(b.min),
             max: v3(b.max),
         },
-        ColliderShape::Mesh(_) => {
-            return Err(not_available(
-                format!("colliders[{index}].mesh"),
-                "mesh colliders",
-            ))
-        }
+        ColliderShape::Mesh(m) => CoreColliderShape::Solid(Arc::new(shapes::solid_mesh(
+            loaded,
+            &format!("colliders[{index}].mesh.path"),
+            &m.path,
+            m.scale,
+            m.translate,
+        )?)),
     };
     Ok(CoreCollider {
         shape,

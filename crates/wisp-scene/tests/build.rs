@@ -124,16 +124,17 @@ fn contract_example_matches_the_shared_contract_when_present() {
 }
 
 #[test]
-fn contract_example_build_stops_at_the_text_shape() {
+fn contract_example_build_stops_at_plausibility() {
+    // The text shape builds (embedded font); plausibility testing is what is missing.
     let l = load_at(CONTRACT, Path::new("howdy.json"));
-    let e = wisp_scene::build(&l).expect_err("text shapes need wisp-shapes");
+    let e = wisp_scene::build(&l).expect_err("plausibility is not available");
     assert_eq!(e.kind(), Some(ErrorKind::Unavailable));
-    assert_eq!(e.path(), Some("keyframes[0].boundary.shape.text"));
-    assert_eq!(e.message(), "text shapes are not available yet");
-    assert_eq!(e.line_col(), Some((31, 28)));
+    assert_eq!(e.path(), Some("keyframes[0].boundary.plausibility"));
+    assert_eq!(e.message(), "plausibility tests are not available yet");
+    assert_eq!(e.line_col(), Some((34, 25)));
     assert_eq!(
         e.to_string(),
-        "howdy.json: keyframes[0].boundary.shape.text (line 31, col 28): text shapes are not available yet"
+        "howdy.json: keyframes[0].boundary.plausibility (line 34, col 25): plausibility tests are not available yet"
     );
 }
 
@@ -417,37 +418,6 @@ fn forces_and_colliders_map_to_core() {
 fn not_yet_available_features_are_located() {
     let cases = [
         (
-            TWO_GROUPS.replace(
-                r#""sphere": { "center": [0, 1, 0], "radius": 0.5 }"#,
-                r#""mesh": { "path": "a.obj" }"#,
-            ),
-            "groups[0].emit.mesh",
-            "mesh shapes are not available yet",
-        ),
-        (
-            TWO_GROUPS.replace(
-                r#""color": [0.2, 0.4, 0.6]"#,
-                r#""color": { "image": { "path": "a.png", "width": 1 } }"#,
-            ),
-            "groups[0].color.image",
-            "image colours are not available yet",
-        ),
-        (
-            TWO_GROUPS.replace(
-                "\"frames\": 24,",
-                "\"frames\": 24, \"colliders\": [ { \"mesh\": { \"path\": \"rock.obj\" } } ],",
-            ),
-            "colliders[0].mesh",
-            "mesh colliders are not available yet",
-        ),
-        (
-            keyframed(
-                r#"{ "boundary": { "group": "ball", "start": 0, "end": 1, "shape": { "sphere": { "radius": 1 } } } }"#,
-            ),
-            "keyframes[0].boundary",
-            "boundary keyframes are not available yet",
-        ),
-        (
             keyframed(
                 r#"{ "position": { "group": "ball", "start": 0, "end": 1, "target": "initial", "plausibility": {} } }"#,
             ),
@@ -456,10 +426,11 @@ fn not_yet_available_features_are_located() {
         ),
         (
             keyframed(
-                r#"{ "position": { "group": "ball", "start": 0, "end": 1, "target": { "image": { "path": "a.png", "width": 2 } } } }"#,
+                r#"{ "density": { "group": "ball", "start": 0, "end": 1, "source": { "sphere": { "radius": 1 } },
+                     "targets": [ { "region": { "box": { "min": [0, 0, 0], "max": [1, 1, 1] } }, "count": 10 } ] } }"#,
             ),
-            "keyframes[0].position.target.image",
-            "image targets are not available yet",
+            "keyframes[0].density",
+            "density keyframes are not available yet",
         ),
     ];
     for (text, path, message) in cases {
