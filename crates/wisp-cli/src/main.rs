@@ -8,6 +8,7 @@ mod bench;
 mod cache;
 mod commands;
 mod error;
+mod targets;
 
 use clap::{Parser, Subcommand};
 use error::CliError;
@@ -79,6 +80,53 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Save a mesh (.obj, .gltf, .glb) as a reusable boundary target (.glb).
+    #[command(after_help = "Examples:
+  wisp boundary logo.glb                        writes logo.target.glb beside it
+  wisp boundary rock.obj --fill surface --scale 0.5 --out rock_coat.glb
+Use it in a scene as { \"file\": \"logo.target.glb\" }.")]
+    Boundary {
+        /// The mesh file.
+        mesh: PathBuf,
+        /// Fill the enclosed volume (closed meshes) or the surface.
+        #[arg(long, value_enum, default_value = "volume")]
+        fill: targets::FillArg,
+        /// Uniform scale applied before --translate.
+        #[arg(long, default_value_t = 1.0)]
+        scale: f32,
+        /// Offset x,y,z (m) applied after scaling.
+        #[arg(long, value_parser = targets::parse_vec3, allow_hyphen_values = true)]
+        translate: Option<[f32; 3]>,
+        /// The target file (default: MESH's name with .target.glb, beside it).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Save text as a reusable boundary target (.glb): flat, or extruded with --depth.
+    #[command(after_help = "Examples:
+  wisp text Howdy --out howdy.glb
+  wisp text \"Hi there\" --font Some.ttf --size 0.3 --depth 0.05 --center 0,1.2,0 --out hi.glb")]
+    Text {
+        /// The text (a \n in it breaks the line).
+        text: String,
+        /// A TrueType/OpenType font (default: the embedded DejaVu Sans).
+        #[arg(long)]
+        font: Option<PathBuf>,
+        /// Cap height, m.
+        #[arg(long, default_value_t = 0.5)]
+        size: f32,
+        /// Extrusion thickness, m (0 = flat).
+        #[arg(long, default_value_t = 0.0)]
+        depth: f32,
+        /// Centre of the text block x,y,z, m.
+        #[arg(long, value_parser = targets::parse_vec3, allow_hyphen_values = true, default_value = "0,0,0")]
+        center: [f32; 3],
+        /// The target file.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Draw a quick picture without Blender: a PNG (one frame or a contact sheet) or an animated GIF.
+    #[command(after_help = preview::EXAMPLES)]
+    Preview(preview::PreviewArgs),
     /// Measure solver throughput on fixed scenarios.
     #[command(after_help = "Examples:\n  wisp bench\n  wisp bench --n 100000 --runs 5 --json")]
     Bench {
@@ -125,6 +173,29 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
         Command::Validate { scene } => commands::validate(&scene),
         Command::Schema => commands::schema(),
         Command::Inspect { dir, frame, json } => commands::inspect(&dir, frame, json),
+        Command::Boundary {
+            mesh,
+            fill,
+            scale,
+            translate,
+            out,
+        } => targets::boundary(&mesh, fill, scale, translate, out),
+        Command::Text {
+            text,
+            font,
+            size,
+            depth,
+            center,
+            out,
+        } => targets::text(&targets::TextArgs {
+            text,
+            font,
+            size,
+            depth,
+            center,
+            out,
+        }),
+        Command::Preview(args) => preview::preview(&args),
         Command::Bench {
             n,
             runs,
