@@ -32,7 +32,13 @@
 //!   Self-intersecting polygons are repaired: edges are split where they cross
 //!   and the region is filled by the even-odd rule.
 //! - **Fast queries**: inside tests and distances go through bounding-volume
-//!   hierarchies, O(log n) in the number of edges or triangles.
+//!   hierarchies, O(log n) in the number of edges or triangles; uniform
+//!   sampling picks triangles from alias tables (O(1)) and runs in parallel.
+//! - **Colours**: [`ImageShape`] samples carry their pixel's linear RGBA
+//!   ([`Shape::sample_with_colors`]); [`ImageShape::pixel_points`] gives one
+//!   point per qualifying pixel for "one particle per pixel".
+//! - **Colliders**: a closed [`MeshShape`] implements wisp-core's
+//!   [`SolidSdf`](wisp_core::colliders::SolidSdf).
 //!
 //! Morphing between shapes uses the blended signed distance
 //! `(1-w)·d0 + w·d1` ([`blend`], [`MorphShape`]).
@@ -116,6 +122,21 @@ pub trait Shape: Send + Sync {
     /// arguments, uniform in area or volume, always inside.
     fn uniform_point(&self, seed: u64, index: u64) -> Vec3;
 
+    /// A cheap draw for rejection sampling: a point uniform (with constant
+    /// density) over a region that contains the shape, and whether it still
+    /// has to pass [`Shape::accepts_proposal`]. Blue-noise sampling checks
+    /// spacing first and runs the (possibly costly) test only on the few
+    /// candidates that survive it; the two filters commute, so the result is
+    /// the same as testing first. Default: [`Shape::uniform_point`], no test.
+    fn proposal(&self, seed: u64, index: u64) -> (Vec3, bool) {
+        (self.uniform_point(seed, index), false)
+    }
+
+    /// The inside test a proposal marked as needing one must pass. Default: [`Shape::contains`].
+    fn accepts_proposal(&self, p: Vec3) -> bool {
+        self.contains(p)
+    }
+
     /// Colour (linear RGBA) of the shape at `p`, for shapes that carry colour (images).
     fn color_at(&self, _p: Vec3) -> Option<Vec4> {
         None
@@ -164,6 +185,12 @@ impl<T: Shape + ?Sized> Shape for Arc<T> {
     }
     fn uniform_point(&self, seed: u64, index: u64) -> Vec3 {
         (**self).uniform_point(seed, index)
+    }
+    fn proposal(&self, seed: u64, index: u64) -> (Vec3, bool) {
+        (**self).proposal(seed, index)
+    }
+    fn accepts_proposal(&self, p: Vec3) -> bool {
+        (**self).accepts_proposal(p)
     }
     fn color_at(&self, p: Vec3) -> Option<Vec4> {
         (**self).color_at(p)

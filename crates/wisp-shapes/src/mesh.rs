@@ -12,10 +12,11 @@
 //! by the divergence theorem and outward normals for the collider interface.
 
 use crate::bvh::{Aabb, Bvh};
+use crate::sampling::AliasTable;
 use crate::{rng::Stream, Shape, ShapeError};
 use glam::{DMat4, DVec3, Mat4, Vec3};
 use std::cell::RefCell;
-use std::collections::{BTreeMap, HashMap};
+use std::collections::HashMap;
 use std::io::Cursor;
 
 /// A triangle soup: positions (m) and vertex-index triples.
@@ -302,24 +303,37 @@ impl TriMesh {
     }
 }
 
-fn edge_key(a: u32, b: u32) -> (u32, u32) {
-    (a.min(b), a.max(b))
+fn edge_key(a: u32, b: u32) -> u64 {
+    ((a.min(b) as u64) << 32) | a.max(b) as u64
 }
 
-fn edge_map(tris: &[[u32; 3]]) -> BTreeMap<(u32, u32), Vec<u32>> {
-    let mut m: BTreeMap<(u32, u32), Vec<u32>> = BTreeMap::new();
-    for (ti, t) in tris.iter().enumerate() {
-        for k in 0..3 {
-            m.entry(edge_key(t[k], t[(k + 1) % 3]))
-                .or_default()
-                .push(ti as u32);
-        }
-    }
-    m
+/// (edge, triangle) for every triangle side, sorted: the triangles sharing an
+/// edge are adjacent. A sorted vector is far cheaper than a map of lists for
+/// meshes of millions of edges, and its order is deterministic.
+fn edge_list(tris: &[[u32; 3]]) -> Vec<(u64, u32)> {
+    let mut e: Vec<(u64, u32)> = tris
+        .iter()
+        .enumerate()
+        .flat_map(|(ti, t)| (0..3).map(move |k| (edge_key(t[k], t[(k + 1) % 3]), ti as u32)))
+        .collect();
+    e.sort_unstable();
+    e
+}
+
+/// The triangles on edge `key`.
+fn edge_triangles(edges: &[(u64, u32)], key: u64) -> impl Iterator<Item = u32> + '_ {
+    let start = edges.partition_point(|e| e.0 < key);
+    edges[start..]
+        .iter()
+        .take_while(move |e| e.0 == key)
+        .map(|e| e.1)
 }
 
 fn open_edges(tris: &[[u32; 3]]) -> usize {
-    edge_map(tris).values().filter(|v| v.len() != 2).count()
+    edge_list(tris)
+        .chunk_by(|a, b| a.0 == b.0)
+        .filter(|g| g.len() != 2)
+        .count()
 }
 
 /// Closest point to `p` on triangle (a, b, c) (Ericson, Real-Time Collision Detection 5.1.5).
@@ -373,6 +387,9 @@ const RAYS: [DVec3; 3] = [
     DVec3::new(0.327_104, -0.170_552, 0.929_472),
 ];
 
+/// Cells along the longest axis of the volume-sampling grid (2 M cells at most).
+const CELLS_PER_AXIS: usize = 128;
+
 /// A mesh as a shape: its enclosed volume or its surface.
 ///
 /// Volume: `contains` is ray parity (majority of three rays), `signed_distance`
@@ -385,7 +402,8 @@ pub struct MeshShape {
     /// Triangles, oriented outward for volume fill.
     tris: Vec<[DVec3; 3]>,
     bvh: Bvh,
-    cdf: Vec<f64>,
+    /// Area-weighted triangle choice (surface fill).
+    pick: AliasTable,
     area: f64,
     volume: f64,
     bounds: Aabb,
@@ -434,7 +452,7 @@ impl MeshShape {
             fill,
             tris: Vec::new(),
             bvh: Bvh::build(&[]),
-            cdf: Vec::new(),
+            pick: AliasTable::default(),
             area: 0.0,
             volume: 0.0,
             bounds,
@@ -464,20 +482,20 @@ impl MeshShape {
                 .map(|t| Aabb::from_points(t))
                 .collect::<Vec<_>>(),
         );
-        let mut acc = 0.0;
-        shape.cdf = shape
+        let areas: Vec<f64> = shape
             .tris
             .iter()
-            .map(|t| {
-                acc += 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length();
-                acc
-            })
+            .map(|t| 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length())
             .collect();
+        let acc: f64 = areas.iter().sum();
         shape.area = acc;
         if acc <= diag * diag * 1e-12 {
             return Err(ShapeError::ZeroArea {
                 what: "the mesh surface".into(),
             });
+        }
+        if fill == Fill::Surface {
+            shape.pick = AliasTable::new(&areas);
         }
         if fill == Fill::Volume {
             shape.volume = shape
@@ -576,7 +594,7 @@ impl MeshShape {
 
     /// Make every triangle of every shell face outward (volume fill; the mesh is closed).
     fn orient_outward(&mut self, idx: &mut [[u32; 3]], pos: &[DVec3]) {
-        let edges = edge_map(idx);
+        let edges = edge_list(idx);
         let n = idx.len();
         let mut flip = vec![false; n];
         let mut seen = vec![false; n];
@@ -598,10 +616,7 @@ impl MeshShape {
                 };
                 for k in 0..3 {
                     let (a, b) = (tv[k], tv[(k + 1) % 3]);
-                    let Some(adj) = edges.get(&edge_key(a, b)) else {
-                        continue;
-                    };
-                    for &o in adj {
+                    for o in edge_triangles(&edges, edge_key(a, b)) {
                         let o = o as usize;
                         if o == t || seen[o] {
                             continue;
@@ -664,11 +679,30 @@ impl MeshShape {
         }
     }
 
+    /// A point uniform over the drawable cells, and whether it needs the inside test
+    /// (cells crossed by the surface).
+    fn volume_proposal(&self, s: &mut Stream) -> (Vec3, bool) {
+        let k = ((s.uniform() * self.draw.len() as f64) as usize).min(self.draw.len() - 1);
+        let ci = self.draw[k] as usize;
+        let (x, y, z) = (
+            ci % self.dims[0],
+            (ci / self.dims[0]) % self.dims[1],
+            ci / (self.dims[0] * self.dims[1]),
+        );
+        let t = DVec3::new(
+            x as f64 + s.uniform(),
+            y as f64 + s.uniform(),
+            z as f64 + s.uniform(),
+        );
+        let p = (self.bounds.min + t * self.cell).as_vec3();
+        (p, self.cells[ci] != 1)
+    }
+
     /// Classify a coarse grid for volume sampling (see the `cells` field).
     fn build_cells(&mut self) {
         let ext = (self.bounds.max - self.bounds.min).max(DVec3::splat(self.tol));
-        let side = ext.max_element() / 48.0;
-        let dims = [0, 1, 2].map(|a| ((ext[a] / side).ceil() as usize).clamp(1, 48));
+        let side = ext.max_element() / CELLS_PER_AXIS as f64;
+        let dims = [0, 1, 2].map(|a| ((ext[a] / side).ceil() as usize).clamp(1, CELLS_PER_AXIS));
         let cell = DVec3::new(
             ext.x / dims[0] as f64,
             ext.y / dims[1] as f64,
@@ -809,12 +843,7 @@ impl Shape for MeshShape {
         let mut s = Stream::new(seed, index);
         match self.fill {
             Fill::Surface => {
-                let target = s.uniform() * self.area;
-                let i = self
-                    .cdf
-                    .partition_point(|&c| c <= target)
-                    .min(self.tris.len() - 1);
-                let [a, b, c] = self.tris[i];
+                let [a, b, c] = self.tris[self.pick.draw(&mut s)];
                 let (mut u, mut v) = (s.uniform(), s.uniform());
                 if u + v > 1.0 {
                     u = 1.0 - u;
@@ -823,29 +852,31 @@ impl Shape for MeshShape {
                 (a + (b - a) * u + (c - a) * v).as_vec3()
             }
             Fill::Volume => {
-                // Uniform over the drawable cells, kept when inside: uniform in the volume.
+                // Proposals are uniform over the drawable cells; keeping the
+                // inside ones is uniform in the volume.
                 for _ in 0..100_000 {
-                    let k =
-                        ((s.uniform() * self.draw.len() as f64) as usize).min(self.draw.len() - 1);
-                    let ci = self.draw[k] as usize;
-                    let (x, y, z) = (
-                        ci % self.dims[0],
-                        (ci / self.dims[0]) % self.dims[1],
-                        ci / (self.dims[0] * self.dims[1]),
-                    );
-                    let t = DVec3::new(
-                        x as f64 + s.uniform(),
-                        y as f64 + s.uniform(),
-                        z as f64 + s.uniform(),
-                    );
-                    // Test the f32 point that is returned, so rounding cannot put it outside.
-                    let p = (self.bounds.min + t * self.cell).as_vec3();
-                    if self.cells[ci] == 1 || self.inside_parity(p.as_dvec3()) {
+                    let (p, test) = self.volume_proposal(&mut s);
+                    if !test || self.accepts_proposal(p) {
                         return p;
                     }
                 }
                 self.interior.as_vec3()
             }
+        }
+    }
+
+    fn proposal(&self, seed: u64, index: u64) -> (Vec3, bool) {
+        match self.fill {
+            Fill::Volume => self.volume_proposal(&mut Stream::new(seed, index)),
+            Fill::Surface => (self.uniform_point(seed, index), false),
+        }
+    }
+
+    /// Ray parity on the returned f32 point, so rounding cannot put an accepted point outside.
+    fn accepts_proposal(&self, p: Vec3) -> bool {
+        match self.fill {
+            Fill::Volume => self.inside_parity(p.as_dvec3()),
+            Fill::Surface => true,
         }
     }
 }

@@ -17,6 +17,7 @@
 //! final constraint edges.
 
 use crate::bvh::{Aabb, Bvh};
+use crate::sampling::AliasTable;
 use crate::{finite, finite3, rng::Stream, Shape, ShapeError};
 use glam::{DVec2, DVec3, Vec2, Vec3};
 use spade::handles::FixedVertexHandle;
@@ -324,8 +325,8 @@ pub struct PlanarShape {
     center: DVec3,
     depth: f64,
     triangles: Vec<[DVec2; 3]>,
-    /// Cumulative triangle areas, for area-weighted sampling.
-    cdf: Vec<f64>,
+    /// Area-weighted triangle choice.
+    pick: AliasTable,
     area: f64,
     edges: Vec<[DVec2; 2]>,
     edge_bvh: Bvh,
@@ -400,12 +401,8 @@ impl PlanarShape {
             triangles.extend(r.triangles);
             edges.extend(r.edges);
         }
-        let mut cdf = Vec::with_capacity(triangles.len());
-        let mut acc = 0.0;
-        for t in &triangles {
-            acc += tri_area(t);
-            cdf.push(acc);
-        }
+        let areas: Vec<f64> = triangles.iter().map(tri_area).collect();
+        let acc: f64 = areas.iter().sum();
         let (lo, hi) = edges.iter().fold(
             (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)),
             |(lo, hi), e| (lo.min(e[0]).min(e[1]), hi.max(e[0]).max(e[1])),
@@ -424,12 +421,13 @@ impl PlanarShape {
             .max(hi.abs().max_element());
         let tol = scale * 4.0 * f32::EPSILON as f64;
         let edge_bvh = Bvh::build(&edges.iter().map(seg_box).collect::<Vec<_>>());
+        let pick = AliasTable::new(&areas);
         let tri_bvh = Bvh::build(&triangles.iter().map(tri_box).collect::<Vec<_>>());
         Ok(PlanarShape {
             center,
             depth: depth as f64,
             triangles,
-            cdf,
+            pick,
             area: acc,
             edges,
             edge_bvh,
@@ -567,12 +565,7 @@ impl Shape for PlanarShape {
 
     fn uniform_point(&self, seed: u64, index: u64) -> Vec3 {
         let mut s = Stream::new(seed, index);
-        let target = s.uniform() * self.area;
-        let i = self
-            .cdf
-            .partition_point(|&c| c <= target)
-            .min(self.triangles.len() - 1);
-        let [a, b, c] = self.triangles[i];
+        let [a, b, c] = self.triangles[self.pick.draw(&mut s)];
         let (mut u, mut v) = (s.uniform(), s.uniform());
         if u + v > 1.0 {
             u = 1.0 - u;

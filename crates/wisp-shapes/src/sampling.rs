@@ -61,12 +61,20 @@ fn uniform<S: Shape + ?Sized>(shape: &S, n: usize, seed: u64) -> Vec<Vec3> {
         .collect()
 }
 
-/// A uniform grid of point indices (linked lists through `next`).
+/// A uniform grid of point indices (linked lists through `next`), stored
+/// sparsely: cells are grouped in blocks of up to 4×4×4 and a block's heads
+/// are allocated when a point first lands in it. Surfaces and thin shapes in
+/// large bounds thus cost memory only where they are, while lookups stay two
+/// array reads.
 struct Grid {
     origin: Vec3,
     inv_cell: f32,
     dims: [usize; 3],
-    head: Vec<u32>,
+    block: [usize; 3],
+    bdims: [usize; 3],
+    /// Per block: offset of its heads in `heads`, or NONE.
+    block_of: Vec<u32>,
+    heads: Vec<u32>,
     next: Vec<u32>,
 }
 
@@ -74,58 +82,105 @@ const NONE: u32 = u32::MAX;
 
 impl Grid {
     /// A grid over `[min, max]` with cells at least `cell` wide and at most
-    /// `max_cells` cells (cells grow to respect the cap).
-    fn new(min: Vec3, max: Vec3, mut cell: f32, max_cells: usize) -> Grid {
+    /// `max_blocks` blocks (cells grow to respect the cap).
+    fn new(min: Vec3, max: Vec3, mut cell: f32, max_blocks: usize) -> Grid {
         let ext = (max - min).max(Vec3::ZERO);
-        let dims = loop {
-            let d = [0, 1, 2].map(|a| ((ext[a] / cell).floor() as usize).saturating_add(1).max(1));
-            let total = d[0].saturating_mul(d[1]).saturating_mul(d[2]);
-            if total <= max_cells || !cell.is_finite() {
-                break d;
+        loop {
+            let dims =
+                [0, 1, 2].map(|a| ((ext[a] / cell).floor() as usize).saturating_add(1).max(1));
+            let block = dims.map(|d| d.min(4));
+            let bdims = [0, 1, 2].map(|a| dims[a].div_ceil(block[a]));
+            let total = bdims[0].saturating_mul(bdims[1]).saturating_mul(bdims[2]);
+            if total <= max_blocks || !cell.is_finite() {
+                return Grid {
+                    origin: min,
+                    inv_cell: 1.0 / cell,
+                    dims,
+                    block,
+                    bdims,
+                    block_of: vec![NONE; total],
+                    heads: Vec::new(),
+                    next: Vec::new(),
+                };
             }
             cell *= 1.25;
-        };
-        Grid {
-            origin: min,
-            inv_cell: 1.0 / cell,
-            dims,
-            head: vec![NONE; dims[0] * dims[1] * dims[2]],
-            next: Vec::new(),
         }
     }
 
     #[inline]
     fn coords(&self, p: Vec3) -> [usize; 3] {
         let q = (p - self.origin) * self.inv_cell;
-        [0, 1, 2].map(|a| (q[a].max(0.0) as usize).min(self.dims[a] - 1))
+        [
+            (q.x.max(0.0) as usize).min(self.dims[0] - 1),
+            (q.y.max(0.0) as usize).min(self.dims[1] - 1),
+            (q.z.max(0.0) as usize).min(self.dims[2] - 1),
+        ]
     }
 
-    #[inline]
-    fn cell_index(&self, c: [usize; 3]) -> usize {
-        (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
+    /// (block index, cell index within the block).
+    #[inline(always)]
+    fn locate(&self, c: [usize; 3]) -> (usize, usize) {
+        let [bx, by, bz] = self.block;
+        let b = ((c[2] / bz) * self.bdims[1] + c[1] / by) * self.bdims[0] + c[0] / bx;
+        let l = ((c[2] % bz) * by + c[1] % by) * bx + c[0] % bx;
+        (b, l)
+    }
+
+    #[inline(always)]
+    fn head(&self, c: [usize; 3]) -> u32 {
+        let (b, l) = self.locate(c);
+        match self.block_of[b] {
+            NONE => NONE,
+            off => self.heads[off as usize + l],
+        }
     }
 
     fn insert(&mut self, p: Vec3, id: u32) {
-        let ci = self.cell_index(self.coords(p));
-        self.next.push(self.head[ci]);
-        self.head[ci] = id;
+        let (b, l) = self.locate(self.coords(p));
+        if self.block_of[b] == NONE {
+            self.block_of[b] = self.heads.len() as u32;
+            let size = self.block[0] * self.block[1] * self.block[2];
+            self.heads.resize(self.heads.len() + size, NONE);
+        }
+        let slot = self.block_of[b] as usize + l;
+        self.next.push(self.heads[slot]);
+        self.heads[slot] = id;
     }
 
-    /// Calls `f` for every point id in the 3×3×3 cells around `p`; stops when `f` returns false.
+    /// Calls `f` for every point id in the 3×3×3 cells around `p`; stops when
+    /// `f` returns false. The cell of `p` comes first: a conflicting point is
+    /// most likely there, and most candidates late in sampling conflict.
     #[inline]
     fn neighbours(&self, p: Vec3, mut f: impl FnMut(u32) -> bool) -> bool {
         let c = self.coords(p);
-        let lo = c.map(|v| v.saturating_sub(1));
-        let hi = [0, 1, 2].map(|a| (c[a] + 1).min(self.dims[a] - 1));
+        let mut walk = |cell: [usize; 3]| {
+            let mut id = self.head(cell);
+            while id != NONE {
+                if !f(id) {
+                    return false;
+                }
+                id = self.next[id as usize];
+            }
+            true
+        };
+        if !walk(c) {
+            return false;
+        }
+        let lo = [
+            c[0].saturating_sub(1),
+            c[1].saturating_sub(1),
+            c[2].saturating_sub(1),
+        ];
+        let hi = [
+            (c[0] + 1).min(self.dims[0] - 1),
+            (c[1] + 1).min(self.dims[1] - 1),
+            (c[2] + 1).min(self.dims[2] - 1),
+        ];
         for z in lo[2]..=hi[2] {
             for y in lo[1]..=hi[1] {
                 for x in lo[0]..=hi[0] {
-                    let mut id = self.head[self.cell_index([x, y, z])];
-                    while id != NONE {
-                        if !f(id) {
-                            return false;
-                        }
-                        id = self.next[id as usize];
+                    if [x, y, z] != c && !walk([x, y, z]) {
+                        return false;
                     }
                 }
             }
@@ -147,27 +202,39 @@ fn blue_noise<S: Shape + ?Sized>(shape: &S, n: usize, seed: u64) -> Vec<Vec3> {
     }
     let (min, max) = shape.bounds();
     let mut r = 0.8 * d;
-    let mut grid = Grid::new(min, max, r, 4 * n + 4096);
+    let mut grid = Grid::new(min, max, r, 2 * n + 4096);
     let mut kept: Vec<Vec3> = Vec::with_capacity(n);
     let batch = (n / 4).max(1024) as u64;
     let cand_seed = seed ^ BLUE_NOISE_STREAM;
     let mut first = 0u64;
     loop {
-        let mut candidates: Vec<(u64, Vec3)> = (first..first + batch)
+        let mut candidates: Vec<(u64, Vec3, bool)> = (first..first + batch)
             .into_par_iter()
             .map(|i| {
-                let p = shape.uniform_point(cand_seed, i);
-                (morton(grid.coords(p)), p)
+                let (p, test) = shape.proposal(cand_seed, i);
+                (morton(grid.coords(p)), p, test)
             })
             .collect();
         // Visiting candidates in Morton order keeps grid lookups cache-local;
         // candidates are independent uniform draws, so the order carries no
         // bias in where they are, only in which of two close ones wins.
-        candidates.par_sort_by_key(|c| c.0);
+        candidates.par_sort_unstable_by_key(|c| c.0);
         first += batch;
         let r2 = r * r;
         let before = kept.len();
-        for (_, c) in candidates {
+        // In parallel, drop candidates too close to points kept in earlier
+        // batches (the set only grows, so they would be dropped anyway) and
+        // those failing the inside test; the sequential pass then only checks
+        // spacing against this batch. Same result as one sequential pass.
+        let survivors: Vec<Vec3> = candidates
+            .par_iter()
+            .filter(|(_, c, test)| {
+                grid.neighbours(*c, |id| kept[id as usize].distance_squared(*c) >= r2)
+                    && (!test || shape.accepts_proposal(*c))
+            })
+            .map(|(_, c, _)| *c)
+            .collect();
+        for c in survivors {
             let free = grid.neighbours(c, |id| kept[id as usize].distance_squared(c) >= r2);
             if free {
                 grid.insert(c, kept.len() as u32);
@@ -226,7 +293,7 @@ pub fn min_pairwise_distance(points: &[Vec3]) -> f32 {
     let vol: f32 = nonflat.iter().product();
     let mut cell = (vol / points.len() as f32).powf(1.0 / nonflat.len() as f32);
     loop {
-        let mut grid = Grid::new(min, max, cell, 4 * points.len() + 4096);
+        let mut grid = Grid::new(min, max, cell, 2 * points.len() + 4096);
         let mut best = f32::INFINITY;
         for (i, p) in points.iter().enumerate() {
             grid.neighbours(*p, |j| {
@@ -252,4 +319,71 @@ pub(crate) fn in_unit_ball(s: &mut Stream) -> glam::DVec3 {
     let rho = (1.0 - z * z).max(0.0).sqrt();
     let r = s.uniform().cbrt();
     glam::DVec3::new(rho * phi.cos(), rho * phi.sin(), z) * r
+}
+
+/// Walker's alias table: draws index `i` with probability `w[i] / Σw` in O(1)
+/// (one uniform picks a column, a second picks it or its alias), instead of a
+/// binary search over cumulative weights that misses the cache on large meshes.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct AliasTable {
+    prob: Vec<f64>,
+    alias: Vec<u32>,
+}
+
+impl AliasTable {
+    /// The table for non-negative weights with a positive sum (Vose's construction).
+    pub fn new(weights: &[f64]) -> AliasTable {
+        let n = weights.len();
+        let total: f64 = weights.iter().sum();
+        let mut prob: Vec<f64> = weights.iter().map(|w| w * n as f64 / total).collect();
+        let mut alias: Vec<u32> = (0..n as u32).collect();
+        let (mut small, mut large): (Vec<usize>, Vec<usize>) = (0..n).partition(|&i| prob[i] < 1.0);
+        while let (Some(s), Some(&l)) = (small.pop(), large.last()) {
+            alias[s] = l as u32;
+            prob[l] -= 1.0 - prob[s];
+            if prob[l] < 1.0 {
+                large.pop();
+                small.push(l);
+            }
+        }
+        // Leftovers are 1 up to rounding.
+        for i in small.into_iter().chain(large) {
+            prob[i] = 1.0;
+        }
+        AliasTable { prob, alias }
+    }
+
+    /// An index drawn from `s`.
+    #[inline]
+    pub fn draw(&self, s: &mut Stream) -> usize {
+        let n = self.prob.len();
+        let i = ((s.uniform() * n as f64) as usize).min(n - 1);
+        if s.uniform() < self.prob[i] {
+            i
+        } else {
+            self.alias[i] as usize
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn alias_table_matches_weights() {
+        let w = [1.0, 0.0, 3.0, 6.0];
+        let t = AliasTable::new(&w);
+        let mut counts = [0usize; 4];
+        for i in 0..200_000 {
+            counts[t.draw(&mut Stream::new(3, i))] += 1;
+        }
+        assert_eq!(counts[1], 0);
+        for (c, w) in counts.iter().zip(w) {
+            assert!(
+                (*c as f64 / 200_000.0 - w / 10.0).abs() < 0.005,
+                "{counts:?}"
+            );
+        }
+    }
 }

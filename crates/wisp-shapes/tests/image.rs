@@ -1,4 +1,5 @@
 //! Integration tests: image shapes.
+#![allow(clippy::unwrap_used)] // tests: a panic is the failure report
 use glam::{Vec3, Vec4};
 use wisp_shapes::{ImageOptions, ImageShape, Sampling, Shape, ShapeError};
 

@@ -1,4 +1,5 @@
 //! Integration tests: mesh shapes.
+#![allow(clippy::unwrap_used)] // tests: a panic is the failure report
 use glam::Vec3;
 use std::f32::consts::TAU;
 use wisp_core::colliders::SolidSdf;

@@ -1,4 +1,5 @@
 //! Integration tests: morph shapes.
+#![allow(clippy::unwrap_used)] // tests: a panic is the failure report
 use glam::{Vec2, Vec3};
 use std::sync::Arc;
 use wisp_shapes::{blend, Font, MorphShape, PlanarShape, Shape, TextOptions};

@@ -1,4 +1,5 @@
 //! Integration tests: polygon shapes.
+#![allow(clippy::unwrap_used)] // tests: a panic is the failure report
 mod common;
 
 use common::{edge_distance, even_odd};
@@ -112,8 +113,8 @@ fn bowtie_is_split_at_the_crossing_and_filled_even_odd() {
     assert!(shape.contains(Vec3::new(0.0, 0.7, 0.0)));
     for p in shape.sample(5000, 1, Sampling::Uniform) {
         assert!(
-            even_odd(&[star.clone()], p.truncate())
-                || edge_distance(&[star.clone()], p.truncate()) < 1e-5
+            even_odd(std::slice::from_ref(&star), p.truncate())
+                || edge_distance(std::slice::from_ref(&star), p.truncate()) < 1e-5
         );
     }
 }

@@ -1,4 +1,5 @@
 //! Integration tests: sampling shapes.
+#![allow(clippy::unwrap_used)] // tests: a panic is the failure report
 use glam::{Vec2, Vec3};
 use wisp_shapes::{
     ideal_spacing, min_pairwise_distance, Cuboid, Font, PlanarShape, Sampling, Shape, Sphere,

@@ -1,4 +1,5 @@
 //! Integration tests: text shapes.
+#![allow(clippy::unwrap_used)] // tests: a panic is the failure report
 mod common;
 
 use common::{edge_distance, even_odd, even_odd_area};
