@@ -14,9 +14,11 @@
 //! checked on a uniform grid (O(1) per candidate). `r` starts at `0.8 d`, just
 //! above the density where random sequential packing jams, and shrinks by 3 %
 //! whenever the last batch's acceptance rate would need more than ten further
-//! batches to complete the set. The set typically completes at
-//! `r ≈ 0.65–0.68 d` after about ten candidates per point, so the cost is O(n)
-//! (about a second or two for a million points on two cores).
+//! batches to complete the set. The set typically completes at `r ≈ 0.67 d`
+//! (six shrinks) after about twelve candidates per point. Candidates too close
+//! to points of earlier batches are dropped in parallel, and only the
+//! survivors go through the sequential pass, so the cost is O(n) with a small
+//! sequential part: a few seconds for a million points on two cores.
 
 use crate::{rng::Stream, Shape};
 use glam::Vec3;

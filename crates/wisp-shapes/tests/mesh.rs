@@ -105,6 +105,36 @@ fn cube_inside_distance_volume_and_samples() {
 }
 
 #[test]
+fn mesh_sampling_is_deterministic_across_thread_counts() {
+    let mesh = TriMesh::from_obj(torus_obj(1.0, 0.3, 24, 12).as_bytes(), no_files).unwrap();
+    let torus = MeshShape::new(&mesh, Fill::Volume).unwrap();
+    for sampling in [Sampling::Uniform, Sampling::BlueNoise] {
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| torus.sample(5_000, 21, sampling))
+        };
+        let one = run(1);
+        assert_eq!(one, run(2), "{sampling:?}");
+        assert!(one.iter().all(|p| torus.contains(*p)));
+    }
+}
+
+#[test]
+fn shapes_are_send_and_sync() {
+    fn check<T: Send + Sync>() {}
+    check::<MeshShape>();
+    check::<wisp_shapes::PlanarShape>();
+    check::<wisp_shapes::ImageShape>();
+    check::<wisp_shapes::Sphere>();
+    check::<wisp_shapes::Cuboid>();
+    check::<wisp_shapes::MorphShape>();
+    check::<std::sync::Arc<dyn Shape>>();
+}
+
+#[test]
 fn cube_is_a_collider() {
     let cube = MeshShape::new(
         &TriMesh::from_obj(CUBE_OBJ.as_bytes(), no_files).unwrap(),
