@@ -174,8 +174,9 @@ pub enum Shape {
     Image(ImageShape),
     /// A triangle mesh from a file.
     Mesh(MeshShape),
-    /// A boundary saved by `wisp boundary` / `wisp text` (path of a `.wisp.json` file,
-    /// relative to the scene file's folder).
+    /// A target saved by `wisp boundary` / `wisp text`: a `.glb` file (relative
+    /// to the scene file's folder) whose `wisp_target` extras say how its
+    /// triangles fill (`volume`, `surface` or flat `area`). Placed as saved.
     File(PathBuf),
 }
 
