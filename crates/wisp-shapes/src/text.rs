@@ -68,8 +68,8 @@ impl Default for TextOptions {
 pub struct TextOutline {
     /// For each glyph with an outline, its closed rings (even-odd).
     pub glyphs: Vec<Vec<Vec<Vec2>>>,
-    /// Pen position (x, baseline y) of every character except line breaks, m,
-    /// relative to the text centre.
+    /// Pen position (x, baseline y) of every drawn character and tab (not of
+    /// line breaks or other control characters), m, relative to the text centre.
     pub origins: Vec<Vec2>,
 }
 
