@@ -35,7 +35,9 @@ fn positive(name: &str, v: f32) -> Result<(), CliError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(CliError::user(format!("{name} must be greater than 0, got {v}")))
+        Err(CliError::user(format!(
+            "{name} must be greater than 0, got {v}"
+        )))
     }
 }
 
@@ -144,7 +146,8 @@ pub fn text(args: &TextArgs) -> Result<(), CliError> {
         Some(path) => {
             let bytes = std::fs::read(path)
                 .map_err(|e| CliError::user(format!("cannot read {}: {e}", path.display())))?;
-            Font::from_bytes(bytes).map_err(|e| CliError::user(format!("{}: {e}", path.display())))?
+            Font::from_bytes(bytes)
+                .map_err(|e| CliError::user(format!("{}: {e}", path.display())))?
         }
     };
     let opts = TextOptions {
