@@ -8,6 +8,8 @@ mod bench;
 mod cache;
 mod commands;
 mod error;
+mod preview;
+mod render;
 mod targets;
 
 use clap::{Parser, Subcommand};
@@ -30,6 +32,7 @@ const EXAMPLES_RUN: &str = "Examples:
   wisp validate scene.json                      check a scene without simulating
   wisp inspect samples/drift_and_return         summarise a cache
   wisp schema > wisp-scene.schema.json          JSON Schema for editor autocompletion
+  wisp preview CACHE --out sheet.png            contact sheet of a cache (no Blender)
   wisp bench --n 1000000                        measure solver throughput"
 )]
 struct Cli {
@@ -79,6 +82,36 @@ enum Command {
         /// Print the summary as JSON.
         #[arg(long)]
         json: bool,
+    },
+    /// Render a cache's frames to PNG with POV-Ray or Blender (Cycles, CPU).
+    #[command(after_help = "Examples:
+  wisp run samples/drift_and_return.json --format glb,pov
+  wisp render samples/drift_and_return --engine povray --frames 1..24 --size 640x360
+  wisp render samples/drift_and_return --engine blender --frames 73 --samples 32")]
+    Render {
+        /// The cache directory (holding manifest.json).
+        dir: PathBuf,
+        /// Renderer.
+        #[arg(long, value_enum, default_value = "povray")]
+        engine: render::Engine,
+        /// Frames a..b or one frame n (default: all).
+        #[arg(long, value_parser = render::parse_frames)]
+        frames: Option<(u32, u32)>,
+        /// Picture size WxH.
+        #[arg(long, value_parser = render::parse_size, default_value = "960x540")]
+        size: (u32, u32),
+        /// Cycles samples per pixel (Blender).
+        #[arg(long, default_value_t = 32)]
+        samples: u32,
+        /// Render as smoke (Blender: the volume; POV-Ray: the pov-smoke frames).
+        #[arg(long)]
+        smoke: bool,
+        /// Output folder for frame_NNNN.png (default: DIR/render).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Blender executable or a Python with bpy (default: WISP_BLENDER, PATH, then the bpy venvs of scripts/blender/install.sh).
+        #[arg(long)]
+        blender: Option<PathBuf>,
     },
     /// Save a mesh (.obj, .gltf, .glb) as a reusable boundary target (.glb).
     #[command(after_help = "Examples:
@@ -173,6 +206,27 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
         Command::Validate { scene } => commands::validate(&scene),
         Command::Schema => commands::schema(),
         Command::Inspect { dir, frame, json } => commands::inspect(&dir, frame, json),
+        Command::Render {
+            dir,
+            engine,
+            frames,
+            size,
+            samples,
+            smoke,
+            out,
+            blender,
+        } => render::render(
+            &dir,
+            &render::RenderOptions {
+                engine,
+                frames,
+                size,
+                samples,
+                smoke,
+                out,
+                blender,
+            },
+        ),
         Command::Boundary {
             mesh,
             fill,
