@@ -10,11 +10,10 @@ cd "$root"
 echo "== installing test tools"
 bash scripts/install-test-tools.sh
 bash scripts/install-vdb-deps.sh
+bash scripts/blender/install.sh
 
 echo "== cargo test (workspace, all features)"
 cargo test --workspace --all-features --release
 
-if [ -x tests/blender/run.sh ] || [ -f tests/blender/run.sh ]; then
-  echo "== Blender addon"
-  bash tests/blender/run.sh
-fi
+echo "== Blender addon (Blender 3.4, bpy 4.5, bpy 5.0)"
+WISP_BIN="$root/target/release/wisp" bash tests/blender/run.sh
