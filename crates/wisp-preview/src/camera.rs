@@ -180,6 +180,10 @@ pub struct Camera {
     projection: Projection,
 }
 
+/// The margin `wisp preview` frames with: 4 % of the framed size free on
+/// each side.
+pub const DEFAULT_MARGIN: f32 = 0.04;
+
 /// Vertical field of view of [`View::Perspective`] framing: 35°, a normal lens.
 pub const DEFAULT_FOV_Y: f32 = 35.0 * std::f32::consts::PI / 180.0;
 

@@ -48,11 +48,13 @@ mod grid;
 mod render;
 mod sheet;
 
-pub use camera::{Bounds, Camera, Projected, Projection, View, DEFAULT_FOV_Y};
+pub use camera::{Bounds, Camera, Projected, Projection, View, DEFAULT_FOV_Y, DEFAULT_MARGIN};
 pub use color::{linear_to_srgb8, srgb8_to_linear};
 pub use encode::{write_png, GifWriter};
 pub use font::{draw_text, text_height, text_width};
 pub use grid::Grid;
+/// The `image` crate, whose [`RgbaImage`] the renderer returns.
+pub use image;
 pub use image::RgbaImage;
 pub use render::{render, Points, RenderOptions};
 pub use sheet::{evenly_spaced, label_picture, ContactSheet, SheetLayout};

@@ -115,6 +115,13 @@ pub struct RenderOptions {
     /// The ground grid and axes drawn behind the particles; `None` for a
     /// plain background. Default `None` (see [`Grid::for_bounds`]).
     pub grid: Option<Grid>,
+    /// Scale on every particle's alpha, in [0, 1]: below 1, overlapping
+    /// particles build up like smoke instead of hiding each other. Default 1.
+    pub opacity: f32,
+    /// Depth cue, in [0, 1]: the farthest particles drawn are darkened by
+    /// this fraction, the nearest not at all, linearly in between, so a
+    /// dense cloud shows its shape. Default 0.
+    pub depth_cue: f32,
 }
 
 impl Default for RenderOptions {
@@ -129,6 +136,8 @@ impl Default for RenderOptions {
             default_color: Vec4::new(0.62, 0.72, 0.95, 1.0),
             default_radius: 0.01,
             grid: None,
+            opacity: 1.0,
+            depth_cue: 0.0,
         }
     }
 }
@@ -166,6 +175,12 @@ impl RenderOptions {
             return bad(format!(
                 "default radius must be finite and not negative, got {}",
                 self.default_radius
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.opacity) || !(0.0..=1.0).contains(&self.depth_cue) {
+            return bad(format!(
+                "opacity and depth cue must be in [0, 1], got {} and {}",
+                self.opacity, self.depth_cue
             ));
         }
         if !self.default_color.is_finite() {
@@ -249,6 +264,20 @@ pub fn render(
         })
         .collect();
 
+    // Min and max are exact whatever the order: the shading is deterministic.
+    let (near, far) = binned
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |a, b| {
+            (a.0.min(b.depths.0), a.1.max(b.depths.1))
+        });
+    let cue = Cue {
+        near,
+        per_metre: if far > near {
+            options.depth_cue / (far - near)
+        } else {
+            0.0
+        },
+    };
     let background = grid::background_layer(options, camera);
     let bg_linear = options.background.map(srgb8_to_linear);
 
@@ -274,7 +303,7 @@ pub fn render(
             let x0 = (t as u32 % tiles_x) * TILE;
             let y0 = (t as u32 / tiles_x) * TILE;
             let rect = (x0, y0, TILE.min(w - x0), TILE.min(h - y0));
-            composite_tile(&list, &order, rect, w, background.as_ref(), bg_linear)
+            composite_tile(&list, &order, cue, rect, w, background.as_ref(), bg_linear)
         })
         .collect();
     drop(binned);
@@ -292,6 +321,13 @@ pub fn render(
     Ok(img)
 }
 
+/// Depth cue: brightness `1 − (depth − near) · per_metre`.
+#[derive(Debug, Clone, Copy)]
+struct Cue {
+    near: f32,
+    per_metre: f32,
+}
+
 /// Particles per binning task.
 const CHUNK: usize = 16 * 1024;
 
@@ -306,6 +342,8 @@ struct Entry {
 struct Binned {
     entries: Vec<Entry>,
     starts: Vec<u32>,
+    /// Nearest and farthest depth of the chunk's splats.
+    depths: (f32, f32),
 }
 
 /// The splat of particle `i`, or `None` when it is not drawn.
@@ -344,13 +382,15 @@ fn project_one(
         .unwrap_or(options.default_color);
     // `max` before `min` turns NaN into 0.
     let c = c.max(Vec4::ZERO).min(Vec4::ONE);
-    if c.w <= 0.0 {
+    let alpha = c.w * options.opacity;
+    if alpha <= 0.0 {
         return None;
     }
+    let k = alpha;
     Some((
         p.depth,
         Splat {
-            c: [c.x * c.w, c.y * c.w, c.z * c.w, c.w],
+            c: [c.x * k, c.y * k, c.z * k, alpha],
             ..splat
         },
     ))
@@ -385,7 +425,9 @@ fn bin_chunk(
         }
     };
     let mut starts = vec![0u32; tile_count + 1];
-    visit(&mut |_, (tx0, tx1, ty0, ty1)| {
+    let mut depths = (f32::INFINITY, f32::NEG_INFINITY);
+    visit(&mut |e, (tx0, tx1, ty0, ty1)| {
+        depths = (depths.0.min(e.depth), depths.1.max(e.depth));
         for ty in ty0..=ty1 {
             for tx in tx0..=tx1 {
                 starts[(ty * tiles_x + tx) as usize + 1] += 1;
@@ -415,7 +457,11 @@ fn bin_chunk(
             }
         }
     });
-    Binned { entries, starts }
+    Binned {
+        entries,
+        starts,
+        depths,
+    }
 }
 
 /// Front-to-back compositing of one tile's splats, `list[k]` for the
@@ -423,6 +469,7 @@ fn bin_chunk(
 fn composite_tile(
     list: &[Entry],
     order: &[u64],
+    cue: Cue,
     (x0, y0, tw, th): (u32, u32, u32, u32),
     width: u32,
     layer: Option<&grid::Layer>,
@@ -436,7 +483,9 @@ fn composite_tile(
         if opaque == n {
             break;
         }
-        let s = list[key as u32 as usize].splat;
+        let Entry { depth, splat: s } = list[key as u32 as usize];
+        // Premultiplied: scaling RGB alone darkens without thinning.
+        let shade = 1.0 - (depth - cue.near) * cue.per_metre;
         let (inner, outer) = s.rim();
         let span = outer - inner;
         let lx0 = ((s.x - outer).floor().max(x0 as f32) as u32).max(x0);
@@ -465,9 +514,10 @@ fn composite_tile(
                     1.0 - t * t * (3.0 - 2.0 * t)
                 };
                 let k = a[3] * cover;
-                a[0] += k * s.c[0];
-                a[1] += k * s.c[1];
-                a[2] += k * s.c[2];
+                let ks = k * shade;
+                a[0] += ks * s.c[0];
+                a[1] += ks * s.c[1];
+                a[2] += ks * s.c[2];
                 a[3] -= k * s.c[3];
                 if a[3] < OPAQUE_T {
                     opaque += 1;

@@ -159,9 +159,10 @@ impl ContactSheet {
 }
 
 /// Writes `label` in the bottom-left corner of the `size` region at `origin`
-/// of `img`, scaled to the region's height (2 px per font pixel at 240 px).
+/// of `img`, scaled to the region's height (2 px per font pixel at 240 px,
+/// 3 at 600).
 pub fn label_picture(img: &mut RgbaImage, origin: (u32, u32), size: (u32, u32), label: &str) {
-    let scale = (size.1 / 120).clamp(1, 8);
+    let scale = size.1.div_ceil(200).clamp(1, 8);
     let margin = 3 * scale;
     let y = (origin.1 + size.1).saturating_sub(font::text_height(scale) + margin);
     font::draw_text(img, origin.0 + margin, y, label, scale, [206, 210, 220]);
