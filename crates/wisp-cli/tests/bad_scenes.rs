@@ -55,6 +55,75 @@ const CASES: &[(&str, &[&str])] = &[
     ("huge_number", &["fps"]),
     ("negative_start", &["keyframes[0].position.start"]),
     ("no_groups", &["groups"]),
+    (
+        "open_mesh_volume",
+        &[
+            "keyframes[0].boundary.shape.mesh.path",
+            "open_box.obj",
+            "not closed",
+        ],
+    ),
+    (
+        "nan_mesh_vertex",
+        &[
+            "groups[0].emit.mesh.path",
+            "nan_vertex.obj",
+            "not a finite number",
+        ],
+    ),
+    (
+        "empty_text",
+        &["keyframes[0].boundary.shape.text.text", "empty"],
+    ),
+    (
+        "missing_glyph",
+        &[
+            "keyframes[0].boundary.shape.text.text",
+            "no glyph",
+            "U+10FFFF",
+        ],
+    ),
+    (
+        "image_below_threshold",
+        &["groups[0].emit.image.path", "black.png", "threshold"],
+    ),
+    (
+        "corrupt_font",
+        &[
+            "keyframes[0].boundary.shape.text.font",
+            "not_a_font.ttf",
+            "invalid font",
+        ],
+    ),
+    (
+        "corrupt_glb_mesh",
+        &["keyframes[0].boundary.shape.mesh.path", "truncated.glb"],
+    ),
+    (
+        "corrupt_obj",
+        &["groups[0].emit.mesh.path", "corrupt.obj", "OBJ"],
+    ),
+    (
+        "zero_area_polygon",
+        &["keyframes[0].boundary.shape.polygon.points", "no area"],
+    ),
+    ("missing_mesh", &["groups[0].emit.mesh.path", "nowhere.obj"]),
+    (
+        "open_mesh_collider",
+        &["colliders[0].mesh.path", "open_box.obj", "not closed"],
+    ),
+    (
+        "corrupt_target_file",
+        &["keyframes[0].boundary.shape.file", "truncated.glb"],
+    ),
+    (
+        "target_not_a_glb",
+        &["keyframes[0].boundary.shape.file", "black.png"],
+    ),
+    (
+        "missing_color_image",
+        &["keyframes[0].color.to.image.path", "nowhere.png"],
+    ),
 ];
 
 fn run_case(dir: &Path, file: &str, subcommand: &str) -> (i32, String) {
