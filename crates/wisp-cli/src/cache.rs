@@ -48,12 +48,11 @@ pub fn open(
         wisp_version: env!("CARGO_PKG_VERSION").to_string(),
     };
     let names: Vec<&str> = formats.iter().map(String::as_str).collect();
-    CacheWriter::new(&output.dir, &names, attributes, run).map_err(|e| {
-        let mut err = export_error(&e);
-        if matches!(e, ExportError::UnknownFormat { .. }) {
-            err = CliError::user(format!("--format: {e}"));
-        }
-        err
+    // Every failure to set the cache up is about the request: an unknown or
+    // disabled format, an unwritable folder, a folder that is not a cache.
+    CacheWriter::new(&output.dir, &names, attributes, run).map_err(|e| match e {
+        ExportError::UnknownFormat { .. } => CliError::user(format!("--format: {e}")),
+        _ => CliError::user(e.to_string()),
     })
 }
 

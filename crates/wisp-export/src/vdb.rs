@@ -391,7 +391,7 @@ pub const DENSITY_PATTERN: &str = "density_%04d.vdb";
 
 /// What `--format vdb` says when this build has no OpenVDB.
 pub const VDB_DISABLED: &str = "the vdb format is not in this build of wisp: rebuild with \
-     `cargo build --features vdb` (needs the Debian packages libopenvdb-dev libboost-dev \
+     `cargo build --release -p wisp-cli --features vdb` (needs the Debian packages libopenvdb-dev libboost-dev \
      libtbb-dev libclang-dev; scripts/install-vdb-deps.sh installs them)";
 
 /// Makes the `vdb` encoder with default options (registered as `vdb`).
@@ -868,7 +868,7 @@ mod disabled_tests {
         let registry = crate::EncoderRegistry::builtin();
         let err = registry.create("vdb", &config(10, 1)).err().unwrap();
         let msg = err.to_string();
-        assert!(msg.contains("cargo build --features vdb"), "{msg}");
+        assert!(msg.contains("--features vdb"), "{msg}");
         assert!(msg.contains("libopenvdb-dev"), "{msg}");
     }
 }
