@@ -67,9 +67,10 @@ fn shape_error(at: String, e: ShapeError) -> SceneError {
 fn target_error(at: String, e: TargetError) -> SceneError {
     let kind = match &e {
         TargetError::Io { .. } | TargetError::Format { .. } => ErrorKind::Reference,
-        TargetError::File { source, .. } if matches!(source, ShapeError::Mesh(_)) => {
-            ErrorKind::Reference
-        }
+        TargetError::File {
+            source: ShapeError::Mesh(_),
+            ..
+        } => ErrorKind::Reference,
         _ => ErrorKind::Invalid,
     };
     let message = match &e {

@@ -375,11 +375,22 @@ impl Target {
             path: path.to_path_buf(),
             source,
         })?;
+        let folder = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        Self::from_glb(&bytes, path, |uri| std::fs::read(folder.join(uri)).ok())
+    }
+
+    /// A target from a glTF file's bytes; `path` names it in errors and
+    /// `resolve` returns the bytes of external buffers by URI.
+    pub fn from_glb(
+        bytes: &[u8],
+        path: &Path,
+        resolve: impl FnMut(&str) -> Option<Vec<u8>>,
+    ) -> Result<Target, TargetError> {
         let format = |message: String| TargetError::Format {
             path: path.to_path_buf(),
             message,
         };
-        let gltf = gltf::Gltf::from_slice(&bytes).map_err(|e| TargetError::File {
+        let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| TargetError::File {
             path: path.to_path_buf(),
             source: ShapeError::Mesh(format!("glTF: {e}")),
         })?;
@@ -419,13 +430,10 @@ impl Target {
                     info.get("fill").unwrap_or(&serde_json::Value::Null)
                 ))
             })?;
-        let folder = path.parent().map(Path::to_path_buf).unwrap_or_default();
-        let mesh = TriMesh::from_gltf(&bytes, |uri| std::fs::read(folder.join(uri)).ok()).map_err(
-            |source| TargetError::File {
-                path: path.to_path_buf(),
-                source,
-            },
-        )?;
+        let mesh = TriMesh::from_gltf(bytes, resolve).map_err(|source| TargetError::File {
+            path: path.to_path_buf(),
+            source,
+        })?;
         Ok(Target { mesh, fill })
     }
 }
