@@ -562,3 +562,40 @@ fn bad_target_arguments_exit_2_with_one_line() {
         assert!(!out.exists(), "{args:?} wrote {}", out.display());
     }
 }
+
+#[test]
+fn shape_samples_are_byte_identical_for_any_thread_count() {
+    let tmp = tempfile::tempdir().unwrap();
+    for name in ["howdy", "mesh_fill"] {
+        let mut caches = Vec::new();
+        for threads in ["1", "3"] {
+            let out = tmp.path().join(format!("{name}-{threads}"));
+            let scene = sample(name);
+            ok(&wisp(&[
+                "run",
+                scene.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+                "--threads",
+                threads,
+                "--quiet",
+            ]));
+            let mut files: Vec<(String, Vec<u8>)> = std::fs::read_dir(&out)
+                .unwrap()
+                .map(|e| {
+                    let e = e.unwrap();
+                    (
+                        e.file_name().into_string().unwrap(),
+                        std::fs::read(e.path()).unwrap(),
+                    )
+                })
+                .collect();
+            files.sort();
+            caches.push(files);
+        }
+        assert_eq!(caches[0].len(), caches[1].len());
+        for (a, b) in caches[0].iter().zip(&caches[1]) {
+            assert!(a == b, "{name}: {} differs between 1 and 3 threads", a.0);
+        }
+    }
+}
