@@ -172,10 +172,14 @@ impl Font {
     }
 
     fn glyph(face: &Face<'_>, ch: char) -> Result<GlyphId, ShapeError> {
-        face.glyph_index(ch).ok_or(ShapeError::MissingGlyph {
-            ch,
-            code: ch as u32,
-        })
+        // Glyph 0 is .notdef (the "tofu" box): some cmaps map characters to it,
+        // which still means the font has no glyph for them.
+        face.glyph_index(ch)
+            .filter(|g| g.0 != 0)
+            .ok_or(ShapeError::MissingGlyph {
+                ch,
+                code: ch as u32,
+            })
     }
 
     /// Cap height in font units: OS/2's, else the height of "H", else 70 % of the ascender.

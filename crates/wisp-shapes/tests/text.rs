@@ -215,6 +215,11 @@ fn text_errors() {
         }
     );
     assert!(e.to_string().contains("U+E000"), "{e}");
+    // DejaVu's cmap maps U+FFFF to glyph 0 (.notdef): that is a missing glyph too.
+    assert!(matches!(
+        PlanarShape::text("\u{FFFF}", &font, &opts(1.0)),
+        Err(ShapeError::MissingGlyph { code: 0xFFFF, .. })
+    ));
     assert!(matches!(
         Font::from_bytes(b"definitely not a font".to_vec()),
         Err(ShapeError::Font(_))
