@@ -84,7 +84,10 @@ pub fn position_keyframe_spec(n: usize, seed: u64) -> SimSpec {
             randomness: 0.5,
             arrival_velocity: None,
             priority: 3,
+            plausibility: None,
+            morph: None,
         }],
+        density_keyframes: vec![],
         attribute_keyframes: vec![],
     }
 }

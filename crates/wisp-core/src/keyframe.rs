@@ -1,5 +1,7 @@
 //! Keyframes: position keyframes (paper §3) and attribute keyframes (§7).
 
+use crate::plausibility::Plausibility;
+use crate::region::Morph;
 use glam::{Vec3, Vec4};
 
 /// The scaling function `s_i` that fades the physical forces out over a
@@ -110,8 +112,36 @@ pub struct PositionKeyframe {
     pub randomness: f32,
     /// Velocity to arrive with (soft landing), m/s; `None` leaves it free.
     pub arrival_velocity: Option<Vec3>,
-    /// Higher wins when keyframes overlap on a particle.
+    /// Higher wins when keyframes overlap on a particle (scene defaults:
+    /// position 3, boundary 2, density 1).
     pub priority: i32,
+    /// Plausibility testing of the members' paths; off when `None`.
+    pub plausibility: Option<Plausibility>,
+    /// Morph confinement (boundary keyframes): scored by plausibility's `h_s`
+    /// and measured in [`crate::KeyframeStats::morph_mean_sqdist`], with
+    /// `w = scaling.ease(progress)`.
+    pub morph: Option<Morph>,
+}
+
+impl Default for PositionKeyframe {
+    /// No members, back to `initial`, over no time: fill in what you need.
+    fn default() -> Self {
+        PositionKeyframe {
+            label: String::new(),
+            members: Vec::new(),
+            targets: Targets::Initial,
+            start: 0.0,
+            end: 0.0,
+            hold: 0.0,
+            hold_mode: Hold::Pin,
+            scaling: Scaling::Linear,
+            randomness: 0.0,
+            arrival_velocity: None,
+            priority: 3,
+            plausibility: None,
+            morph: None,
+        }
+    }
 }
 
 /// The value an attribute keyframe moves toward.

@@ -13,24 +13,38 @@
 //!   the keyframe's end, to float rounding, whatever the forces;
 //! - **determinism**: every random draw comes from [`rng`], a counter-based hash
 //!   of (seed, particle id, step, purpose), and every reduction has a fixed
-//!   order, so results are bit-identical on any thread count.
+//!   order, so results are bit-identical on any thread count;
+//! - **density counts**: at a density keyframe's end every target region
+//!   holds its members ([`density`]).
+//!
+//! Keyframes: position and boundary keyframes ([`PositionKeyframe`], with an
+//! optional [`Morph`] for boundary morphs), density keyframes
+//! ([`DensityKeyframe`] over [`Region`]s, refined by an adaptive kd-tree),
+//! attribute keyframes, and plausibility testing of paths ([`Plausibility`]);
+//! [`Simulation::stats`] reports what each steering keyframe did.
 
 pub mod assign;
 pub mod colliders;
+pub mod density;
 pub mod forces;
 pub mod keyframe;
 pub mod noise;
 pub mod particles;
+pub mod plausibility;
+pub mod region;
 pub mod rng;
 pub mod sink;
 pub mod solver;
 
 pub use colliders::{Collider, ColliderShape};
+pub use density::{DensityKeyframe, DensityStats, DensityTarget, Refine, RefineSchedule};
 pub use forces::Force;
 pub use keyframe::{
     Assignment, AttributeKeyframe, AttributeTarget, Hold, PositionKeyframe, Scaling, Targets,
 };
 pub use particles::Particles;
+pub use plausibility::{KeyframeStats, Plausibility, PlausibilityStats};
+pub use region::{Aabb, Ball, Morph, MorphField, Region, RegionRef};
 pub use sink::{Frame, FrameSink, SinkError};
 pub use solver::{SimError, SimSpec, Simulation, Timing};
 

@@ -1,14 +1,26 @@
 //! The solver loop: semi-implicit Euler with substeps, forces, colliders and
 //! keyframes, handing every frame to a sink.
+//!
+//! Each step runs in this order: density keyframes compute their leaves'
+//! steering from the current positions; keyframes with plausibility testing
+//! choose their members' paths when a window begins; then every particle
+//! takes its step in parallel (forces, steering, colliders); at keyframe
+//! boundaries the control table (which keyframe steers which particle) is
+//! rebuilt and finished keyframes are summed up into [`KeyframeStats`].
 
 use crate::assign;
 use crate::colliders::Collider;
+use crate::density::{self, DensityKeyframe, DensityStats, Refine};
 use crate::forces::{Force, ForceField};
 use crate::keyframe::{
     arrival_acceleration, soft_landing_acceleration, Assignment, AttributeKeyframe,
     AttributeTarget, Hold, PositionKeyframe, Scaling, Targets,
 };
 use crate::particles::Particles;
+use crate::plausibility::{
+    velocity_change, KeyframeStats, PathAcc, Plausibility, PlausibilityStats, Rating,
+};
+use crate::region::{Morph, RegionRef};
 use crate::rng::{self, Purpose};
 use crate::sink::{Frame, FrameSink, SinkError};
 use glam::{Vec3, Vec4};
@@ -59,8 +71,10 @@ pub struct SimSpec {
     pub forces: Vec<Force>,
     /// Colliders, resolved in order after every step.
     pub colliders: Vec<Collider>,
-    /// Position keyframes.
+    /// Position (and boundary) keyframes.
     pub position_keyframes: Vec<PositionKeyframe>,
+    /// Density keyframes.
+    pub density_keyframes: Vec<DensityKeyframe>,
     /// Colour, alpha and radius keyframes.
     pub attribute_keyframes: Vec<AttributeKeyframe>,
 }
@@ -91,17 +105,63 @@ pub enum SimError {
 
 const NONE: u32 = u32::MAX;
 
-/// A position keyframe translated to steps, with its targets resolved.
+/// The state a density keyframe adds to its steering key.
 #[derive(Debug)]
-struct PositionKey {
+struct DensityKey {
+    candidates: Vec<u32>,
+    source: RegionRef,
+    regions: Vec<RegionRef>,
+    counts: Vec<u32>,
+    refine: Refine,
+    /// Member slots of each target: `members[a..b]`.
+    ranges: Vec<(u32, u32)>,
+    /// Per member: the leaf's steering acceleration for this step.
+    steer: Vec<Vec3>,
+    /// Per member: where `g(d)` aims (its leaf's destination centre plus the
+    /// member's offset from the leaf's centre of mass).
+    aim: Vec<Vec3>,
+    /// Per member: alone in its leaf this step.
+    single: Vec<bool>,
+    /// Scratch: slots being partitioned, leaf ranges, leaf results.
+    work: Vec<u32>,
+    leaves: Vec<(u32, u32)>,
+    leaf_plans: Vec<(Vec3, Vec3, Vec3)>,
+    stats: DensityStats,
+}
+
+impl DensityKey {
+    /// Leaves of more than one particle steer this key's members.
+    fn grouped(&self) -> bool {
+        self.refine != Refine::Random
+    }
+}
+
+/// Running sums of a key's plausibility choices.
+#[derive(Debug, Default)]
+struct PlausibilitySums {
+    choices: u64,
+    candidates: u64,
+    later: u64,
+    replaced: u64,
+    rejections: u64,
+    rating: f64,
+}
+
+/// A steering keyframe (position, boundary or density) translated to steps.
+#[derive(Debug)]
+struct Key {
+    label: String,
     members: Vec<u32>,
-    /// Per member target; filled at `start_step` for deferred assignment.
+    /// Per member destination; filled at `start_step` for deferred
+    /// assignment and density keyframes, and where each member landed after
+    /// a density keyframe's end.
     targets: Vec<Vec3>,
     pending: Option<(Vec<Vec3>, Option<Vec<Vec4>>, Assignment)>,
     /// Per member destination colour and the colour it started from.
     colors: Option<(Vec<Vec4>, Vec<Vec4>)>,
     /// Per member `r_i`.
     r: Vec<f32>,
+    randomness: f32,
     start_step: u64,
     end_step: u64,
     hold_end_step: u64,
@@ -109,7 +169,62 @@ struct PositionKey {
     scaling: Scaling,
     arrival_velocity: Option<Vec3>,
     priority: i32,
+    /// Unique over all keys: position keyframes first, then density ones.
     index: u32,
+    plausibility: Option<Plausibility>,
+    morph: Option<Morph>,
+    density: Option<Box<DensityKey>>,
+    sums: PlausibilitySums,
+    stats: KeyframeStats,
+}
+
+impl Key {
+    fn rank(&self) -> (i32, u64, u32) {
+        (self.priority, self.start_step, self.index)
+    }
+
+    /// Progress through the keyframe at the end of `step`.
+    #[inline]
+    fn progress(&self, step: u64) -> f32 {
+        (step + 1 - self.start_step) as f32 / (self.end_step - self.start_step) as f32
+    }
+
+    /// The constant steering of member `m` when a density leaf steers it.
+    #[inline]
+    fn leaf_steer(&self, m: usize) -> Option<Vec3> {
+        self.density
+            .as_ref()
+            .filter(|d| d.grouped())
+            .map(|d| d.steer[m])
+    }
+
+    /// Whether member `m` lands exactly on its destination on the last step.
+    #[inline]
+    fn snaps(&self, m: usize) -> bool {
+        self.density
+            .as_ref()
+            .is_none_or(|d| !d.grouped() || d.single[m])
+    }
+
+    /// Where plausibility's `g(d)` aims for member `m`.
+    #[inline]
+    fn aim(&self, m: usize) -> Vec3 {
+        match &self.density {
+            Some(d) if d.grouped() => d.aim[m],
+            _ => self.targets[m],
+        }
+    }
+
+    /// The next step at or after `after` at which this key re-draws paths.
+    fn next_window(&self, after: u64) -> Option<u64> {
+        let l = self.plausibility?.lookahead as u64;
+        let w = if after <= self.start_step {
+            self.start_step
+        } else {
+            self.start_step + (after - self.start_step).div_ceil(l) * l
+        };
+        (w < self.end_step).then_some(w)
+    }
 }
 
 #[derive(Debug)]
@@ -133,6 +248,11 @@ struct Control {
     member: u32,
 }
 
+const FREE: Control = Control {
+    key: NONE,
+    member: 0,
+};
+
 /// A running simulation.
 pub struct Simulation {
     seed: u64,
@@ -142,9 +262,11 @@ pub struct Simulation {
     groups: Vec<String>,
     field: ForceField,
     colliders: Vec<Collider>,
-    keys: Vec<PositionKey>,
+    keys: Vec<Key>,
     attrs: Vec<AttributeKey>,
     control: Vec<Control>,
+    /// Per particle sums of its path under its current keyframe.
+    acc: Vec<PathAcc>,
     /// Steps at which the control table must be rebuilt, ascending.
     events: Vec<u64>,
     step: u64,
@@ -154,6 +276,71 @@ pub struct Simulation {
 /// Particles processed together by one task: long enough to amortise
 /// scheduling, short enough to stay in cache through all substeps.
 const CHUNK: usize = 2048;
+
+/// The shared fields of position and density keyframes, checked.
+struct Window {
+    start_step: u64,
+    end_step: u64,
+    hold_end_step: u64,
+}
+
+fn check_window(
+    t: Timing,
+    label: &str,
+    start: f32,
+    end: f32,
+    hold: f32,
+    plausibility: Option<&Plausibility>,
+) -> Result<Window, SimError> {
+    let bad = |message: String| SimError::Keyframe {
+        label: label.to_string(),
+        message,
+    };
+    if !(start.is_finite() && end.is_finite() && hold.is_finite()) || start < 0.0 || hold < 0.0 {
+        return Err(bad(
+            "start, end and hold must be finite and not negative".into()
+        ));
+    }
+    let start_step = t.step_at(start);
+    let end_step = t.step_at(end);
+    if end_step <= start_step {
+        return Err(bad(format!(
+            "end ({end} s) must be at least one step ({:.4} s) after start ({start} s)",
+            t.dt()
+        )));
+    }
+    if let Some(p) = plausibility {
+        p.check().map_err(bad)?;
+    }
+    Ok(Window {
+        start_step,
+        end_step,
+        hold_end_step: end_step + t.step_at(hold),
+    })
+}
+
+/// `r_i` of each member: `1 - randomness·u`, `u` keyed by (seed, id, key).
+fn randomness_draws(
+    seed: u64,
+    ids: &[u32],
+    members: &[u32],
+    index: u32,
+    randomness: f32,
+) -> Vec<f32> {
+    members
+        .iter()
+        .map(|&m| {
+            let u = rng::Stream::new(
+                seed,
+                ids[m as usize] as u64,
+                0,
+                rng::key(Purpose::Randomness, index),
+            )
+            .uniform();
+            1.0 - randomness.clamp(0.0, 1.0) * u
+        })
+        .collect()
+}
 
 impl Simulation {
     /// Check the spec and prepare the run.
@@ -174,31 +361,30 @@ impl Simulation {
         let n = spec.particles.len();
         let mut keys = Vec::with_capacity(spec.position_keyframes.len());
         let mut events = vec![0u64];
+        let out_of_range = |label: &str, list: &[u32]| {
+            list.iter()
+                .find(|&&m| m as usize >= n)
+                .map(|m| SimError::Keyframe {
+                    label: label.to_string(),
+                    message: format!("member {m} out of range ({n} particles)"),
+                })
+        };
         for (index, kf) in spec.position_keyframes.into_iter().enumerate() {
             let bad = |message: String| SimError::Keyframe {
                 label: kf.label.clone(),
                 message,
             };
-            if !(kf.start.is_finite() && kf.end.is_finite() && kf.hold.is_finite())
-                || kf.start < 0.0
-                || kf.hold < 0.0
-            {
-                return Err(bad(
-                    "start, end and hold must be finite and not negative".into()
-                ));
+            let w = check_window(
+                t,
+                &kf.label,
+                kf.start,
+                kf.end,
+                kf.hold,
+                kf.plausibility.as_ref(),
+            )?;
+            if let Some(e) = out_of_range(&kf.label, &kf.members) {
+                return Err(e);
             }
-            let start_step = t.step_at(kf.start);
-            let end_step = t.step_at(kf.end);
-            if end_step <= start_step {
-                return Err(bad(format!(
-                    "end ({} s) must be at least one step ({:.4} s) after start ({} s)",
-                    kf.end, dt, kf.start
-                )));
-            }
-            if let Some(&m) = kf.members.iter().find(|&&m| m as usize >= n) {
-                return Err(bad(format!("member {m} out of range ({n} particles)")));
-            }
-            let hold_end_step = end_step + t.step_at(kf.hold);
             let (targets, pending) = match kf.targets {
                 Targets::Initial => (
                     kf.members
@@ -224,35 +410,113 @@ impl Simulation {
                     (Vec::new(), Some((points, colors, assignment)))
                 }
             };
-            let r = kf
-                .members
-                .iter()
-                .map(|&m| {
-                    let u = rng::Stream::new(
-                        spec.seed,
-                        spec.particles.id[m as usize] as u64,
-                        0,
-                        rng::key(Purpose::Randomness, index as u32),
-                    )
-                    .uniform();
-                    1.0 - kf.randomness.clamp(0.0, 1.0) * u
-                })
-                .collect();
-            events.extend([start_step, end_step, hold_end_step]);
-            keys.push(PositionKey {
+            let r = randomness_draws(
+                spec.seed,
+                &spec.particles.id,
+                &kf.members,
+                index as u32,
+                kf.randomness,
+            );
+            events.extend([w.start_step, w.end_step, w.hold_end_step]);
+            keys.push(Key {
+                stats: KeyframeStats {
+                    label: kf.label.clone(),
+                    members: kf.members.len() as u64,
+                    ..KeyframeStats::default()
+                },
+                label: kf.label,
                 members: kf.members,
                 targets,
                 pending,
                 colors: None,
                 r,
-                start_step,
-                end_step,
-                hold_end_step,
+                randomness: kf.randomness,
+                start_step: w.start_step,
+                end_step: w.end_step,
+                hold_end_step: w.hold_end_step,
                 hold_mode: kf.hold_mode,
                 scaling: kf.scaling,
                 arrival_velocity: kf.arrival_velocity,
                 priority: kf.priority,
                 index: index as u32,
+                plausibility: kf.plausibility,
+                morph: kf.morph,
+                density: None,
+                sums: PlausibilitySums::default(),
+            });
+        }
+        let first_density = keys.len();
+        for (di, kf) in spec.density_keyframes.into_iter().enumerate() {
+            let bad = |message: String| SimError::Keyframe {
+                label: kf.label.clone(),
+                message,
+            };
+            let w = check_window(
+                t,
+                &kf.label,
+                kf.start,
+                kf.end,
+                kf.hold,
+                kf.plausibility.as_ref(),
+            )?;
+            if let Some(e) = out_of_range(&kf.label, &kf.candidates) {
+                return Err(e);
+            }
+            if kf.targets.is_empty() {
+                return Err(bad("a density keyframe needs at least one target".into()));
+            }
+            if let Some(i) = kf.targets.iter().position(|t| t.count == 0) {
+                return Err(bad(format!("targets[{i}].count must be at least 1")));
+            }
+            let wanted: u64 = kf.targets.iter().map(|t| t.count as u64).sum();
+            if wanted > kf.candidates.len() as u64 {
+                return Err(bad(format!(
+                    "the targets ask for {wanted} particles but the group has only {}",
+                    kf.candidates.len()
+                )));
+            }
+            if let Refine::Tree { leaf: 0, .. } = kf.refine {
+                return Err(bad("refine.leaf must be at least 1".into()));
+            }
+            events.extend([w.start_step, w.end_step, w.hold_end_step]);
+            keys.push(Key {
+                stats: KeyframeStats {
+                    label: kf.label.clone(),
+                    ..KeyframeStats::default()
+                },
+                label: kf.label,
+                members: Vec::new(),
+                targets: Vec::new(),
+                pending: None,
+                colors: None,
+                r: Vec::new(),
+                randomness: kf.randomness,
+                start_step: w.start_step,
+                end_step: w.end_step,
+                hold_end_step: w.hold_end_step,
+                hold_mode: kf.hold_mode,
+                scaling: kf.scaling,
+                arrival_velocity: None,
+                priority: kf.priority,
+                index: (first_density + di) as u32,
+                plausibility: kf.plausibility,
+                morph: None,
+                density: Some(Box::new(DensityKey {
+                    candidates: kf.candidates,
+                    source: kf.source,
+                    counts: kf.targets.iter().map(|t| t.count).collect(),
+                    regions: kf.targets.into_iter().map(|t| t.region).collect(),
+                    refine: kf.refine,
+                    ranges: Vec::new(),
+                    steer: Vec::new(),
+                    aim: Vec::new(),
+                    single: Vec::new(),
+                    work: Vec::new(),
+                    leaves: Vec::new(),
+                    leaf_plans: Vec::new(),
+                    stats: DensityStats::default(),
+                })),
+                sums: PlausibilitySums::default(),
             });
         }
         events.sort_unstable();
@@ -280,8 +544,8 @@ impl Simulation {
                     )));
                 }
             }
-            if let Some(&m) = kf.members.iter().find(|&&m| m as usize >= n) {
-                return Err(bad(format!("member {m} out of range ({n} particles)")));
+            if let Some(e) = out_of_range(&kf.label, &kf.members) {
+                return Err(e);
             }
             let span = kf.end - kf.start;
             let member_start = kf
@@ -314,13 +578,8 @@ impl Simulation {
             seed: spec.seed,
             timing: t,
             dt,
-            control: vec![
-                Control {
-                    key: NONE,
-                    member: 0
-                };
-                n
-            ],
+            control: vec![FREE; n],
+            acc: vec![PathAcc::default(); n],
             particles: spec.particles,
             groups: spec.groups,
             field: ForceField::new(&spec.forces),
@@ -331,7 +590,7 @@ impl Simulation {
             step: 0,
             frame: 0,
         };
-        sim.rebuild_control();
+        sim.rebuild_control()?;
         Ok(sim)
     }
 
@@ -353,6 +612,13 @@ impl Simulation {
     /// Steps done so far.
     pub fn step(&self) -> u64 {
         self.step
+    }
+
+    /// What each steering keyframe did so far: position keyframes in spec
+    /// order, then density keyframes. A keyframe's figures are final once
+    /// its `finished` is true; deterministic for any thread count.
+    pub fn stats(&self) -> Vec<KeyframeStats> {
+        self.keys.iter().map(|k| k.stats.clone()).collect()
     }
 
     /// The current state as a frame numbered `number`.
@@ -380,7 +646,7 @@ impl Simulation {
         let frames = self.timing.frames;
         while self.frame < frames {
             if self.frame > 0 {
-                self.advance_frame();
+                self.advance_frame()?;
             }
             self.frame += 1;
             self.apply_attributes();
@@ -399,28 +665,72 @@ impl Simulation {
     }
 
     /// Advance one frame (`substeps` steps), rebuilding keyframe control at
-    /// every keyframe boundary inside it.
-    pub fn advance_frame(&mut self) {
+    /// every keyframe boundary inside it. Fails when a density keyframe that
+    /// starts in this frame finds too few particles in its source.
+    pub fn advance_frame(&mut self) -> Result<(), SimError> {
         let frame_end = self.step + self.timing.substeps as u64;
         while self.step < frame_end {
+            let step = self.step;
+            // Density leaves follow the particles: re-plan them every step.
+            let grouped = self.plan_density_leaves();
+            let window = self.choose_paths();
             let next_event = self
                 .events
                 .iter()
                 .copied()
-                .find(|&e| e > self.step)
+                .find(|&e| e > step)
                 .unwrap_or(u64::MAX);
-            let stop = next_event.min(frame_end);
-            self.integrate(self.step, stop);
+            let next_window = window
+                .then(|| {
+                    self.keys
+                        .iter()
+                        .filter_map(|k| k.next_window(step + 1))
+                        .min()
+                })
+                .flatten()
+                .unwrap_or(u64::MAX);
+            let mut stop = next_event.min(frame_end).min(next_window);
+            if grouped {
+                stop = step + 1;
+            }
+            self.integrate(step, stop);
             self.step = stop;
             if self.events.binary_search(&self.step).is_ok() {
-                self.rebuild_control();
+                self.finish_keys();
+                self.rebuild_control()?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Arbitrate: for every particle, the highest-ranked active key that
+    /// lists it (rank: priority, then later start, then later keyframe).
+    fn arbitrate(&mut self) {
+        let step = self.step;
+        self.control.fill(FREE);
+        let mut best: Vec<(i32, u64, u32)> = vec![(i32::MIN, 0, 0); self.particles.len()];
+        for (k, key) in self.keys.iter().enumerate() {
+            if !(key.start_step <= step && step < key.hold_end_step.max(key.end_step)) {
+                continue;
+            }
+            let rank = key.rank();
+            for (m, &i) in key.members.iter().enumerate() {
+                let c = &mut self.control[i as usize];
+                if c.key == NONE || rank > best[i as usize] {
+                    best[i as usize] = rank;
+                    *c = Control {
+                        key: k as u32,
+                        member: m as u32,
+                    };
+                }
             }
         }
     }
 
-    /// Resolve deferred targets of keyframes starting now and recompute, for
-    /// every particle, which keyframe (if any) controls it.
-    fn rebuild_control(&mut self) {
+    /// Resolve deferred targets of keyframes starting now, pick the members
+    /// of density keyframes starting now, and recompute, for every particle,
+    /// which keyframe (if any) controls it.
+    fn rebuild_control(&mut self) -> Result<(), SimError> {
         let step = self.step;
         for key in &mut self.keys {
             if key.start_step == step {
@@ -446,27 +756,273 @@ impl Simulation {
                 }
             }
         }
-        self.control.fill(Control {
-            key: NONE,
-            member: 0,
-        });
-        let mut best: Vec<(i32, u64, u32)> = vec![(i32::MIN, 0, 0); 0];
-        best.resize(self.particles.len(), (i32::MIN, 0, 0));
-        for (k, key) in self.keys.iter().enumerate() {
-            if !(key.start_step <= step && step < key.hold_end_step.max(key.end_step)) {
-                continue;
-            }
-            let rank = (key.priority, key.start_step, key.index);
-            for (m, &i) in key.members.iter().enumerate() {
-                let c = &mut self.control[i as usize];
-                if c.key == NONE || rank > best[i as usize] {
-                    best[i as usize] = rank;
-                    *c = Control {
-                        key: k as u32,
-                        member: m as u32,
-                    };
+        self.arbitrate();
+        // Density keyframes starting now pick members from what is free of
+        // higher-ranked keyframes, the highest-ranked first.
+        let mut starting: Vec<usize> = (0..self.keys.len())
+            .filter(|&k| self.keys[k].density.is_some() && self.keys[k].start_step == step)
+            .collect();
+        starting.sort_by_key(|&k| std::cmp::Reverse(self.keys[k].rank()));
+        for k in starting {
+            self.start_density(k)?;
+            self.arbitrate();
+        }
+        for key in &self.keys {
+            if key.start_step == step {
+                for &i in &key.members {
+                    self.acc[i as usize] = PathAcc::default();
                 }
             }
+        }
+        Ok(())
+    }
+
+    /// Select, split and give destinations to the members of density key `k`.
+    fn start_density(&mut self, k: usize) -> Result<(), SimError> {
+        let seed = self.seed;
+        let rank = self.keys[k].rank();
+        let key = &self.keys[k];
+        let Some(d) = key.density.as_ref() else {
+            return Ok(());
+        };
+        let pos = &self.particles.position;
+        let free = |i: u32| {
+            let c = self.control[i as usize];
+            c.key == NONE || self.keys[c.key as usize].rank() < rank
+        };
+        let eligible: Vec<u32> = d
+            .candidates
+            .par_iter()
+            .copied()
+            .filter(|&i| free(i) && d.source.contains(pos[i as usize]))
+            .collect();
+        let wanted: usize = d.counts.iter().map(|&c| c as usize).sum();
+        if eligible.len() < wanted {
+            return Err(SimError::Keyframe {
+                label: key.label.clone(),
+                message: format!(
+                    "the source holds {} free particles of the group at start ({:.4} s) \
+                     but the targets ask for {wanted}",
+                    eligible.len(),
+                    key.start_step as f32 * self.dt
+                ),
+            });
+        }
+        let index = key.index;
+        let order =
+            assign::random_permutation(eligible.len(), seed, rng::key(Purpose::Select, index));
+        let mut members = Vec::with_capacity(wanted);
+        let mut targets = Vec::with_capacity(wanted);
+        let mut ranges = Vec::with_capacity(d.counts.len());
+        let mut taken = 0usize;
+        for (j, (&count, region)) in d.counts.iter().zip(&d.regions).enumerate() {
+            let count = count as usize;
+            let mut group: Vec<u32> = order[taken..taken + count]
+                .iter()
+                .map(|&o| eligible[o as usize])
+                .collect();
+            group.sort_unstable();
+            taken += count;
+            let sample_seed = rng::hash(
+                seed,
+                index as u64,
+                j as u64,
+                rng::key(Purpose::Density, index),
+            );
+            let dest = region.sample(count, sample_seed);
+            if dest.len() != count || dest.iter().any(|p| !p.is_finite()) {
+                return Err(SimError::Keyframe {
+                    label: key.label.clone(),
+                    message: format!(
+                        "target region {j} gave {} usable samples, {count} needed",
+                        dest.iter().filter(|p| p.is_finite()).count()
+                    ),
+                });
+            }
+            let first = members.len() as u32;
+            if d.refine == Refine::Random {
+                targets.extend_from_slice(&dest);
+            } else {
+                let src: Vec<Vec3> = group.iter().map(|&i| pos[i as usize]).collect();
+                let matched = assign::nearest(&src, &dest);
+                targets.extend(matched.iter().map(|&j| dest[j as usize]));
+            }
+            members.extend_from_slice(&group);
+            ranges.push((first, members.len() as u32));
+        }
+        let in_source = eligible.len() as u64;
+        let r = randomness_draws(seed, &self.particles.id, &members, index, key.randomness);
+        let key = &mut self.keys[k];
+        let m = members.len();
+        key.r = r;
+        key.targets = targets;
+        key.stats.members = m as u64;
+        key.members = members;
+        if let Some(d) = key.density.as_mut() {
+            d.ranges = ranges;
+            d.steer = vec![Vec3::ZERO; m];
+            d.aim = vec![Vec3::ZERO; m];
+            d.single = vec![!d.grouped(); m];
+            d.stats.in_source = in_source;
+        }
+        Ok(())
+    }
+
+    /// Plan every active grouped density key's leaves for the current step.
+    /// Returns whether any did (then steps must be taken one at a time).
+    fn plan_density_leaves(&mut self) -> bool {
+        let step = self.step;
+        let dt = self.dt;
+        let mut any = false;
+        for (k, key) in self.keys.iter_mut().enumerate() {
+            if !(key.start_step <= step && step < key.end_step) {
+                continue;
+            }
+            let Some(d) = key.density.as_deref_mut() else {
+                continue;
+            };
+            if !d.grouped() {
+                continue;
+            }
+            any = true;
+            let left = key.end_step - step;
+            let x = (step + 1 - key.start_step) as f32 / (key.end_step - key.start_step) as f32;
+            plan_leaves(
+                d,
+                k as u32,
+                &key.members,
+                &key.targets,
+                &self.control,
+                &self.particles.position,
+                &self.particles.velocity,
+                x,
+                left,
+                dt,
+            );
+        }
+        any
+    }
+
+    /// Choose members' paths for keys whose plausibility window begins at
+    /// this step. Returns whether any key tests plausibility at all.
+    fn choose_paths(&mut self) -> bool {
+        let step = self.step;
+        let mut any = false;
+        for k in 0..self.keys.len() {
+            let key = &self.keys[k];
+            let Some(params) = key.plausibility else {
+                continue;
+            };
+            any = true;
+            if key.next_window(step) != Some(step) {
+                continue;
+            }
+            let len = (params.lookahead as u64).min(key.end_step - step) as u32;
+            let ctx = PathContext {
+                seed: self.seed,
+                dt: self.dt,
+                field: &self.field,
+                colliders: &self.colliders,
+            };
+            let p = &self.particles;
+            let control = &self.control;
+            let choices: Vec<Option<Choice>> = key
+                .members
+                .par_iter()
+                .enumerate()
+                .map(|(m, &i)| {
+                    let i = i as usize;
+                    (control[i].key == k as u32).then(|| {
+                        choose_path(
+                            &ctx,
+                            key,
+                            &params,
+                            m,
+                            p.id[i],
+                            p.position[i],
+                            p.velocity[i],
+                            step,
+                            len,
+                        )
+                    })
+                })
+                .collect();
+            let key = &mut self.keys[k];
+            for (m, c) in choices.into_iter().enumerate() {
+                let Some(c) = c else { continue };
+                key.r[m] = c.r;
+                let s = &mut key.sums;
+                s.choices += 1;
+                s.candidates += params.attempts as u64;
+                s.later += params.attempts as u64 - 1;
+                s.replaced += c.replaced as u64;
+                s.rejections += c.rejections as u64;
+                s.rating += c.log_g.exp();
+            }
+            let s = &key.sums;
+            key.stats.plausibility = Some(PlausibilityStats {
+                choices: s.choices,
+                candidates: s.candidates,
+                mean_rating: s.rating / s.choices.max(1) as f64,
+                acceptance_rate: s.replaced as f64 / s.later.max(1) as f64,
+                collider_rejections: s.rejections,
+            });
+        }
+        any
+    }
+
+    /// Sum up keys whose steering ends at this step: path statistics, and for
+    /// density keys the count guarantee (members their leaf left outside their
+    /// region go to their destination) and where each member landed (their
+    /// hold target). Uses the control table of the step just taken.
+    fn finish_keys(&mut self) {
+        let step = self.step;
+        for (k, key) in self.keys.iter_mut().enumerate() {
+            if key.end_step != step {
+                continue;
+            }
+            let owned = |i: u32| self.control[i as usize].key == k as u32;
+            if let Some(d) = key.density.as_deref_mut() {
+                let pos = &mut self.particles.position;
+                let mut counts = vec![0u64; d.ranges.len()];
+                for (j, &(a, b)) in d.ranges.iter().enumerate() {
+                    let region = &d.regions[j];
+                    for m in a as usize..b as usize {
+                        let i = key.members[m];
+                        if !owned(i) {
+                            continue;
+                        }
+                        let p = &mut pos[i as usize];
+                        if !d.single[m] && !region.contains(*p) {
+                            *p = key.targets[m];
+                            d.stats.corrections += 1;
+                        }
+                        key.targets[m] = *p;
+                        counts[j] += region.contains(*p) as u64;
+                    }
+                }
+                d.stats.region_counts = counts;
+                key.stats.density = Some(d.stats.clone());
+            }
+            let (mut touched, mut steered, mut dv, mut rated, mut sq, mut steps) =
+                (0u64, 0u64, 0f64, 0u64, 0f64, 0u64);
+            for &i in &key.members {
+                if !owned(i) {
+                    continue;
+                }
+                let a = self.acc[i as usize];
+                steered += 1;
+                touched += a.touched as u64;
+                dv += a.dv as f64;
+                rated += a.rated as u64;
+                sq += a.sq as f64;
+                steps += a.steps as u64;
+            }
+            let s = &mut key.stats;
+            s.finished = true;
+            s.collider_entry_fraction = touched as f64 / steered.max(1) as f64;
+            s.mean_velocity_change = dv / rated.max(1) as f64;
+            s.morph_mean_sqdist = key.morph.as_ref().map(|_| sq / steps.max(1) as f64);
         }
     }
 
@@ -481,17 +1037,17 @@ impl Simulation {
             .par_chunks_mut(CHUNK)
             .zip(p.velocity.par_chunks_mut(CHUNK))
             .zip(p.age.par_chunks_mut(CHUNK))
+            .zip(self.acc.par_chunks_mut(CHUNK))
             .zip(self.control.par_chunks(CHUNK))
-            .for_each(|(((pos, vel), age), ctl)| {
+            .for_each(|((((pos, vel), age), acc), ctl)| {
                 for step in from..to {
-                    let t = step as f32 * dt;
                     for j in 0..pos.len() {
                         step_particle(
                             &mut pos[j],
                             &mut vel[j],
+                            &mut acc[j],
                             ctl[j],
                             step,
-                            t,
                             dt,
                             field,
                             colliders,
@@ -565,6 +1121,203 @@ impl Simulation {
     }
 }
 
+/// Split each target's members (those key `k` controls) into this step's
+/// kd-tree leaves and give every member its leaf's steering: the exact
+/// arrival acceleration of the leaf's centre of mass toward the centre of
+/// mass of its members' destinations. Sums run in leaf order, in f64.
+#[allow(clippy::too_many_arguments)]
+fn plan_leaves(
+    d: &mut DensityKey,
+    k: u32,
+    members: &[u32],
+    targets: &[Vec3],
+    control: &[Control],
+    position: &[Vec3],
+    velocity: &[Vec3],
+    x: f32,
+    left: u64,
+    dt: f32,
+) {
+    for ti in 0..d.ranges.len() {
+        let (a, b) = d.ranges[ti];
+        d.work.clear();
+        d.work
+            .extend((a..b).filter(|&m| control[members[m as usize] as usize].key == k));
+        let n = d.work.len();
+        if n == 0 {
+            continue;
+        }
+        let leaves = d.refine.leaves(n, x);
+        let at = |m: u32| position[members[m as usize] as usize];
+        density::partition(&mut d.work, leaves, &at);
+        density::leaf_ranges(n, leaves, &mut d.leaves);
+        let work = &d.work;
+        d.leaf_plans.clear();
+        d.leaf_plans
+            .par_extend(d.leaves.par_iter().map(|&(lo, hi)| {
+                let (mut c, mut v, mut dest) =
+                    (glam::DVec3::ZERO, glam::DVec3::ZERO, glam::DVec3::ZERO);
+                for &m in &work[lo as usize..hi as usize] {
+                    let i = members[m as usize] as usize;
+                    c += position[i].as_dvec3();
+                    v += velocity[i].as_dvec3();
+                    dest += targets[m as usize].as_dvec3();
+                }
+                let inv = 1.0 / (hi - lo) as f64;
+                let (c, v, dest) = (
+                    (c * inv).as_vec3(),
+                    (v * inv).as_vec3(),
+                    (dest * inv).as_vec3(),
+                );
+                (arrival_acceleration(c, v, dest, left, dt), dest, c)
+            }));
+        for (&(lo, hi), &(f, dest, c)) in d.leaves.iter().zip(&d.leaf_plans) {
+            for &m in &work[lo as usize..hi as usize] {
+                let m = m as usize;
+                d.steer[m] = f;
+                d.aim[m] = dest + (position[members[m] as usize] - c);
+                d.single[m] = hi - lo == 1;
+            }
+        }
+    }
+}
+
+/// What the per-particle path code needs besides the key.
+struct PathContext<'a> {
+    seed: u64,
+    dt: f32,
+    field: &'a ForceField,
+    colliders: &'a [Collider],
+}
+
+/// The outcome of one member's plausibility test.
+#[derive(Debug, Clone, Copy)]
+struct Choice {
+    r: f32,
+    log_g: f64,
+    replaced: u32,
+    rejections: u32,
+}
+
+/// Simulate `attempts` candidate paths of member `m` for `len` steps from
+/// `step` and return the chosen `r_i`. No heap allocation.
+#[allow(clippy::too_many_arguments)]
+fn choose_path(
+    ctx: &PathContext<'_>,
+    key: &Key,
+    params: &Plausibility,
+    m: usize,
+    id: u32,
+    p0: Vec3,
+    v0: Vec3,
+    step: u64,
+    len: u32,
+) -> Choice {
+    let mut draws = rng::Stream::new(
+        ctx.seed,
+        id as u64,
+        step,
+        rng::key(Purpose::Plausibility, key.index),
+    );
+    let aim = key.aim(m);
+    let leaf = key.leaf_steer(m);
+    // A leaf's plan is only fresh at the step it was made: a look-ahead that
+    // holds it does not land exactly.
+    let lands = leaf.is_none() && key.snaps(m);
+    let ln_accept = (params.accept as f64).ln();
+    let mut best = Choice {
+        r: key.r[m],
+        log_g: f64::NEG_INFINITY,
+        replaced: 0,
+        rejections: 0,
+    };
+    for attempt in 0..params.attempts {
+        let r = 1.0 - key.randomness.clamp(0.0, 1.0) * draws.uniform();
+        let (mut p, mut v) = (p0, v0);
+        let mut rating = Rating::default();
+        for j in 0..len as u64 {
+            let s = step + j;
+            let before = v;
+            let touched = steered_step(ctx, key, m, r, leaf, lands, &mut p, &mut v, s);
+            rating.entered |= touched;
+            rating.steps += 1;
+            if let Some(x) = velocity_change(before, v) {
+                rating.dv += x as f64;
+            }
+            if let Some(morph) = &key.morph {
+                let d = morph.distance_outside(p, key.scaling.ease(key.progress(s)));
+                rating.sq += (d * d) as f64;
+            }
+        }
+        let g = rating.log_g(params, p, aim);
+        best.rejections += rating.entered as u32;
+        if attempt == 0 {
+            best.r = r;
+            best.log_g = g;
+        } else if g - best.log_g > ln_accept {
+            best.r = r;
+            best.log_g = g;
+            best.replaced += 1;
+        }
+    }
+    best
+}
+
+/// One steered step of member `m` of `key` with physics weight `r`, shared by
+/// the solver and plausibility's look-ahead so that both follow the same
+/// path: `a = r·s·F + f`, colliders after; on the last step contacts are
+/// skipped and the member is put on its target when `lands` (its plan, fresh
+/// this step, ends there). `leaf` is the steering of a density leaf, else the
+/// member's own arrival plan is used. Returns whether a collider was entered.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn steered_step(
+    ctx: &PathContext<'_>,
+    key: &Key,
+    m: usize,
+    r: f32,
+    leaf: Option<Vec3>,
+    lands: bool,
+    p: &mut Vec3,
+    v: &mut Vec3,
+    step: u64,
+) -> bool {
+    let dt = ctx.dt;
+    let force = ctx.field.acceleration(*p, *v, step as f32 * dt);
+    let target = key.targets[m];
+    let left = key.end_step - step;
+    let steer = match (leaf, key.arrival_velocity) {
+        (Some(f), _) => f,
+        (None, Some(va)) => soft_landing_acceleration(*p, *v, target, va, left, dt),
+        (None, None) => arrival_acceleration(*p, *v, target, left, dt),
+    };
+    if left == 1 {
+        *v += steer * dt;
+        if lands {
+            // The plan lands on the target to float rounding; snap so
+            // arrival is exact, and let arrival win over contact.
+            debug_assert!(
+                (*p + *v * dt - target).length()
+                    <= 1e-4 * (1.0 + p.length() + target.length() + v.length() * dt),
+                "the arrival plan missed: {} vs {target}",
+                *p + *v * dt
+            );
+            *p = target;
+        } else {
+            *p += *v * dt;
+        }
+        return false;
+    }
+    let s = key.scaling.physics_weight(key.progress(step));
+    *v += (r * s * force + steer) * dt;
+    *p += *v * dt;
+    let mut touched = false;
+    for c in ctx.colliders {
+        touched |= c.resolve(p, v);
+    }
+    touched
+}
+
 /// Match destinations to members when a keyframe starts: the index of the
 /// destination point each member gets.
 fn resolve_targets(
@@ -599,55 +1352,65 @@ fn resolve_targets(
 fn step_particle(
     p: &mut Vec3,
     v: &mut Vec3,
+    acc: &mut PathAcc,
     ctl: Control,
     step: u64,
-    t: f32,
     dt: f32,
     field: &ForceField,
     colliders: &[Collider],
-    keys: &[PositionKey],
+    keys: &[Key],
 ) {
-    let force = field.acceleration(*p, *v, t);
-    let a = if ctl.key == NONE {
-        force
-    } else {
-        let key = &keys[ctl.key as usize];
-        let m = ctl.member as usize;
-        let target = key.targets[m];
-        if step < key.end_step {
-            let left = key.end_step - step;
-            let progress =
-                (step + 1 - key.start_step) as f32 / (key.end_step - key.start_step) as f32;
-            let s = key.scaling.physics_weight(progress);
-            let steer = match key.arrival_velocity {
-                Some(va) => soft_landing_acceleration(*p, *v, target, va, left, dt),
-                None => arrival_acceleration(*p, *v, target, left, dt),
-            };
-            if left == 1 {
-                // The plan lands on the target to float rounding; snap so
-                // arrival is exact, and let arrival win over contact.
-                *v += steer * dt;
-                debug_assert!(
-                    (*p + *v * dt - target).length()
-                        <= 1e-4 * (1.0 + p.length() + target.length() + v.length() * dt),
-                    "the arrival plan missed: {} vs {target}",
-                    *p + *v * dt
-                );
-                *p = target;
-                return;
-            }
-            key.r[m] * s * force + steer
-        } else {
-            match key.hold_mode {
-                Hold::Pin => {
-                    *p = target;
-                    *v = Vec3::ZERO;
-                    return;
-                }
-                Hold::Spring { stiffness, damping } => {
-                    force + stiffness * (target - *p) - damping * *v
-                }
-            }
+    if ctl.key == NONE {
+        let force = field.acceleration(*p, *v, step as f32 * dt);
+        *v += force * dt;
+        *p += *v * dt;
+        for c in colliders {
+            c.resolve(p, v);
+        }
+        return;
+    }
+    let key = &keys[ctl.key as usize];
+    let m = ctl.member as usize;
+    if step < key.end_step {
+        let ctx = PathContext {
+            seed: 0,
+            dt,
+            field,
+            colliders,
+        };
+        let before = *v;
+        let touched = steered_step(
+            &ctx,
+            key,
+            m,
+            key.r[m],
+            key.leaf_steer(m),
+            key.snaps(m),
+            p,
+            v,
+            step,
+        );
+        acc.touched |= touched;
+        acc.steps += 1;
+        if let Some(x) = velocity_change(before, *v) {
+            acc.dv += x;
+            acc.rated += 1;
+        }
+        if let Some(morph) = &key.morph {
+            let d = morph.distance_outside(*p, key.scaling.ease(key.progress(step)));
+            acc.sq += d * d;
+        }
+        return;
+    }
+    let target = key.targets[m];
+    let a = match key.hold_mode {
+        Hold::Pin => {
+            *p = target;
+            *v = Vec3::ZERO;
+            return;
+        }
+        Hold::Spring { stiffness, damping } => {
+            field.acceleration(*p, *v, step as f32 * dt) + stiffness * (target - *p) - damping * *v
         }
     };
     *v += a * dt;

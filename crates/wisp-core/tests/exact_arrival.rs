@@ -125,13 +125,16 @@ proptest! {
                 randomness,
                 arrival_velocity: soft.then_some(Vec3::new(0.0, -0.3, 0.0)),
                 priority: 3,
+                plausibility: None,
+                morph: None,
             }],
+            density_keyframes: vec![],
             attribute_keyframes: vec![],
         };
-        let mut sim = Simulation::new(spec).unwrap();
+        let mut sim = Simulation::new(spec).expect("valid spec");
         // Frame numbers are 1-based: frame f + 1 is the state at frame time f.
         let mut cap = Capture { at_frame: end_frame + 1, positions: vec![] };
-        sim.run(&mut cap, &mut |_, _| {}).unwrap();
+        sim.run(&mut cap, &mut |_, _| {}).expect("runs");
         for (p, t) in cap.positions.iter().zip(&targets) {
             let err = (*p - v3(*t)).length();
             prop_assert!(err < 1e-4, "missed target {t:?} by {err} m (at {p})");
@@ -172,7 +175,9 @@ fn free_physics_before_start_and_after_release() {
             randomness: 0.0,
             arrival_velocity: None,
             priority: 0,
+            ..PositionKeyframe::default()
         }],
+        density_keyframes: vec![],
         attribute_keyframes: vec![],
     };
     struct All(Vec<Vec3>);
@@ -184,9 +189,9 @@ fn free_physics_before_start_and_after_release() {
     }
     let mut all = All(vec![]);
     Simulation::new(spec)
-        .unwrap()
+        .expect("valid spec")
         .run(&mut all, &mut |_, _| {})
-        .unwrap();
+        .expect("runs");
     let y = |frame: usize| all.0[frame - 1].y;
     // Free fall for 1 s (10 steps, semi-implicit): y = -dt² Σ j = -0.01 · 55.
     assert!((y(11) + 0.55).abs() < 1e-5, "{}", y(11));

@@ -258,6 +258,7 @@ fn build_spec(loaded: &LoadedScene) -> Result<SimSpec, SceneError> {
         forces,
         colliders,
         position_keyframes,
+        density_keyframes: Vec::new(),
         attribute_keyframes,
     })
 }
@@ -543,6 +544,8 @@ fn steering_keyframe(
         randomness: c.randomness,
         arrival_velocity,
         priority: c.priority.unwrap_or(default_priority),
+        plausibility: None,
+        morph: None,
     }
 }
 
