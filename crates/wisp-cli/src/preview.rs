@@ -59,7 +59,8 @@ pub enum SheetArg {
 /// Arguments of `wisp preview`.
 #[derive(Debug, clap::Args)]
 pub struct PreviewArgs {
-    /// A cache directory (with manifest.json), a scene (.json) or a point file (.glb, .gltf, .ply).
+    /// A cache directory (with manifest.json), a scene (.json), a point file
+    /// (.ply, .glb, .gltf) or a mesh or target (.glb, .gltf, .obj: sampled as it fills).
     pub input: PathBuf,
     /// The picture to write: .png (one frame or a contact sheet) or .gif (animation).
     #[arg(long)]
@@ -285,11 +286,14 @@ impl Source {
                     spec: Box::new(spec),
                 })
             }
-            Some("glb" | "gltf" | "ply") => Ok(Source::Points {
+            Some("ply") => Ok(Source::Points {
                 points: wisp_export::read_points(input).map_err(export_error)?,
             }),
+            Some("glb" | "gltf" | "obj") => Ok(Source::Points {
+                points: mesh_or_points(input)?,
+            }),
             _ => Err(CliError::user(format!(
-                "{shown}: expected a cache directory, a scene .json or a .glb/.gltf/.ply point file"
+                "{shown}: expected a cache directory, a scene .json, or a .ply/.glb/.gltf/.obj point file or mesh"
             ))),
         }
     }
@@ -362,6 +366,42 @@ impl Source {
                 Ok(())
             }
         }
+    }
+}
+
+/// Points drawn for a triangle mesh: enough that a surface reads as one.
+const MESH_SAMPLES: usize = 20_000;
+
+/// The points of a glTF or OBJ file: a wisp target (`wisp boundary`,
+/// `wisp text`) sampled as a scene fills it (volume, surface or area), any
+/// other triangle mesh sampled on its surface, and anything else (a point
+/// cloud, a cache frame) its vertices.
+fn mesh_or_points(path: &Path) -> Result<Vec<Vec3>, CliError> {
+    use wisp_scene::target::{load_mesh, Target, TargetError};
+    use wisp_shapes::{Fill, MeshShape, Sampling, Shape};
+    let user = |e: &dyn std::fmt::Display| CliError::user(format!("{}: {e}", path.display()));
+    let is_obj = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("obj"));
+    if !is_obj {
+        match Target::read(path) {
+            Ok(target) => {
+                let shape = target.shape().map_err(|e| user(&e))?;
+                return Ok(shape.sample(MESH_SAMPLES, 1, Sampling::Uniform));
+            }
+            // Not a target: a plain mesh or points, tried below.
+            Err(TargetError::Format { .. }) => {}
+            Err(e) => return Err(CliError::user(e.to_string())),
+        }
+    }
+    match load_mesh(path) {
+        Ok(mesh) => {
+            let shape = MeshShape::new(&mesh, Fill::Surface).map_err(|e| user(&e))?;
+            Ok(shape.sample(MESH_SAMPLES, 1, Sampling::Uniform))
+        }
+        Err(e) if is_obj => Err(CliError::user(e.to_string())),
+        // No triangles: the vertices are the points (read_points names the problem if any).
+        Err(_) => wisp_export::read_points(path).map_err(export_error),
     }
 }
 
@@ -795,6 +835,7 @@ pub fn preview(args: &PreviewArgs) -> Result<(), CliError> {
     partial.commit(writer)?;
     if !args.quiet {
         let what = match output {
+            _ if !labelled => format!("{count_hint} points"),
             Output::Single => format!("frame {}", frames[0]),
             Output::Sheet(l) => format!("{} frames on a {}x{} sheet", frames.len(), l.cols, l.rows),
             Output::Gif => format!("{} frames at {} fps", frames.len(), source.fps()),

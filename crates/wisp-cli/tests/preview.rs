@@ -294,6 +294,49 @@ fn one_frame_in_each_view_and_a_point_file() {
     assert_eq!(rgb(&img, 400, 100), [0, 0, 0]);
 }
 
+#[test]
+fn targets_and_meshes_are_sampled_as_they_fill() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    // A flat "I" from `wisp text`: an area target, solid in its middle.
+    let target = tmp.path().join("i.glb");
+    ok(&["text", "I", "--size", "1", "--out", s(&target)]);
+    let out = tmp.path().join("i.png");
+    ok(&[
+        "preview",
+        s(&target),
+        "--out",
+        s(&out),
+        "--size",
+        "200x200",
+        "--no-grid",
+        "-q",
+    ]);
+    let img = image::open(&out).expect("png").to_rgba8();
+    assert_ne!(rgb(&img, 100, 100), BG, "the middle of the I");
+    assert_eq!(rgb(&img, 2, 100), BG, "left of the I");
+    let lit = img.pixels().filter(|p| [p[0], p[1], p[2]] != BG).count();
+    // A tall thin bar: lit, but far from filling a square picture.
+    assert!(lit > 2000 && lit < 200 * 200 / 2, "{lit}");
+    // A plain mesh: its surface, from the sample assets.
+    let out = tmp.path().join("torus.png");
+    let torus = root().join("samples/assets/torus.obj");
+    ok(&[
+        "preview",
+        s(&torus),
+        "--out",
+        s(&out),
+        "--view",
+        "persp",
+        "--size",
+        "160x120",
+        "-q",
+    ]);
+    assert_eq!(
+        image::open(&out).expect("png").to_rgba8().dimensions(),
+        (160, 120)
+    );
+}
+
 /// Exit 2, and stderr mentions every fragment; returns stderr.
 fn rejected(args: &[&str], fragments: &[&str]) -> String {
     let o = wisp(args);
