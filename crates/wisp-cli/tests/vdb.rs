@@ -10,7 +10,11 @@ fn root() -> PathBuf {
 }
 
 fn run(out: &Path, formats: &str) -> std::process::Output {
-    let scene = root().join("samples/drift_and_return.json");
+    run_sample("drift_and_return", out, formats)
+}
+
+fn run_sample(name: &str, out: &Path, formats: &str) -> std::process::Output {
+    let scene = root().join(format!("samples/{name}.json"));
     Command::new(env!("CARGO_BIN_EXE_wisp"))
         .args([
             "run",
@@ -27,14 +31,36 @@ fn run(out: &Path, formats: &str) -> std::process::Output {
 
 #[cfg(feature = "vdb")]
 #[test]
-fn points_read_back_through_openvdb_equal_the_glb_frames() {
+fn points_read_back_through_openvdb_equal_the_glb_frames_for_every_sample() {
+    let mut samples: Vec<String> = std::fs::read_dir(root().join("samples"))
+        .unwrap()
+        .filter_map(|e| e.unwrap().file_name().into_string().ok())
+        .filter_map(|n| n.strip_suffix(".json").map(str::to_string))
+        .collect();
+    samples.sort();
+    assert!(samples.len() >= 5, "{samples:?}");
+    for name in samples {
+        check_sample(&name);
+    }
+}
+
+#[cfg(feature = "vdb")]
+fn check_sample(name: &str) {
     let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("drift");
-    let o = run(&out, "glb,vdb");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = tmp.path().join(name);
+    let o = run_sample(name, &out, "glb,vdb");
+    assert!(
+        o.status.success(),
+        "{name}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let manifest = wisp_export::read_manifest(&out).unwrap();
-    for frame in [1u32, 37, 73, 145] {
+    let last = manifest.frame_end;
+    for frame in [1u32, last / 3, last / 2, last] {
         let glb = wisp_export::read_glb_frame(&out.join(format!("frame_{frame:04}.glb"))).unwrap();
+        if glb.ids.is_none() {
+            panic!("{name}: the sample's glb frames carry no ids");
+        }
         let points =
             wisp_vdb_sys::read_points(&out.join(format!("points_{frame:04}.vdb")), Some("points"))
                 .unwrap();
@@ -55,7 +81,7 @@ fn points_read_back_through_openvdb_equal_the_glb_frames() {
             let k = by_id[id as usize];
             // Positions are stored voxel-relative: equal to float rounding.
             let d = glam::Vec3::from_array(points.position[j]).distance(glb.positions[k]);
-            assert!(d < 1e-5, "frame {frame} id {id}: {d} m apart");
+            assert!(d < 1e-5, "{name} frame {frame} id {id}: {d} m apart");
             assert_eq!(vel[j], glb.velocities.as_ref().unwrap()[k].to_array());
             let c = glb.colors[k];
             assert_eq!(cd[j], [c.x, c.y, c.z]);

@@ -180,6 +180,10 @@ fn sphere_bounds(frame: &Frame<'_>) -> Option<Aabb> {
     (lo.x <= hi.x).then_some((lo, hi))
 }
 
+/// Voxels along the longest side of a frame's smoke box at most (a .df3 of
+/// 256³ u16 voxels is 32 MiB).
+const DF3_MAX_RESOLUTION: f64 = 256.0;
+
 /// The smoke box of a grid (wisp space, voxel faces), `None` when empty.
 fn grid_box(g: &SparseDensity) -> Option<(Vec3, Vec3, [i32; 3], [i32; 3])> {
     let (lo, hi) = g.index_bounds()?;
@@ -353,7 +357,19 @@ impl PovEncoder {
         out: &mut String,
     ) -> Result<(Vec<u8>, Option<Aabb>), ExportError> {
         let dopt = &self.options.density;
-        let vs = self.voxel.get(frame, dopt);
+        // The sequence's voxel size, coarsened for frames whose particles have
+        // spread too far for a .df3 at that resolution (smoke drifting apart);
+        // density is per m³, so frames of either size share one extinction.
+        let (lo_p, hi_p) = frame
+            .position
+            .iter()
+            .filter(|p| p.is_finite())
+            .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), &p| (lo.min(p), hi.max(p)));
+        let extent = f64::from((hi_p - lo_p).max_element());
+        let mut vs = self.voxel.get(frame, dopt);
+        if extent.is_finite() && extent / vs > DF3_MAX_RESOLUTION {
+            vs = extent / DF3_MAX_RESOLUTION;
+        }
         let grid = rasterize_density(frame.position, frame.radius, vs, dopt)?;
         let Some((blo, bhi, lo, hi)) = grid_box(&grid) else {
             let _ = writeln!(out, "#declare Wisp_Count = 0;");
