@@ -12,8 +12,10 @@ use std::sync::Arc;
 use wisp_core::rng::{self, Purpose, Stream};
 use wisp_core::{
     AttributeKeyframe, AttributeTarget, Collider as CoreCollider,
-    ColliderShape as CoreColliderShape, Force as CoreForce, Particles,
-    PositionKeyframe as CorePositionKeyframe, SimSpec, Targets, Timing,
+    ColliderShape as CoreColliderShape, DensityKeyframe as CoreDensityKeyframe, DensityTarget,
+    Force as CoreForce, Morph, MorphField, Particles, Plausibility as CorePlausibility,
+    PositionKeyframe as CorePositionKeyframe, Refine as CoreRefine, RefineSchedule as CoreSchedule,
+    Region, RegionRef, SimSpec, Targets, Timing,
 };
 use wisp_shapes::{ImageShape, Shape as _};
 
@@ -62,8 +64,49 @@ fn v3(a: types::Vec3) -> V3 {
     V3::from_array(a)
 }
 
-fn not_available(path: String, what: &str) -> SceneError {
-    SceneError::unavailable(path, format!("{what} are not available yet"))
+/// A shape as a density region: inside test and uniform samples.
+struct ShapeRegion(Arc<dyn wisp_shapes::Shape>);
+
+impl Region for ShapeRegion {
+    fn contains(&self, p: V3) -> bool {
+        self.0.contains(p)
+    }
+
+    fn sample(&self, n: usize, seed: u64) -> Vec<V3> {
+        self.0.sample(n, seed, wisp_shapes::Sampling::Uniform)
+    }
+}
+
+/// A boundary morph: the blended signed distance of two shapes (paper §5).
+struct ShapeMorph {
+    from: Arc<dyn wisp_shapes::Shape>,
+    to: Arc<dyn wisp_shapes::Shape>,
+}
+
+impl MorphField for ShapeMorph {
+    fn distance_outside(&self, p: V3, w: f32) -> f32 {
+        let w = if w.is_nan() { 0.0 } else { w.clamp(0.0, 1.0) };
+        // At the ends only one shape counts: skip the other's query.
+        let d = if w == 0.0 {
+            self.from.signed_distance(p)
+        } else if w == 1.0 {
+            self.to.signed_distance(p)
+        } else {
+            wisp_shapes::blend(self.from.signed_distance(p), self.to.signed_distance(p), w)
+        };
+        d.max(0.0)
+    }
+}
+
+fn plausibility(p: Option<&types::Plausibility>) -> Option<CorePlausibility> {
+    p.map(|p| CorePlausibility {
+        attempts: p.attempts,
+        lookahead: p.lookahead,
+        accept: p.accept,
+        sigma_d: p.sigma_d,
+        k: p.k,
+        c: p.c,
+    })
 }
 
 /// The emitter of group `gi` whose `emit` is at `path`, and its particle count.
@@ -153,6 +196,7 @@ fn build_spec(loaded: &LoadedScene) -> Result<SimSpec, SceneError> {
         .collect();
 
     let mut position_keyframes = Vec::new();
+    let mut density_keyframes = Vec::new();
     let mut attribute_keyframes = Vec::new();
     for (index, kf) in scene.keyframes.iter().enumerate() {
         let label = format!("keyframes[{index}].{}", kf.kind());
@@ -172,17 +216,7 @@ fn build_spec(loaded: &LoadedScene) -> Result<SimSpec, SceneError> {
                 position_keyframes.push(boundary_keyframe(loaded, &label, index, b, span)?);
             }
             Keyframe::Density(d) => {
-                // The regions are built (so their files and geometry are
-                // checked); the keyframe itself needs the density solver.
-                shapes::build_unlocated(loaded, &format!("{label}.source"), &d.source)?;
-                for (i, t) in d.targets.iter().enumerate() {
-                    shapes::build_unlocated(
-                        loaded,
-                        &format!("{label}.targets[{i}].region"),
-                        &t.region,
-                    )?;
-                }
-                return Err(not_available(label, "density keyframes"));
+                density_keyframes.push(density_keyframe(loaded, &label, index, d, span)?);
             }
             Keyframe::Color(ck) => {
                 let target = match &ck.to {
@@ -258,7 +292,7 @@ fn build_spec(loaded: &LoadedScene) -> Result<SimSpec, SceneError> {
         forces,
         colliders,
         position_keyframes,
-        density_keyframes: Vec::new(),
+        density_keyframes,
         attribute_keyframes,
     })
 }
@@ -398,12 +432,6 @@ fn position_keyframe(
     span: Span,
 ) -> Result<CorePositionKeyframe, SceneError> {
     let c = pk.common();
-    if c.plausibility.is_some() {
-        return Err(not_available(
-            format!("{label}.plausibility"),
-            "plausibility tests",
-        ));
-    }
     let targets = match &pk.target {
         PositionTarget::Initial => Targets::Initial,
         PositionTarget::Image(img) => {
@@ -466,23 +494,15 @@ fn boundary_keyframe(
 ) -> Result<CorePositionKeyframe, SceneError> {
     let c = b.common();
     let shape: BuiltShape = shapes::build_unlocated(loaded, &format!("{label}.shape"), &b.shape)?;
-    if let Some(m) = &b.morph_from {
-        // Built so its files and geometry are checked; confining particles
-        // to the morph needs plausibility testing.
-        shapes::build_unlocated(loaded, &format!("{label}.morph_from"), m)?;
-    }
-    if c.plausibility.is_some() {
-        return Err(not_available(
-            format!("{label}.plausibility"),
-            "plausibility tests",
-        ));
-    }
-    if b.morph_from.is_some() {
-        return Err(SceneError::unavailable(
-            format!("{label}.morph_from"),
-            "morph confinement is not available yet (it is scored by plausibility tests)",
-        ));
-    }
+    // The morph from `morph_from` (w = 0) to `shape` (w = 1) confines the
+    // particles through plausibility's h_s and is measured in the statistics.
+    let morph = match &b.morph_from {
+        Some(m) => Some(Morph::new(ShapeMorph {
+            from: shapes::build_unlocated(loaded, &format!("{label}.morph_from"), m)?.shape,
+            to: shape.shape.clone(),
+        })),
+        None => None,
+    };
     let seed = loaded.scene.seed;
     let members = members(seed, index, c.select, span);
     let sampling = match b.sampling {
@@ -503,14 +523,76 @@ fn boundary_keyframe(
         colors: samples.colors,
         assignment: assignment(b.assignment),
     };
-    Ok(steering_keyframe(
+    let mut kf = steering_keyframe(label, &c, members, targets, None, BOUNDARY_PRIORITY);
+    kf.morph = morph;
+    Ok(kf)
+}
+
+/// A density keyframe (paper §4): the solver takes the group's selected
+/// particles that are inside `source` when the keyframe starts, splits them
+/// at random over the targets, and sends each to a uniform sample of its
+/// region.
+fn density_keyframe(
+    loaded: &LoadedScene,
+    label: &str,
+    index: usize,
+    d: &types::DensityKeyframe,
+    span: Span,
+) -> Result<CoreDensityKeyframe, SceneError> {
+    let c = d.common();
+    let region = |path: String, shape: &Shape| -> Result<RegionRef, SceneError> {
+        let built = shapes::build_unlocated(loaded, &path, shape)?;
+        Ok(RegionRef::new(ShapeRegion(built.shape)))
+    };
+    let source = region(format!("{label}.source"), &d.source)?;
+    let targets = d
+        .targets
+        .iter()
+        .enumerate()
+        .map(|(i, t)| {
+            Ok(DensityTarget {
+                region: region(format!("{label}.targets[{i}].region"), &t.region)?,
+                // Validation bounds counts by the group's size (< u32::MAX).
+                count: u32::try_from(t.count).map_err(|_| {
+                    SceneError::invalid(format!("{label}.targets[{i}].count"), "too many particles")
+                })?,
+            })
+        })
+        .collect::<Result<Vec<_>, SceneError>>()?;
+    let refine = match d.refine {
+        Refine::None => CoreRefine::None,
+        Refine::Random => CoreRefine::Random,
+        Refine::Tree(t) => CoreRefine::Tree {
+            schedule: match t.schedule {
+                RefineSchedule::Linear => CoreSchedule::Linear,
+                RefineSchedule::Late => CoreSchedule::Late,
+            },
+            leaf: t.leaf,
+        },
+    };
+    let steer = steering_keyframe(
         label,
         &c,
-        members,
-        targets,
+        Vec::new(),
+        Targets::Initial,
         None,
-        BOUNDARY_PRIORITY,
-    ))
+        DENSITY_PRIORITY,
+    );
+    Ok(CoreDensityKeyframe {
+        label: label.to_string(),
+        candidates: members(loaded.scene.seed, index, c.select, span),
+        source,
+        targets,
+        refine,
+        start: steer.start,
+        end: steer.end,
+        hold: steer.hold,
+        hold_mode: steer.hold_mode,
+        scaling: steer.scaling,
+        randomness: steer.randomness,
+        plausibility: steer.plausibility,
+        priority: steer.priority,
+    })
 }
 
 /// The solver keyframe with the fields every steering keyframe shares.
@@ -544,7 +626,7 @@ fn steering_keyframe(
         randomness: c.randomness,
         arrival_velocity,
         priority: c.priority.unwrap_or(default_priority),
-        plausibility: None,
+        plausibility: plausibility(c.plausibility),
         morph: None,
     }
 }
@@ -634,4 +716,94 @@ fn collider(loaded: &LoadedScene, index: usize, c: &Collider) -> Result<CoreColl
         bounce: c.bounce,
         friction: c.friction,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+    use wisp_core::sink::NullSink;
+
+    fn build_text(text: &str) -> SimSpec {
+        let loaded = match LoadedScene::from_bytes(text.as_bytes().to_vec(), Path::new("t.json")) {
+            Ok(l) => l,
+            Err(e) => panic!("{e}"),
+        };
+        match build(&loaded) {
+            Ok(s) => s,
+            Err(e) => panic!("{e}"),
+        }
+    }
+
+    const DENSITY: &str = r#"{ "wisp": 1, "seed": 3, "frames": 30,
+      "groups": [ { "name": "g", "count": 300, "emit": { "sphere": { "radius": 0.5 } } },
+                  { "name": "other", "count": 50, "emit": { "sphere": { "radius": 0.5 } } } ],
+      "keyframes": [ { "density": { "group": "g", "start": 0.1, "end": 1.0,
+        "source": { "sphere": { "radius": 2 } },
+        "targets": [ { "region": { "box": { "min": [2, 0, 0], "max": [3, 1, 1] } }, "count": 100 },
+                     { "region": { "sphere": { "center": [-2, 0, 0], "radius": 0.4 } }, "count": 150 } ],
+        "refine": { "schedule": "late", "leaf": 2 },
+        "plausibility": { "attempts": 2, "lookahead": 5 } } } ] }"#;
+
+    #[test]
+    fn density_keyframes_map_onto_the_solver_and_keep_their_counts() {
+        let spec = build_text(DENSITY);
+        let d = &spec.density_keyframes[0];
+        assert_eq!(d.label, "keyframes[0].density");
+        assert_eq!(d.candidates, (0..300).collect::<Vec<u32>>());
+        assert_eq!(
+            d.refine,
+            CoreRefine::Tree {
+                schedule: CoreSchedule::Late,
+                leaf: 2
+            }
+        );
+        assert_eq!(d.priority, DENSITY_PRIORITY);
+        assert_eq!(
+            d.plausibility.map(|p| (p.attempts, p.lookahead, p.sigma_d)),
+            Some((2, 5, 0.3))
+        );
+        assert_eq!(
+            d.targets.iter().map(|t| t.count).collect::<Vec<_>>(),
+            [100, 150]
+        );
+        // Regions answer as their shapes do, and sample inside themselves.
+        assert!(d.targets[0].region.contains(V3::new(2.5, 0.5, 0.5)));
+        assert!(!d.targets[0].region.contains(V3::new(1.5, 0.5, 0.5)));
+        let samples = d.targets[1].region.sample(64, 9);
+        assert_eq!(samples.len(), 64);
+        assert!(samples.iter().all(|p| d.targets[1].region.contains(*p)));
+
+        let mut sim = wisp_core::Simulation::new(spec).expect("valid");
+        sim.run(&mut NullSink, &mut |_, _| {}).expect("runs");
+        let stats = sim.stats();
+        let ds = stats[0].density.as_ref().expect("density stats");
+        assert_eq!(ds.in_source, 300);
+        assert_eq!(ds.region_counts, [100, 150]);
+    }
+
+    #[test]
+    fn a_boundary_morph_is_its_source_at_zero_and_its_shape_at_one() {
+        let spec = build_text(
+            r#"{ "wisp": 1, "frames": 10,
+              "groups": [ { "name": "g", "count": 20, "emit": { "sphere": { "radius": 0.5 } } } ],
+              "keyframes": [ { "boundary": { "group": "g", "start": 0, "end": 0.3,
+                "shape": { "polygon": { "points": [[-0.5, -0.5], [0.5, -0.5], [0, 0.5]] } },
+                "morph_from": { "polygon": { "points": [[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]] } } } } ] }"#,
+        );
+        let morph = spec.position_keyframes[0].morph.clone().expect("a morph");
+        // (0.4, 0.4) is inside the square, outside the triangle.
+        let corner = V3::new(0.4, 0.4, 0.0);
+        assert_eq!(morph.distance_outside(corner, 0.0), 0.0);
+        assert!(morph.distance_outside(corner, 1.0) > 0.1);
+        // Off the plane both flat shapes are 0.2 m away.
+        let above = V3::new(0.0, -0.4, 0.2);
+        for w in [0.0, 0.3, 1.0] {
+            assert!((morph.distance_outside(above, w) - 0.2).abs() < 1e-5);
+        }
+        // Between the ends it is the blend of the two distances.
+        let p = V3::new(0.45, 0.45, 0.0);
+        let d1 = morph.distance_outside(p, 1.0);
+        assert!((morph.distance_outside(p, 0.5) - (0.5 * d1 + 0.5 * -0.05).max(0.0)).abs() < 1e-5);
+    }
 }

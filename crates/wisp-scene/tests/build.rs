@@ -124,18 +124,14 @@ fn contract_example_matches_the_shared_contract_when_present() {
 }
 
 #[test]
-fn contract_example_build_stops_at_plausibility() {
-    // The text shape builds (embedded font); plausibility testing is what is missing.
+fn contract_example_build_gets_past_its_keyframe_to_the_missing_mesh() {
+    // The text shape builds (embedded font) and plausibility maps onto the
+    // solver; what is missing is the collider's `rock.obj` beside the scene.
     let l = load_at(CONTRACT, Path::new("howdy.json"));
-    let e = wisp_scene::build(&l).expect_err("plausibility is not available");
-    assert_eq!(e.kind(), Some(ErrorKind::Unavailable));
-    assert_eq!(e.path(), Some("keyframes[0].boundary.plausibility"));
-    assert_eq!(e.message(), "plausibility tests are not available yet");
-    assert_eq!(e.line_col(), Some((34, 25)));
-    assert_eq!(
-        e.to_string(),
-        "howdy.json: keyframes[0].boundary.plausibility (line 34, col 25): plausibility tests are not available yet"
-    );
+    let e = wisp_scene::build(&l).expect_err("rock.obj is not there");
+    assert_eq!(e.kind(), Some(ErrorKind::Reference));
+    assert_eq!(e.path(), Some("colliders[3].mesh.path"), "{e}");
+    assert!(e.to_string().contains("rock.obj"), "{e}");
 }
 
 #[test]
@@ -416,30 +412,6 @@ fn forces_and_colliders_map_to_core() {
 
 #[test]
 fn not_yet_available_features_are_located() {
-    let cases = [
-        (
-            keyframed(
-                r#"{ "position": { "group": "ball", "start": 0, "end": 1, "target": "initial", "plausibility": {} } }"#,
-            ),
-            "keyframes[0].position.plausibility",
-            "plausibility tests are not available yet",
-        ),
-        (
-            keyframed(
-                r#"{ "density": { "group": "ball", "start": 0, "end": 1, "source": { "sphere": { "radius": 1 } },
-                     "targets": [ { "region": { "box": { "min": [0, 0, 0], "max": [1, 1, 1] } }, "count": 10 } ] } }"#,
-            ),
-            "keyframes[0].density",
-            "density keyframes are not available yet",
-        ),
-    ];
-    for (text, path, message) in cases {
-        let e = build_err(&text);
-        assert_eq!(e.kind(), Some(ErrorKind::Unavailable), "{e}");
-        assert_eq!(e.path(), Some(path), "{e}");
-        assert_eq!(e.message(), message);
-        assert!(e.line_col().is_some(), "{e}");
-    }
     let e = build_err(&keyframed(
         r#"{ "velocity": { "group": "ball", "start": 0, "end": 1, "to": [0, 1, 0] } }"#,
     ));

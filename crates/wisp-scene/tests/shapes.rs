@@ -330,7 +330,7 @@ fn mesh_colliders_are_solid_signed_distances() {
 }
 
 #[test]
-fn morph_and_density_shapes_are_checked_before_they_are_reported_unavailable() {
+fn morph_and_density_shapes_are_checked_and_mapped() {
     let dir = assets();
     let sphere = r#"{ "sphere": { "radius": 1 } }"#;
     let e = build_err(
@@ -346,17 +346,20 @@ fn morph_and_density_shapes_are_checked_before_they_are_reported_unavailable() {
         "{e}"
     );
     assert!(e.message().contains("not closed"), "{e}");
-    let e = build_err(
+    // A valid morph and plausibility map onto the solver's keyframe.
+    let spec = build(
         dir.path(),
         &boundary(
             sphere,
-            r#", "morph_from": { "box": { "min": [0, 0, 0], "max": [1, 1, 1] } }"#,
+            r#", "morph_from": { "box": { "min": [0, 0, 0], "max": [1, 1, 1] } }, "plausibility": {}"#,
         ),
     );
-    assert_eq!(e.kind(), Some(ErrorKind::Unavailable));
-    assert_eq!(e.path(), Some("keyframes[0].boundary.morph_from"));
-    let e = build_err(dir.path(), &boundary(sphere, r#", "plausibility": {}"#));
-    assert_eq!(e.path(), Some("keyframes[0].boundary.plausibility"));
+    let kf = &spec.position_keyframes[0];
+    assert!(kf.morph.is_some());
+    assert_eq!(
+        kf.plausibility.map(|p| (p.attempts, p.lookahead)),
+        Some((4, 8))
+    );
     let density = one_group(
         sphere,
         r#", "keyframes": [ { "density": { "group": "g", "start": 0, "end": 1, "source": { "sphere": { "radius": 1 } },
