@@ -159,23 +159,20 @@ pub struct DensityStats {
 /// Below this many points a kd-tree node is split on one thread.
 const PARALLEL_SPLIT: usize = 8192;
 
-/// Split `items` (member slots) in place into `leaves` contiguous leaves by
-/// a kd-tree over `pos(slot)`: each node is cut across its widest extent so
-/// that its two halves get `⌊k/2⌋` and `⌈k/2⌉` of its `k` leaves, in
-/// proportion to their sizes. Ties are broken by slot, so the result depends
-/// only on the data, never on the thread count. Leaf boundaries follow from
-/// `(items.len(), leaves)` alone: see [`leaf_ranges`].
-pub(crate) fn partition(items: &mut [u32], leaves: usize, pos: &(impl Fn(u32) -> Vec3 + Sync)) {
+/// Split `items` (position, member slot) in place into `leaves` contiguous
+/// leaves by a kd-tree: each node is cut across its widest extent so that its
+/// two halves get `⌊k/2⌋` and `⌈k/2⌉` of its `k` leaves, in proportion to
+/// their sizes. Ties are broken by slot, so the result depends only on the
+/// data, never on the thread count. Leaf boundaries follow from
+/// `(items.len(), leaves)` alone: see [`leaf_ranges`]. O(n log leaves).
+pub(crate) fn partition(items: &mut [(Vec3, u32)], leaves: usize) {
     let k = leaves.min(items.len());
     if k <= 1 {
         return;
     }
     let (lo, hi) = items.iter().fold(
         (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
-        |(lo, hi), &s| {
-            let p = pos(s);
-            (lo.min(p), hi.max(p))
-        },
+        |(lo, hi), (p, _)| (lo.min(*p), hi.max(*p)),
     );
     let e = hi - lo;
     let axis = if e.x >= e.y && e.x >= e.z {
@@ -187,18 +184,15 @@ pub(crate) fn partition(items: &mut [u32], leaves: usize, pos: &(impl Fn(u32) ->
     };
     let kl = k / 2;
     let mid = split_point(items.len(), k);
-    items.select_nth_unstable_by(mid, |&a, &b| {
-        pos(a)[axis].total_cmp(&pos(b)[axis]).then(a.cmp(&b))
+    items.select_nth_unstable_by(mid, |a, b| {
+        a.0[axis].total_cmp(&b.0[axis]).then(a.1.cmp(&b.1))
     });
     let (left, right) = items.split_at_mut(mid);
     if left.len() + right.len() >= PARALLEL_SPLIT {
-        rayon::join(
-            || partition(left, kl, pos),
-            || partition(right, k - kl, pos),
-        );
+        rayon::join(|| partition(left, kl), || partition(right, k - kl));
     } else {
-        partition(left, kl, pos);
-        partition(right, k - kl, pos);
+        partition(left, kl);
+        partition(right, k - kl);
     }
 }
 
@@ -264,8 +258,8 @@ mod tests {
         let n = 1000u32;
         let pos = |s: u32| Vec3::new(((s * 7919) % n) as f32, 0.0, 0.0);
         for leaves in [1, 2, 3, 7, 64, 999, 1000] {
-            let mut items: Vec<u32> = (0..n).collect();
-            partition(&mut items, leaves, &pos);
+            let mut items: Vec<(Vec3, u32)> = (0..n).map(|s| (pos(s), s)).collect();
+            partition(&mut items, leaves);
             let mut ranges = Vec::new();
             leaf_ranges(n as usize, leaves, &mut ranges);
             assert_eq!(ranges.len(), leaves);
@@ -275,7 +269,10 @@ mod tests {
                 assert!(b > a, "empty leaf");
                 let xs: Vec<f32> = items[a as usize..b as usize]
                     .iter()
-                    .map(|&s| pos(s).x)
+                    .map(|(p, s)| {
+                        assert_eq!(*p, pos(*s));
+                        p.x
+                    })
                     .collect();
                 let lo = xs.iter().copied().fold(f32::INFINITY, f32::min);
                 let hi = xs.iter().copied().fold(f32::NEG_INFINITY, f32::max);
@@ -283,7 +280,7 @@ mod tests {
                 assert_eq!(hi - lo + 1.0, xs.len() as f32, "leaf is not a run");
                 last_max = hi;
             }
-            let mut sorted = items.clone();
+            let mut sorted: Vec<u32> = items.iter().map(|i| i.1).collect();
             sorted.sort_unstable();
             assert!(sorted.iter().enumerate().all(|(i, &s)| i as u32 == s));
         }
@@ -301,9 +298,9 @@ mod tests {
                 .num_threads(threads)
                 .build()
                 .expect("a thread pool");
-            let mut items: Vec<u32> = (0..n).collect();
-            pool.install(|| partition(&mut items, 777, &pos));
-            items
+            let mut items: Vec<(Vec3, u32)> = (0..n).map(|s| (pos(s), s)).collect();
+            pool.install(|| partition(&mut items, 777));
+            items.iter().map(|i| i.1).collect::<Vec<u32>>()
         };
         assert_eq!(run(1), run(4));
     }

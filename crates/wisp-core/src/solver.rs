@@ -123,7 +123,7 @@ struct DensityKey {
     /// Per member: alone in its leaf this step.
     single: Vec<bool>,
     /// Scratch: slots being partitioned, leaf ranges, leaf results.
-    work: Vec<u32>,
+    work: Vec<(Vec3, u32)>,
     leaves: Vec<(u32, u32)>,
     leaf_plans: Vec<(Vec3, Vec3, Vec3)>,
     stats: DensityStats,
@@ -1141,15 +1141,16 @@ fn plan_leaves(
     for ti in 0..d.ranges.len() {
         let (a, b) = d.ranges[ti];
         d.work.clear();
-        d.work
-            .extend((a..b).filter(|&m| control[members[m as usize] as usize].key == k));
+        d.work.extend((a..b).filter_map(|m| {
+            let i = members[m as usize] as usize;
+            (control[i].key == k).then(|| (position[i], m))
+        }));
         let n = d.work.len();
         if n == 0 {
             continue;
         }
         let leaves = d.refine.leaves(n, x);
-        let at = |m: u32| position[members[m as usize] as usize];
-        density::partition(&mut d.work, leaves, &at);
+        density::partition(&mut d.work, leaves);
         density::leaf_ranges(n, leaves, &mut d.leaves);
         let work = &d.work;
         d.leaf_plans.clear();
@@ -1157,10 +1158,9 @@ fn plan_leaves(
             .par_extend(d.leaves.par_iter().map(|&(lo, hi)| {
                 let (mut c, mut v, mut dest) =
                     (glam::DVec3::ZERO, glam::DVec3::ZERO, glam::DVec3::ZERO);
-                for &m in &work[lo as usize..hi as usize] {
-                    let i = members[m as usize] as usize;
-                    c += position[i].as_dvec3();
-                    v += velocity[i].as_dvec3();
+                for &(p, m) in &work[lo as usize..hi as usize] {
+                    c += p.as_dvec3();
+                    v += velocity[members[m as usize] as usize].as_dvec3();
                     dest += targets[m as usize].as_dvec3();
                 }
                 let inv = 1.0 / (hi - lo) as f64;
@@ -1172,10 +1172,10 @@ fn plan_leaves(
                 (arrival_acceleration(c, v, dest, left, dt), dest, c)
             }));
         for (&(lo, hi), &(f, dest, c)) in d.leaves.iter().zip(&d.leaf_plans) {
-            for &m in &work[lo as usize..hi as usize] {
+            for &(p, m) in &work[lo as usize..hi as usize] {
                 let m = m as usize;
                 d.steer[m] = f;
-                d.aim[m] = dest + (position[members[m] as usize] - c);
+                d.aim[m] = dest + (p - c);
                 d.single[m] = hi - lo == 1;
             }
         }
