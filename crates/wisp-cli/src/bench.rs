@@ -92,6 +92,73 @@ pub fn position_keyframe_spec(n: usize, seed: u64) -> SimSpec {
     }
 }
 
+/// The plausibility scenario: the foundation scenario with plausibility
+/// testing (attempts 4, lookahead 8, accept 0.5, sigma_d 0.3, k 10, c 1).
+pub fn plausibility_spec(n: usize, seed: u64) -> SimSpec {
+    let mut spec = position_keyframe_spec(n, seed);
+    for kf in &mut spec.position_keyframes {
+        kf.plausibility = Some(Plausibility {
+            attempts: 4,
+            lookahead: 8,
+            accept: 0.5,
+            sigma_d: 0.3,
+            k: 10.0,
+            c: 1.0,
+        });
+    }
+    spec
+}
+
+/// The density scenario: the foundation scenario's particles, forces and
+/// window, but a density keyframe from the unit ball into two boxes of half
+/// each, refined by the kd-tree (linear schedule, leaf 1): the cost of
+/// re-partitioning every step.
+pub fn density_spec(n: usize, seed: u64) -> SimSpec {
+    let mut spec = position_keyframe_spec(n, seed);
+    let kf = spec.position_keyframes.remove(0);
+    let half = n as u32 / 2;
+    let target = |x: f32, count: u32| DensityTarget {
+        region: RegionRef::new(Aabb {
+            min: Vec3::new(x - 0.4, 0.0, -0.1),
+            max: Vec3::new(x + 0.4, 1.0, 0.1),
+        }),
+        count,
+    };
+    spec.density_keyframes.push(DensityKeyframe {
+        label: "bench".into(),
+        candidates: kf.members,
+        // Large enough that drift before the start keeps everyone in.
+        source: RegionRef::new(Ball {
+            center: Vec3::ZERO,
+            radius: 10.0,
+        }),
+        targets: vec![target(-0.5, half), target(0.5, n as u32 - half)],
+        refine: Refine::Tree {
+            schedule: RefineSchedule::Linear,
+            leaf: 1,
+        },
+        start: kf.start,
+        end: kf.end,
+        hold: 0.0,
+        hold_mode: Hold::Pin,
+        scaling: kf.scaling,
+        randomness: kf.randomness,
+        plausibility: None,
+        priority: 1,
+    });
+    spec
+}
+
+/// Builds a scenario's spec for `n` particles and a seed.
+pub type Scenario = fn(usize, u64) -> SimSpec;
+
+/// Every scenario, by name, in the order `wisp bench --all` runs them.
+pub const SCENARIOS: [(&str, Scenario); 3] = [
+    ("position_keyframe", position_keyframe_spec),
+    ("plausibility", plausibility_spec),
+    ("density_refine", density_spec),
+];
+
 /// Peak resident set size of this process, from /proc (Linux only).
 pub fn peak_memory_bytes() -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;

@@ -161,40 +161,52 @@ fn group_ranges(spec: &wisp_core::SimSpec) -> Vec<(String, u32, u32)> {
     ranges
 }
 
-/// `wisp bench`.
-pub fn bench(n: usize, runs: usize, json: bool) -> Result<(), CliError> {
+/// `wisp bench`: the foundation scenario, or with `all` every scenario of
+/// [`bench::SCENARIOS`]; the median of `runs` runs of each, as a table or as
+/// one JSON object per scenario.
+pub fn bench(n: usize, runs: usize, json: bool, all: bool) -> Result<(), CliError> {
     if n == 0 || runs == 0 {
         return Err(CliError::user("--n and --runs must be at least 1"));
     }
-    let mut results = Vec::with_capacity(runs);
-    for _ in 0..runs {
-        let r = bench::measure("position_keyframe", || bench::position_keyframe_spec(n, 1))
-            .map_err(|e| CliError::internal(e.to_string()))?;
-        results.push(r);
-    }
-    results.sort_by(|a, b| {
-        a.particle_substeps_per_second
-            .total_cmp(&b.particle_substeps_per_second)
-    });
-    let median = results[results.len() / 2].clone();
-    if json {
-        let line = serde_json::to_string(&median).map_err(|e| CliError::internal(e.to_string()))?;
-        println!("{line}");
+    let scenarios = if all {
+        &bench::SCENARIOS[..]
     } else {
+        &bench::SCENARIOS[..1]
+    };
+    if !json {
         println!(
             "{:<22} {:>12} {:>10} {:>16} {:>10} {:>12} {:>8}",
             "scenario", "particles", "steps", "particle-steps/s", "wall s", "peak MiB", "threads"
         );
-        println!(
-            "{:<22} {:>12} {:>10} {:>16.3e} {:>10.3} {:>12.1} {:>8}",
-            median.name,
-            median.particles,
-            median.steps,
-            median.particle_substeps_per_second,
-            median.wall_seconds,
-            median.peak_memory_bytes.unwrap_or(0) as f64 / (1024.0 * 1024.0),
-            median.threads
-        );
+    }
+    for (name, build) in scenarios {
+        let mut results = Vec::with_capacity(runs);
+        for _ in 0..runs {
+            let r = bench::measure(name, || build(n, 1))
+                .map_err(|e| CliError::internal(e.to_string()))?;
+            results.push(r);
+        }
+        results.sort_by(|a, b| {
+            a.particle_substeps_per_second
+                .total_cmp(&b.particle_substeps_per_second)
+        });
+        let median = &results[results.len() / 2];
+        if json {
+            let line =
+                serde_json::to_string(median).map_err(|e| CliError::internal(e.to_string()))?;
+            println!("{line}");
+        } else {
+            println!(
+                "{:<22} {:>12} {:>10} {:>16.3e} {:>10.3} {:>12.1} {:>8}",
+                median.name,
+                median.particles,
+                median.steps,
+                median.particle_substeps_per_second,
+                median.wall_seconds,
+                median.peak_memory_bytes.unwrap_or(0) as f64 / (1024.0 * 1024.0),
+                median.threads
+            );
+        }
     }
     Ok(())
 }

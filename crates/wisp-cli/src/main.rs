@@ -161,7 +161,9 @@ Use it in a scene as { \"file\": \"logo.target.glb\" }.")]
     #[command(after_help = preview::EXAMPLES)]
     Preview(preview::PreviewArgs),
     /// Measure solver throughput on fixed scenarios.
-    #[command(after_help = "Examples:\n  wisp bench\n  wisp bench --n 100000 --runs 5 --json")]
+    #[command(
+        after_help = "Examples:\n  wisp bench\n  wisp bench --n 100000 --runs 5 --json\n  wisp bench --all --n 100000"
+    )]
     Bench {
         /// Particles in the scenario.
         #[arg(long, default_value_t = 1_000_000)]
@@ -175,6 +177,9 @@ Use it in a scene as { \"file\": \"logo.target.glb\" }.")]
         /// One JSON object per scenario instead of a table.
         #[arg(long)]
         json: bool,
+        /// Every scenario (position_keyframe, plausibility, density_refine), not only the first.
+        #[arg(long)]
+        all: bool,
     },
 }
 
@@ -255,9 +260,10 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
             runs,
             threads,
             json,
+            all,
         } => {
             set_threads(threads)?;
-            commands::bench(n, runs, json)
+            commands::bench(n, runs, json, all)
         }
     }
 }
