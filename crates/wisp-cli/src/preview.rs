@@ -45,7 +45,7 @@ const DEFAULT_SHEET_FRAMES: u32 = 12;
 
 /// Kept frames of a simulated scene may take this much memory; past it the
 /// scene is simulated twice (once for the framing, once to draw) instead.
-const KEEP_BUDGET_BYTES: u64 = 512 << 20;
+const KEEP_BUDGET_BYTES: u64 = 256 << 20;
 
 /// `--sheet`: a cell count or a grid.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

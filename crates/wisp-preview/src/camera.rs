@@ -270,21 +270,45 @@ impl Camera {
         if view == View::Perspective {
             let tan_y = (DEFAULT_FOV_Y * 0.5).tan() / (1.0 + 2.0 * margin);
             let tan_x = tan_y * aspect;
-            // Eye at centre − d·forward; corner q is inside when |x| ≤ tan·(d + z).
-            let mut d: f32 = 0.0;
-            for q in corners {
-                let rel = q - center;
-                let (x, y, z) = (rel.dot(right), rel.dot(up), rel.dot(forward));
-                d = d.max(x.abs() / tan_x - z).max(y.abs() / tan_y - z);
-            }
+            // Eye at target − d·forward; corner q is inside when |x| ≤ tan·(d + z).
+            let distance = |target: Vec3| {
+                corners.iter().fold(0.0f32, |d, &q| {
+                    let rel = q - target;
+                    let (x, y, z) = (rel.dot(right), rel.dot(up), rel.dot(forward));
+                    d.max(x.abs() / tan_x - z).max(y.abs() / tan_y - z)
+                })
+            };
+            let mut target = center;
+            let mut d = distance(target);
             if d.is_nan() || d <= 1e-6 {
                 d = 1.0 / tan_y;
+            } else {
+                // Perspective draws the near side of the box larger: pan so the
+                // box's picture is centred, then back off until it fits again.
+                for _ in 0..3 {
+                    let eye = target - forward * d;
+                    let (mut lo, mut hi) = (glam::Vec2::MAX, glam::Vec2::MIN);
+                    for q in corners {
+                        let rel = q - eye;
+                        let t = glam::Vec2::new(rel.dot(right), rel.dot(up)) / rel.dot(forward);
+                        lo = lo.min(t);
+                        hi = hi.max(t);
+                    }
+                    let mid = (lo + hi) * 0.5;
+                    let depth = (center - eye).dot(forward);
+                    target += (right * mid.x + up * mid.y) * depth;
+                    d = distance(target);
+                }
             }
+            eye = target - forward * d;
+            let nearest = corners
+                .iter()
+                .map(|&q| (q - eye).dot(forward))
+                .fold(f32::MAX, f32::min);
             projection = Projection::Perspective {
                 fov_y: DEFAULT_FOV_Y,
-                near: (d - diag * 0.5).max(d * 1e-3),
+                near: (nearest * 0.5).max(d * 1e-3),
             };
-            eye = center - forward * d;
         } else {
             let (mut lo_r, mut hi_r, mut lo_u, mut hi_u) = (f32::MAX, f32::MIN, f32::MAX, f32::MIN);
             for q in corners {
@@ -445,6 +469,32 @@ mod tests {
             .expect("visible");
         assert!(z.y > c.y, "top view: +Z (the front) is down");
         assert!(x.x > c.x, "top view: +X is to the right");
+    }
+
+    #[test]
+    fn perspective_framing_centres_the_box() {
+        for aspect in [0.5, 4.0 / 3.0, 3.0] {
+            let (w, h) = ((400.0 * aspect) as u32, 400u32);
+            let cam = Camera::fit(View::Perspective, bounds(), aspect, 0.05);
+            let (mut lo, mut hi) = (glam::Vec2::MAX, glam::Vec2::MIN);
+            for q in bounds().corners() {
+                let p = cam.project(q, w, h).expect("visible");
+                lo = lo.min(glam::Vec2::new(p.x, p.y));
+                hi = hi.max(glam::Vec2::new(p.x, p.y));
+            }
+            let mid = (lo + hi) * 0.5;
+            assert!(
+                (mid.x - w as f32 / 2.0).abs() < 0.02 * w as f32,
+                "{aspect}: {mid}"
+            );
+            assert!(
+                (mid.y - h as f32 / 2.0).abs() < 0.02 * h as f32,
+                "{aspect}: {mid}"
+            );
+            // And it is tight: one side of the box touches the margin.
+            let fill = ((hi.x - lo.x) / w as f32).max((hi.y - lo.y) / h as f32);
+            assert!(fill > 0.8, "{aspect}: fills {fill}");
+        }
     }
 
     #[test]
