@@ -150,3 +150,41 @@ fn sample_returns_home_exactly_and_every_glb_passes_the_khronos_validator() {
     );
     assert!(o.status.success());
 }
+
+/// A full disk is reported in one line naming the file, exit 2, and leaves
+/// nothing behind. Needs root to mount a 1 MiB tmpfs (CI runs as root);
+/// elsewhere the test says so and passes.
+#[test]
+fn a_full_disk_is_reported_and_leaves_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mnt = tmp.path().join("small");
+    std::fs::create_dir(&mnt).unwrap();
+    let mounted = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=1m", "tmpfs"])
+        .arg(&mnt)
+        .status()
+        .is_ok_and(|s| s.success());
+    if !mounted {
+        eprintln!("skipped: cannot mount a tmpfs here (not root?)");
+        return;
+    }
+    let scene = root().join("samples/drift_and_return.json");
+    let out = mnt.join("cache");
+    let o = wisp(&[
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "-q",
+    ]);
+    let leftovers: Vec<_> = std::fs::read_dir(&mnt)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    let _ = Command::new("umount").arg(&mnt).status();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("No space left on device"), "{err}");
+    assert!(leftovers.is_empty(), "left behind: {leftovers:?}");
+}
