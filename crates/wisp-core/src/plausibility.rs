@@ -115,14 +115,15 @@ impl Rating {
 }
 
 /// `|v_c - v_p| / |v_p|`, or `None` when the step started below [`V_MIN`].
-#[inline]
+#[inline(always)]
 pub fn velocity_change(previous: Vec3, current: Vec3) -> Option<f32> {
-    let vp = previous.length();
-    (vp >= V_MIN).then(|| (current - previous).length() / vp)
+    // One root of the squared ratio: this runs for every steered particle and step.
+    let vp2 = previous.length_squared();
+    (vp2 >= V_MIN * V_MIN).then(|| ((current - previous).length_squared() / vp2).sqrt())
 }
 
-/// Per particle sums of its actual path under a keyframe (kept beside the
-/// particle arrays, reset when the keyframe starts).
+/// Per particle sums of its actual path under a keyframe (16 bytes beside
+/// the particle arrays, reset when the keyframe starts).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub(crate) struct PathAcc {
     /// Σ velocity change ratio over rated steps.
@@ -131,10 +132,8 @@ pub(crate) struct PathAcc {
     pub sq: f32,
     /// Rated steps (velocity change).
     pub rated: u32,
-    /// Steps under the keyframe's steering.
-    pub steps: u32,
-    /// The path touched a collider.
-    pub touched: bool,
+    /// 1 when the path touched a collider.
+    pub touched: u32,
 }
 
 /// What the plausibility tests of one keyframe did.
@@ -153,7 +152,20 @@ pub struct PlausibilityStats {
     pub collider_rejections: u64,
 }
 
-/// What happened to the members of one keyframe over its steering window.
+/// How the members of one keyframe actually moved between `start` and `end`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PathStats {
+    /// Fraction of members whose path touched a collider.
+    pub collider_entry_fraction: f64,
+    /// Velocity smoothness: mean `|v_c - v_p| / |v_p|` over the members' steps
+    /// (steps starting below [`V_MIN`] left out).
+    pub mean_velocity_change: f64,
+    /// With a morph: mean squared distance of the members outside the
+    /// intermediate shape `S(t)` over the keyframe's steps, m².
+    pub morph_mean_sqdist: Option<f64>,
+}
+
+/// What one steering keyframe did.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct KeyframeStats {
     /// The keyframe's label.
@@ -162,15 +174,10 @@ pub struct KeyframeStats {
     pub finished: bool,
     /// Members steered.
     pub members: u64,
-    /// Fraction of members whose actual path touched a collider between
-    /// `start` and `end`.
-    pub collider_entry_fraction: f64,
-    /// Velocity smoothness: mean `|v_c - v_p| / |v_p|` over the members' steps
-    /// (steps starting below [`V_MIN`] left out).
-    pub mean_velocity_change: f64,
-    /// With a morph: mean squared distance of the members outside the
-    /// intermediate shape `S(t)` over the keyframe, m².
-    pub morph_mean_sqdist: Option<f64>,
+    /// The members' actual paths: measured for keyframes with plausibility
+    /// testing or a morph, and for all with
+    /// [`Simulation::measure_paths`](crate::Simulation::measure_paths).
+    pub path: Option<PathStats>,
     /// Plausibility testing, when on.
     pub plausibility: Option<PlausibilityStats>,
     /// Density keyframes only.

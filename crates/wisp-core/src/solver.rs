@@ -18,7 +18,7 @@ use crate::keyframe::{
 };
 use crate::particles::Particles;
 use crate::plausibility::{
-    velocity_change, KeyframeStats, PathAcc, Plausibility, PlausibilityStats, Rating,
+    velocity_change, KeyframeStats, PathAcc, PathStats, Plausibility, PlausibilityStats, Rating,
 };
 use crate::region::{Morph, RegionRef};
 use crate::rng::{self, Purpose};
@@ -173,6 +173,8 @@ struct Key {
     index: u32,
     plausibility: Option<Plausibility>,
     morph: Option<Morph>,
+    /// Sum up the members' actual paths (see [`Simulation::measure_paths`]).
+    measure: bool,
     density: Option<Box<DensityKey>>,
     sums: PlausibilitySums,
     stats: KeyframeStats,
@@ -274,7 +276,9 @@ pub struct Simulation {
 }
 
 /// Particles processed together by one task: long enough to amortise
-/// scheduling, short enough to stay in cache through all substeps.
+/// scheduling, short enough to stay in cache through all substeps. Steps
+/// run outermost so that the particles of a chunk, independent of each
+/// other, overlap in the CPU (a particle's own steps form a dependent chain).
 const CHUNK: usize = 2048;
 
 /// The shared fields of position and density keyframes, checked.
@@ -439,6 +443,7 @@ impl Simulation {
                 arrival_velocity: kf.arrival_velocity,
                 priority: kf.priority,
                 index: index as u32,
+                measure: kf.plausibility.is_some() || kf.morph.is_some(),
                 plausibility: kf.plausibility,
                 morph: kf.morph,
                 density: None,
@@ -499,6 +504,7 @@ impl Simulation {
                 arrival_velocity: None,
                 priority: kf.priority,
                 index: (first_density + di) as u32,
+                measure: kf.plausibility.is_some(),
                 plausibility: kf.plausibility,
                 morph: None,
                 density: Some(Box::new(DensityKey {
@@ -612,6 +618,18 @@ impl Simulation {
     /// Steps done so far.
     pub fn step(&self) -> u64 {
         self.step
+    }
+
+    /// Also measure the actual paths of keyframes without plausibility
+    /// testing or a morph ([`KeyframeStats::path`]), for comparisons. Costs
+    /// a few per cent of a plain step; those with either are always measured.
+    /// Affects keyframes that have not started yet.
+    pub fn measure_paths(&mut self, on: bool) {
+        for key in &mut self.keys {
+            if key.start_step >= self.step {
+                key.measure = on || key.plausibility.is_some() || key.morph.is_some();
+            }
+        }
     }
 
     /// What each steering keyframe did so far: position keyframes in spec
@@ -1004,8 +1022,8 @@ impl Simulation {
                 d.stats.region_counts = counts;
                 key.stats.density = Some(d.stats.clone());
             }
-            let (mut touched, mut steered, mut dv, mut rated, mut sq, mut steps) =
-                (0u64, 0u64, 0f64, 0u64, 0f64, 0u64);
+            let (mut touched, mut steered, mut dv, mut rated, mut sq) =
+                (0u64, 0u64, 0f64, 0u64, 0f64);
             for &i in &key.members {
                 if !owned(i) {
                     continue;
@@ -1016,13 +1034,14 @@ impl Simulation {
                 dv += a.dv as f64;
                 rated += a.rated as u64;
                 sq += a.sq as f64;
-                steps += a.steps as u64;
             }
-            let s = &mut key.stats;
-            s.finished = true;
-            s.collider_entry_fraction = touched as f64 / steered.max(1) as f64;
-            s.mean_velocity_change = dv / rated.max(1) as f64;
-            s.morph_mean_sqdist = key.morph.as_ref().map(|_| sq / steps.max(1) as f64);
+            let steps = steered * (key.end_step - key.start_step);
+            key.stats.finished = true;
+            key.stats.path = key.measure.then(|| PathStats {
+                collider_entry_fraction: touched as f64 / steered.max(1) as f64,
+                mean_velocity_change: dv / rated.max(1) as f64,
+                morph_mean_sqdist: key.morph.as_ref().map(|_| sq / steps.max(1) as f64),
+            });
         }
     }
 
@@ -1390,15 +1409,16 @@ fn step_particle(
             v,
             step,
         );
-        acc.touched |= touched;
-        acc.steps += 1;
-        if let Some(x) = velocity_change(before, *v) {
-            acc.dv += x;
-            acc.rated += 1;
-        }
-        if let Some(morph) = &key.morph {
-            let d = morph.distance_outside(*p, key.scaling.ease(key.progress(step)));
-            acc.sq += d * d;
+        if key.measure {
+            acc.touched |= touched as u32;
+            if let Some(x) = velocity_change(before, *v) {
+                acc.dv += x;
+                acc.rated += 1;
+            }
+            if let Some(morph) = &key.morph {
+                let d = morph.distance_outside(*p, key.scaling.ease(key.progress(step)));
+                acc.sq += d * d;
+            }
         }
         return;
     }

@@ -87,8 +87,10 @@ fn obstacle(plausibility: Option<Plausibility>) -> SimSpec {
     }
 }
 
+/// Run with path statistics on (also without plausibility, to compare).
 fn run_stats(spec: SimSpec) -> (KeyframeStats, Vec<Vec3>) {
     let mut sim = Simulation::new(spec).expect("valid");
+    sim.measure_paths(true);
     let mut cap = Capture {
         at_frame: 41,
         positions: vec![],
@@ -112,16 +114,23 @@ fn params(lookahead: u32) -> Plausibility {
 fn plausibility_steers_paths_around_a_collider() {
     let (off, _) = run_stats(obstacle(None));
     let (short, _) = run_stats(obstacle(Some(params(4))));
+    // Without plausibility, paths are only measured on request.
+    let mut sim = Simulation::new(obstacle(None)).expect("valid");
+    sim.run(&mut NullSink, &mut |_, _| {}).expect("runs");
+    assert_eq!(sim.stats()[0].path, None);
+    assert!(sim.stats()[0].finished);
     let (whole, _) = run_stats(obstacle(Some(params(1000))));
+    let path = |s: &KeyframeStats| s.path.clone().expect("measured");
     for s in [&off, &short, &whole] {
-        eprintln!(
-            "entered {:.3}  dv {:.4}  {:?}",
-            s.collider_entry_fraction, s.mean_velocity_change, s.plausibility
-        );
+        eprintln!("{:?} {:?}", path(s), s.plausibility);
     }
-    assert!(off.collider_entry_fraction > 0.2, "{off:?}");
+    assert!(path(&off).collider_entry_fraction > 0.2, "{off:?}");
     assert!(
-        whole.collider_entry_fraction < off.collider_entry_fraction,
+        path(&whole).collider_entry_fraction < path(&off).collider_entry_fraction / 2.0,
+        "{whole:?} vs {off:?}"
+    );
+    assert!(
+        path(&whole).mean_velocity_change < path(&off).mean_velocity_change,
         "{whole:?} vs {off:?}"
     );
     assert!(off.plausibility.is_none());
@@ -224,7 +233,12 @@ fn plausibility_keeps_a_morph_closer_to_its_intermediate_shape() {
         .0
     };
     let (short, whole) = (on(4), on(1000));
-    let d = |s: &KeyframeStats| s.morph_mean_sqdist.expect("morph stats");
+    let d = |s: &KeyframeStats| {
+        s.path
+            .as_ref()
+            .and_then(|p| p.morph_mean_sqdist)
+            .expect("morph stats")
+    };
     eprintln!(
         "morph mean sqdist: off {:.5}, lookahead 4 {:.5}, whole {:.5}",
         d(&off),
