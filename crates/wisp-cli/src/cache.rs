@@ -2,7 +2,8 @@
 //! user's (bad format name, unwritable folder) and ours.
 
 use crate::error::CliError;
-use wisp_core::{SimError, Timing};
+use wisp_core::sink::{Frame, FrameSink, SinkError};
+use wisp_core::{KeyframeStats, SimError, Timing};
 use wisp_export::{manifest::Group, Attributes, CacheWriter, ExportError, RunInfo};
 use wisp_scene::{LoadedScene, OutputSettings};
 
@@ -68,4 +69,44 @@ pub fn sim_error(loaded: &LoadedScene, e: SimError) -> CliError {
         },
         _ => CliError::internal(e.to_string()),
     }
+}
+
+/// Passes frames to the cache writer but leaves `finish` to the caller, who
+/// commits the cache after adding the run's statistics to the manifest.
+pub struct FramesOnly<'a>(pub &'a mut CacheWriter);
+
+impl FrameSink for FramesOnly<'_> {
+    fn write_frame(&mut self, frame: &Frame<'_>) -> Result<(), SinkError> {
+        self.0.write_frame(frame)
+    }
+}
+
+/// One keyframe's statistics as the manifest records them.
+pub fn stats_json(s: &KeyframeStats) -> serde_json::Value {
+    let mut v =
+        serde_json::json!({ "keyframe": s.label, "finished": s.finished, "members": s.members });
+    if let Some(p) = &s.path {
+        v["path"] = serde_json::json!({
+            "collider_entry_fraction": p.collider_entry_fraction,
+            "mean_velocity_change": p.mean_velocity_change,
+            "morph_mean_sqdist": p.morph_mean_sqdist,
+        });
+    }
+    if let Some(p) = &s.plausibility {
+        v["plausibility"] = serde_json::json!({
+            "choices": p.choices,
+            "candidates": p.candidates,
+            "mean_rating": p.mean_rating,
+            "acceptance_rate": p.acceptance_rate,
+            "collider_rejections": p.collider_rejections,
+        });
+    }
+    if let Some(d) = &s.density {
+        v["density"] = serde_json::json!({
+            "in_source": d.in_source,
+            "region_counts": d.region_counts,
+            "corrections": d.corrections,
+        });
+    }
+    v
 }

@@ -134,9 +134,23 @@ pub fn run(
     let mut sim = new_simulation(&loaded, spec)?;
     let mut writer = crate::cache::open(&loaded, &output, &format_names, &groups, timing)?;
     let mut progress = Progress::new(frames, particles, quiet);
-    let result = sim.run(&mut writer, &mut |f, n| progress.frame(f, n));
+    // The manifest is written once the statistics are known: run the frames
+    // into the writer, then commit it here.
+    let result = sim.run(&mut crate::cache::FramesOnly(&mut writer), &mut |f, n| {
+        progress.frame(f, n)
+    });
     progress.done();
     result.map_err(|e| crate::cache::sim_error(&loaded, e))?;
+    writer.set_keyframe_stats(sim.stats().iter().map(crate::cache::stats_json).collect());
+    writer.commit().map_err(|e| {
+        crate::cache::sim_error(
+            &loaded,
+            wisp_core::SimError::Sink {
+                frame: frames,
+                source: Box::new(e),
+            },
+        )
+    })?;
     if !quiet {
         eprintln!(
             "wisp: wrote {} ({frames} frames, {particles} particles, {}) in {:.2} s",

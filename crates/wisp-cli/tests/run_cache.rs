@@ -188,3 +188,55 @@ fn a_full_disk_is_reported_and_leaves_nothing() {
     assert!(err.contains("No space left on device"), "{err}");
     assert!(leftovers.is_empty(), "left behind: {leftovers:?}");
 }
+
+/// The manifest records each keyframe's statistics: plausibility ratings and
+/// acceptance with collider rejections, and density region counts.
+#[test]
+fn manifest_records_keyframe_statistics() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = |name: &str| {
+        let out = tmp.path().join(name);
+        let scene = root().join(format!("samples/{name}.json"));
+        let o = wisp(&[
+            "run",
+            scene.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "-q",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let text = std::fs::read_to_string(out.join("manifest.json")).unwrap();
+        serde_json::from_str::<serde_json::Value>(&text).unwrap()
+    };
+    let obstacle = run("obstacle");
+    let k = &obstacle["keyframes"][0];
+    assert_eq!(k["keyframe"], "keyframes[0].boundary");
+    assert_eq!(k["finished"], true);
+    let p = &k["plausibility"];
+    assert!(
+        p["candidates"].as_u64().unwrap() > p["choices"].as_u64().unwrap(),
+        "{p}"
+    );
+    assert!(p["collider_rejections"].as_u64().unwrap() > 0, "{p}");
+    let rate = p["acceptance_rate"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&rate), "{p}");
+    assert!(k["path"]["collider_entry_fraction"].as_f64().unwrap() < 0.5);
+
+    let split = run("density_split");
+    let counts: Vec<serde_json::Value> = split["keyframes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|k| k["density"]["region_counts"].clone())
+        .collect();
+    assert_eq!(
+        counts,
+        vec![
+            serde_json::json!([3000, 3000]),
+            serde_json::json!([2000, 2000, 2000])
+        ]
+    );
+    // Read back by the export crate too: the field round-trips.
+    let m = wisp_export::read_manifest(&tmp.path().join("density_split")).unwrap();
+    assert_eq!(m.keyframes.len(), 2);
+}

@@ -210,6 +210,11 @@ pub struct Manifest {
     /// Box around all frames; absent when every frame is empty.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bounds: Option<Bounds>,
+    /// Per-keyframe statistics of the run (plausibility ratings and
+    /// acceptance, collider rejections, density counts), as the solver
+    /// reports them; absent when the run recorded none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub keyframes: Vec<serde_json::Value>,
 }
 
 impl Manifest {

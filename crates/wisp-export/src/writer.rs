@@ -161,6 +161,7 @@ pub struct CacheWriter {
     next_frame: u64,
     worker: Option<Worker>,
     committed: bool,
+    keyframe_stats: Vec<serde_json::Value>,
 }
 
 impl std::fmt::Debug for CacheWriter {
@@ -295,6 +296,7 @@ impl CacheWriter {
             formats: entries,
             worker: Some(worker),
             committed: false,
+            keyframe_stats: Vec::new(),
         })
     }
 
@@ -353,6 +355,12 @@ impl CacheWriter {
         Ok(())
     }
 
+    /// Per-keyframe statistics for the manifest's `keyframes` list; call
+    /// before [`CacheWriter::commit`].
+    pub fn set_keyframe_stats(&mut self, stats: Vec<serde_json::Value>) {
+        self.keyframe_stats = stats;
+    }
+
     /// Waits for every frame to be written, writes `manifest.json` and moves
     /// the cache into place (an older cache there is moved aside, then deleted).
     ///
@@ -407,6 +415,7 @@ impl CacheWriter {
             formats: self.formats.clone(),
             frames,
             bounds,
+            keyframes: std::mem::take(&mut self.keyframe_stats),
         };
         let text = manifest.to_json()?;
         let info = crate::encoder::write_file(&self.temp, MANIFEST_FILE, text.as_bytes())?;
