@@ -364,7 +364,9 @@ impl PovEncoder {
             .position
             .iter()
             .filter(|p| p.is_finite())
-            .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), &p| (lo.min(p), hi.max(p)));
+            .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), &p| {
+                (lo.min(p), hi.max(p))
+            });
         let extent = f64::from((hi_p - lo_p).max_element());
         let mut vs = self.voxel.get(frame, dopt);
         if extent.is_finite() && extent / vs > DF3_MAX_RESOLUTION {
