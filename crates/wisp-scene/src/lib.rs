@@ -28,9 +28,12 @@
 //! read here, relative to the scene's folder): emitters of every kind, boundary
 //! keyframes (a position keyframe toward samples of the shape), image colours
 //! and image targets, mesh colliders, and saved targets ([`target`]: the
-//! `.glb` files of `wisp boundary` and `wisp text`). Density keyframes, morph
-//! confinement and plausibility tests are reported as "not available yet" at
-//! their field.
+//! `.glb` files of `wisp boundary` and `wisp text`). Density keyframes map
+//! their source and target shapes onto the solver's regions, `morph_from`
+//! onto a blended signed distance, and `plausibility` onto the solver's path
+//! testing. Velocity attribute keyframes are parsed but reported as "not
+//! available yet" at their field (a position keyframe's `arrival_velocity`
+//! prescribes the velocity at arrival).
 
 mod de;
 mod error;
