@@ -119,7 +119,8 @@ impl ForceField {
     }
 
     /// Total acceleration on a particle at `p` with velocity `v` at time `t`.
-    #[inline]
+    // Always inlined: it sits in the innermost loop of every step kernel.
+    #[inline(always)]
     pub fn acceleration(&self, p: Vec3, v: Vec3, t: f32) -> Vec3 {
         let mut a = self.constant - self.linear * v;
         if self.quadratic != 0.0 {
