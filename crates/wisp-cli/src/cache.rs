@@ -2,6 +2,7 @@
 //! user's (bad format name, unwritable folder) and ours.
 
 use crate::error::CliError;
+use std::sync::atomic::{AtomicBool, Ordering};
 use wisp_core::sink::{Frame, FrameSink, SinkError};
 use wisp_core::{KeyframeStats, SimError, Timing};
 use wisp_export::{manifest::Group, Attributes, CacheWriter, ExportError, RunInfo};
@@ -63,6 +64,9 @@ pub fn sim_error(loaded: &LoadedScene, e: SimError) -> CliError {
         return CliError::user(located.to_string());
     }
     match &e {
+        SimError::Sink { source, .. } if source.is::<Interrupted>() => {
+            CliError::interrupted(source.to_string())
+        }
         SimError::Sink { source, .. } => match source.downcast_ref::<ExportError>() {
             Some(x) => export_error(x),
             None => CliError::internal(e.to_string()),
@@ -71,12 +75,40 @@ pub fn sim_error(loaded: &LoadedScene, e: SimError) -> CliError {
     }
 }
 
+/// Set by Ctrl-C (SIGINT) or SIGTERM: the run stops at the next frame.
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+/// Turn Ctrl-C and SIGTERM into a clean stop: the frame sink fails with
+/// [`Interrupted`], the writer removes its partial folder, and the CLI exits
+/// 130. Without it the process would die leaving the hidden partial folder.
+pub fn stop_cleanly_on_interrupt() {
+    // A second handler cannot be installed (tests call this repeatedly); the
+    // first one stays in force.
+    let _ = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst));
+}
+
+/// The run was interrupted by a signal.
+#[derive(Debug)]
+pub struct Interrupted;
+
+impl std::fmt::Display for Interrupted {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("interrupted: no cache was written")
+    }
+}
+
+impl std::error::Error for Interrupted {}
+
 /// Passes frames to the cache writer but leaves `finish` to the caller, who
 /// commits the cache after adding the run's statistics to the manifest.
+/// Stops the run when interrupted.
 pub struct FramesOnly<'a>(pub &'a mut CacheWriter);
 
 impl FrameSink for FramesOnly<'_> {
     fn write_frame(&mut self, frame: &Frame<'_>) -> Result<(), SinkError> {
+        if INTERRUPTED.load(Ordering::SeqCst) {
+            return Err(Box::new(Interrupted));
+        }
         self.0.write_frame(frame)
     }
 }

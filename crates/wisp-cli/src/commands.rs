@@ -109,6 +109,8 @@ pub fn run(
     formats: Option<Vec<String>>,
     quiet: bool,
 ) -> Result<(), CliError> {
+    // Before anything is written, so a signal can never skip the clean-up.
+    crate::cache::stop_cleanly_on_interrupt();
     let started = Instant::now();
     let (loaded, spec) = load_and_build(scene)?;
     let mut output = loaded.output();

@@ -9,6 +9,8 @@ pub enum Kind {
     User,
     /// A bug or an environment failure: exit 1.
     Internal,
+    /// Stopped by Ctrl-C or SIGTERM: exit 130, as shells expect.
+    Interrupted,
 }
 
 /// A one-line error for the terminal.
@@ -35,11 +37,20 @@ impl CliError {
         }
     }
 
-    /// 2 for user errors, 1 otherwise.
+    /// Stopped by a signal.
+    pub fn interrupted(message: impl Into<String>) -> Self {
+        Self {
+            kind: Kind::Interrupted,
+            message: message.into(),
+        }
+    }
+
+    /// 2 for user errors, 130 when interrupted, 1 otherwise.
     pub fn exit_code(&self) -> u8 {
         match self.kind {
             Kind::User => 2,
             Kind::Internal => 1,
+            Kind::Interrupted => 130,
         }
     }
 }

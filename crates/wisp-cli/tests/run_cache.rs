@@ -240,3 +240,54 @@ fn manifest_records_keyframe_statistics() {
     let m = wisp_export::read_manifest(&tmp.path().join("density_split")).unwrap();
     assert_eq!(m.keyframes.len(), 2);
 }
+
+/// Ctrl-C (SIGINT) or SIGTERM mid-run: exit 130, one line, and no cache and
+/// no partial folder are left.
+#[test]
+fn an_interrupted_run_leaves_nothing() {
+    for signal in ["-INT", "-TERM"] {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("cache");
+        let scene = root().join("samples/drift_and_return.json");
+        let mut child = Command::new(env!("CARGO_BIN_EXE_wisp"))
+            .args([
+                "run",
+                scene.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+                "-q",
+            ])
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        // Wait until frames are being written (the partial folder exists).
+        let started = std::time::Instant::now();
+        while std::fs::read_dir(tmp.path()).unwrap().next().is_none() {
+            assert!(
+                started.elapsed().as_secs() < 60,
+                "the run never started writing"
+            );
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        let killed = Command::new("kill")
+            .arg(signal)
+            .arg(child.id().to_string())
+            .status()
+            .unwrap();
+        assert!(killed.success());
+        let o = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        if o.status.success() {
+            // The run finished before the signal landed: nothing to check.
+            assert!(out.join("manifest.json").exists());
+            continue;
+        }
+        assert_eq!(o.status.code(), Some(130), "{signal}: {err}");
+        assert!(err.contains("interrupted"), "{err}");
+        let left: Vec<_> = std::fs::read_dir(tmp.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert!(left.is_empty(), "{signal}: left behind {left:?}");
+    }
+}
