@@ -14,14 +14,14 @@ fn scene_error(e: SceneError) -> CliError {
 }
 
 /// Load, validate and build a scene; errors are the user's.
-fn load_and_build(path: &Path) -> Result<(LoadedScene, wisp_core::SimSpec), CliError> {
+pub(crate) fn load_and_build(path: &Path) -> Result<(LoadedScene, wisp_core::SimSpec), CliError> {
     let loaded = wisp_scene::load(path).map_err(scene_error)?;
     let spec = loaded.build().map_err(scene_error)?;
     Ok((loaded, spec))
 }
 
 /// Prepare the solver; keyframe problems are located in the scene.
-fn new_simulation(
+pub(crate) fn new_simulation(
     loaded: &LoadedScene,
     spec: wisp_core::SimSpec,
 ) -> Result<wisp_core::Simulation, CliError> {

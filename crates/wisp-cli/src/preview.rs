@@ -279,8 +279,7 @@ impl Source {
         }
         match ext.as_deref() {
             Some("json") => {
-                let loaded = wisp_scene::load(input).map_err(|e| CliError::user(e.to_string()))?;
-                let spec = loaded.build().map_err(|e| CliError::user(e.to_string()))?;
+                let (loaded, spec) = crate::commands::load_and_build(input)?;
                 Ok(Source::Scene {
                     loaded: Box::new(loaded),
                     spec: Box::new(spec),
@@ -471,11 +470,7 @@ fn simulate(
     wanted: &[u32],
     f: &mut dyn FnMut(u32, FrameRef<'_>) -> Result<(), CliError>,
 ) -> Result<(), CliError> {
-    let located = |e: &SimError| match loaded.locate_sim_error(e) {
-        Some(l) => CliError::user(l.to_string()),
-        None => CliError::internal(e.to_string()),
-    };
-    let mut sim = wisp_core::Simulation::new(spec.clone()).map_err(|e| located(&e))?;
+    let mut sim = crate::commands::new_simulation(loaded, spec.clone())?;
     let mut sink = PickFrames {
         wanted,
         f,
@@ -487,7 +482,7 @@ fn simulate(
             Some(e) => Err(e),
             None => Ok(()),
         },
-        Err(e) => Err(located(&e)),
+        Err(e) => Err(crate::cache::sim_error(loaded, e)),
     }
 }
 

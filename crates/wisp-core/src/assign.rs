@@ -30,14 +30,6 @@ pub fn fit_indices(n: usize, m: usize, seed: u64, purpose: u64) -> Vec<u32> {
     out
 }
 
-/// `m` destinations from `points`, chosen as [`fit_indices`] does.
-pub fn fit_destinations(points: &[Vec3], m: usize, seed: u64, purpose: u64) -> Vec<Vec3> {
-    fit_indices(points.len(), m, seed, purpose)
-        .into_iter()
-        .map(|j| points[j as usize])
-        .collect()
-}
-
 /// Index along a 3D Hilbert curve of a point with `BITS`-bit coordinates
 /// (Skilling's transpose algorithm).
 fn hilbert_index(mut x: [u32; 3]) -> u64 {
@@ -460,8 +452,8 @@ mod tests {
     #[test]
     fn fit_reuses_and_subsets() {
         let pts: Vec<Vec3> = (0..10).map(|i| Vec3::splat(i as f32)).collect();
-        assert_eq!(fit_destinations(&pts, 25, 1, 2).len(), 25);
-        let sub = fit_destinations(&pts, 4, 1, 2);
+        assert_eq!(fit_indices(pts.len(), 25, 1, 2).len(), 25);
+        let sub = fit_indices(pts.len(), 4, 1, 2);
         assert_eq!(sub.len(), 4);
     }
 
