@@ -104,6 +104,9 @@ pub enum SimError {
 }
 
 const NONE: u32 = u32::MAX;
+/// Control key of a particle a shard no longer needs: it is not stepped at
+/// all (see [`Simulation::new_shard`]).
+const DORMANT: u32 = u32::MAX - 1;
 
 /// The state a density keyframe adds to its steering key.
 #[derive(Debug)]
@@ -1379,6 +1382,9 @@ fn step_particle(
     colliders: &[Collider],
     keys: &[Key],
 ) {
+    if ctl.key == DORMANT {
+        return;
+    }
     if ctl.key == NONE {
         let force = field.acceleration(*p, *v, step as f32 * dt);
         *v += force * dt;
