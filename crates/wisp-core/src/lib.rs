@@ -43,7 +43,7 @@ pub use keyframe::{
     Assignment, AttributeKeyframe, AttributeTarget, Hold, PositionKeyframe, Scaling, Targets,
 };
 pub use particles::Particles;
-pub use plausibility::{KeyframeStats, PathStats, Plausibility, PlausibilityStats};
+pub use plausibility::{KeyframeStats, KeyframeSums, PathStats, Plausibility, PlausibilityStats};
 pub use region::{Aabb, Ball, Morph, MorphField, Region, RegionRef};
 pub use sink::{Frame, FrameSink, SinkError};
 pub use solver::{SimError, SimSpec, Simulation, Timing};

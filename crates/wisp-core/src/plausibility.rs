@@ -182,6 +182,137 @@ pub struct KeyframeStats {
     pub plausibility: Option<PlausibilityStats>,
     /// Density keyframes only.
     pub density: Option<crate::density::DensityStats>,
+    /// The raw sums behind the figures above, for [`KeyframeStats::merge`].
+    pub sums: KeyframeSums,
+}
+
+/// Scale of [`KeyframeSums`]' fixed-point sums: 2⁻⁴⁰ ≈ 1e-12 per term.
+const FIXED_SCALE: f64 = (1u64 << 40) as f64;
+
+/// `x` in fixed point. Integer sums are associative, so statistics summed
+/// over shards of a run equal those of the whole run bit for bit.
+#[inline]
+pub fn fixed(x: f64) -> i128 {
+    // `as` saturates: an absurd term clips instead of wrapping.
+    (x * FIXED_SCALE).round() as i128
+}
+
+/// A fixed-point sum back as a number.
+#[inline]
+pub fn from_fixed(x: i128) -> f64 {
+    x as f64 / FIXED_SCALE
+}
+
+/// Per keyframe sums over the members a run (or a shard of it) owns; the
+/// figures of [`KeyframeStats`] are derived from them. Fractional sums are
+/// fixed point ([`fixed`]).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct KeyframeSums {
+    /// Members whose paths were summed.
+    pub steered: u64,
+    /// Of those, members whose path touched a collider.
+    pub touched: u64,
+    /// Steps rated for velocity change.
+    pub rated: u64,
+    /// Σ velocity change ratio (fixed point).
+    pub velocity_change: i128,
+    /// Member-steps of the keyframe (`steered` × its length).
+    pub steps: u64,
+    /// Σ squared distance outside the morph shape (fixed point).
+    pub morph_sqdist: i128,
+    /// Plausibility: path choices, candidates, later candidates, later
+    /// candidates that replaced the path, collider rejections.
+    pub choices: u64,
+    /// See `choices`.
+    pub candidates: u64,
+    /// See `choices`.
+    pub later: u64,
+    /// See `choices`.
+    pub replaced: u64,
+    /// See `choices`.
+    pub rejections: u64,
+    /// Σ rating `g` of the chosen paths (fixed point).
+    pub rating: i128,
+    /// Density: members inside each target region at the end.
+    pub region_counts: Vec<u64>,
+    /// Density: members put on their destination on the last step.
+    pub corrections: u64,
+}
+
+impl KeyframeSums {
+    /// Add `other`'s sums to these.
+    pub fn add(&mut self, other: &Self) {
+        self.steered += other.steered;
+        self.touched += other.touched;
+        self.rated += other.rated;
+        self.velocity_change = self.velocity_change.saturating_add(other.velocity_change);
+        self.steps += other.steps;
+        self.morph_sqdist = self.morph_sqdist.saturating_add(other.morph_sqdist);
+        self.choices += other.choices;
+        self.candidates += other.candidates;
+        self.later += other.later;
+        self.replaced += other.replaced;
+        self.rejections += other.rejections;
+        self.rating = self.rating.saturating_add(other.rating);
+        if self.region_counts.len() < other.region_counts.len() {
+            self.region_counts.resize(other.region_counts.len(), 0);
+        }
+        for (a, b) in self.region_counts.iter_mut().zip(&other.region_counts) {
+            *a += b;
+        }
+        self.corrections += other.corrections;
+    }
+}
+
+impl KeyframeStats {
+    /// Recompute the figures from [`KeyframeStats::sums`]; which figures
+    /// exist (`path`, `plausibility`, `density`) is kept as it is.
+    pub fn derive(&mut self) {
+        let s = &self.sums;
+        if let Some(p) = &mut self.path {
+            p.collider_entry_fraction = s.touched as f64 / s.steered.max(1) as f64;
+            p.mean_velocity_change = from_fixed(s.velocity_change) / s.rated.max(1) as f64;
+            if p.morph_mean_sqdist.is_some() {
+                p.morph_mean_sqdist = Some(from_fixed(s.morph_sqdist) / s.steps.max(1) as f64);
+            }
+        }
+        if let Some(p) = &mut self.plausibility {
+            *p = PlausibilityStats {
+                choices: s.choices,
+                candidates: s.candidates,
+                mean_rating: from_fixed(s.rating) / s.choices.max(1) as f64,
+                acceptance_rate: s.replaced as f64 / s.later.max(1) as f64,
+                collider_rejections: s.rejections,
+            };
+        }
+        if let Some(d) = &mut self.density {
+            d.region_counts.clone_from(&s.region_counts);
+            d.corrections = s.corrections;
+        }
+    }
+
+    /// The statistics of a whole run from those of its shards (each shard's
+    /// sums cover the members it owns), or `None` when the parts are not the
+    /// same keyframe. Exact: equal to the unsharded run's statistics.
+    pub fn merge(parts: &[KeyframeStats]) -> Option<KeyframeStats> {
+        let (first, rest) = parts.split_first()?;
+        let mut out = first.clone();
+        for p in rest {
+            let same = p.label == out.label
+                && p.finished == out.finished
+                && p.members == out.members
+                && p.path.is_some() == out.path.is_some()
+                && p.plausibility.is_some() == out.plausibility.is_some()
+                && p.density.as_ref().map(|d| d.in_source)
+                    == out.density.as_ref().map(|d| d.in_source);
+            if !same {
+                return None;
+            }
+            out.sums.add(&p.sums);
+        }
+        out.derive();
+        Some(out)
+    }
 }
 
 #[cfg(test)]

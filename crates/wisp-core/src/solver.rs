@@ -17,6 +17,7 @@ use crate::keyframe::{
     AttributeTarget, Hold, PositionKeyframe, Scaling, Targets,
 };
 use crate::particles::Particles;
+use crate::plausibility;
 use crate::plausibility::{
     velocity_change, KeyframeStats, PathAcc, PathStats, Plausibility, PlausibilityStats, Rating,
 };
@@ -93,6 +94,9 @@ pub enum SimError {
         /// What is wrong.
         message: String,
     },
+    /// A shard that does not exist, or sharding too late.
+    #[error("{0}")]
+    Shard(String),
     /// A frame sink failed.
     #[error("writing frame {frame}: {source}")]
     Sink {
@@ -105,7 +109,7 @@ pub enum SimError {
 
 const NONE: u32 = u32::MAX;
 /// Control key of a particle a shard no longer needs: it is not stepped at
-/// all (see [`Simulation::new_shard`]).
+/// all (see [`Simulation::shard`]).
 const DORMANT: u32 = u32::MAX - 1;
 
 /// The state a density keyframe adds to its steering key.
@@ -139,17 +143,6 @@ impl DensityKey {
     }
 }
 
-/// Running sums of a key's plausibility choices.
-#[derive(Debug, Default)]
-struct PlausibilitySums {
-    choices: u64,
-    candidates: u64,
-    later: u64,
-    replaced: u64,
-    rejections: u64,
-    rating: f64,
-}
-
 /// A steering keyframe (position, boundary or density) translated to steps.
 #[derive(Debug)]
 struct Key {
@@ -179,7 +172,7 @@ struct Key {
     /// Sum up the members' actual paths (see [`Simulation::measure_paths`]).
     measure: bool,
     density: Option<Box<DensityKey>>,
-    sums: PlausibilitySums,
+    /// Its figures so far; the sums cover the members this run owns.
     stats: KeyframeStats,
 }
 
@@ -276,6 +269,12 @@ pub struct Simulation {
     events: Vec<u64>,
     step: u64,
     frame: u32,
+    /// The particles this run computes, writes and sums statistics over: all
+    /// of them, or one shard's (see [`Simulation::shard`]).
+    owned: std::ops::Range<usize>,
+    /// Per particle outside `owned`: the step from which no keyframe needs
+    /// it any more, so it goes dormant. Empty when every particle is owned.
+    needed_until: Vec<u64>,
 }
 
 /// Particles processed together by one task: long enough to amortise
@@ -450,7 +449,6 @@ impl Simulation {
                 plausibility: kf.plausibility,
                 morph: kf.morph,
                 density: None,
-                sums: PlausibilitySums::default(),
             });
         }
         let first_density = keys.len();
@@ -525,7 +523,6 @@ impl Simulation {
                     leaf_plans: Vec::new(),
                     stats: DensityStats::default(),
                 })),
-                sums: PlausibilitySums::default(),
             });
         }
         events.sort_unstable();
@@ -598,9 +595,75 @@ impl Simulation {
             events,
             step: 0,
             frame: 0,
+            owned: 0..n,
+            needed_until: Vec::new(),
         };
         sim.rebuild_control()?;
         Ok(sim)
+    }
+
+    /// Compute only shard `index` of `count`: the particles in the
+    /// `index`-th of `count` equal contiguous index ranges are simulated,
+    /// written (frames hold only them) and summed in the statistics. Other
+    /// particles are simulated only while a keyframe still couples them to
+    /// the owned ones — a `nearest` assignment until it is made, a density
+    /// keyframe's candidates until it ends — and are dormant afterwards.
+    /// Since every per-particle computation depends only on the particle
+    /// (and those couplings), each owned particle follows exactly the path
+    /// it follows in the whole run, and the shards' frames and
+    /// [`KeyframeStats::merge`]d statistics equal the whole run's bit for bit.
+    ///
+    /// # Errors
+    /// [`SimError::Shard`] when `index >= count` or the run has started.
+    pub fn shard(&mut self, index: u32, count: u32) -> Result<(), SimError> {
+        if count == 0 || index >= count {
+            return Err(SimError::Shard(format!(
+                "shard {index}/{count}: the index must be below the count"
+            )));
+        }
+        if self.step != 0 || self.frame != 0 {
+            return Err(SimError::Shard(
+                "a run is sharded before its first frame".into(),
+            ));
+        }
+        let n = self.particles.len();
+        let bound = |i: u32| (n as u64 * u64::from(i) / u64::from(count)) as usize;
+        self.owned = bound(index)..bound(index + 1);
+        let mut until = vec![0u64; n];
+        for key in &self.keys {
+            if let Some(d) = &key.density {
+                for &i in &d.candidates {
+                    until[i as usize] = until[i as usize].max(key.end_step);
+                }
+            } else if matches!(key.pending, Some((_, _, Assignment::Nearest))) {
+                for &i in &key.members {
+                    until[i as usize] = until[i as usize].max(key.start_step);
+                }
+            }
+        }
+        self.needed_until = until;
+        self.put_to_sleep();
+        Ok(())
+    }
+
+    /// The index range of the particles this run owns (all, unless sharded).
+    pub fn owned(&self) -> std::ops::Range<usize> {
+        self.owned.clone()
+    }
+
+    /// Make dormant the particles outside the owned range that no keyframe
+    /// needs from this step on.
+    fn put_to_sleep(&mut self) {
+        if self.needed_until.is_empty() {
+            return;
+        }
+        let step = self.step;
+        let owned = self.owned.clone();
+        for (i, (c, &until)) in self.control.iter_mut().zip(&self.needed_until).enumerate() {
+            if until <= step && !owned.contains(&i) {
+                c.key = DORMANT;
+            }
+        }
     }
 
     /// The current particle state.
@@ -645,15 +708,16 @@ impl Simulation {
     /// The current state as a frame numbered `number`.
     fn frame_view(&self, number: u32) -> Frame<'_> {
         let p = &self.particles;
+        let r = self.owned.clone();
         Frame {
             number,
             time: self.step as f32 * self.dt,
-            position: &p.position,
-            velocity: &p.velocity,
-            color: &p.color,
-            radius: &p.radius,
-            id: &p.id,
-            age: &p.age,
+            position: &p.position[r.clone()],
+            velocity: &p.velocity[r.clone()],
+            color: &p.color[r.clone()],
+            radius: &p.radius[r.clone()],
+            id: &p.id[r.clone()],
+            age: &p.age[r],
         }
     }
 
@@ -795,6 +859,7 @@ impl Simulation {
                 }
             }
         }
+        self.put_to_sleep();
         Ok(())
     }
 
@@ -972,22 +1037,21 @@ impl Simulation {
             for (m, c) in choices.into_iter().enumerate() {
                 let Some(c) = c else { continue };
                 key.r[m] = c.r;
-                let s = &mut key.sums;
+                if !self.owned.contains(&(key.members[m] as usize)) {
+                    continue;
+                }
+                let s = &mut key.stats.sums;
                 s.choices += 1;
                 s.candidates += params.attempts as u64;
                 s.later += params.attempts as u64 - 1;
                 s.replaced += c.replaced as u64;
                 s.rejections += c.rejections as u64;
-                s.rating += c.log_g.exp();
+                s.rating += plausibility::fixed(c.log_g.exp());
             }
-            let s = &key.sums;
-            key.stats.plausibility = Some(PlausibilityStats {
-                choices: s.choices,
-                candidates: s.candidates,
-                mean_rating: s.rating / s.choices.max(1) as f64,
-                acceptance_rate: s.replaced as f64 / s.later.max(1) as f64,
-                collider_rejections: s.rejections,
-            });
+            key.stats
+                .plausibility
+                .get_or_insert_with(PlausibilityStats::default);
+            key.stats.derive();
         }
         any
     }
@@ -1002,7 +1066,9 @@ impl Simulation {
             if key.end_step != step {
                 continue;
             }
-            let owned = |i: u32| self.control[i as usize].key == k as u32;
+            let steered_by_k = |i: u32| self.control[i as usize].key == k as u32;
+            let owned = |i: u32| self.owned.contains(&(i as usize));
+            let sums = &mut key.stats.sums;
             if let Some(d) = key.density.as_deref_mut() {
                 let pos = &mut self.particles.position;
                 let mut counts = vec![0u64; d.ranges.len()];
@@ -1010,41 +1076,44 @@ impl Simulation {
                     let region = &d.regions[j];
                     for m in a as usize..b as usize {
                         let i = key.members[m];
-                        if !owned(i) {
+                        if !steered_by_k(i) {
                             continue;
                         }
+                        // Particles this shard does not own still land, but
+                        // only owned ones are counted.
                         let p = &mut pos[i as usize];
-                        if !d.single[m] && !region.contains(*p) {
+                        let corrected = !d.single[m] && !region.contains(*p);
+                        if corrected {
                             *p = key.targets[m];
-                            d.stats.corrections += 1;
                         }
                         key.targets[m] = *p;
-                        counts[j] += region.contains(*p) as u64;
+                        if owned(i) {
+                            sums.corrections += corrected as u64;
+                            counts[j] += region.contains(*p) as u64;
+                        }
                     }
                 }
-                d.stats.region_counts = counts;
+                sums.region_counts = counts;
                 key.stats.density = Some(d.stats.clone());
             }
-            let (mut touched, mut steered, mut dv, mut rated, mut sq) =
-                (0u64, 0u64, 0f64, 0u64, 0f64);
             for &i in &key.members {
-                if !owned(i) {
+                if !(steered_by_k(i) && owned(i)) {
                     continue;
                 }
                 let a = self.acc[i as usize];
-                steered += 1;
-                touched += a.touched as u64;
-                dv += a.dv as f64;
-                rated += a.rated as u64;
-                sq += a.sq as f64;
+                sums.steered += 1;
+                sums.touched += a.touched as u64;
+                sums.velocity_change += plausibility::fixed(a.dv as f64);
+                sums.rated += a.rated as u64;
+                sums.morph_sqdist += plausibility::fixed(a.sq as f64);
             }
-            let steps = steered * (key.end_step - key.start_step);
+            sums.steps = sums.steered * (key.end_step - key.start_step);
             key.stats.finished = true;
             key.stats.path = key.measure.then(|| PathStats {
-                collider_entry_fraction: touched as f64 / steered.max(1) as f64,
-                mean_velocity_change: dv / rated.max(1) as f64,
-                morph_mean_sqdist: key.morph.as_ref().map(|_| sq / steps.max(1) as f64),
+                morph_mean_sqdist: key.morph.as_ref().map(|_| 0.0),
+                ..PathStats::default()
             });
+            key.stats.derive();
         }
     }
 
