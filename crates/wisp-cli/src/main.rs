@@ -8,6 +8,7 @@ mod bench;
 mod cache;
 mod commands;
 mod error;
+mod farm;
 mod preview;
 mod render;
 mod targets;
@@ -160,6 +161,9 @@ Use it in a scene as { \"file\": \"logo.target.glb\" }.")]
     /// Draw a quick picture without Blender: a PNG (one frame or a contact sheet) or an animated GIF.
     #[command(after_help = preview::EXAMPLES)]
     Preview(preview::PreviewArgs),
+    /// Run a scene on a Slurm cluster: shard jobs, a merge, render jobs; status and retry.
+    #[command(after_help = farm::EXAMPLES)]
+    Farm(farm::FarmArgs),
     /// Measure solver throughput on fixed scenarios.
     #[command(
         after_help = "Examples:\n  wisp bench\n  wisp bench --n 100000 --runs 5 --json\n  wisp bench --all --n 100000"
@@ -255,6 +259,7 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
             out,
         }),
         Command::Preview(args) => preview::preview(&args),
+        Command::Farm(args) => farm::farm(&args),
         Command::Bench {
             n,
             runs,
