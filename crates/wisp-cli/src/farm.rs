@@ -682,8 +682,13 @@ fn print_submission(plan: &Plan, sub: &Submission) {
         );
     }
     if let Some(m) = &sub.merge {
+        let after = if sub.shards.is_some() {
+            "after the shards"
+        } else {
+            "the shards are done"
+        };
         println!(
-            "merge   job {}  (after the shards)  -> {}",
+            "merge   job {}  ({after})  -> {}",
             m.job,
             plan.cache_dir().display()
         );
@@ -1137,7 +1142,13 @@ fn print_task(label: &str, r: &TaskReport) {
         let _ = write!(line, "  job {j}");
     }
     println!("{line}");
-    if !r.state.finished_ok() {
+    // Logs of tasks that never started do not exist: show only useful ones.
+    let started = match &r.state {
+        TaskState::Failed { .. } | TaskState::Lost => true,
+        TaskState::Queued { slurm, .. } => slurm != "PENDING",
+        _ => false,
+    };
+    if started {
         if let Some(log) = &r.log {
             println!("             log {}", log.display());
         }

@@ -1,0 +1,514 @@
+//! `wisp farm` on Slurm.
+//!
+//! The first tests need no Slurm: the scripts a dry run writes, and the
+//! one-line errors (no sbatch, a failing sbatch, bad arguments, a folder that
+//! is not a farm). The end-to-end test starts a private one-node cluster
+//! (scripts/slurm/cluster.sh: Debian's slurm-wlm and munge, installed by
+//! scripts/slurm/install.sh when missing), farms `samples/letter_s.json` in
+//! 3 shards with POV-Ray rendering, compares the merged cache with a local
+//! `wisp run` byte for byte and looks at the pictures; then it makes one
+//! shard fail, checks that the merge and render did not run and that
+//! `wisp farm status` names the shard, retries, and checks the cache again.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn scene() -> PathBuf {
+    std::fs::canonicalize(root().join("samples/letter_s.json")).unwrap()
+}
+
+fn wisp(args: &[&str], env: &[(&str, &str)]) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_wisp"));
+    c.args(args);
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    c.output().expect("run wisp")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// Exit 2 and exactly one line on stderr that contains `needle`.
+fn assert_user_error(o: &Output, needle: &str) {
+    let err = stderr(o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert_eq!(
+        err.trim_end().lines().count(),
+        1,
+        "one line expected: {err}"
+    );
+    assert!(err.contains(needle), "{needle:?} not in {err:?}");
+}
+
+fn p(path: &Path) -> &str {
+    path.to_str().unwrap()
+}
+
+#[test]
+fn dry_run_writes_the_three_scripts_and_submits_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let work = tmp.path().join("w");
+    // No sbatch on PATH: a dry run does not need one.
+    let o = wisp(
+        &[
+            "farm",
+            p(&scene()),
+            "--shards",
+            "4",
+            "--render",
+            "povray",
+            "--frames",
+            "10..30",
+            "--frames-per-task",
+            "8",
+            "--workdir",
+            p(&work),
+            "--partition",
+            "sim",
+            "--time",
+            "00:30:00",
+            "--sbatch-arg=--mem=2G",
+            "--dry-run",
+        ],
+        &[("PATH", p(tmp.path()))],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    let shards = std::fs::read_to_string(work.join("scripts/shards.sbatch")).unwrap();
+    let merge = std::fs::read_to_string(work.join("scripts/merge.sbatch")).unwrap();
+    let render = std::fs::read_to_string(work.join("scripts/render.sbatch")).unwrap();
+    let w = p(&work);
+    for line in [
+        "#SBATCH --array=0-3".to_string(),
+        "#SBATCH --partition=sim".into(),
+        "#SBATCH --time=00:30:00".into(),
+        "#SBATCH --mem=2G".into(),
+        format!("#SBATCH --output={w}/logs/shard-%a-job%A.log"),
+    ] {
+        assert!(shards.lines().any(|l| l == line), "{line} not in\n{shards}");
+    }
+    assert!(shards.contains("--shard \"$task/4\""));
+    assert!(shards.contains("--format glb,pov"), "pov added for POV-Ray");
+    assert!(merge.contains(&format!(
+        "merge {w}/shards/shard-0-of-4 {w}/shards/shard-1-of-4 {w}/shards/shard-2-of-4 {w}/shards/shard-3-of-4 --out {w}/cache"
+    )));
+    // Frames 10..30 by 8: 10..17, 18..25, 26..30.
+    assert!(render.contains("#SBATCH --array=0-2"), "{render}");
+    assert!(render.contains("first=$(( 10 + task * 8 ))"));
+    assert!(render.contains("if [ \"$last\" -gt 30 ]; then last=30; fi"));
+    assert!(out.contains(&format!(
+        "MERGE=$(sbatch --parsable --dependency=afterok:$SHARDS --kill-on-invalid-dep=yes {w}/scripts/merge.sbatch)"
+    )), "{out}");
+    assert!(out.contains("--dependency=afterok:$MERGE"));
+    assert!(!work.join("farm.json").exists(), "nothing submitted");
+
+    // The render task arithmetic, run by bash as Slurm would.
+    for (task, want) in [(0, "10 17"), (2, "26 30")] {
+        let o = Command::new("bash")
+            .arg("-c")
+            .arg(
+                render
+                    .lines()
+                    .filter(|l| {
+                        l.starts_with("first=") || l.starts_with("last=") || l.starts_with("if ")
+                    })
+                    .chain(std::iter::once("echo $first $last"))
+                    .collect::<Vec<_>>()
+                    .join("\n"),
+            )
+            .env("task", task.to_string())
+            .output()
+            .unwrap();
+        assert_eq!(stdout(&o).trim(), want);
+    }
+}
+
+#[test]
+fn bad_requests_are_one_line_and_exit_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = scene();
+    let work = tmp.path().join("w");
+    let no_path = [("PATH", p(tmp.path()))];
+    let base = ["farm", p(&s), "--shards", "3", "--workdir", p(&work)];
+
+    let o = wisp(&base, &no_path);
+    assert_user_error(&o, "sbatch not found on PATH");
+    assert!(!work.exists(), "nothing written without sbatch");
+
+    let mut args = base.to_vec();
+    args.extend(["--render", "povray", "--frames", "90..120", "--dry-run"]);
+    assert_user_error(&wisp(&args, &[]), "has frames 1..97");
+
+    let mut args = base.to_vec();
+    args.extend(["--render", "povray", "--format", "ply", "--dry-run"]);
+    assert_user_error(&wisp(&args, &[]), "--render povray needs pov frames");
+
+    let o = wisp(&["farm", p(&s), "--shards", "0", "--dry-run"], &[]);
+    assert_user_error(&o, "--shards must be at least 1");
+
+    let o = wisp(&["farm", p(&s), "--shards", "2", "--frames", "1..4"], &[]);
+    assert_eq!(o.status.code(), Some(2), "--frames without --render");
+
+    let missing = tmp.path().join("nope.json");
+    let o = wisp(&["farm", p(&missing), "--shards", "2", "--dry-run"], &[]);
+    assert_user_error(&o, "nope.json");
+
+    let o = wisp(&["farm", "status", p(tmp.path())], &[]);
+    assert_user_error(&o, "not the work folder of a wisp farm submission");
+
+    // An sbatch that refuses the job: its message, exit 2, no farm.json.
+    let bin = tmp.path().join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    let fake = bin.join("sbatch");
+    std::fs::write(
+        &fake,
+        "#!/bin/sh\necho 'sbatch: error: invalid partition specified: gpu' >&2\nexit 1\n",
+    )
+    .unwrap();
+    Command::new("chmod").arg("+x").arg(&fake).status().unwrap();
+    let path = format!("{}:/usr/bin:/bin", p(&bin));
+    let o = wisp(&base, &[("PATH", &path)]);
+    assert_user_error(&o, "invalid partition specified: gpu");
+    assert!(!work.join("farm.json").exists());
+}
+
+// ---------------------------------------------------------------- Slurm
+
+/// The private cluster; stopped on drop, also when an assertion fails.
+struct Cluster {
+    dir: PathBuf,
+    conf: String,
+}
+
+impl Cluster {
+    fn start(dir: &Path) -> Cluster {
+        let o = Command::new("bash")
+            .arg(root().join("scripts/slurm/cluster.sh"))
+            .args(["start", p(dir)])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "cluster start: {}", stderr(&o));
+        let conf = stdout(&o)
+            .lines()
+            .find_map(|l| l.strip_prefix("export SLURM_CONF="))
+            .expect("SLURM_CONF printed")
+            .to_string();
+        Cluster {
+            dir: dir.to_path_buf(),
+            conf,
+        }
+    }
+
+    fn env(&self) -> [(&str, &str); 1] {
+        [("SLURM_CONF", self.conf.as_str())]
+    }
+}
+
+impl Drop for Cluster {
+    fn drop(&mut self) {
+        let _ = Command::new("bash")
+            .arg(root().join("scripts/slurm/cluster.sh"))
+            .args(["stop", p(&self.dir)])
+            .status();
+    }
+}
+
+fn status_json(work: &Path, cluster: &Cluster) -> serde_json::Value {
+    let o = wisp(&["farm", "status", p(work), "--json"], &cluster.env());
+    assert!(o.status.success(), "{}", stderr(&o));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+/// Polls until nothing is queued or running. The deadline only keeps a
+/// broken cluster from hanging the suite; it measures nothing.
+fn wait(work: &Path, cluster: &Cluster) -> serde_json::Value {
+    let deadline = Instant::now() + Duration::from_secs(600);
+    loop {
+        let s = status_json(work, cluster);
+        if s["state"] != "running" {
+            return s;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "jobs still running after 10 minutes: {s}"
+        );
+        std::thread::sleep(Duration::from_millis(500));
+    }
+}
+
+/// Every file under `dir`, relative path -> bytes.
+fn tree(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
+    fn walk(base: &Path, dir: &Path, out: &mut BTreeMap<PathBuf, Vec<u8>>) {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let e = e.unwrap();
+            let path = e.path();
+            if path.is_dir() {
+                walk(base, &path, out);
+            } else {
+                out.insert(
+                    path.strip_prefix(base).unwrap().to_path_buf(),
+                    std::fs::read(&path).unwrap(),
+                );
+            }
+        }
+    }
+    let mut out = BTreeMap::new();
+    walk(dir, dir, &mut out);
+    out
+}
+
+fn assert_same_cache(merged: &Path, local: &Path) {
+    let a = tree(merged);
+    let b = tree(local);
+    assert_eq!(
+        a.keys().collect::<Vec<_>>(),
+        b.keys().collect::<Vec<_>>(),
+        "same files"
+    );
+    assert!(
+        a.len() > 97,
+        "a frame file per frame and format: {}",
+        a.len()
+    );
+    for (name, bytes) in &a {
+        assert!(
+            bytes == &b[name],
+            "{} differs from the local run",
+            name.display()
+        );
+    }
+}
+
+/// Fraction of pixels unlike the corner (background), and the luminance variance.
+fn picture_stats(png: &Path) -> (f64, f64) {
+    let img = image::open(png)
+        .unwrap_or_else(|e| panic!("{}: {e}", png.display()))
+        .to_rgb8();
+    let bg = *img.get_pixel(0, 0);
+    let n = (img.width() * img.height()) as f64;
+    let lum: Vec<f64> = img
+        .pixels()
+        .map(|p| 0.2126 * p[0] as f64 + 0.7152 * p[1] as f64 + 0.0722 * p[2] as f64)
+        .collect();
+    let mean = lum.iter().sum::<f64>() / n;
+    let var = lum.iter().map(|l| (l - mean).powi(2)).sum::<f64>() / n;
+    let differs = img
+        .pixels()
+        .filter(|p| p.0.iter().zip(bg.0).any(|(a, b)| a.abs_diff(b) > 12))
+        .count() as f64
+        / n;
+    (differs, var)
+}
+
+fn is_root() -> bool {
+    Command::new("id")
+        .arg("-u")
+        .output()
+        .map(|o| stdout(&o).trim() == "0")
+        .unwrap_or(false)
+}
+
+#[test]
+fn slurm_end_to_end_shards_merge_render_fail_and_retry() {
+    if !is_root() {
+        eprintln!(
+            "SKIPPED slurm_end_to_end: needs root (slurmd must run as root to start jobs); CI runs as root"
+        );
+        return;
+    }
+    let install = Command::new("bash")
+        .arg(root().join("scripts/slurm/install.sh"))
+        .output()
+        .unwrap();
+    assert!(install.status.success(), "{}", stderr(&install));
+    if Command::new("povray").arg("--version").output().is_err() {
+        panic!("povray is missing: scripts/install-test-tools.sh installs it");
+    }
+
+    let tmp = tempfile::tempdir().unwrap();
+    let cluster = Cluster::start(&tmp.path().join("cluster"));
+    let s = scene();
+
+    // The reference: the same scene and formats on this machine.
+    let local = tmp.path().join("local");
+    let o = wisp(
+        &[
+            "run",
+            p(&s),
+            "--out",
+            p(&local),
+            "--format",
+            "glb,pov",
+            "-q",
+        ],
+        &[],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    let farm = |work: &Path| {
+        wisp(
+            &[
+                "farm",
+                p(&s),
+                "--shards",
+                "3",
+                "--render",
+                "povray",
+                "--frames",
+                "61..64",
+                "--frames-per-task",
+                "2",
+                "--size",
+                "160x90",
+                "--format",
+                "glb,pov",
+                "--workdir",
+                p(work),
+            ],
+            &cluster.env(),
+        )
+    };
+
+    // 1. Everything succeeds.
+    let w1 = tmp.path().join("w1");
+    let o = farm(&w1);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    for stage in ["shards  job ", "merge   job ", "render  job "] {
+        assert!(out.contains(stage), "{stage} not in {out}");
+    }
+    let plan: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(w1.join("farm.json")).unwrap()).unwrap();
+    let shard_job = plan["submissions"][0]["shards"]["job"].as_str().unwrap();
+    assert!(out.contains(&format!("shards  job {shard_job} ")), "{out}");
+    let st = wait(&w1, &cluster);
+    assert_eq!(st["state"], "complete", "{st:#}");
+    assert_same_cache(&w1.join("cache"), &local);
+    for f in 61..=64 {
+        let png = w1.join(format!("render/frame_{f:04}.png"));
+        let (cover, var) = picture_stats(&png);
+        assert!(
+            cover > 0.01 && cover < 0.9,
+            "{}: {cover} of the pixels show particles",
+            png.display()
+        );
+        assert!(
+            var > 10.0,
+            "{}: flat picture (variance {var})",
+            png.display()
+        );
+    }
+    assert!(!w1.join("render/frame_0060.png").exists());
+    assert!(!w1.join("render/frame_0065.png").exists());
+    for i in 0..3 {
+        let log = w1.join(format!("logs/shard-{i}-job{shard_job}.log"));
+        let text = std::fs::read_to_string(&log).unwrap();
+        assert!(
+            text.contains("wisp farm: exit 0"),
+            "{}: {text}",
+            log.display()
+        );
+    }
+
+    // 2. Shard 1 fails: its output folder is taken by something that is not
+    // a cache, which wisp refuses to replace (exit 2, a real user error).
+    let w2 = tmp.path().join("w2");
+    let blocker = w2.join("shards/shard-1-of-3");
+    std::fs::create_dir_all(&blocker).unwrap();
+    std::fs::write(blocker.join("notes.txt"), "not a cache").unwrap();
+    let o = farm(&w2);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let st = wait(&w2, &cluster);
+    assert_eq!(st["state"], "failed", "{st:#}");
+    let shards = st["shards"].as_array().unwrap();
+    assert_eq!(shards[0]["state"], "done");
+    assert_eq!(shards[1]["state"], "failed");
+    assert_eq!(shards[1]["exit"], 2);
+    assert!(
+        shards[1]["last_log_line"]
+            .as_str()
+            .unwrap()
+            .contains("is not a wisp cache"),
+        "{st:#}"
+    );
+    assert_eq!(shards[2]["state"], "done");
+    assert_eq!(st["merge"]["state"], "not_run", "{st:#}");
+    assert_eq!(st["merge"]["because"], "shard 1 did not succeed");
+    for r in st["render"].as_array().unwrap() {
+        assert_eq!(r["state"], "not_run", "{st:#}");
+    }
+    assert!(!w2.join("cache").exists(), "the merge must not have run");
+    assert!(!w2.join("status/merge.exit").exists());
+    assert!(!w2.join("render").join("frame_0061.png").exists());
+    // The dependents were cancelled by Slurm, not left pending.
+    let merge_job = st["merge"]["job"].as_str().unwrap().to_string();
+    let o = Command::new("scontrol")
+        .args(["show", "job", &merge_job])
+        .env("SLURM_CONF", &cluster.conf)
+        .output()
+        .unwrap();
+    let show = stdout(&o);
+    assert!(show.contains("JobState=CANCELLED"), "{show}");
+
+    let o = wisp(&["farm", "status", p(&w2)], &cluster.env());
+    let text = stdout(&o);
+    assert!(o.status.success());
+    let shard_job = shards[1]["job"].as_str().unwrap();
+    assert!(
+        text.contains(&format!("shard 1    failed (exit 2)  job {shard_job}")),
+        "{text}"
+    );
+    assert!(text.contains("logs/shard-1-job"), "{text}");
+    assert!(
+        text.contains("merge      not run: shard 1 did not succeed"),
+        "{text}"
+    );
+    assert!(
+        text.contains(&format!("retry   wisp farm retry {}", p(&w2))),
+        "{text}"
+    );
+
+    // 3. Fix the cause, retry: only shard 1, then the merge and the render.
+    std::fs::remove_dir_all(&blocker).unwrap();
+    let o = wisp(&["farm", "retry", p(&w2)], &cluster.env());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("(1 tasks: 1)"), "{}", stdout(&o));
+    let plan: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(w2.join("farm.json")).unwrap()).unwrap();
+    let retry = &plan["submissions"][1];
+    assert_eq!(retry["shards"]["tasks"], serde_json::json!([1]));
+    assert_eq!(retry["render"]["tasks"], serde_json::json!([0, 1]));
+    let st = wait(&w2, &cluster);
+    assert_eq!(st["state"], "complete", "{st:#}");
+    assert_same_cache(&w2.join("cache"), &local);
+    for f in 61..=64 {
+        assert!(w2.join(format!("render/frame_{f:04}.png")).exists());
+    }
+    let o = wisp(&["farm", "retry", p(&w2)], &cluster.env());
+    assert!(stdout(&o).contains("nothing to retry"), "{}", stdout(&o));
+
+    // The daemons the test started are gone after the cluster stops.
+    let pids: Vec<String> = ["slurmctld", "slurmd", "munged"]
+        .iter()
+        .map(|d| std::fs::read_to_string(cluster.dir.join(format!("{d}.pid"))).unwrap())
+        .collect();
+    drop(cluster);
+    for pid in pids {
+        assert!(
+            !Path::new(&format!("/proc/{}", pid.trim())).exists(),
+            "daemon {pid} still runs"
+        );
+    }
+}
