@@ -145,7 +145,7 @@ pub struct DensityKeyframe {
 }
 
 /// What a density keyframe did, for the manifest.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DensityStats {
     /// Candidates inside the source at `start` and free to take part.
     pub in_source: u64,

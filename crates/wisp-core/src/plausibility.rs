@@ -137,7 +137,7 @@ pub(crate) struct PathAcc {
 }
 
 /// What the plausibility tests of one keyframe did.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PlausibilityStats {
     /// Path choices made (members × windows).
     pub choices: u64,
@@ -153,7 +153,7 @@ pub struct PlausibilityStats {
 }
 
 /// How the members of one keyframe actually moved between `start` and `end`.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PathStats {
     /// Fraction of members whose path touched a collider.
     pub collider_entry_fraction: f64,
@@ -166,7 +166,7 @@ pub struct PathStats {
 }
 
 /// What one steering keyframe did.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct KeyframeStats {
     /// The keyframe's label.
     pub label: String,
@@ -206,7 +206,7 @@ pub fn from_fixed(x: i128) -> f64 {
 /// Per keyframe sums over the members a run (or a shard of it) owns; the
 /// figures of [`KeyframeStats`] are derived from them. Fractional sums are
 /// fixed point ([`fixed`]).
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct KeyframeSums {
     /// Members whose paths were summed.
     pub steered: u64,

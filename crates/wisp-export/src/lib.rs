@@ -71,6 +71,7 @@ pub mod ply;
 mod ply_read;
 pub mod points;
 pub mod pov;
+pub mod state;
 pub mod vdb;
 mod writer;
 

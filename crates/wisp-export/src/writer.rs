@@ -162,6 +162,7 @@ pub struct CacheWriter {
     worker: Option<Worker>,
     committed: bool,
     keyframe_stats: Vec<serde_json::Value>,
+    extra_files: Vec<(String, Vec<u8>)>,
 }
 
 impl std::fmt::Debug for CacheWriter {
@@ -297,6 +298,7 @@ impl CacheWriter {
             worker: Some(worker),
             committed: false,
             keyframe_stats: Vec::new(),
+            extra_files: Vec::new(),
         })
     }
 
@@ -361,6 +363,26 @@ impl CacheWriter {
         self.keyframe_stats = stats;
     }
 
+    /// A file to write beside the frames at [`CacheWriter::commit`] (before
+    /// the manifest), such as a shard's `shard.json`.
+    ///
+    /// # Errors
+    /// [`ExportError::InvalidInput`] for a name that is not a plain file
+    /// name, or the manifest's.
+    pub fn add_file(&mut self, name: &str, bytes: Vec<u8>) -> Result<(), ExportError> {
+        if name.is_empty()
+            || name == MANIFEST_FILE
+            || name.starts_with('.')
+            || name.contains(['/', '\\'])
+        {
+            return Err(ExportError::InvalidInput(format!(
+                "\"{name}\" is not a plain file name for a cache"
+            )));
+        }
+        self.extra_files.push((name.to_string(), bytes));
+        Ok(())
+    }
+
     /// Waits for every frame to be written, writes `manifest.json` and moves
     /// the cache into place (an older cache there is moved aside, then deleted).
     ///
@@ -417,6 +439,11 @@ impl CacheWriter {
             bounds,
             keyframes: std::mem::take(&mut self.keyframe_stats),
         };
+        for (name, content) in std::mem::take(&mut self.extra_files) {
+            let info = crate::encoder::write_file(&self.temp, &name, &content)?;
+            files += 1;
+            bytes += info.bytes;
+        }
         let text = manifest.to_json()?;
         let info = crate::encoder::write_file(&self.temp, MANIFEST_FILE, text.as_bytes())?;
         files += 1;

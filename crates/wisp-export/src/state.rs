@@ -1,0 +1,250 @@
+//! The `state` format: every particle attribute of a frame, raw and lossless
+//! (`state_%04d.bin`). Shard caches hold it so that `wisp merge` can encode
+//! the merged frames with the real encoders, byte for byte as a whole run
+//! would; it also suits tools that want the solver's exact numbers.
+//!
+//! Layout (little-endian): the 8-byte magic `WISPSTAT`, `u32` version (1),
+//! `u32` frame number, `f32` time, `u32` particle count `n`, then `n`
+//! positions (3 × f32), velocities (3 × f32), colours (4 × f32), radii (f32),
+//! ids (u32) and ages (f32): 24 + 52 n bytes.
+
+use std::path::Path;
+
+use glam::{Vec3, Vec4};
+use wisp_core::Frame;
+
+use crate::encoder::{write_file_parts, FileInfo, FrameEncoder};
+use crate::manifest::FormatEntry;
+use crate::ExportError;
+
+/// The state file pattern.
+pub const STATE_PATTERN: &str = "state_%04d.bin";
+const MAGIC: &[u8; 8] = b"WISPSTAT";
+const VERSION: u32 = 1;
+const HEADER: usize = 24;
+const PER_PARTICLE: usize = 52;
+
+/// The `state` format.
+#[derive(Debug, Default)]
+pub struct StateEncoder {
+    head: Vec<u8>,
+    body: Vec<u8>,
+}
+
+impl StateEncoder {
+    /// Encodes `frame` into `head` (the header) and `body` (the arrays).
+    fn encode_parts(&mut self, frame: &Frame<'_>) -> Result<(), ExportError> {
+        let n = u32::try_from(frame.len()).map_err(|_| {
+            ExportError::InvalidInput(format!(
+                "frame {}: too many particles for a state file",
+                frame.number
+            ))
+        })?;
+        self.head.clear();
+        self.head.extend_from_slice(MAGIC);
+        self.head.extend_from_slice(&VERSION.to_le_bytes());
+        self.head.extend_from_slice(&frame.number.to_le_bytes());
+        self.head.extend_from_slice(&frame.time.to_le_bytes());
+        self.head.extend_from_slice(&n.to_le_bytes());
+        let b = &mut self.body;
+        b.clear();
+        b.reserve(PER_PARTICLE * frame.len());
+        let f32s = |b: &mut Vec<u8>, v: &[f32]| crate::encoder::extend_f32_le(b, v);
+        f32s(b, bytemuck::cast_slice(frame.position));
+        f32s(b, bytemuck::cast_slice(frame.velocity));
+        f32s(b, bytemuck::cast_slice(frame.color));
+        f32s(b, frame.radius);
+        for id in frame.id {
+            b.extend_from_slice(&id.to_le_bytes());
+        }
+        f32s(b, frame.age);
+        Ok(())
+    }
+}
+
+impl FrameEncoder for StateEncoder {
+    fn name(&self) -> &str {
+        "state"
+    }
+
+    fn manifest_entry(&self) -> FormatEntry {
+        FormatEntry::new(STATE_PATTERN)
+    }
+
+    fn encode(&mut self, frame: &Frame<'_>, dir: &Path) -> Result<Vec<FileInfo>, ExportError> {
+        crate::glb::check_lengths(frame)?;
+        self.encode_parts(frame)?;
+        let name = crate::manifest::expand_pattern(STATE_PATTERN, frame.number).unwrap_or_default();
+        Ok(vec![write_file_parts(dir, &name, &[&self.head, &self.body])?])
+    }
+}
+
+/// One frame of a state file, owned.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StateFrame {
+    /// Frame number.
+    pub number: u32,
+    /// Simulation time, seconds.
+    pub time: f32,
+    /// Positions, metres.
+    pub position: Vec<Vec3>,
+    /// Velocities, m/s.
+    pub velocity: Vec<Vec3>,
+    /// Linear RGBA colours.
+    pub color: Vec<Vec4>,
+    /// Radii, metres.
+    pub radius: Vec<f32>,
+    /// Stable ids.
+    pub id: Vec<u32>,
+    /// Ages, seconds.
+    pub age: Vec<f32>,
+}
+
+impl StateFrame {
+    /// Borrowed as a [`Frame`].
+    pub fn frame(&self) -> Frame<'_> {
+        Frame {
+            number: self.number,
+            time: self.time,
+            position: &self.position,
+            velocity: &self.velocity,
+            color: &self.color,
+            radius: &self.radius,
+            id: &self.id,
+            age: &self.age,
+        }
+    }
+
+    /// Empties the arrays, keeping their memory.
+    pub fn clear(&mut self) {
+        self.position.clear();
+        self.velocity.clear();
+        self.color.clear();
+        self.radius.clear();
+        self.id.clear();
+        self.age.clear();
+    }
+}
+
+/// Reads a state file and appends its particles to `out` (whose number and
+/// time are set from the file): merging shards is reading them in order into
+/// one [`StateFrame`].
+///
+/// # Errors
+/// [`ExportError::Io`], or [`ExportError::Malformed`] naming the file when the
+/// magic, version or size is wrong.
+pub fn append_state_frame(path: &Path, out: &mut StateFrame) -> Result<(), ExportError> {
+    let bytes = std::fs::read(path).map_err(|e| ExportError::io(path, e))?;
+    let bad = |m: String| ExportError::Malformed {
+        path: path.to_path_buf(),
+        message: m,
+    };
+    if bytes.len() < HEADER || &bytes[..8] != MAGIC {
+        return Err(bad("not a wisp state file (no WISPSTAT header)".into()));
+    }
+    let u32_at = |o: usize| u32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]);
+    let version = u32_at(8);
+    if version != VERSION {
+        return Err(bad(format!(
+            "state format version {version}; this wisp reads version {VERSION}"
+        )));
+    }
+    let n = u32_at(20) as usize;
+    let want = n
+        .checked_mul(PER_PARTICLE)
+        .and_then(|b| b.checked_add(HEADER));
+    if want != Some(bytes.len()) {
+        return Err(bad(format!(
+            "{} bytes, but a state file of {n} particles has {}",
+            bytes.len(),
+            want.map_or_else(|| "more".to_string(), |w| w.to_string())
+        )));
+    }
+    out.number = u32_at(12);
+    out.time = f32::from_bits(u32_at(16));
+    let mut at = HEADER;
+    let mut f32s = |count: usize| -> Vec<f32> {
+        let v = bytes[at..at + 4 * count]
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        at += 4 * count;
+        v
+    };
+    let pos = f32s(3 * n);
+    let vel = f32s(3 * n);
+    let col = f32s(4 * n);
+    let rad = f32s(n);
+    let ids = f32s(n);
+    let age = f32s(n);
+    out.position
+        .extend(pos.chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2])));
+    out.velocity
+        .extend(vel.chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2])));
+    out.color
+        .extend(col.chunks_exact(4).map(|c| Vec4::new(c[0], c[1], c[2], c[3])));
+    out.radius.extend_from_slice(&rad);
+    out.id.extend(ids.iter().map(|x| x.to_bits()));
+    out.age.extend_from_slice(&age);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn state_round_trips_every_bit() {
+        let dir = tempfile::tempdir().unwrap();
+        let position = [Vec3::new(1.5, -2.0, f32::MIN_POSITIVE), Vec3::splat(1e30)];
+        let velocity = [Vec3::X, Vec3::new(-0.0, 3.25, 7.0)];
+        let color = [Vec4::new(0.1, 0.2, 0.3, 0.4), Vec4::ONE];
+        let frame = Frame {
+            number: 7,
+            time: 0.25,
+            position: &position,
+            velocity: &velocity,
+            color: &color,
+            radius: &[0.01, 0.02],
+            id: &[3, u32::MAX],
+            age: &[0.5, 0.75],
+        };
+        let mut enc = StateEncoder::default();
+        let files = enc.encode(&frame, dir.path()).unwrap();
+        assert_eq!(files[0].bytes, (HEADER + 2 * PER_PARTICLE) as u64);
+        let mut back = StateFrame::default();
+        append_state_frame(&files[0].path, &mut back).unwrap();
+        assert_eq!(back.frame(), frame);
+        // Appending a second file concatenates.
+        append_state_frame(&files[0].path, &mut back).unwrap();
+        assert_eq!(back.id, vec![3, u32::MAX, 3, u32::MAX]);
+    }
+
+    #[test]
+    fn truncated_or_foreign_files_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("state_0001.bin");
+        let mut enc = StateEncoder::default();
+        let frame = Frame {
+            number: 1,
+            time: 0.0,
+            position: &[Vec3::ZERO],
+            velocity: &[Vec3::ZERO],
+            color: &[Vec4::ONE],
+            radius: &[0.0],
+            id: &[0],
+            age: &[0.0],
+        };
+        enc.encode(&frame, dir.path()).unwrap();
+        let bytes = std::fs::read(&p).unwrap();
+        std::fs::write(&p, &bytes[..bytes.len() - 1]).unwrap();
+        let e = append_state_frame(&p, &mut StateFrame::default()).unwrap_err();
+        assert!(e.to_string().contains("state_0001.bin"), "{e}");
+        std::fs::write(&p, b"glTF....................").unwrap();
+        assert!(append_state_frame(&p, &mut StateFrame::default()).is_err());
+        let mut big = bytes.clone();
+        big[20..24].copy_from_slice(&u32::MAX.to_le_bytes());
+        std::fs::write(&p, &big).unwrap();
+        assert!(append_state_frame(&p, &mut StateFrame::default()).is_err());
+    }
+}
