@@ -124,6 +124,217 @@ const CASES: &[(&str, &[&str])] = &[
         "missing_color_image",
         &["keyframes[0].color.to.image.path", "nowhere.png"],
     ),
+    // Malformed and truncated JSON.
+    (
+        "trailing_garbage",
+        &["trailing_garbage.json", "trailing characters"],
+    ),
+    ("truncated_in_string", &["groups[0].name", "EOF"]),
+    ("duplicate_key", &["duplicate field `fps`"]),
+    ("nan_literal", &["fps", "expected value"]),
+    ("comment_in_json", &["line 1, col 1", "JSON object"]),
+    ("byte_order_mark", &["line 1, col 1", "JSON object"]),
+    // Wrong types.
+    ("wrong_type_groups", &["groups", "expected a sequence"]),
+    ("wrong_type_count", &["groups[0].count", "whole number"]),
+    ("fractional_count", &["groups[0].count", "1.5"]),
+    (
+        "short_vector",
+        &["groups[0].emit.sphere.center", "length 3"],
+    ),
+    ("wrong_type_target", &["keyframes[0].position.target"]),
+    ("two_shape_kinds", &["groups[0].emit", "one kind"]),
+    // Absurd numbers.
+    (
+        "count_10e12_in_two_groups",
+        &["groups[1].count", "3000000000", "GB"],
+    ),
+    ("frames_beyond_u32", &["frames", "10000000000"]),
+    ("substeps_too_many", &["substeps", "1001"]),
+    (
+        "gravity_overflows_f32",
+        &["forces[0].gravity.acceleration[1]", "finite"],
+    ),
+    (
+        "radius_underflows_to_zero",
+        &["groups[0].emit.sphere.radius"],
+    ),
+    ("negative_jitter", &["groups[0].velocity_jitter"]),
+    (
+        "zero_select_fraction",
+        &["keyframes[0].position.select.fraction"],
+    ),
+    (
+        "zero_plausibility_attempts",
+        &["keyframes[0].position.plausibility.attempts"],
+    ),
+    (
+        "zero_turbulence_frequency",
+        &["forces[0].turbulence.frequency"],
+    ),
+    (
+        "zero_vortex_axis",
+        &["forces[0].vortex.axis", "zero vector"],
+    ),
+    (
+        "zero_plane_normal",
+        &["colliders[0].plane.normal", "zero vector"],
+    ),
+    ("bounce_above_one", &["colliders[0].bounce", "1.5"]),
+    ("alpha_above_one", &["groups[0].color[3]"]),
+    (
+        "box_max_below_min",
+        &["groups[0].emit.box.max[1]", "axis y"],
+    ),
+    ("zero_mesh_scale", &["groups[0].emit.mesh.scale"]),
+    // Unknown groups.
+    (
+        "unknown_group_color",
+        &["keyframes[0].color.group", "\"b\""],
+    ),
+    (
+        "unknown_group_density",
+        &["keyframes[0].density.group", "\"A\""],
+    ),
+    // Cycles of `file` targets: a target cannot name another target, so the
+    // only loops are a file naming the scene itself or a buffer naming its own file.
+    (
+        "file_target_is_the_scene",
+        &[
+            "keyframes[0].boundary.shape.file",
+            "file_target_is_the_scene.json",
+        ],
+    ),
+    (
+        "file_target_buffer_cycle",
+        &[
+            "keyframes[0].boundary.shape.file",
+            "self_buffer.gltf",
+            "declared",
+        ],
+    ),
+    // Paths leaving the scene's folder.
+    (
+        "dotdot_mesh_path",
+        &[
+            "keyframes[0].boundary.shape.mesh.path",
+            "outside the scene's folder",
+        ],
+    ),
+    (
+        "absolute_font_path",
+        &["keyframes[0].boundary.shape.text.font", "absolute path"],
+    ),
+    (
+        "absolute_points_path",
+        &["keyframes[0].position.target.points", "absolute path"],
+    ),
+    (
+        "dotdot_output_dir",
+        &["output.dir", "outside the scene's folder"],
+    ),
+    (
+        "dotdot_image_path",
+        &["groups[0].emit.image.path", "outside the scene's folder"],
+    ),
+    (
+        "gltf_buffer_outside_folder",
+        &[
+            "keyframes[0].position.target.points",
+            "escaping_buffer.gltf",
+            "outside the file's folder",
+        ],
+    ),
+    // Meshes.
+    (
+        "nonmanifold_mesh_volume",
+        &[
+            "keyframes[0].boundary.shape.mesh.path",
+            "fin.obj",
+            "not closed",
+        ],
+    ),
+    (
+        "empty_obj",
+        &[
+            "groups[0].emit.mesh.path",
+            "empty.obj",
+            "no non-degenerate triangles",
+        ],
+    ),
+    (
+        "obj_bad_face_index",
+        &[
+            "groups[0].emit.mesh.path",
+            "bad_face_index.obj",
+            "out of bounds",
+        ],
+    ),
+    // Fonts without the glyph.
+    (
+        "missing_glyph_emoji",
+        &["keyframes[0].boundary.shape.text.text", "U+1F642"],
+    ),
+    // Zero-area shapes.
+    (
+        "zero_radius_sphere",
+        &["keyframes[0].boundary.shape.sphere.radius"],
+    ),
+    (
+        "flat_box_boundary",
+        &["keyframes[0].boundary.shape.box.max", "> 0"],
+    ),
+    (
+        "hole_cancels_outline",
+        &["keyframes[0].boundary.shape.polygon.points", "no area"],
+    ),
+    (
+        "degenerate_polygon_points",
+        &[
+            "keyframes[0].boundary.shape.polygon.points",
+            "distinct point",
+        ],
+    ),
+    ("zero_width_image", &["groups[0].emit.image.width"]),
+    // Density targets larger than the source.
+    (
+        "density_more_than_group",
+        &["keyframes[0].density.targets", "101"],
+    ),
+    (
+        "density_more_than_source",
+        &["keyframes[0].density", "source holds 0"],
+    ),
+    (
+        "density_targets_sum_too_large",
+        &["keyframes[0].density.targets", "120"],
+    ),
+    // Overlapping keyframes that cannot be satisfied.
+    (
+        "overridden_keyframe",
+        &[
+            "keyframes[1].boundary.end",
+            "keyframes[0].position",
+            "cannot arrive",
+        ],
+    ),
+    (
+        "arrival_inside_winner",
+        &[
+            "keyframes[0].position.end",
+            "keyframes[1].boundary",
+            "cannot arrive",
+        ],
+    ),
+    // Keyframes shorter than one step.
+    (
+        "rounds_to_the_same_step",
+        &["keyframes[0].position.end", "integration step"],
+    ),
+    (
+        "color_shorter_than_a_step",
+        &["keyframes[0].color.end", "integration step"],
+    ),
 ];
 
 fn run_case(dir: &Path, file: &str, subcommand: &str) -> (i32, String) {

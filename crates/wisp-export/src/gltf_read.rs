@@ -28,12 +28,55 @@ pub(crate) fn load(path: &Path, bytes: &[u8]) -> Result<Loaded, ExportError> {
         }
     });
     let gltf::Gltf { document, blob } = gltf;
+    // External buffers stay beside the file: a hostile file could otherwise
+    // name `/dev/zero` (read forever) or files elsewhere on the machine.
+    for b in document.buffers() {
+        if let gltf::buffer::Source::Uri(uri) = b.source() {
+            if !uri.starts_with("data:") && !is_local_reference(uri) {
+                return Err(ExportError::malformed(
+                    path,
+                    format!(
+                        "buffer {} refers to {uri:?}, outside the file's folder \
+                         (external buffers must be relative paths beside the file)",
+                        b.index()
+                    ),
+                ));
+            }
+        }
+    }
     let buffers = gltf::import_buffers(&document, base, blob)
         .map_err(|e| ExportError::malformed(path, format!("cannot load its buffers: {e}")))?;
     Ok(Loaded {
         doc: document,
         buffers,
     })
+}
+
+/// A relative URI without a scheme whose `..` never climbs above its folder.
+fn is_local_reference(uri: &str) -> bool {
+    // `:` for schemes (and Windows drives); percent-encoded dots and slashes
+    // because the URI is decoded before it is opened.
+    let lower = uri.to_ascii_lowercase();
+    if uri.contains(':')
+        || uri.starts_with(['/', '\\'])
+        || ["%2e", "%2f", "%5c"].iter().any(|e| lower.contains(e))
+    {
+        return false;
+    }
+    let mut depth = 0i64;
+    for part in uri.split(['/', '\\']) {
+        match part {
+            "" | "." => {}
+            ".." => {
+                depth -= 1;
+                if depth < 0 {
+                    return false;
+                }
+            }
+            _ => depth += 1,
+        }
+    }
+    true
 }
 
 fn component_size(t: DataType) -> usize {

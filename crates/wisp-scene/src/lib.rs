@@ -39,6 +39,7 @@ mod de;
 mod error;
 mod load;
 mod parse;
+mod paths;
 mod shapes;
 mod span;
 mod spec;

@@ -107,7 +107,13 @@ pub fn load_mesh(path: &Path) -> Result<TriMesh, TargetError> {
         source,
     })?;
     let folder = path.parent().map(Path::to_path_buf).unwrap_or_default();
-    let resolve = |name: &str| std::fs::read(folder.join(name)).ok();
+    // References stay beside the file: a downloaded asset cannot make wisp
+    // read `/dev/zero` or `../../private` (see `paths::inner_reference_ok`).
+    let resolve = |name: &str| {
+        crate::paths::inner_reference_ok(name)
+            .then(|| std::fs::read(folder.join(name)).ok())
+            .flatten()
+    };
     let ext = path
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase())
@@ -376,7 +382,11 @@ impl Target {
             source,
         })?;
         let folder = path.parent().map(Path::to_path_buf).unwrap_or_default();
-        Self::from_glb(&bytes, path, |uri| std::fs::read(folder.join(uri)).ok())
+        Self::from_glb(&bytes, path, |uri| {
+            crate::paths::inner_reference_ok(uri)
+                .then(|| std::fs::read(folder.join(uri)).ok())
+                .flatten()
+        })
     }
 
     /// A target from a glTF file's bytes; `path` names it in errors and

@@ -58,6 +58,10 @@ pub struct Scene {
     /// folder named after the scene file beside it.
     #[serde(default)]
     pub output: Output,
+    /// Let the scene's file paths leave its folder (absolute paths, `..` above
+    /// the folder). Default false: a scene reads and writes only inside its folder.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub allow_outside_paths: bool,
 }
 
 fn default_fps() -> f32 {

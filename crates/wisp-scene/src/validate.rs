@@ -242,7 +242,60 @@ pub fn validate(scene: &Scene) -> Result<(), SceneError> {
     for (i, k) in scene.keyframes.iter().enumerate() {
         keyframe(&format!("keyframes[{i}].{}", k.kind()), k, &counts, rate)?;
     }
-    output(&scene.output)
+    arrivals_possible(scene, rate)?;
+    output(&scene.output)?;
+    crate::paths::check(scene)
+}
+
+/// Exact arrival must be possible: a position or boundary keyframe on a whole
+/// group cannot arrive while another one on the whole group that wins over it
+/// (higher priority; ties: later start, then later in the file) is steering
+/// the same particles at its last step. Keyframes with `select` may act on
+/// other particles and are not compared.
+fn arrivals_possible(scene: &Scene, rate: f64) -> R {
+    let whole = |k: &Keyframe| {
+        matches!(k, Keyframe::Position(_) | Keyframe::Boundary(_)) && k.common().select.is_none()
+    };
+    for (b, kb) in scene.keyframes.iter().enumerate() {
+        if !whole(kb) {
+            continue;
+        }
+        let cb = kb.common();
+        let arrival = step_at(cb.end, rate);
+        for (a, ka) in scene.keyframes.iter().enumerate() {
+            let ca = ka.common();
+            if a == b || !whole(ka) || ca.group != cb.group {
+                continue;
+            }
+            let (sa, sb) = (step_at(ca.start, rate), step_at(cb.start, rate));
+            let wins = (ka.priority(), sa, a) > (kb.priority(), sb, b);
+            if wins && sa < arrival && arrival <= step_at(ca.end, rate) {
+                return Err(SceneError::invalid(
+                    format!("keyframes[{b}].{}.end", kb.kind()),
+                    format!(
+                        "cannot arrive at {:?} s: keyframes[{a}].{} (priority {}) steers the same \
+                         particles from {:?} s to {:?} s and wins over this one (priority {}); \
+                         {}",
+                        cb.end,
+                        ka.kind(),
+                        ka.priority(),
+                        ca.start,
+                        ca.end,
+                        kb.priority(),
+                        if sb < sa {
+                            format!(
+                                "end this keyframe by {:?} s or give it a higher priority",
+                                ca.start
+                            )
+                        } else {
+                            "give it a higher priority or move it out of that window".to_string()
+                        }
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Group checks; returns each group's count by name (`None`: one per pixel,

@@ -434,7 +434,7 @@ fn output_settings_resolve_against_the_scene_folder() {
 
     let text = TWO_GROUPS.replace(
         "\"frames\": 24,",
-        "\"frames\": 24, \"output\": { \"formats\": [\"ply\", \"pc2\"], \"dir\": \"../caches/h\", \"attributes\": [\"age\"] },",
+        "\"frames\": 24, \"allow_outside_paths\": true, \"output\": { \"formats\": [\"ply\", \"pc2\"], \"dir\": \"../caches/h\", \"attributes\": [\"age\"] },",
     );
     let o = load_at(&text, Path::new("shots/howdy.json")).output();
     assert_eq!(o.dir, PathBuf::from("shots/../caches/h"));
@@ -505,4 +505,25 @@ fn the_solver_accepts_the_spec_and_its_errors_map_back() {
         source: "disk full".into(),
     };
     assert!(l.locate_sim_error(&sink_err).is_none());
+}
+
+/// Paths stay inside the scene's folder unless the scene opts out: the same
+/// `..` that is refused by default resolves beside the folder with
+/// `"allow_outside_paths": true`.
+#[test]
+fn paths_outside_the_scene_folder_need_allow_outside_paths() {
+    let text = TWO_GROUPS.replace(
+        "\"frames\": 24,",
+        "\"frames\": 24, \"output\": { \"dir\": \"../caches/h\" },",
+    );
+    let e = LoadedScene::from_bytes(text.as_bytes().to_vec(), Path::new("shots/howdy.json"))
+        .expect_err("a `..` above the folder is refused");
+    assert_eq!(e.path(), Some("output.dir"));
+    assert!(e.to_string().contains("allow_outside_paths"), "{e}");
+    let inside = TWO_GROUPS.replace(
+        "\"frames\": 24,",
+        "\"frames\": 24, \"output\": { \"dir\": \"caches/../h\" },",
+    );
+    let o = load_at(&inside, Path::new("shots/howdy.json")).output();
+    assert_eq!(o.dir, PathBuf::from("shots/caches/../h"));
 }
