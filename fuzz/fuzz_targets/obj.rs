@@ -1,0 +1,11 @@
+//! OBJ loader, then both mesh fills and a few queries.
+#![no_main]
+use libfuzzer_sys::fuzz_target;
+use wisp_shapes::TriMesh;
+
+fuzz_target!(|data: &[u8]| {
+    let Ok(mesh) = TriMesh::from_obj(data, |_| None) else {
+        return;
+    };
+    wisp_fuzz::exercise_mesh(&mesh);
+});
