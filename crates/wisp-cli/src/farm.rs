@@ -694,8 +694,13 @@ fn print_submission(plan: &Plan, sub: &Submission) {
         );
     }
     if let Some(r) = &sub.render {
+        let after = if sub.merge.is_some() {
+            "after the merge"
+        } else {
+            "the merge is done"
+        };
         println!(
-            "render  job {}  ({} tasks, after the merge)  -> {}",
+            "render  job {}  ({} tasks, {after})  -> {}",
             r.job,
             r.tasks.len(),
             plan.render_dir().display()

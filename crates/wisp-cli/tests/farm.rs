@@ -334,7 +334,7 @@ fn slurm_end_to_end_shards_merge_render_fail_and_retry() {
         .unwrap();
     assert!(install.status.success(), "{}", stderr(&install));
     if Command::new("povray").arg("--version").output().is_err() {
-        panic!("povray is missing: scripts/install-test-tools.sh installs it");
+        panic!("povray is missing: scripts/install-vdb-deps.sh installs it");
     }
 
     let tmp = tempfile::tempdir().unwrap();
