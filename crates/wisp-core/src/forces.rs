@@ -126,8 +126,33 @@ impl ForceField {
         if self.quadratic != 0.0 {
             a -= self.quadratic * v.length() * v;
         }
+        if self.has_fields() {
+            self.add_fields(&mut a, p, t);
+        }
+        a
+    }
+
+    /// True when turbulence, vortices or attractors act: the terms that
+    /// depend on position and that [`ForceField::acceleration_lanes`] adds
+    /// one particle at a time.
+    #[inline]
+    pub fn has_fields(&self) -> bool {
+        !(self.turbulence.is_empty() && self.vortices.is_empty() && self.attractors.is_empty())
+    }
+
+    /// `(c, l)` when the field is `c - l·v` alone (no quadratic drag, no
+    /// position-dependent terms): step kernels then fold it into their own
+    /// loops, with the same bits as [`ForceField::acceleration`].
+    #[inline]
+    pub fn linear_only(&self) -> Option<(Vec3, f32)> {
+        (self.quadratic == 0.0 && !self.has_fields()).then_some((self.constant, self.linear))
+    }
+
+    /// Add the position-dependent terms, in the order `acceleration` sums them.
+    #[inline(always)]
+    fn add_fields(&self, a: &mut Vec3, p: Vec3, t: f32) {
         for &(amplitude, frequency, evolution, seed) in &self.turbulence {
-            a += amplitude * crate::noise::animated_curl(p * frequency, t * evolution, seed);
+            *a += amplitude * crate::noise::animated_curl(p * frequency, t * evolution, seed);
         }
         for &(center, axis, strength, falloff) in &self.vortices {
             let r = p - center;
@@ -135,17 +160,51 @@ impl ForceField {
             let d = radial.length();
             if d > 1e-6 {
                 let tangent = axis.cross(radial) / d;
-                a += tangent * (strength * (1.0 + d).powf(-falloff));
+                *a += tangent * (strength * (1.0 + d).powf(-falloff));
             }
         }
         for &(center, strength, falloff) in &self.attractors {
             let r = center - p;
             let d = r.length();
             if d > 1e-6 {
-                a += r / d * (strength * (1.0 + d).powf(-falloff));
+                *a += r / d * (strength * (1.0 + d).powf(-falloff));
             }
         }
-        a
+    }
+
+    /// [`ForceField::acceleration`] of a block of particles held as separate
+    /// x, y, z arrays (`p[axis][j]`), into `a`, bit for bit the same. The
+    /// velocity terms run as loops the compiler vectorises; position-dependent
+    /// fields are added per particle. All slices must have the same length.
+    #[inline]
+    pub fn acceleration_lanes(&self, p: [&[f32]; 3], v: [&[f32]; 3], t: f32, a: [&mut [f32]; 3]) {
+        let [ax, ay, az] = a;
+        let n = ax.len();
+        let (vx, vy, vz) = (&v[0][..n], &v[1][..n], &v[2][..n]);
+        let (ay, az) = (&mut ay[..n], &mut az[..n]);
+        let (c, l, q) = (self.constant, self.linear, self.quadratic);
+        for j in 0..n {
+            ax[j] = c.x - l * vx[j];
+            ay[j] = c.y - l * vy[j];
+            az[j] = c.z - l * vz[j];
+        }
+        if q != 0.0 {
+            for j in 0..n {
+                // `v.length()` as glam computes it: (x² + y²) + z².
+                let qs = q * (vx[j] * vx[j] + vy[j] * vy[j] + vz[j] * vz[j]).sqrt();
+                ax[j] -= qs * vx[j];
+                ay[j] -= qs * vy[j];
+                az[j] -= qs * vz[j];
+            }
+        }
+        if self.has_fields() {
+            let (px, py, pz) = (&p[0][..n], &p[1][..n], &p[2][..n]);
+            for j in 0..n {
+                let mut acc = Vec3::new(ax[j], ay[j], az[j]);
+                self.add_fields(&mut acc, Vec3::new(px[j], py[j], pz[j]), t);
+                (ax[j], ay[j], az[j]) = (acc.x, acc.y, acc.z);
+            }
+        }
     }
 }
 
@@ -183,5 +242,64 @@ mod tests {
         }]);
         let a = g.acceleration(Vec3::new(0.0, 2.0, 0.0), Vec3::ZERO, 0.0);
         assert!((a - Vec3::new(0.0, -1.0, 0.0)).length() < 1e-6, "{a}");
+    }
+
+    #[test]
+    fn lanes_match_one_at_a_time_bit_for_bit() {
+        let f = ForceField::new(&[
+            Force::Gravity {
+                acceleration: Vec3::new(0.0, -9.81, 0.0),
+            },
+            Force::Drag {
+                linear: 0.5,
+                quadratic: 0.2,
+            },
+            Force::Wind {
+                velocity: Vec3::new(0.3, 0.0, 0.1),
+                strength: 1.5,
+            },
+            Force::Turbulence {
+                amplitude: 2.0,
+                frequency: 1.3,
+                evolution: 0.4,
+                seed: 7,
+            },
+            Force::Vortex {
+                center: Vec3::ZERO,
+                axis: Vec3::Y,
+                strength: 1.0,
+                falloff: 1.5,
+            },
+            Force::Attractor {
+                center: Vec3::ONE,
+                strength: -2.0,
+                falloff: 1.0,
+            },
+        ]);
+        let n = 37;
+        let point = |j: usize, s: f32| {
+            let x = j as f32 * s;
+            Vec3::new(x.sin(), (1.7 * x).cos(), 0.3 * x - 2.0)
+        };
+        let p: Vec<Vec3> = (0..n).map(|j| point(j, 0.37)).collect();
+        let v: Vec<Vec3> = (0..n).map(|j| 3.0 * point(j, 1.1)).collect();
+        let split =
+            |x: &[Vec3]| -> [Vec<f32>; 3] { [0, 1, 2].map(|k| x.iter().map(|q| q[k]).collect()) };
+        let (ps, vs) = (split(&p), split(&v));
+        let mut a = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
+        let [ax, ay, az] = &mut a;
+        f.acceleration_lanes(
+            [&ps[0], &ps[1], &ps[2]],
+            [&vs[0], &vs[1], &vs[2]],
+            0.8,
+            [ax, ay, az],
+        );
+        for j in 0..n {
+            let one = f.acceleration(p[j], v[j], 0.8);
+            for k in 0..3 {
+                assert_eq!(a[k][j].to_bits(), one[k].to_bits(), "particle {j} axis {k}");
+            }
+            assert!(one.length() > 0.0);
+        }
     }
 }

@@ -5,50 +5,486 @@
 use super::{Control, Key, PathContext, Simulation, DORMANT, NONE};
 use crate::colliders::Collider;
 use crate::forces::ForceField;
-use crate::keyframe::{arrival_acceleration, soft_landing_acceleration, Hold};
-use crate::plausibility::{velocity_change, PathAcc};
+use crate::keyframe::{soft_landing_acceleration, Hold};
+use crate::plausibility::{PathAcc, V_MIN};
 use glam::Vec3;
 use rayon::prelude::*;
 
-/// Particles processed together by one task: long enough to amortise
-/// scheduling, short enough to stay in cache through all substeps. Steps
-/// run outermost so that the particles of a chunk, independent of each
-/// other, overlap in the CPU (a particle's own steps form a dependent chain).
-const CHUNK: usize = 2048;
+/// Particles processed together by one task at most: enough to amortise
+/// scheduling, few enough that small runs still spread over every thread.
+const CHUNK: usize = 4096;
+
+/// Particles advanced together through all steps of an [`integrate`] call,
+/// held as separate x, y, z arrays on the stack (about 20 KiB, inside L1) so
+/// the per-step loops vectorise over particles. A particle's own steps form
+/// a dependent chain; independent particles side by side fill the SIMD lanes.
+///
+/// [`integrate`]: Simulation::integrate
+const LANES: usize = 256;
+
+/// What every particle of a run shares.
+struct Env<'a> {
+    dt: f32,
+    field: &'a ForceField,
+    colliders: &'a [Collider],
+    keys: &'a [Key],
+}
+
+/// The steering constants of one step of a key, the same for all its
+/// members: hoisted out of the per-particle loop, and shared by the solver
+/// and plausibility's look-ahead so both compute the same bits.
+#[derive(Clone, Copy)]
+struct Plan {
+    /// Time at the start of the step (forces), s.
+    t: f32,
+    /// Steps left including this one (`k`).
+    left: u64,
+    /// `k·dt`.
+    kdt: f32,
+    /// `2 / (dt² k (k+1))`: the arrival plan's gain.
+    gain: f32,
+    /// The physics weight `s_i` at the end of the step.
+    s: f32,
+}
+
+impl Plan {
+    #[inline(always)]
+    fn new(key: &Key, step: u64, dt: f32) -> Plan {
+        let left = key.end_step.saturating_sub(step);
+        let k = left as f32;
+        Plan {
+            t: step as f32 * dt,
+            left,
+            kdt: k * dt,
+            gain: 2.0 / (dt * dt * k * (k + 1.0)),
+            s: key.scaling.physics_weight(key.progress(step)),
+        }
+    }
+
+    /// [`arrival_acceleration`](crate::keyframe::arrival_acceleration) with
+    /// its divisions hoisted: `(p_n - p - k v dt) · 2 / (dt² k (k+1))`.
+    #[inline(always)]
+    fn arrive(&self, p: Vec3, v: Vec3, target: Vec3) -> Vec3 {
+        (target - p - self.kdt * v) * self.gain
+    }
+}
+
+type Axes = [[f32; LANES]; 3];
+
+/// The stack scratch of one block of particles.
+struct Lanes {
+    p: Axes,
+    v: Axes,
+    a: Axes,
+    /// Velocity before the step (path measurement).
+    before: Axes,
+    target: Axes,
+    steer: Axes,
+    r: [f32; LANES],
+    lands: [bool; LANES],
+    dv: [f32; LANES],
+    sq: [f32; LANES],
+    rated: [u32; LANES],
+    touched: [u32; LANES],
+}
+
+impl Lanes {
+    fn new() -> Self {
+        let z = [[0.0; LANES]; 3];
+        Lanes {
+            p: z,
+            v: z,
+            a: z,
+            before: z,
+            target: z,
+            steer: z,
+            r: [0.0; LANES],
+            lands: [false; LANES],
+            dv: [0.0; LANES],
+            sq: [0.0; LANES],
+            rated: [0; LANES],
+            touched: [0; LANES],
+        }
+    }
+}
+
+#[inline(always)]
+fn load(axes: &mut Axes, from: &[Vec3]) {
+    for (j, q) in from.iter().enumerate() {
+        axes[0][j] = q.x;
+        axes[1][j] = q.y;
+        axes[2][j] = q.z;
+    }
+}
+
+#[inline(always)]
+fn store(axes: &Axes, to: &mut [Vec3]) {
+    for (j, q) in to.iter_mut().enumerate() {
+        *q = Vec3::new(axes[0][j], axes[1][j], axes[2][j]);
+    }
+}
+
+#[inline(always)]
+fn get(axes: &Axes, j: usize) -> Vec3 {
+    Vec3::new(axes[0][j], axes[1][j], axes[2][j])
+}
+
+#[inline(always)]
+fn set(axes: &mut Axes, j: usize, q: Vec3) {
+    (axes[0][j], axes[1][j], axes[2][j]) = (q.x, q.y, q.z);
+}
+
+/// `a = F(p, v, t)` for the first `n` lanes.
+#[inline(always)]
+fn forces(field: &ForceField, l: &mut Lanes, n: usize, t: f32) {
+    let [ax, ay, az] = &mut l.a;
+    field.acceleration_lanes(
+        [&l.p[0][..n], &l.p[1][..n], &l.p[2][..n]],
+        [&l.v[0][..n], &l.v[1][..n], &l.v[2][..n]],
+        t,
+        [&mut ax[..n], &mut ay[..n], &mut az[..n]],
+    );
+}
+
+/// `v += a·dt; p += v·dt` for the first `n` lanes.
+#[inline(always)]
+fn euler(l: &mut Lanes, n: usize, dt: f32) {
+    for k in 0..3 {
+        let (p, v, a) = (&mut l.p[k][..n], &mut l.v[k][..n], &l.a[k][..n]);
+        for j in 0..n {
+            v[j] += a[j] * dt;
+            p[j] += v[j] * dt;
+        }
+    }
+}
+
+/// Resolve every collider for the first `n` lanes, in order; returns through
+/// `touched` which lanes were in contact.
+#[inline(always)]
+fn collide(colliders: &[Collider], l: &mut Lanes, n: usize, measure: bool) {
+    if colliders.is_empty() {
+        return;
+    }
+    for j in 0..n {
+        let (mut p, mut v) = (get(&l.p, j), get(&l.v, j));
+        let mut touched = false;
+        for c in colliders {
+            touched |= c.resolve(&mut p, &mut v);
+        }
+        set(&mut l.p, j, p);
+        set(&mut l.v, j, v);
+        if measure {
+            l.touched[j] |= touched as u32;
+        }
+    }
+}
 
 impl Simulation {
     /// Integrate steps `[from, to)` during which the control table is constant.
+    ///
+    /// Particles are independent within a step, so each block of [`LANES`]
+    /// consecutive particles under the same key is taken through all the
+    /// steps while it sits in L1; the arithmetic per particle is the same
+    /// whatever the chunking, hence the same bits on any thread count.
     pub(super) fn integrate(&mut self, from: u64, to: u64) {
-        let dt = self.dt;
-        let field = &self.field;
-        let colliders = &self.colliders;
-        let keys = &self.keys;
+        let env = Env {
+            dt: self.dt,
+            field: &self.field,
+            colliders: &self.colliders,
+            keys: &self.keys,
+        };
+        let n = self.control.len();
+        // About eight tasks per thread, in whole blocks, so that small runs
+        // spread over every thread too.
+        let chunk = (n / (8 * rayon::current_num_threads()).max(1))
+            .next_multiple_of(LANES)
+            .clamp(LANES, CHUNK);
+        let elapsed = (to - from) as f32 * env.dt;
         let p = &mut self.particles;
         p.position
-            .par_chunks_mut(CHUNK)
-            .zip(p.velocity.par_chunks_mut(CHUNK))
-            .zip(p.age.par_chunks_mut(CHUNK))
-            .zip(self.acc.par_chunks_mut(CHUNK))
-            .zip(self.control.par_chunks(CHUNK))
+            .par_chunks_mut(chunk)
+            .zip(p.velocity.par_chunks_mut(chunk))
+            .zip(p.age.par_chunks_mut(chunk))
+            .zip(self.acc.par_chunks_mut(chunk))
+            .zip(self.control.par_chunks(chunk))
             .for_each(|((((pos, vel), age), acc), ctl)| {
-                for step in from..to {
-                    for j in 0..pos.len() {
-                        step_particle(
-                            &mut pos[j],
-                            &mut vel[j],
-                            &mut acc[j],
-                            ctl[j],
-                            step,
-                            dt,
-                            field,
-                            colliders,
-                            keys,
+                let mut lanes = Lanes::new();
+                // Most chunks lie under one key: then blocks are whole
+                // LANES, found without a scan (the fold vectorises).
+                let first = ctl[0].key;
+                let uniform = ctl.iter().fold(0, |x, c| x | (c.key ^ first)) == 0;
+                let mut a = 0;
+                while a < ctl.len() {
+                    // A block: consecutive particles under one key.
+                    let key = ctl[a].key;
+                    let end = (a + LANES).min(ctl.len());
+                    let b = if uniform {
+                        end
+                    } else {
+                        ctl[a..end]
+                            .iter()
+                            .position(|c| c.key != key)
+                            .map_or(end, |x| a + x)
+                    };
+                    if key != DORMANT {
+                        advance_block(
+                            &env,
+                            &mut lanes,
+                            &mut pos[a..b],
+                            &mut vel[a..b],
+                            &mut acc[a..b],
+                            &ctl[a..b],
+                            from,
+                            to,
                         );
+                        age[a..b].iter_mut().for_each(|x| *x += elapsed);
+                    }
+                    a = b;
+                }
+            });
+    }
+}
+
+/// Take a block of at most [`LANES`] particles under one control key (not
+/// [`DORMANT`]) through steps `[from, to)`.
+#[allow(clippy::too_many_arguments)]
+fn advance_block(
+    env: &Env<'_>,
+    l: &mut Lanes,
+    pos: &mut [Vec3],
+    vel: &mut [Vec3],
+    acc: &mut [PathAcc],
+    ctl: &[Control],
+    from: u64,
+    to: u64,
+) {
+    let n = pos.len();
+    let dt = env.dt;
+    load(&mut l.p, pos);
+    load(&mut l.v, vel);
+    let key = match ctl[0].key {
+        NONE => None,
+        k => Some(&env.keys[k as usize]),
+    };
+    let Some(key) = key else {
+        for step in from..to {
+            match env.field.linear_only() {
+                // `a = c - l·v; v += a·dt; p += v·dt` in one pass.
+                Some((c, lin)) => {
+                    for k in 0..3 {
+                        let (p, v) = (&mut l.p[k][..n], &mut l.v[k][..n]);
+                        let c = c[k];
+                        for j in 0..n {
+                            v[j] += (c - lin * v[j]) * dt;
+                            p[j] += v[j] * dt;
+                        }
                     }
                 }
-                let elapsed = (to - from) as f32 * dt;
-                age.iter_mut().for_each(|a| *a += elapsed);
-            });
+                None => {
+                    forces(env.field, l, n, step as f32 * dt);
+                    euler(l, n, dt);
+                }
+            }
+            collide(env.colliders, l, n, false);
+        }
+        store(&l.p, pos);
+        store(&l.v, vel);
+        return;
+    };
+    let leaf = key.density.as_ref().is_some_and(|d| d.grouped());
+    for (j, c) in ctl.iter().enumerate() {
+        let m = c.member as usize;
+        set(&mut l.target, j, key.targets[m]);
+        l.r[j] = key.r.get(m).copied().unwrap_or(1.0);
+        l.lands[j] = key.snaps(m);
+        if let Some(f) = key.leaf_steer(m) {
+            set(&mut l.steer, j, f);
+        }
+    }
+    let measure = key.measure && from < key.end_step;
+    if measure {
+        for (j, a) in acc.iter().enumerate() {
+            (l.dv[j], l.sq[j], l.rated[j], l.touched[j]) = (a.dv, a.sq, a.rated, a.touched);
+        }
+    }
+    for step in from..to {
+        if step < key.end_step {
+            steer_lanes(env, key, leaf, l, n, step, measure);
+        } else {
+            hold_lanes(env, key, l, n, step);
+        }
+    }
+    if measure {
+        for (j, a) in acc.iter_mut().enumerate() {
+            *a = PathAcc {
+                dv: l.dv[j],
+                sq: l.sq[j],
+                rated: l.rated[j],
+                touched: l.touched[j],
+            };
+        }
+    }
+    store(&l.p, pos);
+    store(&l.v, vel);
+}
+
+/// One steered step of the first `n` lanes: the lane-wise twin of
+/// [`steered_step`], bit for bit.
+#[inline(always)]
+fn steer_lanes(
+    env: &Env<'_>,
+    key: &Key,
+    leaf: bool,
+    l: &mut Lanes,
+    n: usize,
+    step: u64,
+    measure: bool,
+) {
+    let dt = env.dt;
+    let plan = Plan::new(key, step, dt);
+    if measure {
+        l.before = l.v;
+    }
+    let own_plan = !leaf && key.arrival_velocity.is_none();
+    if let (true, true, Some((c, lin))) = (own_plan, plan.left > 1, env.field.linear_only()) {
+        // The common case in one pass per axis: a linear force field and the
+        // member's own arrival plan, `v += (r s (c - l v) + f) dt; p += v dt`.
+        let (s, r) = (plan.s, &l.r[..n]);
+        for k in 0..3 {
+            let (p, v, t) = (&mut l.p[k][..n], &mut l.v[k][..n], &l.target[k][..n]);
+            let c = c[k];
+            for j in 0..n {
+                let a = c - lin * v[j];
+                let f = (t[j] - p[j] - plan.kdt * v[j]) * plan.gain;
+                v[j] += (r[j] * s * a + f) * dt;
+                p[j] += v[j] * dt;
+            }
+        }
+        collide(env.colliders, l, n, measure);
+        if measure {
+            measure_lanes(key, l, n, step);
+        }
+        return;
+    }
+    if !leaf {
+        match key.arrival_velocity {
+            Some(va) => {
+                for j in 0..n {
+                    let f = soft_landing_acceleration(
+                        get(&l.p, j),
+                        get(&l.v, j),
+                        get(&l.target, j),
+                        va,
+                        plan.left,
+                        dt,
+                    );
+                    set(&mut l.steer, j, f);
+                }
+            }
+            None => {
+                for k in 0..3 {
+                    let (p, v, t, f) = (
+                        &l.p[k][..n],
+                        &l.v[k][..n],
+                        &l.target[k][..n],
+                        &mut l.steer[k][..n],
+                    );
+                    for j in 0..n {
+                        f[j] = (t[j] - p[j] - plan.kdt * v[j]) * plan.gain;
+                    }
+                }
+            }
+        }
+    }
+    if plan.left == 1 {
+        // The last step: the plan lands on the target; snap there (see
+        // `steered_step`), no contacts.
+        for k in 0..3 {
+            let (p, v, t, f) = (
+                &mut l.p[k][..n],
+                &mut l.v[k][..n],
+                &l.target[k][..n],
+                &l.steer[k][..n],
+            );
+            let lands = &l.lands[..n];
+            for j in 0..n {
+                v[j] += f[j] * dt;
+                p[j] = if lands[j] { t[j] } else { p[j] + v[j] * dt };
+            }
+        }
+    } else {
+        forces(env.field, l, n, plan.t);
+        let s = plan.s;
+        let r = &l.r[..n];
+        for k in 0..3 {
+            let (p, v, a, f) = (
+                &mut l.p[k][..n],
+                &mut l.v[k][..n],
+                &l.a[k][..n],
+                &l.steer[k][..n],
+            );
+            for j in 0..n {
+                v[j] += (r[j] * s * a[j] + f[j]) * dt;
+                p[j] += v[j] * dt;
+            }
+        }
+        collide(env.colliders, l, n, measure);
+    }
+    if measure {
+        measure_lanes(key, l, n, step);
+    }
+}
+
+/// Add one step to the path sums of the first `n` lanes (the lane-wise twin
+/// of the solver's per-particle measurement).
+#[inline(always)]
+fn measure_lanes(key: &Key, l: &mut Lanes, n: usize, step: u64) {
+    let min2 = V_MIN * V_MIN;
+    for j in 0..n {
+        // `velocity_change` without its branch: unrated lanes add nothing.
+        let (b, v) = (get(&l.before, j), get(&l.v, j));
+        let vp2 = b.length_squared();
+        let x = ((v - b).length_squared() / vp2).sqrt();
+        let rated = vp2 >= min2;
+        l.dv[j] += if rated { x } else { 0.0 };
+        l.rated[j] += rated as u32;
+    }
+    if let Some(morph) = &key.morph {
+        let w = key.scaling.ease(key.progress(step));
+        for j in 0..n {
+            let d = morph.distance_outside(get(&l.p, j), w);
+            l.sq[j] += d * d;
+        }
+    }
+}
+
+/// One step of the first `n` lanes holding after their key's end.
+#[inline(always)]
+fn hold_lanes(env: &Env<'_>, key: &Key, l: &mut Lanes, n: usize, step: u64) {
+    let dt = env.dt;
+    match key.hold_mode {
+        Hold::Pin => {
+            for k in 0..3 {
+                l.p[k][..n].copy_from_slice(&l.target[k][..n]);
+                l.v[k][..n].fill(0.0);
+            }
+        }
+        Hold::Spring { stiffness, damping } => {
+            forces(env.field, l, n, step as f32 * dt);
+            for k in 0..3 {
+                let (p, v, a, t) = (
+                    &l.p[k][..n],
+                    &l.v[k][..n],
+                    &mut l.a[k][..n],
+                    &l.target[k][..n],
+                );
+                for j in 0..n {
+                    a[j] = a[j] + stiffness * (t[j] - p[j]) - damping * v[j];
+                }
+            }
+            euler(l, n, dt);
+            collide(env.colliders, l, n, false);
+        }
     }
 }
 
@@ -72,15 +508,14 @@ pub(super) fn steered_step(
     step: u64,
 ) -> bool {
     let dt = ctx.dt;
-    let force = ctx.field.acceleration(*p, *v, step as f32 * dt);
+    let plan = Plan::new(key, step, dt);
     let target = key.targets[m];
-    let left = key.end_step - step;
     let steer = match (leaf, key.arrival_velocity) {
         (Some(f), _) => f,
-        (None, Some(va)) => soft_landing_acceleration(*p, *v, target, va, left, dt),
-        (None, None) => arrival_acceleration(*p, *v, target, left, dt),
+        (None, Some(va)) => soft_landing_acceleration(*p, *v, target, va, plan.left, dt),
+        (None, None) => plan.arrive(*p, *v, target),
     };
-    if left == 1 {
+    if plan.left == 1 {
         *v += steer * dt;
         if lands {
             // The plan lands on the target to float rounding; snap so
@@ -97,8 +532,8 @@ pub(super) fn steered_step(
         }
         return false;
     }
-    let s = key.scaling.physics_weight(key.progress(step));
-    *v += (r * s * force + steer) * dt;
+    let force = ctx.field.acceleration(*p, *v, plan.t);
+    *v += (r * plan.s * force + steer) * dt;
     *p += *v * dt;
     let mut touched = false;
     for c in ctx.colliders {
@@ -107,80 +542,209 @@ pub(super) fn steered_step(
     touched
 }
 
-/// One semi-implicit Euler step of one particle.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn step_particle(
-    p: &mut Vec3,
-    v: &mut Vec3,
-    acc: &mut PathAcc,
-    ctl: Control,
-    step: u64,
-    dt: f32,
-    field: &ForceField,
-    colliders: &[Collider],
-    keys: &[Key],
-) {
-    if ctl.key == DORMANT {
-        return;
-    }
-    if ctl.key == NONE {
-        let force = field.acceleration(*p, *v, step as f32 * dt);
-        *v += force * dt;
-        *p += *v * dt;
-        for c in colliders {
-            c.resolve(p, v);
+#[cfg(test)]
+mod tests {
+    use super::super::{SimSpec, Timing, FREE};
+    use super::*;
+    use crate::colliders::ColliderShape;
+    use crate::forces::Force;
+    use crate::keyframe::{Assignment, PositionKeyframe, Scaling, Targets};
+    use crate::particles::Particles;
+    use crate::plausibility::velocity_change;
+    use glam::Vec4;
+
+    /// 700 particles: a keyframe over 0..400 (whole blocks), a soft-landing
+    /// keyframe over every other particle of 400..700 (blocks of one), the
+    /// rest free; a floor collider; steps run past the end into the hold.
+    fn spec(forces: Vec<Force>, hold: Hold) -> SimSpec {
+        let n = 700;
+        let mut particles = Particles::with_capacity(n);
+        for i in 0..n {
+            let x = i as f32 * 0.618;
+            let p = Vec3::new(x.sin(), 0.2 + (1.3 * x).cos().abs(), (0.7 * x).sin());
+            particles.push(p, Vec3::new(0.3, -1.0, x.cos()), Vec4::ONE, 0.01, 0);
         }
-        return;
+        let points = |k: usize| -> Vec<Vec3> {
+            (0..k)
+                .map(|j| Vec3::new(j as f32 * 0.01 - 1.0, 0.5, 0.1))
+                .collect()
+        };
+        let kf = |members: Vec<u32>, arrival: Option<Vec3>| PositionKeyframe {
+            label: "k".into(),
+            targets: Targets::Points {
+                points: points(members.len()),
+                colors: None,
+                assignment: Assignment::InOrder,
+            },
+            members,
+            start: 0.0,
+            end: 0.5,
+            hold: 1.0,
+            hold_mode: hold,
+            scaling: Scaling::Smooth,
+            randomness: 0.7,
+            arrival_velocity: arrival,
+            ..PositionKeyframe::default()
+        };
+        SimSpec {
+            seed: 3,
+            timing: Timing {
+                fps: 24.0,
+                substeps: 2,
+                frames: 40,
+            },
+            particles,
+            groups: vec!["g".into()],
+            forces,
+            colliders: vec![Collider {
+                shape: ColliderShape::Plane {
+                    point: Vec3::ZERO,
+                    normal: Vec3::Y,
+                },
+                bounce: 0.3,
+                friction: 0.2,
+            }],
+            position_keyframes: vec![
+                kf((0..400).collect(), None),
+                kf((400..700).step_by(2).collect(), Some(Vec3::Y)),
+            ],
+            density_keyframes: vec![],
+            attribute_keyframes: vec![],
+        }
     }
-    let key = &keys[ctl.key as usize];
-    let m = ctl.member as usize;
-    if step < key.end_step {
+
+    /// The scalar reference: what the solver did one particle at a time
+    /// before the lane kernel, through `steered_step`.
+    fn reference(sim: &Simulation, p: &mut [Vec3], v: &mut [Vec3], acc: &mut [PathAcc], step: u64) {
         let ctx = PathContext {
             seed: 0,
-            dt,
-            field,
-            colliders,
+            dt: sim.dt,
+            field: &sim.field,
+            colliders: &sim.colliders,
         };
-        let before = *v;
-        let touched = steered_step(
-            &ctx,
-            key,
-            m,
-            key.r[m],
-            key.leaf_steer(m),
-            key.snaps(m),
-            p,
-            v,
-            step,
-        );
-        if key.measure {
-            acc.touched |= touched as u32;
+        let dt = sim.dt;
+        for i in 0..p.len() {
+            let (p, v) = (&mut p[i], &mut v[i]);
+            let c = sim.control[i];
+            if c.key == NONE {
+                *v += sim.field.acceleration(*p, *v, step as f32 * dt) * dt;
+                *p += *v * dt;
+                for c in &sim.colliders {
+                    c.resolve(p, v);
+                }
+                continue;
+            }
+            let key = &sim.keys[c.key as usize];
+            let m = c.member as usize;
+            if step >= key.end_step {
+                match key.hold_mode {
+                    Hold::Pin => (*p, *v) = (key.targets[m], Vec3::ZERO),
+                    Hold::Spring { stiffness, damping } => {
+                        let a = sim.field.acceleration(*p, *v, step as f32 * dt)
+                            + stiffness * (key.targets[m] - *p)
+                            - damping * *v;
+                        *v += a * dt;
+                        *p += *v * dt;
+                        for c in &sim.colliders {
+                            c.resolve(p, v);
+                        }
+                    }
+                }
+                continue;
+            }
+            let before = *v;
+            let touched = steered_step(
+                &ctx,
+                key,
+                m,
+                key.r[m],
+                key.leaf_steer(m),
+                key.snaps(m),
+                p,
+                v,
+                step,
+            );
+            let a = &mut acc[i];
+            a.touched |= touched as u32;
             if let Some(x) = velocity_change(before, *v) {
-                acc.dv += x;
-                acc.rated += 1;
-            }
-            if let Some(morph) = &key.morph {
-                let d = morph.distance_outside(*p, key.scaling.ease(key.progress(step)));
-                acc.sq += d * d;
+                a.dv += x;
+                a.rated += 1;
             }
         }
-        return;
     }
-    let target = key.targets[m];
-    let a = match key.hold_mode {
-        Hold::Pin => {
-            *p = target;
-            *v = Vec3::ZERO;
-            return;
+
+    fn lanes_match_scalar(forces: Vec<Force>, hold: Hold) {
+        let mut sim = Simulation::new(spec(forces, hold)).expect("valid spec");
+        for key in &mut sim.keys {
+            key.measure = true;
         }
-        Hold::Spring { stiffness, damping } => {
-            field.acceleration(*p, *v, step as f32 * dt) + stiffness * (target - *p) - damping * *v
+        let (mut p, mut v) = (
+            sim.particles.position.clone(),
+            sim.particles.velocity.clone(),
+        );
+        let mut acc = sim.acc.clone();
+        let end = sim.keys[0].end_step;
+        assert!(sim.control.iter().any(|c| c.key == NONE));
+        // Uneven stretches, one ending on the last steered step, two in the hold.
+        for (from, to) in [(0, 3), (3, end), (end, end + 1), (end + 1, end + 5)] {
+            sim.integrate(from, to);
+            for step in from..to {
+                reference(&sim, &mut p, &mut v, &mut acc, step);
+            }
         }
-    };
-    *v += a * dt;
-    *p += *v * dt;
-    for c in colliders {
-        c.resolve(p, v);
+        let bits = |x: &[Vec3]| -> Vec<[u32; 3]> {
+            x.iter()
+                .map(|q| [q.x.to_bits(), q.y.to_bits(), q.z.to_bits()])
+                .collect()
+        };
+        assert_eq!(bits(&sim.particles.position), bits(&p));
+        assert_eq!(bits(&sim.particles.velocity), bits(&v));
+        assert_eq!(sim.acc, acc);
+        assert!(acc.iter().any(|a| a.rated > 0 && a.dv > 0.0));
+        // Members of the first keyframe landed and are pinned or springing.
+        let k0 = &sim.keys[0];
+        assert!((p[7] - k0.targets[7]).length() < 0.5, "{}", p[7]);
+        assert_ne!(sim.control[402].key, FREE.key);
+    }
+
+    #[test]
+    fn lanes_match_scalar_steps_with_a_linear_field() {
+        lanes_match_scalar(
+            vec![
+                Force::Gravity {
+                    acceleration: Vec3::new(0.0, -9.81, 0.0),
+                },
+                Force::Drag {
+                    linear: 0.5,
+                    quadratic: 0.0,
+                },
+            ],
+            Hold::Pin,
+        );
+    }
+
+    #[test]
+    fn lanes_match_scalar_steps_with_turbulence_and_quadratic_drag() {
+        lanes_match_scalar(
+            vec![
+                Force::Gravity {
+                    acceleration: Vec3::new(0.0, -9.81, 0.0),
+                },
+                Force::Drag {
+                    linear: 0.2,
+                    quadratic: 0.3,
+                },
+                Force::Turbulence {
+                    amplitude: 3.0,
+                    frequency: 1.5,
+                    evolution: 0.5,
+                    seed: 11,
+                },
+            ],
+            Hold::Spring {
+                stiffness: 20.0,
+                damping: 2.0,
+            },
+        );
     }
 }
