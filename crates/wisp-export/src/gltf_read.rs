@@ -18,6 +18,22 @@ pub(crate) struct Loaded {
 /// Parses `bytes` (the content of `path`, a .glb or .gltf) and resolves its
 /// buffers: the GLB `BIN` chunk, `data:` URIs and files next to `path`.
 pub(crate) fn load(path: &Path, bytes: &[u8]) -> Result<Loaded, ExportError> {
+    // The gltf crate subtracts the 12-byte header from the declared length
+    // unchecked (a panic with overflow checks on; found by fuzzing).
+    if let Some(len) = bytes
+        .strip_prefix(b"glTF")
+        .and_then(|rest| rest.get(4..8))
+        .and_then(|b| <[u8; 4]>::try_from(b).ok())
+        .map(u32::from_le_bytes)
+        .filter(|len| *len < 12)
+    {
+        return Err(ExportError::malformed(
+            path,
+            format!(
+                "the GLB header declares a length of {len} bytes, less than the 12-byte header"
+            ),
+        ));
+    }
     let gltf = gltf::Gltf::from_slice(bytes)
         .map_err(|e| ExportError::malformed(path, format!("not a valid glTF file: {e}")))?;
     let base = path.parent().map(|p| {

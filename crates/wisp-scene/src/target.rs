@@ -400,6 +400,10 @@ impl Target {
             path: path.to_path_buf(),
             message,
         };
+        wisp_shapes::check_glb_header(bytes).map_err(|e| TargetError::File {
+            path: path.to_path_buf(),
+            source: ShapeError::Mesh(format!("glTF: {e}")),
+        })?;
         let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| TargetError::File {
             path: path.to_path_buf(),
             source: ShapeError::Mesh(format!("glTF: {e}")),

@@ -149,6 +149,7 @@ impl TriMesh {
         bytes: &[u8],
         mut resolve: impl FnMut(&str) -> Option<Vec<u8>>,
     ) -> Result<TriMesh, ShapeError> {
+        check_glb_header(bytes).map_err(|e| mesh_err(format!("glTF: {e}")))?;
         let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| mesh_err(format!("glTF: {e}")))?;
         let mut buffers: Vec<Vec<u8>> = Vec::new();
         for b in gltf.buffers() {
@@ -905,4 +906,23 @@ impl wisp_core::colliders::SolidSdf for MeshShape {
         };
         (if inside { -d as f32 } else { d as f32 }, n.as_vec3())
     }
+}
+
+/// Refuse a GLB whose header declares a total length shorter than the
+/// 12-byte header itself: the gltf crate subtracts 12 from it unchecked
+/// (a panic with overflow checks on; found by the `gltf_mesh` fuzz target).
+pub fn check_glb_header(bytes: &[u8]) -> Result<(), String> {
+    if let Some(len) = bytes
+        .strip_prefix(b"glTF")
+        .and_then(|rest| rest.get(4..8))
+        .and_then(|b| <[u8; 4]>::try_from(b).ok())
+        .map(u32::from_le_bytes)
+    {
+        if len < 12 {
+            return Err(format!(
+                "the GLB header declares a length of {len} bytes, less than the 12-byte header"
+            ));
+        }
+    }
+    Ok(())
 }

@@ -1,0 +1,44 @@
+//! Inputs found by the fuzz targets of `fuzz/` (scripts/fuzz.sh), each named
+//! after the crash it caused; the files live in `tests/fuzz_regressions/`.
+
+use std::path::{Path, PathBuf};
+
+fn input(name: &str) -> Vec<u8> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/fuzz_regressions")
+        .join(name);
+    std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+fn write(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, bytes).expect("write the input");
+    p
+}
+
+/// `cache_frame` fuzz target: a GLB header declaring a total length below 12
+/// made the gltf crate subtract with overflow (a panic in builds with overflow
+/// checks). Every glTF reader of this crate now refuses it, naming the file.
+#[test]
+fn fuzz_glb_header_length_underflow() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let crash = input("glb_header_length_underflow.bin");
+    let mut v2 = b"glTF".to_vec();
+    v2.extend(2u32.to_le_bytes());
+    v2.extend(0u32.to_le_bytes());
+    v2.extend(b"JSON");
+    for (name, bytes) in [("crash.glb", crash), ("v2.glb", v2)] {
+        let path = write(tmp.path(), name, &bytes);
+        for e in [
+            wisp_export::read_glb_frame(&path)
+                .expect_err("refused")
+                .to_string(),
+            wisp_export::read_points(&path)
+                .expect_err("refused")
+                .to_string(),
+        ] {
+            assert!(e.contains(name), "{e}");
+            assert!(e.contains("less than the 12-byte header"), "{e}");
+        }
+    }
+}

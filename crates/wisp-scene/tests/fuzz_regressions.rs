@@ -1,0 +1,25 @@
+//! Inputs found by the fuzz targets of `fuzz/` (scripts/fuzz.sh), each named
+//! after the crash it caused; the files live in `tests/fuzz_regressions/`.
+
+use std::path::Path;
+use wisp_scene::target::Target;
+
+fn input(name: &str) -> Vec<u8> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/fuzz_regressions")
+        .join(name);
+    std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// A saved target whose GLB header declares a length below 12 made the gltf
+/// crate subtract with overflow before the `wisp_target` extras were read.
+#[test]
+fn fuzz_glb_header_length_underflow() {
+    let bytes = input("glb_header_length_underflow.bin");
+    let e = Target::from_glb(&bytes, Path::new("t.glb"), |_| None)
+        .err()
+        .expect("refused");
+    let msg = e.to_string();
+    assert!(msg.contains("t.glb"), "{msg}");
+    assert!(msg.contains("less than the 12-byte header"), "{msg}");
+}
