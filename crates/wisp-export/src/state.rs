@@ -214,7 +214,12 @@ mod tests {
         assert_eq!(files[0].bytes, (HEADER + 2 * PER_PARTICLE) as u64);
         let mut back = StateFrame::default();
         append_state_frame(&files[0].path, &mut back).unwrap();
-        assert_eq!(back.frame(), frame);
+        assert_eq!((back.number, back.time), (7, 0.25));
+        assert_eq!(back.position, position);
+        assert_eq!(back.velocity, velocity);
+        assert_eq!(back.color, color);
+        assert_eq!(back.radius, [0.01, 0.02]);
+        assert_eq!(back.age, [0.5, 0.75]);
         // Appending a second file concatenates.
         append_state_frame(&files[0].path, &mut back).unwrap();
         assert_eq!(back.id, vec![3, u32::MAX, 3, u32::MAX]);
