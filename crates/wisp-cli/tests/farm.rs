@@ -312,6 +312,16 @@ fn picture_stats(png: &Path) -> (f64, f64) {
     (differs, var)
 }
 
+/// A Slurm client command against the test cluster; must succeed.
+fn slurm(cluster: &Cluster, tool: &str, args: &[&str]) {
+    let o = Command::new(tool)
+        .args(args)
+        .env("SLURM_CONF", &cluster.conf)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{tool} {args:?}: {}", stderr(&o));
+}
+
 fn is_root() -> bool {
     Command::new("id")
         .arg("-u")
@@ -498,6 +508,59 @@ fn slurm_end_to_end_shards_merge_render_fail_and_retry() {
     }
     let o = wisp(&["farm", "retry", p(&w2)], &cluster.env());
     assert!(stdout(&o).contains("nothing to retry"), "{}", stdout(&o));
+
+    // 4. A shard killed before it recorded anything (here: cancelled while
+    // held, so no race with the scheduler). Status calls it lost, the merge
+    // is cancelled; retry reruns only that shard.
+    let w3 = tmp.path().join("w3");
+    let o = wisp(
+        &[
+            "farm",
+            p(&s),
+            "--shards",
+            "3",
+            "--format",
+            "glb,pov",
+            "--workdir",
+            p(&w3),
+            "--sbatch-arg=--hold",
+        ],
+        &cluster.env(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let plan: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(w3.join("farm.json")).unwrap()).unwrap();
+    let shards_job = plan["submissions"][0]["shards"]["job"].as_str().unwrap();
+    let merge_job = plan["submissions"][0]["merge"]["job"].as_str().unwrap();
+    let st = status_json(&w3, &cluster);
+    assert_eq!(st["state"], "running");
+    assert!(
+        st["shards"][0]["reason"].as_str().unwrap().contains("Held"),
+        "{st:#}"
+    );
+    slurm(&cluster, "scancel", &[&format!("{shards_job}_1")]);
+    slurm(&cluster, "scontrol", &["release", shards_job, merge_job]);
+    let st = wait(&w3, &cluster);
+    assert_eq!(st["state"], "failed", "{st:#}");
+    assert_eq!(st["shards"][1]["state"], "lost", "{st:#}");
+    assert_eq!(st["shards"][0]["state"], "done");
+    assert_eq!(st["merge"]["state"], "not_run", "{st:#}");
+    assert!(!w3.join("cache").exists());
+    let o = wisp(&["farm", "retry", p(&w3)], &cluster.env());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let plan: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(w3.join("farm.json")).unwrap()).unwrap();
+    let retry = &plan["submissions"][1];
+    assert_eq!(retry["shards"]["tasks"], serde_json::json!([1]));
+    // The scripts still say --hold: release the retry as well.
+    let ids = [
+        retry["shards"]["job"].as_str().unwrap(),
+        retry["merge"]["job"].as_str().unwrap(),
+    ];
+    slurm(&cluster, "scontrol", &["release", ids[0], ids[1]]);
+    let st = wait(&w3, &cluster);
+    assert_eq!(st["state"], "complete", "{st:#}");
+    assert_same_cache(&w3.join("cache"), &local);
 
     // The daemons the test started are gone after the cluster stops.
     let pids: Vec<String> = ["slurmctld", "slurmd", "munged"]
