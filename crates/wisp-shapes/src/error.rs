@@ -12,6 +12,14 @@ pub enum ShapeError {
         /// Which value, e.g. "polygon ring 0, point 3".
         what: String,
     },
+    /// A coordinate or size is beyond [`crate::MAX_COORDINATE`] in magnitude.
+    #[error("{what} reaches {value:e} m, beyond the ±1e12 m shapes can be computed with in f32")]
+    TooLarge {
+        /// Which value, e.g. "mesh vertices".
+        what: String,
+        /// Its magnitude, m.
+        value: f64,
+    },
     /// A parameter is out of its valid range.
     #[error("{what} must be {expected} (got {got})")]
     InvalidParameter {

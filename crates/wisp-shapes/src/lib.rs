@@ -199,22 +199,42 @@ impl<T: Shape + ?Sized> Shape for Arc<T> {
 
 /// Check that a parameter is finite, naming it in the error.
 pub(crate) fn finite(what: &str, v: f32) -> Result<f32, ShapeError> {
-    if v.is_finite() {
-        Ok(v)
-    } else {
+    if !v.is_finite() {
         Err(ShapeError::NotFinite {
             what: what.to_string(),
         })
+    } else if v.abs() > MAX_COORDINATE {
+        Err(ShapeError::TooLarge {
+            what: what.to_string(),
+            value: v as f64,
+        })
+    } else {
+        Ok(v)
     }
+}
+
+/// Largest magnitude of a coordinate or size, m. Beyond it areas and volumes
+/// (and squared distances) overflow f32, so shapes would report infinite
+/// measures and sampling would produce NaN; 1e12 m is ~7 times the Earth–Sun
+/// distance.
+pub const MAX_COORDINATE: f32 = 1e12;
+
+/// Errors unless every coordinate of the box `lo..hi` is within [`MAX_COORDINATE`].
+pub(crate) fn within_range(what: &str, lo: glam::DVec3, hi: glam::DVec3) -> Result<(), ShapeError> {
+    let m = lo.abs().max(hi.abs()).max_element();
+    if m > MAX_COORDINATE as f64 {
+        return Err(ShapeError::TooLarge {
+            what: what.to_string(),
+            value: m,
+        });
+    }
+    Ok(())
 }
 
 /// Check that a vector is finite, naming it in the error.
 pub(crate) fn finite3(what: &str, v: Vec3) -> Result<Vec3, ShapeError> {
-    if v.is_finite() {
-        Ok(v)
-    } else {
-        Err(ShapeError::NotFinite {
-            what: what.to_string(),
-        })
+    for x in v.to_array() {
+        finite(what, x)?;
     }
+    Ok(v)
 }

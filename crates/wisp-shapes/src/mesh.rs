@@ -444,6 +444,7 @@ impl MeshShape {
             }
         }
         let bounds = Aabb::from_points(&pos);
+        crate::within_range("the mesh's vertices", bounds.min, bounds.max)?;
         let diag = (bounds.max - bounds.min).length();
         let scale = diag
             .max(bounds.min.abs().max_element())

@@ -407,6 +407,9 @@ impl PlanarShape {
             (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)),
             |(lo, hi), e| (lo.min(e[0]).min(e[1]), hi.max(e[0]).max(e[1])),
         );
+        if !triangles.is_empty() {
+            crate::within_range(what, lo.extend(0.0), hi.extend(0.0))?;
+        }
         let extent = (hi - lo).max_element();
         // Zero area, or slivers below f64 noise relative to the extent.
         if triangles.is_empty() || acc <= extent * extent * 1e-12 {

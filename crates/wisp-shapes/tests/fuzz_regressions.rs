@@ -28,3 +28,38 @@ fn fuzz_glb_header_length_underflow() {
     let e = TriMesh::from_gltf(&ok_header, |_| None).expect_err("no JSON chunk");
     assert!(!e.to_string().contains("12-byte header"), "{e}");
 }
+
+/// `gltf_mesh` fuzz target: a mesh with finite but huge vertices (mutated
+/// bytes of samples/assets/ball.glb) had an infinite area in f32, so its
+/// `measure()` was inf and sampling weights broke. Coordinates and sizes
+/// beyond ±1e12 m are now an error for every shape.
+#[test]
+fn fuzz_gltf_mesh_huge_vertices_infinite_measure() {
+    use wisp_shapes::{Cuboid, Fill, MeshShape, PlanarShape, Shape, ShapeError, Sphere, Vec3};
+    let mesh = TriMesh::from_gltf(&input("gltf_mesh_infinite_measure.glb"), |_| None)
+        .expect("the file parses");
+    let mut too_large = 0;
+    for fill in [Fill::Surface, Fill::Volume] {
+        match MeshShape::new(&mesh, fill) {
+            Ok(s) => assert!(s.measure().is_finite(), "{fill:?}: measure {}", s.measure()),
+            Err(ShapeError::TooLarge { value, .. }) => {
+                assert!(value > 1e12, "{value}");
+                too_large += 1;
+            }
+            Err(_) => {}
+        }
+    }
+    assert!(too_large > 0, "the huge mesh was not refused as too large");
+
+    let big = 1e30f32;
+    let e = Sphere::new(Vec3::ZERO, big)
+        .err()
+        .expect("huge radius refused");
+    assert!(e.to_string().contains("sphere radius"), "{e}");
+    assert!(Cuboid::new(Vec3::ZERO, Vec3::splat(big)).is_err());
+    let tri = [[0.0, 0.0], [big, 0.0], [0.0, big]].map(|p| glam::Vec2::from_array(p));
+    assert!(PlanarShape::polygon(&tri, &[], Vec3::ZERO, 0.0).is_err());
+    // At the limit everything is still finite.
+    let s = Sphere::new(Vec3::ZERO, 1e12).expect("at the limit");
+    assert!(s.measure().is_finite());
+}
