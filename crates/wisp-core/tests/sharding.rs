@@ -1,0 +1,198 @@
+//! Sharding is exact: the shards of a run, concatenated in shard order,
+//! give the whole run's frames bit for bit, and their merged statistics
+//! equal the whole run's — for any seed and shard count, with the couplings
+//! that make it hard: a density keyframe (members chosen among all
+//! candidates, kd-tree leaves steering shared centres of mass), a later
+//! `nearest` assignment made from positions after the density keyframe,
+//! plausibility testing and turbulence.
+
+use proptest::prelude::*;
+use wisp_core::sink::{Frame, FrameSink, SinkError};
+use wisp_core::*;
+
+/// Every attribute of every frame, as bits.
+#[derive(Default)]
+struct Record {
+    frames: Vec<Vec<u32>>,
+}
+
+impl FrameSink for Record {
+    fn write_frame(&mut self, f: &Frame<'_>) -> Result<(), SinkError> {
+        let mut bits = vec![f.number, f.time.to_bits()];
+        for i in 0..f.len() {
+            let p = f.position[i];
+            let v = f.velocity[i];
+            let c = f.color[i];
+            bits.extend([p.x, p.y, p.z, v.x, v.y, v.z, c.x, c.y, c.z, c.w].map(f32::to_bits));
+            bits.extend([f.radius[i].to_bits(), f.id[i], f.age[i].to_bits()]);
+        }
+        self.frames.push(bits);
+        Ok(())
+    }
+}
+
+const FPS: f32 = 24.0;
+
+fn spec(seed: u64, n: usize, refine: Refine, plausibility: bool) -> SimSpec {
+    let mut particles = Particles::with_capacity(n);
+    let ball = Ball {
+        center: Vec3::ZERO,
+        radius: 1.0,
+    };
+    for q in ball.sample(n, seed) {
+        particles.push(q, Vec3::ZERO, Vec4::ONE, 0.01, 0);
+    }
+    let region = |x: f32| {
+        RegionRef::new(Ball {
+            center: Vec3::new(x, 0.0, 0.0),
+            radius: 0.5,
+        })
+    };
+    let pl = plausibility.then(|| Plausibility {
+        attempts: 3,
+        lookahead: 4,
+        ..Plausibility::default()
+    });
+    let points: Vec<Vec3> = (0..n)
+        .map(|i| Vec3::new(i as f32 * 0.01, 2.0, (i % 7) as f32 * 0.1))
+        .collect();
+    SimSpec {
+        seed,
+        timing: Timing {
+            fps: FPS,
+            substeps: 2,
+            frames: 22,
+        },
+        particles,
+        groups: vec!["g".into()],
+        forces: vec![
+            Force::Gravity {
+                acceleration: Vec3::new(0.0, -9.81, 0.0),
+            },
+            Force::Turbulence {
+                amplitude: 8.0,
+                frequency: 1.3,
+                evolution: 0.5,
+                seed: seed as u32,
+            },
+        ],
+        colliders: vec![],
+        position_keyframes: vec![PositionKeyframe {
+            label: "later nearest".into(),
+            // Every other particle: members of both keyframes and of one only.
+            members: (0..n as u32).step_by(2).collect(),
+            targets: Targets::Points {
+                points,
+                colors: None,
+                assignment: Assignment::Nearest,
+            },
+            start: 12.0 / FPS,
+            end: 18.0 / FPS,
+            plausibility: pl,
+            ..PositionKeyframe::default()
+        }],
+        density_keyframes: vec![DensityKeyframe {
+            label: "split".into(),
+            candidates: (0..n as u32).collect(),
+            source: RegionRef::new(Ball {
+                center: Vec3::ZERO,
+                radius: 4.0,
+            }),
+            targets: vec![
+                DensityTarget {
+                    region: region(-2.0),
+                    count: (n / 3) as u32,
+                },
+                DensityTarget {
+                    region: region(2.0),
+                    count: (n / 3) as u32,
+                },
+            ],
+            refine,
+            start: 2.0 / FPS,
+            end: 10.0 / FPS,
+            hold: 1.0 / FPS,
+            hold_mode: Hold::Pin,
+            scaling: Scaling::Linear,
+            randomness: 0.3,
+            plausibility: pl,
+            priority: 1,
+        }],
+        attribute_keyframes: vec![],
+    }
+}
+
+fn run(spec: SimSpec, shard: Option<(u32, u32)>) -> (Record, Vec<KeyframeStats>) {
+    let mut sim = Simulation::new(spec).expect("valid spec");
+    if let Some((i, n)) = shard {
+        sim.shard(i, n).expect("a valid shard");
+    }
+    let mut rec = Record::default();
+    sim.run(&mut rec, &mut |_, _| {}).expect("runs");
+    (rec, sim.stats())
+}
+
+fn refine_strategy() -> impl Strategy<Value = Refine> {
+    prop_oneof![
+        Just(Refine::None),
+        Just(Refine::Random),
+        (1u32..4).prop_map(|leaf| Refine::Tree {
+            schedule: RefineSchedule::Linear,
+            leaf,
+        }),
+        Just(Refine::Tree {
+            schedule: RefineSchedule::Late,
+            leaf: 1,
+        }),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 12, ..ProptestConfig::default() })]
+
+    #[test]
+    fn shards_concatenate_to_the_whole_run(
+        seed in any::<u64>(),
+        count in prop::sample::select(vec![1u32, 2, 3, 7]),
+        n in 40usize..160,
+        refine in refine_strategy(),
+        plausibility in any::<bool>(),
+    ) {
+        let (whole, whole_stats) = run(spec(seed, n, refine, plausibility), None);
+        let mut frames = vec![Vec::<u32>::new(); whole.frames.len()];
+        let mut parts: Vec<Vec<KeyframeStats>> = Vec::new();
+        for i in 0..count {
+            let (rec, stats) = run(spec(seed, n, refine, plausibility), Some((i, count)));
+            prop_assert_eq!(rec.frames.len(), whole.frames.len());
+            for (f, bits) in rec.frames.into_iter().enumerate() {
+                if frames[f].is_empty() {
+                    frames[f] = bits;
+                } else {
+                    prop_assert_eq!(&frames[f][..2], &bits[..2]);
+                    frames[f].extend_from_slice(&bits[2..]);
+                }
+            }
+            parts.push(stats);
+        }
+        for (f, (got, want)) in frames.iter().zip(&whole.frames).enumerate() {
+            prop_assert!(got == want, "frame {} differs", f + 1);
+        }
+        for (k, want) in whole_stats.iter().enumerate() {
+            let of_k: Vec<KeyframeStats> = parts.iter().map(|p| p[k].clone()).collect();
+            let merged = KeyframeStats::merge(&of_k).expect("same keyframe");
+            prop_assert_eq!(&merged, want);
+        }
+        // The statistics are real: the density keyframe landed its counts.
+        let d = whole_stats[1].density.as_ref().expect("density stats");
+        prop_assert_eq!(d.region_counts.clone(), vec![(n / 3) as u64; 2]);
+    }
+}
+
+#[test]
+fn a_shard_that_does_not_exist_is_refused() {
+    let mut sim = Simulation::new(spec(1, 10, Refine::None, false)).unwrap();
+    assert!(sim.shard(3, 3).is_err());
+    assert!(sim.shard(0, 0).is_err());
+    assert!(sim.shard(2, 3).is_ok());
+    assert_eq!(sim.owned(), 6..10);
+}
