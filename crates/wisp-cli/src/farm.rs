@@ -1003,10 +1003,21 @@ fn task_state(
 }
 
 /// Reads farm.json, the status files, the logs and squeue.
-fn report(workdir: &Path) -> Result<(Plan, Report), CliError> {
+/// With `need_queue` false (status), an unreachable queue is a warning:
+/// the exit codes in the work folder still tell what finished.
+fn report(workdir: &Path, need_queue: bool) -> Result<(Plan, Report), CliError> {
     let workdir = absolute(workdir)?;
     let plan = read_plan(&workdir)?;
-    let live = live_jobs(&plan)?;
+    let live = match live_jobs(&plan) {
+        Ok(live) => live,
+        Err(e) if !need_queue => {
+            eprintln!(
+                "wisp: {e}; without the queue, tasks with no recorded exit code show as lost though they may still be queued"
+            );
+            Vec::new()
+        }
+        Err(e) => return Err(e),
+    };
     let logs = plan.workdir.join("logs");
 
     let with_log = |mut r: TaskReport| {
@@ -1165,7 +1176,7 @@ fn print_task(label: &str, r: &TaskReport) {
 
 /// `wisp farm status WORKDIR`.
 fn status(workdir: &Path, json: bool) -> Result<(), CliError> {
-    let (plan, r) = report(workdir)?;
+    let (plan, r) = report(workdir, false)?;
     if json {
         let text = serde_json::to_string_pretty(&r)
             .map_err(|e| CliError::internal(format!("serialising the status: {e}")))?;
@@ -1200,7 +1211,7 @@ fn status(workdir: &Path, json: bool) -> Result<(), CliError> {
 
 /// `wisp farm retry WORKDIR`: only what did not finish, in dependency order.
 fn retry(workdir: &Path, dry_run: bool) -> Result<(), CliError> {
-    let (mut plan, r) = report(workdir)?;
+    let (mut plan, r) = report(workdir, true)?;
     let queued: Vec<String> = r
         .shards
         .iter()

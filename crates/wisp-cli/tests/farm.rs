@@ -184,6 +184,160 @@ fn bad_requests_are_one_line_and_exit_2() {
     assert!(!work.join("farm.json").exists());
 }
 
+fn write_tool(path: &Path, script: &str) {
+    std::fs::write(path, script).unwrap();
+    let o = Command::new("chmod").arg("+x").arg(path).status().unwrap();
+    assert!(o.success());
+}
+
+/// Status and retry read exit codes, logs and the queue. Here sbatch and
+/// squeue are stand-ins that log their arguments and print what a
+/// cluster would, so every branch runs without Slurm.
+#[test]
+fn status_and_retry_from_exit_codes_and_the_queue() {
+    let tmp = tempfile::tempdir().unwrap();
+    let bin = tmp.path().join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    let calls = tmp.path().join("sbatch.calls");
+    let counter = tmp.path().join("next_id");
+    write_tool(
+        &bin.join("sbatch"),
+        &format!(
+            "#!/bin/sh\nn=$(/bin/cat {c} 2>/dev/null || echo 100)\nn=$((n + 1))\necho $n > {c}\necho \"$*\" >> {calls}\necho \"$n;cluster\"\n",
+            c = counter.display(),
+            calls = calls.display()
+        ),
+    );
+    // Only the stand-ins on PATH (they call tools by absolute path), so an
+    // installed Slurm cannot answer in their place.
+    let env = [("PATH", p(&bin))];
+    let work = tmp.path().join("w");
+    let o = wisp(
+        &[
+            "farm",
+            p(&scene()),
+            "--shards",
+            "3",
+            "--render",
+            "povray",
+            "--frames",
+            "1..20",
+            "--workdir",
+            p(&work),
+        ],
+        &env,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let submitted = std::fs::read_to_string(&calls).unwrap();
+    let lines: Vec<&str> = submitted.lines().collect();
+    assert_eq!(lines.len(), 3, "{submitted}");
+    assert!(
+        lines[0].starts_with("--parsable --array=0-2 "),
+        "{submitted}"
+    );
+    assert!(lines[1].starts_with("--parsable --dependency=afterok:101 --kill-on-invalid-dep=yes "));
+    assert!(lines[2].starts_with("--parsable --array=0-1 --dependency=afterok:102 "));
+    let out = stdout(&o);
+    assert!(
+        out.contains("shards  job 101 ") && out.contains("render  job 103 "),
+        "{out}"
+    );
+    // Submitting into the same folder again is refused.
+    let again = wisp(
+        &["farm", p(&scene()), "--shards", "3", "--workdir", p(&work)],
+        &env,
+    );
+    assert_user_error(&again, "already holds a farm submission");
+
+    // Shard 0 succeeded, shard 1 failed with a message, shard 2 vanished.
+    std::fs::write(work.join("status/shard-0.exit"), "0\n").unwrap();
+    std::fs::write(work.join("status/shard-1.exit"), "1\n").unwrap();
+    std::fs::write(
+        work.join("logs/shard-1-job101.log"),
+        "wisp farm: start\nwisp: disk quota exceeded\nwisp farm: exit 1\n",
+    )
+    .unwrap();
+
+    // No squeue: status still reads the folder, with a warning; retry refuses.
+    let o = wisp(&["farm", "status", p(&work), "--json"], &env);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("squeue not found"), "{}", stderr(&o));
+    let st: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(st["state"], "failed");
+    assert_eq!(st["shards"][0]["state"], "done");
+    assert_eq!(st["shards"][1]["exit"], 1);
+    assert_eq!(
+        st["shards"][1]["last_log_line"],
+        "wisp: disk quota exceeded"
+    );
+    assert_eq!(st["shards"][2]["state"], "lost");
+    assert_eq!(st["merge"]["because"], "shard 1, 2 did not succeed");
+    assert_eq!(st["render"][1]["frames"], serde_json::json!([11, 20]));
+    assert_user_error(
+        &wisp(&["farm", "retry", p(&work)], &env),
+        "squeue not found",
+    );
+
+    // Shard 2 still running: status says so, retry waits.
+    let queue = tmp.path().join("queue");
+    write_tool(
+        &bin.join("squeue"),
+        &format!("#!/bin/sh\n/bin/cat {}\n", queue.display()),
+    );
+    std::fs::write(&queue, "101_2|RUNNING|None\n102|PENDING|Dependency\n").unwrap();
+    let o = wisp(&["farm", "status", p(&work)], &env);
+    let text = stdout(&o);
+    assert!(text.contains("shard 2    running  job 101_2"), "{text}");
+    assert!(
+        text.contains("merge      pending (Dependency)  job 102"),
+        "{text}"
+    );
+    assert!(text.contains("state   running"), "{text}");
+    assert_user_error(
+        &wisp(&["farm", "retry", p(&work)], &env),
+        "still queued or running (101_2, 102)",
+    );
+
+    // Shard 2 ended without an exit code: retry reruns shards 1 and 2,
+    // the merge after them and every render task after the merge.
+    std::fs::write(&queue, "").unwrap();
+    let o = wisp(&["farm", "retry", p(&work), "--dry-run"], &env);
+    assert!(
+        stdout(&o).contains("SHARDS=$(sbatch --parsable --array=1-2 "),
+        "{}",
+        stdout(&o)
+    );
+    let o = wisp(&["farm", "retry", p(&work)], &env);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let submitted = std::fs::read_to_string(&calls).unwrap();
+    let retry: Vec<&str> = submitted.lines().skip(3).collect();
+    assert_eq!(retry.len(), 3, "{submitted}");
+    assert!(
+        retry[0].starts_with("--parsable --array=1-2 "),
+        "{submitted}"
+    );
+    assert!(retry[1].starts_with("--parsable --dependency=afterok:104 "));
+    assert!(retry[2].starts_with("--parsable --array=0-1 --dependency=afterok:105 "));
+    assert!(
+        !work.join("status/shard-1.exit").exists(),
+        "stale exit code removed"
+    );
+    assert!(work.join("status/shard-0.exit").exists(), "done shard kept");
+
+    // Everything recorded 0: complete, nothing to retry.
+    for f in ["shard-1", "shard-2", "merge", "render-0", "render-1"] {
+        std::fs::write(work.join(format!("status/{f}.exit")), "0\n").unwrap();
+    }
+    let st: serde_json::Value =
+        serde_json::from_slice(&wisp(&["farm", "status", p(&work), "--json"], &env).stdout)
+            .unwrap();
+    assert_eq!(st["state"], "complete", "{st:#}");
+    assert_eq!(st["shards"][1]["job"], "104_1", "the retry's job");
+    let o = wisp(&["farm", "retry", p(&work)], &env);
+    assert!(stdout(&o).contains("nothing to retry"));
+    assert_eq!(std::fs::read_to_string(&calls).unwrap().lines().count(), 6);
+}
+
 // ---------------------------------------------------------------- Slurm
 
 /// The private cluster; stopped on drop, also when an assertion fails.
