@@ -33,7 +33,10 @@ pub(crate) fn new_simulation(
 
 /// `wisp validate`.
 pub fn validate(scene: &Path) -> Result<(), CliError> {
-    let (loaded, spec) = load_and_build(scene)?;
+    let loaded = wisp_scene::load(scene).map_err(scene_error)?;
+    // Building emits every particle: refuse what could not fit first.
+    crate::limits::check_memory(&loaded)?;
+    let spec = loaded.build().map_err(scene_error)?;
     let n = spec.particles.len();
     let frames = spec.timing.frames;
     new_simulation(&loaded, spec)?;
@@ -108,11 +111,12 @@ pub fn run(
     out: Option<PathBuf>,
     formats: Option<Vec<String>>,
     quiet: bool,
+    force: bool,
 ) -> Result<(), CliError> {
     // Before anything is written, so a signal can never skip the clean-up.
     crate::cache::stop_cleanly_on_interrupt();
     let started = Instant::now();
-    let (loaded, spec) = load_and_build(scene)?;
+    let loaded = wisp_scene::load(scene).map_err(scene_error)?;
     let mut output = loaded.output();
     if let Some(dir) = out {
         output.dir = dir;
@@ -129,6 +133,9 @@ pub fn run(
             .map(|f| f.as_str().to_string())
             .collect(),
     };
+    // Refused up front, before emission allocates the particles.
+    crate::limits::check(&loaded, &output, &format_names, force)?;
+    let spec = loaded.build().map_err(scene_error)?;
     let particles = spec.particles.len();
     let frames = spec.timing.frames;
     let groups = group_ranges(&spec);

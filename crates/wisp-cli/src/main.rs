@@ -8,6 +8,7 @@ mod bench;
 mod cache;
 mod commands;
 mod error;
+mod limits;
 mod farm;
 mod preview;
 mod render;
@@ -60,6 +61,9 @@ enum Command {
         /// No progress output.
         #[arg(long, short)]
         quiet: bool,
+        /// Run even when the estimated memory or cache size exceeds what is available.
+        #[arg(long)]
+        force: bool,
     },
     /// Check a scene (syntax, fields, referenced files) without simulating.
     #[command(after_help = "Example:\n  wisp validate samples/drift_and_return.json")]
@@ -208,9 +212,10 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
             format,
             threads,
             quiet,
+            force,
         } => {
             set_threads(threads)?;
-            commands::run(&scene, out, format, quiet)
+            commands::run(&scene, out, format, quiet, force)
         }
         Command::Validate { scene } => commands::validate(&scene),
         Command::Schema => commands::schema(),
