@@ -88,6 +88,12 @@ struct Lanes {
     touched: [u32; LANES],
 }
 
+thread_local! {
+    /// Each thread's block scratch, made once: zeroing 20 KiB per task
+    /// would cost more than the transposition it serves.
+    static SCRATCH: std::cell::RefCell<Box<Lanes>> = std::cell::RefCell::new(Box::new(Lanes::new()));
+}
+
 impl Lanes {
     fn new() -> Self {
         let z = [[0.0; LANES]; 3];
@@ -110,17 +116,21 @@ impl Lanes {
 
 #[inline(always)]
 fn load(axes: &mut Axes, from: &[Vec3]) {
-    for (j, q) in from.iter().enumerate() {
-        axes[0][j] = q.x;
-        axes[1][j] = q.y;
-        axes[2][j] = q.z;
+    let n = from.len().min(LANES);
+    let (from, [x, y, z]) = (&from[..n], axes);
+    let (x, y, z) = (&mut x[..n], &mut y[..n], &mut z[..n]);
+    for j in 0..n {
+        (x[j], y[j], z[j]) = (from[j].x, from[j].y, from[j].z);
     }
 }
 
 #[inline(always)]
 fn store(axes: &Axes, to: &mut [Vec3]) {
-    for (j, q) in to.iter_mut().enumerate() {
-        *q = Vec3::new(axes[0][j], axes[1][j], axes[2][j]);
+    let n = to.len().min(LANES);
+    let (to, [x, y, z]) = (&mut to[..n], axes);
+    let (x, y, z) = (&x[..n], &y[..n], &z[..n]);
+    for j in 0..n {
+        to[j] = Vec3::new(x[j], y[j], z[j]);
     }
 }
 
@@ -208,39 +218,40 @@ impl Simulation {
             .zip(self.acc.par_chunks_mut(chunk))
             .zip(self.control.par_chunks(chunk))
             .for_each(|((((pos, vel), age), acc), ctl)| {
-                let mut lanes = Lanes::new();
-                // Most chunks lie under one key: then blocks are whole
-                // LANES, found without a scan (the fold vectorises).
-                let first = ctl[0].key;
-                let uniform = ctl.iter().fold(0, |x, c| x | (c.key ^ first)) == 0;
-                let mut a = 0;
-                while a < ctl.len() {
-                    // A block: consecutive particles under one key.
-                    let key = ctl[a].key;
-                    let end = (a + LANES).min(ctl.len());
-                    let b = if uniform {
-                        end
-                    } else {
-                        ctl[a..end]
-                            .iter()
-                            .position(|c| c.key != key)
-                            .map_or(end, |x| a + x)
-                    };
-                    if key != DORMANT {
-                        advance_block(
-                            &env,
-                            &mut lanes,
-                            &mut pos[a..b],
-                            &mut vel[a..b],
-                            &mut acc[a..b],
-                            &ctl[a..b],
-                            from,
-                            to,
-                        );
-                        age[a..b].iter_mut().for_each(|x| *x += elapsed);
+                SCRATCH.with_borrow_mut(|lanes| {
+                    // Most chunks lie under one key: then blocks are whole
+                    // LANES, found without a scan (the fold vectorises).
+                    let first = ctl[0].key;
+                    let uniform = ctl.iter().fold(0, |x, c| x | (c.key ^ first)) == 0;
+                    let mut a = 0;
+                    while a < ctl.len() {
+                        // A block: consecutive particles under one key.
+                        let key = ctl[a].key;
+                        let end = (a + LANES).min(ctl.len());
+                        let b = if uniform {
+                            end
+                        } else {
+                            ctl[a..end]
+                                .iter()
+                                .position(|c| c.key != key)
+                                .map_or(end, |x| a + x)
+                        };
+                        if key != DORMANT {
+                            advance_block(
+                                &env,
+                                lanes,
+                                &mut pos[a..b],
+                                &mut vel[a..b],
+                                &mut acc[a..b],
+                                &ctl[a..b],
+                                from,
+                                to,
+                            );
+                            age[a..b].iter_mut().for_each(|x| *x += elapsed);
+                        }
+                        a = b;
                     }
-                    a = b;
-                }
+                })
             });
     }
 }
@@ -292,13 +303,24 @@ fn advance_block(
         return;
     };
     let leaf = key.density.as_ref().is_some_and(|d| d.grouped());
-    for (j, c) in ctl.iter().enumerate() {
-        let m = c.member as usize;
-        set(&mut l.target, j, key.targets[m]);
-        l.r[j] = key.r.get(m).copied().unwrap_or(1.0);
-        l.lands[j] = key.snaps(m);
-        if let Some(f) = key.leaf_steer(m) {
-            set(&mut l.steer, j, f);
+    {
+        let (ctl, [tx, ty, tz]) = (&ctl[..n], &mut l.target);
+        let (tx, ty, tz, r) = (&mut tx[..n], &mut ty[..n], &mut tz[..n], &mut l.r[..n]);
+        for j in 0..n {
+            let m = ctl[j].member as usize;
+            let t = key.targets[m];
+            (tx[j], ty[j], tz[j], r[j]) = (t.x, t.y, t.z, key.r[m]);
+        }
+    }
+    if key.density.is_none() {
+        l.lands[..n].fill(true);
+    } else {
+        for (j, c) in ctl.iter().enumerate() {
+            let m = c.member as usize;
+            l.lands[j] = key.snaps(m);
+            if let Some(f) = key.leaf_steer(m) {
+                set(&mut l.steer, j, f);
+            }
         }
     }
     let measure = key.measure && from < key.end_step;
