@@ -5,7 +5,7 @@ use crate::error::CliError;
 use std::sync::atomic::{AtomicBool, Ordering};
 use wisp_core::sink::{Frame, FrameSink, SinkError};
 use wisp_core::{KeyframeStats, SimError, Timing};
-use wisp_export::{manifest::Group, Attributes, CacheWriter, ExportError, RunInfo};
+use wisp_export::{Attributes, CacheWriter, ExportError, RunInfo, manifest::Group};
 use wisp_scene::{LoadedScene, OutputSettings};
 
 fn export_error(e: &ExportError) -> CliError {
@@ -25,9 +25,18 @@ pub fn open(
     groups: &[(String, u32, u32)],
     timing: Timing,
 ) -> Result<CacheWriter, CliError> {
-    let attributes = Attributes::from_names(output.attributes.iter().map(|a| a.as_str()))
-        .map_err(|e| export_error(&e))?;
-    let run = RunInfo {
+    let attributes: Vec<&str> = output.attributes.iter().map(|a| a.as_str()).collect();
+    open_run(
+        &output.dir,
+        formats,
+        &attributes,
+        run_info(loaded, groups, timing),
+    )
+}
+
+/// What the manifest records about the run of `loaded`.
+pub fn run_info(loaded: &LoadedScene, groups: &[(String, u32, u32)], timing: Timing) -> RunInfo {
+    RunInfo {
         scene: loaded
             .file
             .file_name()
@@ -48,11 +57,22 @@ pub fn open(
             })
             .collect(),
         wisp_version: env!("CARGO_PKG_VERSION").to_string(),
-    };
+    }
+}
+
+/// A cache writer of `formats` with the attributes named `attributes` into `dir`.
+pub fn open_run(
+    dir: &std::path::Path,
+    formats: &[String],
+    attributes: &[impl AsRef<str>],
+    run: RunInfo,
+) -> Result<CacheWriter, CliError> {
+    let attributes = Attributes::from_names(attributes.iter().map(|a| a.as_ref()))
+        .map_err(|e| export_error(&e))?;
     let names: Vec<&str> = formats.iter().map(String::as_str).collect();
     // Every failure to set the cache up is about the request: an unknown or
     // disabled format, an unwritable folder, a folder that is not a cache.
-    CacheWriter::new(&output.dir, &names, attributes, run).map_err(|e| match e {
+    CacheWriter::new(dir, &names, attributes, run).map_err(|e| match e {
         ExportError::UnknownFormat { .. } => CliError::user(format!("--format: {e}")),
         _ => CliError::user(e.to_string()),
     })

@@ -1,7 +1,6 @@
 //! The subcommands. Each parses nothing itself: it calls the libraries and
 //! turns their errors into [`CliError`]s.
 
-use crate::bench;
 use crate::error::CliError;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
@@ -112,14 +111,17 @@ pub fn run(
     formats: Option<Vec<String>>,
     quiet: bool,
     force: bool,
+    shard: Option<crate::shard::ShardArg>,
 ) -> Result<(), CliError> {
     // Before anything is written, so a signal can never skip the clean-up.
     crate::cache::stop_cleanly_on_interrupt();
     let started = Instant::now();
     let loaded = wisp_scene::load(scene).map_err(scene_error)?;
     let mut output = loaded.output();
-    if let Some(dir) = out {
-        output.dir = dir;
+    match (out, shard) {
+        (Some(dir), _) => output.dir = dir,
+        (None, Some(s)) => output.dir = s.default_dir(&output.dir),
+        (None, None) => {}
     }
     let format_names: Vec<String> = match formats {
         Some(names) => names
@@ -133,15 +135,28 @@ pub fn run(
             .map(|f| f.as_str().to_string())
             .collect(),
     };
+    // A shard cache holds lossless state frames; `wisp merge` writes the
+    // formats asked for here.
+    let cache_formats = match shard {
+        Some(_) => {
+            crate::shard::check_formats(&format_names)?;
+            vec!["state".to_string()]
+        }
+        None => format_names.clone(),
+    };
     // Refused up front, before emission allocates the particles.
-    crate::limits::check(&loaded, &output, &format_names, force)?;
+    crate::limits::check(&loaded, &output, &cache_formats, force)?;
     let spec = loaded.build().map_err(scene_error)?;
     let particles = spec.particles.len();
     let frames = spec.timing.frames;
     let groups = group_ranges(&spec);
     let timing = spec.timing;
     let mut sim = new_simulation(&loaded, spec)?;
-    let mut writer = crate::cache::open(&loaded, &output, &format_names, &groups, timing)?;
+    if let Some(s) = shard {
+        sim.shard(s.index, s.count)
+            .map_err(|e| CliError::user(format!("--shard: {e}")))?;
+    }
+    let mut writer = crate::cache::open(&loaded, &output, &cache_formats, &groups, timing)?;
     let mut progress = Progress::new(frames, particles, quiet);
     // The manifest is written once the statistics are known: run the frames
     // into the writer, then commit it here.
@@ -151,6 +166,26 @@ pub fn run(
     progress.done();
     result.map_err(|e| crate::cache::sim_error(&loaded, e))?;
     writer.set_keyframe_stats(sim.stats().iter().map(crate::cache::stats_json).collect());
+    if let Some(s) = shard {
+        let owned = sim.owned();
+        let info = crate::shard::ShardInfo {
+            wisp_shard: 1,
+            index: s.index,
+            count: s.count,
+            particles: particles as u64,
+            first: owned.start as u64,
+            end: owned.end as u64,
+            formats: format_names.clone(),
+            attributes: output.attributes.iter().map(|a| a.as_str().to_string()).collect(),
+            run: (&crate::cache::run_info(&loaded, &groups, timing)).into(),
+            keyframes: sim.stats(),
+        };
+        let bytes = serde_json::to_vec_pretty(&info)
+            .map_err(|e| CliError::internal(format!("writing {}: {e}", crate::shard::SHARD_FILE)))?;
+        writer
+            .add_file(crate::shard::SHARD_FILE, bytes)
+            .map_err(|e| CliError::internal(e.to_string()))?;
+    }
     writer.commit().map_err(|e| {
         crate::cache::sim_error(
             &loaded,
@@ -182,56 +217,6 @@ fn group_ranges(spec: &wisp_core::SimSpec) -> Vec<(String, u32, u32)> {
         }
     }
     ranges
-}
-
-/// `wisp bench`: the foundation scenario, or with `all` every scenario of
-/// [`bench::SCENARIOS`]; the median of `runs` runs of each, as a table or as
-/// one JSON object per scenario.
-pub fn bench(n: usize, runs: usize, json: bool, all: bool) -> Result<(), CliError> {
-    if n == 0 || runs == 0 {
-        return Err(CliError::user("--n and --runs must be at least 1"));
-    }
-    let scenarios = if all {
-        &bench::SCENARIOS[..]
-    } else {
-        &bench::SCENARIOS[..1]
-    };
-    if !json {
-        println!(
-            "{:<22} {:>12} {:>10} {:>16} {:>10} {:>12} {:>8}",
-            "scenario", "particles", "steps", "particle-steps/s", "wall s", "peak MiB", "threads"
-        );
-    }
-    for (name, build) in scenarios {
-        let mut results = Vec::with_capacity(runs);
-        for _ in 0..runs {
-            let r = bench::measure(name, || build(n, 1))
-                .map_err(|e| CliError::internal(e.to_string()))?;
-            results.push(r);
-        }
-        results.sort_by(|a, b| {
-            a.particle_substeps_per_second
-                .total_cmp(&b.particle_substeps_per_second)
-        });
-        let median = &results[results.len() / 2];
-        if json {
-            let line =
-                serde_json::to_string(median).map_err(|e| CliError::internal(e.to_string()))?;
-            println!("{line}");
-        } else {
-            println!(
-                "{:<22} {:>12} {:>10} {:>16.3e} {:>10.3} {:>12.1} {:>8}",
-                median.name,
-                median.particles,
-                median.steps,
-                median.particle_substeps_per_second,
-                median.wall_seconds,
-                median.peak_memory_bytes.unwrap_or(0) as f64 / (1024.0 * 1024.0),
-                median.threads
-            );
-        }
-    }
-    Ok(())
 }
 
 /// `wisp inspect`: the manifest's summary and, with `--frame`, what that

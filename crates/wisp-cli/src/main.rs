@@ -12,6 +12,7 @@ mod limits;
 mod farm;
 mod preview;
 mod render;
+mod shard;
 mod targets;
 
 use clap::{Parser, Subcommand};
@@ -64,6 +65,25 @@ enum Command {
         /// Run even when the estimated memory or cache size exceeds what is available.
         #[arg(long)]
         force: bool,
+        /// Compute only shard I of N (0 <= I < N) into a shard cache (default: the cache
+        /// folder's name + .shard-I-of-N); `wisp merge` joins the N shards.
+        #[arg(long, value_name = "I/N")]
+        shard: Option<shard::ShardArg>,
+    },
+    /// Join the shard caches of one run into its cache, byte-identical to an unsharded run.
+    #[command(
+        after_help = "Example:\n  wisp run howdy.json --shard 0/2 && wisp run howdy.json --shard 1/2\n  wisp merge howdy.shard-0-of-2 howdy.shard-1-of-2 --out howdy"
+    )]
+    Merge {
+        /// The shard cache folders (all N of them, any order).
+        #[arg(required = true)]
+        shards: Vec<PathBuf>,
+        /// The cache folder to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// No progress output.
+        #[arg(long, short)]
+        quiet: bool,
     },
     /// Check a scene (syntax, fields, referenced files) without simulating.
     #[command(after_help = "Example:\n  wisp validate samples/drift_and_return.json")]
@@ -185,7 +205,9 @@ Use it in a scene as { \"file\": \"logo.target.glb\" }.")]
         /// One JSON object per scenario instead of a table.
         #[arg(long)]
         json: bool,
-        /// Every scenario (position_keyframe, plausibility, density_refine), not only the first.
+        /// Every scenario, not only the first: plausibility, density_refine, thread scaling,
+        /// cost per particle-substep at 1e4..1e7, letter_s, Howdy and 10 M end to end with glb
+        /// output, memory bandwidth and the bound it sets (takes a few minutes).
         #[arg(long)]
         all: bool,
     },
@@ -213,10 +235,12 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
             threads,
             quiet,
             force,
+            shard,
         } => {
             set_threads(threads)?;
-            commands::run(&scene, out, format, quiet, force)
+            commands::run(&scene, out, format, quiet, force, shard)
         }
+        Command::Merge { shards, out, quiet } => shard::merge(&shards, &out, quiet),
         Command::Validate { scene } => commands::validate(&scene),
         Command::Schema => commands::schema(),
         Command::Inspect { dir, frame, json } => commands::inspect(&dir, frame, json),
@@ -273,7 +297,7 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
             all,
         } => {
             set_threads(threads)?;
-            commands::bench(n, runs, json, all)
+            bench::run(&bench::Options { n, runs, json, all })
         }
     }
 }

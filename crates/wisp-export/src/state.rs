@@ -13,9 +13,9 @@ use std::path::Path;
 use glam::{Vec3, Vec4};
 use wisp_core::Frame;
 
-use crate::encoder::{write_file_parts, FileInfo, FrameEncoder};
-use crate::manifest::FormatEntry;
 use crate::ExportError;
+use crate::encoder::{FileInfo, FrameEncoder, write_file_parts};
+use crate::manifest::FormatEntry;
 
 /// The state file pattern.
 pub const STATE_PATTERN: &str = "state_%04d.bin";
@@ -75,7 +75,11 @@ impl FrameEncoder for StateEncoder {
         crate::glb::check_lengths(frame)?;
         self.encode_parts(frame)?;
         let name = crate::manifest::expand_pattern(STATE_PATTERN, frame.number).unwrap_or_default();
-        Ok(vec![write_file_parts(dir, &name, &[&self.head, &self.body])?])
+        Ok(vec![write_file_parts(
+            dir,
+            &name,
+            &[&self.head, &self.body],
+        )?])
     }
 }
 
@@ -142,7 +146,8 @@ pub fn append_state_frame(path: &Path, out: &mut StateFrame) -> Result<(), Expor
     if bytes.len() < HEADER || &bytes[..8] != MAGIC {
         return Err(bad("not a wisp state file (no WISPSTAT header)".into()));
     }
-    let u32_at = |o: usize| u32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]);
+    let u32_at =
+        |o: usize| u32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]);
     let version = u32_at(8);
     if version != VERSION {
         return Err(bad(format!(
@@ -181,8 +186,10 @@ pub fn append_state_frame(path: &Path, out: &mut StateFrame) -> Result<(), Expor
         .extend(pos.chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2])));
     out.velocity
         .extend(vel.chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2])));
-    out.color
-        .extend(col.chunks_exact(4).map(|c| Vec4::new(c[0], c[1], c[2], c[3])));
+    out.color.extend(
+        col.chunks_exact(4)
+            .map(|c| Vec4::new(c[0], c[1], c[2], c[3])),
+    );
     out.radius.extend_from_slice(&rad);
     out.id.extend(ids.iter().map(|x| x.to_bits()));
     out.age.extend_from_slice(&age);

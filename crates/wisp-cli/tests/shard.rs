@@ -1,0 +1,223 @@
+//! `wisp run --shard I/N` and `wisp merge` end to end: merged shard caches
+//! equal the single-machine cache byte for byte, for samples with position,
+//! boundary (with a morph and plausibility) and density keyframes, for 1, 2,
+//! 3 and 7 shards; bad shard sets are refused with exit 2 and no output.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn wisp(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_wisp"))
+        .args(args)
+        .output()
+        .expect("run wisp")
+}
+
+fn ok(args: &[&str]) {
+    let o = wisp(args);
+    assert!(
+        o.status.success(),
+        "wisp {args:?} failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// Every file of a cache, by name, with its bytes.
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            (
+                e.file_name().into_string().unwrap(),
+                std::fs::read(e.path()).unwrap(),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// Run `sample` whole and in `counts` shard sets; every merge must equal the whole run.
+fn check_sample(sample: &str, formats: &str, counts: &[u32]) {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = root().join(format!("samples/{sample}.json"));
+    let whole = tmp.path().join("whole");
+    ok(&[
+        "run",
+        s(&scene),
+        "--out",
+        s(&whole),
+        "--format",
+        formats,
+        "-q",
+    ]);
+    let want = files(&whole);
+    assert!(want.iter().any(|(n, _)| n == "manifest.json"));
+    for &n in counts {
+        let mut dirs = Vec::new();
+        for i in 0..n {
+            let d = tmp.path().join(format!("{n}-{i}"));
+            let shard = format!("{i}/{n}");
+            // Thread counts differ per shard: results must not depend on them.
+            let threads = (1 + i % 3).to_string();
+            ok(&[
+                "run",
+                s(&scene),
+                "--shard",
+                &shard,
+                "--out",
+                s(&d),
+                "--format",
+                formats,
+                "--threads",
+                &threads,
+                "-q",
+            ]);
+            assert!(d.join("shard.json").is_file());
+            dirs.push(d);
+        }
+        // Any order on the command line.
+        dirs.reverse();
+        let merged = tmp.path().join(format!("merged-{n}"));
+        let mut args = vec!["merge"];
+        args.extend(dirs.iter().map(|d| s(d)));
+        args.extend(["--out", s(&merged), "-q"]);
+        ok(&args);
+        let got = files(&merged);
+        let names = |v: &[(String, Vec<u8>)]| v.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
+        assert_eq!(
+            names(&got),
+            names(&want),
+            "{sample}, {n} shards: file lists"
+        );
+        for ((name, a), (_, b)) in got.iter().zip(&want) {
+            assert!(
+                a == b,
+                "{sample}, {n} shards: {name} differs from the single run"
+            );
+        }
+    }
+}
+
+#[test]
+fn merged_position_keyframe_shards_equal_the_single_run() {
+    check_sample("drift_and_return", "glb,ply", &[1, 2, 3, 7]);
+}
+
+#[test]
+fn merged_boundary_and_text_shards_equal_the_single_run() {
+    check_sample("howdy", "glb,pov", &[2, 3, 7]);
+}
+
+#[test]
+fn merged_morph_with_plausibility_shards_equal_the_single_run() {
+    check_sample("square_to_triangle", "glb", &[3]);
+}
+
+#[test]
+fn merged_density_shards_equal_the_single_run() {
+    check_sample("density_split", "glb,ply,pc2", &[1, 2, 3, 7]);
+}
+
+#[test]
+fn bad_shard_sets_are_refused_with_exit_2_and_no_output() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = root().join("samples/letter_s.json");
+    let other = root().join("samples/image_morph.json");
+    let d = |name: &str| tmp.path().join(name);
+    for (i, dir) in [(0, "a0"), (1, "a1"), (2, "a2")] {
+        ok(&[
+            "run",
+            s(&scene),
+            "--shard",
+            &format!("{i}/3"),
+            "--out",
+            s(&d(dir)),
+            "-q",
+        ]);
+    }
+    ok(&[
+        "run",
+        s(&other),
+        "--shard",
+        "1/3",
+        "--out",
+        s(&d("b1")),
+        "-q",
+    ]);
+    let whole = d("whole");
+    ok(&["run", s(&scene), "--out", s(&whole), "-q"]);
+
+    let out = d("merged");
+    let cases: Vec<(Vec<PathBuf>, &str)> = vec![
+        (vec![d("a0"), d("a2")], "shard 1/3 missing"),
+        (vec![d("a0"), d("b1"), d("a2")], "not of one run"),
+        (
+            vec![d("a0"), d("a0"), d("a1"), d("a2")],
+            "are both shard 0/3",
+        ),
+        (vec![d("a0"), whole.clone(), d("a2")], "not a shard cache"),
+        (vec![d("a0"), d("nowhere"), d("a2")], "not a shard cache"),
+    ];
+    for (dirs, want) in cases {
+        let mut args = vec!["merge".to_string()];
+        args.extend(dirs.iter().map(|p| s(p).to_string()));
+        args.extend(["--out".into(), s(&out).into()]);
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = wisp(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains(want),
+            "{args:?}: expected \"{want}\" in: {err}"
+        );
+        assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
+        assert!(!out.exists(), "{args:?} wrote output");
+    }
+
+    // A damaged frame in a shard: refused, naming the file, nothing written.
+    let frame = d("a1").join("state_0002.bin");
+    let bytes = std::fs::read(&frame).unwrap();
+    std::fs::write(&frame, &bytes[..bytes.len() / 2]).unwrap();
+    let o = wisp(&[
+        "merge",
+        s(&d("a0")),
+        s(&d("a1")),
+        s(&d("a2")),
+        "--out",
+        s(&out),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("state_0002.bin"), "{err}");
+    assert!(!out.exists());
+
+    for bad in ["3/3", "0/0", "x", "1/-2"] {
+        let o = wisp(&["run", s(&scene), "--shard", bad, "--out", s(&d("c"))]);
+        assert_eq!(o.status.code(), Some(2), "--shard {bad}");
+        assert!(!d("c").exists());
+    }
+    // An unknown merged format is refused before simulating.
+    let o = wisp(&[
+        "run",
+        s(&scene),
+        "--shard",
+        "0/2",
+        "--format",
+        "gif",
+        "--out",
+        s(&d("c")),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("gif"));
+    assert!(!d("c").exists());
+}
