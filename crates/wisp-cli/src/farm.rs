@@ -336,6 +336,7 @@ fn header(plan_args: &JobOptions, name: &str, log: &Path, array: Option<&str>) -
 
 /// The shell that runs one command and records its exit code for `wisp farm status`.
 fn body(status_dir: &Path, status_name: &str, setup: &str, command: &str) -> String {
+    let status = format!("{}/{status_name}.exit", sh_path(status_dir));
     format!(
         r#"set -u
 # Slurm signals the whole job on scancel or at the time limit: trap SIGTERM so
@@ -349,7 +350,6 @@ printf '%s\n' "$rc" > "$status.tmp" && mv -f "$status.tmp" "$status"
 echo "wisp farm: exit $rc"
 exit "$rc"
 "#,
-        status = format!("{}/{status_name}.exit", sh_path(status_dir)),
     )
 }
 
