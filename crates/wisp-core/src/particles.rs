@@ -4,7 +4,7 @@
 use glam::{Vec3, Vec4};
 
 /// The particle state. Every array has the same length.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Particles {
     /// Position, metres.
     pub position: Vec<Vec3>,

@@ -124,7 +124,7 @@ pub fn velocity_change(previous: Vec3, current: Vec3) -> Option<f32> {
 
 /// Per particle sums of its actual path under a keyframe (16 bytes beside
 /// the particle arrays, reset when the keyframe starts).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub(crate) struct PathAcc {
     /// Σ velocity change ratio over rated steps.
     pub dv: f32,

@@ -27,6 +27,8 @@ use crate::sink::{Frame, FrameSink, SinkError};
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
+#[path = "checkpoint.rs"]
+mod checkpoint;
 #[path = "kernel.rs"]
 mod kernel;
 use kernel::steered_step;
@@ -98,6 +100,9 @@ pub enum SimError {
         /// What is wrong.
         message: String,
     },
+    /// A checkpoint that cannot be restored into this simulation.
+    #[error("checkpoint: {0}")]
+    Checkpoint(String),
     /// A shard that does not exist, or sharding too late.
     #[error("{0}")]
     Shard(String),
@@ -728,23 +733,40 @@ impl Simulation {
     ) -> Result<(), SimError> {
         let frames = self.timing.frames;
         while self.frame < frames {
-            if self.frame > 0 {
-                self.advance_frame()?;
-            }
-            self.frame += 1;
-            self.apply_attributes();
-            let number = self.frame;
-            sink.write_frame(&self.frame_view(number))
-                .map_err(|source| SimError::Sink {
-                    frame: number,
-                    source,
-                })?;
+            let number = self.write_next_frame(sink)?;
             progress(number, frames);
         }
         sink.finish().map_err(|source| SimError::Sink {
             frame: frames,
             source,
         })
+    }
+
+    /// Simulate up to the next frame and write it into `sink`; returns its
+    /// number. [`Simulation::run`] is this for every frame, then `finish`.
+    ///
+    /// # Errors
+    /// A keyframe that cannot start (see [`Simulation::advance_frame`]), the
+    /// sink's error, or [`SimError::Timing`] when every frame is written.
+    pub fn write_next_frame(&mut self, sink: &mut dyn FrameSink) -> Result<u32, SimError> {
+        if self.frame >= self.timing.frames {
+            return Err(SimError::Timing(format!(
+                "all {} frames are written",
+                self.timing.frames
+            )));
+        }
+        if self.frame > 0 {
+            self.advance_frame()?;
+        }
+        self.frame += 1;
+        self.apply_attributes();
+        let number = self.frame;
+        sink.write_frame(&self.frame_view(number))
+            .map_err(|source| SimError::Sink {
+                frame: number,
+                source,
+            })?;
+        Ok(number)
     }
 
     /// Advance one frame (`substeps` steps), rebuilding keyframe control at

@@ -1,10 +1,12 @@
-//! Sharding is exact: the shards of a run, concatenated in shard order,
+//! Sharding and checkpoints are exact. Sharding: the shards of a run, concatenated in shard order,
 //! give the whole run's frames bit for bit, and their merged statistics
 //! equal the whole run's — for any seed and shard count, with the couplings
 //! that make it hard: a density keyframe (members chosen among all
 //! candidates, kd-tree leaves steering shared centres of mass), a later
 //! `nearest` assignment made from positions after the density keyframe,
-//! plausibility testing and turbulence.
+//! plausibility testing and turbulence. Checkpoints: a run restored from a
+//! checkpoint at any frame (also of a shard) continues with exactly the
+//! frames and statistics of the uninterrupted run.
 
 use proptest::prelude::*;
 use wisp_core::sink::{Frame, FrameSink, SinkError};
@@ -195,4 +197,79 @@ fn a_shard_that_does_not_exist_is_refused() {
     assert!(sim.shard(0, 0).is_err());
     assert!(sim.shard(2, 3).is_ok());
     assert_eq!(sim.owned(), 6..10);
+}
+
+/// Run `spec` (as shard `shard`), checkpoint after `at` frames, restore into
+/// a fresh simulation and finish there: the frames after `at` and the stats.
+fn run_resumed(
+    spec: impl Fn() -> SimSpec,
+    shard: Option<(u32, u32)>,
+    at: u32,
+) -> (Record, Vec<KeyframeStats>) {
+    let mut first = Simulation::new(spec()).expect("valid spec");
+    let mut second = Simulation::new(spec()).expect("valid spec");
+    if let Some((i, n)) = shard {
+        first.shard(i, n).expect("a valid shard");
+        second.shard(i, n).expect("a valid shard");
+    }
+    let mut before = Record::default();
+    for _ in 0..at {
+        first.write_next_frame(&mut before).expect("runs");
+    }
+    let bytes = first.checkpoint().expect("checkpoint");
+    drop(first);
+    second.restore(&bytes).expect("restores");
+    assert_eq!(second.frames_done(), at);
+    let mut rec = before;
+    second.run(&mut rec, &mut |_, _| {}).expect("runs");
+    (rec, second.stats())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 12, ..ProptestConfig::default() })]
+
+    #[test]
+    fn a_restored_checkpoint_continues_exactly(
+        seed in any::<u64>(),
+        at in 1u32..22,
+        shard in prop::option::of((0u32..3).prop_map(|i| (i, 3u32))),
+        refine in refine_strategy(),
+        plausibility in any::<bool>(),
+    ) {
+        let n = 90;
+        let (whole, whole_stats) = run(spec(seed, n, refine, plausibility), shard);
+        let (resumed, stats) = run_resumed(|| spec(seed, n, refine, plausibility), shard, at);
+        prop_assert_eq!(resumed.frames.len(), whole.frames.len());
+        for (f, (got, want)) in resumed.frames.iter().zip(&whole.frames).enumerate() {
+            prop_assert!(got == want, "frame {} differs after a checkpoint at {}", f + 1, at);
+        }
+        prop_assert_eq!(stats, whole_stats);
+    }
+}
+
+#[test]
+fn checkpoints_of_other_runs_are_refused() {
+    let mut a = Simulation::new(spec(1, 30, Refine::None, false)).unwrap();
+    a.write_next_frame(&mut Record::default()).unwrap();
+    let bytes = a.checkpoint().unwrap();
+    // Other particle count, other seed, garbage, truncation: refused, and
+    // the simulation still runs from the start.
+    for (other, data) in [
+        (spec(1, 31, Refine::None, false), bytes.clone()),
+        (spec(2, 30, Refine::None, false), bytes.clone()),
+        (
+            spec(1, 30, Refine::None, false),
+            b"not a checkpoint".to_vec(),
+        ),
+        (
+            spec(1, 30, Refine::None, false),
+            bytes[..bytes.len() / 2].to_vec(),
+        ),
+    ] {
+        let mut b = Simulation::new(other).unwrap();
+        let e = b.restore(&data).unwrap_err();
+        assert!(e.to_string().starts_with("checkpoint:"), "{e}");
+        assert_eq!(b.frames_done(), 0);
+        b.run(&mut Record::default(), &mut |_, _| {}).unwrap();
+    }
 }
