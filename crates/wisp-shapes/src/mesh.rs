@@ -337,47 +337,39 @@ fn open_edges(tris: &[[u32; 3]]) -> usize {
         .count()
 }
 
-/// Closest point to `p` on triangle (a, b, c) (Ericson, Real-Time Collision Detection 5.1.5).
+/// Closest point to `p` on triangle (a, b, c): the projection onto the plane
+/// when it falls inside (edge tests by the signs of cross products against the
+/// normal), else the closest point of the nearest edge.
+///
+/// Well conditioned on slivers: Ericson's Voronoi-region form (Real-Time
+/// Collision Detection 5.1.5) subtracts products of squared edge lengths, and
+/// on a 6e6 m × 0.07 m triangle its error reached 285 km (the `obj` fuzz
+/// target). Here no product grows beyond edge × distance.
 fn closest_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
-    let ab = b - a;
-    let ac = c - a;
-    let ap = p - a;
-    let d1 = ab.dot(ap);
-    let d2 = ac.dot(ap);
-    if d1 <= 0.0 && d2 <= 0.0 {
-        return a;
+    let n = (b - a).cross(c - a);
+    let nn = n.length_squared();
+    if nn > 0.0 {
+        let inside = (b - a).cross(p - a).dot(n) >= 0.0
+            && (c - b).cross(p - b).dot(n) >= 0.0
+            && (a - c).cross(p - c).dot(n) >= 0.0;
+        if inside {
+            return p - n * ((p - a).dot(n) / nn);
+        }
     }
-    let bp = p - b;
-    let d3 = ab.dot(bp);
-    let d4 = ac.dot(bp);
-    if d3 >= 0.0 && d4 <= d3 {
-        return b;
-    }
-    let vc = d1 * d4 - d3 * d2;
-    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
-        let v = d1 / (d1 - d3);
-        return a + ab * v;
-    }
-    let cp = p - c;
-    let d5 = ab.dot(cp);
-    let d6 = ac.dot(cp);
-    if d6 >= 0.0 && d5 <= d6 {
-        return c;
-    }
-    let vb = d5 * d2 - d1 * d6;
-    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
-        let w = d2 / (d2 - d6);
-        return a + ac * w;
-    }
-    let va = d3 * d6 - d5 * d4;
-    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
-        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-        return b + (c - b) * w;
-    }
-    let denom = 1.0 / (va + vb + vc);
-    let v = vb * denom;
-    let w = vc * denom;
-    a + ab * v + ac * w
+    let on_segment = |s: DVec3, e: DVec3| {
+        let d = e - s;
+        let dd = d.length_squared();
+        let t = if dd > 0.0 {
+            ((p - s).dot(d) / dd).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        s + d * t
+    };
+    [on_segment(a, b), on_segment(b, c), on_segment(c, a)]
+        .into_iter()
+        .min_by(|x, y| x.distance_squared(p).total_cmp(&y.distance_squared(p)))
+        .unwrap_or(a)
 }
 
 /// Ray directions for the parity vote: skewed off the axes so that the
@@ -512,6 +504,7 @@ impl MeshShape {
                 });
             }
             shape.build_cells();
+            shape.find_interior()?;
         }
         Ok(shape)
     }
@@ -698,6 +691,29 @@ impl MeshShape {
         );
         let p = (self.bounds.min + t * self.cell).as_vec3();
         (p, self.cells[ci] != 1)
+    }
+
+    /// Make `interior` (what sampling falls back to when proposals keep
+    /// missing) a point whose f32 rounding is inside. The probe of
+    /// `orient_outward` usually is; when its probe is ambiguous (thin or
+    /// self-intersecting shells) `interior` is still the centre of the bounds,
+    /// which may be outside. Errors when no proposal is inside.
+    fn find_interior(&mut self) -> Result<(), ShapeError> {
+        if self.accepts_proposal(self.interior.as_vec3()) {
+            return Ok(());
+        }
+        let mut s = Stream::new(0x1A7E_810B, 0);
+        for _ in 0..100_000 {
+            let (p, _) = self.volume_proposal(&mut s);
+            if self.accepts_proposal(p) {
+                self.interior = p.as_dvec3();
+                return Ok(());
+            }
+        }
+        Err(ShapeError::ZeroArea {
+            what: "the mesh (no point inside it was found: it is self-intersecting or too thin)"
+                .into(),
+        })
     }
 
     /// Classify a coarse grid for volume sampling (see the `cells` field).

@@ -63,3 +63,27 @@ fn fuzz_gltf_mesh_huge_vertices_infinite_measure() {
     let s = Sphere::new(Vec3::ZERO, 1e12).expect("at the limit");
     assert!(s.measure().is_finite());
 }
+
+/// `obj` fuzz target: a torus with one vertex mutated 6e6 m away, which makes
+/// 6e6 m × 0.07 m sliver triangles. A surface sample on one was "not inside":
+/// the point–triangle distance (Ericson's form) was 285 km off on slivers.
+#[test]
+fn fuzz_obj_sliver_triangle_distance() {
+    use wisp_shapes::{Fill, MeshShape, Sampling, Shape};
+    let bytes = input("obj_sliver_triangle_distance.obj");
+    let mesh = TriMesh::from_obj(&bytes, |_| None).expect("the file parses");
+    for fill in [Fill::Surface, Fill::Volume] {
+        let Ok(shape) = MeshShape::new(&mesh, fill) else {
+            continue;
+        };
+        let points = shape.sample(16, 7, Sampling::Uniform);
+        assert_eq!(points.len(), 16);
+        for p in points {
+            assert!(
+                shape.contains(p),
+                "{fill:?}: sample {p} outside, distance {}",
+                shape.signed_distance(p)
+            );
+        }
+    }
+}
