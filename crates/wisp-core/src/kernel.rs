@@ -2,11 +2,13 @@
 //! control table is constant. A child module of `solver` so it can read the
 //! solver's private key and control tables.
 
-use super::{Control, Key, PathContext, Simulation, DORMANT, NONE};
+use super::{Choice, Control, Key, PathContext, Simulation, DORMANT, NONE};
 use crate::colliders::Collider;
 use crate::forces::ForceField;
 use crate::keyframe::{soft_landing_acceleration, Hold};
-use crate::plausibility::{PathAcc, V_MIN};
+use crate::particles::Particles;
+use crate::plausibility::{velocity_change, PathAcc, Plausibility, Rating, V_MIN};
+use crate::rng::{self, Purpose, Stream};
 use glam::Vec3;
 use rayon::prelude::*;
 
@@ -20,7 +22,7 @@ const CHUNK: usize = 4096;
 /// a dependent chain; independent particles side by side fill the SIMD lanes.
 ///
 /// [`integrate`]: Simulation::integrate
-const LANES: usize = 256;
+pub(super) const LANES: usize = 256;
 
 /// What every particle of a run shares.
 struct Env<'a> {
@@ -63,13 +65,24 @@ impl Plan {
 
     /// [`arrival_acceleration`](crate::keyframe::arrival_acceleration) with
     /// its divisions hoisted: `(p_n - p - k v dt) · 2 / (dt² k (k+1))`.
-    #[inline(always)]
+    #[cfg(test)]
     fn arrive(&self, p: Vec3, v: Vec3, target: Vec3) -> Vec3 {
         (target - p - self.kdt * v) * self.gain
     }
 }
 
 type Axes = [[f32; LANES]; 3];
+
+/// What a steered step adds up besides moving the lanes.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Track {
+    /// Nothing.
+    Off,
+    /// The key's path sums ([`PathAcc`], f32).
+    Path,
+    /// A plausibility candidate's rating terms (f64, as [`Rating`]).
+    Rating,
+}
 
 /// The stack scratch of one block of particles.
 struct Lanes {
@@ -86,6 +99,14 @@ struct Lanes {
     sq: [f32; LANES],
     rated: [u32; LANES],
     touched: [u32; LANES],
+    /// Plausibility: start state, aim and rating sums of each lane, and
+    /// its draws.
+    p0: Axes,
+    v0: Axes,
+    aim: Axes,
+    rdv: [f64; LANES],
+    rsq: [f64; LANES],
+    draws: [Stream; LANES],
 }
 
 thread_local! {
@@ -110,6 +131,12 @@ impl Lanes {
             sq: [0.0; LANES],
             rated: [0; LANES],
             touched: [0; LANES],
+            p0: z,
+            v0: z,
+            aim: z,
+            rdv: [0.0; LANES],
+            rsq: [0.0; LANES],
+            draws: std::array::from_fn(|_| Stream::new(0, 0, 0, 0)),
         }
     }
 }
@@ -331,7 +358,8 @@ fn advance_block(
     }
     for step in from..to {
         if step < key.end_step {
-            steer_lanes(env, key, leaf, l, n, step, measure);
+            let track = if measure { Track::Path } else { Track::Off };
+            steer_lanes(env, key, leaf, l, n, step, track);
         } else {
             hold_lanes(env, key, l, n, step);
         }
@@ -360,10 +388,11 @@ fn steer_lanes(
     l: &mut Lanes,
     n: usize,
     step: u64,
-    measure: bool,
+    track: Track,
 ) {
     let dt = env.dt;
     let plan = Plan::new(key, step, dt);
+    let measure = track != Track::Off;
     if measure {
         l.before = l.v;
     }
@@ -383,9 +412,7 @@ fn steer_lanes(
             }
         }
         collide(env.colliders, l, n, measure);
-        if measure {
-            measure_lanes(key, l, n, step);
-        }
+        track_lanes(key, l, n, step, track);
         return;
     }
     if !leaf {
@@ -452,9 +479,136 @@ fn steer_lanes(
         }
         collide(env.colliders, l, n, measure);
     }
-    if measure {
-        measure_lanes(key, l, n, step);
+    track_lanes(key, l, n, step, track);
+}
+
+#[inline(always)]
+fn track_lanes(key: &Key, l: &mut Lanes, n: usize, step: u64, track: Track) {
+    match track {
+        Track::Off => {}
+        Track::Path => measure_lanes(key, l, n, step),
+        Track::Rating => rate_lanes(key, l, n, step),
     }
+}
+
+/// Add one step to the rating sums of the first `n` lanes, as
+/// `choose_path` does for one particle (f64 sums).
+#[inline(always)]
+fn rate_lanes(key: &Key, l: &mut Lanes, n: usize, step: u64) {
+    for j in 0..n {
+        if let Some(x) = velocity_change(get(&l.before, j), get(&l.v, j)) {
+            l.rdv[j] += x as f64;
+        }
+    }
+    if let Some(morph) = &key.morph {
+        let w = key.scaling.ease(key.progress(step));
+        for j in 0..n {
+            let d = morph.distance_outside(get(&l.p, j), w);
+            l.rsq[j] += (d * d) as f64;
+        }
+    }
+}
+
+/// Plausibility's choice for each member `m0 + j` of key `k` that `k`
+/// controls (`None` for the others), `out.len() ≤ LANES`: every candidate
+/// path of the block is simulated lane-wise by the solver's own step, so
+/// the look-ahead follows the real path bit for bit. No heap allocation.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn choose_block(
+    ctx: &PathContext<'_>,
+    key: &Key,
+    k: u32,
+    params: &Plausibility,
+    m0: usize,
+    control: &[Control],
+    particles: &Particles,
+    step: u64,
+    len: u32,
+    out: &mut [Option<Choice>],
+) {
+    SCRATCH.with_borrow_mut(|l| {
+        let env = Env {
+            dt: ctx.dt,
+            field: ctx.field,
+            colliders: ctx.colliders,
+            keys: &[],
+        };
+        // Lanes hold the block's members that `k` controls, in order.
+        let mut slot = [0u16; LANES];
+        let mut n = 0;
+        for (j, o) in out.iter_mut().enumerate() {
+            *o = None;
+            let m = m0 + j;
+            let i = key.members[m] as usize;
+            if control[i].key != k {
+                continue;
+            }
+            slot[n] = j as u16;
+            set(&mut l.p0, n, particles.position[i]);
+            set(&mut l.v0, n, particles.velocity[i]);
+            set(&mut l.target, n, key.targets[m]);
+            set(&mut l.aim, n, key.aim(m));
+            let leaf = key.leaf_steer(m);
+            if let Some(f) = leaf {
+                set(&mut l.steer, n, f);
+            }
+            // A leaf's plan is only fresh at the step it was made: a
+            // look-ahead that holds it does not land exactly.
+            l.lands[n] = leaf.is_none() && key.snaps(m);
+            l.draws[n] = Stream::new(
+                ctx.seed,
+                particles.id[i] as u64,
+                step,
+                rng::key(Purpose::Plausibility, key.index),
+            );
+            n += 1;
+        }
+        if n == 0 {
+            return;
+        }
+        let leaf = key.density.as_ref().is_some_and(|d| d.grouped());
+        let ln_accept = (params.accept as f64).ln();
+        let randomness = key.randomness.clamp(0.0, 1.0);
+        let mut best = [Choice {
+            r: 0.0,
+            log_g: f64::NEG_INFINITY,
+            replaced: 0,
+            rejections: 0,
+        }; LANES];
+        for attempt in 0..params.attempts {
+            for j in 0..n {
+                l.r[j] = 1.0 - randomness * l.draws[j].uniform();
+            }
+            l.p = l.p0;
+            l.v = l.v0;
+            l.touched[..n].fill(0);
+            l.rdv[..n].fill(0.0);
+            l.rsq[..n].fill(0.0);
+            for s in step..step + len as u64 {
+                steer_lanes(&env, key, leaf, l, n, s, Track::Rating);
+            }
+            for j in 0..n {
+                let rating = Rating {
+                    entered: l.touched[j] != 0,
+                    dv: l.rdv[j],
+                    sq: l.rsq[j],
+                    steps: len,
+                };
+                let g = rating.log_g(params, get(&l.p, j), get(&l.aim, j));
+                let b = &mut best[j];
+                b.rejections += rating.entered as u32;
+                if attempt == 0 {
+                    (b.r, b.log_g) = (l.r[j], g);
+                } else if g - b.log_g > ln_accept {
+                    (b.r, b.log_g) = (l.r[j], g);
+                    b.replaced += 1;
+                }
+            }
+        }
+        for j in 0..n {
+            out[slot[j] as usize] = Some(best[j]);
+        }
+    })
 }
 
 /// Add one step to the path sums of the first `n` lanes (the lane-wise twin
@@ -510,15 +664,16 @@ fn hold_lanes(env: &Env<'_>, key: &Key, l: &mut Lanes, n: usize, step: u64) {
     }
 }
 
-/// One steered step of member `m` of `key` with physics weight `r`, shared by
-/// the solver and plausibility's look-ahead so that both follow the same
-/// path: `a = r·s·F + f`, colliders after; on the last step contacts are
+/// One steered step of member `m` of `key` with physics weight `r`, one
+/// particle at a time: the reference the lane kernel is tested against (it
+/// computes the same bits), shared by the solver's step and plausibility's
+/// look-ahead so that both follow the same path: `a = r·s·F + f`, colliders after; on the last step contacts are
 /// skipped and the member is put on its target when `lands` (its plan, fresh
 /// this step, ends there). `leaf` is the steering of a density leaf, else the
 /// member's own arrival plan is used. Returns whether a collider was entered.
-#[inline(always)]
+#[cfg(test)]
 #[allow(clippy::too_many_arguments)]
-pub(super) fn steered_step(
+fn steered_step(
     ctx: &PathContext<'_>,
     key: &Key,
     m: usize,
@@ -571,8 +726,6 @@ mod tests {
     use crate::colliders::ColliderShape;
     use crate::forces::Force;
     use crate::keyframe::{Assignment, PositionKeyframe, Scaling, Targets};
-    use crate::particles::Particles;
-    use crate::plausibility::velocity_change;
     use glam::Vec4;
 
     /// 700 particles: a keyframe over 0..400 (whole blocks), a soft-landing
@@ -695,6 +848,70 @@ mod tests {
         }
     }
 
+    /// The scalar reference of [`choose_block`]: simulate `attempts` candidate
+    /// paths of member `m` for `len` steps from `step`, one particle at a time.
+    #[allow(clippy::too_many_arguments)]
+    fn choose_path(
+        ctx: &PathContext<'_>,
+        key: &Key,
+        params: &Plausibility,
+        m: usize,
+        id: u32,
+        p0: Vec3,
+        v0: Vec3,
+        step: u64,
+        len: u32,
+    ) -> Choice {
+        let mut draws = rng::Stream::new(
+            ctx.seed,
+            id as u64,
+            step,
+            rng::key(Purpose::Plausibility, key.index),
+        );
+        let aim = key.aim(m);
+        let leaf = key.leaf_steer(m);
+        // A leaf's plan is only fresh at the step it was made: a look-ahead that
+        // holds it does not land exactly.
+        let lands = leaf.is_none() && key.snaps(m);
+        let ln_accept = (params.accept as f64).ln();
+        let mut best = Choice {
+            r: key.r[m],
+            log_g: f64::NEG_INFINITY,
+            replaced: 0,
+            rejections: 0,
+        };
+        for attempt in 0..params.attempts {
+            let r = 1.0 - key.randomness.clamp(0.0, 1.0) * draws.uniform();
+            let (mut p, mut v) = (p0, v0);
+            let mut rating = Rating::default();
+            for j in 0..len as u64 {
+                let s = step + j;
+                let before = v;
+                let touched = steered_step(ctx, key, m, r, leaf, lands, &mut p, &mut v, s);
+                rating.entered |= touched;
+                rating.steps += 1;
+                if let Some(x) = velocity_change(before, v) {
+                    rating.dv += x as f64;
+                }
+                if let Some(morph) = &key.morph {
+                    let d = morph.distance_outside(p, key.scaling.ease(key.progress(s)));
+                    rating.sq += (d * d) as f64;
+                }
+            }
+            let g = rating.log_g(params, p, aim);
+            best.rejections += rating.entered as u32;
+            if attempt == 0 {
+                best.r = r;
+                best.log_g = g;
+            } else if g - best.log_g > ln_accept {
+                best.r = r;
+                best.log_g = g;
+                best.replaced += 1;
+            }
+        }
+        best
+    }
+
     fn lanes_match_scalar(forces: Vec<Force>, hold: Hold) {
         let mut sim = Simulation::new(spec(forces, hold)).expect("valid spec");
         for key in &mut sim.keys {
@@ -768,5 +985,83 @@ mod tests {
                 damping: 2.0,
             },
         );
+    }
+
+    #[test]
+    fn block_choices_match_one_particle_at_a_time() {
+        let mut spec = spec(
+            vec![
+                Force::Gravity {
+                    acceleration: Vec3::new(0.0, -9.81, 0.0),
+                },
+                Force::Turbulence {
+                    amplitude: 4.0,
+                    frequency: 1.0,
+                    evolution: 0.3,
+                    seed: 2,
+                },
+            ],
+            Hold::Pin,
+        );
+        for kf in &mut spec.position_keyframes {
+            kf.plausibility = Some(Plausibility {
+                attempts: 4,
+                lookahead: 5,
+                ..Plausibility::default()
+            });
+            kf.morph = Some(crate::region::Morph::new(|p: Vec3, w: f32| {
+                p.length() - 1.0 + 0.2 * w
+            }));
+        }
+        let sim = Simulation::new(spec).expect("valid spec");
+        let ctx = PathContext {
+            seed: sim.seed,
+            dt: sim.dt,
+            field: &sim.field,
+            colliders: &sim.colliders,
+        };
+        let mut compared = 0;
+        for (k, key) in sim.keys.iter().enumerate() {
+            let params = key.plausibility.expect("plausibility on");
+            let mut out = vec![None; key.members.len()];
+            for (b, chunk) in out.chunks_mut(LANES).enumerate() {
+                choose_block(
+                    &ctx,
+                    key,
+                    k as u32,
+                    &params,
+                    b * LANES,
+                    &sim.control,
+                    &sim.particles,
+                    3,
+                    5,
+                    chunk,
+                );
+            }
+            for (m, got) in out.iter().enumerate() {
+                let i = key.members[m] as usize;
+                let p = &sim.particles;
+                let want = choose_path(
+                    &ctx,
+                    key,
+                    &params,
+                    m,
+                    p.id[i],
+                    p.position[i],
+                    p.velocity[i],
+                    3,
+                    5,
+                );
+                let got = got.expect("the key controls its members");
+                assert_eq!(got.r.to_bits(), want.r.to_bits(), "member {m}");
+                assert_eq!(got.log_g.to_bits(), want.log_g.to_bits(), "member {m}");
+                assert_eq!(
+                    (got.replaced, got.rejections),
+                    (want.replaced, want.rejections)
+                );
+                compared += 1;
+            }
+        }
+        assert_eq!(compared, 400 + 150);
     }
 }

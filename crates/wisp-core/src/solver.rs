@@ -19,7 +19,7 @@ use crate::keyframe::{
 use crate::particles::Particles;
 use crate::plausibility;
 use crate::plausibility::{
-    velocity_change, KeyframeStats, PathAcc, PathStats, Plausibility, PlausibilityStats, Rating,
+    KeyframeStats, PathAcc, PathStats, Plausibility, PlausibilityStats,
 };
 use crate::region::{Morph, RegionRef};
 use crate::rng::{self, Purpose};
@@ -31,7 +31,6 @@ use rayon::prelude::*;
 mod checkpoint;
 #[path = "kernel.rs"]
 mod kernel;
-use kernel::steered_step;
 
 /// Time discretisation.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -1032,27 +1031,16 @@ impl Simulation {
             };
             let p = &self.particles;
             let control = &self.control;
-            let choices: Vec<Option<Choice>> = key
-                .members
-                .par_iter()
+            let mut choices: Vec<Option<Choice>> = vec![None; key.members.len()];
+            choices
+                .par_chunks_mut(kernel::LANES)
                 .enumerate()
-                .map(|(m, &i)| {
-                    let i = i as usize;
-                    (control[i].key == k as u32).then(|| {
-                        choose_path(
-                            &ctx,
-                            key,
-                            &params,
-                            m,
-                            p.id[i],
-                            p.position[i],
-                            p.velocity[i],
-                            step,
-                            len,
-                        )
-                    })
-                })
-                .collect();
+                .for_each(|(b, out)| {
+                    let m0 = b * kernel::LANES;
+                    kernel::choose_block(
+                        &ctx, key, k as u32, &params, m0, control, p, step, len, out,
+                    );
+                });
             let key = &mut self.keys[k];
             for (m, c) in choices.into_iter().enumerate() {
                 let Some(c) = c else { continue };
@@ -1274,70 +1262,6 @@ struct Choice {
     log_g: f64,
     replaced: u32,
     rejections: u32,
-}
-
-/// Simulate `attempts` candidate paths of member `m` for `len` steps from
-/// `step` and return the chosen `r_i`. No heap allocation.
-#[allow(clippy::too_many_arguments)]
-fn choose_path(
-    ctx: &PathContext<'_>,
-    key: &Key,
-    params: &Plausibility,
-    m: usize,
-    id: u32,
-    p0: Vec3,
-    v0: Vec3,
-    step: u64,
-    len: u32,
-) -> Choice {
-    let mut draws = rng::Stream::new(
-        ctx.seed,
-        id as u64,
-        step,
-        rng::key(Purpose::Plausibility, key.index),
-    );
-    let aim = key.aim(m);
-    let leaf = key.leaf_steer(m);
-    // A leaf's plan is only fresh at the step it was made: a look-ahead that
-    // holds it does not land exactly.
-    let lands = leaf.is_none() && key.snaps(m);
-    let ln_accept = (params.accept as f64).ln();
-    let mut best = Choice {
-        r: key.r[m],
-        log_g: f64::NEG_INFINITY,
-        replaced: 0,
-        rejections: 0,
-    };
-    for attempt in 0..params.attempts {
-        let r = 1.0 - key.randomness.clamp(0.0, 1.0) * draws.uniform();
-        let (mut p, mut v) = (p0, v0);
-        let mut rating = Rating::default();
-        for j in 0..len as u64 {
-            let s = step + j;
-            let before = v;
-            let touched = steered_step(ctx, key, m, r, leaf, lands, &mut p, &mut v, s);
-            rating.entered |= touched;
-            rating.steps += 1;
-            if let Some(x) = velocity_change(before, v) {
-                rating.dv += x as f64;
-            }
-            if let Some(morph) = &key.morph {
-                let d = morph.distance_outside(p, key.scaling.ease(key.progress(s)));
-                rating.sq += (d * d) as f64;
-            }
-        }
-        let g = rating.log_g(params, p, aim);
-        best.rejections += rating.entered as u32;
-        if attempt == 0 {
-            best.r = r;
-            best.log_g = g;
-        } else if g - best.log_g > ln_accept {
-            best.r = r;
-            best.log_g = g;
-            best.replaced += 1;
-        }
-    }
-    best
 }
 
 /// Match destinations to members when a keyframe starts: the index of the
