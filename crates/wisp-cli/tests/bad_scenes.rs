@@ -326,6 +326,19 @@ const CASES: &[(&str, &[&str])] = &[
             "cannot arrive",
         ],
     ),
+    // Forces the explicit step cannot integrate (the velocity would flip and grow to inf).
+    (
+        "drag_too_stiff_for_the_step",
+        &["forces[1].drag.linear", "5.000e0 /s", "steps per second"],
+    ),
+    (
+        "quadratic_drag_under_huge_gravity",
+        &[
+            "forces[1].drag.quadratic",
+            "1.000e3 m/s",
+            "raise fps or substeps",
+        ],
+    ),
     // Keyframes shorter than one step.
     (
         "rounds_to_the_same_step",

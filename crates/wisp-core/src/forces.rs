@@ -65,6 +65,29 @@ pub enum Force {
     },
 }
 
+/// Noise lattice coordinates the noise can take: its cells are found with
+/// `as i32`, which saturates past ±2^31 and leaves a fractional part of 1e9
+/// whose fade polynomial overflows to inf (NaN accelerations, even at
+/// amplitude 0). From ±2^24 on an f32 holds only whole numbers, so the noise
+/// there is already a lattice sample; wrapping those values by the period
+/// 2^24 changes nothing below it (bit for bit) and keeps every input finite
+/// (a product that overflowed to inf maps to 0).
+#[inline(always)]
+fn noise_domain(q: Vec3) -> Vec3 {
+    const PERIOD: f32 = 16_777_216.0; // 2^24
+    let wrap = |x: f32| {
+        if x.abs() < PERIOD {
+            x
+        } else if x.is_finite() {
+            x.rem_euclid(PERIOD)
+        } else {
+            // Position × frequency overflowed f32: any lattice point will do.
+            0.0
+        }
+    };
+    Vec3::new(wrap(q.x), wrap(q.y), wrap(q.z))
+}
+
 /// The scene's forces folded into the cheapest form to evaluate per
 /// particle: constants summed, drag and wind merged into linear terms.
 #[derive(Debug, Clone, Default)]
@@ -152,8 +175,15 @@ impl ForceField {
     #[inline(always)]
     fn add_fields(&self, a: &mut Vec3, p: Vec3, t: f32) {
         for &(amplitude, frequency, evolution, seed) in &self.turbulence {
-            *a += amplitude * crate::noise::animated_curl(p * frequency, t * evolution, seed);
+            let q = noise_domain(p * frequency);
+            *a += amplitude * crate::noise::animated_curl(q, t * evolution, seed);
         }
+        self.add_point_fields(a, p);
+    }
+
+    /// Add vortices and attractors.
+    #[inline(always)]
+    fn add_point_fields(&self, a: &mut Vec3, p: Vec3) {
         for &(center, axis, strength, falloff) in &self.vortices {
             let r = p - center;
             let radial = r - r.dot(axis) * axis;
@@ -197,11 +227,36 @@ impl ForceField {
                 az[j] -= qs * vz[j];
             }
         }
-        if self.has_fields() {
-            let (px, py, pz) = (&p[0][..n], &p[1][..n], &p[2][..n]);
+        let (px, py, pz) = (&p[0][..n], &p[1][..n], &p[2][..n]);
+        for &(amplitude, frequency, evolution, seed) in &self.turbulence {
+            let layers = crate::noise::Layers::new(t * evolution, seed);
+            // The lattice points first (`noise_domain` rarely more than a
+            // compare), then the curl of a sub-block in vectorised loops.
+            const SUB: usize = 64;
+            let mut q = [[0.0f32; SUB]; 3];
+            for start in (0..n).step_by(SUB) {
+                let m = (n - start).min(SUB);
+                for j in 0..m {
+                    let k = start + j;
+                    let w = noise_domain(Vec3::new(px[k], py[k], pz[k]) * frequency);
+                    (q[0][j], q[1][j], q[2][j]) = (w.x, w.y, w.z);
+                }
+                let end = start + m;
+                layers.add_curl_lanes(
+                    amplitude,
+                    [&q[0][..m], &q[1][..m], &q[2][..m]],
+                    [
+                        &mut ax[start..end],
+                        &mut ay[start..end],
+                        &mut az[start..end],
+                    ],
+                );
+            }
+        }
+        if !(self.vortices.is_empty() && self.attractors.is_empty()) {
             for j in 0..n {
                 let mut acc = Vec3::new(ax[j], ay[j], az[j]);
-                self.add_fields(&mut acc, Vec3::new(px[j], py[j], pz[j]), t);
+                self.add_point_fields(&mut acc, Vec3::new(px[j], py[j], pz[j]));
                 (ax[j], ay[j], az[j]) = (acc.x, acc.y, acc.z);
             }
         }
@@ -301,5 +356,29 @@ mod tests {
             }
             assert!(one.length() > 0.0);
         }
+    }
+}
+
+#[cfg(test)]
+mod noise_domain_tests {
+    use super::*;
+
+    /// Turbulence stays finite however far out a particle is (the
+    /// numerical-safety property test found NaN at 4.4e8 m with frequency 4.8).
+    #[test]
+    fn turbulence_is_finite_far_from_the_origin() {
+        let field = ForceField::new(&[Force::Turbulence {
+            amplitude: 1.0,
+            frequency: 4.835914,
+            evolution: 0.5,
+            seed: 3,
+        }]);
+        for x in [0.0, 1e3, 3.4e6, 4.4e8, -2e9, 1e20, -3e38] {
+            let a = field.acceleration(Vec3::new(x, -x, 0.5 * x), Vec3::ZERO, 1.0);
+            assert!(a.is_finite(), "{a} at {x}");
+        }
+        // Unchanged below 2^24 lattice units.
+        let q = Vec3::new(-16_777_215.0, 123.25, -0.5);
+        assert_eq!(noise_domain(q), q);
     }
 }

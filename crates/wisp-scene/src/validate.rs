@@ -239,12 +239,95 @@ pub fn validate(scene: &Scene) -> Result<(), SceneError> {
     }
     // Steps per second, as the solver's `Timing::step_at` computes them.
     let rate = scene.fps as f64 * scene.substeps as f64;
+    step_stability(scene, rate)?;
     for (i, k) in scene.keyframes.iter().enumerate() {
         keyframe(&format!("keyframes[{i}].{}", k.kind()), k, &counts, rate)?;
     }
     arrivals_possible(scene, rate)?;
     output(&scene.output)?;
     crate::paths::check(scene)
+}
+
+/// The integrator is explicit: velocity-proportional forces must not remove
+/// more than the whole velocity in one step, or the velocity flips sign and
+/// grows every step until it overflows f32 (NaN positions). Linear drag and
+/// wind add their rates; quadratic drag's rate is `quadratic · speed`, taken
+/// at the larger of the terminal speed under the constant forces and the
+/// fastest initial speed. The first force that takes the sum past `1 / dt`
+/// is the error.
+fn step_stability(scene: &Scene, rate: f64) -> R {
+    let dt = 1.0 / rate;
+    let mut constant = [0f64; 3];
+    for f in &scene.forces {
+        // Wind pushes with `strength · velocity` when the particle is at rest.
+        let (a, factor) = match f {
+            Force::Gravity(g) => (g.acceleration, 1.0),
+            Force::Buoyancy(b) => (b.acceleration, 1.0),
+            Force::Wind(w) => (w.velocity, w.strength as f64),
+            _ => continue,
+        };
+        for (c, x) in constant.iter_mut().zip(a) {
+            *c += x as f64 * factor;
+        }
+    }
+    let g = constant.iter().map(|c| c * c).sum::<f64>().sqrt();
+    let v0 = scene
+        .groups
+        .iter()
+        .map(|g| {
+            g.velocity
+                .iter()
+                .map(|x| (*x as f64).powi(2))
+                .sum::<f64>()
+                .sqrt()
+                + g.velocity_jitter as f64
+        })
+        .fold(0.0, f64::max);
+    let quadratic: f64 = scene
+        .forces
+        .iter()
+        .map(|f| match f {
+            Force::Drag(d) => d.quadratic as f64,
+            _ => 0.0,
+        })
+        .sum();
+    let speed = if quadratic > 0.0 {
+        (g / quadratic).sqrt().max(v0)
+    } else {
+        v0
+    };
+    let mut k = 0.0f64;
+    for (i, f) in scene.forces.iter().enumerate() {
+        let (field, add) = match f {
+            Force::Drag(d) if d.linear > 0.0 || d.quadratic > 0.0 => {
+                let field = if d.quadratic > 0.0 {
+                    "quadratic"
+                } else {
+                    "linear"
+                };
+                (field, d.linear as f64 + d.quadratic as f64 * speed)
+            }
+            Force::Wind(w) if w.strength > 0.0 => ("strength", w.strength as f64),
+            _ => continue,
+        };
+        k += add;
+        if k * dt > 1.0 {
+            return Err(SceneError::invalid(
+                format!("forces[{i}].{}.{field}", f.kind()),
+                format!(
+                    "drag and wind slow particles at {k:.3e} /s{}, faster than the {rate} \
+                     integration steps per second (fps · substeps) can follow: the velocity would \
+                     flip and grow every step until it overflows; lower it, or raise fps or substeps",
+                    if quadratic > 0.0 {
+                        format!(" (quadratic drag taken at {speed:.3e} m/s)")
+                    } else {
+                        String::new()
+                    }
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Exact arrival must be possible: a position or boundary keyframe on a whole
