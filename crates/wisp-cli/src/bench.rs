@@ -451,11 +451,15 @@ fn end_to_end(
     let t = Instant::now();
     commands::run(
         &file,
-        Some(out.clone()),
-        Some(vec!["glb".into()]),
-        true,
-        false,
-        None,
+        commands::RunOptions {
+            out: Some(out.clone()),
+            formats: Some(vec!["glb".into()]),
+            quiet: true,
+            force: false,
+            shard: None,
+            resume: false,
+            checkpoint_every: commands::CheckpointEvery::Never,
+        },
     )?;
     let wall = t.elapsed().as_secs_f64();
     let peak = peak_memory_bytes();

@@ -34,6 +34,32 @@ pub fn open(
     )
 }
 
+/// The cache writer for this run, continuing an interrupted run of it
+/// when there is one (see [`CacheWriter::resume`]).
+pub fn resume(
+    loaded: &LoadedScene,
+    output: &OutputSettings,
+    formats: &[String],
+    groups: &[(String, u32, u32)],
+    timing: Timing,
+) -> Result<wisp_export::Resumed, CliError> {
+    let attributes = Attributes::from_names(output.attributes.iter().map(|a| a.as_str()))
+        .map_err(|e| export_error(&e))?;
+    let names: Vec<&str> = formats.iter().map(String::as_str).collect();
+    CacheWriter::resume(
+        &output.dir,
+        &names,
+        attributes,
+        run_info(loaded, groups, timing),
+        &wisp_export::EncoderRegistry::builtin(),
+        wisp_export::WriterOptions::default(),
+    )
+    .map_err(|e| match e {
+        ExportError::UnknownFormat { .. } => CliError::user(format!("--format: {e}")),
+        _ => CliError::user(e.to_string()),
+    })
+}
+
 /// What the manifest records about the run of `loaded`.
 pub fn run_info(loaded: &LoadedScene, groups: &[(String, u32, u32)], timing: Timing) -> RunInfo {
     RunInfo {

@@ -104,15 +104,51 @@ impl Progress {
     }
 }
 
+/// When `wisp run` checkpoints: every `frames` frames, or (by default)
+/// whenever [`CHECKPOINT_INTERVAL`] of wall time has passed since the last.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CheckpointEvery {
+    /// Never.
+    Never,
+    /// Every this many frames.
+    Frames(u32),
+    /// By wall time.
+    Auto,
+}
+
+/// The default time between checkpoints: a checkpoint costs about two
+/// frames of writing, so a few a minute are cheap insurance.
+pub const CHECKPOINT_INTERVAL: std::time::Duration = std::time::Duration::from_secs(20);
+
+/// The options of `wisp run` beyond the scene.
+pub struct RunOptions {
+    /// `--out`.
+    pub out: Option<PathBuf>,
+    /// `--format`.
+    pub formats: Option<Vec<String>>,
+    /// `--quiet`.
+    pub quiet: bool,
+    /// `--force`.
+    pub force: bool,
+    /// `--shard I/N`.
+    pub shard: Option<crate::shard::ShardArg>,
+    /// `--resume`.
+    pub resume: bool,
+    /// `--checkpoint-every`.
+    pub checkpoint_every: CheckpointEvery,
+}
+
 /// `wisp run`.
-pub fn run(
-    scene: &Path,
-    out: Option<PathBuf>,
-    formats: Option<Vec<String>>,
-    quiet: bool,
-    force: bool,
-    shard: Option<crate::shard::ShardArg>,
-) -> Result<(), CliError> {
+pub fn run(scene: &Path, opts: RunOptions) -> Result<(), CliError> {
+    let RunOptions {
+        out,
+        formats,
+        quiet,
+        force,
+        shard,
+        resume,
+        checkpoint_every,
+    } = opts;
     // Before anything is written, so a signal can never skip the clean-up.
     crate::cache::stop_cleanly_on_interrupt();
     let started = Instant::now();
@@ -156,15 +192,91 @@ pub fn run(
         sim.shard(s.index, s.count)
             .map_err(|e| CliError::user(format!("--shard: {e}")))?;
     }
-    let mut writer = crate::cache::open(&loaded, &output, &cache_formats, &groups, timing)?;
+    let mut writer = if resume {
+        match crate::cache::resume(&loaded, &output, &cache_formats, &groups, timing)? {
+            wisp_export::Resumed::Fresh(w) => {
+                if !quiet {
+                    eprintln!(
+                        "wisp: no interrupted run of {} to resume; starting",
+                        output.dir.display()
+                    );
+                }
+                w
+            }
+            wisp_export::Resumed::Continue {
+                writer,
+                frame,
+                payload,
+            } => {
+                sim.restore(&payload).map_err(|e| {
+                    CliError::user(format!(
+                        "{}: {e}; run without --resume to start over",
+                        output.dir.display()
+                    ))
+                })?;
+                if !quiet {
+                    eprintln!(
+                        "wisp: resuming {} after frame {frame}",
+                        output.dir.display()
+                    );
+                }
+                writer
+            }
+        }
+    } else {
+        crate::cache::open(&loaded, &output, &cache_formats, &groups, timing)?
+    };
     let mut progress = Progress::new(frames, particles, quiet);
-    // The manifest is written once the statistics are known: run the frames
-    // into the writer, then commit it here.
-    let result = sim.run(&mut crate::cache::FramesOnly(&mut writer), &mut |f, n| {
-        progress.frame(f, n)
-    });
+    // Frames go to the writer with a checkpoint now and then; the manifest
+    // is written once the statistics are known, by the commit below.
+    let mut last_checkpoint = Instant::now();
+    let mut result = Ok(());
+    while sim.frames_done() < frames {
+        let f = match sim.write_next_frame(&mut crate::cache::FramesOnly(&mut writer)) {
+            Ok(f) => f,
+            Err(e) => {
+                result = Err(e);
+                break;
+            }
+        };
+        progress.frame(f, frames);
+        let due = f < frames
+            && match checkpoint_every {
+                CheckpointEvery::Never => false,
+                CheckpointEvery::Frames(n) => f % n.max(1) == 0,
+                CheckpointEvery::Auto => last_checkpoint.elapsed() >= CHECKPOINT_INTERVAL,
+            };
+        if due {
+            let pushed = sim.checkpoint().and_then(|bytes| {
+                writer
+                    .push_checkpoint(bytes)
+                    .map_err(|e| wisp_core::SimError::Sink {
+                        frame: f,
+                        source: Box::new(e),
+                    })
+            });
+            if let Err(e) = pushed {
+                result = Err(e);
+                break;
+            }
+            last_checkpoint = Instant::now();
+        }
+    }
     progress.done();
-    result.map_err(|e| crate::cache::sim_error(&loaded, e))?;
+    if let Err(e) = result {
+        let e = crate::cache::sim_error(&loaded, e);
+        if e.is_interrupted() {
+            if let Some(at) = writer.keep_for_resume() {
+                return Err(CliError::interrupted(format!(
+                    "interrupted: frames up to {at} are kept in {}; continue with \
+                     `wisp run {} --resume` (same --out/--format/--shard)",
+                    writer.temp_dir().display(),
+                    scene.display()
+                )));
+            }
+        }
+        return Err(e);
+    }
     writer.set_keyframe_stats(sim.stats().iter().map(crate::cache::stats_json).collect());
     if let Some(s) = shard {
         let owned = sim.owned();
@@ -176,12 +288,17 @@ pub fn run(
             first: owned.start as u64,
             end: owned.end as u64,
             formats: format_names.clone(),
-            attributes: output.attributes.iter().map(|a| a.as_str().to_string()).collect(),
+            attributes: output
+                .attributes
+                .iter()
+                .map(|a| a.as_str().to_string())
+                .collect(),
             run: (&crate::cache::run_info(&loaded, &groups, timing)).into(),
             keyframes: sim.stats(),
         };
-        let bytes = serde_json::to_vec_pretty(&info)
-            .map_err(|e| CliError::internal(format!("writing {}: {e}", crate::shard::SHARD_FILE)))?;
+        let bytes = serde_json::to_vec_pretty(&info).map_err(|e| {
+            CliError::internal(format!("writing {}: {e}", crate::shard::SHARD_FILE))
+        })?;
         writer
             .add_file(crate::shard::SHARD_FILE, bytes)
             .map_err(|e| CliError::internal(e.to_string()))?;

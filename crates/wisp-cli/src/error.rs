@@ -37,6 +37,11 @@ impl CliError {
         }
     }
 
+    /// Whether a signal stopped the run.
+    pub fn is_interrupted(&self) -> bool {
+        self.kind == Kind::Interrupted
+    }
+
     /// Stopped by a signal.
     pub fn interrupted(message: impl Into<String>) -> Self {
         Self {

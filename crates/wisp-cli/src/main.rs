@@ -69,6 +69,14 @@ enum Command {
         /// folder's name + .shard-I-of-N); `wisp merge` joins the N shards.
         #[arg(long, value_name = "I/N")]
         shard: Option<shard::ShardArg>,
+        /// Continue the interrupted run of this cache from its last checkpoint (same scene,
+        /// --out, --format and --shard); the result is byte-identical to an uninterrupted run.
+        /// Without an interrupted run, starts one.
+        #[arg(long)]
+        resume: bool,
+        /// Checkpoint every N frames for --resume (0: never); default: every 20 s.
+        #[arg(long, value_name = "N")]
+        checkpoint_every: Option<u32>,
     },
     /// Join the shard caches of one run into its cache, byte-identical to an unsharded run.
     #[command(
@@ -236,9 +244,27 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
             quiet,
             force,
             shard,
+            resume,
+            checkpoint_every,
         } => {
             set_threads(threads)?;
-            commands::run(&scene, out, format, quiet, force, shard)
+            let checkpoint_every = match checkpoint_every {
+                None => commands::CheckpointEvery::Auto,
+                Some(0) => commands::CheckpointEvery::Never,
+                Some(n) => commands::CheckpointEvery::Frames(n),
+            };
+            commands::run(
+                &scene,
+                commands::RunOptions {
+                    out,
+                    formats: format,
+                    quiet,
+                    force,
+                    shard,
+                    resume,
+                    checkpoint_every,
+                },
+            )
         }
         Command::Merge { shards, out, quiet } => shard::merge(&shards, &out, quiet),
         Command::Validate { scene } => commands::validate(&scene),

@@ -220,8 +220,14 @@ impl Simulation {
             )));
         }
         let (lo, hi) = s.owned;
-        if lo > hi || hi > n as u64 || !(s.needed_until.is_empty() || s.needed_until.len() == n) {
-            return Err(bad("the checkpoint's shard does not fit this run"));
+        if (lo, hi) != (self.owned.start as u64, self.owned.end as u64)
+            || !(s.needed_until.is_empty() || s.needed_until.len() == n)
+        {
+            return Err(bad(format!(
+                "the checkpoint is of particles {lo}..{hi}, this run computes {}..{} \
+                 (another shard)",
+                self.owned.start, self.owned.end
+            )));
         }
         for (key, k) in self.keys.iter().zip(&s.keys) {
             let m = k.members.len();

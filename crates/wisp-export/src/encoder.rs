@@ -219,6 +219,21 @@ pub trait FrameEncoder: Send {
         let _ = dir;
         Ok(Vec::new())
     }
+
+    /// The state this encoder carries from frame to frame, for a checkpoint
+    /// (called between frames; files it keeps open are flushed). Empty for
+    /// formats whose frames are independent files.
+    fn save_state(&mut self) -> Result<Vec<u8>, ExportError> {
+        Ok(Vec::new())
+    }
+
+    /// Continue from [`FrameEncoder::save_state`]'s bytes in the folder
+    /// `dir` of an interrupted run; returns the names of files in `dir` it
+    /// owns beyond those its `encode` reported (they are kept).
+    fn restore_state(&mut self, state: &[u8], dir: &Path) -> Result<Vec<String>, ExportError> {
+        let _ = (state, dir);
+        Ok(Vec::new())
+    }
 }
 
 /// Makes an encoder from its configuration.

@@ -60,6 +60,7 @@
 //! # }
 //! ```
 
+mod checkpoint;
 mod encoder;
 mod error;
 mod frame_data;
@@ -85,4 +86,5 @@ pub use glb::{read_glb_frame, GlbEncoder};
 pub use manifest::{read_manifest, Manifest};
 pub use ply::{read_ply_frame, PlyEncoder};
 pub use points::read_points;
-pub use writer::{CacheSummary, CacheWriter, WriterOptions};
+pub use checkpoint::CHECKPOINT_FILE;
+pub use writer::{CacheSummary, CacheWriter, Resumed, WriterOptions};

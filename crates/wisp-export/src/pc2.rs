@@ -22,9 +22,9 @@ use std::path::{Path, PathBuf};
 
 use wisp_core::Frame;
 
-use crate::encoder::{extend_f32_le, EncoderConfig, FileInfo, FrameEncoder};
-use crate::manifest::FormatEntry;
 use crate::ExportError;
+use crate::encoder::{EncoderConfig, FileInfo, FrameEncoder, extend_f32_le};
+use crate::manifest::FormatEntry;
 
 /// File pattern of the `pc2` format: `%04d` is the first frame of the file.
 pub const PC2_PATTERN: &str = "particles_from_%04d.pc2";
@@ -177,6 +177,65 @@ impl FrameEncoder for Pc2Encoder {
         Ok(Vec::new())
     }
 
+    fn save_state(&mut self) -> Result<Vec<u8>, ExportError> {
+        let Some((path, w)) = self.out.as_mut() else {
+            return Ok(Vec::new());
+        };
+        w.flush().map_err(|e| ExportError::io(&*path, e))?;
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let state = (name, self.first_frame, self.samples, &self.ids);
+        postcard::to_stdvec(&state)
+            .map_err(|e| ExportError::WriterStopped(format!("pc2 state: {e}")))
+    }
+
+    fn restore_state(&mut self, state: &[u8], dir: &Path) -> Result<Vec<String>, ExportError> {
+        if state.is_empty() {
+            return Ok(Vec::new());
+        }
+        let (name, first_frame, samples, ids): (String, u32, u32, Vec<u32>) =
+            postcard::from_bytes(state).map_err(|e| {
+                ExportError::malformed(
+                    dir.join(crate::checkpoint::CHECKPOINT_FILE),
+                    format!("pc2 state: {e}"),
+                )
+            })?;
+        if name.contains(['/', '\\']) || name.starts_with('.') {
+            return Err(ExportError::malformed(
+                dir,
+                format!("pc2 state names \"{name}\""),
+            ));
+        }
+        let path = dir.join(&name);
+        let mut file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(&path)
+            .map_err(|e| ExportError::io(&path, e))?;
+        // Samples written after the checkpoint are cut off: they come again.
+        let len = PC2_HEADER_LEN as u64 + u64::from(samples) * ids.len() as u64 * 12;
+        let on_disk = file
+            .metadata()
+            .map_err(|e| ExportError::io(&path, e))?
+            .len();
+        if on_disk < len {
+            return Err(ExportError::malformed(
+                &path,
+                format!("{on_disk} bytes, the checkpoint needs {len}"),
+            ));
+        }
+        file.set_len(len)
+            .and_then(|_| file.seek(SeekFrom::End(0)).map(|_| ()))
+            .map_err(|e| ExportError::io(&path, e))?;
+        self.out = Some((path, BufWriter::new(file)));
+        self.first_frame = first_frame;
+        self.samples = samples;
+        self.ids = ids;
+        Ok(vec![name])
+    }
+
     fn finish(&mut self, dir: &Path) -> Result<Vec<FileInfo>, ExportError> {
         if self.out.is_none() {
             // No frame at all: still a valid, empty cache.
@@ -211,7 +270,7 @@ mod tests {
     use glam::Vec3;
 
     use super::*;
-    use crate::vdb::test_support::{ball, config, unwritable_dir, Particles};
+    use crate::vdb::test_support::{Particles, ball, config, unwritable_dir};
 
     #[test]
     fn header_and_positions_round_trip() {
@@ -221,10 +280,11 @@ mod tests {
             .collect();
         let mut enc = Pc2Encoder::new(&config(7, 3));
         for (k, p) in frames.iter().enumerate() {
-            assert!(enc
-                .encode(&p.frame(k as u32 + 1), dir.path())
-                .unwrap()
-                .is_empty());
+            assert!(
+                enc.encode(&p.frame(k as u32 + 1), dir.path())
+                    .unwrap()
+                    .is_empty()
+            );
         }
         let files = enc.finish(dir.path()).unwrap();
         assert_eq!(files.len(), 1);

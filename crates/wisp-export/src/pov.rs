@@ -25,10 +25,10 @@ use std::path::Path;
 use glam::{Vec3, Vec4};
 use wisp_core::Frame;
 
-use crate::encoder::{write_file, EncoderConfig, FileInfo, FrameEncoder};
-use crate::manifest::FormatEntry;
-use crate::vdb::{rasterize_density, DensityOptions, SequenceVoxelSize, SparseDensity};
 use crate::ExportError;
+use crate::encoder::{EncoderConfig, FileInfo, FrameEncoder, write_file};
+use crate::manifest::FormatEntry;
+use crate::vdb::{DensityOptions, SequenceVoxelSize, SparseDensity, rasterize_density};
 
 /// How particles appear in POV-Ray.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -497,6 +497,47 @@ impl FrameEncoder for PovEncoder {
         Ok(files)
     }
 
+    fn save_state(&mut self) -> Result<Vec<u8>, ExportError> {
+        let bounds = self
+            .bounds
+            .map(|(lo, hi)| [lo.x, lo.y, lo.z, hi.x, hi.y, hi.z].map(f32::to_bits));
+        let state = (
+            self.voxel.chosen_bits(),
+            self.extinction.map(f64::to_bits),
+            bounds,
+            self.first_frame,
+            self.last_frame,
+        );
+        postcard::to_stdvec(&state)
+            .map_err(|e| ExportError::WriterStopped(format!("pov state: {e}")))
+    }
+
+    fn restore_state(&mut self, state: &[u8], dir: &Path) -> Result<Vec<String>, ExportError> {
+        type State = (
+            Option<u64>,
+            Option<u64>,
+            Option<[u32; 6]>,
+            Option<u32>,
+            Option<u32>,
+        );
+        let (voxel, extinction, bounds, first, last): State =
+            postcard::from_bytes(state).map_err(|e| {
+                ExportError::malformed(
+                    dir.join(crate::checkpoint::CHECKPOINT_FILE),
+                    format!("pov state: {e}"),
+                )
+            })?;
+        self.voxel.set_chosen_bits(voxel);
+        self.extinction = extinction.map(f64::from_bits);
+        self.bounds = bounds.map(|b| {
+            let f = b.map(f32::from_bits);
+            (Vec3::new(f[0], f[1], f[2]), Vec3::new(f[3], f[4], f[5]))
+        });
+        self.first_frame = first;
+        self.last_frame = last;
+        Ok(Vec::new())
+    }
+
     fn finish(&mut self, dir: &Path) -> Result<Vec<FileInfo>, ExportError> {
         let p = self.options.style.prefix();
         let first = self.first_frame.unwrap_or(self.fallback_frames.0);
@@ -569,7 +610,7 @@ mod tests {
     use glam::Vec3;
 
     use super::*;
-    use crate::vdb::test_support::{ball, config, unwritable_dir, Particles};
+    use crate::vdb::test_support::{Particles, ball, config, unwritable_dir};
 
     /// An 8-bit RGB picture.
     struct Picture {

@@ -372,6 +372,16 @@ pub(crate) struct SequenceVoxelSize {
 }
 
 impl SequenceVoxelSize {
+    /// The chosen size as bits, for checkpoints.
+    pub(crate) fn chosen_bits(&self) -> Option<u64> {
+        self.chosen.map(f64::to_bits)
+    }
+
+    /// Restore [`SequenceVoxelSize::chosen_bits`].
+    pub(crate) fn set_chosen_bits(&mut self, bits: Option<u64>) {
+        self.chosen = bits.map(f64::from_bits);
+    }
+
     pub(crate) fn get(&mut self, frame: &Frame<'_>, options: &DensityOptions) -> f64 {
         if let Some(v) = options.voxel_size.or(self.chosen) {
             return v;
@@ -605,6 +615,36 @@ mod encoder {
                 files.push(file_info(path)?);
             }
             Ok(files)
+        }
+
+        fn save_state(&mut self) -> Result<Vec<u8>, ExportError> {
+            Ok(self
+                .voxel
+                .chosen_bits()
+                .map_or_else(Vec::new, |b| b.to_le_bytes().to_vec()))
+        }
+
+        fn restore_state(
+            &mut self,
+            state: &[u8],
+            dir: &Path,
+        ) -> Result<Vec<String>, ExportError> {
+            let bits = match state.len() {
+                0 => None,
+                8 => {
+                    let mut b = [0u8; 8];
+                    b.copy_from_slice(state);
+                    Some(u64::from_le_bytes(b))
+                }
+                _ => {
+                    return Err(ExportError::malformed(
+                        dir.join(crate::checkpoint::CHECKPOINT_FILE),
+                        "vdb state is not a voxel size",
+                    ))
+                }
+            };
+            self.voxel.set_chosen_bits(bits);
+            Ok(Vec::new())
         }
     }
 }

@@ -12,23 +12,23 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 use wisp_core::{Frame, FrameSink, SinkError};
 
+use crate::ExportError;
 use crate::encoder::{
     Attributes, EncoderConfig, EncoderRegistry, FileInfo, FrameEncoder, IdEncoding, RunInfo,
 };
 use crate::glb::{check_lengths, position_bounds};
 use crate::manifest::{
-    Bounds, FormatEntry, FrameEntry, Manifest, FORMAT_NAME, FORMAT_VERSION, MANIFEST_FILE,
+    Bounds, FORMAT_NAME, FORMAT_VERSION, FormatEntry, FrameEntry, MANIFEST_FILE, Manifest,
 };
-use crate::ExportError;
 
 /// Tuning of a [`CacheWriter`]; `Default` is right for `wisp run`.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -107,6 +107,23 @@ impl FrameBuf {
     }
 }
 
+/// What the solver thread sends the writer thread.
+enum Job {
+    Frame(FrameBuf),
+    /// Write a checkpoint with this payload once the frames before it are written.
+    Checkpoint(Vec<u8>),
+}
+
+/// What the writer thread starts from: nothing, or a checkpoint's state.
+#[derive(Default)]
+struct WorkerStart {
+    frames: Vec<FrameEntry>,
+    fixed_ids: Option<Vec<u32>>,
+    written: Vec<String>,
+    files: u64,
+    bytes: u64,
+}
+
 /// What the writer thread hands back when the queue closes.
 struct WorkerOutput {
     encoders: Vec<Box<dyn FrameEncoder>>,
@@ -118,7 +135,7 @@ struct WorkerOutput {
 }
 
 struct Worker {
-    tx: Option<SyncSender<FrameBuf>>,
+    tx: Option<SyncSender<Job>>,
     recycled: Receiver<FrameBuf>,
     abort: Arc<AtomicBool>,
     handle: Option<JoinHandle<Result<WorkerOutput, ExportError>>>,
@@ -163,6 +180,36 @@ pub struct CacheWriter {
     committed: bool,
     keyframe_stats: Vec<serde_json::Value>,
     extra_files: Vec<(String, Vec<u8>)>,
+    /// Leave the hidden folder in place when dropped: it holds a checkpoint
+    /// that `wisp run --resume` continues from.
+    keep_for_resume: bool,
+}
+
+/// A configured writer before its folder exists.
+struct Prepared {
+    dir: PathBuf,
+    name: String,
+    parent: PathBuf,
+    config: EncoderConfig,
+    encoders: Vec<Box<dyn FrameEncoder>>,
+    entries: BTreeMap<String, FormatEntry>,
+    fingerprint: String,
+}
+
+/// What [`CacheWriter::resume`] found.
+pub enum Resumed {
+    /// No interrupted run of this cache to continue: a fresh writer.
+    Fresh(CacheWriter),
+    /// A writer continuing an interrupted run after frame `frame`, and the
+    /// payload of its checkpoint (see [`CacheWriter::push_checkpoint`]).
+    Continue {
+        /// The writer; the next frame it takes is `frame + 1`.
+        writer: CacheWriter,
+        /// Frames already in the cache.
+        frame: u32,
+        /// The caller's state at that frame.
+        payload: Vec<u8>,
+    },
 }
 
 impl std::fmt::Debug for CacheWriter {
@@ -216,73 +263,123 @@ impl CacheWriter {
         registry: &EncoderRegistry,
         options: WriterOptions,
     ) -> Result<Self, ExportError> {
-        let dir: PathBuf = dir.into();
-        check_run(&run)?;
-        if formats.is_empty() {
-            return Err(ExportError::InvalidInput(
-                "no output format asked for".into(),
-            ));
-        }
-        let id_encoding = options
-            .id_encoding
-            .unwrap_or_else(|| IdEncoding::for_id_limit(run.id_limit()));
-        let config = EncoderConfig {
-            attributes,
-            id_encoding,
-            run,
-        };
-        let mut encoders = Vec::with_capacity(formats.len());
-        let mut entries = BTreeMap::new();
-        let mut patterns = BTreeMap::new();
-        for &name in formats {
-            if entries.contains_key(name) {
-                return Err(ExportError::InvalidInput(format!(
-                    "output format \"{name}\" is asked for twice"
-                )));
-            }
-            let enc = registry.create(name, &config)?;
-            let entry = enc.manifest_entry();
-            if entry.file_name(config.run.frame_start).is_none()
-                || entry.pattern.contains(['/', '\\'])
-                || entry.pattern.starts_with('.')
-            {
-                return Err(ExportError::InvalidInput(format!(
-                    "format \"{name}\": file pattern \"{}\" must be a plain file name with one %d",
-                    entry.pattern
-                )));
-            }
-            if let Some(other) = patterns.insert(entry.pattern.clone(), name.to_string()) {
-                return Err(ExportError::InvalidInput(format!(
-                    "formats \"{other}\" and \"{name}\" both write \"{}\"",
-                    entry.pattern
-                )));
-            }
-            entries.insert(name.to_string(), entry);
-            encoders.push(enc);
-        }
-        let name = dir
-            .file_name()
-            .ok_or_else(|| {
-                ExportError::InvalidInput(format!(
-                    "{}: the output path must name a folder",
-                    dir.display()
-                ))
-            })?
-            .to_string_lossy()
-            .into_owned();
-        check_replaceable(&dir)?;
-        let parent = match dir.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
-        std::fs::create_dir_all(&parent).map_err(|e| ExportError::io(&parent, e))?;
-        remove_stale_siblings(&parent, &name);
-        let temp = parent.join(format!(".{name}.partial-{}", std::process::id()));
+        let p = prepare(dir.into(), formats, attributes, run, registry, &options)?;
+        std::fs::create_dir_all(&p.parent).map_err(|e| ExportError::io(&p.parent, e))?;
+        remove_stale_siblings(&p.parent, &p.name);
+        let temp = p
+            .parent
+            .join(format!(".{}.partial-{}", p.name, std::process::id()));
         if temp.exists() {
             std::fs::remove_dir_all(&temp).map_err(|e| ExportError::io(&temp, e))?;
         }
         std::fs::create_dir(&temp).map_err(|e| ExportError::io(&temp, e))?;
-        let worker = match spawn_worker(encoders, temp.clone(), options.queue_depth) {
+        Self::start(p, temp, WorkerStart::default(), &options)
+    }
+
+    /// Like [`CacheWriter::with_registry`], but continues the interrupted run
+    /// of this cache when its hidden folder (left by a process that is gone)
+    /// holds a checkpoint: frames after the checkpoint are deleted, the
+    /// encoders pick up where they were, and the caller gets the payload to
+    /// restore its own state. Without such a folder, a fresh writer.
+    ///
+    /// # Errors
+    /// Those of [`CacheWriter::with_registry`]; [`ExportError::InvalidInput`]
+    /// when the interrupted run was written with other formats, attributes or
+    /// run settings; [`ExportError::Malformed`] for a damaged checkpoint.
+    pub fn resume(
+        dir: impl Into<PathBuf>,
+        formats: &[&str],
+        attributes: Attributes,
+        run: RunInfo,
+        registry: &EncoderRegistry,
+        options: WriterOptions,
+    ) -> Result<Resumed, ExportError> {
+        let mut p = prepare(dir.into(), formats, attributes, run, registry, &options)?;
+        let Some(found) = resumable_sibling(&p.parent, &p.name) else {
+            let w =
+                Self::with_registry(p.dir, formats, attributes, p.config.run, registry, options)?;
+            return Ok(Resumed::Fresh(w));
+        };
+        let c = crate::checkpoint::read(&found)?;
+        if c.fingerprint != p.fingerprint {
+            return Err(ExportError::InvalidInput(format!(
+                "{}: the interrupted run was written with other formats, attributes or \
+                 scene settings; run without --resume to start over",
+                found.display()
+            )));
+        }
+        if c.encoder_states.len() != p.encoders.len() {
+            return Err(ExportError::malformed(
+                found.join(crate::checkpoint::CHECKPOINT_FILE),
+                "encoder states do not match the formats",
+            ));
+        }
+        let temp = p
+            .parent
+            .join(format!(".{}.partial-{}", p.name, std::process::id()));
+        if temp.exists() {
+            std::fs::remove_dir_all(&temp).map_err(|e| ExportError::io(&temp, e))?;
+        }
+        std::fs::rename(&found, &temp).map_err(|e| ExportError::io(&found, e))?;
+        let mut keep: std::collections::BTreeSet<String> = c.written.iter().cloned().collect();
+        keep.insert(crate::checkpoint::CHECKPOINT_FILE.to_string());
+        for (enc, state) in p.encoders.iter_mut().zip(&c.encoder_states) {
+            keep.extend(enc.restore_state(state, &temp)?);
+        }
+        // Frames after the checkpoint (and half-written files) go: they are
+        // written again.
+        for entry in std::fs::read_dir(&temp).map_err(|e| ExportError::io(&temp, e))? {
+            let entry = entry.map_err(|e| ExportError::io(&temp, e))?;
+            let name = entry.file_name().to_string_lossy().into_owned();
+            if !keep.contains(&name) {
+                let path = entry.path();
+                let r = if path.is_dir() {
+                    std::fs::remove_dir_all(&path)
+                } else {
+                    std::fs::remove_file(&path)
+                };
+                r.map_err(|e| ExportError::io(&path, e))?;
+            }
+        }
+        let frames: Vec<FrameEntry> = c.frames.iter().map(FrameEntry::from).collect();
+        let frame = frames.last().map_or(0, |f| f.frame);
+        let expected = u64::from(p.config.run.frame_start) + frames.len() as u64;
+        if frames.is_empty() || u64::from(frame) + 1 != expected {
+            return Err(ExportError::malformed(
+                temp.join(crate::checkpoint::CHECKPOINT_FILE),
+                "its frames do not follow the run's first frame",
+            ));
+        }
+        let start = WorkerStart {
+            frames,
+            fixed_ids: c.fixed_ids,
+            written: c.written,
+            files: c.files,
+            bytes: c.bytes,
+        };
+        let mut writer = Self::start(p, temp, start, &options)?;
+        writer.next_frame = u64::from(frame) + 1;
+        Ok(Resumed::Continue {
+            writer,
+            frame,
+            payload: c.payload,
+        })
+    }
+
+    /// Starts the writer thread over the existing folder `temp`.
+    fn start(
+        p: Prepared,
+        temp: PathBuf,
+        state: WorkerStart,
+        options: &WriterOptions,
+    ) -> Result<Self, ExportError> {
+        let worker = match spawn_worker(
+            p.encoders,
+            temp.clone(),
+            options.queue_depth,
+            state,
+            p.fingerprint,
+        ) {
             Ok(w) => w,
             Err(e) => {
                 let _ = std::fs::remove_dir_all(&temp);
@@ -290,15 +387,16 @@ impl CacheWriter {
             }
         };
         Ok(Self {
-            dir,
+            dir: p.dir,
             temp,
-            next_frame: u64::from(config.run.frame_start),
-            config,
-            formats: entries,
+            next_frame: u64::from(p.config.run.frame_start),
+            config: p.config,
+            formats: p.entries,
             worker: Some(worker),
             committed: false,
             keyframe_stats: Vec::new(),
             extra_files: Vec::new(),
+            keep_for_resume: false,
         })
     }
 
@@ -343,7 +441,27 @@ impl CacheWriter {
         }
         let mut buf = worker.recycled.try_recv().unwrap_or_default();
         buf.fill(frame);
-        let sent = worker.tx.as_ref().is_some_and(|tx| tx.send(buf).is_ok());
+        self.send(Job::Frame(buf))?;
+        self.next_frame += 1;
+        Ok(())
+    }
+
+    /// Queues a checkpoint after the frames pushed so far: once they are on
+    /// disk, the writer thread stores `payload` (the caller's state) with
+    /// its own in the hidden folder, replacing the previous checkpoint.
+    /// [`CacheWriter::resume`] continues from it after an interruption.
+    ///
+    /// # Errors
+    /// The writer thread's error once it has stopped on one.
+    pub fn push_checkpoint(&mut self, payload: Vec<u8>) -> Result<(), ExportError> {
+        self.send(Job::Checkpoint(payload))
+    }
+
+    fn send(&mut self, job: Job) -> Result<(), ExportError> {
+        let worker = self.worker.as_mut().ok_or_else(|| {
+            ExportError::InvalidInput("frame written after the cache was finished".into())
+        })?;
+        let sent = worker.tx.as_ref().is_some_and(|tx| tx.send(job).is_ok());
         if !sent {
             // The thread stopped: its result says why.
             let out = worker.join();
@@ -353,8 +471,21 @@ impl CacheWriter {
                 Ok(_) => ExportError::WriterStopped("it stopped taking frames".into()),
             });
         }
-        self.next_frame += 1;
         Ok(())
+    }
+
+    /// After an interruption: let the writer thread finish what is queued
+    /// and, when the hidden folder holds a checkpoint, keep it for
+    /// [`CacheWriter::resume`] instead of deleting it. Returns the frame the
+    /// checkpoint continues after, or `None` (the folder is then removed
+    /// when the writer is dropped, as always).
+    pub fn keep_for_resume(&mut self) -> Option<u32> {
+        if let Some(mut w) = self.worker.take() {
+            w.join().ok()?;
+        }
+        let c = crate::checkpoint::read(&self.temp).ok()?;
+        self.keep_for_resume = true;
+        c.frames.last().map(|f| FrameEntry::from(f).frame)
     }
 
     /// Per-keyframe statistics for the manifest's `keyframes` list; call
@@ -444,6 +575,10 @@ impl CacheWriter {
             files += 1;
             bytes += info.bytes;
         }
+        let checkpoint = self.temp.join(crate::checkpoint::CHECKPOINT_FILE);
+        if checkpoint.exists() {
+            std::fs::remove_file(&checkpoint).map_err(|e| ExportError::io(&checkpoint, e))?;
+        }
         let text = manifest.to_json()?;
         let info = crate::encoder::write_file(&self.temp, MANIFEST_FILE, text.as_bytes())?;
         files += 1;
@@ -476,9 +611,136 @@ impl Drop for CacheWriter {
             w.abort.store(true, Ordering::Relaxed);
             let _ = w.join();
         }
-        if !self.committed {
+        if !self.committed && !self.keep_for_resume {
             let _ = std::fs::remove_dir_all(&self.temp);
         }
+    }
+}
+
+/// Checks everything that can be checked before a folder is touched: the
+/// run's numbers, the formats, that `dir` may be replaced.
+fn prepare(
+    dir: PathBuf,
+    formats: &[&str],
+    attributes: Attributes,
+    run: RunInfo,
+    registry: &EncoderRegistry,
+    options: &WriterOptions,
+) -> Result<Prepared, ExportError> {
+    check_run(&run)?;
+    if formats.is_empty() {
+        return Err(ExportError::InvalidInput(
+            "no output format asked for".into(),
+        ));
+    }
+    let id_encoding = options
+        .id_encoding
+        .unwrap_or_else(|| IdEncoding::for_id_limit(run.id_limit()));
+    let config = EncoderConfig {
+        attributes,
+        id_encoding,
+        run,
+    };
+    let mut encoders = Vec::with_capacity(formats.len());
+    let mut entries = BTreeMap::new();
+    let mut patterns = BTreeMap::new();
+    for &name in formats {
+        if entries.contains_key(name) {
+            return Err(ExportError::InvalidInput(format!(
+                "output format \"{name}\" is asked for twice"
+            )));
+        }
+        let enc = registry.create(name, &config)?;
+        let entry = enc.manifest_entry();
+        if entry.file_name(config.run.frame_start).is_none()
+            || entry.pattern.contains(['/', '\\'])
+            || entry.pattern.starts_with('.')
+        {
+            return Err(ExportError::InvalidInput(format!(
+                "format \"{name}\": file pattern \"{}\" must be a plain file name with one %d",
+                entry.pattern
+            )));
+        }
+        if let Some(other) = patterns.insert(entry.pattern.clone(), name.to_string()) {
+            return Err(ExportError::InvalidInput(format!(
+                "formats \"{other}\" and \"{name}\" both write \"{}\"",
+                entry.pattern
+            )));
+        }
+        entries.insert(name.to_string(), entry);
+        encoders.push(enc);
+    }
+    let name = dir
+        .file_name()
+        .ok_or_else(|| {
+            ExportError::InvalidInput(format!(
+                "{}: the output path must name a folder",
+                dir.display()
+            ))
+        })?
+        .to_string_lossy()
+        .into_owned();
+    check_replaceable(&dir)?;
+    let parent = match dir.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let fingerprint = format!("{formats:?} {:?}", config);
+    Ok(Prepared {
+        dir,
+        name,
+        parent,
+        config,
+        encoders,
+        entries,
+        fingerprint,
+    })
+}
+
+/// The hidden folder of an interrupted run of cache `name` in `parent` that
+/// holds a checkpoint and whose process is gone; the newest if several.
+fn resumable_sibling(parent: &Path, name: &str) -> Option<PathBuf> {
+    let entries = std::fs::read_dir(parent).ok()?;
+    let mut best: Option<(std::time::SystemTime, PathBuf)> = None;
+    for entry in entries.flatten() {
+        let file = entry.file_name();
+        let file = file.to_string_lossy();
+        let Some(pid) = file
+            .strip_prefix(&format!(".{name}.partial-"))
+            .and_then(|p| p.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        let alive = pid == std::process::id() || process_alive(pid);
+        let checkpoint = entry.path().join(crate::checkpoint::CHECKPOINT_FILE);
+        let Ok(meta) = std::fs::metadata(&checkpoint) else {
+            continue;
+        };
+        if alive {
+            continue;
+        }
+        let time = meta.modified().unwrap_or(std::time::UNIX_EPOCH);
+        if best.as_ref().is_none_or(|(t, _)| time > *t) {
+            best = Some((time, entry.path()));
+        }
+    }
+    best.map(|(_, p)| p)
+}
+
+/// Whether process `pid` still runs. A zombie (killed, not yet reaped) does
+/// not; without `/proc` every process is assumed alive, so that nothing of
+/// a running wisp is ever taken.
+fn process_alive(pid: u32) -> bool {
+    if !Path::new("/proc/self").exists() {
+        return true;
+    }
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // The state follows the parenthesised command name.
+        Ok(stat) => stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.trim_start().chars().next())
+            .is_none_or(|state| state != 'Z'),
+        Err(_) => false,
     }
 }
 
@@ -556,7 +818,7 @@ fn remove_stale_siblings(parent: &Path, name: &str) {
             .or_else(|| rest.strip_prefix("old-"))
             .and_then(|p| p.parse::<u32>().ok());
         if let Some(pid) = pid {
-            if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+            if pid != std::process::id() && !process_alive(pid) {
                 let _ = std::fs::remove_dir_all(entry.path());
             }
         }
@@ -593,15 +855,17 @@ fn spawn_worker(
     encoders: Vec<Box<dyn FrameEncoder>>,
     dir: PathBuf,
     queue_depth: usize,
+    start: WorkerStart,
+    fingerprint: String,
 ) -> Result<Worker, ExportError> {
-    let (tx, rx) = sync_channel::<FrameBuf>(queue_depth);
+    let (tx, rx) = sync_channel::<Job>(queue_depth);
     // One slot per buffer that can be in flight, so returning one never blocks.
     let (back_tx, back_rx) = sync_channel::<FrameBuf>(queue_depth + 2);
     let abort = Arc::new(AtomicBool::new(false));
     let stop = abort.clone();
     let handle = std::thread::Builder::new()
         .name("wisp-cache-writer".into())
-        .spawn(move || run_worker(encoders, &dir, &rx, &back_tx, &stop));
+        .spawn(move || run_worker(encoders, &dir, &rx, &back_tx, &stop, start, &fingerprint));
     let handle = handle.map_err(|e| {
         ExportError::WriterStopped(format!("the writer thread could not start: {e}"))
     })?;
@@ -616,18 +880,47 @@ fn spawn_worker(
 fn run_worker(
     mut encoders: Vec<Box<dyn FrameEncoder>>,
     dir: &Path,
-    rx: &Receiver<FrameBuf>,
+    rx: &Receiver<Job>,
     back: &SyncSender<FrameBuf>,
     abort: &AtomicBool,
+    start: WorkerStart,
+    fingerprint: &str,
 ) -> Result<WorkerOutput, ExportError> {
-    let mut frames = Vec::new();
-    let mut fixed_ids: Option<Vec<u32>> = None;
-    let mut first = true;
-    let (mut files, mut bytes) = (0u64, 0u64);
-    while let Ok(buf) = rx.recv() {
+    let WorkerStart {
+        mut frames,
+        mut fixed_ids,
+        mut written,
+        mut files,
+        mut bytes,
+    } = start;
+    let mut first = frames.is_empty();
+    while let Ok(job) = rx.recv() {
         if abort.load(Ordering::Relaxed) {
             break;
         }
+        let buf = match job {
+            Job::Frame(buf) => buf,
+            Job::Checkpoint(payload) => {
+                let encoder_states = encoders
+                    .iter_mut()
+                    .map(|e| e.save_state())
+                    .collect::<Result<Vec<_>, _>>()?;
+                crate::checkpoint::write(
+                    dir,
+                    &crate::checkpoint::Checkpoint {
+                        fingerprint: fingerprint.to_string(),
+                        frames: frames.iter().map(Into::into).collect(),
+                        fixed_ids: fixed_ids.clone(),
+                        written: written.clone(),
+                        files,
+                        bytes,
+                        encoder_states,
+                        payload,
+                    },
+                )?;
+                continue;
+            }
+        };
         let frame = buf.frame();
         let bounds = position_bounds(&frame)?.map(|(lo, hi)| Bounds {
             min: lo.to_array(),
@@ -665,6 +958,9 @@ fn run_worker(
             for f in r? {
                 files += 1;
                 bytes += f.bytes;
+                if let Some(name) = f.path.file_name() {
+                    written.push(name.to_string_lossy().into_owned());
+                }
             }
         }
         let _ = back.try_send(buf);

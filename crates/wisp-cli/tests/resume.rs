@@ -1,0 +1,266 @@
+//! Interrupted runs: a run killed (SIGKILL) or stopped (Ctrl-C) mid-way
+//! leaves no complete-looking cache, and `wisp run --resume` continues it
+//! from its last checkpoint into a cache byte-identical to an uninterrupted
+//! run — for every format that carries state across frames (pc2, pov), for
+//! density keyframes and for shards. Resuming with other settings or from a
+//! damaged checkpoint is refused with exit 2.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn wisp(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_wisp"))
+        .args(args)
+        .output()
+        .expect("run wisp")
+}
+
+fn ok(args: &[&str]) -> String {
+    let o = wisp(args);
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(o.status.success(), "wisp {args:?} failed: {err}");
+    err
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// Every file of a folder, by name, with its bytes.
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            (
+                e.file_name().into_string().unwrap(),
+                std::fs::read(e.path()).unwrap(),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+fn assert_same(got: &Path, want: &Path) {
+    let (a, b) = (files(got), files(want));
+    let names = |v: &[(String, Vec<u8>)]| v.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&a), names(&b));
+    for ((name, x), (_, y)) in a.iter().zip(&b) {
+        assert!(x == y, "{name} differs from the uninterrupted run");
+    }
+}
+
+/// The hidden folders beside `out`.
+fn partials(parent: &Path) -> Vec<PathBuf> {
+    std::fs::read_dir(parent)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| {
+            p.file_name()
+                .unwrap()
+                .to_string_lossy()
+                .contains(".partial-")
+        })
+        .collect()
+}
+
+/// Starts a run and waits until it has written a checkpoint and at least
+/// `frames` frame files after it began; returns the child.
+fn start_and_wait(args: &[&str], parent: &Path, frames: usize) -> Child {
+    let child = Command::new(env!("CARGO_BIN_EXE_wisp"))
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start wisp");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let ready = partials(parent).iter().any(|p| {
+            p.join("checkpoint.wisp").exists()
+                && std::fs::read_dir(p).map_or(0, |d| d.count()) > frames
+        });
+        if ready {
+            return child;
+        }
+        assert!(Instant::now() < deadline, "no checkpoint appeared");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn signal(child: &mut Child, sig: &str) -> std::process::ExitStatus {
+    let pid = child.id().to_string();
+    let st = Command::new("kill").args([sig, &pid]).status().unwrap();
+    assert!(st.success());
+    child.wait().unwrap()
+}
+
+fn killed_then_resumed(sample: &str, formats: &str, extra: &[&str]) {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = root().join(format!("samples/{sample}.json"));
+    let whole = tmp.path().join("whole");
+    let mut args = vec![
+        "run",
+        s(&scene),
+        "--out",
+        s(&whole),
+        "--format",
+        formats,
+        "-q",
+    ];
+    args.extend(extra);
+    ok(&args);
+
+    let out = tmp.path().join("res");
+    let mut args = vec![
+        "run",
+        s(&scene),
+        "--out",
+        s(&out),
+        "--format",
+        formats,
+        "--checkpoint-every",
+        "3",
+        "--threads",
+        "1",
+    ];
+    args.extend(extra);
+    let mut child = start_and_wait(&args, tmp.path(), 12);
+    let status = signal(&mut child, "-KILL");
+    assert!(!status.success());
+    // Nothing that looks like a cache: no folder at --out, no manifest.
+    assert!(!out.exists(), "a killed run left {}", out.display());
+    let left = partials(tmp.path());
+    assert_eq!(left.len(), 1);
+    assert!(!left[0].join("manifest.json").exists());
+
+    let mut args = vec![
+        "run",
+        s(&scene),
+        "--out",
+        s(&out),
+        "--format",
+        formats,
+        "--resume",
+    ];
+    args.extend(extra);
+    let err = ok(&args);
+    assert!(err.contains("resuming"), "{err}");
+    assert!(partials(tmp.path()).is_empty());
+    assert_same(&out, &whole);
+}
+
+#[test]
+fn a_killed_run_resumes_into_the_same_cache() {
+    killed_then_resumed("drift_and_return", "glb,ply,pc2,pov", &[]);
+}
+
+#[test]
+fn a_killed_density_run_resumes_into_the_same_cache() {
+    killed_then_resumed("density_split", "glb,pc2", &[]);
+}
+
+#[test]
+fn a_killed_shard_resumes_into_the_same_shard_cache() {
+    killed_then_resumed("obstacle", "glb", &["--shard", "1/2"]);
+}
+
+#[test]
+fn ctrl_c_keeps_a_hidden_resumable_folder_and_refuses_other_settings() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = root().join("samples/drift_and_return.json");
+    let out = tmp.path().join("res");
+    let mut child = start_and_wait(
+        &[
+            "run",
+            s(&scene),
+            "--out",
+            s(&out),
+            "--format",
+            "glb,pc2",
+            "--checkpoint-every",
+            "4",
+            "--threads",
+            "1",
+        ],
+        tmp.path(),
+        8,
+    );
+    let status = signal(&mut child, "-INT");
+    assert_eq!(status.code(), Some(130));
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert!(err.contains("--resume"), "{err}");
+    assert!(!out.exists());
+    assert_eq!(partials(tmp.path()).len(), 1);
+
+    // Other formats: refused, the interrupted run left as it was.
+    let o = wisp(&[
+        "run",
+        s(&scene),
+        "--out",
+        s(&out),
+        "--format",
+        "glb",
+        "--resume",
+    ]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("other formats"), "{e}");
+    assert!(!out.exists());
+    assert_eq!(partials(tmp.path()).len(), 1);
+
+    // A damaged checkpoint: refused, naming it.
+    let ck = partials(tmp.path())[0].join("checkpoint.wisp");
+    let mut bytes = std::fs::read(&ck).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x40;
+    std::fs::write(&ck, &bytes).unwrap();
+    let o = wisp(&[
+        "run",
+        s(&scene),
+        "--out",
+        s(&out),
+        "--format",
+        "glb,pc2",
+        "--resume",
+    ]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains("checkpoint.wisp") && e.contains("damaged"),
+        "{e}"
+    );
+    assert!(!out.exists());
+
+    // Without --resume the run starts over and clears the old folder.
+    ok(&[
+        "run",
+        s(&scene),
+        "--out",
+        s(&out),
+        "--format",
+        "glb,pc2",
+        "-q",
+    ]);
+    assert!(partials(tmp.path()).is_empty());
+    assert!(out.join("manifest.json").exists());
+    // --resume with nothing to resume starts a run.
+    let out2 = tmp.path().join("fresh");
+    let e = ok(&[
+        "run",
+        s(&scene),
+        "--out",
+        s(&out2),
+        "--format",
+        "glb,pc2",
+        "--resume",
+    ]);
+    assert!(e.contains("no interrupted run"), "{e}");
+    assert_same(&out2, &out);
+}
