@@ -227,36 +227,11 @@ impl ForceField {
                 az[j] -= qs * vz[j];
             }
         }
-        let (px, py, pz) = (&p[0][..n], &p[1][..n], &p[2][..n]);
-        for &(amplitude, frequency, evolution, seed) in &self.turbulence {
-            let layers = crate::noise::Layers::new(t * evolution, seed);
-            // The lattice points first (`noise_domain` rarely more than a
-            // compare), then the curl of a sub-block in vectorised loops.
-            const SUB: usize = 64;
-            let mut q = [[0.0f32; SUB]; 3];
-            for start in (0..n).step_by(SUB) {
-                let m = (n - start).min(SUB);
-                for j in 0..m {
-                    let k = start + j;
-                    let w = noise_domain(Vec3::new(px[k], py[k], pz[k]) * frequency);
-                    (q[0][j], q[1][j], q[2][j]) = (w.x, w.y, w.z);
-                }
-                let end = start + m;
-                layers.add_curl_lanes(
-                    amplitude,
-                    [&q[0][..m], &q[1][..m], &q[2][..m]],
-                    [
-                        &mut ax[start..end],
-                        &mut ay[start..end],
-                        &mut az[start..end],
-                    ],
-                );
-            }
-        }
-        if !(self.vortices.is_empty() && self.attractors.is_empty()) {
+        if self.has_fields() {
+            let (px, py, pz) = (&p[0][..n], &p[1][..n], &p[2][..n]);
             for j in 0..n {
                 let mut acc = Vec3::new(ax[j], ay[j], az[j]);
-                self.add_point_fields(&mut acc, Vec3::new(px[j], py[j], pz[j]));
+                self.add_fields(&mut acc, Vec3::new(px[j], py[j], pz[j]), t);
                 (ax[j], ay[j], az[j]) = (acc.x, acc.y, acc.z);
             }
         }
