@@ -11,6 +11,7 @@ echo "== installing test tools"
 bash scripts/install-test-tools.sh
 bash scripts/install-vdb-deps.sh
 bash scripts/blender/install.sh
+bash scripts/slurm/install.sh
 
 echo "== cargo test (workspace, all features)"
 cargo test --workspace --all-features --release
