@@ -365,6 +365,10 @@ impl PlanarShape {
                         what: format!("polygon ring {ri}, point {pi}"),
                     });
                 }
+                // Before the triangulator: spade's constraint splitting
+                // asserts on such coordinates (the `polygon` fuzz target).
+                crate::finite(&format!("polygon ring {ri}, point {pi}"), p.max_element())?;
+                crate::finite(&format!("polygon ring {ri}, point {pi}"), p.min_element())?;
             }
             let cleaned = clean_ring(&ring.iter().map(|p| p.as_dvec2()).collect::<Vec<_>>());
             if cleaned.len() < 3 {

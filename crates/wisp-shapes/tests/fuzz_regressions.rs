@@ -87,3 +87,42 @@ fn fuzz_obj_sliver_triangle_distance() {
         }
     }
 }
+
+/// `polygon` fuzz target: an outline with a point at -4e28 m tripped an
+/// assertion inside spade's constraint splitting (caught, but printed as a
+/// panic). Points beyond ±1e12 m are now refused before triangulation.
+#[test]
+fn fuzz_polygon_huge_point_spade_assertion() {
+    use wisp_shapes::{PlanarShape, ShapeError, Vec3};
+    let s = 65536.0f32;
+    let mut outline: Vec<glam::Vec2> = [
+        (41, 104),
+        (-1, -105),
+        (-105, 6),
+        (-105, -121),
+        (47, 25),
+        (-69, -75),
+        (-1, 37),
+        (-59, -69),
+    ]
+    .iter()
+    .map(|&(x, y)| glam::Vec2::new(x as f32, y as f32) * s)
+    .collect();
+    outline.push(glam::Vec2::new(1.498847e-36, -3.992755e28));
+    let hole: Vec<glam::Vec2> = [
+        (-1, -1),
+        (-75, -75),
+        (10, -59),
+        (0, 59),
+        (43, -59),
+        (10, 59),
+    ]
+    .iter()
+    .map(|&(x, y)| glam::Vec2::new(x as f32, y as f32) * s)
+    .collect();
+    match PlanarShape::polygon(&outline, &[hole], Vec3::ZERO, 0.0) {
+        Err(ShapeError::TooLarge { what, .. }) => assert!(what.contains("point 8"), "{what}"),
+        Err(e) => panic!("expected TooLarge, got {e}"),
+        Ok(_) => panic!("a point at -4e28 m was accepted"),
+    }
+}
