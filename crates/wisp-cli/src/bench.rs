@@ -269,7 +269,7 @@ pub fn run(opts: &Options) -> Result<(), CliError> {
     out.row(&median(opts.runs, || {
         end_to_end("letter_s", LETTER_S, None, dir.path())
     })?)?;
-    out.row(&median(opts.runs, || {
+    out.row(&median_within(opts.runs, LONG_RUN, || {
         end_to_end("howdy_1m", HOWDY, Some((opts.n, 120)), dir.path())
     })?)?;
     // Once: 10 M particles and about 7 GB of glb per run.
@@ -296,6 +296,34 @@ fn median(
             .total_cmp(&b.particle_substeps_per_second)
     });
     Ok(results.swap_remove(results.len() / 2))
+}
+
+/// Wall seconds past which an end-to-end run is not repeated.
+const LONG_RUN: f64 = 30.0;
+
+/// [`median`], but a first run longer than `long` seconds is taken alone
+/// (recorded as `runs: 1` in its detail).
+fn median_within(
+    runs: usize,
+    long: f64,
+    mut f: impl FnMut() -> Result<BenchResult, CliError>,
+) -> Result<BenchResult, CliError> {
+    let mut first = f()?;
+    if runs == 1 || first.wall_seconds > long {
+        first.detail.insert("runs".into(), 1.into());
+        return Ok(first);
+    }
+    let mut results = vec![first];
+    for _ in 1..runs {
+        results.push(f()?);
+    }
+    results.sort_by(|a, b| {
+        a.particle_substeps_per_second
+            .total_cmp(&b.particle_substeps_per_second)
+    });
+    let mut m = results.swap_remove(results.len() / 2);
+    m.detail.insert("runs".into(), runs.into());
+    Ok(m)
 }
 
 /// Scenario 1 on one thread and on two, each in its own pool.
@@ -435,7 +463,11 @@ fn end_to_end(
     let t = Instant::now();
     let (loaded, spec) = commands::load_and_build(&file)?;
     let load = t.elapsed().as_secs_f64();
-    let (n, steps) = (spec.particles.len(), spec.timing.total_steps());
+    let (n, steps, frames) = (
+        spec.particles.len(),
+        spec.timing.total_steps(),
+        spec.timing.frames,
+    );
     let t = Instant::now();
     let mut sim = commands::new_simulation(&loaded, spec)?;
     let prepare = t.elapsed().as_secs_f64();
@@ -502,9 +534,16 @@ fn end_to_end(
         // The run's own growth over what the process held before it.
         let grown = peak.saturating_sub(base);
         d.insert("run_peak_growth_bytes".into(), grown.into());
+        let per = grown as f64 / n as f64;
+        d.insert("run_peak_bytes_per_particle".into(), per.into());
+        // Output buffers: the writer's frame copies (every attribute) and
+        // one encoded glb frame.
+        let glb = cache_bytes as f64 / frames.max(1) as f64 / n as f64;
+        let out = WRITER_FRAME_BUFFERS * FRAME_COPY_BYTES + glb;
+        d.insert("output_buffer_bytes_per_particle".into(), out.into());
         d.insert(
-            "run_peak_bytes_per_particle".into(),
-            (grown as f64 / n as f64).into(),
+            "run_peak_bytes_per_particle_without_output_buffers".into(),
+            (per - out).into(),
         );
     }
     if let Some(p) = solver_peak {
@@ -512,6 +551,13 @@ fn end_to_end(
     }
     Ok(r)
 }
+
+/// Frame copies the cache writer keeps (`queue_depth + 2`, depth 2 by
+/// default; see `wisp_export::writer`).
+const WRITER_FRAME_BUFFERS: f64 = 4.0;
+/// Bytes of one particle in a frame copy: position, velocity, colour,
+/// radius, id, age.
+const FRAME_COPY_BYTES: f64 = 12.0 + 12.0 + 16.0 + 4.0 + 4.0 + 4.0;
 
 fn dir_bytes(dir: &Path) -> u64 {
     std::fs::read_dir(dir)
