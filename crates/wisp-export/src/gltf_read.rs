@@ -34,6 +34,7 @@ pub(crate) fn load(path: &Path, bytes: &[u8]) -> Result<Loaded, ExportError> {
             ),
         ));
     }
+    position_indices_exist(path, bytes)?;
     let gltf = gltf::Gltf::from_slice(bytes)
         .map_err(|e| ExportError::malformed(path, format!("not a valid glTF file: {e}")))?;
     let base = path.parent().map(|p| {
@@ -66,6 +67,47 @@ pub(crate) fn load(path: &Path, bytes: &[u8]) -> Result<Loaded, ExportError> {
         doc: document,
         buffers,
     })
+}
+
+/// The gltf crate's validation indexes the accessor list with each
+/// primitive's `POSITION` before checking the index, so a dangling one panics
+/// (found by the `target_glb` fuzz target): check it first.
+fn position_indices_exist(path: &Path, bytes: &[u8]) -> Result<(), ExportError> {
+    let json: std::borrow::Cow<'_, [u8]> = if bytes.starts_with(b"glTF") {
+        match gltf::binary::Glb::from_slice(bytes) {
+            Ok(glb) => glb.json,
+            Err(_) => return Ok(()), // the parser says what is wrong
+        }
+    } else {
+        bytes.into()
+    };
+    let Ok(v) = serde_json::from_slice::<serde_json::Value>(&json) else {
+        return Ok(());
+    };
+    let accessors = v
+        .get("accessors")
+        .and_then(|a| a.as_array())
+        .map_or(0, Vec::len);
+    let meshes = v.get("meshes").and_then(|m| m.as_array());
+    for (mi, mesh) in meshes.into_iter().flatten().enumerate() {
+        let prims = mesh.get("primitives").and_then(|p| p.as_array());
+        for (pi, prim) in prims.into_iter().flatten().enumerate() {
+            let pos = prim.get("attributes").and_then(|a| a.get("POSITION"));
+            if let Some(i) = pos
+                .and_then(|i| i.as_u64())
+                .filter(|i| *i >= accessors as u64)
+            {
+                return Err(ExportError::malformed(
+                    path,
+                    format!(
+                        "mesh {mi} primitive {pi}: POSITION refers to accessor {i}, \
+                         but the file has {accessors} accessor(s)"
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// A relative URI without a scheme whose `..` never climbs above its folder.

@@ -42,3 +42,22 @@ fn fuzz_glb_header_length_underflow() {
         }
     }
 }
+
+/// `target_glb` fuzz target (the same bytes reach the point reader): a
+/// POSITION naming a missing accessor panicked in the gltf crate's validation.
+#[test]
+fn fuzz_glb_dangling_position_accessor() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let path = write(
+        tmp.path(),
+        "p.glb",
+        &input("glb_dangling_position_accessor.glb"),
+    );
+    let e = wisp_export::read_points(&path)
+        .expect_err("refused")
+        .to_string();
+    assert!(
+        e.contains("p.glb") && e.contains("POSITION refers to accessor 0"),
+        "{e}"
+    );
+}

@@ -400,7 +400,7 @@ impl Target {
             path: path.to_path_buf(),
             message,
         };
-        wisp_shapes::check_glb_header(bytes).map_err(|e| TargetError::File {
+        wisp_shapes::check_gltf_bytes(bytes).map_err(|e| TargetError::File {
             path: path.to_path_buf(),
             source: ShapeError::Mesh(format!("glTF: {e}")),
         })?;

@@ -23,3 +23,16 @@ fn fuzz_glb_header_length_underflow() {
     assert!(msg.contains("t.glb"), "{msg}");
     assert!(msg.contains("less than the 12-byte header"), "{msg}");
 }
+
+/// `target_glb` fuzz target: a saved target whose POSITION names a missing
+/// accessor panicked inside the gltf crate's validation.
+#[test]
+fn fuzz_glb_dangling_position_accessor() {
+    let bytes = input("glb_dangling_position_accessor.glb");
+    let msg = Target::from_glb(&bytes, Path::new("t.glb"), |_| None)
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(msg.contains("t.glb"), "{msg}");
+    assert!(msg.contains("POSITION refers to accessor 0"), "{msg}");
+}

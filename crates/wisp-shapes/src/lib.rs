@@ -66,7 +66,7 @@ mod text;
 
 pub use error::ShapeError;
 pub use image_shape::{ImageOptions, ImageShape, PixelPoint};
-pub use mesh::{check_glb_header, Fill, MeshShape, TriMesh};
+pub use mesh::{check_gltf_bytes, Fill, MeshShape, TriMesh};
 pub use morph::{blend, MorphShape};
 pub use planar::PlanarShape;
 pub use primitives::{Cuboid, Sphere};

@@ -149,7 +149,7 @@ impl TriMesh {
         bytes: &[u8],
         mut resolve: impl FnMut(&str) -> Option<Vec<u8>>,
     ) -> Result<TriMesh, ShapeError> {
-        check_glb_header(bytes).map_err(|e| mesh_err(format!("glTF: {e}")))?;
+        check_gltf_bytes(bytes).map_err(|e| mesh_err(format!("glTF: {e}")))?;
         let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| mesh_err(format!("glTF: {e}")))?;
         let mut buffers: Vec<Vec<u8>> = Vec::new();
         for b in gltf.buffers() {
@@ -925,20 +925,56 @@ impl wisp_core::colliders::SolidSdf for MeshShape {
     }
 }
 
-/// Refuse a GLB whose header declares a total length shorter than the
-/// 12-byte header itself: the gltf crate subtracts 12 from it unchecked
-/// (a panic with overflow checks on; found by the `gltf_mesh` fuzz target).
-pub fn check_glb_header(bytes: &[u8]) -> Result<(), String> {
-    if let Some(len) = bytes
-        .strip_prefix(b"glTF")
-        .and_then(|rest| rest.get(4..8))
-        .and_then(|b| <[u8; 4]>::try_from(b).ok())
-        .map(u32::from_le_bytes)
-    {
-        if len < 12 {
+/// Checks on glTF / GLB bytes before the gltf crate parses them, for inputs
+/// it panics on (both found by the fuzz targets):
+/// - a GLB header declaring a total length shorter than the 12-byte header
+///   (it subtracts 12 unchecked: an overflow panic with overflow checks on);
+/// - a primitive whose `POSITION` names an accessor that does not exist (its
+///   validation indexes the accessor list before checking the index).
+pub fn check_gltf_bytes(bytes: &[u8]) -> Result<(), String> {
+    let json: &[u8] = if let Some(rest) = bytes.strip_prefix(b"glTF") {
+        let len = rest
+            .get(4..8)
+            .and_then(|b| <[u8; 4]>::try_from(b).ok())
+            .map(u32::from_le_bytes);
+        if let Some(len) = len.filter(|len| *len < 12) {
             return Err(format!(
                 "the GLB header declares a length of {len} bytes, less than the 12-byte header"
             ));
+        }
+        // Anything else wrong with the container is the parser's to report.
+        match gltf::binary::Glb::from_slice(bytes) {
+            Ok(glb) => return check_position_indices(&glb.json),
+            Err(_) => return Ok(()),
+        }
+    } else {
+        bytes
+    };
+    check_position_indices(json)
+}
+
+/// Every primitive's `POSITION` must name an existing accessor.
+fn check_position_indices(json: &[u8]) -> Result<(), String> {
+    let Ok(v) = serde_json::from_slice::<serde_json::Value>(json) else {
+        return Ok(()); // the parser reports the syntax error
+    };
+    let accessors = v
+        .get("accessors")
+        .and_then(|a| a.as_array())
+        .map_or(0, Vec::len);
+    let meshes = v.get("meshes").and_then(|m| m.as_array());
+    for (mi, mesh) in meshes.into_iter().flatten().enumerate() {
+        let prims = mesh.get("primitives").and_then(|p| p.as_array());
+        for (pi, prim) in prims.into_iter().flatten().enumerate() {
+            let pos = prim.get("attributes").and_then(|a| a.get("POSITION"));
+            if let Some(i) = pos.and_then(|i| i.as_u64()) {
+                if i >= accessors as u64 {
+                    return Err(format!(
+                        "mesh {mi} primitive {pi}: POSITION refers to accessor {i}, \
+                         but the file has {accessors} accessor(s)"
+                    ));
+                }
+            }
         }
     }
     Ok(())

@@ -126,3 +126,16 @@ fn fuzz_polygon_huge_point_spade_assertion() {
         Ok(_) => panic!("a point at -4e28 m was accepted"),
     }
 }
+
+/// `target_glb` fuzz target: a primitive whose POSITION names an accessor the
+/// file does not have ("accessors" mutated to "acces3ors") made the gltf
+/// crate's validation index out of bounds.
+#[test]
+fn fuzz_glb_dangling_position_accessor() {
+    let e = TriMesh::from_gltf(&input("glb_dangling_position_accessor.glb"), |_| None)
+        .expect_err("refused");
+    assert!(
+        e.to_string().contains("POSITION refers to accessor 0"),
+        "{e}"
+    );
+}
