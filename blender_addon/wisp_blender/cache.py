@@ -480,11 +480,42 @@ def read_frame(manifest: Manifest, frame: int) -> FrameData:
         _GLB_NAMES[name] for name in ("velocity", "id", "radius", "age") if name in manifest.attributes
     ]
     data = read_glb(path, expected_count=info.count, required=required, id_encoding=manifest.id_encoding)
+    _check_against_manifest(manifest, info, data, path)
     if manifest.fixed_count and data.ids is not None and data.count > 0:
         # Fixed-count caches store particles in id order (docs/cache-format.md).
         if np.any(np.diff(data.ids) <= 0):
             raise CacheError(f"{path}: _ID is not increasing although the cache is fixed_count")
     return data
+
+
+def _check_against_manifest(manifest: Manifest, info: FrameInfo, data: FrameData, path: str) -> None:
+    """A frame must carry exactly the manifest's attributes and lie in its recorded bounds:
+    a frame file left over from another run (other attributes, other positions) is refused
+    rather than shown."""
+    carried = {
+        "velocity": data.velocities is not None,
+        "id": data.ids is not None,
+        "radius": data.radius is not None,
+        "age": data.age is not None,
+    }
+    extra = [name for name, present in carried.items() if present and name not in manifest.attributes]
+    if extra:
+        raise CacheError(
+            f"{path}: carries {', '.join(_GLB_NAMES[n] for n in extra)}, which the manifest's "
+            f"attributes do not list (a frame from another run?)"
+        )
+    if info.bounds is not None and data.count > 0:
+        lo = data.positions.min(axis=0).astype(np.float64)
+        hi = data.positions.max(axis=0).astype(np.float64)
+        want_lo = np.array(info.bounds.min, dtype=np.float64)
+        want_hi = np.array(info.bounds.max, dtype=np.float64)
+        # The writer records the exact f32 min/max; allow float32 rounding of the JSON numbers.
+        tol = 1e-5 * (1.0 + np.abs(np.concatenate([want_lo, want_hi])).max())
+        if np.any(np.abs(lo - want_lo) > tol) or np.any(np.abs(hi - want_hi) > tol):
+            raise CacheError(
+                f"{path}: positions span {lo.tolist()}..{hi.tolist()}, the manifest records "
+                f"{want_lo.tolist()}..{want_hi.tolist()} for frame {info.frame} (a frame from another run?)"
+            )
 
 
 # Manifest attribute name -> glb attribute name.

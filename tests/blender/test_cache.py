@@ -344,3 +344,37 @@ def test_reader_never_evaluates(tmp_path):
     """Strings that would run code under eval/pickle are just data (or errors)."""
     d = write_manifest(tmp_path, lambda m: m.update(scene="__import__('os').system('false')"))
     assert cache.load_manifest(str(d)).raw["scene"].startswith("__import__")
+
+
+def test_frame_with_attributes_the_manifest_does_not_list(tmp_path):
+    """A frame carrying _AGE in a cache whose manifest lists no age is not trusted."""
+    d = tmp_path / "c"
+    fx.write_cache(str(d), [one_frame(n=4)])
+    manifest_path = d / "manifest.json"
+    m = json.loads(manifest_path.read_text())
+    m["attributes"] = [a for a in m["attributes"] if a["name"] != "age"]
+    manifest_path.write_text(json.dumps(m))
+    with pytest.raises(CacheError, match="carries _AGE, which the manifest's attributes do not list"):
+        cache.read_frame(cache.load_manifest(str(d)), 1)
+
+
+def test_frame_outside_the_recorded_bounds(tmp_path):
+    """A frame file swapped in from another run (same count, other positions) is refused."""
+    d = tmp_path / "c"
+    frames = fx.anim_frames(n_frames=2, first_count=4, later_count=4)
+    frames[1]["positions"] = frames[1]["positions"] + 5.0
+    fx.write_cache(str(d), frames)
+    # Frame 2's file replaced by frame 1's: the count agrees, the bounds do not.
+    (d / "frame_0002.glb").write_bytes((d / "frame_0001.glb").read_bytes())
+    manifest = cache.load_manifest(str(d))
+    assert cache.read_frame(manifest, 1).count == 4
+    with pytest.raises(CacheError, match="the manifest records .* for frame 2"):
+        cache.read_frame(manifest, 2)
+
+
+def test_frames_within_bounds_read(anim_cache):
+    """The bounds check accepts every frame the writer made (exact f32 min/max)."""
+    d, frames = anim_cache
+    manifest = cache.load_manifest(str(d))
+    for i in range(len(frames)):
+        assert cache.read_frame(manifest, manifest.frame_start + i).count == frames[i]["positions"].shape[0]
