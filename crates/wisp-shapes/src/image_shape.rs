@@ -88,12 +88,27 @@ fn srgb_to_linear(c: f32) -> f32 {
     }
 }
 
+/// Most pixels an image shape may have (64 Mi: 2 GiB while decoding).
+pub const MAX_PIXELS: u64 = 1 << 26;
+
 impl ImageShape {
     /// Decode PNG or JPEG (or GIF) bytes and build the shape.
     ///
-    /// Errors: undecodable bytes, an empty image, non-finite or non-positive
+    /// Errors: undecodable bytes, more than [`MAX_PIXELS`] pixels, an empty image, non-finite or non-positive
     /// width, a threshold outside [0, 1], or no qualifying pixel.
     pub fn from_bytes(bytes: &[u8], opts: &ImageOptions) -> Result<ImageShape, ShapeError> {
+        // Decoding keeps 16 B (RGBA f32) per pixel twice over: a small file
+        // claiming huge dimensions must be refused from its header.
+        let reader = image::ImageReader::new(std::io::Cursor::new(bytes))
+            .with_guessed_format()
+            .map_err(|e| ShapeError::Image(e.to_string()))?;
+        if let Ok((w, h)) = reader.into_dimensions() {
+            if w as u64 * h as u64 > MAX_PIXELS {
+                return Err(ShapeError::Image(format!(
+                    "{w}x{h} pixels is more than the {MAX_PIXELS} an image shape may have"
+                )));
+            }
+        }
         let img = image::load_from_memory(bytes).map_err(|e| ShapeError::Image(e.to_string()))?;
         let rgba = img.to_rgba32f();
         let (w, h) = rgba.dimensions();

@@ -65,7 +65,7 @@ pub mod sampling;
 mod text;
 
 pub use error::ShapeError;
-pub use image_shape::{ImageOptions, ImageShape, PixelPoint};
+pub use image_shape::{ImageOptions, ImageShape, PixelPoint, MAX_PIXELS};
 pub use mesh::{check_gltf_bytes, Fill, MeshShape, TriMesh};
 pub use morph::{blend, MorphShape};
 pub use planar::PlanarShape;

@@ -175,3 +175,42 @@ fn jpeg_decodes() {
     assert_eq!(s.pixel_count(), 64);
     assert!(s.contains(Vec3::new(-0.5, 0.0, 0.0)) && !s.contains(Vec3::new(0.5, 0.0, 0.0)));
 }
+
+/// CRC-32 (PNG's chunk checksum), bitwise.
+fn crc32(bytes: &[u8]) -> u32 {
+    let mut c = !0u32;
+    for &b in bytes {
+        c ^= b as u32;
+        for _ in 0..8 {
+            c = if c & 1 != 0 {
+                0xEDB8_8320 ^ (c >> 1)
+            } else {
+                c >> 1
+            };
+        }
+    }
+    !c
+}
+
+/// A small file whose header claims 100 000 × 100 000 pixels is refused from
+/// the header, before decoding would allocate 16 B per pixel.
+#[test]
+fn huge_dimensions_are_refused_before_decoding() {
+    let mut bytes = png();
+    // IHDR data (width, height) follows the 8-byte signature, 4-byte length and "IHDR".
+    bytes[16..20].copy_from_slice(&100_000u32.to_be_bytes());
+    bytes[20..24].copy_from_slice(&100_000u32.to_be_bytes());
+    let crc = crc32(&bytes[12..29]);
+    bytes[29..33].copy_from_slice(&crc.to_be_bytes());
+    let opts = ImageOptions {
+        width: 1.0,
+        ..ImageOptions::default()
+    };
+    let e = ImageShape::from_bytes(&bytes, &opts)
+        .err()
+        .expect("refused");
+    assert!(matches!(e, ShapeError::Image(_)), "{e}");
+    assert!(e.to_string().contains("100000x100000 pixels"), "{e}");
+    // The untouched file still decodes.
+    assert!(ImageShape::from_bytes(&png(), &opts).is_ok());
+}
