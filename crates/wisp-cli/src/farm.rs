@@ -413,7 +413,9 @@ fn scripts(plan: &Plan, o: &JobOptions) -> Vec<(&'static str, String)> {
         "shard-$task",
         "task=${SLURM_ARRAY_TASK_ID:?run this script as a Slurm array task}\n",
         &format!(
-            "{wisp} run {} --shard \"$task/{n}\" --out {}/\"shard-$task-of-{n}\" --format {formats} --threads {} -q",
+            // --resume: a task retried after a kill, a time limit or a
+            // preemption continues from its shard's last checkpoint.
+            "{wisp} run {} --shard \"$task/{n}\" --out {}/\"shard-$task-of-{n}\" --format {formats} --threads {} --resume -q",
             sh_path(&plan.scene),
             sh_path(&w.join("shards")),
             o.cpus
@@ -1345,7 +1347,7 @@ mod tests {
             "#SBATCH --cpus-per-task=2",
             "#SBATCH --partition=sim",
             "#SBATCH --mem=8G",
-            "/opt/wisp/bin/wisp run /shared/shot.json --shard \"$task/3\" --out /shared/shot.farm/shards/\"shard-$task-of-3\" --format glb,pov --threads 2 -q",
+            "/opt/wisp/bin/wisp run /shared/shot.json --shard \"$task/3\" --out /shared/shot.farm/shards/\"shard-$task-of-3\" --format glb,pov --threads 2 --resume -q",
             "status=/shared/shot.farm/status/shard-$task.exit",
         ] {
             assert!(shards.lines().any(|l| l == line), "{line} not in\n{shards}");
