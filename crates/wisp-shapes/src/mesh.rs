@@ -208,6 +208,34 @@ impl TriMesh {
                         ) {
                             continue;
                         }
+                        // The gltf reader assumes the types the spec requires (with
+                        // debug assertions, a panic; found by the `gltf_mesh` fuzz target).
+                        use gltf::accessor::{DataType, Dimensions};
+                        if let Some(a) = prim.get(&gltf::Semantic::Positions) {
+                            if a.data_type() != DataType::F32 || a.dimensions() != Dimensions::Vec3
+                            {
+                                return Err(mesh_err(format!(
+                                    "glTF POSITION accessor {} is {:?} {:?}, expected Vec3 F32",
+                                    a.index(),
+                                    a.dimensions(),
+                                    a.data_type()
+                                )));
+                            }
+                        }
+                        if let Some(a) = prim.indices() {
+                            let int = matches!(
+                                a.data_type(),
+                                DataType::U8 | DataType::U16 | DataType::U32
+                            );
+                            if !int || a.dimensions() != Dimensions::Scalar {
+                                return Err(mesh_err(format!(
+                                    "glTF index accessor {} is {:?} {:?}, expected Scalar U8, U16 or U32",
+                                    a.index(),
+                                    a.dimensions(),
+                                    a.data_type()
+                                )));
+                            }
+                        }
                         let reader = prim.reader(|b| buffers.get(b.index()).map(|d| d.as_slice()));
                         let Some(pos) = reader.read_positions() else {
                             continue;

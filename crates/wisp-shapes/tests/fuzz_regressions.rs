@@ -139,3 +139,13 @@ fn fuzz_glb_dangling_position_accessor() {
         "{e}"
     );
 }
+
+/// `gltf_mesh` fuzz target: a POSITION accessor that is not Vec3 F32 tripped
+/// a debug assertion in the gltf crate's reader (in release builds it would
+/// have read the bytes with the wrong element size).
+#[test]
+fn fuzz_gltf_position_accessor_wrong_type() {
+    let e = TriMesh::from_gltf(&input("gltf_position_accessor_wrong_type.glb"), |_| None)
+        .expect_err("refused");
+    assert!(e.to_string().contains("expected Vec3 F32"), "{e}");
+}
