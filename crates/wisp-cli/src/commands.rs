@@ -293,7 +293,7 @@ pub fn run(scene: &Path, opts: RunOptions) -> Result<(), CliError> {
                 .iter()
                 .map(|a| a.as_str().to_string())
                 .collect(),
-            run: (&crate::cache::run_info(&loaded, &groups, timing)).into(),
+            run: crate::cache::run_info(&loaded, &groups, timing),
             keyframes: sim.stats(),
         };
         let bytes = serde_json::to_vec_pretty(&info).map_err(|e| {

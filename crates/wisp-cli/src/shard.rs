@@ -17,7 +17,6 @@ use std::str::FromStr;
 use serde::{Deserialize, Serialize};
 use wisp_core::KeyframeStats;
 use wisp_export::RunInfo;
-use wisp_export::manifest::Group;
 use wisp_export::state::{STATE_PATTERN, StateFrame, append_state_frame};
 
 use crate::error::CliError;
@@ -83,56 +82,9 @@ pub struct ShardInfo {
     /// Optional attributes of the merged cache (`output.attributes`).
     pub attributes: Vec<String>,
     /// The run, as the merged manifest records it.
-    pub run: RunRecord,
+    pub run: RunInfo,
     /// Per keyframe statistics with their sums over this shard's particles.
     pub keyframes: Vec<KeyframeStats>,
-}
-
-/// [`RunInfo`] as `shard.json` stores it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RunRecord {
-    scene: String,
-    scene_hash: String,
-    seed: u64,
-    fps: f32,
-    substeps: u32,
-    frame_start: u32,
-    frame_end: u32,
-    groups: Vec<Group>,
-    wisp_version: String,
-}
-
-impl From<&RunInfo> for RunRecord {
-    fn from(r: &RunInfo) -> Self {
-        Self {
-            scene: r.scene.clone(),
-            scene_hash: r.scene_hash.clone(),
-            seed: r.seed,
-            fps: r.fps,
-            substeps: r.substeps,
-            frame_start: r.frame_start,
-            frame_end: r.frame_end,
-            groups: r.groups.clone(),
-            wisp_version: r.wisp_version.clone(),
-        }
-    }
-}
-
-impl From<&RunRecord> for RunInfo {
-    fn from(r: &RunRecord) -> Self {
-        Self {
-            scene: r.scene.clone(),
-            scene_hash: r.scene_hash.clone(),
-            seed: r.seed,
-            fps: r.fps,
-            substeps: r.substeps,
-            frame_start: r.frame_start,
-            frame_end: r.frame_end,
-            groups: r.groups.clone(),
-            wisp_version: r.wisp_version.clone(),
-        }
-    }
 }
 
 /// Refuse, before simulating, merged-cache formats this wisp cannot write.
@@ -251,7 +203,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, quiet: bool) -> Result<(), CliError> 
         )));
     }
 
-    let run = RunInfo::from(&first.run);
+    let run = first.run.clone();
     let (frame_start, frame_end) = (run.frame_start, run.frame_end);
     let mut writer = crate::cache::open_run(out, &first.formats, &first.attributes, run)?;
     let mut merged = StateFrame::default();

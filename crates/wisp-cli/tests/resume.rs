@@ -5,56 +5,12 @@
 //! density keyframes and for shards. Resuming with other settings or from a
 //! damaged checkpoint is refused with exit 2.
 
+mod common;
+
+use common::{assert_same_files, ok, root, s, wisp};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn wisp(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_wisp"))
-        .args(args)
-        .output()
-        .expect("run wisp")
-}
-
-fn ok(args: &[&str]) -> String {
-    let o = wisp(args);
-    let err = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert!(o.status.success(), "wisp {args:?} failed: {err}");
-    err
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-/// Every file of a folder, by name, with its bytes.
-fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut v: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| {
-            let e = e.unwrap();
-            (
-                e.file_name().into_string().unwrap(),
-                std::fs::read(e.path()).unwrap(),
-            )
-        })
-        .collect();
-    v.sort();
-    v
-}
-
-fn assert_same(got: &Path, want: &Path) {
-    let (a, b) = (files(got), files(want));
-    let names = |v: &[(String, Vec<u8>)]| v.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
-    assert_eq!(names(&a), names(&b));
-    for ((name, x), (_, y)) in a.iter().zip(&b) {
-        assert!(x == y, "{name} differs from the uninterrupted run");
-    }
-}
 
 /// The hidden folders beside `out`.
 fn partials(parent: &Path) -> Vec<PathBuf> {
@@ -152,7 +108,7 @@ fn killed_then_resumed(sample: &str, formats: &str, extra: &[&str]) {
     let err = ok(&args);
     assert!(err.contains("resuming"), "{err}");
     assert!(partials(tmp.path()).is_empty());
-    assert_same(&out, &whole);
+    assert_same_files(&out, &whole, "resumed cache");
 }
 
 #[test]
@@ -262,5 +218,5 @@ fn ctrl_c_keeps_a_hidden_resumable_folder_and_refuses_other_settings() {
         "--resume",
     ]);
     assert!(e.contains("no interrupted run"), "{e}");
-    assert_same(&out2, &out);
+    assert_same_files(&out2, &out, "resumed cache");
 }

@@ -1,19 +1,11 @@
 //! `wisp run` end to end: determinism across thread counts and runs, the
 //! Khronos glTF-Validator on every frame, and the sample's keyframe landing.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use common::{files, root, wisp};
+use std::path::Path;
 use std::process::Command;
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn wisp(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_wisp"))
-        .args(args)
-        .output()
-        .expect("run wisp")
-}
 
 fn run_sample(out: &Path, threads: &str, formats: &str) {
     let scene = root().join("samples/drift_and_return.json");
@@ -33,22 +25,6 @@ fn run_sample(out: &Path, threads: &str, formats: &str) {
         "wisp run failed: {}",
         String::from_utf8_lossy(&o.stderr)
     );
-}
-
-/// Every file of a cache, by name, with its bytes.
-fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut v: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| {
-            let e = e.unwrap();
-            (
-                e.file_name().into_string().unwrap(),
-                std::fs::read(e.path()).unwrap(),
-            )
-        })
-        .collect();
-    v.sort();
-    v
 }
 
 #[test]
@@ -249,7 +225,7 @@ fn an_interrupted_run_leaves_nothing() {
         let tmp = tempfile::tempdir().unwrap();
         let out = tmp.path().join("cache");
         let scene = root().join("samples/drift_and_return.json");
-        let mut child = Command::new(env!("CARGO_BIN_EXE_wisp"))
+        let child = Command::new(env!("CARGO_BIN_EXE_wisp"))
             .args([
                 "run",
                 scene.to_str().unwrap(),

@@ -3,48 +3,10 @@
 //! boundary (with a morph and plausibility) and density keyframes, for 1, 2,
 //! 3 and 7 shards; bad shard sets are refused with exit 2 and no output.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn wisp(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_wisp"))
-        .args(args)
-        .output()
-        .expect("run wisp")
-}
-
-fn ok(args: &[&str]) {
-    let o = wisp(args);
-    assert!(
-        o.status.success(),
-        "wisp {args:?} failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-}
-
-/// Every file of a cache, by name, with its bytes.
-fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut v: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| {
-            let e = e.unwrap();
-            (
-                e.file_name().into_string().unwrap(),
-                std::fs::read(e.path()).unwrap(),
-            )
-        })
-        .collect();
-    v.sort();
-    v
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
+use common::{assert_same_files, files, ok, root, s, wisp};
+use std::path::PathBuf;
 
 /// Run `sample` whole and in `counts` shard sets; every merge must equal the whole run.
 fn check_sample(sample: &str, formats: &str, counts: &[u32]) {
@@ -92,19 +54,7 @@ fn check_sample(sample: &str, formats: &str, counts: &[u32]) {
         args.extend(dirs.iter().map(|d| s(d)));
         args.extend(["--out", s(&merged), "-q"]);
         ok(&args);
-        let got = files(&merged);
-        let names = |v: &[(String, Vec<u8>)]| v.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
-        assert_eq!(
-            names(&got),
-            names(&want),
-            "{sample}, {n} shards: file lists"
-        );
-        for ((name, a), (_, b)) in got.iter().zip(&want) {
-            assert!(
-                a == b,
-                "{sample}, {n} shards: {name} differs from the single run"
-            );
-        }
+        assert_same_files(&merged, &whole, &format!("{sample}, {n} shards"));
     }
 }
 

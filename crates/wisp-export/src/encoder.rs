@@ -108,7 +108,8 @@ impl IdEncoding {
 }
 
 /// What the run was, for the manifest: everything it records that frames do not.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct RunInfo {
     /// File name of the scene (e.g. `howdy.json`).
     pub scene: String,

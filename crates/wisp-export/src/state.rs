@@ -119,6 +119,22 @@ impl StateFrame {
         }
     }
 
+    /// Makes this a copy of `f`, reusing the arrays' memory.
+    pub fn fill(&mut self, f: &Frame<'_>) {
+        fn copy<T: Copy>(dst: &mut Vec<T>, src: &[T]) {
+            dst.clear();
+            dst.extend_from_slice(src);
+        }
+        self.number = f.number;
+        self.time = f.time;
+        copy(&mut self.position, f.position);
+        copy(&mut self.velocity, f.velocity);
+        copy(&mut self.color, f.color);
+        copy(&mut self.radius, f.radius);
+        copy(&mut self.id, f.id);
+        copy(&mut self.age, f.age);
+    }
+
     /// Empties the arrays, keeping their memory.
     pub fn clear(&mut self) {
         self.position.clear();

@@ -17,7 +17,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
-use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 use wisp_core::{Frame, FrameSink, SinkError};
 
@@ -65,47 +64,7 @@ pub struct CacheSummary {
 }
 
 /// An owned copy of a frame's slices, reused from frame to frame.
-#[derive(Default)]
-struct FrameBuf {
-    number: u32,
-    time: f32,
-    position: Vec<Vec3>,
-    velocity: Vec<Vec3>,
-    color: Vec<Vec4>,
-    radius: Vec<f32>,
-    id: Vec<u32>,
-    age: Vec<f32>,
-}
-
-impl FrameBuf {
-    fn fill(&mut self, f: &Frame<'_>) {
-        fn copy<T: Copy>(dst: &mut Vec<T>, src: &[T]) {
-            dst.clear();
-            dst.extend_from_slice(src);
-        }
-        self.number = f.number;
-        self.time = f.time;
-        copy(&mut self.position, f.position);
-        copy(&mut self.velocity, f.velocity);
-        copy(&mut self.color, f.color);
-        copy(&mut self.radius, f.radius);
-        copy(&mut self.id, f.id);
-        copy(&mut self.age, f.age);
-    }
-
-    fn frame(&self) -> Frame<'_> {
-        Frame {
-            number: self.number,
-            time: self.time,
-            position: &self.position,
-            velocity: &self.velocity,
-            color: &self.color,
-            radius: &self.radius,
-            id: &self.id,
-            age: &self.age,
-        }
-    }
-}
+type FrameBuf = crate::state::StateFrame;
 
 /// What the solver thread sends the writer thread.
 enum Job {

@@ -1,0 +1,57 @@
+//! Helpers shared by the CLI's end-to-end tests (each test binary uses some).
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// The repository root.
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// Run the `wisp` binary under test.
+pub fn wisp(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_wisp"))
+        .args(args)
+        .output()
+        .expect("run wisp")
+}
+
+/// Run `wisp` and require success; returns its stderr.
+pub fn ok(args: &[&str]) -> String {
+    let o = wisp(args);
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(o.status.success(), "wisp {args:?} failed: {err}");
+    err
+}
+
+/// A path as a `&str` argument.
+pub fn s(p: &Path) -> &str {
+    p.to_str().expect("a UTF-8 path")
+}
+
+/// Every file of a folder, by name, with its bytes, sorted by name.
+pub fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+        .expect("read the folder")
+        .map(|e| {
+            let e = e.expect("a folder entry");
+            (
+                e.file_name().into_string().expect("a UTF-8 name"),
+                std::fs::read(e.path()).expect("read a file"),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+/// The two folders hold the same files with the same bytes.
+pub fn assert_same_files(got: &Path, want: &Path, what: &str) {
+    let (a, b) = (files(got), files(want));
+    let names = |v: &[(String, Vec<u8>)]| v.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&a), names(&b), "{what}: file lists");
+    for ((name, x), (_, y)) in a.iter().zip(&b) {
+        assert!(x == y, "{what}: {name} differs");
+    }
+}
