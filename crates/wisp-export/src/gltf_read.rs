@@ -81,8 +81,11 @@ fn position_indices_exist(path: &Path, bytes: &[u8]) -> Result<(), ExportError> 
     } else {
         bytes.into()
     };
-    let Ok(v) = serde_json::from_slice::<serde_json::Value>(&json) else {
-        return Ok(());
+    // Lossy: the gltf parser skips unknown keys without checking their UTF-8
+    // (the fuzz targets found a key with a stray byte), so this must too.
+    let text = String::from_utf8_lossy(&json);
+    let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
+        return Ok(()); // the parser reports the syntax error
     };
     let accessors = v
         .get("accessors")

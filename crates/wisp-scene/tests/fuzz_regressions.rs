@@ -36,3 +36,16 @@ fn fuzz_glb_dangling_position_accessor() {
     assert!(msg.contains("t.glb"), "{msg}");
     assert!(msg.contains("POSITION refers to accessor 0"), "{msg}");
 }
+
+/// `target_glb` fuzz target, again: the same dangling POSITION behind a key
+/// with an invalid UTF-8 byte, which the gltf parser skips unchecked but
+/// which made the pre-check's JSON parse fail (so it let the file through).
+#[test]
+fn fuzz_glb_dangling_position_non_utf8_key() {
+    let bytes = input("glb_dangling_position_non_utf8_key.glb");
+    let msg = Target::from_glb(&bytes, Path::new("t.glb"), |_| None)
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(msg.contains("POSITION refers to accessor 0"), "{msg}");
+}

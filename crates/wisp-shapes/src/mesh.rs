@@ -983,7 +983,10 @@ pub fn check_gltf_bytes(bytes: &[u8]) -> Result<(), String> {
 
 /// Every primitive's `POSITION` must name an existing accessor.
 fn check_position_indices(json: &[u8]) -> Result<(), String> {
-    let Ok(v) = serde_json::from_slice::<serde_json::Value>(json) else {
+    // Lossy: the gltf parser skips unknown keys without checking their UTF-8
+    // (the fuzz targets found a key with a stray byte), so this must too.
+    let text = String::from_utf8_lossy(json);
+    let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
         return Ok(()); // the parser reports the syntax error
     };
     let accessors = v
