@@ -61,3 +61,19 @@ fn fuzz_glb_dangling_position_accessor() {
         "{e}"
     );
 }
+
+/// The dangling POSITION behind a key with an invalid UTF-8 byte (ignored
+/// unchecked by the gltf parser) must be caught by the point reader too.
+#[test]
+fn fuzz_glb_dangling_position_non_utf8_key() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let path = write(
+        tmp.path(),
+        "p.glb",
+        &input("glb_dangling_position_non_utf8_key.glb"),
+    );
+    let e = wisp_export::read_points(&path)
+        .expect_err("refused")
+        .to_string();
+    assert!(e.contains("POSITION refers to accessor 0"), "{e}");
+}
