@@ -95,6 +95,9 @@ pub struct ForceField {
     constant: Vec3,
     linear: f32,
     quadratic: f32,
+    /// The most drag (1/s) one step can take: `1/dt`. Stronger drag would
+    /// reverse the velocity within the step and grow without bound.
+    max_drag: f32,
     turbulence: Vec<(f32, f32, f32, u32)>,
     vortices: Vec<(Vec3, Vec3, f32, f32)>,
     attractors: Vec<(Vec3, f32, f32)>,
@@ -103,7 +106,10 @@ pub struct ForceField {
 impl ForceField {
     /// Fold a list of forces.
     pub fn new(forces: &[Force]) -> Self {
-        let mut f = ForceField::default();
+        let mut f = ForceField {
+            max_drag: f32::INFINITY,
+            ..ForceField::default()
+        };
         for force in forces {
             match *force {
                 Force::Gravity { acceleration } | Force::Buoyancy { acceleration } => {
@@ -141,13 +147,31 @@ impl ForceField {
         f
     }
 
+    /// Cap the drag for steps of `dt`: where linear plus quadratic drag
+    /// would exceed `1/dt` — it would reverse the velocity within one step,
+    /// and then grow without bound, as after a fast arrival under strong
+    /// quadratic drag — it is `1/dt`, which stops the particle instead.
+    /// Below the cap nothing changes, bit for bit. (Linear drag alone above
+    /// it is refused by scene validation.)
+    pub fn limit_drag_to_step(mut self, dt: f32) -> Self {
+        if dt > 0.0 {
+            self.max_drag = 1.0 / dt;
+        }
+        self
+    }
+
     /// Total acceleration on a particle at `p` with velocity `v` at time `t`.
     // Always inlined: it sits in the innermost loop of every step kernel.
     #[inline(always)]
     pub fn acceleration(&self, p: Vec3, v: Vec3, t: f32) -> Vec3 {
         let mut a = self.constant - self.linear * v;
         if self.quadratic != 0.0 {
-            a -= self.quadratic * v.length() * v;
+            let k = self.quadratic * v.length();
+            if self.linear + k > self.max_drag {
+                a = self.constant - self.max_drag * v;
+            } else {
+                a -= k * v;
+            }
         }
         if self.has_fields() {
             self.add_fields(&mut a, p, t);
@@ -212,7 +236,7 @@ impl ForceField {
         let n = ax.len();
         let (vx, vy, vz) = (&v[0][..n], &v[1][..n], &v[2][..n]);
         let (ay, az) = (&mut ay[..n], &mut az[..n]);
-        let (c, l, q) = (self.constant, self.linear, self.quadratic);
+        let (c, l, q, m) = (self.constant, self.linear, self.quadratic, self.max_drag);
         for j in 0..n {
             ax[j] = c.x - l * vx[j];
             ay[j] = c.y - l * vy[j];
@@ -222,9 +246,15 @@ impl ForceField {
             for j in 0..n {
                 // `v.length()` as glam computes it: (x² + y²) + z².
                 let qs = q * (vx[j] * vx[j] + vy[j] * vy[j] + vz[j] * vz[j]).sqrt();
-                ax[j] -= qs * vx[j];
-                ay[j] -= qs * vy[j];
-                az[j] -= qs * vz[j];
+                if l + qs > m {
+                    ax[j] = c.x - m * vx[j];
+                    ay[j] = c.y - m * vy[j];
+                    az[j] = c.z - m * vz[j];
+                } else {
+                    ax[j] -= qs * vx[j];
+                    ay[j] -= qs * vy[j];
+                    az[j] -= qs * vz[j];
+                }
             }
         }
         if self.has_fields() {

@@ -590,7 +590,7 @@ impl Simulation {
             acc: vec![PathAcc::default(); n],
             particles: spec.particles,
             groups: spec.groups,
-            field: ForceField::new(&spec.forces),
+            field: ForceField::new(&spec.forces).limit_drag_to_step(dt),
             colliders: spec.colliders,
             keys,
             attrs,

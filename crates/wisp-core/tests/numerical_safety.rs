@@ -375,14 +375,12 @@ fn quadratic_forces() -> Vec<Force> {
     ]
 }
 
-/// Known failure: a one-step keyframe that brings a particle back 1.9e7 m
-/// leaves it at 1.9e7 m/s, where `quadratic · speed · dt = 19`; the explicit
-/// drag term then flips and multiplies the velocity every step, to inf by
-/// frame 26. Needs the step kernel to apply drag so that it cannot reverse
-/// the velocity (`v ← (v + a_other·dt) / (1 + (linear + quadratic·|v|)·dt)`),
-/// which is not this test's crate to change; un-ignore once it does.
+/// A one-step keyframe that brings a particle back 1.9e7 m leaves it at
+/// 1.9e7 m/s, where `quadratic · speed · dt = 19`: explicit drag would flip
+/// and multiply the velocity every step, to inf by frame 26. The force field
+/// caps drag at `1/dt` (`ForceField::limit_drag_to_step`), which stops the
+/// particle instead.
 #[test]
-#[ignore = "needs drag applied implicitly in the step kernel (see the doc comment)"]
 fn quadratic_drag_after_a_fast_one_step_arrival_stays_finite() {
     let starts = [Vec3::ZERO, Vec3::new(1.0, 2.0, 3.0)];
     let keyframe = Some((19, 1, starts.to_vec(), Scaling::Linear, 0.0));
