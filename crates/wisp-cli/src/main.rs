@@ -329,6 +329,14 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
 }
 
 fn main() -> ExitCode {
+    // Panics that a loader catches and reports as a one-line error (a
+    // third-party triangulator's or glTF reader's) print nothing more.
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if !wisp_shapes::panic_is_contained() {
+            default_hook(info);
+        }
+    }));
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {

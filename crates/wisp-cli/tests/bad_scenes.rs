@@ -295,6 +295,12 @@ const CASES: &[(&str, &[&str])] = &[
             "distinct point",
         ],
     ),
+    // The fuzzer's polygon that trips an assertion inside spade: caught, and
+    // reported on one line (the CLI's panic hook stays quiet for it).
+    (
+        "triangulator_panic_polygon",
+        &["keyframes[0].boundary.shape.polygon.points", "triangulat"],
+    ),
     ("zero_width_image", &["groups[0].emit.image.width"]),
     // Density targets larger than the source.
     (

@@ -54,6 +54,7 @@
 //! ```
 
 mod bvh;
+mod contain;
 mod error;
 mod image_shape;
 mod mesh;
@@ -64,6 +65,7 @@ mod rng;
 pub mod sampling;
 mod text;
 
+pub use contain::panic_is_contained;
 pub use error::ShapeError;
 pub use image_shape::{ImageOptions, ImageShape, PixelPoint, MAX_PIXELS};
 pub use mesh::{check_gltf_bytes, Fill, MeshShape, TriMesh};

@@ -13,7 +13,7 @@
 
 use crate::bvh::{Aabb, Bvh};
 use crate::sampling::AliasTable;
-use crate::{rng::Stream, Shape, ShapeError};
+use crate::{Shape, ShapeError, rng::Stream};
 use glam::{DMat4, DVec3, Mat4, Vec3};
 use std::cell::RefCell;
 use std::collections::HashMap;
@@ -195,94 +195,89 @@ impl TriMesh {
         }
         let mut positions = Vec::new();
         let mut triangles = Vec::new();
-        let read = std::panic::catch_unwind(std::panic::AssertUnwindSafe(
-            || -> Result<(), ShapeError> {
-                for (mesh, m) in &instances {
-                    for prim in mesh.primitives() {
-                        let mode = prim.mode();
-                        if !matches!(
-                            mode,
-                            gltf::mesh::Mode::Triangles
-                                | gltf::mesh::Mode::TriangleStrip
-                                | gltf::mesh::Mode::TriangleFan
-                        ) {
-                            continue;
-                        }
-                        // The gltf reader assumes the types the spec requires (with
-                        // debug assertions, a panic; found by the `gltf_mesh` fuzz target).
-                        use gltf::accessor::{DataType, Dimensions};
-                        if let Some(a) = prim.get(&gltf::Semantic::Positions) {
-                            if a.data_type() != DataType::F32 || a.dimensions() != Dimensions::Vec3
-                            {
-                                return Err(mesh_err(format!(
-                                    "glTF POSITION accessor {} is {:?} {:?}, expected Vec3 F32",
-                                    a.index(),
-                                    a.dimensions(),
-                                    a.data_type()
-                                )));
-                            }
-                        }
-                        if let Some(a) = prim.indices() {
-                            let int = matches!(
-                                a.data_type(),
-                                DataType::U8 | DataType::U16 | DataType::U32
-                            );
-                            if !int || a.dimensions() != Dimensions::Scalar {
-                                return Err(mesh_err(format!(
-                                    "glTF index accessor {} is {:?} {:?}, expected Scalar U8, U16 or U32",
-                                    a.index(),
-                                    a.dimensions(),
-                                    a.data_type()
-                                )));
-                            }
-                        }
-                        let reader = prim.reader(|b| buffers.get(b.index()).map(|d| d.as_slice()));
-                        let Some(pos) = reader.read_positions() else {
-                            continue;
-                        };
-                        let base = positions.len() as u32;
-                        let local: Vec<Vec3> = pos
-                            .map(|p| m.transform_point3(Vec3::from(p).as_dvec3()).as_vec3())
-                            .collect();
-                        let count = local.len() as u32;
-                        positions.extend(local);
-                        let idx: Vec<u32> = match reader.read_indices() {
-                            Some(i) => i.into_u32().collect(),
-                            None => (0..count).collect(),
-                        };
-                        if let Some(bad) = idx.iter().find(|&&i| i >= count) {
+        let read = crate::contain::contain(|| -> Result<(), ShapeError> {
+            for (mesh, m) in &instances {
+                for prim in mesh.primitives() {
+                    let mode = prim.mode();
+                    if !matches!(
+                        mode,
+                        gltf::mesh::Mode::Triangles
+                            | gltf::mesh::Mode::TriangleStrip
+                            | gltf::mesh::Mode::TriangleFan
+                    ) {
+                        continue;
+                    }
+                    // The gltf reader assumes the types the spec requires (with
+                    // debug assertions, a panic; found by the `gltf_mesh` fuzz target).
+                    use gltf::accessor::{DataType, Dimensions};
+                    if let Some(a) = prim.get(&gltf::Semantic::Positions) {
+                        if a.data_type() != DataType::F32 || a.dimensions() != Dimensions::Vec3 {
                             return Err(mesh_err(format!(
-                                "glTF index {bad} past the {count} vertices of its primitive"
+                                "glTF POSITION accessor {} is {:?} {:?}, expected Vec3 F32",
+                                a.index(),
+                                a.dimensions(),
+                                a.data_type()
                             )));
                         }
-                        let tri = |a: u32, b: u32, c: u32| [base + a, base + b, base + c];
-                        match mode {
-                            gltf::mesh::Mode::Triangles => {
-                                triangles.extend(idx.chunks_exact(3).map(|c| tri(c[0], c[1], c[2])))
-                            }
-                            gltf::mesh::Mode::TriangleStrip => {
-                                triangles.extend((2..idx.len()).map(|i| {
-                                    if i % 2 == 0 {
-                                        tri(idx[i - 2], idx[i - 1], idx[i])
-                                    } else {
-                                        tri(idx[i - 1], idx[i - 2], idx[i])
-                                    }
-                                }))
-                            }
-                            _ => triangles
-                                .extend((2..idx.len()).map(|i| tri(idx[0], idx[i - 1], idx[i]))),
+                    }
+                    if let Some(a) = prim.indices() {
+                        let int =
+                            matches!(a.data_type(), DataType::U8 | DataType::U16 | DataType::U32);
+                        if !int || a.dimensions() != Dimensions::Scalar {
+                            return Err(mesh_err(format!(
+                                "glTF index accessor {} is {:?} {:?}, expected Scalar U8, U16 or U32",
+                                a.index(),
+                                a.dimensions(),
+                                a.data_type()
+                            )));
                         }
                     }
+                    let reader = prim.reader(|b| buffers.get(b.index()).map(|d| d.as_slice()));
+                    let Some(pos) = reader.read_positions() else {
+                        continue;
+                    };
+                    let base = positions.len() as u32;
+                    let local: Vec<Vec3> = pos
+                        .map(|p| m.transform_point3(Vec3::from(p).as_dvec3()).as_vec3())
+                        .collect();
+                    let count = local.len() as u32;
+                    positions.extend(local);
+                    let idx: Vec<u32> = match reader.read_indices() {
+                        Some(i) => i.into_u32().collect(),
+                        None => (0..count).collect(),
+                    };
+                    if let Some(bad) = idx.iter().find(|&&i| i >= count) {
+                        return Err(mesh_err(format!(
+                            "glTF index {bad} past the {count} vertices of its primitive"
+                        )));
+                    }
+                    let tri = |a: u32, b: u32, c: u32| [base + a, base + b, base + c];
+                    match mode {
+                        gltf::mesh::Mode::Triangles => {
+                            triangles.extend(idx.chunks_exact(3).map(|c| tri(c[0], c[1], c[2])))
+                        }
+                        gltf::mesh::Mode::TriangleStrip => {
+                            triangles.extend((2..idx.len()).map(|i| {
+                                if i % 2 == 0 {
+                                    tri(idx[i - 2], idx[i - 1], idx[i])
+                                } else {
+                                    tri(idx[i - 1], idx[i - 2], idx[i])
+                                }
+                            }))
+                        }
+                        _ => triangles
+                            .extend((2..idx.len()).map(|i| tri(idx[0], idx[i - 1], idx[i]))),
+                    }
                 }
-                Ok(())
-            },
-        ));
+            }
+            Ok(())
+        });
         match read {
             Ok(r) => r?,
             Err(_) => {
                 return Err(mesh_err(
                     "glTF accessor data is inconsistent with its buffers",
-                ))
+                ));
             }
         }
         TriMesh::new(positions, triangles)
@@ -595,11 +590,7 @@ impl MeshShape {
         }
         let a = self.parity(p, RAYS[0]);
         let b = self.parity(p, RAYS[1]);
-        if a == b {
-            a
-        } else {
-            self.parity(p, RAYS[2])
-        }
+        if a == b { a } else { self.parity(p, RAYS[2]) }
     }
 
     /// Nearest triangle and the closest point on it.
@@ -941,11 +932,7 @@ impl wisp_core::colliders::SolidSdf for MeshShape {
         let [a, b, cc] = self.tris[id as usize];
         let face = (b - a).cross(cc - a).normalize_or(DVec3::Y);
         let n = if d > self.tol * 1e-3 {
-            if inside {
-                (c - q) / d
-            } else {
-                (q - c) / d
-            }
+            if inside { (c - q) / d } else { (q - c) / d }
         } else {
             face
         };
