@@ -116,9 +116,16 @@ pub enum CheckpointEvery {
     Auto,
 }
 
-/// The default time between checkpoints: a checkpoint costs about two
-/// frames of writing, so a few a minute are cheap insurance.
+/// The shortest default time between checkpoints.
 pub const CHECKPOINT_INTERVAL: std::time::Duration = std::time::Duration::from_secs(20);
+
+/// The default time after a checkpoint of `bytes` before the next: at least
+/// [`CHECKPOINT_INTERVAL`], and long enough that writing checkpoints (about
+/// 130 bytes a particle) at a modest 100 MB/s stays under 5 % of the run.
+fn next_checkpoint_after(bytes: usize) -> std::time::Duration {
+    let write_seconds = bytes as f64 / 100e6;
+    CHECKPOINT_INTERVAL.max(std::time::Duration::from_secs_f64(20.0 * write_seconds))
+}
 
 /// The options of `wisp run` beyond the scene.
 pub struct RunOptions {
@@ -230,6 +237,7 @@ pub fn run(scene: &Path, opts: RunOptions) -> Result<(), CliError> {
     // Frames go to the writer with a checkpoint now and then; the manifest
     // is written once the statistics are known, by the commit below.
     let mut last_checkpoint = Instant::now();
+    let mut checkpoint_gap = CHECKPOINT_INTERVAL;
     let mut result = Ok(());
     while sim.frames_done() < frames {
         let f = match sim.write_next_frame(&mut crate::cache::FramesOnly(&mut writer)) {
@@ -244,10 +252,11 @@ pub fn run(scene: &Path, opts: RunOptions) -> Result<(), CliError> {
             && match checkpoint_every {
                 CheckpointEvery::Never => false,
                 CheckpointEvery::Frames(n) => f % n.max(1) == 0,
-                CheckpointEvery::Auto => last_checkpoint.elapsed() >= CHECKPOINT_INTERVAL,
+                CheckpointEvery::Auto => last_checkpoint.elapsed() >= checkpoint_gap,
             };
         if due {
             let pushed = sim.checkpoint().and_then(|bytes| {
+                checkpoint_gap = next_checkpoint_after(bytes.len());
                 writer
                     .push_checkpoint(bytes)
                     .map_err(|e| wisp_core::SimError::Sink {

@@ -74,7 +74,8 @@ enum Command {
         /// Without an interrupted run, starts one.
         #[arg(long)]
         resume: bool,
-        /// Checkpoint every N frames for --resume (0: never); default: every 20 s.
+        /// Checkpoint every N frames for --resume (0: never); default: every 20 s, further
+        /// apart for big runs (checkpoints stay under 5 % of the time).
         #[arg(long, value_name = "N")]
         checkpoint_every: Option<u32>,
     },
