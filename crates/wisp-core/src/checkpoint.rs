@@ -193,12 +193,14 @@ impl Simulation {
             p.group.len(),
             p.initial_position.len(),
             s.control.len(),
-            s.acc.len(),
         ];
         if lens.iter().any(|&l| l != n) {
             return Err(bad(format!(
                 "the checkpoint is of a run with other particles (this scene has {n})"
             )));
+        }
+        if s.acc.len() != self.acc.len() {
+            return Err(bad("the checkpoint measures other paths than this run"));
         }
         if p.id != self.particles.id || p.group != self.particles.group || s.seed != self.seed {
             return Err(bad(

@@ -2,12 +2,12 @@
 //! control table is constant. A child module of `solver` so it can read the
 //! solver's private key and control tables.
 
-use super::{Choice, Control, Key, PathContext, Simulation, DORMANT, NONE};
+use super::{Choice, Control, DORMANT, Key, NONE, PathContext, Simulation};
 use crate::colliders::Collider;
 use crate::forces::ForceField;
-use crate::keyframe::{soft_landing_acceleration, Hold};
+use crate::keyframe::{Hold, soft_landing_acceleration};
 use crate::particles::Particles;
-use crate::plausibility::{velocity_change, PathAcc, Plausibility, Rating, V_MIN};
+use crate::plausibility::{PathAcc, Plausibility, Rating, V_MIN, velocity_change};
 use crate::rng::{self, Purpose, Stream};
 use glam::Vec3;
 use rayon::prelude::*;
@@ -238,11 +238,19 @@ impl Simulation {
             .clamp(LANES, CHUNK);
         let elapsed = (to - from) as f32 * env.dt;
         let p = &mut self.particles;
+        // Path sums exist only while some keyframe measures (then for all).
+        let accs: Vec<&mut [PathAcc]> = if self.acc.is_empty() {
+            (0..n.div_ceil(chunk))
+                .map(|_| <&mut [PathAcc]>::default())
+                .collect()
+        } else {
+            self.acc.chunks_mut(chunk).collect()
+        };
         p.position
             .par_chunks_mut(chunk)
             .zip(p.velocity.par_chunks_mut(chunk))
             .zip(p.age.par_chunks_mut(chunk))
-            .zip(self.acc.par_chunks_mut(chunk))
+            .zip(accs)
             .zip(self.control.par_chunks(chunk))
             .for_each(|((((pos, vel), age), acc), ctl)| {
                 SCRATCH.with_borrow_mut(|lanes| {
@@ -269,7 +277,11 @@ impl Simulation {
                                 lanes,
                                 &mut pos[a..b],
                                 &mut vel[a..b],
-                                &mut acc[a..b],
+                                if acc.is_empty() {
+                                    &mut []
+                                } else {
+                                    &mut acc[a..b]
+                                },
                                 &ctl[a..b],
                                 from,
                                 to,
@@ -721,7 +733,7 @@ fn steered_step(
 
 #[cfg(test)]
 mod tests {
-    use super::super::{SimSpec, Timing, FREE};
+    use super::super::{FREE, SimSpec, Timing};
     use super::*;
     use crate::colliders::ColliderShape;
     use crate::forces::Force;
@@ -914,9 +926,7 @@ mod tests {
 
     fn lanes_match_scalar(forces: Vec<Force>, hold: Hold) {
         let mut sim = Simulation::new(spec(forces, hold)).expect("valid spec");
-        for key in &mut sim.keys {
-            key.measure = true;
-        }
+        sim.measure_paths(true);
         let (mut p, mut v) = (
             sim.particles.position.clone(),
             sim.particles.velocity.clone(),

@@ -271,7 +271,8 @@ pub struct Simulation {
     keys: Vec<Key>,
     attrs: Vec<AttributeKey>,
     control: Vec<Control>,
-    /// Per particle sums of its path under its current keyframe.
+    /// Per particle sums of its path under its current keyframe; empty
+    /// (16 bytes a particle saved) while no keyframe measures paths.
     acc: Vec<PathAcc>,
     /// Steps at which the control table must be rebuilt, ascending.
     events: Vec<u64>,
@@ -587,7 +588,7 @@ impl Simulation {
             timing: t,
             dt,
             control: vec![FREE; n],
-            acc: vec![PathAcc::default(); n],
+            acc: Vec::new(),
             particles: spec.particles,
             groups: spec.groups,
             field: ForceField::new(&spec.forces).limit_drag_to_step(dt),
@@ -600,8 +601,16 @@ impl Simulation {
             owned: 0..n,
             needed_until: Vec::new(),
         };
+        sim.allocate_path_sums();
         sim.rebuild_control()?;
         Ok(sim)
+    }
+
+    /// Path sums exist once any keyframe measures paths.
+    fn allocate_path_sums(&mut self) {
+        if self.acc.is_empty() && self.keys.iter().any(|k| k.measure) {
+            self.acc = vec![PathAcc::default(); self.particles.len()];
+        }
     }
 
     /// Compute only shard `index` of `count`: the particles in the
@@ -698,6 +707,7 @@ impl Simulation {
                 key.measure = on || key.plausibility.is_some() || key.morph.is_some();
             }
         }
+        self.allocate_path_sums();
     }
 
     /// What each steering keyframe did so far: position keyframes in spec
@@ -874,7 +884,9 @@ impl Simulation {
         for key in &self.keys {
             if key.start_step == step {
                 for &i in &key.members {
-                    self.acc[i as usize] = PathAcc::default();
+                    if let Some(a) = self.acc.get_mut(i as usize) {
+                        *a = PathAcc::default();
+                    }
                 }
             }
         }
@@ -1105,7 +1117,7 @@ impl Simulation {
                 key.stats.density = Some(d.stats.clone());
             }
             for &i in &key.members {
-                if !(steered_by_k(i) && owned(i)) {
+                if !(key.measure && steered_by_k(i) && owned(i)) {
                     continue;
                 }
                 let a = self.acc[i as usize];
