@@ -5,7 +5,7 @@ use crate::error::CliError;
 use std::sync::atomic::{AtomicBool, Ordering};
 use wisp_core::sink::{Frame, FrameSink, SinkError};
 use wisp_core::{KeyframeStats, SimError, Timing};
-use wisp_export::{Attributes, CacheWriter, ExportError, RunInfo, manifest::Group};
+use wisp_export::{manifest::Group, Attributes, CacheWriter, ExportError, RunInfo};
 use wisp_scene::{LoadedScene, OutputSettings};
 
 fn export_error(e: &ExportError) -> CliError {

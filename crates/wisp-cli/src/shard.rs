@@ -16,8 +16,8 @@ use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 use wisp_core::KeyframeStats;
+use wisp_export::state::{append_state_frame, StateFrame, STATE_PATTERN};
 use wisp_export::RunInfo;
-use wisp_export::state::{STATE_PATTERN, StateFrame, append_state_frame};
 
 use crate::error::CliError;
 

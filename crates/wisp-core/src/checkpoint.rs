@@ -11,11 +11,11 @@
 use glam::{Vec3, Vec4};
 use serde::{Deserialize, Serialize};
 
-use super::{Control, DORMANT, NONE, Simulation};
-use crate::SimError;
+use super::{Control, Simulation, DORMANT, NONE};
 use crate::density::DensityStats;
 use crate::particles::Particles;
 use crate::plausibility::{KeyframeStats, PathAcc};
+use crate::SimError;
 
 /// Layout version: bump when the state below changes.
 const VERSION: u32 = 1;

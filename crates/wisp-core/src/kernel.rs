@@ -2,12 +2,12 @@
 //! control table is constant. A child module of `solver` so it can read the
 //! solver's private key and control tables.
 
-use super::{Choice, Control, DORMANT, Key, NONE, PathContext, Simulation};
+use super::{Choice, Control, Key, PathContext, Simulation, DORMANT, NONE};
 use crate::colliders::Collider;
 use crate::forces::ForceField;
-use crate::keyframe::{Hold, soft_landing_acceleration};
+use crate::keyframe::{soft_landing_acceleration, Hold};
 use crate::particles::Particles;
-use crate::plausibility::{PathAcc, Plausibility, Rating, V_MIN, velocity_change};
+use crate::plausibility::{velocity_change, PathAcc, Plausibility, Rating, V_MIN};
 use crate::rng::{self, Purpose, Stream};
 use glam::Vec3;
 use rayon::prelude::*;
@@ -733,7 +733,7 @@ fn steered_step(
 
 #[cfg(test)]
 mod tests {
-    use super::super::{FREE, SimSpec, Timing};
+    use super::super::{SimSpec, Timing, FREE};
     use super::*;
     use crate::colliders::ColliderShape;
     use crate::forces::Force;

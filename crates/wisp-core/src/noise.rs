@@ -167,7 +167,11 @@ impl Cell {
             g[1][corner] = GRADIENTS[((h >> 4) & 15) as usize];
             g[2][corner] = GRADIENTS[((h >> 8) & 15) as usize];
         }
-        [self.gradient(&g[0]), self.gradient(&g[1]), self.gradient(&g[2])]
+        [
+            self.gradient(&g[0]),
+            self.gradient(&g[1]),
+            self.gradient(&g[2]),
+        ]
     }
 
     /// The gradient of the noise with corner gradients `g` (corner index

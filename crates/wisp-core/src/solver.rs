@@ -18,9 +18,7 @@ use crate::keyframe::{
 };
 use crate::particles::Particles;
 use crate::plausibility;
-use crate::plausibility::{
-    KeyframeStats, PathAcc, PathStats, Plausibility, PlausibilityStats,
-};
+use crate::plausibility::{KeyframeStats, PathAcc, PathStats, Plausibility, PlausibilityStats};
 use crate::region::{Morph, RegionRef};
 use crate::rng::{self, Purpose};
 use crate::sink::{Frame, FrameSink, SinkError};

@@ -13,8 +13,8 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use crate::ExportError;
 use crate::manifest::{Bounds, FrameEntry};
+use crate::ExportError;
 
 /// The checkpoint's file name inside the (hidden) cache folder.
 pub const CHECKPOINT_FILE: &str = "checkpoint.wisp";

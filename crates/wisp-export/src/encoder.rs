@@ -276,7 +276,9 @@ impl EncoderRegistry {
         r.register("pov", crate::pov::factory);
         r.register("pov-blob", crate::pov::factory_blob);
         r.register("pov-smoke", crate::pov::factory_smoke);
-        r.register("state", |_| Ok(Box::new(crate::state::StateEncoder::default())));
+        r.register("state", |_| {
+            Ok(Box::new(crate::state::StateEncoder::default()))
+        });
         // Registered even without the `vdb` feature, to say how to enable it.
         r.register("vdb", crate::vdb::factory);
         r

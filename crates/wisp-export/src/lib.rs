@@ -76,6 +76,7 @@ pub mod state;
 pub mod vdb;
 mod writer;
 
+pub use checkpoint::CHECKPOINT_FILE;
 pub use encoder::{
     Attributes, EncoderConfig, EncoderFactory, EncoderRegistry, FileInfo, FrameEncoder, IdEncoding,
     RunInfo, F32_EXACT_IDS,
@@ -86,5 +87,4 @@ pub use glb::{read_glb_frame, GlbEncoder};
 pub use manifest::{read_manifest, Manifest};
 pub use ply::{read_ply_frame, PlyEncoder};
 pub use points::read_points;
-pub use checkpoint::CHECKPOINT_FILE;
 pub use writer::{CacheSummary, CacheWriter, Resumed, WriterOptions};

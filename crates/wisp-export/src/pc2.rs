@@ -22,9 +22,9 @@ use std::path::{Path, PathBuf};
 
 use wisp_core::Frame;
 
-use crate::ExportError;
-use crate::encoder::{EncoderConfig, FileInfo, FrameEncoder, extend_f32_le};
+use crate::encoder::{extend_f32_le, EncoderConfig, FileInfo, FrameEncoder};
 use crate::manifest::FormatEntry;
+use crate::ExportError;
 
 /// File pattern of the `pc2` format: `%04d` is the first frame of the file.
 pub const PC2_PATTERN: &str = "particles_from_%04d.pc2";
@@ -270,7 +270,7 @@ mod tests {
     use glam::Vec3;
 
     use super::*;
-    use crate::vdb::test_support::{Particles, ball, config, unwritable_dir};
+    use crate::vdb::test_support::{ball, config, unwritable_dir, Particles};
 
     #[test]
     fn header_and_positions_round_trip() {
@@ -280,11 +280,10 @@ mod tests {
             .collect();
         let mut enc = Pc2Encoder::new(&config(7, 3));
         for (k, p) in frames.iter().enumerate() {
-            assert!(
-                enc.encode(&p.frame(k as u32 + 1), dir.path())
-                    .unwrap()
-                    .is_empty()
-            );
+            assert!(enc
+                .encode(&p.frame(k as u32 + 1), dir.path())
+                .unwrap()
+                .is_empty());
         }
         let files = enc.finish(dir.path()).unwrap();
         assert_eq!(files.len(), 1);

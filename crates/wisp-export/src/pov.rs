@@ -25,10 +25,10 @@ use std::path::Path;
 use glam::{Vec3, Vec4};
 use wisp_core::Frame;
 
-use crate::ExportError;
-use crate::encoder::{EncoderConfig, FileInfo, FrameEncoder, write_file};
+use crate::encoder::{write_file, EncoderConfig, FileInfo, FrameEncoder};
 use crate::manifest::FormatEntry;
-use crate::vdb::{DensityOptions, SequenceVoxelSize, SparseDensity, rasterize_density};
+use crate::vdb::{rasterize_density, DensityOptions, SequenceVoxelSize, SparseDensity};
+use crate::ExportError;
 
 /// How particles appear in POV-Ray.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -610,7 +610,7 @@ mod tests {
     use glam::Vec3;
 
     use super::*;
-    use crate::vdb::test_support::{Particles, ball, config, unwritable_dir};
+    use crate::vdb::test_support::{ball, config, unwritable_dir, Particles};
 
     /// An 8-bit RGB picture.
     struct Picture {

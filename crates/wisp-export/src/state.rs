@@ -13,9 +13,9 @@ use std::path::Path;
 use glam::{Vec3, Vec4};
 use wisp_core::Frame;
 
-use crate::ExportError;
-use crate::encoder::{FileInfo, FrameEncoder, write_file_parts};
+use crate::encoder::{write_file_parts, FileInfo, FrameEncoder};
 use crate::manifest::FormatEntry;
+use crate::ExportError;
 
 /// The state file pattern.
 pub const STATE_PATTERN: &str = "state_%04d.bin";

@@ -624,11 +624,7 @@ mod encoder {
                 .map_or_else(Vec::new, |b| b.to_le_bytes().to_vec()))
         }
 
-        fn restore_state(
-            &mut self,
-            state: &[u8],
-            dir: &Path,
-        ) -> Result<Vec<String>, ExportError> {
+        fn restore_state(&mut self, state: &[u8], dir: &Path) -> Result<Vec<String>, ExportError> {
             let bits = match state.len() {
                 0 => None,
                 8 => {

@@ -12,22 +12,22 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
+use std::sync::Arc;
 use std::thread::JoinHandle;
 
 use rayon::prelude::*;
 use wisp_core::{Frame, FrameSink, SinkError};
 
-use crate::ExportError;
 use crate::encoder::{
     Attributes, EncoderConfig, EncoderRegistry, FileInfo, FrameEncoder, IdEncoding, RunInfo,
 };
 use crate::glb::{check_lengths, position_bounds};
 use crate::manifest::{
-    Bounds, FORMAT_NAME, FORMAT_VERSION, FormatEntry, FrameEntry, MANIFEST_FILE, Manifest,
+    Bounds, FormatEntry, FrameEntry, Manifest, FORMAT_NAME, FORMAT_VERSION, MANIFEST_FILE,
 };
+use crate::ExportError;
 
 /// Tuning of a [`CacheWriter`]; `Default` is right for `wisp run`.
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -13,7 +13,7 @@
 
 use crate::bvh::{Aabb, Bvh};
 use crate::sampling::AliasTable;
-use crate::{Shape, ShapeError, rng::Stream};
+use crate::{rng::Stream, Shape, ShapeError};
 use glam::{DMat4, DVec3, Mat4, Vec3};
 use std::cell::RefCell;
 use std::collections::HashMap;
@@ -590,7 +590,11 @@ impl MeshShape {
         }
         let a = self.parity(p, RAYS[0]);
         let b = self.parity(p, RAYS[1]);
-        if a == b { a } else { self.parity(p, RAYS[2]) }
+        if a == b {
+            a
+        } else {
+            self.parity(p, RAYS[2])
+        }
     }
 
     /// Nearest triangle and the closest point on it.
@@ -932,7 +936,11 @@ impl wisp_core::colliders::SolidSdf for MeshShape {
         let [a, b, cc] = self.tris[id as usize];
         let face = (b - a).cross(cc - a).normalize_or(DVec3::Y);
         let n = if d > self.tol * 1e-3 {
-            if inside { (c - q) / d } else { (q - c) / d }
+            if inside {
+                (c - q) / d
+            } else {
+                (q - c) / d
+            }
         } else {
             face
         };

@@ -18,7 +18,7 @@
 
 use crate::bvh::{Aabb, Bvh};
 use crate::sampling::AliasTable;
-use crate::{Shape, ShapeError, finite, finite3, rng::Stream};
+use crate::{finite, finite3, rng::Stream, Shape, ShapeError};
 use glam::{DVec2, DVec3, Vec2, Vec3};
 use spade::handles::FixedVertexHandle;
 use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation};
@@ -132,7 +132,11 @@ type SegKey = ((u64, u64), (u64, u64));
 #[inline]
 fn seg_key(s: &[DVec2; 2]) -> SegKey {
     let (ka, kb) = (point_key(s[0]), point_key(s[1]));
-    if ka <= kb { (ka, kb) } else { (kb, ka) }
+    if ka <= kb {
+        (ka, kb)
+    } else {
+        (kb, ka)
+    }
 }
 
 /// Segments (endpoints in canonical order) that occur an odd number of times,
@@ -495,7 +499,11 @@ impl PlanarShape {
     /// In-plane signed distance of a local point (negative inside).
     fn signed_distance_2d(&self, q: DVec2) -> f64 {
         let d = self.edge_distance(q);
-        if self.inside_exact(q) { -d } else { d }
+        if self.inside_exact(q) {
+            -d
+        } else {
+            d
+        }
     }
 
     fn contains_2d(&self, q: DVec2) -> bool {
@@ -528,7 +536,11 @@ impl Shape for PlanarShape {
             DVec2::new(d2, dz).max(DVec2::ZERO).length() + d2.max(dz).min(0.0)
         } else {
             let off = DVec2::new(d2.max(0.0), dz).length();
-            if off > 0.0 { off } else { d2 }
+            if off > 0.0 {
+                off
+            } else {
+                d2
+            }
         };
         d as f32
     }
@@ -550,7 +562,11 @@ impl Shape for PlanarShape {
     }
 
     fn dimension(&self) -> u8 {
-        if self.depth > 0.0 { 3 } else { 2 }
+        if self.depth > 0.0 {
+            3
+        } else {
+            2
+        }
     }
 
     fn uniform_point(&self, seed: u64, index: u64) -> Vec3 {
