@@ -18,23 +18,9 @@ pub(crate) struct Loaded {
 /// Parses `bytes` (the content of `path`, a .glb or .gltf) and resolves its
 /// buffers: the GLB `BIN` chunk, `data:` URIs and files next to `path`.
 pub(crate) fn load(path: &Path, bytes: &[u8]) -> Result<Loaded, ExportError> {
-    // The gltf crate subtracts the 12-byte header from the declared length
-    // unchecked (a panic with overflow checks on; found by fuzzing).
-    if let Some(len) = bytes
-        .strip_prefix(b"glTF")
-        .and_then(|rest| rest.get(4..8))
-        .and_then(|b| <[u8; 4]>::try_from(b).ok())
-        .map(u32::from_le_bytes)
-        .filter(|len| *len < 12)
-    {
-        return Err(ExportError::malformed(
-            path,
-            format!(
-                "the GLB header declares a length of {len} bytes, less than the 12-byte header"
-            ),
-        ));
-    }
-    position_indices_exist(path, bytes)?;
+    // Inputs the gltf crate panics on (a GLB length below its header, a
+    // dangling POSITION accessor) are refused first.
+    wisp_shapes::check_gltf_bytes(bytes).map_err(|m| ExportError::malformed(path, m))?;
     let gltf = gltf::Gltf::from_slice(bytes)
         .map_err(|e| ExportError::malformed(path, format!("not a valid glTF file: {e}")))?;
     let base = path.parent().map(|p| {
@@ -67,50 +53,6 @@ pub(crate) fn load(path: &Path, bytes: &[u8]) -> Result<Loaded, ExportError> {
         doc: document,
         buffers,
     })
-}
-
-/// The gltf crate's validation indexes the accessor list with each
-/// primitive's `POSITION` before checking the index, so a dangling one panics
-/// (found by the `target_glb` fuzz target): check it first.
-fn position_indices_exist(path: &Path, bytes: &[u8]) -> Result<(), ExportError> {
-    let json: std::borrow::Cow<'_, [u8]> = if bytes.starts_with(b"glTF") {
-        match gltf::binary::Glb::from_slice(bytes) {
-            Ok(glb) => glb.json,
-            Err(_) => return Ok(()), // the parser says what is wrong
-        }
-    } else {
-        bytes.into()
-    };
-    // Lossy: the gltf parser skips unknown keys without checking their UTF-8
-    // (the fuzz targets found a key with a stray byte), so this must too.
-    let text = String::from_utf8_lossy(&json);
-    let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
-        return Ok(()); // the parser reports the syntax error
-    };
-    let accessors = v
-        .get("accessors")
-        .and_then(|a| a.as_array())
-        .map_or(0, Vec::len);
-    let meshes = v.get("meshes").and_then(|m| m.as_array());
-    for (mi, mesh) in meshes.into_iter().flatten().enumerate() {
-        let prims = mesh.get("primitives").and_then(|p| p.as_array());
-        for (pi, prim) in prims.into_iter().flatten().enumerate() {
-            let pos = prim.get("attributes").and_then(|a| a.get("POSITION"));
-            if let Some(i) = pos
-                .and_then(|i| i.as_u64())
-                .filter(|i| *i >= accessors as u64)
-            {
-                return Err(ExportError::malformed(
-                    path,
-                    format!(
-                        "mesh {mi} primitive {pi}: POSITION refers to accessor {i}, \
-                         but the file has {accessors} accessor(s)"
-                    ),
-                ));
-            }
-        }
-    }
-    Ok(())
 }
 
 /// A relative URI without a scheme whose `..` never climbs above its folder.
