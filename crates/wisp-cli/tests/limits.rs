@@ -2,12 +2,10 @@
 //! whose estimated memory or cache size exceeds what is available (exit 2,
 //! one line with the estimate and the limit); `--force` runs it anyway.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+use common::{root, SmallTmpfs};
+use std::process::{Command, Output};
 
 /// `wisp ARGS` with its address space capped at 4 GiB, so that a check that
 /// failed to refuse a huge run fails this test instead of exhausting the machine.
@@ -75,16 +73,10 @@ fn validate_refuses_what_cannot_be_built_in_memory() {
 fn a_cache_larger_than_the_free_disk_is_refused_up_front() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let mnt = tmp.path().join("small");
-    std::fs::create_dir(&mnt).expect("mkdir");
-    let mounted = Command::new("mount")
-        .args(["-t", "tmpfs", "-o", "size=1m", "tmpfs"])
-        .arg(&mnt)
-        .status()
-        .is_ok_and(|s| s.success());
-    if !mounted {
+    let Some(tmpfs) = SmallTmpfs::mount(&mnt) else {
         eprintln!("skipped: cannot mount a tmpfs here (not root?)");
         return;
-    }
+    };
     let scene = root().join("samples/drift_and_return.json");
     let out = mnt.join("cache");
     let args = [
@@ -98,7 +90,7 @@ fn a_cache_larger_than_the_free_disk_is_refused_up_front() {
     let left_refused: Vec<_> = std::fs::read_dir(&mnt).expect("read").collect();
     let forced = wisp_capped(&[&args[..], &["--force"]].concat());
     let left_forced: Vec<_> = std::fs::read_dir(&mnt).expect("read").collect();
-    let _ = Command::new("umount").arg(&mnt).status();
+    drop(tmpfs);
 
     let err = stderr(&refused);
     assert_eq!(refused.status.code(), Some(2), "{err}");

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{files, root, wisp};
+use common::{files, root, wisp, SmallTmpfs};
 use std::path::Path;
 use std::process::Command;
 
@@ -134,16 +134,10 @@ fn sample_returns_home_exactly_and_every_glb_passes_the_khronos_validator() {
 fn a_full_disk_is_reported_and_leaves_nothing() {
     let tmp = tempfile::tempdir().unwrap();
     let mnt = tmp.path().join("small");
-    std::fs::create_dir(&mnt).unwrap();
-    let mounted = Command::new("mount")
-        .args(["-t", "tmpfs", "-o", "size=1m", "tmpfs"])
-        .arg(&mnt)
-        .status()
-        .is_ok_and(|s| s.success());
-    if !mounted {
+    let Some(tmpfs) = SmallTmpfs::mount(&mnt) else {
         eprintln!("skipped: cannot mount a tmpfs here (not root?)");
         return;
-    }
+    };
     let scene = root().join("samples/drift_and_return.json");
     let out = mnt.join("cache");
     let o = wisp(&[
@@ -157,7 +151,7 @@ fn a_full_disk_is_reported_and_leaves_nothing() {
         .unwrap()
         .map(|e| e.unwrap().file_name())
         .collect();
-    let _ = Command::new("umount").arg(&mnt).status();
+    drop(tmpfs);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert_eq!(err.trim().lines().count(), 1, "{err}");

@@ -55,3 +55,26 @@ pub fn assert_same_files(got: &Path, want: &Path, what: &str) {
         assert!(x == y, "{what}: {name} differs");
     }
 }
+
+/// A 1 MiB tmpfs mounted at `dir` (created), unmounted when dropped.
+pub struct SmallTmpfs(pub PathBuf);
+
+impl SmallTmpfs {
+    /// Mounts it, or `None` where that is not allowed (not root); the
+    /// caller then says the test was skipped.
+    pub fn mount(dir: &Path) -> Option<Self> {
+        std::fs::create_dir_all(dir).expect("mkdir");
+        let mounted = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", "size=1m", "tmpfs"])
+            .arg(dir)
+            .status()
+            .is_ok_and(|s| s.success());
+        mounted.then(|| Self(dir.to_path_buf()))
+    }
+}
+
+impl Drop for SmallTmpfs {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(&self.0).status();
+    }
+}
