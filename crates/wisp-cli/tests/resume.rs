@@ -7,7 +7,7 @@
 
 mod common;
 
-use common::{assert_same_files, ok, root, s, wisp};
+use common::{assert_same_files, ok, refused, root, s};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -156,7 +156,7 @@ fn ctrl_c_keeps_a_hidden_resumable_folder_and_refuses_other_settings() {
     assert_eq!(partials(tmp.path()).len(), 1);
 
     // Other formats: refused, the interrupted run left as it was.
-    let o = wisp(&[
+    let e = refused(&[
         "run",
         s(&scene),
         "--out",
@@ -165,8 +165,6 @@ fn ctrl_c_keeps_a_hidden_resumable_folder_and_refuses_other_settings() {
         "glb",
         "--resume",
     ]);
-    let e = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{e}");
     assert!(e.contains("other formats"), "{e}");
     assert!(!out.exists());
     assert_eq!(partials(tmp.path()).len(), 1);
@@ -177,7 +175,7 @@ fn ctrl_c_keeps_a_hidden_resumable_folder_and_refuses_other_settings() {
     let mid = bytes.len() / 2;
     bytes[mid] ^= 0x40;
     std::fs::write(&ck, &bytes).unwrap();
-    let o = wisp(&[
+    let e = refused(&[
         "run",
         s(&scene),
         "--out",
@@ -186,8 +184,6 @@ fn ctrl_c_keeps_a_hidden_resumable_folder_and_refuses_other_settings() {
         "glb,pc2",
         "--resume",
     ]);
-    let e = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{e}");
     assert!(
         e.contains("checkpoint.wisp") && e.contains("damaged"),
         "{e}"

@@ -78,3 +78,11 @@ impl Drop for SmallTmpfs {
         let _ = Command::new("umount").arg(&self.0).status();
     }
 }
+
+/// Run `wisp`, require exit 2 (bad input); returns its stderr.
+pub fn refused(args: &[&str]) -> String {
+    let o = wisp(args);
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(o.status.code(), Some(2), "wisp {args:?}: {err}");
+    err
+}
