@@ -91,6 +91,8 @@ struct WorkerOutput {
     fixed_ids: Option<Vec<u32>>,
     files: u64,
     bytes: u64,
+    /// The frame the checkpoint in the folder continues after, if any.
+    checkpoint: Option<u32>,
 }
 
 struct Worker {
@@ -223,6 +225,12 @@ impl CacheWriter {
         options: WriterOptions,
     ) -> Result<Self, ExportError> {
         let p = prepare(dir.into(), formats, attributes, run, registry, &options)?;
+        Self::fresh(p, &options)
+    }
+
+    /// A writer of a new run: its hidden folder created empty (and stale
+    /// ones of dead processes removed).
+    fn fresh(p: Prepared, options: &WriterOptions) -> Result<Self, ExportError> {
         std::fs::create_dir_all(&p.parent).map_err(|e| ExportError::io(&p.parent, e))?;
         remove_stale_siblings(&p.parent, &p.name);
         let temp = p
@@ -232,7 +240,7 @@ impl CacheWriter {
             std::fs::remove_dir_all(&temp).map_err(|e| ExportError::io(&temp, e))?;
         }
         std::fs::create_dir(&temp).map_err(|e| ExportError::io(&temp, e))?;
-        Self::start(p, temp, WorkerStart::default(), &options)
+        Self::start(p, temp, WorkerStart::default(), options)
     }
 
     /// Like [`CacheWriter::with_registry`], but continues the interrupted run
@@ -255,9 +263,7 @@ impl CacheWriter {
     ) -> Result<Resumed, ExportError> {
         let mut p = prepare(dir.into(), formats, attributes, run, registry, &options)?;
         let Some(found) = resumable_sibling(&p.parent, &p.name) else {
-            let w =
-                Self::with_registry(p.dir, formats, attributes, p.config.run, registry, options)?;
-            return Ok(Resumed::Fresh(w));
+            return Ok(Resumed::Fresh(Self::fresh(p, &options)?));
         };
         let c = crate::checkpoint::read(&found)?;
         if c.fingerprint != p.fingerprint {
@@ -271,6 +277,15 @@ impl CacheWriter {
             return Err(ExportError::malformed(
                 found.join(crate::checkpoint::CHECKPOINT_FILE),
                 "encoder states do not match the formats",
+            ));
+        }
+        let frames: Vec<FrameEntry> = c.frames.iter().map(FrameEntry::from).collect();
+        let frame = frames.last().map_or(0, |f| f.frame);
+        let expected = u64::from(p.config.run.frame_start) + frames.len() as u64;
+        if frames.is_empty() || u64::from(frame) + 1 != expected {
+            return Err(ExportError::malformed(
+                found.join(crate::checkpoint::CHECKPOINT_FILE),
+                "its frames do not follow the run's first frame",
             ));
         }
         let temp = p
@@ -299,15 +314,6 @@ impl CacheWriter {
                 };
                 r.map_err(|e| ExportError::io(&path, e))?;
             }
-        }
-        let frames: Vec<FrameEntry> = c.frames.iter().map(FrameEntry::from).collect();
-        let frame = frames.last().map_or(0, |f| f.frame);
-        let expected = u64::from(p.config.run.frame_start) + frames.len() as u64;
-        if frames.is_empty() || u64::from(frame) + 1 != expected {
-            return Err(ExportError::malformed(
-                temp.join(crate::checkpoint::CHECKPOINT_FILE),
-                "its frames do not follow the run's first frame",
-            ));
         }
         let start = WorkerStart {
             frames,
@@ -439,12 +445,9 @@ impl CacheWriter {
     /// checkpoint continues after, or `None` (the folder is then removed
     /// when the writer is dropped, as always).
     pub fn keep_for_resume(&mut self) -> Option<u32> {
-        if let Some(mut w) = self.worker.take() {
-            w.join().ok()?;
-        }
-        let c = crate::checkpoint::read(&self.temp).ok()?;
+        let frame = self.worker.take()?.join().ok()?.checkpoint?;
         self.keep_for_resume = true;
-        c.frames.last().map(|f| FrameEntry::from(f).frame)
+        Some(frame)
     }
 
     /// Per-keyframe statistics for the manifest's `keyframes` list; call
@@ -498,6 +501,7 @@ impl CacheWriter {
             fixed_ids,
             mut files,
             mut bytes,
+            ..
         } = out;
         for enc in &mut encoders {
             for f in enc.finish(&self.temp)? {
@@ -853,6 +857,8 @@ fn run_worker(
         mut bytes,
     } = start;
     let mut first = frames.is_empty();
+    // A resumed run's folder holds the checkpoint it resumed from.
+    let mut checkpoint = frames.last().map(|f| f.frame);
     while let Ok(job) = rx.recv() {
         if abort.load(Ordering::Relaxed) {
             break;
@@ -877,6 +883,7 @@ fn run_worker(
                         payload,
                     },
                 )?;
+                checkpoint = frames.last().map(|f| f.frame);
                 continue;
             }
         };
@@ -930,5 +937,6 @@ fn run_worker(
         fixed_ids,
         files,
         bytes,
+        checkpoint,
     })
 }
