@@ -290,7 +290,7 @@ pub fn run(scene: &Path, opts: RunOptions) -> Result<(), CliError> {
     if let Some(s) = shard {
         let owned = sim.owned();
         let info = crate::shard::ShardInfo {
-            wisp_shard: 1,
+            wisp_shard: crate::shard::SHARD_VERSION,
             index: s.index,
             count: s.count,
             particles: particles as u64,

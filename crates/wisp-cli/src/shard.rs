@@ -24,7 +24,7 @@ use crate::error::CliError;
 /// The name of a shard cache's description file.
 pub const SHARD_FILE: &str = "shard.json";
 /// Version of `shard.json`.
-const SHARD_VERSION: u32 = 1;
+pub const SHARD_VERSION: u32 = 1;
 
 /// `--shard I/N`: shard `index` of `count`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
