@@ -74,19 +74,32 @@ pub enum Force {
 /// (a product that overflowed to inf maps to 0).
 #[inline(always)]
 fn noise_domain(q: Vec3) -> Vec3 {
-    const PERIOD: f32 = 16_777_216.0; // 2^24
-    let wrap = |x: f32| {
-        if x.abs() < PERIOD {
-            x
-        } else if x.is_finite() {
-            x.rem_euclid(PERIOD)
-        } else {
-            // Position × frequency overflowed f32: any lattice point will do.
-            0.0
-        }
-    };
-    Vec3::new(wrap(q.x), wrap(q.y), wrap(q.z))
+    Vec3::new(
+        noise_coordinate(q.x),
+        noise_coordinate(q.y),
+        noise_coordinate(q.z),
+    )
 }
+
+/// Period of [`noise_domain`]'s wrap: 2^24 lattice units.
+const NOISE_PERIOD: f32 = 16_777_216.0;
+
+/// One coordinate of [`noise_domain`].
+#[inline(always)]
+fn noise_coordinate(x: f32) -> f32 {
+    if x.abs() < NOISE_PERIOD {
+        x
+    } else if x.is_finite() {
+        x.rem_euclid(NOISE_PERIOD)
+    } else {
+        // Position × frequency overflowed f32: any lattice point will do.
+        0.0
+    }
+}
+
+/// Particles whose turbulence is evaluated together: 8 f32 fill an AVX2
+/// register.
+const NOISE_LANES: usize = 8;
 
 /// The scene's forces folded into the cheapest form to evaluate per
 /// particle: constants summed, drag and wind merged into linear terms.
@@ -257,12 +270,68 @@ impl ForceField {
                 }
             }
         }
-        if self.has_fields() {
-            let (px, py, pz) = (&p[0][..n], &p[1][..n], &p[2][..n]);
+        let p = [&p[0][..n], &p[1][..n], &p[2][..n]];
+        if !self.turbulence.is_empty() {
+            self.add_turbulence_lanes(p, [ax, ay, az], t);
+        }
+        if !(self.vortices.is_empty() && self.attractors.is_empty()) {
             for j in 0..n {
                 let mut acc = Vec3::new(ax[j], ay[j], az[j]);
-                self.add_fields(&mut acc, Vec3::new(px[j], py[j], pz[j]), t);
+                self.add_point_fields(&mut acc, Vec3::new(p[0][j], p[1][j], p[2][j]));
                 (ax[j], ay[j], az[j]) = (acc.x, acc.y, acc.z);
+            }
+        }
+    }
+
+    /// Add every turbulence term for a block of particles, [`NOISE_LANES`]
+    /// at a time, with AVX2 where the CPU has it. The same bits either way:
+    /// the vector code runs the scalar code's IEEE operations lane by lane,
+    /// and Rust never fuses a multiply and an add.
+    // The crate's one unsafe block: calling the AVX2 build after checking
+    // the CPU has it.
+    #[allow(unsafe_code)]
+    fn add_turbulence_lanes(&self, p: [&[f32]; 3], a: [&mut [f32]; 3], t: f32) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2, checked just above.
+                return unsafe { self.add_turbulence_avx2(p, a, t) };
+            }
+        }
+        self.add_turbulence_portable(p, a, t);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn add_turbulence_avx2(&self, p: [&[f32]; 3], a: [&mut [f32]; 3], t: f32) {
+        self.add_turbulence_portable(p, a, t);
+    }
+
+    #[inline(always)]
+    fn add_turbulence_portable(&self, p: [&[f32]; 3], mut a: [&mut [f32]; 3], t: f32) {
+        const W: usize = NOISE_LANES;
+        let n = a[0].len();
+        for &(amplitude, frequency, evolution, seed) in &self.turbulence {
+            let tau = t * evolution;
+            for start in (0..n).step_by(W) {
+                let m = W.min(n - start);
+                let mut q = [[0.0f32; W]; 3];
+                for (qk, pk) in q.iter_mut().zip(p) {
+                    for (qj, &pj) in qk.iter_mut().zip(&pk[start..start + m]) {
+                        *qj = pj * frequency;
+                    }
+                    // Branch free, so it vectorises: almost never taken.
+                    let inside = qk.iter().fold(true, |ok, x| ok & (x.abs() < NOISE_PERIOD));
+                    if !inside {
+                        qk.iter_mut().for_each(|x| *x = noise_coordinate(*x));
+                    }
+                }
+                let c = crate::noise::animated_curl_lanes(q, tau, seed);
+                for (ak, ck) in a.iter_mut().zip(&c) {
+                    for (aj, &cj) in ak[start..start + m].iter_mut().zip(ck) {
+                        *aj += amplitude * cj;
+                    }
+                }
             }
         }
     }

@@ -1,114 +1,121 @@
-//! Gradient noise with analytic derivatives, and the curl-noise velocity
-//! field built from it. The curl of any smooth vector potential is
-//! divergence free, so turbulence swirls particles instead of clumping them.
+//! Curl noise: the curl of a vector potential of three gradient-noise
+//! fields. The curl of any smooth vector potential is divergence free, so
+//! turbulence swirls particles instead of clumping them.
+//!
+//! Everything is written once over `W` lanes ([`animated_curl_lanes`]): the
+//! step kernel evaluates 8 particles at a time, which the compiler turns into
+//! AVX2 vectors, and [`animated_curl`] is the same code with one lane. Every
+//! lane runs the same IEEE operations in the same order, so both give the
+//! same bits.
 
 use glam::Vec3;
+use std::ops::{Add, BitXor, Mul, Neg, Shr, Sub};
 
-/// The 12 cube-edge gradient directions of improved Perlin noise.
-const GRADIENTS: [Vec3; 16] = [
-    Vec3::new(1.0, 1.0, 0.0),
-    Vec3::new(-1.0, 1.0, 0.0),
-    Vec3::new(1.0, -1.0, 0.0),
-    Vec3::new(-1.0, -1.0, 0.0),
-    Vec3::new(1.0, 0.0, 1.0),
-    Vec3::new(-1.0, 0.0, 1.0),
-    Vec3::new(1.0, 0.0, -1.0),
-    Vec3::new(-1.0, 0.0, -1.0),
-    Vec3::new(0.0, 1.0, 1.0),
-    Vec3::new(0.0, -1.0, 1.0),
-    Vec3::new(0.0, 1.0, -1.0),
-    Vec3::new(0.0, -1.0, -1.0),
-    // Padding to 16 repeats four directions, as Perlin's reference does.
-    Vec3::new(1.0, 1.0, 0.0),
-    Vec3::new(-1.0, 1.0, 0.0),
-    Vec3::new(0.0, -1.0, 1.0),
-    Vec3::new(0.0, -1.0, -1.0),
+/// The 12 cube-edge gradient directions of improved Perlin noise; the
+/// padding to 16 repeats four of them, as Perlin's reference does.
+const GRADIENTS: [[i32; 3]; 16] = [
+    [1, 1, 0],
+    [-1, 1, 0],
+    [1, -1, 0],
+    [-1, -1, 0],
+    [1, 0, 1],
+    [-1, 0, 1],
+    [1, 0, -1],
+    [-1, 0, -1],
+    [0, 1, 1],
+    [0, -1, 1],
+    [0, 1, -1],
+    [0, -1, -1],
+    [1, 1, 0],
+    [-1, 1, 0],
+    [0, -1, 1],
+    [0, -1, -1],
 ];
 
-#[inline]
-fn lattice_hash(x: i32, y: i32, z: i32, seed: u32) -> u32 {
-    let mut h = seed.wrapping_mul(0x27d4_eb2d);
-    h ^= (x as u32).wrapping_mul(0x8da6_b343);
-    h ^= (y as u32).wrapping_mul(0xd816_3841);
-    h ^= (z as u32).wrapping_mul(0xcb1a_b31f);
-    h ^= h >> 15;
-    h = h.wrapping_mul(0x2c1b_3c6d);
-    h ^= h >> 12;
-    h = h.wrapping_mul(0x297a_2d39);
-    h ^ (h >> 15)
+/// One axis of [`GRADIENTS`] packed two bits an entry (component + 1), so a
+/// lane finds its component with a shift instead of a table gather.
+const fn pack_axis(axis: usize) -> u32 {
+    let mut bits = 0u32;
+    let mut i = 0;
+    while i < 16 {
+        bits |= ((GRADIENTS[i][axis] + 1) as u32) << (2 * i);
+        i += 1;
+    }
+    bits
+}
+const PACKED: [u32; 3] = [pack_axis(0), pack_axis(1), pack_axis(2)];
+
+/// `W` floats in lock step.
+#[derive(Clone, Copy)]
+struct F<const W: usize>([f32; W]);
+/// `W` unsigned integers in lock step.
+#[derive(Clone, Copy)]
+struct U<const W: usize>([u32; W]);
+
+impl<const W: usize> F<W> {
+    #[inline(always)]
+    fn splat(x: f32) -> Self {
+        F([x; W])
+    }
+    #[inline(always)]
+    fn map(self, f: impl Fn(f32) -> f32) -> Self {
+        F(self.0.map(f))
+    }
 }
 
-#[inline]
-fn grad(x: i32, y: i32, z: i32, seed: u32) -> Vec3 {
-    GRADIENTS[(lattice_hash(x, y, z, seed) & 15) as usize]
+macro_rules! lanewise {
+    ($t:ident, $e:ty, $tr:ident, $m:ident, $op:expr) => {
+        impl<const W: usize> $tr for $t<W> {
+            type Output = Self;
+            #[inline(always)]
+            fn $m(self, rhs: Self) -> Self {
+                let mut out = self.0;
+                for j in 0..W {
+                    out[j] = $op(self.0[j], rhs.0[j]);
+                }
+                $t(out)
+            }
+        }
+        impl<const W: usize> $tr<$e> for $t<W> {
+            type Output = Self;
+            #[inline(always)]
+            fn $m(self, rhs: $e) -> Self {
+                self.$m($t([rhs; W]))
+            }
+        }
+    };
+}
+lanewise!(F, f32, Add, add, |a: f32, b: f32| a + b);
+lanewise!(F, f32, Sub, sub, |a: f32, b: f32| a - b);
+lanewise!(F, f32, Mul, mul, |a: f32, b: f32| a * b);
+lanewise!(U, u32, BitXor, bitxor, |a: u32, b: u32| a ^ b);
+lanewise!(U, u32, Mul, mul, |a: u32, b: u32| a.wrapping_mul(b));
+
+impl<const W: usize> Neg for F<W> {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        self.map(|x| -x)
+    }
 }
 
-/// Gradient noise at `p` and its gradient, for the field selected by `seed`.
-/// Values lie roughly in [-1, 1].
-#[inline]
-pub fn gradient_noise(p: Vec3, seed: u32) -> (f32, Vec3) {
-    let i = p.floor();
-    let f = p - i;
-    let (ix, iy, iz) = (i.x as i32, i.y as i32, i.z as i32);
-    // Quintic fade and its derivative.
-    let u = f * f * f * (f * (f * 6.0 - 15.0) + 10.0);
-    let du = 30.0 * f * f * (f * (f - 2.0) + 1.0);
+impl<const W: usize> Shr<u32> for U<W> {
+    type Output = Self;
+    #[inline(always)]
+    fn shr(self, s: u32) -> Self {
+        U(self.0.map(|x| x >> s))
+    }
+}
 
-    let ga = grad(ix, iy, iz, seed);
-    let gb = grad(ix.wrapping_add(1), iy, iz, seed);
-    let gc = grad(ix, iy.wrapping_add(1), iz, seed);
-    let gd = grad(ix.wrapping_add(1), iy.wrapping_add(1), iz, seed);
-    let ge = grad(ix, iy, iz.wrapping_add(1), seed);
-    let gf = grad(ix.wrapping_add(1), iy, iz.wrapping_add(1), seed);
-    let gg = grad(ix, iy.wrapping_add(1), iz.wrapping_add(1), seed);
-    let gh = grad(
-        ix.wrapping_add(1),
-        iy.wrapping_add(1),
-        iz.wrapping_add(1),
-        seed,
-    );
-
-    let va = ga.dot(f);
-    let vb = gb.dot(f - Vec3::new(1.0, 0.0, 0.0));
-    let vc = gc.dot(f - Vec3::new(0.0, 1.0, 0.0));
-    let vd = gd.dot(f - Vec3::new(1.0, 1.0, 0.0));
-    let ve = ge.dot(f - Vec3::new(0.0, 0.0, 1.0));
-    let vf = gf.dot(f - Vec3::new(1.0, 0.0, 1.0));
-    let vg = gg.dot(f - Vec3::new(0.0, 1.0, 1.0));
-    let vh = gh.dot(f - Vec3::new(1.0, 1.0, 1.0));
-
-    let k1 = vb - va;
-    let k2 = vc - va;
-    let k3 = ve - va;
-    let k4 = va - vb - vc + vd;
-    let k5 = va - vc - ve + vg;
-    let k6 = va - vb - ve + vf;
-    let k7 = -va + vb + vc - vd + ve - vf - vg + vh;
-
-    let value = va
-        + k1 * u.x
-        + k2 * u.y
-        + k3 * u.z
-        + k4 * u.x * u.y
-        + k5 * u.y * u.z
-        + k6 * u.z * u.x
-        + k7 * u.x * u.y * u.z;
-
-    let g = ga
-        + u.x * (gb - ga)
-        + u.y * (gc - ga)
-        + u.z * (ge - ga)
-        + u.x * u.y * (ga - gb - gc + gd)
-        + u.y * u.z * (ga - gc - ge + gg)
-        + u.z * u.x * (ga - gb - ge + gf)
-        + u.x * u.y * u.z * (-ga + gb + gc - gd + ge - gf - gg + gh);
-    let d = du
-        * Vec3::new(
-            k1 + k4 * u.y + k6 * u.z + k7 * u.y * u.z,
-            k2 + k5 * u.z + k4 * u.x + k7 * u.z * u.x,
-            k3 + k6 * u.x + k5 * u.y + k7 * u.x * u.y,
-        );
-    (value, g + d)
+impl<const W: usize> U<W> {
+    /// Component `axis` of each lane's gradient, whose index (0..16) is
+    /// `self >> shift & 15`.
+    #[inline(always)]
+    fn gradient(self, shift: u32, axis: usize) -> F<W> {
+        F(self
+            .0
+            .map(|h| (((PACKED[axis] >> (((h >> shift) & 15) * 2)) & 3) as i32 - 1) as f32))
+    }
 }
 
 /// `floor` as an integer without a libm call (baseline x86-64 has no
@@ -119,164 +126,146 @@ fn floor_i32(x: f32) -> i32 {
     i - ((i as f32) > x) as i32
 }
 
-/// The lattice cell around a point, shared by every field evaluated there.
-#[derive(Clone, Copy)]
-struct Cell {
-    /// Per axis the hash terms of the cell's two corner coordinates.
-    hx: [u32; 2],
-    hy: [u32; 2],
-    hz: [u32; 2],
-    /// Position inside the cell, the quintic fade and its derivative.
-    f: Vec3,
-    u: Vec3,
-    du: Vec3,
+/// The hash constants that mix a lattice coordinate in, per axis.
+const AXIS_HASH: [u32; 3] = [0x8da6_b343, 0xd816_3841, 0xcb1a_b31f];
+
+/// The lattice cell around each lane's point, shared by every field
+/// evaluated there: the hash terms of its corners, the offsets to them, and
+/// the trilinear fade weights of the 8 corners with their derivatives.
+struct Cell<const W: usize> {
+    /// Per axis the hash terms of the cell's lower and upper coordinate.
+    hash: [[U<W>; 2]; 3],
+    /// Per axis the offset from the lower and the upper corner coordinate.
+    offset: [[F<W>; 2]; 3],
+    /// Per corner (index bits x, y, z) its weight and the weight's x, y and
+    /// z derivatives.
+    weight: [F<W>; 8],
+    d_weight: [[F<W>; 8]; 3],
 }
 
-impl Cell {
+impl<const W: usize> Cell<W> {
     #[inline(always)]
-    fn new(p: Vec3) -> Cell {
-        let (ix, iy, iz) = (floor_i32(p.x), floor_i32(p.y), floor_i32(p.z));
-        let f = p - Vec3::new(ix as f32, iy as f32, iz as f32);
-        let term = |i: i32, k: u32| {
-            [
-                (i as u32).wrapping_mul(k),
-                (i.wrapping_add(1) as u32).wrapping_mul(k),
-            ]
-        };
-        Cell {
-            hx: term(ix, 0x8da6_b343),
-            hy: term(iy, 0xd816_3841),
-            hz: term(iz, 0xcb1a_b31f),
-            f,
-            u: f * f * f * (f * (f * 6.0 - 15.0) + 10.0),
-            du: 30.0 * f * f * (f * (f - 2.0) + 1.0),
+    fn new(p: [F<W>; 3]) -> Self {
+        let mut hash = [[U([0; W]); 2]; 3];
+        let mut offset = [[F([0.0; W]); 2]; 3];
+        // Per axis the fade weights of the lower and upper corner, and their
+        // derivatives (quintic fade u(f) = 6f⁵ - 15f⁴ + 10f³).
+        let mut fade = [[F([0.0; W]); 2]; 3];
+        let mut d_fade = [[F([0.0; W]); 2]; 3];
+        for axis in 0..3 {
+            let x = p[axis].0;
+            let i = x.map(floor_i32);
+            let f = F(std::array::from_fn(|j| x[j] - i[j] as f32));
+            hash[axis] = [
+                U(i.map(|i| i as u32)) * AXIS_HASH[axis],
+                U(i.map(|i| i.wrapping_add(1) as u32)) * AXIS_HASH[axis],
+            ];
+            offset[axis] = [f, f - 1.0];
+            let u = f * f * f * (f * (f * 6.0 - 15.0) + 10.0);
+            let du = f * f * (f * (f - 2.0) + 1.0) * 30.0;
+            fade[axis] = [F::splat(1.0) - u, u];
+            d_fade[axis] = [-du, du];
         }
-    }
-
-    /// The gradients of the three potential components (N₀, N₁, N₂) of the
-    /// field `seed` at the cell's point. One hash per corner picks all
-    /// three corner gradients (bits 0-3, 4-7, 8-11).
-    #[inline(always)]
-    fn gradients(&self, seed: u32) -> [Vec3; 3] {
-        let s = seed.wrapping_mul(0x27d4_eb2d);
-        let mut g = [[Vec3::ZERO; 8]; 3];
+        let mut weight = [F([0.0; W]); 8];
+        let mut d_weight = [[F([0.0; W]); 8]; 3];
         for corner in 0..8 {
-            let (a, b, c) = (corner & 1, (corner >> 1) & 1, corner >> 2);
-            let h = finish_hash(s ^ self.hx[a] ^ self.hy[b] ^ self.hz[c]);
-            g[0][corner] = GRADIENTS[(h & 15) as usize];
-            g[1][corner] = GRADIENTS[((h >> 4) & 15) as usize];
-            g[2][corner] = GRADIENTS[((h >> 8) & 15) as usize];
+            let [a, b, c] = [corner & 1, (corner >> 1) & 1, corner >> 2];
+            let (x, y, z) = (fade[0][a], fade[1][b], fade[2][c]);
+            weight[corner] = x * y * z;
+            d_weight[0][corner] = d_fade[0][a] * y * z;
+            d_weight[1][corner] = x * d_fade[1][b] * z;
+            d_weight[2][corner] = x * y * d_fade[2][c];
         }
-        [
-            self.gradient(&g[0]),
-            self.gradient(&g[1]),
-            self.gradient(&g[2]),
-        ]
+        Cell {
+            hash,
+            offset,
+            weight,
+            d_weight,
+        }
     }
 
-    /// The gradient of the noise with corner gradients `g` (corner index
-    /// bits: x, y, z), as in [`gradient_noise`].
+    /// The curl at the cell's points of the potential (N₀, N₁, N₂) of field
+    /// `seed`: `(∂y N₂ - ∂z N₁, ∂z N₀ - ∂x N₂, ∂x N₁ - ∂y N₀)`. One hash per
+    /// corner picks all three corner gradients (bits 0-3, 4-7, 8-11); each
+    /// N_k = Σ weight · (gradient · offset), so ∂N_k = Σ weight · gradient
+    /// + (gradient · offset) · ∂weight, of which the curl needs two axes.
     #[inline(always)]
-    fn gradient(&self, g: &[Vec3; 8]) -> Vec3 {
-        let (f, u, du) = (self.f, self.u, self.du);
-        let [ga, gb, gc, gd, ge, gf, gg, gh] = *g;
-        let va = ga.dot(f);
-        let vb = gb.dot(f - Vec3::X);
-        let vc = gc.dot(f - Vec3::Y);
-        let vd = gd.dot(f - Vec3::new(1.0, 1.0, 0.0));
-        let ve = ge.dot(f - Vec3::Z);
-        let vf = gf.dot(f - Vec3::new(1.0, 0.0, 1.0));
-        let vg = gg.dot(f - Vec3::new(0.0, 1.0, 1.0));
-        let vh = gh.dot(f - Vec3::ONE);
-        let k1 = vb - va;
-        let k2 = vc - va;
-        let k3 = ve - va;
-        let k4 = va - vb - vc + vd;
-        let k5 = va - vc - ve + vg;
-        let k6 = va - vb - ve + vf;
-        let k7 = -va + vb + vc - vd + ve - vf - vg + vh;
-        let grad = ga
-            + u.x * (gb - ga)
-            + u.y * (gc - ga)
-            + u.z * (ge - ga)
-            + u.x * u.y * (ga - gb - gc + gd)
-            + u.y * u.z * (ga - gc - ge + gg)
-            + u.z * u.x * (ga - gb - ge + gf)
-            + u.x * u.y * u.z * (-ga + gb + gc - gd + ge - gf - gg + gh);
-        grad + du
-            * Vec3::new(
-                k1 + k4 * u.y + k6 * u.z + k7 * u.y * u.z,
-                k2 + k5 * u.z + k4 * u.x + k7 * u.z * u.x,
-                k3 + k6 * u.x + k5 * u.y + k7 * u.x * u.y,
-            )
+    fn curl(&self, seed: u32) -> [F<W>; 3] {
+        let s = seed.wrapping_mul(0x27d4_eb2d);
+        let zero = F::splat(0.0);
+        // d[k][axis] = ∂N_k/∂axis; the unused diagonal stays zero.
+        let mut d = [[zero; 3]; 3];
+        for corner in 0..8 {
+            let [a, b, c] = [corner & 1, (corner >> 1) & 1, corner >> 2];
+            let h = finish_hash(self.hash[0][a] ^ self.hash[1][b] ^ self.hash[2][c] ^ s);
+            let (ox, oy, oz) = (self.offset[0][a], self.offset[1][b], self.offset[2][c]);
+            let w = self.weight[corner];
+            for (k, dk) in d.iter_mut().enumerate() {
+                let shift = 4 * k as u32;
+                let g = [0, 1, 2].map(|axis| h.gradient(shift, axis));
+                let value = g[0] * ox + g[1] * oy + g[2] * oz;
+                for axis in 0..3 {
+                    if axis != k {
+                        dk[axis] = dk[axis] + (w * g[axis] + value * self.d_weight[axis][corner]);
+                    }
+                }
+            }
+        }
+        [d[2][1] - d[1][2], d[0][2] - d[2][0], d[1][0] - d[0][1]]
     }
 }
 
-/// The avalanche of [`lattice_hash`] after the coordinates are mixed in.
+/// The avalanche after the coordinates are mixed in.
 #[inline(always)]
-fn finish_hash(mut h: u32) -> u32 {
-    h ^= h >> 15;
-    h = h.wrapping_mul(0x2c1b_3c6d);
-    h ^= h >> 12;
-    h = h.wrapping_mul(0x297a_2d39);
+fn finish_hash<const W: usize>(mut h: U<W>) -> U<W> {
+    h = h ^ (h >> 15);
+    h = h * 0x2c1b_3c6d;
+    h = h ^ (h >> 12);
+    h = h * 0x297a_2d39;
     h ^ (h >> 15)
 }
 
+/// Curl noise animated in time, for `W` points at once (`p[axis][lane]`):
+/// the potential blends smoothly between independent fields at integer
+/// values of `tau` (tau = time × evolution). Both fields share the lattice
+/// cell of each point. Divergence free by construction.
 #[inline(always)]
-fn curl_of(d: [Vec3; 3]) -> Vec3 {
-    let [d0, d1, d2] = d;
-    Vec3::new(d2.y - d1.z, d0.z - d2.x, d1.x - d0.y)
-}
-
-/// Curl of the vector potential (N₀, N₁, N₂) at `p`, three gradient noise
-/// fields selected by `seed` (their corner gradients drawn from one hash).
-/// Divergence free by construction.
-#[inline]
-pub fn curl(p: Vec3, seed: u32) -> Vec3 {
-    curl_of(Cell::new(p).gradients(seed))
-}
-
-/// Curl noise animated in time: the potential blends smoothly between
-/// independent fields at integer values of `tau` (tau = time × evolution).
-/// Both fields share the lattice cell of `p`.
-#[inline]
-pub fn animated_curl(p: Vec3, tau: f32, seed: u32) -> Vec3 {
+pub fn animated_curl_lanes<const W: usize>(p: [[f32; W]; 3], tau: f32, seed: u32) -> [[f32; W]; 3] {
     let layer = tau.floor();
     let h = tau - layer;
     let base = seed.wrapping_add((layer as i64 as u32).wrapping_mul(0x9e37_79b1));
-    let cell = Cell::new(p);
-    let c0 = curl_of(cell.gradients(base));
+    let cell = Cell::new(p.map(F));
+    let c0 = cell.curl(base);
     if h == 0.0 {
-        return c0;
+        return c0.map(|c| c.0);
     }
-    let c1 = curl_of(cell.gradients(base.wrapping_add(0x9e37_79b1)));
+    let c1 = cell.curl(base.wrapping_add(0x9e37_79b1));
     let w = h * h * (3.0 - 2.0 * h);
-    c0 + (c1 - c0) * w
+    [0, 1, 2].map(|k| (c0[k] + (c1[k] - c0[k]) * w).0)
+}
+
+/// [`animated_curl_lanes`] of one point.
+#[inline(always)]
+pub fn animated_curl(p: Vec3, tau: f32, seed: u32) -> Vec3 {
+    let [x, y, z] = animated_curl_lanes([[p.x], [p.y], [p.z]], tau, seed);
+    Vec3::new(x[0], y[0], z[0])
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// The static field `seed` (tau 0 selects it unblended).
+    fn curl(p: Vec3, seed: u32) -> Vec3 {
+        animated_curl(p, 0.0, seed)
+    }
+
     #[test]
-    fn analytic_gradient_matches_finite_differences() {
-        let eps = 1e-3;
-        for k in 0..50 {
-            let p = Vec3::new(
-                0.37 * k as f32,
-                1.3 - 0.11 * k as f32,
-                0.07 * (k * k) as f32,
-            );
-            let (_, g) = gradient_noise(p, 9);
+    fn packed_axes_are_the_gradient_table() {
+        for (i, g) in GRADIENTS.iter().enumerate() {
             for axis in 0..3 {
-                let mut e = Vec3::ZERO;
-                e[axis] = eps;
-                let fd = (gradient_noise(p + e, 9).0 - gradient_noise(p - e, 9).0) / (2.0 * eps);
-                assert!(
-                    (fd - g[axis]).abs() < 2e-2,
-                    "{k} {axis}: {fd} vs {}",
-                    g[axis]
-                );
+                let lane = U([i as u32]).gradient(0, axis).0[0];
+                assert_eq!(lane, g[axis] as f32, "gradient {i} axis {axis}");
             }
         }
     }
@@ -296,26 +285,33 @@ mod tests {
         }
     }
 
-    /// The potential behind [`curl`], from `gradient_noise` with the same
-    /// corner gradients: the curl must be its finite-difference curl.
+    /// The potential behind [`curl`], written out independently: per corner
+    /// its fade weight times its gradient's dot with the offset.
     fn potential(p: Vec3, seed: u32) -> Vec3 {
         let i = p.floor();
         let f = p - i;
-        let cell = Cell::new(p);
         let s = seed.wrapping_mul(0x27d4_eb2d);
+        let fade = |t: f32| t * t * t * (t * (t * 6.0 - 15.0) + 10.0);
         let mut out = Vec3::ZERO;
         for k in 0..3 {
             let mut value = 0.0;
             for corner in 0..8usize {
-                let (a, b, c) = (corner & 1, (corner >> 1) & 1, corner >> 2);
-                let h = finish_hash(s ^ cell.hx[a] ^ cell.hy[b] ^ cell.hz[c]);
+                let bits = [corner & 1, (corner >> 1) & 1, corner >> 2];
+                let mut h = s;
+                for axis in 0..3 {
+                    let c = i[axis] as i32 + bits[axis] as i32;
+                    h ^= (c as u32).wrapping_mul(AXIS_HASH[axis]);
+                }
+                let h = finish_hash(U([h])).0[0];
                 let g = GRADIENTS[((h >> (4 * k)) & 15) as usize];
-                let offset = Vec3::new(a as f32, b as f32, c as f32);
-                let w = |t: f32| t * t * t * (t * (t * 6.0 - 15.0) + 10.0);
-                let wx = if a == 1 { w(f.x) } else { 1.0 - w(f.x) };
-                let wy = if b == 1 { w(f.y) } else { 1.0 - w(f.y) };
-                let wz = if c == 1 { w(f.z) } else { 1.0 - w(f.z) };
-                value += wx * wy * wz * g.dot(f - offset);
+                let mut w = 1.0;
+                let mut dot = 0.0;
+                for axis in 0..3 {
+                    let u = fade(f[axis]);
+                    w *= if bits[axis] == 1 { u } else { 1.0 - u };
+                    dot += g[axis] as f32 * (f[axis] - bits[axis] as f32);
+                }
+                value += w * dot;
             }
             out[k] = value;
         }
@@ -346,6 +342,39 @@ mod tests {
             );
         }
         assert!(curl(Vec3::new(0.3, 0.7, 0.1), 5).length() > 1e-3);
+    }
+
+    /// Scenes' amplitudes were tuned for this strength: the RMS of one
+    /// field's curl is about 1.72.
+    #[test]
+    fn curl_strength_is_calibrated() {
+        let n = 20_000;
+        let mut sum = 0.0f64;
+        for j in 0..n {
+            let t = j as f32;
+            let p = Vec3::new(0.7548 * t % 97.0, 0.5698 * t % 89.0, 0.3314 * t % 83.0);
+            sum += curl(p, 11).length_squared() as f64;
+        }
+        let rms = (sum / n as f64).sqrt();
+        assert!((1.65..1.8).contains(&rms), "rms {rms}");
+    }
+
+    #[test]
+    fn lanes_give_the_bits_of_one_point() {
+        let point = |j: usize| {
+            let x = j as f32 * 0.731 - 9.0;
+            Vec3::new(x.sin() * 7.0, (1.3 * x).cos() * 3.0 - x, 0.37 * x)
+        };
+        for tau in [0.0, 0.25, 1.7, -3.2] {
+            let p: [Vec3; 8] = std::array::from_fn(point);
+            let lanes = animated_curl_lanes([0, 1, 2].map(|k| p.map(|q| q[k])), tau, 3);
+            for (j, &q) in p.iter().enumerate() {
+                let one = animated_curl(q, tau, 3);
+                for k in 0..3 {
+                    assert_eq!(lanes[k][j].to_bits(), one[k].to_bits(), "{j} {k} {tau}");
+                }
+            }
+        }
     }
 
     #[test]
