@@ -231,26 +231,67 @@ pub struct Options {
     pub json: bool,
     /// Every scenario, not only the first.
     pub all: bool,
+    /// Only these scenarios (names from [`SCENARIO_NAMES`]); overrides `all`.
+    pub only: Vec<String>,
 }
+
+/// Every scenario `wisp bench --all` runs, in its order; `--only` takes
+/// these names.
+pub const SCENARIO_NAMES: [&str; 9] = [
+    "position_keyframe",
+    "plausibility",
+    "density_refine",
+    "thread_scaling",
+    "cost",
+    "letter_s",
+    "howdy_1m",
+    "big_10m",
+    "bandwidth",
+];
 
 /// `wisp bench`: the foundation scenario, or with `all` every scenario (the
 /// solver's, thread scaling, cost per particle-substep over sizes, the
-/// end-to-end runs, memory bandwidth); the median of `runs` runs of each,
-/// as a table or as one JSON object per scenario.
+/// end-to-end runs, memory bandwidth), or those `only` names; the median of
+/// `runs` runs of each, as a table or as one JSON object per scenario.
 pub fn run(opts: &Options) -> Result<(), CliError> {
     if opts.n == 0 || opts.runs == 0 {
         return Err(CliError::user("--n and --runs must be at least 1"));
     }
+    if let Some(bad) = opts
+        .only
+        .iter()
+        .find(|o| !SCENARIO_NAMES.contains(&o.as_str()))
+    {
+        return Err(CliError::user(format!(
+            "--only: no scenario named '{bad}' (there are: {})",
+            SCENARIO_NAMES.join(", ")
+        )));
+    }
+    let wanted = |name: &str| {
+        if opts.only.is_empty() {
+            opts.all || name == SCENARIO_NAMES[0]
+        } else {
+            opts.only.iter().any(|o| o == name)
+        }
+    };
     let mut out = Report::new(opts.json);
     let internal = |e: SimError| CliError::internal(e.to_string());
-    let first = median(opts.runs, || {
-        measure("position_keyframe", || position_keyframe_spec(opts.n, 1)).map_err(internal)
-    })?;
-    out.row(&first)?;
-    if !opts.all {
-        return Ok(());
+    let first = || {
+        median(opts.runs, || {
+            measure("position_keyframe", || position_keyframe_spec(opts.n, 1)).map_err(internal)
+        })
+    };
+    // The bandwidth bound compares with the first scenario.
+    let mut first_result = None;
+    if wanted("position_keyframe") {
+        let r = first()?;
+        out.row(&r)?;
+        first_result = Some(r);
     }
     for (name, build) in &SCENARIOS[1..] {
+        if !wanted(name) {
+            continue;
+        }
         let n = if *name == "density_refine" {
             opts.n.min(DENSITY_MAX)
         } else {
@@ -261,27 +302,43 @@ pub fn run(opts: &Options) -> Result<(), CliError> {
         })?;
         out.row(&r)?;
     }
-    out.row(&thread_scaling(opts)?)?;
-    for r in cost_over_sizes(opts)? {
-        out.row(&r)?;
+    if wanted("thread_scaling") {
+        out.row(&thread_scaling(opts)?)?;
+    }
+    if wanted("cost") {
+        for r in cost_over_sizes(opts)? {
+            out.row(&r)?;
+        }
     }
     let dir = Scratch::new()?;
-    out.row(&median(opts.runs, || {
-        end_to_end("letter_s", LETTER_S, None, dir.path())
-    })?)?;
-    out.row(&median_within(opts.runs, LONG_RUN, || {
-        end_to_end("howdy_1m", HOWDY, Some((opts.n, 120)), dir.path())
-    })?)?;
-    // Once: 10 M particles and about 7 GB of glb per run.
-    out.row(&end_to_end(
-        "big_10m",
-        BIG,
-        Some((10_000_000, 24)),
-        dir.path(),
-    )?)?;
-    let bw = bandwidth(opts.runs.max(3))?;
-    out.row(&bound(&bw, &first))?;
-    out.row(&bw)?;
+    if wanted("letter_s") {
+        out.row(&median(opts.runs, || {
+            end_to_end("letter_s", LETTER_S, None, dir.path())
+        })?)?;
+    }
+    if wanted("howdy_1m") {
+        out.row(&median_within(opts.runs, LONG_RUN, || {
+            end_to_end("howdy_1m", HOWDY, Some((opts.n, 120)), dir.path())
+        })?)?;
+    }
+    if wanted("big_10m") {
+        // Once: 10 M particles and about 7 GB of glb per run.
+        out.row(&end_to_end(
+            "big_10m",
+            BIG,
+            Some((10_000_000, 24)),
+            dir.path(),
+        )?)?;
+    }
+    if wanted("bandwidth") {
+        let bw = bandwidth(opts.runs.max(3))?;
+        let first = match first_result {
+            Some(r) => r,
+            None => first()?,
+        };
+        out.row(&bound(&bw, &first))?;
+        out.row(&bw)?;
+    }
     Ok(())
 }
 

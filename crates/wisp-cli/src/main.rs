@@ -199,7 +199,7 @@ Use it in a scene as { \"file\": \"logo.target.glb\" }.")]
     Farm(farm::FarmArgs),
     /// Measure solver throughput on fixed scenarios.
     #[command(
-        after_help = "Examples:\n  wisp bench\n  wisp bench --n 100000 --runs 5 --json\n  wisp bench --all --n 100000"
+        after_help = "Examples:\n  wisp bench\n  wisp bench --n 100000 --runs 5 --json\n  wisp bench --all --n 100000\n  wisp bench --only letter_s,howdy_1m"
     )]
     Bench {
         /// Particles in the scenario.
@@ -219,6 +219,10 @@ Use it in a scene as { \"file\": \"logo.target.glb\" }.")]
         /// output, memory bandwidth and the bound it sets (takes a few minutes).
         #[arg(long)]
         all: bool,
+        /// Only these scenarios, comma separated: position_keyframe, plausibility,
+        /// density_refine, thread_scaling, cost, letter_s, howdy_1m, big_10m, bandwidth.
+        #[arg(long, value_delimiter = ',', value_name = "NAME")]
+        only: Vec<String>,
     },
 }
 
@@ -322,9 +326,16 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
             threads,
             json,
             all,
+            only,
         } => {
             set_threads(threads)?;
-            bench::run(&bench::Options { n, runs, json, all })
+            bench::run(&bench::Options {
+                n,
+                runs,
+                json,
+                all,
+                only,
+            })
         }
     }
 }
