@@ -314,32 +314,7 @@ impl EncoderRegistry {
     }
 }
 
-/// Writes `bytes` to `dir/name` and reports it.
-pub(crate) fn write_file(dir: &Path, name: &str, bytes: &[u8]) -> Result<FileInfo, ExportError> {
-    write_file_parts(dir, name, &[bytes])
-}
-
-/// Writes the concatenation of `parts` to `dir/name` and reports it.
-pub(crate) fn write_file_parts(
-    dir: &Path,
-    name: &str,
-    parts: &[&[u8]],
-) -> Result<FileInfo, ExportError> {
-    use std::io::Write;
-    let path = dir.join(name);
-    let write = || -> std::io::Result<()> {
-        let mut f = std::fs::File::create(&path)?;
-        for p in parts {
-            f.write_all(p)?;
-        }
-        Ok(())
-    };
-    write().map_err(|e| ExportError::io(&path, e))?;
-    Ok(FileInfo {
-        path,
-        bytes: parts.iter().map(|p| p.len() as u64).sum(),
-    })
-}
+pub(crate) use crate::files::{write_file, write_file_parts};
 
 /// Appends `values` as little-endian bytes (a memcpy on little-endian hosts).
 pub(crate) fn extend_f32_le(out: &mut Vec<u8>, values: &[f32]) {

@@ -63,6 +63,7 @@
 mod checkpoint;
 mod encoder;
 mod error;
+mod files;
 mod frame_data;
 pub mod glb;
 mod gltf_read;
