@@ -182,18 +182,36 @@ pub(crate) fn position_bounds(frame: &Frame<'_>) -> Result<Option<(Vec3, Vec3)>,
     if frame.position.is_empty() {
         return Ok(None);
     }
-    // One branch-free pass (it vectorises): `abs() <= MAX` is false for NaN and ±inf.
-    let mut lo = [f32::INFINITY; 3];
-    let mut hi = [f32::NEG_INFINITY; 3];
-    let mut finite = true;
-    for p in frame.position {
-        let p = p.to_array();
-        for k in 0..3 {
-            lo[k] = if p[k] < lo[k] { p[k] } else { lo[k] };
-            hi[k] = if p[k] > hi[k] { p[k] } else { hi[k] };
-            finite &= p[k].abs() <= f32::MAX;
+    // One branch-free pass over the floats, 8 particles (24 lanes) at a
+    // time so it vectorises; lane l holds axis l % 3. `abs() <= MAX` is
+    // false for NaN and ±inf.
+    const LANES: usize = 24;
+    let flat: &[f32] = bytemuck::cast_slice(frame.position);
+    let mut lo = [f32::INFINITY; LANES];
+    let mut hi = [f32::NEG_INFINITY; LANES];
+    let mut finite = [true; LANES];
+    let chunks = flat.chunks_exact(LANES);
+    let rest = chunks.remainder();
+    for chunk in chunks {
+        for l in 0..LANES {
+            let x = chunk[l];
+            lo[l] = if x < lo[l] { x } else { lo[l] };
+            hi[l] = if x > hi[l] { x } else { hi[l] };
+            finite[l] &= x.abs() <= f32::MAX;
         }
     }
+    for (l, &x) in rest.iter().enumerate() {
+        lo[l] = if x < lo[l] { x } else { lo[l] };
+        hi[l] = if x > hi[l] { x } else { hi[l] };
+        finite[l] &= x.abs() <= f32::MAX;
+    }
+    let finite = finite.iter().all(|&f| f);
+    let (mut lo3, mut hi3) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+    for l in 0..LANES {
+        lo3[l % 3] = lo3[l % 3].min(lo[l]);
+        hi3[l % 3] = hi3[l % 3].max(hi[l]);
+    }
+    let (lo, hi) = (lo3, hi3);
     if !finite {
         let i = frame
             .position
@@ -534,4 +552,57 @@ fn parse_glb_frame(path: &Path, bytes: &[u8]) -> Result<FrameData, ExportError> 
         }
     }
     Ok(data)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame_of(position: &[Vec3]) -> Frame<'_> {
+        Frame {
+            number: 3,
+            time: 0.0,
+            position,
+            velocity: &[],
+            color: &[],
+            radius: &[],
+            id: &[],
+            age: &[],
+        }
+    }
+
+    /// The lane-wise pass gives the plain min and max for every count
+    /// (whole chunks of 8 particles and remainders) and names the first
+    /// non-finite position.
+    #[test]
+    fn bounds_are_the_plain_min_and_max() {
+        for n in 0..40usize {
+            let p: Vec<Vec3> = (0..n)
+                .map(|i| {
+                    let t = i as f32;
+                    Vec3::new((t * 1.7).sin() * 9.0, (t * 0.3).cos() - t, t * t - 30.0)
+                })
+                .collect();
+            let got = position_bounds(&frame_of(&p)).expect("finite");
+            let want = (n > 0).then(|| {
+                p.iter()
+                    .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), &q| {
+                        (lo.min(q), hi.max(q))
+                    })
+            });
+            assert_eq!(got, want, "{n} particles");
+            for bad in [f32::NAN, f32::INFINITY] {
+                if n > 5 {
+                    let mut q = p.clone();
+                    q[n - 2].y = bad;
+                    q[n - 1].x = bad;
+                    let e = position_bounds(&frame_of(&q)).expect_err("non-finite");
+                    assert!(
+                        e.to_string().contains(&format!("particle {}", n - 2)),
+                        "{e}"
+                    );
+                }
+            }
+        }
+    }
 }
