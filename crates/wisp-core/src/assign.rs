@@ -158,15 +158,27 @@ fn refine(sources: &[Vec3], destinations: &[Vec3], m: &mut [u32]) {
 }
 
 fn improve_block(src: &[Vec3], dst: &mut [u32], destinations: &[Vec3]) {
-    let cost = |i: usize, d: u32| src[i].distance(destinations[d as usize]);
+    // Each source's destination point and its distance, kept in step with
+    // the swaps: the same f32 values the distances would be recomputed as,
+    // so the same swaps, with half the square roots and no gathers.
+    debug_assert!(src.len() <= BLOCK);
+    let n = src.len().min(BLOCK);
+    let mut at = [Vec3::ZERO; BLOCK];
+    let mut cost = [0.0f32; BLOCK];
+    for i in 0..n {
+        at[i] = destinations[dst[i] as usize];
+        cost[i] = src[i].distance(at[i]);
+    }
     for _sweep in 0..2 {
         let mut changed = false;
-        for i in 0..src.len() {
-            for j in i + 1..src.len() {
-                let now = cost(i, dst[i]) + cost(j, dst[j]);
-                let swapped = cost(i, dst[j]) + cost(j, dst[i]);
-                if swapped < now * (1.0 - 1e-6) {
+        for i in 0..n {
+            for j in i + 1..n {
+                let now = cost[i] + cost[j];
+                let (ci, cj) = (src[i].distance(at[j]), src[j].distance(at[i]));
+                if ci + cj < now * (1.0 - 1e-6) {
                     dst.swap(i, j);
+                    at.swap(i, j);
+                    (cost[i], cost[j]) = (ci, cj);
                     changed = true;
                 }
             }
