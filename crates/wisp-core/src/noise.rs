@@ -118,12 +118,19 @@ impl<const W: usize> U<W> {
     }
 }
 
-/// `floor` as an integer without a libm call (baseline x86-64 has no
-/// rounding instruction): exact for |x| < 2³¹, saturating beyond.
+/// `floor(x)` as an integer and as a float, for |x| ≤ 2²² (the turbulence
+/// wraps its domain to that): adding 1.5·2²³ rounds to an integer, which
+/// the sum's low mantissa bits then hold. Integer and float operations
+/// only, so it vectorises (no saturating float-to-int conversion, and
+/// baseline x86-64 has no rounding instruction).
 #[inline(always)]
-fn floor_i32(x: f32) -> i32 {
-    let i = x as i32;
-    i - ((i as f32) > x) as i32
+fn floor_both(x: f32) -> (i32, f32) {
+    const MAGIC: f32 = 12_582_912.0; // 1.5 · 2²³
+    let y = x + MAGIC;
+    let rounded = y - MAGIC;
+    let above = rounded > x;
+    let i = (y.to_bits() as i32).wrapping_sub(MAGIC.to_bits() as i32) - above as i32;
+    (i, rounded - if above { 1.0 } else { 0.0 })
 }
 
 /// The hash constants that mix a lattice coordinate in, per axis.
@@ -154,8 +161,9 @@ impl<const W: usize> Cell<W> {
         let mut d_fade = [[F([0.0; W]); 2]; 3];
         for axis in 0..3 {
             let x = p[axis].0;
-            let i = x.map(floor_i32);
-            let f = F(std::array::from_fn(|j| x[j] - i[j] as f32));
+            let fl = x.map(floor_both);
+            let i = fl.map(|(i, _)| i);
+            let f = F(std::array::from_fn(|j| x[j] - fl[j].1));
             hash[axis] = [
                 U(i.map(|i| i as u32)) * AXIS_HASH[axis],
                 U(i.map(|i| i.wrapping_add(1) as u32)) * AXIS_HASH[axis],
@@ -378,9 +386,11 @@ mod tests {
     }
 
     #[test]
-    fn floor_i32_is_floor() {
-        for x in [
-            -2.5f32,
+    fn floor_both_is_floor() {
+        let mut xs = vec![
+            -4_194_304.0f32,
+            -4_194_303.5,
+            -2.5,
             -2.0,
             -1e-7,
             -0.0,
@@ -388,10 +398,17 @@ mod tests {
             1e-7,
             0.5,
             1.0,
+            1.5,
             3.999,
             1e6 + 0.5,
-        ] {
-            assert_eq!(floor_i32(x), x.floor() as i32, "{x}");
+            4_194_303.5,
+            4_194_304.0,
+        ];
+        xs.extend((0..2000).map(|k| (k as f32 * 0.618_034).sin() * 10f32.powi(k % 7) - 0.5));
+        for x in xs {
+            let (i, f) = floor_both(x);
+            assert_eq!(i, x.floor() as i32, "{x}");
+            assert_eq!(f, x.floor(), "{x}");
         }
     }
 
