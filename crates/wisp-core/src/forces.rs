@@ -65,13 +65,14 @@ pub enum Force {
     },
 }
 
-/// Noise lattice coordinates the noise can take: the noise finds its cells
-/// with a float rounding trick exact below 2^22 in magnitude, and a
-/// fractional part of 1e9 would overflow its fade polynomial to inf (NaN
-/// accelerations, even at amplitude 0). So coordinates are wrapped by the
-/// period 2^22 (4 million lattice cells, thousands of km at usual
-/// frequencies), which changes nothing below it (bit for bit) and keeps
-/// every input finite (a product that overflowed to inf maps to 0).
+/// Noise lattice coordinates the noise can take: the noise finds its
+/// simplex with a float rounding trick exact below 2^22 in magnitude (after
+/// a skew that can double a coordinate), and a fractional part of 1e9 would
+/// overflow its kernel to inf (NaN accelerations, even at amplitude 0). So
+/// coordinates are wrapped by the period 2^20 (a million lattice cells,
+/// a thousand km at usual frequencies), which changes nothing below it (bit
+/// for bit) and keeps every input finite (a product that overflowed to inf
+/// maps to 0).
 #[inline(always)]
 fn noise_domain(q: Vec3) -> Vec3 {
     Vec3::new(
@@ -81,8 +82,8 @@ fn noise_domain(q: Vec3) -> Vec3 {
     )
 }
 
-/// Period of [`noise_domain`]'s wrap: 2^22 lattice units.
-const NOISE_PERIOD: f32 = 4_194_304.0;
+/// Period of [`noise_domain`]'s wrap: 2^20 lattice units.
+const NOISE_PERIOD: f32 = 1_048_576.0;
 
 /// One coordinate of [`noise_domain`].
 #[inline(always)]
@@ -451,8 +452,8 @@ mod noise_domain_tests {
             let a = field.acceleration(Vec3::new(x, -x, 0.5 * x), Vec3::ZERO, 1.0);
             assert!(a.is_finite(), "{a} at {x}");
         }
-        // Unchanged below 2^22 lattice units.
-        let q = Vec3::new(-4_194_303.5, 123.25, -0.5);
+        // Unchanged below 2^20 lattice units.
+        let q = Vec3::new(-1_048_575.5, 123.25, -0.5);
         assert_eq!(noise_domain(q), q);
     }
 }

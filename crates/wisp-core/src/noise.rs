@@ -1,6 +1,11 @@
-//! Curl noise: the curl of a vector potential of three gradient-noise
+//! Curl noise: the curl of a vector potential of three simplex-noise
 //! fields. The curl of any smooth vector potential is divergence free, so
 //! turbulence swirls particles instead of clumping them.
+//!
+//! Simplex noise (Perlin 2001, in Gustavson's formulation) sums over the 4
+//! corners of the tetrahedron around a point instead of the 8 of a cube
+//! cell, with a radial kernel `max(0, ½ - r²)⁴` whose derivatives are
+//! continuous, so the force is too.
 //!
 //! Everything is written once over `W` lanes ([`animated_curl_lanes`]): the
 //! step kernel evaluates 8 particles at a time, which the compiler turns into
@@ -11,8 +16,9 @@
 use glam::Vec3;
 use std::ops::{Add, BitXor, Mul, Neg, Shr, Sub};
 
-/// The 12 cube-edge gradient directions of improved Perlin noise; the
-/// padding to 16 repeats four of them, as Perlin's reference does.
+/// The 12 cube-edge gradient directions of improved Perlin noise (as
+/// Gustavson's simplex noise uses too); the padding to 16 repeats four of
+/// them, as Perlin's reference does.
 const GRADIENTS: [[i32; 3]; 16] = [
     [1, 1, 0],
     [-1, 1, 0],
@@ -59,8 +65,20 @@ impl<const W: usize> F<W> {
     }
     #[inline(always)]
     fn map(self, f: impl Fn(f32) -> f32) -> Self {
-        F(self.0.map(f))
+        F(lanes(|j| f(self.0[j])))
     }
+}
+
+/// `[f(0), …, f(W-1)]` as a plain loop: `array::map` and `from_fn` go
+/// through closures the compiler does not always inline, and then the
+/// lanes are not vectorised.
+#[inline(always)]
+fn lanes<T: Copy + Default, const W: usize>(f: impl Fn(usize) -> T) -> [T; W] {
+    let mut out = [T::default(); W];
+    for (j, o) in out.iter_mut().enumerate() {
+        *o = f(j);
+    }
+    out
 }
 
 macro_rules! lanewise {
@@ -90,6 +108,7 @@ lanewise!(F, f32, Sub, sub, |a: f32, b: f32| a - b);
 lanewise!(F, f32, Mul, mul, |a: f32, b: f32| a * b);
 lanewise!(U, u32, BitXor, bitxor, |a: u32, b: u32| a ^ b);
 lanewise!(U, u32, Mul, mul, |a: u32, b: u32| a.wrapping_mul(b));
+lanewise!(U, u32, Add, add, |a: u32, b: u32| a.wrapping_add(b));
 
 impl<const W: usize> Neg for F<W> {
     type Output = Self;
@@ -103,7 +122,7 @@ impl<const W: usize> Shr<u32> for U<W> {
     type Output = Self;
     #[inline(always)]
     fn shr(self, s: u32) -> Self {
-        U(self.0.map(|x| x >> s))
+        U(lanes(|j| self.0[j] >> s))
     }
 }
 
@@ -112,14 +131,15 @@ impl<const W: usize> U<W> {
     /// `self >> shift & 15`.
     #[inline(always)]
     fn gradient(self, shift: u32, axis: usize) -> F<W> {
-        F(self
-            .0
-            .map(|h| (((PACKED[axis] >> (((h >> shift) & 15) * 2)) & 3) as i32 - 1) as f32))
+        F(lanes(|j| {
+            let index = (self.0[j] >> shift) & 15;
+            (((PACKED[axis] >> (index * 2)) & 3) as i32 - 1) as f32
+        }))
     }
 }
 
 /// `floor(x)` as an integer and as a float, for |x| ≤ 2²² (the turbulence
-/// wraps its domain to that): adding 1.5·2²³ rounds to an integer, which
+/// wraps its domain to 2²⁰, and the simplex skew at most doubles that): adding 1.5·2²³ rounds to an integer, which
 /// the sum's low mantissa bits then hold. Integer and float operations
 /// only, so it vectorises (no saturating float-to-int conversion, and
 /// baseline x86-64 has no rounding instruction).
@@ -136,90 +156,120 @@ fn floor_both(x: f32) -> (i32, f32) {
 /// The hash constants that mix a lattice coordinate in, per axis.
 const AXIS_HASH: [u32; 3] = [0x8da6_b343, 0xd816_3841, 0xcb1a_b31f];
 
-/// The lattice cell around each lane's point, shared by every field
-/// evaluated there: the hash terms of its corners, the offsets to them, and
-/// the trilinear fade weights of the 8 corners with their derivatives.
-struct Cell<const W: usize> {
-    /// Per axis the hash terms of the cell's lower and upper coordinate.
-    hash: [[U<W>; 2]; 3],
-    /// Per axis the offset from the lower and the upper corner coordinate.
-    offset: [[F<W>; 2]; 3],
-    /// Per corner (index bits x, y, z) its weight and the weight's x, y and
-    /// z derivatives.
-    weight: [F<W>; 8],
-    d_weight: [[F<W>; 8]; 3],
+/// Skew and unskew factors of the 3D simplex lattice.
+const F3: f32 = 1.0 / 3.0;
+const G3: f32 = 1.0 / 6.0;
+
+/// Brings the curl's RMS to that of the earlier cube-lattice noise
+/// (about 1.72), so scenes' amplitudes keep their strength.
+const CURL_SCALE: f32 = 30.9;
+
+/// The simplex around each lane's point, shared by every field evaluated
+/// there: its 4 corners' hash terms, the offsets from them, and their
+/// radial weights.
+struct Simplex<const W: usize> {
+    /// Per corner the lattice point's hash terms, xor-ed over the axes.
+    hash: [U<W>; 4],
+    /// Per corner the offset from it to the point, per axis.
+    offset: [[F<W>; 3]; 4],
+    /// Per corner `t⁴` and `8t³`, `t = max(0, ½ - |offset|²)`.
+    t4: [F<W>; 4],
+    t3x8: [F<W>; 4],
 }
 
-impl<const W: usize> Cell<W> {
+impl<const W: usize> Simplex<W> {
     #[inline(always)]
     fn new(p: [F<W>; 3]) -> Self {
-        let mut hash = [[U([0; W]); 2]; 3];
-        let mut offset = [[F([0.0; W]); 2]; 3];
-        // Per axis the fade weights of the lower and upper corner, and their
-        // derivatives (quintic fade u(f) = 6f⁵ - 15f⁴ + 10f³).
-        let mut fade = [[F([0.0; W]); 2]; 3];
-        let mut d_fade = [[F([0.0; W]); 2]; 3];
+        let zero = F::splat(0.0);
+        // Skew into the cubic lattice, find the cell, unskew its origin.
+        let skew = (p[0] + p[1] + p[2]) * F3;
+        let mut cell = [U([0; W]); 3];
+        let mut origin = [zero; 3];
         for axis in 0..3 {
-            let x = p[axis].0;
-            let fl = x.map(floor_both);
-            let i = fl.map(|(i, _)| i);
-            let f = F(std::array::from_fn(|j| x[j] - fl[j].1));
-            hash[axis] = [
-                U(i.map(|i| i as u32)) * AXIS_HASH[axis],
-                U(i.map(|i| i.wrapping_add(1) as u32)) * AXIS_HASH[axis],
-            ];
-            offset[axis] = [f, f - 1.0];
-            let u = f * f * f * (f * (f * 6.0 - 15.0) + 10.0);
-            let du = f * f * (f * (f - 2.0) + 1.0) * 30.0;
-            fade[axis] = [F::splat(1.0) - u, u];
-            d_fade[axis] = [-du, du];
+            let q = p[axis] + skew;
+            cell[axis] = U(lanes(|j| floor_both(q.0[j]).0 as u32));
+            origin[axis] = F(lanes(|j| floor_both(q.0[j]).1));
         }
-        let mut weight = [F([0.0; W]); 8];
-        let mut d_weight = [[F([0.0; W]); 8]; 3];
-        for corner in 0..8 {
-            let [a, b, c] = [corner & 1, (corner >> 1) & 1, corner >> 2];
-            let (x, y, z) = (fade[0][a], fade[1][b], fade[2][c]);
-            weight[corner] = x * y * z;
-            d_weight[0][corner] = d_fade[0][a] * y * z;
-            d_weight[1][corner] = x * d_fade[1][b] * z;
-            d_weight[2][corner] = x * y * d_fade[2][c];
+        let unskew = (origin[0] + origin[1] + origin[2]) * G3;
+        let d0 = [0, 1, 2].map(|a| p[a] - origin[a] + unskew);
+        // Rank the offsets: an axis's rank is how many of the others it is
+        // at least as large as (ties to the earlier axis); the simplex's
+        // second corner steps along the largest, the third along the two
+        // largest.
+        // Counted in floats: float compares and selects vectorise, where
+        // bool-to-integer conversions were scalarised.
+        let ge = |a: F<W>, b: F<W>| F::<W>(lanes(|j| if a.0[j] >= b.0[j] { 1.0 } else { 0.0 }));
+        let gt = |a: F<W>, b: F<W>| F::<W>(lanes(|j| if a.0[j] > b.0[j] { 1.0 } else { 0.0 }));
+        let [x0, y0, z0] = d0;
+        let rank = [
+            ge(x0, y0) + ge(x0, z0),
+            gt(y0, x0) + ge(y0, z0),
+            gt(z0, x0) + gt(z0, y0),
+        ];
+        let mut hash = [U([0; W]); 4];
+        let mut offset = [[zero; 3]; 4];
+        let mut t4 = [zero; 4];
+        let mut t3x8 = [zero; 4];
+        for corner in 0..4 {
+            let mut h = U([0; W]);
+            let need = 3.0 - corner as f32;
+            for axis in 0..3 {
+                // The corner's step along this axis: 0 or 1.
+                let r = rank[axis];
+                let step = F(lanes(|j| if r.0[j] >= need { 1.0 } else { 0.0 }));
+                let k = AXIS_HASH[axis];
+                let stepped = U(lanes(|j| if r.0[j] >= need { k } else { 0 }));
+                h = h ^ (cell[axis] * k + stepped);
+                offset[corner][axis] = d0[axis] - step + G3 * corner as f32;
+            }
+            hash[corner] = h;
+            let [dx, dy, dz] = offset[corner];
+            let t = F::splat(0.5) - (dx * dx + dy * dy + dz * dz);
+            let t = t.map(|t| if t > 0.0 { t } else { 0.0 });
+            let t2 = t * t;
+            t4[corner] = t2 * t2;
+            t3x8[corner] = t2 * t * 8.0;
         }
-        Cell {
+        Simplex {
             hash,
             offset,
-            weight,
-            d_weight,
+            t4,
+            t3x8,
         }
     }
 
-    /// The curl at the cell's points of the potential (N₀, N₁, N₂) of field
+    /// The curl at the points of the potential (N₀, N₁, N₂) of field
     /// `seed`: `(∂y N₂ - ∂z N₁, ∂z N₀ - ∂x N₂, ∂x N₁ - ∂y N₀)`. One hash per
     /// corner picks all three corner gradients (bits 0-3, 4-7, 8-11); each
-    /// N_k = Σ weight · (gradient · offset), so ∂N_k = Σ weight · gradient
-    /// + (gradient · offset) · ∂weight, of which the curl needs two axes.
+    /// N_k = Σ t⁴ (g · d) over the corners (d the offset), so
+    /// ∂N_k/∂a = Σ t⁴ g_a - 8t³ (g · d) d_a, of which the curl needs two
+    /// axes per potential.
     #[inline(always)]
     fn curl(&self, seed: u32) -> [F<W>; 3] {
         let s = seed.wrapping_mul(0x27d4_eb2d);
         let zero = F::splat(0.0);
         // d[k][axis] = ∂N_k/∂axis; the unused diagonal stays zero.
         let mut d = [[zero; 3]; 3];
-        for corner in 0..8 {
-            let [a, b, c] = [corner & 1, (corner >> 1) & 1, corner >> 2];
-            let h = finish_hash(self.hash[0][a] ^ self.hash[1][b] ^ self.hash[2][c] ^ s);
-            let (ox, oy, oz) = (self.offset[0][a], self.offset[1][b], self.offset[2][c]);
-            let w = self.weight[corner];
+        for corner in 0..4 {
+            let h = finish_hash(self.hash[corner] ^ s);
+            let [ox, oy, oz] = self.offset[corner];
+            let (t4, t3x8) = (self.t4[corner], self.t3x8[corner]);
             for (k, dk) in d.iter_mut().enumerate() {
                 let shift = 4 * k as u32;
                 let g = [0, 1, 2].map(|axis| h.gradient(shift, axis));
-                let value = g[0] * ox + g[1] * oy + g[2] * oz;
+                let m = t3x8 * (g[0] * ox + g[1] * oy + g[2] * oz);
                 for axis in 0..3 {
                     if axis != k {
-                        dk[axis] = dk[axis] + (w * g[axis] + value * self.d_weight[axis][corner]);
+                        dk[axis] = dk[axis] + (t4 * g[axis] - m * self.offset[corner][axis]);
                     }
                 }
             }
         }
-        [d[2][1] - d[1][2], d[0][2] - d[2][0], d[1][0] - d[0][1]]
+        [
+            (d[2][1] - d[1][2]) * CURL_SCALE,
+            (d[0][2] - d[2][0]) * CURL_SCALE,
+            (d[1][0] - d[0][1]) * CURL_SCALE,
+        ]
     }
 }
 
@@ -235,21 +285,22 @@ fn finish_hash<const W: usize>(mut h: U<W>) -> U<W> {
 
 /// Curl noise animated in time, for `W` points at once (`p[axis][lane]`):
 /// the potential blends smoothly between independent fields at integer
-/// values of `tau` (tau = time × evolution). Both fields share the lattice
-/// cell of each point. Divergence free by construction.
+/// values of `tau` (tau = time × evolution). Both fields share the simplex
+/// around each point. Divergence free by construction.
 #[inline(always)]
 pub fn animated_curl_lanes<const W: usize>(p: [[f32; W]; 3], tau: f32, seed: u32) -> [[f32; W]; 3] {
     let layer = tau.floor();
     let h = tau - layer;
     let base = seed.wrapping_add((layer as i64 as u32).wrapping_mul(0x9e37_79b1));
-    let cell = Cell::new(p.map(F));
+    let cell = Simplex::new(p.map(F));
     let c0 = cell.curl(base);
     if h == 0.0 {
-        return c0.map(|c| c.0);
+        return [c0[0].0, c0[1].0, c0[2].0];
     }
     let c1 = cell.curl(base.wrapping_add(0x9e37_79b1));
     let w = h * h * (3.0 - 2.0 * h);
-    [0, 1, 2].map(|k| (c0[k] + (c1[k] - c0[k]) * w).0)
+    let blend = |k: usize| (c0[k] + (c1[k] - c0[k]) * w).0;
+    [blend(0), blend(1), blend(2)]
 }
 
 /// [`animated_curl_lanes`] of one point.
@@ -293,37 +344,48 @@ mod tests {
         }
     }
 
-    /// The potential behind [`curl`], written out independently: per corner
-    /// its fade weight times its gradient's dot with the offset.
+    /// The potential behind [`curl`], written out independently after
+    /// Gustavson: the simplex's corners by comparisons, per corner its
+    /// kernel weight times its gradient's dot with the offset.
     fn potential(p: Vec3, seed: u32) -> Vec3 {
-        let i = p.floor();
-        let f = p - i;
-        let s = seed.wrapping_mul(0x27d4_eb2d);
-        let fade = |t: f32| t * t * t * (t * (t * 6.0 - 15.0) + 10.0);
-        let mut out = Vec3::ZERO;
-        for k in 0..3 {
-            let mut value = 0.0;
-            for corner in 0..8usize {
-                let bits = [corner & 1, (corner >> 1) & 1, corner >> 2];
-                let mut h = s;
-                for axis in 0..3 {
-                    let c = i[axis] as i32 + bits[axis] as i32;
-                    h ^= (c as u32).wrapping_mul(AXIS_HASH[axis]);
-                }
-                let h = finish_hash(U([h])).0[0];
-                let g = GRADIENTS[((h >> (4 * k)) & 15) as usize];
-                let mut w = 1.0;
-                let mut dot = 0.0;
-                for axis in 0..3 {
-                    let u = fade(f[axis]);
-                    w *= if bits[axis] == 1 { u } else { 1.0 - u };
-                    dot += g[axis] as f32 * (f[axis] - bits[axis] as f32);
-                }
-                value += w * dot;
+        let skew = (p.x + p.y + p.z) / 3.0;
+        let c = (p + Vec3::splat(skew)).floor();
+        let d0 = p - (c - Vec3::splat((c.x + c.y + c.z) / 6.0));
+        let (x, y, z) = (d0.x, d0.y, d0.z);
+        let (o1, o2) = if x >= y {
+            if y >= z {
+                ([1, 0, 0], [1, 1, 0])
+            } else if x >= z {
+                ([1, 0, 0], [1, 0, 1])
+            } else {
+                ([0, 0, 1], [1, 0, 1])
             }
-            out[k] = value;
+        } else if y < z {
+            ([0, 0, 1], [0, 1, 1])
+        } else if x < z {
+            ([0, 1, 0], [0, 1, 1])
+        } else {
+            ([0, 1, 0], [1, 1, 0])
+        };
+        let s = seed.wrapping_mul(0x27d4_eb2d);
+        let mut out = Vec3::ZERO;
+        for (corner, o) in [[0, 0, 0], o1, o2, [1, 1, 1]].into_iter().enumerate() {
+            let mut h = 0u32;
+            for axis in 0..3 {
+                let l = c[axis] as i32 + o[axis];
+                h ^= (l as u32).wrapping_mul(AXIS_HASH[axis]);
+            }
+            let h = finish_hash(U([h ^ s])).0[0];
+            let d = d0 - Vec3::new(o[0] as f32, o[1] as f32, o[2] as f32)
+                + Vec3::splat(corner as f32 / 6.0);
+            let t = (0.5 - d.length_squared()).max(0.0);
+            for k in 0..3 {
+                let g = GRADIENTS[((h >> (4 * k)) & 15) as usize];
+                let g = Vec3::new(g[0] as f32, g[1] as f32, g[2] as f32);
+                out[k] += t.powi(4) * g.dot(d);
+            }
         }
-        out
+        out * CURL_SCALE
     }
 
     #[test]
