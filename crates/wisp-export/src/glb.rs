@@ -50,8 +50,10 @@ impl GlbEncoder {
     /// [`ExportError::InvalidInput`] when the frame's slices differ in length,
     /// a position is not finite, or an id does not fit the id encoding.
     pub fn encode_to(&mut self, frame: &Frame<'_>, out: &mut Vec<u8>) -> Result<(), ExportError> {
-        encode_glb(frame, &self.config, &mut self.bin, out)?;
-        out.extend_from_slice(&self.bin);
+        let parts = encode_glb(frame, &self.config, &mut self.bin, out)?;
+        for piece in resolve(&parts, &self.bin) {
+            out.extend_from_slice(piece);
+        }
         Ok(())
     }
 }
@@ -66,10 +68,12 @@ impl FrameEncoder for GlbEncoder {
     }
 
     fn encode(&mut self, frame: &Frame<'_>, dir: &Path) -> Result<Vec<FileInfo>, ExportError> {
-        encode_glb(frame, &self.config, &mut self.bin, &mut self.out)?;
+        let parts = encode_glb(frame, &self.config, &mut self.bin, &mut self.out)?;
         let name = crate::manifest::expand_pattern(GLB_PATTERN, frame.number).unwrap_or_default();
-        // Head and BIN written one after the other: no copy of the big part.
-        Ok(vec![write_file_parts(dir, &name, &[&self.out, &self.bin])?])
+        // The head, then the attributes straight from the frame: no copy.
+        let mut pieces = vec![self.out.as_slice()];
+        pieces.extend(resolve(&parts, &self.bin));
+        Ok(vec![write_file_parts(dir, &name, &pieces)?])
     }
 }
 
@@ -228,14 +232,28 @@ pub(crate) fn position_bounds(frame: &Frame<'_>) -> Result<Option<(Vec3, Vec3)>,
     Ok(Some((Vec3::from(lo), Vec3::from(hi))))
 }
 
-/// Encodes `frame`: the BIN chunk's content into `bin`, everything before it
-/// (header, JSON chunk, BIN chunk header) into `out`; the file is `out ++ bin`.
-fn encode_glb(
-    frame: &Frame<'_>,
+/// An attribute's bytes: floats as they are (little-endian), or written by
+/// the closure into the encoder's buffer.
+enum Data<'f, 'c> {
+    Floats(&'f [f32]),
+    Encoded(&'c dyn Fn(&mut Vec<u8>)),
+}
+
+/// Where a piece of the BIN chunk is: in the frame, or in the encoder's buffer.
+enum Part<'f> {
+    Frame(&'f [u8]),
+    Bin(std::ops::Range<usize>),
+}
+
+/// Encodes `frame`: everything before the BIN chunk's content (header,
+/// JSON chunk, BIN chunk header) into `out`, and the content as the pieces
+/// returned, some of them in `bin`; the file is `out` then the pieces.
+fn encode_glb<'f>(
+    frame: &Frame<'f>,
     config: &EncoderConfig,
     bin: &mut Vec<u8>,
     out: &mut Vec<u8>,
-) -> Result<(), ExportError> {
+) -> Result<Vec<Part<'f>>, ExportError> {
     check_lengths(frame)?;
     let bounds = position_bounds(frame)?;
     let n = frame.len();
@@ -246,21 +264,44 @@ fn encode_glb(
     let mut attributes = BTreeMap::new();
     // One tightly packed bufferView per attribute; every element size is a
     // multiple of 4, so every view stays 4-byte aligned without padding.
+    // Float attributes are the frame's own bytes on little-endian hosts: the
+    // file is written from them, not from a copy.
+    let mut parts = Vec::new();
+    let mut length = 0usize;
     let mut add = |bin: &mut Vec<u8>,
                    name: &'static str,
                    ty: &'static str,
                    component_type: u32,
-                   bytes: &dyn Fn(&mut Vec<u8>),
+                   data: Data<'f, '_>,
                    minmax: Option<(Vec3, Vec3)>| {
-        let start = bin.len();
-        bytes(bin);
+        let part = match data {
+            Data::Floats(f) if cfg!(target_endian = "little") => {
+                Part::Frame(bytemuck::cast_slice(f))
+            }
+            Data::Floats(f) => {
+                let start = bin.len();
+                extend_f32_le(bin, f);
+                Part::Bin(start..bin.len())
+            }
+            Data::Encoded(write) => {
+                let start = bin.len();
+                write(bin);
+                Part::Bin(start..bin.len())
+            }
+        };
+        let bytes = match &part {
+            Part::Frame(b) => b.len(),
+            Part::Bin(r) => r.len(),
+        };
         let index = accessors.len() as u32;
         views.push(ViewJ {
             buffer: 0,
-            byte_offset: start,
-            byte_length: bin.len() - start,
+            byte_offset: length,
+            byte_length: bytes,
             target: ARRAY_BUFFER,
         });
+        length += bytes;
+        parts.push(part);
         accessors.push(AccessorJ {
             buffer_view: index,
             component_type,
@@ -277,7 +318,7 @@ fn encode_glb(
             "POSITION",
             "VEC3",
             FLOAT,
-            &|b| extend_f32_le(b, bytemuck::cast_slice::<Vec3, f32>(frame.position)),
+            Data::Floats(bytemuck::cast_slice::<Vec3, f32>(frame.position)),
             bounds,
         );
         add(
@@ -285,7 +326,7 @@ fn encode_glb(
             "COLOR_0",
             "VEC4",
             FLOAT,
-            &|b| extend_f32_le(b, bytemuck::cast_slice::<Vec4, f32>(frame.color)),
+            Data::Floats(bytemuck::cast_slice::<Vec4, f32>(frame.color)),
             None,
         );
         if a.velocity {
@@ -294,7 +335,7 @@ fn encode_glb(
                 "_VELOCITY",
                 "VEC3",
                 FLOAT,
-                &|b| extend_f32_le(b, bytemuck::cast_slice::<Vec3, f32>(frame.velocity)),
+                Data::Floats(bytemuck::cast_slice::<Vec3, f32>(frame.velocity)),
                 None,
             );
         }
@@ -314,12 +355,12 @@ fn encode_glb(
                         "_ID",
                         "SCALAR",
                         FLOAT,
-                        &|b| {
+                        Data::Encoded(&|b| {
                             b.reserve(n * 4);
                             for &id in frame.id {
                                 b.extend_from_slice(&(id as f32).to_le_bytes());
                             }
-                        },
+                        }),
                         None,
                     );
                 }
@@ -328,13 +369,13 @@ fn encode_glb(
                     "_ID",
                     "VEC2",
                     UNSIGNED_SHORT,
-                    &|b| {
+                    Data::Encoded(&|b| {
                         b.reserve(n * 4);
                         for &id in frame.id {
                             b.extend_from_slice(&((id & 0xFFFF) as u16).to_le_bytes());
                             b.extend_from_slice(&((id >> 16) as u16).to_le_bytes());
                         }
-                    },
+                    }),
                     None,
                 ),
             }
@@ -345,19 +386,12 @@ fn encode_glb(
                 "_RADIUS",
                 "SCALAR",
                 FLOAT,
-                &|b| extend_f32_le(b, frame.radius),
+                Data::Floats(frame.radius),
                 None,
             );
         }
         if a.age {
-            add(
-                bin,
-                "_AGE",
-                "SCALAR",
-                FLOAT,
-                &|b| extend_f32_le(b, frame.age),
-                None,
-            );
+            add(bin, "_AGE", "SCALAR", FLOAT, Data::Floats(frame.age), None);
         }
     }
     let generator = format!("wisp {}", config.run.wisp_version);
@@ -391,7 +425,7 @@ fn encode_glb(
         buffer_views: views,
         buffers: if n > 0 {
             vec![BufferJ {
-                byte_length: bin.len(),
+                byte_length: length,
             }]
         } else {
             Vec::new()
@@ -402,7 +436,7 @@ fn encode_glb(
     while json.len() % 4 != 0 {
         json.push(b' ');
     }
-    let bin_chunk = if bin.is_empty() { 0 } else { 8 + bin.len() };
+    let bin_chunk = if length == 0 { 0 } else { 8 + length };
     let total = 12 + 8 + json.len() + bin_chunk;
     let total32 = u32::try_from(total).map_err(|_| {
         ExportError::InvalidInput(format!(
@@ -411,18 +445,26 @@ fn encode_glb(
         ))
     })?;
     out.clear();
-    out.reserve(total - bin.len());
+    out.reserve(total - length);
     out.extend_from_slice(b"glTF");
     out.extend_from_slice(&2u32.to_le_bytes());
     out.extend_from_slice(&total32.to_le_bytes());
     out.extend_from_slice(&(json.len() as u32).to_le_bytes());
     out.extend_from_slice(b"JSON");
     out.extend_from_slice(&json);
-    if !bin.is_empty() {
-        out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
+    if length > 0 {
+        out.extend_from_slice(&(length as u32).to_le_bytes());
         out.extend_from_slice(b"BIN\0");
     }
-    Ok(())
+    Ok(parts)
+}
+
+/// The bytes of each piece of a BIN chunk.
+fn resolve<'a>(parts: &'a [Part<'a>], bin: &'a [u8]) -> impl Iterator<Item = &'a [u8]> + 'a {
+    parts.iter().map(move |p| match p {
+        Part::Frame(b) => *b,
+        Part::Bin(r) => &bin[r.clone()],
+    })
 }
 
 /// Reads one glb frame written by wisp (or any glTF whose first mesh node's

@@ -121,9 +121,21 @@ impl StateFrame {
 
     /// Makes this a copy of `f`, reusing the arrays' memory.
     pub fn fill(&mut self, f: &Frame<'_>) {
-        fn copy<T: Copy>(dst: &mut Vec<T>, src: &[T]) {
-            dst.clear();
-            dst.extend_from_slice(src);
+        /// The simulation waits for this copy: big arrays are copied by
+        /// every thread, into the memory the buffer already has.
+        fn copy<T: Copy + Send + Sync>(dst: &mut Vec<T>, src: &[T]) {
+            const CHUNK: usize = 1 << 14;
+            if dst.len() != src.len() {
+                dst.clear();
+                dst.extend_from_slice(src);
+            } else if src.len() < 4 * CHUNK {
+                dst.copy_from_slice(src);
+            } else {
+                use rayon::prelude::*;
+                dst.par_chunks_mut(CHUNK)
+                    .zip(src.par_chunks(CHUNK))
+                    .for_each(|(d, s)| d.copy_from_slice(s));
+            }
         }
         self.number = f.number;
         self.time = f.time;
