@@ -587,6 +587,7 @@ fn end_to_end(
         d.insert("process_startup_seconds".into(), s.into());
     }
     d.insert("cache_bytes".into(), cache_bytes.into());
+    d.insert("frames".into(), frames.into());
     if let (Some(peak), Some(base)) = (peak, base) {
         // The run's own growth over what the process held before it.
         let grown = peak.saturating_sub(base);
@@ -594,9 +595,10 @@ fn end_to_end(
         let per = grown as f64 / n as f64;
         d.insert("run_peak_bytes_per_particle".into(), per.into());
         // Output buffers: the writer's frame copies (every attribute) and
-        // one encoded glb frame.
-        let glb = cache_bytes as f64 / frames.max(1) as f64 / n as f64;
-        let out = WRITER_FRAME_BUFFERS * FRAME_COPY_BYTES + glb;
+        // the glb encoder's own buffer, the ids as f32 (float attributes
+        // are written from the frame copy; the 4 MiB staging buffer of
+        // direct writes is not per particle).
+        let out = WRITER_FRAME_BUFFERS * FRAME_COPY_BYTES + GLB_BUFFER_BYTES;
         d.insert("output_buffer_bytes_per_particle".into(), out.into());
         d.insert(
             "run_peak_bytes_per_particle_without_output_buffers".into(),
@@ -615,6 +617,9 @@ const WRITER_FRAME_BUFFERS: f64 = 4.0;
 /// Bytes of one particle in a frame copy: position, velocity, colour,
 /// radius, id, age.
 const FRAME_COPY_BYTES: f64 = 12.0 + 12.0 + 16.0 + 4.0 + 4.0 + 4.0;
+/// Bytes per particle the glb encoder converts into its own buffer: the
+/// ids as f32.
+const GLB_BUFFER_BYTES: f64 = 4.0;
 
 fn dir_bytes(dir: &Path) -> u64 {
     std::fs::read_dir(dir)
