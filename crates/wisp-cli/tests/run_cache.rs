@@ -261,3 +261,55 @@ fn an_interrupted_run_leaves_nothing() {
         assert!(left.is_empty(), "{signal}: left behind {left:?}");
     }
 }
+
+/// Frames of 8 MiB and more go around the page cache (`O_DIRECT`): the cache
+/// is byte-identical to one written through it (`WISP_DIRECT_IO=0`), and its
+/// glb frames pass the Khronos validator and read back whole.
+#[test]
+fn big_frames_written_directly_are_the_same_bytes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("big.json");
+    // 200 000 particles: a 9.6 MB glb frame, a bigger ply.
+    std::fs::write(
+        &scene,
+        r#"{ "wisp": 1, "seed": 3, "fps": 24, "substeps": 2, "frames": 3,
+  "groups": [ { "name": "g", "count": 200000,
+    "emit": { "sphere": { "center": [0, 1, 0], "radius": 0.5 } },
+    "color": [0.2, 0.5, 0.9, 1.0], "radius": 0.01 } ],
+  "forces": [ { "turbulence": { "amplitude": 2.0 } } ],
+  "output": { "formats": ["glb", "ply"] } }"#,
+    )
+    .unwrap();
+    let run = |out: &Path, direct: &str| {
+        let o = Command::new(env!("CARGO_BIN_EXE_wisp"))
+            .args([
+                "run",
+                scene.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+                "--quiet",
+            ])
+            .env("WISP_DIRECT_IO", direct)
+            .output()
+            .expect("run wisp");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    let (direct, buffered) = (tmp.path().join("direct"), tmp.path().join("buffered"));
+    run(&direct, "1");
+    run(&buffered, "0");
+    common::assert_same_files(&direct, &buffered, "direct vs buffered");
+    let glb = direct.join("frame_0003.glb");
+    assert!(std::fs::metadata(&glb).unwrap().len() > 8 << 20);
+    let frame = wisp_export::read_glb_frame(&glb).unwrap();
+    assert_eq!(frame.positions.len(), 200_000);
+
+    let o = Command::new("node")
+        .arg(root().join("tools/validate-gltf.js"))
+        .arg(&glb)
+        .output()
+        .expect("run node");
+    let report = String::from_utf8_lossy(&o.stdout);
+    let v: serde_json::Value = serde_json::from_str(report.trim()).expect("validator JSON");
+    assert_eq!(v["errors"], 0, "{report}");
+    assert_eq!(v["warnings"], 0, "{report}");
+}
