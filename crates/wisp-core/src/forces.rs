@@ -438,6 +438,46 @@ mod tests {
 mod noise_domain_tests {
     use super::*;
 
+    /// The AVX2 build (taken on this machine when the CPU has it) and the
+    /// baseline build give the same bits: caches do not depend on the CPU.
+    #[test]
+    fn avx2_and_baseline_turbulence_agree_bit_for_bit() {
+        let field = ForceField::new(&[
+            Force::Turbulence {
+                amplitude: 3.0,
+                frequency: 1.7,
+                evolution: 0.6,
+                seed: 11,
+            },
+            Force::Turbulence {
+                amplitude: 0.5,
+                frequency: 9.0,
+                evolution: 0.0,
+                seed: 2,
+            },
+        ]);
+        let n = 61;
+        let p: [Vec<f32>; 3] = [0.37f32, -1.3, 0.71].map(|s| {
+            (0..n)
+                .map(|j| (j as f32 * s).sin() * 40.0 + if j == 7 { 3e9 } else { 0.0 })
+                .collect()
+        });
+        let p = [p[0].as_slice(), p[1].as_slice(), p[2].as_slice()];
+        for t in [0.0, 0.4, 2.9] {
+            let mut fast = [vec![0.5f32; n], vec![-1.0; n], vec![0.0; n]];
+            let mut base = fast.clone();
+            let [a, b, c] = &mut fast;
+            field.add_turbulence_lanes(p, [a, b, c], t);
+            let [a, b, c] = &mut base;
+            field.add_turbulence_portable(p, [a, b, c], t);
+            for k in 0..3 {
+                for j in 0..n {
+                    assert_eq!(fast[k][j].to_bits(), base[k][j].to_bits(), "{t} {k} {j}");
+                }
+            }
+        }
+    }
+
     /// Turbulence stays finite however far out a particle is (the
     /// numerical-safety property test found NaN at 4.4e8 m with frequency 4.8).
     #[test]
