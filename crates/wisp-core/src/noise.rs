@@ -164,6 +164,12 @@ const G3: f32 = 1.0 / 6.0;
 /// (about 1.72), so scenes' amplitudes keep their strength.
 const CURL_SCALE: f32 = 30.9;
 
+/// Simplex cells are smaller than cube cells: points are scaled by this
+/// before the lattice so features keep the earlier cube noise's size at
+/// the same frequency (the curl's correlation falls to ½ about 0.38
+/// lattice units away, as it did).
+const FEATURE_SCALE: f32 = 0.585;
+
 /// The simplex around each lane's point, shared by every field evaluated
 /// there: its 4 corners' hash terms, the offsets from them, and their
 /// radial weights.
@@ -292,7 +298,7 @@ pub fn animated_curl_lanes<const W: usize>(p: [[f32; W]; 3], tau: f32, seed: u32
     let layer = tau.floor();
     let h = tau - layer;
     let base = seed.wrapping_add((layer as i64 as u32).wrapping_mul(0x9e37_79b1));
-    let cell = Simplex::new(p.map(F));
+    let cell = Simplex::new(p.map(|x| F(x) * FEATURE_SCALE));
     let c0 = cell.curl(base);
     if h == 0.0 {
         return [c0[0].0, c0[1].0, c0[2].0];
@@ -348,6 +354,10 @@ mod tests {
     /// Gustavson: the simplex's corners by comparisons, per corner its
     /// kernel weight times its gradient's dot with the offset.
     fn potential(p: Vec3, seed: u32) -> Vec3 {
+        // The lanes scale the point, then scale the curl taken in scaled
+        // coordinates: in the point's own, the potential is this over
+        // FEATURE_SCALE.
+        let p = p * FEATURE_SCALE;
         let skew = (p.x + p.y + p.z) / 3.0;
         let c = (p + Vec3::splat(skew)).floor();
         let d0 = p - (c - Vec3::splat((c.x + c.y + c.z) / 6.0));
@@ -385,7 +395,7 @@ mod tests {
                 out[k] += t.powi(4) * g.dot(d);
             }
         }
-        out * CURL_SCALE
+        out * (CURL_SCALE / FEATURE_SCALE)
     }
 
     #[test]
@@ -427,6 +437,23 @@ mod tests {
         }
         let rms = (sum / n as f64).sqrt();
         assert!((1.65..1.8).contains(&rms), "rms {rms}");
+    }
+
+    /// Scenes' frequencies were tuned for this feature size: the curl's
+    /// correlation 0.3 lattice units away is about 0.66, as it was for the
+    /// earlier cube noise.
+    #[test]
+    fn curl_feature_size_is_calibrated() {
+        let (mut num, mut den) = (0.0f64, 0.0f64);
+        for j in 0..20_000 {
+            let t = j as f32;
+            let p = Vec3::new(0.7548 * t % 97.0, 0.5698 * t % 89.0, 0.3314 * t % 83.0);
+            let a = curl(p, 11);
+            num += a.dot(curl(p + Vec3::new(0.3, 0.0, 0.0), 11)) as f64;
+            den += a.length_squared() as f64;
+        }
+        let corr = num / den;
+        assert!((0.6..0.72).contains(&corr), "correlation {corr}");
     }
 
     #[test]
