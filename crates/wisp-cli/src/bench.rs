@@ -719,7 +719,7 @@ struct Report {
 impl Report {
     fn new(json: bool) -> Self {
         if !json {
-            println!(
+            out!(
                 "{:<24} {:>10} {:>6} {:>16} {:>9} {:>9} {:>7}  detail",
                 "scenario",
                 "particles",
@@ -736,7 +736,7 @@ impl Report {
     fn row(&mut self, r: &BenchResult) -> Result<(), CliError> {
         if self.json {
             let line = serde_json::to_string(r).map_err(|e| CliError::internal(e.to_string()))?;
-            println!("{line}");
+            out!("{line}");
             return Ok(());
         }
         let detail: Vec<String> = r
@@ -747,7 +747,7 @@ impl Report {
                 _ => format!("{k}={v}"),
             })
             .collect();
-        println!(
+        out!(
             "{:<24} {:>10} {:>6} {:>16.3e} {:>9.3} {:>9.1} {:>7}  {}",
             r.name,
             r.particles,

@@ -39,7 +39,7 @@ pub fn validate(scene: &Path) -> Result<(), CliError> {
     let n = spec.particles.len();
     let frames = spec.timing.frames;
     new_simulation(&loaded, spec)?;
-    println!("{}: ok ({n} particles, {frames} frames)", scene.display());
+    out!("{}: ok ({n} particles, {frames} frames)", scene.display());
     Ok(())
 }
 
@@ -47,7 +47,7 @@ pub fn validate(scene: &Path) -> Result<(), CliError> {
 pub fn schema() -> Result<(), CliError> {
     let text = serde_json::to_string_pretty(&wisp_scene::json_schema())
         .map_err(|e| CliError::internal(format!("serialising the schema: {e}")))?;
-    println!("{text}");
+    out!("{text}");
     Ok(())
 }
 
@@ -88,7 +88,7 @@ impl Progress {
             let step = (frames / 10).max(1);
             if frame == frames || frame >= self.last_logged + step {
                 self.last_logged = frame;
-                eprintln!(
+                say!(
                     "wisp: frame {frame}/{frames} ({} particles, {:.1} s)",
                     self.particles,
                     self.started.elapsed().as_secs_f64()
@@ -203,7 +203,7 @@ pub fn run(scene: &Path, opts: RunOptions) -> Result<(), CliError> {
         match crate::cache::resume(&loaded, &output, &cache_formats, &groups, timing)? {
             wisp_export::Resumed::Fresh(w) => {
                 if !quiet {
-                    eprintln!(
+                    say!(
                         "wisp: no interrupted run of {} to resume; starting",
                         output.dir.display()
                     );
@@ -222,7 +222,7 @@ pub fn run(scene: &Path, opts: RunOptions) -> Result<(), CliError> {
                     ))
                 })?;
                 if !quiet {
-                    eprintln!(
+                    say!(
                         "wisp: resuming {} after frame {frame}",
                         output.dir.display()
                     );
@@ -322,7 +322,7 @@ pub fn run(scene: &Path, opts: RunOptions) -> Result<(), CliError> {
         )
     })?;
     if !quiet {
-        eprintln!(
+        say!(
             "wisp: wrote {} ({frames} frames, {particles} particles, {}) in {:.2} s",
             output.dir.display(),
             format_names.join(", "),
@@ -393,7 +393,7 @@ pub fn inspect(dir: &Path, frame: Option<u32>, json: bool) -> Result<(), CliErro
             "groups": manifest.groups, "attributes": manifest.attributes,
             "formats": manifest.formats, "bounds": manifest.bounds, "frame": frame_report,
         });
-        println!(
+        out!(
             "{}",
             serde_json::to_string_pretty(&v).map_err(|e| CliError::internal(e.to_string()))?
         );
@@ -406,10 +406,10 @@ pub fn inspect(dir: &Path, frame: Option<u32>, json: bool) -> Result<(), CliErro
         ),
         None => "empty".to_string(),
     };
-    println!("cache       {}", dir.display());
-    println!("scene       {} ({})", manifest.scene, manifest.scene_hash);
-    println!("written by  wisp {}", manifest.wisp_version);
-    println!(
+    out!("cache       {}", dir.display());
+    out!("scene       {} ({})", manifest.scene, manifest.scene_hash);
+    out!("written by  wisp {}", manifest.wisp_version);
+    out!(
         "frames      {}..{} at {} fps ({:.2} s), {} substeps",
         manifest.frame_start,
         manifest.frame_end,
@@ -417,7 +417,7 @@ pub fn inspect(dir: &Path, frame: Option<u32>, json: bool) -> Result<(), CliErro
         (manifest.frame_end - manifest.frame_start) as f32 / manifest.fps,
         manifest.substeps
     );
-    println!(
+    out!(
         "particles   {}{}",
         manifest.particle_count,
         if manifest.fixed_count {
@@ -427,7 +427,7 @@ pub fn inspect(dir: &Path, frame: Option<u32>, json: bool) -> Result<(), CliErro
         }
     );
     for g in &manifest.groups {
-        println!(
+        out!(
             "  group     {} (ids {}..{})",
             g.name,
             g.first,
@@ -442,13 +442,13 @@ pub fn inspect(dir: &Path, frame: Option<u32>, json: bool) -> Result<(), CliErro
             None => format!("{} {}", a.name, a.ty),
         })
         .collect();
-    println!("attributes  {}", attrs.join(", "));
+    out!("attributes  {}", attrs.join(", "));
     for (name, f) in &manifest.formats {
-        println!("format      {name}: {}", f.pattern);
+        out!("format      {name}: {}", f.pattern);
     }
-    println!("bounds      {}", fmt_bounds(&manifest.bounds));
+    out!("bounds      {}", fmt_bounds(&manifest.bounds));
     for r in frame_report {
-        println!(
+        out!(
             "frame {}    {}: {} particles, bounds {}, attributes {}",
             frame.unwrap_or(0),
             r["file"].as_str().unwrap_or(""),

@@ -635,7 +635,7 @@ fn submit_work(plan: &Plan, work: &Work, dry_run: bool) -> Result<Submission, Cl
         let id = match &sbatch {
             None => {
                 let var = stage.to_uppercase();
-                println!("{var}=$({})", call.command_line());
+                out!("{var}=$({})", call.command_line());
                 format!("${var}")
             }
             Some(sbatch) => match call.run(sbatch) {
@@ -674,7 +674,7 @@ fn cancel(jobs: &[String]) {
 fn print_submission(plan: &Plan, sub: &Submission) {
     let logs = plan.workdir.join("logs");
     if let Some(s) = &sub.shards {
-        println!(
+        out!(
             "shards  job {}  ({} tasks: {})  logs {}/shard-I-job{}.log",
             s.job,
             s.tasks.len(),
@@ -689,7 +689,7 @@ fn print_submission(plan: &Plan, sub: &Submission) {
         } else {
             "the shards are done"
         };
-        println!(
+        out!(
             "merge   job {}  ({after})  -> {}",
             m.job,
             plan.cache_dir().display()
@@ -701,14 +701,14 @@ fn print_submission(plan: &Plan, sub: &Submission) {
         } else {
             "the merge is done"
         };
-        println!(
+        out!(
             "render  job {}  ({} tasks, {after})  -> {}",
             r.job,
             r.tasks.len(),
             plan.render_dir().display()
         );
     }
-    println!("status  wisp farm status {}", sh_path(&plan.workdir));
+    out!("status  wisp farm status {}", sh_path(&plan.workdir));
 }
 
 /// `wisp farm SCENE --shards N ...`.
@@ -811,7 +811,7 @@ fn submit(a: &SubmitArgs) -> Result<(), CliError> {
         let path = plan.script(stage);
         std::fs::write(&path, &text).map_err(|e| user_io(&path, e))?;
         if a.dry_run {
-            println!("# ---- {}\n{text}", path.display());
+            out!("# ---- {}\n{text}", path.display());
         }
     }
     let work = Work {
@@ -824,14 +824,14 @@ fn submit(a: &SubmitArgs) -> Result<(), CliError> {
             .unwrap_or_default(),
     };
     if sbatch.is_none() {
-        println!("# ---- submit: each job id feeds the next job's --dependency");
+        out!("# ---- submit: each job id feeds the next job's --dependency");
         submit_work(&plan, &work, true)?;
         return Ok(());
     }
     let sub = submit_work(&plan, &work, false)?;
     plan.submissions.push(sub.clone());
     write_plan(&plan)?;
-    println!(
+    out!(
         "wisp farm: submitted {} ({shards} shards) from {}",
         plan.scene.display(),
         plan.workdir.display()
@@ -1013,7 +1013,7 @@ fn report(workdir: &Path, need_queue: bool) -> Result<(Plan, Report), CliError> 
     let live = match live_jobs(&plan) {
         Ok(live) => live,
         Err(e) if !need_queue => {
-            eprintln!(
+            say!(
                 "wisp: {e}; without the queue, tasks with no recorded exit code show as lost though they may still be queued"
             );
             Vec::new()
@@ -1159,7 +1159,7 @@ fn print_task(label: &str, r: &TaskReport) {
     if let Some(j) = &r.job {
         let _ = write!(line, "  job {j}");
     }
-    println!("{line}");
+    out!("{line}");
     // Logs of tasks that never started do not exist: show only useful ones.
     let started = match &r.state {
         TaskState::Failed { .. } | TaskState::Lost => true,
@@ -1168,11 +1168,11 @@ fn print_task(label: &str, r: &TaskReport) {
     };
     if started {
         if let Some(log) = &r.log {
-            println!("             log {}", log.display());
+            out!("             log {}", log.display());
         }
     }
     if let Some(l) = &r.last_log_line {
-        println!("             {l}");
+        out!("             {l}");
     }
 }
 
@@ -1182,31 +1182,31 @@ fn status(workdir: &Path, json: bool) -> Result<(), CliError> {
     if json {
         let text = serde_json::to_string_pretty(&r)
             .map_err(|e| CliError::internal(format!("serialising the status: {e}")))?;
-        println!("{text}");
+        out!("{text}");
         return Ok(());
     }
-    println!("farm    {}", r.workdir.display());
-    println!("scene   {} ({} shards)", r.scene.display(), plan.shards);
-    println!("shards  {}", summary(&r.shards));
+    out!("farm    {}", r.workdir.display());
+    out!("scene   {} ({} shards)", r.scene.display(), plan.shards);
+    out!("shards  {}", summary(&r.shards));
     for s in r.shards.iter().filter(|s| !s.state.finished_ok()) {
         print_task(&format!("shard {}", s.task), s);
     }
     print_task("merge", &r.merge);
     if r.merge.state.finished_ok() {
-        println!("             cache {}", plan.cache_dir().display());
+        out!("             cache {}", plan.cache_dir().display());
     }
     if !r.render.is_empty() {
-        println!("render  {}", summary(&r.render));
+        out!("render  {}", summary(&r.render));
         for t in r.render.iter().filter(|t| !t.state.finished_ok()) {
             print_task(&format!("render {}", t.task), t);
         }
         if r.render.iter().all(|t| t.state.finished_ok()) {
-            println!("             frames in {}", plan.render_dir().display());
+            out!("             frames in {}", plan.render_dir().display());
         }
     }
-    println!("state   {}", r.state);
+    out!("state   {}", r.state);
     if let Some(cmd) = &r.retry {
-        println!("retry   {cmd}");
+        out!("retry   {cmd}");
     }
     Ok(())
 }
@@ -1243,7 +1243,7 @@ fn retry(workdir: &Path, dry_run: bool) -> Result<(), CliError> {
         .map(|t| t.task)
         .collect();
     if !merge && render.is_empty() {
-        println!(
+        out!(
             "wisp farm: {} is complete; nothing to retry",
             plan.workdir.display()
         );
@@ -1282,7 +1282,7 @@ fn retry(workdir: &Path, dry_run: bool) -> Result<(), CliError> {
     let sub = submit_work(&plan, &work, false)?;
     plan.submissions.push(sub.clone());
     write_plan(&plan)?;
-    println!("wisp farm: resubmitted from {}", plan.workdir.display());
+    out!("wisp farm: resubmitted from {}", plan.workdir.display());
     print_submission(&plan, &sub);
     Ok(())
 }

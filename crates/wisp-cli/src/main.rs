@@ -4,6 +4,24 @@
 //! errors to exit codes: 0 success, 2 user error (bad scene, missing file,
 //! bad arguments), 1 internal error.
 
+/// `eprintln!` that survives a closed stderr (`wisp run … 2>&1 | head -1`):
+/// messages are best effort, and a broken pipe must not turn a finished run
+/// into a panic.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
+/// `println!` that survives a closed stdout (`wisp farm status | head -1`).
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
 mod bench;
 mod cache;
 mod commands;
@@ -360,7 +378,7 @@ fn main() -> ExitCode {
     match dispatch(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("wisp: {e}");
+            say!("wisp: {e}");
             ExitCode::from(e.exit_code())
         }
     }

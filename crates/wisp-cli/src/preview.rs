@@ -835,7 +835,7 @@ pub fn preview(args: &PreviewArgs) -> Result<(), CliError> {
             Output::Sheet(l) => format!("{} frames on a {}x{} sheet", frames.len(), l.cols, l.rows),
             Output::Gif => format!("{} frames at {} fps", frames.len(), source.fps()),
         };
-        eprintln!(
+        say!(
             "wisp: wrote {} ({what}, {w}x{h} each, {} view) in {:.2} s",
             out.display(),
             args.view,

@@ -137,7 +137,7 @@ pub fn render(dir: &Path, opts: &RenderOptions) -> Result<(), CliError> {
         Engine::Povray => povray(dir, &manifest, first, last, &out, opts),
         Engine::Blender => blender(dir, first, last, &out, opts),
     }?;
-    eprintln!("wisp: rendered frames {first}..{last} to {}", out.display());
+    say!("wisp: rendered frames {first}..{last} to {}", out.display());
     Ok(())
 }
 

@@ -253,7 +253,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, quiet: bool) -> Result<(), CliError> 
     writer.set_keyframe_stats(stats);
     writer.commit().map_err(|e| CliError::user(e.to_string()))?;
     if !quiet {
-        eprintln!(
+        say!(
             "wisp: merged {count} shards into {} ({} frames, {} particles, {}) in {:.2} s",
             out.display(),
             frame_end - frame_start + 1,

@@ -84,7 +84,7 @@ fn save(out: &Path, target: &Target) -> Result<(), CliError> {
         .shape()
         .map_err(|e| CliError::internal(format!("the target does not rebuild: {e}")))?;
     write_atomically(out, &target.to_glb())?;
-    println!("{}", summary(out, target, shape.as_ref()));
+    out!("{}", summary(out, target, shape.as_ref()));
     Ok(())
 }
 

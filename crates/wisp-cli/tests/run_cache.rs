@@ -313,3 +313,40 @@ fn big_frames_written_directly_are_the_same_bytes() {
     assert_eq!(v["errors"], 0, "{report}");
     assert_eq!(v["warnings"], 0, "{report}");
 }
+
+/// A closed stderr or stdout (`wisp run … 2>&1 | head -1`) loses the
+/// messages, not the run: exit 0 and a whole cache; a bad scene still exits 2.
+#[test]
+fn closed_output_pipes_do_not_fail_the_run() {
+    use std::process::Stdio;
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("s");
+    let scene = root().join("samples/letter_s.json");
+    let run = |args: &[&str]| {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_wisp"))
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start wisp");
+        // Close the read ends before wisp writes anything.
+        drop(child.stdout.take());
+        drop(child.stderr.take());
+        child.wait().expect("wait for wisp")
+    };
+    let status = run(&[
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(status.code(), Some(0));
+    assert!(out.join("manifest.json").exists());
+    let status = run(&[
+        "validate",
+        tmp.path().join("missing.json").to_str().unwrap(),
+    ]);
+    assert_eq!(status.code(), Some(2));
+    let status = run(&["--help"]);
+    assert_eq!(status.code(), Some(0));
+}
