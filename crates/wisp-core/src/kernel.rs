@@ -3,7 +3,7 @@
 //! solver's private key and control tables.
 
 use super::{Choice, Control, Key, PathContext, Simulation, DORMANT, NONE};
-use crate::colliders::Collider;
+use crate::colliders::{Collider, ColliderShape};
 use crate::forces::ForceField;
 use crate::keyframe::{soft_landing_acceleration, Hold};
 use crate::particles::Particles;
@@ -202,16 +202,39 @@ fn collide(colliders: &[Collider], l: &mut Lanes, n: usize, measure: bool) {
     if colliders.is_empty() {
         return;
     }
-    for j in 0..n {
-        let (mut p, mut v) = (get(&l.p, j), get(&l.v, j));
-        let mut touched = false;
-        for c in colliders {
-            touched |= c.resolve(&mut p, &mut v);
+    // Collider by collider over the lanes: each particle still meets them
+    // in order. A plane first finds, for all lanes at once, which particles
+    // are below it, with the distance `resolve` computes (the same
+    // operations, so the same decisions); only those go through `resolve`,
+    // which leaves every other particle as it is.
+    let mut touched = [0u32; LANES];
+    let mut below = [false; LANES];
+    for c in colliders {
+        let candidates: &[bool] = match c.shape {
+            ColliderShape::Plane { point, normal } => {
+                let m = normal.normalize_or(Vec3::Y);
+                let [px, py, pz] = &l.p;
+                for j in 0..n {
+                    let d =
+                        (px[j] - point.x) * m.x + (py[j] - point.y) * m.y + (pz[j] - point.z) * m.z;
+                    below[j] = d < 0.0;
+                }
+                &below[..n]
+            }
+            _ => &[true; LANES][..n],
+        };
+        for (j, _) in candidates.iter().enumerate().filter(|(_, &c)| c) {
+            let (mut p, mut v) = (get(&l.p, j), get(&l.v, j));
+            if c.resolve(&mut p, &mut v) {
+                set(&mut l.p, j, p);
+                set(&mut l.v, j, v);
+                touched[j] = 1;
+            }
         }
-        set(&mut l.p, j, p);
-        set(&mut l.v, j, v);
-        if measure {
-            l.touched[j] |= touched as u32;
+    }
+    if measure {
+        for j in 0..n {
+            l.touched[j] |= touched[j];
         }
     }
 }
