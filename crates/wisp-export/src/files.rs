@@ -5,7 +5,9 @@
 //! time it takes from the simulation on a small machine. So on Linux, files
 //! of at least [`DIRECT_MIN`] bytes are written with `O_DIRECT` from an
 //! aligned staging buffer, the unaligned tail after clearing the flag; file
-//! systems that refuse `O_DIRECT` (or a write of it) get ordinary writes.
+//! systems that refuse `O_DIRECT` (or a write of it) get ordinary writes,
+//! and so do all but local block file systems (ext4, XFS, btrfs, f2fs):
+//! on NFS and the like a direct write can be a synchronous round trip.
 //! `WISP_DIRECT_IO=0` turns it off.
 
 use std::io::Write;
@@ -30,7 +32,7 @@ pub(crate) fn write_file_parts(
 ) -> Result<FileInfo, ExportError> {
     let path = dir.join(name);
     let bytes: usize = parts.iter().map(|p| p.len()).sum();
-    let written = if bytes >= DIRECT_MIN && direct_io_enabled() {
+    let written = if bytes >= DIRECT_MIN && direct_io_enabled() && direct::suits(dir) {
         direct::write(&path, parts)
     } else {
         write_buffered(&path, parts)
@@ -80,6 +82,18 @@ mod direct {
         /// Reused across files: a fresh 4 MiB buffer per frame would be
         /// page faults on every write.
         static STAGING: RefCell<Vec<Block>> = const { RefCell::new(Vec::new()) };
+    }
+
+    /// Local block file systems, where `O_DIRECT` goes straight to the
+    /// device. Network and FUSE file systems (NFS, SMB, Lustre, Ceph, …)
+    /// can make every direct write a synchronous round trip, and tmpfs has
+    /// no device: they keep ordinary writes.
+    pub(super) fn suits(dir: &Path) -> bool {
+        const EXT: u32 = 0xEF53;
+        const XFS: u32 = 0x5846_5342;
+        const BTRFS: u32 = 0x9123_683E;
+        const F2FS: u32 = 0xF2F5_2010;
+        rustix::fs::statfs(dir).is_ok_and(|s| matches!(s.f_type as u32, EXT | XFS | BTRFS | F2FS))
     }
 
     pub(super) fn write(path: &Path, parts: &[&[u8]]) -> std::io::Result<()> {
@@ -172,6 +186,10 @@ mod direct {
 
 #[cfg(not(target_os = "linux"))]
 mod direct {
+    pub(super) fn suits(_: &std::path::Path) -> bool {
+        false
+    }
+
     pub(super) fn write(path: &std::path::Path, parts: &[&[u8]]) -> std::io::Result<()> {
         super::write_buffered(path, parts)
     }
@@ -180,6 +198,23 @@ mod direct {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Memory file systems keep ordinary writes (and get whole files).
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn tmpfs_is_written_through_the_page_cache() {
+        let shm = Path::new("/dev/shm");
+        let is_tmpfs = rustix::fs::statfs(shm).is_ok_and(|s| s.f_type as u32 == 0x0102_1994);
+        if !is_tmpfs {
+            eprintln!("no tmpfs at /dev/shm: nothing to check");
+            return;
+        }
+        assert!(!direct::suits(shm));
+        let dir = tempfile::tempdir_in(shm).expect("tempdir");
+        let bytes: Vec<u8> = (0..DIRECT_MIN + 5).map(|i| (i % 251) as u8).collect();
+        write_file(dir.path(), "f.bin", &bytes).expect("write");
+        assert!(std::fs::read(dir.path().join("f.bin")).expect("read") == bytes);
+    }
 
     /// Every split of the bytes into parts, around the staging size and
     /// the alignment, gives the same file.
