@@ -71,7 +71,8 @@ impl<const W: usize> F<W> {
 
 /// `[f(0), …, f(W-1)]` as a plain loop: `array::map` and `from_fn` go
 /// through closures the compiler does not always inline, and then the
-/// lanes are not vectorised.
+/// lanes are not vectorised (whether it does changes with unrelated code,
+/// so this module uses neither).
 #[inline(always)]
 fn lanes<T: Copy + Default, const W: usize>(f: impl Fn(usize) -> T) -> [T; W] {
     let mut out = [T::default(); W];
@@ -197,7 +198,11 @@ impl<const W: usize> Simplex<W> {
             origin[axis] = F(lanes(|j| floor_both(q.0[j]).1));
         }
         let unskew = (origin[0] + origin[1] + origin[2]) * G3;
-        let d0 = [0, 1, 2].map(|a| p[a] - origin[a] + unskew);
+        let d0 = [
+            p[0] - origin[0] + unskew,
+            p[1] - origin[1] + unskew,
+            p[2] - origin[2] + unskew,
+        ];
         // Rank the offsets: an axis's rank is how many of the others it is
         // at least as large as (ties to the earlier axis); the simplex's
         // second corner steps along the largest, the third along the two
@@ -262,7 +267,11 @@ impl<const W: usize> Simplex<W> {
             let (t4, t3x8) = (self.t4[corner], self.t3x8[corner]);
             for (k, dk) in d.iter_mut().enumerate() {
                 let shift = 4 * k as u32;
-                let g = [0, 1, 2].map(|axis| h.gradient(shift, axis));
+                let g = [
+                    h.gradient(shift, 0),
+                    h.gradient(shift, 1),
+                    h.gradient(shift, 2),
+                ];
                 let m = t3x8 * (g[0] * ox + g[1] * oy + g[2] * oz);
                 for axis in 0..3 {
                     if axis != k {
@@ -298,7 +307,8 @@ pub fn animated_curl_lanes<const W: usize>(p: [[f32; W]; 3], tau: f32, seed: u32
     let layer = tau.floor();
     let h = tau - layer;
     let base = seed.wrapping_add((layer as i64 as u32).wrapping_mul(0x9e37_79b1));
-    let cell = Simplex::new(p.map(|x| F(x) * FEATURE_SCALE));
+    let scaled = |x: [f32; W]| F(x) * FEATURE_SCALE;
+    let cell = Simplex::new([scaled(p[0]), scaled(p[1]), scaled(p[2])]);
     let c0 = cell.curl(base);
     if h == 0.0 {
         return [c0[0].0, c0[1].0, c0[2].0];
