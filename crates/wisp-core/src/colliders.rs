@@ -62,14 +62,28 @@ pub struct Collider {
     pub friction: f32,
 }
 
+/// A plane collider's unit normal (a zero normal is taken as +Y).
+#[inline(always)]
+pub(crate) fn plane_normal(normal: Vec3) -> Vec3 {
+    normal.normalize_or(Vec3::Y)
+}
+
+/// Signed distance of `p` from the plane through `point` with unit normal
+/// `n`: what [`ColliderShape::distance_and_normal`] gives a plane, and what
+/// the step kernel tests whole blocks with before resolving contacts.
+#[inline(always)]
+pub(crate) fn plane_distance(p: Vec3, point: Vec3, n: Vec3) -> f32 {
+    (p - point).dot(n)
+}
+
 impl ColliderShape {
     /// Signed distance (negative inside) and outward normal at `p`.
     #[inline]
     pub fn distance_and_normal(&self, p: Vec3) -> (f32, Vec3) {
         match self {
             Self::Plane { point, normal } => {
-                let n = normal.normalize_or(Vec3::Y);
-                ((p - *point).dot(n), n)
+                let n = plane_normal(*normal);
+                (plane_distance(p, *point, n), n)
             }
             Self::Sphere { center, radius } => {
                 let r = p - *center;

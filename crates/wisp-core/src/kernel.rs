@@ -3,7 +3,7 @@
 //! solver's private key and control tables.
 
 use super::{Choice, Control, Key, PathContext, Simulation, DORMANT, NONE};
-use crate::colliders::{Collider, ColliderShape};
+use crate::colliders::{plane_distance, plane_normal, Collider, ColliderShape};
 use crate::forces::ForceField;
 use crate::keyframe::{soft_landing_acceleration, Hold};
 use crate::particles::Particles;
@@ -205,19 +205,16 @@ fn collide(colliders: &[Collider], l: &mut Lanes, n: usize, measure: bool) {
     // Collider by collider over the lanes: each particle still meets them
     // in order. A plane first finds, for all lanes at once, which particles
     // are below it, with the distance `resolve` computes (the same
-    // operations, so the same decisions); only those go through `resolve`,
+    // function, so the same decisions); only those go through `resolve`,
     // which leaves every other particle as it is.
     let mut touched = [0u32; LANES];
     let mut below = [false; LANES];
     for c in colliders {
         let candidates: &[bool] = match c.shape {
             ColliderShape::Plane { point, normal } => {
-                let m = normal.normalize_or(Vec3::Y);
-                let [px, py, pz] = &l.p;
-                for j in 0..n {
-                    let d =
-                        (px[j] - point.x) * m.x + (py[j] - point.y) * m.y + (pz[j] - point.z) * m.z;
-                    below[j] = d < 0.0;
+                let m = plane_normal(normal);
+                for (j, b) in below[..n].iter_mut().enumerate() {
+                    *b = plane_distance(get(&l.p, j), point, m) < 0.0;
                 }
                 &below[..n]
             }
