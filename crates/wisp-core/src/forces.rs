@@ -194,8 +194,8 @@ impl ForceField {
     }
 
     /// True when turbulence, vortices or attractors act: the terms that
-    /// depend on position and that [`ForceField::acceleration_lanes`] adds
-    /// one particle at a time.
+    /// depend on position (turbulence is added lane-wise, vortices and
+    /// attractors one particle at a time).
     #[inline]
     pub fn has_fields(&self) -> bool {
         !(self.turbulence.is_empty() && self.vortices.is_empty() && self.attractors.is_empty())

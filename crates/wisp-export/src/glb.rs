@@ -194,20 +194,21 @@ pub(crate) fn position_bounds(frame: &Frame<'_>) -> Result<Option<(Vec3, Vec3)>,
     let mut lo = [f32::INFINITY; LANES];
     let mut hi = [f32::NEG_INFINITY; LANES];
     let mut finite = [true; LANES];
-    let chunks = flat.chunks_exact(LANES);
-    let rest = chunks.remainder();
-    for chunk in chunks {
-        for l in 0..LANES {
-            let x = chunk[l];
-            lo[l] = if x < lo[l] { x } else { lo[l] };
-            hi[l] = if x > hi[l] { x } else { hi[l] };
-            finite[l] &= x.abs() <= f32::MAX;
-        }
-    }
-    for (l, &x) in rest.iter().enumerate() {
+    let mut take = |l: usize, x: f32| {
         lo[l] = if x < lo[l] { x } else { lo[l] };
         hi[l] = if x > hi[l] { x } else { hi[l] };
         finite[l] &= x.abs() <= f32::MAX;
+    };
+    // Whole chunks in a loop of known length (it vectorises), then the rest.
+    let chunks = flat.chunks_exact(LANES);
+    let rest = chunks.remainder();
+    for chunk in chunks {
+        for (l, &x) in chunk.iter().enumerate().take(LANES) {
+            take(l, x);
+        }
+    }
+    for (l, &x) in rest.iter().enumerate() {
+        take(l, x);
     }
     let finite = finite.iter().all(|&f| f);
     let (mut lo3, mut hi3) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
