@@ -91,9 +91,11 @@ pub fn position_keyframe_spec(n: usize, seed: u64) -> SimSpec {
                 points: targets,
                 assignment: Assignment::Random,
             },
-            start: 0.5,
-            end: 2.0,
-            hold: 0.0,
+            window: Window {
+                start: 0.5,
+                end: 2.0,
+                hold: 0.0,
+            },
             hold_mode: Hold::Pin,
             scaling: Scaling::Linear,
             randomness: 0.5,
@@ -152,9 +154,10 @@ pub fn density_spec(n: usize, seed: u64) -> SimSpec {
             schedule: RefineSchedule::Linear,
             leaf: 1,
         },
-        start: kf.start,
-        end: kf.end,
-        hold: 0.0,
+        window: Window {
+            hold: 0.0,
+            ..kf.window
+        },
         hold_mode: Hold::Pin,
         scaling: kf.scaling,
         randomness: kf.randomness,

@@ -37,6 +37,7 @@
 use crate::keyframe::{Hold, Scaling};
 use crate::plausibility::Plausibility;
 use crate::region::RegionRef;
+use crate::time::Window;
 use glam::Vec3;
 
 /// How the number of kd-tree leaves grows over a density keyframe.
@@ -125,12 +126,9 @@ pub struct DensityKeyframe {
     pub targets: Vec<DensityTarget>,
     /// Path mode.
     pub refine: Refine,
-    /// `t0`, seconds.
-    pub start: f32,
-    /// `tn`, seconds; at least one step after `start`.
-    pub end: f32,
-    /// Seconds to stay where each member landed after `end`.
-    pub hold: f32,
+    /// From `t0` to `tn` (at least one step later), then `hold` seconds
+    /// where each member landed.
+    pub window: Window,
     /// Behaviour during the hold.
     pub hold_mode: Hold,
     /// The scaling function `s_i`.

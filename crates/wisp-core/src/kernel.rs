@@ -758,6 +758,7 @@ mod tests {
     use crate::colliders::ColliderShape;
     use crate::forces::Force;
     use crate::keyframe::{Assignment, PositionKeyframe, Scaling, Targets};
+    use crate::time::Window;
     use glam::Vec4;
 
     /// 700 particles: a keyframe over 0..400 (whole blocks), a soft-landing
@@ -784,9 +785,11 @@ mod tests {
                 assignment: Assignment::InOrder,
             },
             members,
-            start: 0.0,
-            end: 0.5,
-            hold: 1.0,
+            window: Window {
+                start: 0.0,
+                end: 0.5,
+                hold: 1.0,
+            },
             hold_mode: hold,
             scaling: Scaling::Smooth,
             randomness: 0.7,

@@ -2,6 +2,7 @@
 
 use crate::plausibility::Plausibility;
 use crate::region::Morph;
+use crate::time::Window;
 use glam::{Vec3, Vec4};
 
 /// The scaling function `s_i` that fades the physical forces out over a
@@ -98,12 +99,9 @@ pub struct PositionKeyframe {
     pub members: Vec<u32>,
     /// Destinations.
     pub targets: Targets,
-    /// `t0`, seconds.
-    pub start: f32,
-    /// `tn`, seconds; must be at least one step after `start`.
-    pub end: f32,
-    /// Seconds to stay on target after `end` (0 = release at once).
-    pub hold: f32,
+    /// From `t0` to `tn` (at least one step later), then `hold` seconds on
+    /// target (0 = release at once).
+    pub window: Window,
     /// Behaviour during the hold.
     pub hold_mode: Hold,
     /// The scaling function `s_i`.
@@ -130,9 +128,7 @@ impl Default for PositionKeyframe {
             label: String::new(),
             members: Vec::new(),
             targets: Targets::Initial,
-            start: 0.0,
-            end: 0.0,
-            hold: 0.0,
+            window: Window::default(),
             hold_mode: Hold::Pin,
             scaling: Scaling::Linear,
             randomness: 0.0,

@@ -35,6 +35,7 @@ pub mod region;
 pub mod rng;
 pub mod sink;
 pub mod solver;
+pub mod time;
 
 pub use colliders::{Collider, ColliderShape};
 pub use density::{DensityKeyframe, DensityStats, DensityTarget, Refine, RefineSchedule};
@@ -46,6 +47,7 @@ pub use particles::Particles;
 pub use plausibility::{KeyframeStats, KeyframeSums, PathStats, Plausibility, PlausibilityStats};
 pub use region::{Aabb, Ball, Morph, MorphField, Region, RegionRef};
 pub use sink::{Frame, FrameSink, SinkError};
-pub use solver::{SimError, SimSpec, Simulation, Timing};
+pub use solver::{SimError, SimSpec, Simulation};
+pub use time::{Timing, TimingError, Window, WindowError, WindowSteps};
 
 pub use glam::{Vec3, Vec4};

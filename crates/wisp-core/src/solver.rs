@@ -22,6 +22,7 @@ use crate::plausibility::{KeyframeStats, PathAcc, PathStats, Plausibility, Plaus
 use crate::region::{Morph, RegionRef};
 use crate::rng::{self, Purpose};
 use crate::sink::{Frame, FrameSink, SinkError};
+use crate::time::{Timing, Window, WindowSteps};
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
@@ -29,36 +30,6 @@ use rayon::prelude::*;
 mod checkpoint;
 #[path = "kernel.rs"]
 mod kernel;
-
-/// Time discretisation.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Timing {
-    /// Frames per second (> 0).
-    pub fps: f32,
-    /// Integration steps per frame (≥ 1).
-    pub substeps: u32,
-    /// Number of frames written; frame 1 is t = 0.
-    pub frames: u32,
-}
-
-impl Timing {
-    /// The integration step `dt = 1 / (fps · substeps)`, seconds.
-    pub fn dt(&self) -> f32 {
-        1.0 / (self.fps * self.substeps as f32)
-    }
-
-    /// The step nearest to time `t`.
-    pub fn step_at(&self, t: f32) -> u64 {
-        (t as f64 * self.fps as f64 * self.substeps as f64)
-            .round()
-            .max(0.0) as u64
-    }
-
-    /// Total steps from the first frame to the last.
-    pub fn total_steps(&self) -> u64 {
-        self.frames.saturating_sub(1) as u64 * self.substeps as u64
-    }
-}
 
 /// Everything a simulation needs, already validated at the scene level.
 #[derive(Debug, Clone)]
@@ -284,46 +255,23 @@ pub struct Simulation {
     needed_until: Vec<u64>,
 }
 
-/// The shared fields of position and density keyframes, checked.
-struct Window {
-    start_step: u64,
-    end_step: u64,
-    hold_end_step: u64,
-}
-
+/// The window of a steering keyframe on the step grid, and its
+/// plausibility parameters, checked.
 fn check_window(
     t: Timing,
     label: &str,
-    start: f32,
-    end: f32,
-    hold: f32,
+    window: &Window,
     plausibility: Option<&Plausibility>,
-) -> Result<Window, SimError> {
+) -> Result<WindowSteps, SimError> {
     let bad = |message: String| SimError::Keyframe {
         label: label.to_string(),
         message,
     };
-    if !(start.is_finite() && end.is_finite() && hold.is_finite()) || start < 0.0 || hold < 0.0 {
-        return Err(bad(
-            "start, end and hold must be finite and not negative".into()
-        ));
-    }
-    let start_step = t.step_at(start);
-    let end_step = t.step_at(end);
-    if end_step <= start_step {
-        return Err(bad(format!(
-            "end ({end} s) must be at least one step ({:.4} s) after start ({start} s)",
-            t.dt()
-        )));
-    }
+    let w = window.steps(t).map_err(|e| bad(e.to_string()))?;
     if let Some(p) = plausibility {
         p.check().map_err(bad)?;
     }
-    Ok(Window {
-        start_step,
-        end_step,
-        hold_end_step: end_step + t.step_at(hold),
-    })
+    Ok(w)
 }
 
 /// `r_i` of each member: `1 - randomness·u`, `u` keyed by (seed, id, key).
@@ -353,17 +301,7 @@ impl Simulation {
     /// Check the spec and prepare the run.
     pub fn new(spec: SimSpec) -> Result<Self, SimError> {
         let t = spec.timing;
-        if !(t.fps.is_finite() && t.fps > 0.0) {
-            return Err(SimError::Timing(format!(
-                "fps must be positive, got {}",
-                t.fps
-            )));
-        }
-        if t.substeps == 0 || t.frames == 0 {
-            return Err(SimError::Timing(
-                "substeps and frames must be at least 1".into(),
-            ));
-        }
+        t.check().map_err(|e| SimError::Timing(e.to_string()))?;
         let dt = t.dt();
         let n = spec.particles.len();
         let mut keys = Vec::with_capacity(spec.position_keyframes.len());
@@ -381,14 +319,7 @@ impl Simulation {
                 label: kf.label.clone(),
                 message,
             };
-            let w = check_window(
-                t,
-                &kf.label,
-                kf.start,
-                kf.end,
-                kf.hold,
-                kf.plausibility.as_ref(),
-            )?;
+            let w = check_window(t, &kf.label, &kf.window, kf.plausibility.as_ref())?;
             if let Some(e) = out_of_range(&kf.label, &kf.members) {
                 return Err(e);
             }
@@ -424,7 +355,7 @@ impl Simulation {
                 index as u32,
                 kf.randomness,
             );
-            events.extend([w.start_step, w.end_step, w.hold_end_step]);
+            events.extend([w.start, w.end, w.hold_end]);
             keys.push(Key {
                 stats: KeyframeStats {
                     label: kf.label.clone(),
@@ -438,9 +369,9 @@ impl Simulation {
                 colors: None,
                 r,
                 randomness: kf.randomness,
-                start_step: w.start_step,
-                end_step: w.end_step,
-                hold_end_step: w.hold_end_step,
+                start_step: w.start,
+                end_step: w.end,
+                hold_end_step: w.hold_end,
                 hold_mode: kf.hold_mode,
                 scaling: kf.scaling,
                 arrival_velocity: kf.arrival_velocity,
@@ -458,14 +389,7 @@ impl Simulation {
                 label: kf.label.clone(),
                 message,
             };
-            let w = check_window(
-                t,
-                &kf.label,
-                kf.start,
-                kf.end,
-                kf.hold,
-                kf.plausibility.as_ref(),
-            )?;
+            let w = check_window(t, &kf.label, &kf.window, kf.plausibility.as_ref())?;
             if let Some(e) = out_of_range(&kf.label, &kf.candidates) {
                 return Err(e);
             }
@@ -485,7 +409,7 @@ impl Simulation {
             if let Refine::Tree { leaf: 0, .. } = kf.refine {
                 return Err(bad("refine.leaf must be at least 1".into()));
             }
-            events.extend([w.start_step, w.end_step, w.hold_end_step]);
+            events.extend([w.start, w.end, w.hold_end]);
             keys.push(Key {
                 stats: KeyframeStats {
                     label: kf.label.clone(),
@@ -498,9 +422,9 @@ impl Simulation {
                 colors: None,
                 r: Vec::new(),
                 randomness: kf.randomness,
-                start_step: w.start_step,
-                end_step: w.end_step,
-                hold_end_step: w.hold_end_step,
+                start_step: w.start,
+                end_step: w.end,
+                hold_end_step: w.hold_end,
                 hold_mode: kf.hold_mode,
                 scaling: kf.scaling,
                 arrival_velocity: None,
@@ -535,13 +459,9 @@ impl Simulation {
                 label: kf.label.clone(),
                 message,
             };
-            if !(kf.start.is_finite() && kf.end.is_finite()) || kf.start < 0.0 || kf.end <= kf.start
-            {
-                return Err(bad(format!(
-                    "end ({} s) must be after start ({} s)",
-                    kf.end, kf.start
-                )));
-            }
+            Window::span(kf.start, kf.end)
+                .check_span()
+                .map_err(|e| bad(e.to_string()))?;
             if let AttributeTarget::RgbaPerMember(v) = &kf.target {
                 if v.len() != kf.members.len() {
                     return Err(bad(format!(

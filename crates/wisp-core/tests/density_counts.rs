@@ -83,9 +83,11 @@ fn spec(
                 })
                 .collect(),
             refine,
-            start: start_frame as f32 / FPS,
-            end: end_frame as f32 / FPS,
-            hold: 0.0,
+            window: Window {
+                start: start_frame as f32 / FPS,
+                end: end_frame as f32 / FPS,
+                hold: 0.0,
+            },
             hold_mode: Hold::Pin,
             scaling,
             randomness,
@@ -412,7 +414,7 @@ fn a_source_too_small_for_its_targets_is_an_error_naming_the_keyframe() {
     );
     assert!(text.contains("ask for 100"), "{text}");
     // Starting later, the error comes from the run.
-    s.density_keyframes[0].start = 2.0 / FPS;
+    s.density_keyframes[0].window.start = 2.0 / FPS;
     let mut sim = Simulation::new(s).expect("membership is decided at start");
     let e = sim
         .run(&mut wisp_core::sink::NullSink, &mut |_, _| {})
@@ -453,8 +455,7 @@ fn position_keyframes_win_over_density_unless_priority_says_otherwise() {
                 colors: None,
                 assignment: Assignment::Random,
             },
-            start: 0.0,
-            end: 30.0 / FPS,
+            window: Window::span(0.0, 30.0 / FPS),
             priority: 3,
             ..PositionKeyframe::default()
         });

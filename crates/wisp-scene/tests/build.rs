@@ -236,7 +236,10 @@ fn position_keyframes_map_every_field() {
     };
     assert_eq!(a.label, "keyframes[0].position");
     assert_eq!(a.targets, Targets::Initial);
-    assert_eq!((a.start, a.end, a.hold), (0.25, 0.75, 0.5));
+    assert_eq!(
+        (a.window.start, a.window.end, a.window.hold),
+        (0.25, 0.75, 0.5)
+    );
     assert_eq!(
         a.hold_mode,
         Hold::Spring {
@@ -259,7 +262,10 @@ fn position_keyframes_map_every_field() {
     assert!(*a.members.last().expect("members") > 6500);
 
     assert_eq!(b.label, "keyframes[1].position");
-    assert_eq!((b.hold, b.hold_mode, b.priority), (0.2, Hold::Pin, 7));
+    assert_eq!(
+        (b.window.hold, b.hold_mode, b.priority),
+        (0.2, Hold::Pin, 7)
+    );
     assert_eq!(b.arrival_velocity, Some(Vec3::Y));
     assert_eq!(b.members.len(), 1250);
     assert!(b.members.iter().all(|&m| m < 5000));

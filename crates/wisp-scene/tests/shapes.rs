@@ -189,7 +189,7 @@ fn a_boundary_keyframe_is_a_position_keyframe_toward_samples_of_its_shape() {
     let spec = wisp_scene::build(&loaded).expect("build");
     let k = &spec.position_keyframes[0];
     assert_eq!(k.label, "keyframes[0].boundary");
-    assert_eq!((k.priority, k.start, k.end), (2, 0.5, 1.5));
+    assert_eq!((k.priority, k.window.start, k.window.end), (2, 0.5, 1.5));
     assert_eq!(k.members, (0..500).collect::<Vec<u32>>());
     let shape = wisp_scene::build_shape(
         &loaded,
