@@ -23,6 +23,8 @@
 //! attribute keyframes, and plausibility testing of paths ([`Plausibility`]);
 //! [`Simulation::stats`] reports what each steering keyframe did.
 
+#![cfg_attr(test, allow(clippy::unwrap_used))]
+
 pub mod assign;
 pub mod colliders;
 pub mod density;

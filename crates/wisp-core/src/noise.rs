@@ -338,9 +338,9 @@ mod tests {
     #[test]
     fn packed_axes_are_the_gradient_table() {
         for (i, g) in GRADIENTS.iter().enumerate() {
-            for axis in 0..3 {
+            for (axis, &ga) in g.iter().enumerate() {
                 let lane = U([i as u32]).gradient(0, axis).0[0];
-                assert_eq!(lane, g[axis] as f32, "gradient {i} axis {axis}");
+                assert_eq!(lane, ga as f32, "gradient {i} axis {axis}");
             }
         }
     }

@@ -3,6 +3,8 @@
 //! the regions and the forces — including strong turbulence, where the
 //! centre-of-mass path alone misses and the kd-tree refinement still lands.
 
+#![allow(clippy::unwrap_used)]
+
 use proptest::prelude::*;
 use wisp_core::sink::{Frame, FrameSink, SinkError};
 use wisp_core::*;

@@ -2,6 +2,8 @@
 //! substeps, window, scaling and randomness, every member is on its target
 //! at the keyframe's end (to float rounding).
 
+#![allow(clippy::unwrap_used)]
+
 use proptest::prelude::*;
 use wisp_core::sink::{Frame, FrameSink, SinkError};
 use wisp_core::*;

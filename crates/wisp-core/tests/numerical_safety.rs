@@ -8,6 +8,8 @@
 //! rejected there when `(Σ drag.linear + Σ wind.strength) · dt > 1` (the
 //! explicit step would reverse the velocity), so the strategy stays inside it.
 
+#![allow(clippy::unwrap_used)]
+
 use proptest::prelude::*;
 use wisp_core::sink::{Frame, FrameSink, SinkError};
 use wisp_core::*;
@@ -257,7 +259,7 @@ fn named_extremes_stay_finite() {
     let gravity = Force::Gravity {
         acceleration: Vec3::new(0.0, -1e6, 0.0),
     };
-    let mut cases: Vec<(&str, Timing, Vec<Force>, Vec3)> = vec![
+    let cases: Vec<(&str, Timing, Vec<Force>, Vec3)> = vec![
         (
             "gravity 1e6, large dt",
             Timing {

@@ -3,6 +3,8 @@
 //! near their intermediate shape, without giving up exact arrival or
 //! determinism.
 
+#![allow(clippy::unwrap_used)]
+
 use wisp_core::sink::{Frame, FrameSink, NullSink, SinkError};
 use wisp_core::*;
 

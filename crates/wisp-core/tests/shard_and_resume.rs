@@ -8,6 +8,8 @@
 //! checkpoint at any frame (also of a shard) continues with exactly the
 //! frames and statistics of the uninterrupted run.
 
+#![allow(clippy::unwrap_used)]
+
 use proptest::prelude::*;
 use wisp_core::sink::{Frame, FrameSink, SinkError};
 use wisp_core::*;

@@ -2,7 +2,9 @@
 //! control table is constant. A child module of `solver` so it can read the
 //! solver's private key and control tables.
 
-use super::{Choice, Control, Key, PathContext, Simulation, DORMANT, NONE};
+use super::keys::Key;
+use super::paths::{Choice, PathContext};
+use super::{Control, Simulation, DORMANT, NONE};
 use crate::colliders::{plane_distance, plane_normal, Collider, ColliderShape};
 use crate::forces::ForceField;
 use crate::keyframe::{soft_landing_acceleration, Hold};
@@ -198,6 +200,7 @@ fn euler(l: &mut Lanes, n: usize, dt: f32) {
 /// Resolve every collider for the first `n` lanes, in order; returns through
 /// `touched` which lanes were in contact.
 #[inline(always)]
+#[allow(clippy::needless_range_loop)] // a lane loop: kept as written (it vectorises)
 fn collide(colliders: &[Collider], l: &mut Lanes, n: usize, measure: bool) {
     if colliders.is_empty() {
         return;
@@ -546,6 +549,7 @@ fn rate_lanes(key: &Key, l: &mut Lanes, n: usize, step: u64) {
 /// path of the block is simulated lane-wise by the solver's own step, so
 /// the look-ahead follows the real path bit for bit. No heap allocation.
 #[allow(clippy::too_many_arguments)]
+#[allow(clippy::needless_range_loop)] // lane loops: kept as written (they vectorise)
 pub(super) fn choose_block(
     ctx: &PathContext<'_>,
     key: &Key,
@@ -753,12 +757,12 @@ fn steered_step(
 
 #[cfg(test)]
 mod tests {
-    use super::super::{SimSpec, Timing, FREE};
+    use super::super::{SimSpec, FREE};
     use super::*;
     use crate::colliders::ColliderShape;
     use crate::forces::Force;
     use crate::keyframe::{Assignment, PositionKeyframe, Scaling, Targets};
-    use crate::time::Window;
+    use crate::time::{Timing, Window};
     use glam::Vec4;
 
     /// 700 particles: a keyframe over 0..400 (whole blocks), a soft-landing
@@ -796,15 +800,12 @@ mod tests {
             arrival_velocity: arrival,
             ..PositionKeyframe::default()
         };
+        let timing = Timing {
+            fps: 24.0,
+            substeps: 2,
+            frames: 40,
+        };
         SimSpec {
-            seed: 3,
-            timing: Timing {
-                fps: 24.0,
-                substeps: 2,
-                frames: 40,
-            },
-            particles,
-            groups: vec!["g".into()],
             forces,
             colliders: vec![Collider {
                 shape: ColliderShape::Plane {
@@ -818,8 +819,7 @@ mod tests {
                 kf((0..400).collect(), None),
                 kf((400..700).step_by(2).collect(), Some(Vec3::Y)),
             ],
-            density_keyframes: vec![],
-            attribute_keyframes: vec![],
+            ..SimSpec::new(3, timing, particles, vec!["g".into()])
         }
     }
 

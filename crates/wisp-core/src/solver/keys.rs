@@ -1,0 +1,452 @@
+//! Steering keyframes (position, boundary and density) translated to steps:
+//! a [`Key`] each, built and checked once by `Simulation::new`, its deferred
+//! destinations matched to its members when it starts, and its figures
+//! summed up when its steering ends.
+
+use super::density::DensityKey;
+use super::{Control, SimError};
+use crate::assign;
+use crate::density::DensityKeyframe;
+use crate::keyframe::{Assignment, Hold, PositionKeyframe, Scaling, Targets};
+use crate::particles::Particles;
+use crate::plausibility::{self, KeyframeStats, PathAcc, PathStats, Plausibility};
+use crate::region::Morph;
+use crate::rng::{self, Purpose};
+use crate::time::{Timing, Window, WindowSteps};
+use glam::{Vec3, Vec4};
+
+/// Destinations matched to members only when the keyframe starts: points,
+/// their colours, and how they are matched.
+pub(super) type Pending = (Vec<Vec3>, Option<Vec<Vec4>>, Assignment);
+
+/// A steering keyframe (position, boundary or density) translated to steps.
+#[derive(Debug)]
+pub(super) struct Key {
+    pub(super) label: String,
+    pub(super) members: Vec<u32>,
+    /// Per member destination; filled at `start_step` for deferred
+    /// assignment and density keyframes, and where each member landed after
+    /// a density keyframe's end.
+    pub(super) targets: Vec<Vec3>,
+    pub(super) pending: Option<Pending>,
+    /// Per member destination colour and the colour it started from.
+    pub(super) colors: Option<(Vec<Vec4>, Vec<Vec4>)>,
+    /// Per member `r_i`.
+    pub(super) r: Vec<f32>,
+    pub(super) randomness: f32,
+    pub(super) start_step: u64,
+    pub(super) end_step: u64,
+    pub(super) hold_end_step: u64,
+    pub(super) hold_mode: Hold,
+    pub(super) scaling: Scaling,
+    pub(super) arrival_velocity: Option<Vec3>,
+    pub(super) priority: i32,
+    /// Unique over all keys: position keyframes first, then density ones.
+    pub(super) index: u32,
+    pub(super) plausibility: Option<Plausibility>,
+    pub(super) morph: Option<Morph>,
+    /// Sum up the members' actual paths (see `Simulation::measure_paths`).
+    pub(super) measure: bool,
+    pub(super) density: Option<Box<DensityKey>>,
+    /// Its figures so far; the sums cover the members this run owns.
+    pub(super) stats: KeyframeStats,
+}
+
+/// What every steering keyframe sets, whatever its kind.
+struct Steering {
+    label: String,
+    index: u32,
+    steps: WindowSteps,
+    hold_mode: Hold,
+    scaling: Scaling,
+    randomness: f32,
+    priority: i32,
+    plausibility: Option<Plausibility>,
+}
+
+/// Every steering key of a spec, checked: position keyframes in spec order,
+/// then density keyframes (their `index` continues the count).
+pub(super) fn build(
+    t: Timing,
+    seed: u64,
+    particles: &Particles,
+    position: Vec<PositionKeyframe>,
+    density: Vec<DensityKeyframe>,
+) -> Result<Vec<Key>, SimError> {
+    let mut keys = Vec::with_capacity(position.len() + density.len());
+    for (index, kf) in position.into_iter().enumerate() {
+        keys.push(Key::position(t, seed, particles, index as u32, kf)?);
+    }
+    let first_density = keys.len();
+    for (di, kf) in density.into_iter().enumerate() {
+        let index = (first_density + di) as u32;
+        keys.push(Key::density(t, particles.len(), index, kf)?);
+    }
+    Ok(keys)
+}
+
+/// The steps at which the control table must be rebuilt, ascending: the
+/// first, and every key's start, end and hold end.
+pub(super) fn events(keys: &[Key]) -> Vec<u64> {
+    let mut events = vec![0u64];
+    for key in keys {
+        events.extend([key.start_step, key.end_step, key.hold_end_step]);
+    }
+    events.sort_unstable();
+    events.dedup();
+    events
+}
+
+/// A steering keyframe's window on the step grid, and its plausibility
+/// parameters, checked.
+fn check_window(
+    t: Timing,
+    label: &str,
+    window: &Window,
+    plausibility: Option<&Plausibility>,
+) -> Result<WindowSteps, SimError> {
+    let steps = window
+        .steps(t)
+        .map_err(|e| SimError::keyframe(label, e.to_string()))?;
+    if let Some(p) = plausibility {
+        p.check().map_err(|e| SimError::keyframe(label, e))?;
+    }
+    Ok(steps)
+}
+
+/// Every index in `list` names one of the `n` particles.
+pub(super) fn check_members(label: &str, list: &[u32], n: usize) -> Result<(), SimError> {
+    match list.iter().find(|&&m| m as usize >= n) {
+        Some(m) => Err(SimError::keyframe(
+            label,
+            format!("member {m} out of range ({n} particles)"),
+        )),
+        None => Ok(()),
+    }
+}
+
+/// A position keyframe's destinations: each member's emission point now, or
+/// checked points matched to the members when the keyframe starts.
+fn position_targets(
+    label: &str,
+    targets: Targets,
+    members: &[u32],
+    initial_position: &[Vec3],
+) -> Result<(Vec<Vec3>, Option<Pending>), SimError> {
+    match targets {
+        Targets::Initial => Ok((
+            members
+                .iter()
+                .map(|&m| initial_position[m as usize])
+                .collect(),
+            None,
+        )),
+        Targets::Points {
+            points,
+            colors,
+            assignment,
+        } => {
+            if points.is_empty() && !members.is_empty() {
+                return Err(SimError::keyframe(label, "no target points"));
+            }
+            if colors.as_ref().is_some_and(|c| c.len() != points.len()) {
+                return Err(SimError::keyframe(
+                    label,
+                    "target colours and points differ in number",
+                ));
+            }
+            if let Some(p) = points.iter().find(|p| !p.is_finite()) {
+                return Err(SimError::keyframe(
+                    label,
+                    format!("target point {p} is not finite"),
+                ));
+            }
+            Ok((Vec::new(), Some((points, colors, assignment))))
+        }
+    }
+}
+
+/// `r_i` of each member: `1 - randomness·u`, `u` keyed by (seed, id, key).
+pub(super) fn randomness_draws(
+    seed: u64,
+    ids: &[u32],
+    members: &[u32],
+    index: u32,
+    randomness: f32,
+) -> Vec<f32> {
+    members
+        .iter()
+        .map(|&m| {
+            let u = rng::Stream::new(
+                seed,
+                ids[m as usize] as u64,
+                0,
+                rng::key(Purpose::Randomness, index),
+            )
+            .uniform();
+            1.0 - randomness.clamp(0.0, 1.0) * u
+        })
+        .collect()
+}
+
+impl Key {
+    /// A key of no members yet with what every steering keyframe sets:
+    /// the one place keys are made.
+    fn new(s: Steering) -> Key {
+        Key {
+            stats: KeyframeStats {
+                label: s.label.clone(),
+                ..KeyframeStats::default()
+            },
+            label: s.label,
+            members: Vec::new(),
+            targets: Vec::new(),
+            pending: None,
+            colors: None,
+            r: Vec::new(),
+            randomness: s.randomness,
+            start_step: s.steps.start,
+            end_step: s.steps.end,
+            hold_end_step: s.steps.hold_end,
+            hold_mode: s.hold_mode,
+            scaling: s.scaling,
+            arrival_velocity: None,
+            priority: s.priority,
+            index: s.index,
+            measure: s.plausibility.is_some(),
+            plausibility: s.plausibility,
+            morph: None,
+            density: None,
+        }
+    }
+
+    /// The key of position (or boundary) keyframe number `index`, checked.
+    fn position(
+        t: Timing,
+        seed: u64,
+        particles: &Particles,
+        index: u32,
+        kf: PositionKeyframe,
+    ) -> Result<Key, SimError> {
+        let PositionKeyframe {
+            label,
+            members,
+            targets,
+            window,
+            hold_mode,
+            scaling,
+            randomness,
+            arrival_velocity,
+            priority,
+            plausibility,
+            morph,
+        } = kf;
+        let steps = check_window(t, &label, &window, plausibility.as_ref())?;
+        check_members(&label, &members, particles.len())?;
+        let (targets, pending) =
+            position_targets(&label, targets, &members, &particles.initial_position)?;
+        let r = randomness_draws(seed, &particles.id, &members, index, randomness);
+        let mut key = Key::new(Steering {
+            label,
+            index,
+            steps,
+            hold_mode,
+            scaling,
+            randomness,
+            priority,
+            plausibility,
+        });
+        key.stats.members = members.len() as u64;
+        key.measure |= morph.is_some();
+        Ok(Key {
+            members,
+            targets,
+            pending,
+            r,
+            arrival_velocity,
+            morph,
+            ..key
+        })
+    }
+
+    /// The key of a density keyframe, checked; `index` counts on from the
+    /// position keyframes. Its members are chosen when it starts.
+    fn density(t: Timing, n: usize, index: u32, kf: DensityKeyframe) -> Result<Key, SimError> {
+        let DensityKeyframe {
+            label,
+            candidates,
+            source,
+            targets,
+            refine,
+            window,
+            hold_mode,
+            scaling,
+            randomness,
+            plausibility,
+            priority,
+        } = kf;
+        let steps = check_window(t, &label, &window, plausibility.as_ref())?;
+        check_members(&label, &candidates, n)?;
+        let density = DensityKey::new(&label, candidates, source, targets, refine)?;
+        Ok(Key {
+            density: Some(Box::new(density)),
+            ..Key::new(Steering {
+                label,
+                index,
+                steps,
+                hold_mode,
+                scaling,
+                randomness,
+                priority,
+                plausibility,
+            })
+        })
+    }
+
+    pub(super) fn rank(&self) -> (i32, u64, u32) {
+        (self.priority, self.start_step, self.index)
+    }
+
+    /// Progress through the keyframe at the end of `step`.
+    #[inline]
+    pub(super) fn progress(&self, step: u64) -> f32 {
+        (step + 1 - self.start_step) as f32 / (self.end_step - self.start_step) as f32
+    }
+
+    /// The constant steering of member `m` when a density leaf steers it.
+    #[inline]
+    pub(super) fn leaf_steer(&self, m: usize) -> Option<Vec3> {
+        self.density
+            .as_ref()
+            .filter(|d| d.grouped())
+            .map(|d| d.steer[m])
+    }
+
+    /// Whether member `m` lands exactly on its destination on the last step.
+    #[inline]
+    pub(super) fn snaps(&self, m: usize) -> bool {
+        self.density
+            .as_ref()
+            .is_none_or(|d| !d.grouped() || d.single[m])
+    }
+
+    /// Where plausibility's `g(d)` aims for member `m`.
+    #[inline]
+    pub(super) fn aim(&self, m: usize) -> Vec3 {
+        match &self.density {
+            Some(d) if d.grouped() => d.aim[m],
+            _ => self.targets[m],
+        }
+    }
+
+    /// The next step at or after `after` at which this key re-draws paths.
+    pub(super) fn next_window(&self, after: u64) -> Option<u64> {
+        let l = self.plausibility?.lookahead as u64;
+        let w = if after <= self.start_step {
+            self.start_step
+        } else {
+            self.start_step + (after - self.start_step).div_ceil(l) * l
+        };
+        (w < self.end_step).then_some(w)
+    }
+
+    /// Match deferred destinations (and their colours) to the members, from
+    /// where the particles are now: done when the keyframe starts.
+    pub(super) fn resolve_pending(&mut self, seed: u64, particles: &Particles) {
+        let Some((points, colors, assignment)) = self.pending.take() else {
+            return;
+        };
+        let chosen = resolve_targets(
+            seed,
+            self.index,
+            &self.members,
+            &points,
+            assignment,
+            &particles.position,
+        );
+        self.targets = chosen.iter().map(|&j| points[j as usize]).collect();
+        self.colors = colors.map(|c| {
+            let to = chosen.iter().map(|&j| c[j as usize]).collect();
+            let from = self
+                .members
+                .iter()
+                .map(|&i| particles.color[i as usize])
+                .collect();
+            (to, from)
+        });
+    }
+
+    /// Sum the key up when its steering ends (key number `k`, with the
+    /// control table of the step just taken): for a density key the count
+    /// guarantee and where each member landed, then the measured paths of
+    /// the members this run owns.
+    pub(super) fn finish(
+        &mut self,
+        k: u32,
+        control: &[Control],
+        owned: &std::ops::Range<usize>,
+        position: &mut [Vec3],
+        acc: &[PathAcc],
+    ) {
+        let steered_by_k = |i: u32| control[i as usize].key == k;
+        let owned = |i: u32| owned.contains(&(i as usize));
+        let sums = &mut self.stats.sums;
+        if let Some(d) = self.density.as_deref_mut() {
+            sums.region_counts = d.land(
+                &self.members,
+                &mut self.targets,
+                position,
+                &steered_by_k,
+                &owned,
+                &mut sums.corrections,
+            );
+            self.stats.density = Some(d.stats.clone());
+        }
+        for &i in &self.members {
+            if !(self.measure && steered_by_k(i) && owned(i)) {
+                continue;
+            }
+            let a = acc[i as usize];
+            sums.steered += 1;
+            sums.touched += a.touched as u64;
+            sums.velocity_change += plausibility::fixed(a.dv as f64);
+            sums.rated += a.rated as u64;
+            sums.morph_sqdist += plausibility::fixed(a.sq as f64);
+        }
+        sums.steps = sums.steered * (self.end_step - self.start_step);
+        self.stats.finished = true;
+        self.stats.path = self.measure.then(|| PathStats {
+            morph_mean_sqdist: self.morph.as_ref().map(|_| 0.0),
+            ..PathStats::default()
+        });
+        self.stats.derive();
+    }
+}
+
+/// Match destinations to members when a keyframe starts: the index of the
+/// destination point each member gets.
+fn resolve_targets(
+    seed: u64,
+    index: u32,
+    members: &[u32],
+    points: &[Vec3],
+    assignment: Assignment,
+    positions: &[Vec3],
+) -> Vec<u32> {
+    let purpose = rng::key(Purpose::Assign, index);
+    match assignment {
+        Assignment::InOrder if points.len() >= members.len() => (0..members.len() as u32).collect(),
+        Assignment::InOrder | Assignment::Random => {
+            assign::fit_indices(points.len(), members.len(), seed, purpose)
+        }
+        Assignment::Nearest => {
+            let chosen = assign::fit_indices(points.len(), members.len(), seed, purpose);
+            let dest: Vec<Vec3> = chosen.iter().map(|&j| points[j as usize]).collect();
+            let src: Vec<Vec3> = members.iter().map(|&i| positions[i as usize]).collect();
+            assign::nearest(&src, &dest)
+                .iter()
+                .map(|&k| chosen[k as usize])
+                .collect()
+        }
+    }
+}

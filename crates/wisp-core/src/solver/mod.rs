@@ -1,0 +1,274 @@
+//! The solver loop: semi-implicit Euler with substeps, forces, colliders and
+//! keyframes, handing every frame to a sink.
+//!
+//! Each step runs in this order: density keyframes compute their leaves'
+//! steering from the current positions; keyframes with plausibility testing
+//! choose their members' paths when a window begins; then every particle
+//! takes its step in parallel (forces, steering, colliders); at keyframe
+//! boundaries the control table (which keyframe steers which particle) is
+//! rebuilt and finished keyframes are summed up into [`KeyframeStats`].
+//!
+//! This module holds [`Simulation`] and its frame and step loop; its
+//! children, in the order a run meets them:
+//! - `spec`: what a run is made from ([`SimSpec`]) and its errors ([`SimError`]);
+//! - `keys`: steering keyframes translated to steps (`Key`), built and checked
+//!   once by [`Simulation::new`], resolved when they start, summed up when
+//!   they end;
+//! - `attributes`: colour, alpha and radius keyframes, applied at frame times;
+//! - `arbitrate`: the control table, rebuilt at every keyframe boundary, and
+//!   sharding ([`Simulation::shard`]);
+//! - `density`: density keyframes as steering keys (member choice, the
+//!   kd-tree leaves' steering every step, the count guarantee); the public
+//!   density types and the kd-tree partition are [`crate::density`];
+//! - `paths`: plausibility's path choice (rated by [`crate::plausibility`])
+//!   and path measurement;
+//! - `kernel`: the step itself, over blocks of particles in SIMD lanes;
+//! - `checkpoint`: the run's changing state as bytes, and back.
+
+mod arbitrate;
+mod attributes;
+mod checkpoint;
+mod density;
+mod kernel;
+mod keys;
+mod paths;
+mod spec;
+
+pub use spec::{SimError, SimSpec};
+
+use crate::colliders::Collider;
+use crate::forces::ForceField;
+use crate::particles::Particles;
+use crate::plausibility::{KeyframeStats, PathAcc};
+use crate::sink::{Frame, FrameSink};
+use crate::time::Timing;
+use attributes::AttributeKey;
+use keys::Key;
+
+const NONE: u32 = u32::MAX;
+/// Control key of a particle a shard no longer needs: it is not stepped at
+/// all (see [`Simulation::shard`]).
+const DORMANT: u32 = u32::MAX - 1;
+
+/// Per particle control for the current stretch of steps.
+#[derive(Clone, Copy)]
+struct Control {
+    key: u32,
+    member: u32,
+}
+
+const FREE: Control = Control {
+    key: NONE,
+    member: 0,
+};
+
+/// A running simulation.
+pub struct Simulation {
+    seed: u64,
+    timing: Timing,
+    dt: f32,
+    particles: Particles,
+    groups: Vec<String>,
+    field: ForceField,
+    colliders: Vec<Collider>,
+    keys: Vec<Key>,
+    attrs: Vec<AttributeKey>,
+    control: Vec<Control>,
+    /// Per particle sums of its path under its current keyframe; empty
+    /// (16 bytes a particle saved) while no keyframe measures paths.
+    acc: Vec<PathAcc>,
+    /// Steps at which the control table must be rebuilt, ascending.
+    events: Vec<u64>,
+    step: u64,
+    frame: u32,
+    /// The particles this run computes, writes and sums statistics over: all
+    /// of them, or one shard's (see [`Simulation::shard`]).
+    owned: std::ops::Range<usize>,
+    /// Per particle outside `owned`: the step from which no keyframe needs
+    /// it any more, so it goes dormant. Empty when every particle is owned.
+    needed_until: Vec<u64>,
+}
+
+impl Simulation {
+    /// Check the spec and prepare the run.
+    pub fn new(spec: SimSpec) -> Result<Self, SimError> {
+        let t = spec.timing;
+        t.check().map_err(|e| SimError::Timing(e.to_string()))?;
+        let dt = t.dt();
+        let n = spec.particles.len();
+        let (seed, particles) = (spec.seed, &spec.particles);
+        let keys = keys::build(
+            t,
+            seed,
+            particles,
+            spec.position_keyframes,
+            spec.density_keyframes,
+        )?;
+        let attrs = attributes::build(seed, particles, spec.attribute_keyframes)?;
+        let mut sim = Simulation {
+            seed,
+            timing: t,
+            dt,
+            control: vec![FREE; n],
+            acc: Vec::new(),
+            particles: spec.particles,
+            groups: spec.groups,
+            field: ForceField::new(&spec.forces).limit_drag_to_step(dt),
+            colliders: spec.colliders,
+            events: keys::events(&keys),
+            keys,
+            attrs,
+            step: 0,
+            frame: 0,
+            owned: 0..n,
+            needed_until: Vec::new(),
+        };
+        sim.allocate_path_sums();
+        sim.rebuild_control()?;
+        Ok(sim)
+    }
+
+    /// The current particle state.
+    pub fn particles(&self) -> &Particles {
+        &self.particles
+    }
+
+    /// Group names.
+    pub fn groups(&self) -> &[String] {
+        &self.groups
+    }
+
+    /// Time discretisation.
+    pub fn timing(&self) -> Timing {
+        self.timing
+    }
+
+    /// Steps done so far.
+    pub fn step(&self) -> u64 {
+        self.step
+    }
+
+    /// What each steering keyframe did so far: position keyframes in spec
+    /// order, then density keyframes. A keyframe's figures are final once
+    /// its `finished` is true; deterministic for any thread count.
+    pub fn stats(&self) -> Vec<KeyframeStats> {
+        self.keys.iter().map(|k| k.stats.clone()).collect()
+    }
+
+    /// The current state as a frame numbered `number`.
+    fn frame_view(&self, number: u32) -> Frame<'_> {
+        let p = &self.particles;
+        let r = self.owned.clone();
+        Frame {
+            number,
+            time: self.step as f32 * self.dt,
+            position: &p.position[r.clone()],
+            velocity: &p.velocity[r.clone()],
+            color: &p.color[r.clone()],
+            radius: &p.radius[r.clone()],
+            id: &p.id[r.clone()],
+            age: &p.age[r],
+        }
+    }
+
+    /// Run every frame into `sink`, calling `progress(frame, frames)` after
+    /// each frame is written, then `sink.finish()`.
+    pub fn run(
+        &mut self,
+        sink: &mut dyn FrameSink,
+        progress: &mut dyn FnMut(u32, u32),
+    ) -> Result<(), SimError> {
+        let frames = self.timing.frames;
+        while self.frame < frames {
+            let number = self.write_next_frame(sink)?;
+            progress(number, frames);
+        }
+        sink.finish().map_err(|source| SimError::Sink {
+            frame: frames,
+            source,
+        })
+    }
+
+    /// Simulate up to the next frame and write it into `sink`; returns its
+    /// number. [`Simulation::run`] is this for every frame, then `finish`.
+    ///
+    /// # Errors
+    /// A keyframe that cannot start (see [`Simulation::advance_frame`]), the
+    /// sink's error, or [`SimError::Timing`] when every frame is written.
+    pub fn write_next_frame(&mut self, sink: &mut dyn FrameSink) -> Result<u32, SimError> {
+        if self.frame >= self.timing.frames {
+            return Err(SimError::Timing(format!(
+                "all {} frames are written",
+                self.timing.frames
+            )));
+        }
+        if self.frame > 0 {
+            self.advance_frame()?;
+        }
+        self.frame += 1;
+        self.apply_attributes();
+        let number = self.frame;
+        sink.write_frame(&self.frame_view(number))
+            .map_err(|source| SimError::Sink {
+                frame: number,
+                source,
+            })?;
+        Ok(number)
+    }
+
+    /// Advance one frame (`substeps` steps), rebuilding keyframe control at
+    /// every keyframe boundary inside it. Fails when a density keyframe that
+    /// starts in this frame finds too few particles in its source.
+    pub fn advance_frame(&mut self) -> Result<(), SimError> {
+        let frame_end = self.step + self.timing.substeps as u64;
+        while self.step < frame_end {
+            let step = self.step;
+            // Density leaves follow the particles: re-plan them every step.
+            let grouped = self.plan_density_leaves();
+            let window = self.choose_paths();
+            let next_event = self
+                .events
+                .iter()
+                .copied()
+                .find(|&e| e > step)
+                .unwrap_or(u64::MAX);
+            let next_window = window
+                .then(|| {
+                    self.keys
+                        .iter()
+                        .filter_map(|k| k.next_window(step + 1))
+                        .min()
+                })
+                .flatten()
+                .unwrap_or(u64::MAX);
+            let mut stop = next_event.min(frame_end).min(next_window);
+            if grouped {
+                stop = step + 1;
+            }
+            self.integrate(step, stop);
+            self.step = stop;
+            if self.events.binary_search(&self.step).is_ok() {
+                self.finish_keys();
+                self.rebuild_control()?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Sum up keys whose steering ends at this step (see `Key::finish`).
+    /// Uses the control table of the step just taken.
+    fn finish_keys(&mut self) {
+        let step = self.step;
+        for (k, key) in self.keys.iter_mut().enumerate() {
+            if key.end_step == step {
+                key.finish(
+                    k as u32,
+                    &self.control,
+                    &self.owned,
+                    &mut self.particles.position,
+                    &self.acc,
+                );
+            }
+        }
+    }
+}
