@@ -8,8 +8,7 @@
 //! checkpoint at any frame (also of a shard) continues with exactly the
 //! frames and statistics of the uninterrupted run.
 
-#![allow(clippy::unwrap_used)]
-
+use crate::common::{self, cloud};
 use proptest::prelude::*;
 use wisp_core::sink::{Frame, FrameSink, SinkError};
 use wisp_core::*;
@@ -38,14 +37,10 @@ impl FrameSink for Record {
 const FPS: f32 = 24.0;
 
 fn spec(seed: u64, n: usize, refine: Refine, plausibility: bool) -> SimSpec {
-    let mut particles = Particles::with_capacity(n);
     let ball = Ball {
         center: Vec3::ZERO,
         radius: 1.0,
     };
-    for q in ball.sample(n, seed) {
-        particles.push(q, Vec3::ZERO, Vec4::ONE, 0.01, 0);
-    }
     let region = |x: f32| {
         RegionRef::new(Ball {
             center: Vec3::new(x, 0.0, 0.0),
@@ -61,14 +56,6 @@ fn spec(seed: u64, n: usize, refine: Refine, plausibility: bool) -> SimSpec {
         .map(|i| Vec3::new(i as f32 * 0.01, 2.0, (i % 7) as f32 * 0.1))
         .collect();
     SimSpec {
-        seed,
-        timing: Timing {
-            fps: FPS,
-            substeps: 2,
-            frames: 22,
-        },
-        particles,
-        groups: vec!["g".into()],
         forces: vec![
             Force::Gravity {
                 acceleration: Vec3::new(0.0, -9.81, 0.0),
@@ -80,7 +67,6 @@ fn spec(seed: u64, n: usize, refine: Refine, plausibility: bool) -> SimSpec {
                 seed: seed as u32,
             },
         ],
-        colliders: vec![],
         position_keyframes: vec![PositionKeyframe {
             label: "later nearest".into(),
             // Every other particle: members of both keyframes and of one only.
@@ -123,7 +109,7 @@ fn spec(seed: u64, n: usize, refine: Refine, plausibility: bool) -> SimSpec {
             plausibility: pl,
             priority: 1,
         }],
-        attribute_keyframes: vec![],
+        ..common::spec(seed, common::timing(FPS, 2, 22), cloud(ball, n, seed))
     }
 }
 

@@ -8,8 +8,7 @@
 //! rejected there when `(Σ drag.linear + Σ wind.strength) · dt > 1` (the
 //! explicit step would reverse the velocity), so the strategy stays inside it.
 
-#![allow(clippy::unwrap_used)]
-
+use crate::common::{self, scaling, v3};
 use proptest::prelude::*;
 use wisp_core::sink::{Frame, FrameSink, SinkError};
 use wisp_core::*;
@@ -39,10 +38,6 @@ impl FrameSink for Finite {
         }
         Ok(())
     }
-}
-
-fn v3(a: [f32; 3]) -> Vec3 {
-    Vec3::from_array(a)
 }
 
 fn huge(range: f32) -> impl Strategy<Value = Vec3> {
@@ -90,35 +85,10 @@ fn force(k_max: f32) -> impl Strategy<Value = Force> {
 /// (fps, substeps, frames): tiny, ordinary and large steps, a few dozen steps each.
 fn timing() -> impl Strategy<Value = Timing> {
     prop_oneof![
-        (2u32..6).prop_map(|frames| Timing {
-            fps: 10_000.0,
-            substeps: 8,
-            frames
-        }),
-        (2u32..40).prop_map(|frames| Timing {
-            fps: 1.0,
-            substeps: 1,
-            frames
-        }),
-        (2u32..12).prop_map(|frames| Timing {
-            fps: 24.0,
-            substeps: 4,
-            frames
-        }),
-        (2u32..4).prop_map(|frames| Timing {
-            fps: 1.0,
-            substeps: 1000,
-            frames
-        }),
-    ]
-}
-
-fn scaling() -> impl Strategy<Value = Scaling> {
-    prop_oneof![
-        Just(Scaling::Linear),
-        Just(Scaling::EaseIn),
-        Just(Scaling::EaseOut),
-        Just(Scaling::Smooth)
+        (2u32..6).prop_map(|frames| common::timing(10_000.0, 8, frames)),
+        (2u32..40).prop_map(|frames| common::timing(1.0, 1, frames)),
+        (2u32..12).prop_map(|frames| common::timing(24.0, 4, frames)),
+        (2u32..4).prop_map(|frames| common::timing(1.0, 1000, frames)),
     ]
 }
 
@@ -139,10 +109,6 @@ fn spec(
     let at = |step: u64| (step as f64 / steps_per_second) as f32;
     let n = starts.len() as u32;
     SimSpec {
-        seed,
-        timing,
-        particles,
-        groups: vec!["g".into()],
         forces,
         colliders: if floor {
             vec![Collider {
@@ -171,19 +137,14 @@ fn spec(
                         end: at(start + steps),
                         hold: 0.0,
                     },
-                    hold_mode: Hold::Pin,
                     scaling,
                     randomness,
-                    arrival_velocity: None,
-                    priority: 3,
-                    plausibility: None,
-                    morph: None,
+                    ..PositionKeyframe::default()
                 },
             )
             .into_iter()
             .collect(),
-        density_keyframes: vec![],
-        attribute_keyframes: vec![],
+        ..common::spec(seed, timing, particles)
     }
 }
 
@@ -262,31 +223,19 @@ fn named_extremes_stay_finite() {
     let cases: Vec<(&str, Timing, Vec<Force>, Vec3)> = vec![
         (
             "gravity 1e6, large dt",
-            Timing {
-                fps: 1.0,
-                substeps: 1,
-                frames: 60,
-            },
+            common::timing(1.0, 1, 60),
             vec![gravity.clone()],
             Vec3::ZERO,
         ),
         (
             "gravity 1e6, tiny dt",
-            Timing {
-                fps: 10_000.0,
-                substeps: 8,
-                frames: 6,
-            },
+            common::timing(10_000.0, 8, 6),
             vec![gravity.clone()],
             Vec3::ZERO,
         ),
         (
             "1e6 m from the origin, vortex and attractor 1e6",
-            Timing {
-                fps: 1.0,
-                substeps: 1,
-                frames: 40,
-            },
+            common::timing(1.0, 1, 40),
             vec![
                 Force::Vortex {
                     center: Vec3::splat(1e6),
@@ -304,11 +253,7 @@ fn named_extremes_stay_finite() {
         ),
         (
             "drag at the stability limit (linear · dt = 1)",
-            Timing {
-                fps: 1.0,
-                substeps: 1,
-                frames: 40,
-            },
+            common::timing(1.0, 1, 40),
             vec![
                 gravity,
                 Force::Drag {

@@ -3,34 +3,17 @@
 //! near their intermediate shape, without giving up exact arrival or
 //! determinism.
 
-#![allow(clippy::unwrap_used)]
-
-use wisp_core::sink::{Frame, FrameSink, NullSink, SinkError};
+use crate::common::{self, cloud, Capture};
+use wisp_core::sink::NullSink;
 use wisp_core::*;
 
 const FPS: f32 = 24.0;
 
-struct Capture {
-    at_frame: u32,
-    positions: Vec<Vec3>,
-}
-
-impl FrameSink for Capture {
-    fn write_frame(&mut self, frame: &Frame<'_>) -> Result<(), SinkError> {
-        if frame.number == self.at_frame {
-            self.positions = frame.position.to_vec();
-        }
-        Ok(())
-    }
-}
-
-fn cloud(center: Vec3, radius: f32, n: usize, seed: u64) -> Particles {
-    let mut p = Particles::with_capacity(n);
-    for q in (Ball { center, radius }).sample(n, seed) {
-        p.push(q, Vec3::ZERO, Vec4::ONE, 0.01, 0);
-    }
-    p
-}
+/// Where the smoke starts.
+const SMOKE: Ball = Ball {
+    center: Vec3::new(-1.6, 0.0, 0.0),
+    radius: 0.3,
+};
 
 /// Smoke left of a sphere collider must reach a ball behind it; a lift and
 /// turbulence make some `r_i` draws pass over the sphere and others into it.
@@ -47,14 +30,6 @@ fn obstacle_in(plausibility: Option<Plausibility>, turbulence_seed: u32) -> SimS
     }
     .sample(n, 2);
     SimSpec {
-        seed: 4,
-        timing: Timing {
-            fps: FPS,
-            substeps: 2,
-            frames: 50,
-        },
-        particles: cloud(Vec3::new(-1.6, 0.0, 0.0), 0.3, n, 1),
-        groups: vec!["smoke".into()],
         forces: vec![
             Force::Buoyancy {
                 acceleration: Vec3::new(0.0, 3.0, 0.0),
@@ -88,8 +63,12 @@ fn obstacle_in(plausibility: Option<Plausibility>, turbulence_seed: u32) -> SimS
             plausibility,
             ..PositionKeyframe::default()
         }],
-        density_keyframes: vec![],
-        attribute_keyframes: vec![],
+        ..SimSpec::new(
+            4,
+            common::timing(FPS, 2, 50),
+            cloud(SMOKE, n, 1),
+            vec!["smoke".into()],
+        )
     }
 }
 
@@ -97,10 +76,7 @@ fn obstacle_in(plausibility: Option<Plausibility>, turbulence_seed: u32) -> SimS
 fn run_stats(spec: SimSpec) -> (KeyframeStats, Vec<Vec3>) {
     let mut sim = Simulation::new(spec).expect("valid");
     sim.measure_paths(true);
-    let mut cap = Capture {
-        at_frame: 41,
-        positions: vec![],
-    };
+    let mut cap = Capture::at(41);
     sim.run(&mut cap, &mut |_, _| {}).expect("runs");
     (sim.stats().remove(0), cap.positions)
 }
@@ -202,21 +178,12 @@ fn morph(plausibility: Option<Plausibility>) -> SimSpec {
     }
     .sample(n, 5);
     SimSpec {
-        seed: 8,
-        timing: Timing {
-            fps: FPS,
-            substeps: 2,
-            frames: 50,
-        },
-        particles: cloud(FROM.0, FROM.1, n, 6),
-        groups: vec!["g".into()],
         forces: vec![Force::Turbulence {
             amplitude: 12.0,
             frequency: 2.0,
             evolution: 1.0,
             seed: 1,
         }],
-        colliders: vec![],
         position_keyframes: vec![PositionKeyframe {
             label: "morph".into(),
             members: (0..n as u32).collect(),
@@ -232,8 +199,18 @@ fn morph(plausibility: Option<Plausibility>) -> SimSpec {
             morph: Some(Morph::new(morph_field)),
             ..PositionKeyframe::default()
         }],
-        density_keyframes: vec![],
-        attribute_keyframes: vec![],
+        ..common::spec(
+            8,
+            common::timing(FPS, 2, 50),
+            cloud(
+                Ball {
+                    center: FROM.0,
+                    radius: FROM.1,
+                },
+                n,
+                6,
+            ),
+        )
     }
 }
 
@@ -333,7 +310,7 @@ fn density_keyframes_take_plausibility_and_keep_their_counts() {
     ];
     let mut spec = obstacle(None);
     spec.position_keyframes.clear();
-    spec.particles = cloud(Vec3::new(-1.6, 0.0, 0.0), 0.3, n, 1);
+    spec.particles = cloud(SMOKE, n, 1);
     spec.density_keyframes.push(DensityKeyframe {
         label: "split".into(),
         candidates: (0..n as u32).collect(),
@@ -349,11 +326,7 @@ fn density_keyframes_take_plausibility_and_keep_their_counts() {
             })
             .collect(),
         refine: Refine::default(),
-        window: Window {
-            start: 0.0,
-            end: 40.0 / FPS,
-            hold: 0.0,
-        },
+        window: Window::span(0.0, 40.0 / FPS),
         hold_mode: Hold::Pin,
         scaling: Scaling::Linear,
         randomness: 1.0,

@@ -2,29 +2,10 @@
 //! substeps, window, scaling and randomness, every member is on its target
 //! at the keyframe's end (to float rounding).
 
-#![allow(clippy::unwrap_used)]
-
+use crate::common::{scaling, spec, timing, v3, Capture};
 use proptest::prelude::*;
 use wisp_core::sink::{Frame, FrameSink, SinkError};
 use wisp_core::*;
-
-struct Capture {
-    at_frame: u32,
-    positions: Vec<Vec3>,
-}
-
-impl FrameSink for Capture {
-    fn write_frame(&mut self, frame: &Frame<'_>) -> Result<(), SinkError> {
-        if frame.number == self.at_frame {
-            self.positions = frame.position.to_vec();
-        }
-        Ok(())
-    }
-}
-
-fn v3(a: [f32; 3]) -> Vec3 {
-    Vec3::from_array(a)
-}
 
 fn vec3s(range: f32) -> impl Strategy<Value = [f32; 3]> {
     prop::array::uniform3(-range..range)
@@ -74,15 +55,6 @@ fn force() -> impl Strategy<Value = Force> {
     ]
 }
 
-fn scaling() -> impl Strategy<Value = Scaling> {
-    prop_oneof![
-        Just(Scaling::Linear),
-        Just(Scaling::EaseIn),
-        Just(Scaling::EaseOut),
-        Just(Scaling::Smooth)
-    ]
-}
-
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(96))]
     #[test]
@@ -107,10 +79,6 @@ proptest! {
         let n = targets.len() as u32;
         let end_frame = start_frame + length_frames;
         let spec = SimSpec {
-            seed,
-            timing: Timing { fps, substeps, frames: end_frame + 3 },
-            particles,
-            groups: vec!["g".into()],
             forces,
             colliders: if floor {
                 vec![Collider { shape: ColliderShape::Plane { point: Vec3::new(0.0, -0.5, 0.0), normal: Vec3::Y }, bounce: 0.5, friction: 0.2 }]
@@ -120,20 +88,16 @@ proptest! {
                 members: (0..n).collect(),
                 targets: Targets::Points { colors: None, points: targets.iter().map(|t| v3(*t)).collect(), assignment: Assignment::InOrder },
                 window: Window { start: start_frame as f32 / fps, end: end_frame as f32 / fps, hold: 0.0 },
-                hold_mode: Hold::Pin,
                 scaling,
                 randomness,
                 arrival_velocity: soft.then_some(Vec3::new(0.0, -0.3, 0.0)),
-                priority: 3,
-                plausibility: None,
-                morph: None,
+                ..PositionKeyframe::default()
             }],
-            density_keyframes: vec![],
-            attribute_keyframes: vec![],
+            ..spec(seed, Timing { fps, substeps, frames: end_frame + 3 }, particles)
         };
         let mut sim = Simulation::new(spec).expect("valid spec");
         // Frame numbers are 1-based: frame f + 1 is the state at frame time f.
-        let mut cap = Capture { at_frame: end_frame + 1, positions: vec![] };
+        let mut cap = Capture::at(end_frame + 1);
         sim.run(&mut cap, &mut |_, _| {}).expect("runs");
         for (p, t) in cap.positions.iter().zip(&targets) {
             let err = (*p - v3(*t)).length();
@@ -151,18 +115,9 @@ fn free_physics_before_start_and_after_release() {
     let mut particles = Particles::with_capacity(1);
     particles.push(Vec3::ZERO, Vec3::ZERO, Vec4::ONE, 0.01, 0);
     let spec = SimSpec {
-        seed: 1,
-        timing: Timing {
-            fps: 10.0,
-            substeps: 1,
-            frames: 40,
-        },
-        particles,
-        groups: vec!["g".into()],
         forces: vec![Force::Gravity {
             acceleration: Vec3::new(0.0, -1.0, 0.0),
         }],
-        colliders: vec![],
         position_keyframes: vec![PositionKeyframe {
             label: "k".into(),
             members: vec![0],
@@ -172,15 +127,10 @@ fn free_physics_before_start_and_after_release() {
                 end: 2.0,
                 hold: 1.0,
             },
-            hold_mode: Hold::Pin,
-            scaling: Scaling::Linear,
-            randomness: 0.0,
-            arrival_velocity: None,
             priority: 0,
             ..PositionKeyframe::default()
         }],
-        density_keyframes: vec![],
-        attribute_keyframes: vec![],
+        ..spec(1, timing(10.0, 1, 40), particles)
     };
     struct All(Vec<Vec3>);
     impl FrameSink for All {

@@ -3,26 +3,9 @@
 //! the regions and the forces — including strong turbulence, where the
 //! centre-of-mass path alone misses and the kd-tree refinement still lands.
 
-#![allow(clippy::unwrap_used)]
-
+use crate::common::{self, cloud, scaling, Capture};
 use proptest::prelude::*;
-use wisp_core::sink::{Frame, FrameSink, SinkError};
 use wisp_core::*;
-
-/// Positions at one frame.
-struct Capture {
-    at_frame: u32,
-    positions: Vec<Vec3>,
-}
-
-impl FrameSink for Capture {
-    fn write_frame(&mut self, frame: &Frame<'_>) -> Result<(), SinkError> {
-        if frame.number == self.at_frame {
-            self.positions = frame.position.to_vec();
-        }
-        Ok(())
-    }
-}
 
 const FPS: f32 = 24.0;
 const MARGIN: f32 = 2.5;
@@ -38,14 +21,6 @@ struct Layout {
     targets: Vec<(RegionRef, u32)>,
 }
 
-fn particles_in(ball: Ball, n: usize, seed: u64) -> Particles {
-    let mut p = Particles::with_capacity(n);
-    for q in ball.sample(n, seed) {
-        p.push(q, Vec3::ZERO, Vec4::ONE, 0.01, 0);
-    }
-    p
-}
-
 #[allow(clippy::too_many_arguments)]
 fn spec(
     seed: u64,
@@ -58,17 +33,7 @@ fn spec(
     randomness: f32,
 ) -> SimSpec {
     SimSpec {
-        seed,
-        timing: Timing {
-            fps: FPS,
-            substeps: 2,
-            frames: end_frame + 3,
-        },
-        particles: particles_in(layout.source, layout.n, seed),
-        groups: vec!["g".into()],
         forces,
-        colliders: vec![],
-        position_keyframes: vec![],
         density_keyframes: vec![DensityKeyframe {
             label: "keyframes[0].density".into(),
             candidates: (0..layout.n as u32).collect(),
@@ -96,17 +61,18 @@ fn spec(
             plausibility: None,
             priority: 1,
         }],
-        attribute_keyframes: vec![],
+        ..common::spec(
+            seed,
+            common::timing(FPS, 2, end_frame + 3),
+            cloud(layout.source, layout.n, seed),
+        )
     }
 }
 
 /// Run and return (positions at the end frame, the keyframe's density stats).
 fn run(spec: SimSpec, end_frame: u32) -> (Vec<Vec3>, DensityStats) {
     let mut sim = Simulation::new(spec).expect("valid spec");
-    let mut cap = Capture {
-        at_frame: end_frame + 1,
-        positions: vec![],
-    };
+    let mut cap = Capture::at(end_frame + 1);
     sim.run(&mut cap, &mut |_, _| {}).expect("runs");
     let stats = sim.stats()[0].density.clone().expect("density stats");
     (cap.positions, stats)
@@ -179,15 +145,6 @@ fn layout_strategy() -> impl Strategy<Value = Layout> {
         })
 }
 
-fn scaling_strategy() -> impl Strategy<Value = Scaling> {
-    prop_oneof![
-        Just(Scaling::Linear),
-        Just(Scaling::EaseIn),
-        Just(Scaling::EaseOut),
-        Just(Scaling::Smooth)
-    ]
-}
-
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
     #[test]
@@ -199,7 +156,7 @@ proptest! {
         length in 2u32..30,
         turbulence in 0.0f32..30.0,
         gravity in -10.0f32..10.0,
-        scaling in scaling_strategy(),
+        scaling in scaling(),
         randomness in 0.0f32..=1.0,
     ) {
         let forces = vec![
@@ -466,10 +423,7 @@ fn position_keyframes_win_over_density_unless_priority_says_otherwise() {
         s.density_keyframes[0].targets[1].count = 75;
         let mut sim = Simulation::new(s).expect("valid");
         // At the density keyframe's end.
-        let mut cap = Capture {
-            at_frame: 21,
-            positions: vec![],
-        };
+        let mut cap = Capture::at(21);
         sim.run(&mut cap, &mut |_, _| {}).expect("runs");
         let stats = sim.stats();
         let d = stats[1].density.as_ref().expect("density stats");

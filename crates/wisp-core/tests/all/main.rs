@@ -1,0 +1,17 @@
+//! wisp-core's integration tests, one binary (one link instead of five):
+//! each module holds one invariant, `common` the fixtures they share.
+//! - `exact_arrival`: position keyframes land on their targets;
+//! - `density_counts`: density keyframes fill every region with its count;
+//! - `plausibility`: plausibility testing steers around colliders and keeps
+//!   morphs in shape, exactly and deterministically;
+//! - `shard_and_resume`: shards and resumed runs equal the whole run;
+//! - `numerical_safety`: extreme valid scenes stay finite.
+
+#![allow(clippy::unwrap_used)]
+
+mod common;
+mod density_counts;
+mod exact_arrival;
+mod numerical_safety;
+mod plausibility;
+mod shard_and_resume;
