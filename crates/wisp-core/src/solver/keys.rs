@@ -52,11 +52,9 @@ pub(super) struct Key {
     pub(super) stats: KeyframeStats,
 }
 
-/// What every steering keyframe sets, whatever its kind.
+/// What every steering keyframe sets besides its label and window,
+/// whatever its kind.
 struct Steering {
-    label: String,
-    index: u32,
-    steps: WindowSteps,
     hold_mode: Hold,
     scaling: Scaling,
     randomness: f32,
@@ -190,34 +188,41 @@ pub(super) fn randomness_draws(
 }
 
 impl Key {
-    /// A key of no members yet with what every steering keyframe sets:
-    /// the one place keys are made.
-    fn new(s: Steering) -> Key {
-        Key {
+    /// A key of no members yet, its window checked: the one place keys are
+    /// made.
+    fn new(
+        t: Timing,
+        label: String,
+        index: u32,
+        window: &Window,
+        s: Steering,
+    ) -> Result<Key, SimError> {
+        let steps = check_window(t, &label, window, s.plausibility.as_ref())?;
+        Ok(Key {
             stats: KeyframeStats {
-                label: s.label.clone(),
+                label: label.clone(),
                 ..KeyframeStats::default()
             },
-            label: s.label,
+            label,
             members: Vec::new(),
             targets: Vec::new(),
             pending: None,
             colors: None,
             r: Vec::new(),
             randomness: s.randomness,
-            start_step: s.steps.start,
-            end_step: s.steps.end,
-            hold_end_step: s.steps.hold_end,
+            start_step: steps.start,
+            end_step: steps.end,
+            hold_end_step: steps.hold_end,
             hold_mode: s.hold_mode,
             scaling: s.scaling,
             arrival_velocity: None,
             priority: s.priority,
-            index: s.index,
+            index,
             measure: s.plausibility.is_some(),
             plausibility: s.plausibility,
             morph: None,
             density: None,
-        }
+        })
     }
 
     /// The key of position (or boundary) keyframe number `index`, checked.
@@ -241,21 +246,18 @@ impl Key {
             plausibility,
             morph,
         } = kf;
-        let steps = check_window(t, &label, &window, plausibility.as_ref())?;
-        check_members(&label, &members, particles.len())?;
-        let (targets, pending) =
-            position_targets(&label, targets, &members, &particles.initial_position)?;
-        let r = randomness_draws(seed, &particles.id, &members, index, randomness);
-        let mut key = Key::new(Steering {
-            label,
-            index,
-            steps,
+        let steering = Steering {
             hold_mode,
             scaling,
             randomness,
             priority,
             plausibility,
-        });
+        };
+        let mut key = Key::new(t, label, index, &window, steering)?;
+        check_members(&key.label, &members, particles.len())?;
+        let (targets, pending) =
+            position_targets(&key.label, targets, &members, &particles.initial_position)?;
+        let r = randomness_draws(seed, &particles.id, &members, index, randomness);
         key.stats.members = members.len() as u64;
         key.measure |= morph.is_some();
         Ok(Key {
@@ -285,21 +287,19 @@ impl Key {
             plausibility,
             priority,
         } = kf;
-        let steps = check_window(t, &label, &window, plausibility.as_ref())?;
-        check_members(&label, &candidates, n)?;
-        let density = DensityKey::new(&label, candidates, source, targets, refine)?;
+        let steering = Steering {
+            hold_mode,
+            scaling,
+            randomness,
+            priority,
+            plausibility,
+        };
+        let key = Key::new(t, label, index, &window, steering)?;
+        check_members(&key.label, &candidates, n)?;
+        let density = DensityKey::new(&key.label, candidates, source, targets, refine)?;
         Ok(Key {
             density: Some(Box::new(density)),
-            ..Key::new(Steering {
-                label,
-                index,
-                steps,
-                hold_mode,
-                scaling,
-                randomness,
-                priority,
-                plausibility,
-            })
+            ..key
         })
     }
 

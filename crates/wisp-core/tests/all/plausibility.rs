@@ -15,6 +15,29 @@ const SMOKE: Ball = Ball {
     radius: 0.3,
 };
 
+/// A keyframe that takes every particle to one of `points` (as many) over
+/// frames 0 to 40, with `r_i` drawn from all of (0, 1].
+fn everyone_to(
+    label: &str,
+    points: Vec<Vec3>,
+    assignment: Assignment,
+    plausibility: Option<Plausibility>,
+) -> PositionKeyframe {
+    PositionKeyframe {
+        label: label.into(),
+        members: (0..points.len() as u32).collect(),
+        targets: Targets::Points {
+            points,
+            colors: None,
+            assignment,
+        },
+        window: Window::span(0.0, 40.0 / FPS),
+        randomness: 1.0,
+        plausibility,
+        ..PositionKeyframe::default()
+    }
+}
+
 /// Smoke left of a sphere collider must reach a ball behind it; a lift and
 /// turbulence make some `r_i` draws pass over the sphere and others into it.
 fn obstacle(plausibility: Option<Plausibility>) -> SimSpec {
@@ -50,18 +73,8 @@ fn obstacle_in(plausibility: Option<Plausibility>, turbulence_seed: u32) -> SimS
             friction: 0.3,
         }],
         position_keyframes: vec![PositionKeyframe {
-            label: "obstacle".into(),
-            members: (0..n as u32).collect(),
-            targets: Targets::Points {
-                points: targets,
-                colors: None,
-                assignment: Assignment::InOrder,
-            },
-            window: Window::span(0.0, 40.0 / FPS),
             scaling: Scaling::Linear,
-            randomness: 1.0,
-            plausibility,
-            ..PositionKeyframe::default()
+            ..everyone_to("obstacle", targets, Assignment::InOrder, plausibility)
         }],
         ..SimSpec::new(
             4,
@@ -185,19 +198,9 @@ fn morph(plausibility: Option<Plausibility>) -> SimSpec {
             seed: 1,
         }],
         position_keyframes: vec![PositionKeyframe {
-            label: "morph".into(),
-            members: (0..n as u32).collect(),
-            targets: Targets::Points {
-                points: targets,
-                colors: None,
-                assignment: Assignment::Nearest,
-            },
-            window: Window::span(0.0, 40.0 / FPS),
             scaling: Scaling::Smooth,
-            randomness: 1.0,
-            plausibility,
             morph: Some(Morph::new(morph_field)),
-            ..PositionKeyframe::default()
+            ..everyone_to("morph", targets, Assignment::Nearest, plausibility)
         }],
         ..common::spec(
             8,
