@@ -1,6 +1,9 @@
 //! Density keyframes (paper §4): given numbers of particles move from a
 //! source region into target regions, and the adaptive kd-tree that refines
-//! their centre-of-mass paths.
+//! their centre-of-mass paths. This module holds the public types and the
+//! kd-tree partition; the solver's side (choosing the members when the
+//! keyframe starts, steering the leaves every step, the count guarantee at
+//! its end) is `solver/density.rs`.
 //!
 //! **Membership** is decided by the solver when the keyframe starts: the
 //! candidates (the scene's group, after `select`) that are inside `source` at

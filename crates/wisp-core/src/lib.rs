@@ -22,6 +22,10 @@
 //! ([`DensityKeyframe`] over [`Region`]s, refined by an adaptive kd-tree),
 //! attribute keyframes, and plausibility testing of paths ([`Plausibility`]);
 //! [`Simulation::stats`] reports what each steering keyframe did.
+//!
+//! Time: a run's step grid ([`Timing`]) and every keyframe's [`Window`], with
+//! the checks scene validation shares ([`time`]). The solver is a module
+//! tree under [`solver`]: the loop in `solver/mod.rs`, one child per stage.
 
 #![cfg_attr(test, allow(clippy::unwrap_used))]
 

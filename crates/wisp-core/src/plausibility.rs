@@ -1,5 +1,7 @@
 //! Plausibility testing of paths (paper §6) and the path statistics the
-//! solver reports per keyframe.
+//! solver reports per keyframe: the parameters, the rating and the sums.
+//! The solver's side (when windows begin, candidates simulated by the step
+//! kernel) is `solver/paths.rs`.
 //!
 //! For every member of a keyframe with [`Plausibility`], at the keyframe's
 //! start and then every `lookahead` steps (the *window*), the solver draws up
