@@ -116,7 +116,7 @@ pub struct PositionKeyframe {
     /// Plausibility testing of the members' paths; off when `None`.
     pub plausibility: Option<Plausibility>,
     /// Morph confinement (boundary keyframes): scored by plausibility's `h_s`
-    /// and measured in [`crate::KeyframeStats::morph_mean_sqdist`], with
+    /// and measured in [`crate::PathStats::morph_mean_sqdist`], with
     /// `w = scaling.ease(progress)`.
     pub morph: Option<Morph>,
 }
