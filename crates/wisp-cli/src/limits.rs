@@ -12,7 +12,8 @@
 
 use crate::error::CliError;
 use std::path::Path;
-use wisp_scene::{Attribute, Keyframe, LoadedScene, OutputSettings, Shape};
+use wisp_scene::types::{Attribute, Group, Keyframe, Shape};
+use wisp_scene::{LoadedScene, OutputSettings};
 
 /// Solver state per particle: position, velocity, colour, radius, id, age,
 /// group, initial position (as wisp-scene's count limit assumes), plus the
@@ -68,7 +69,7 @@ fn format_bytes(format: &str, attributes: &[Attribute]) -> (u64, u64) {
 
 /// Particles of a group: its count, or for an image emitter without one the
 /// image's pixel count (one particle per pixel at most), read from its header.
-fn group_particles(loaded: &LoadedScene, g: &wisp_scene::Group) -> u64 {
+fn group_particles(loaded: &LoadedScene, g: &Group) -> u64 {
     if let Some(n) = g.count {
         return n;
     }

@@ -8,7 +8,7 @@
 use glam::{DVec3, Vec2, Vec3, Vec4};
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use wisp_scene::{Keyframe, Shape};
+use wisp_scene::types::{Keyframe, MeshFill, MeshShape, Shape};
 
 const SAMPLES: [&str; 4] = ["howdy", "letter_s", "image_morph", "mesh_fill"];
 
@@ -149,7 +149,7 @@ fn in_mesh_volume(p: Vec3, tris: &[[DVec3; 3]], tol: f64) -> bool {
     votes >= 2
 }
 
-fn mesh_triangles(scene_dir: &Path, m: &wisp_scene::MeshShape) -> Vec<[DVec3; 3]> {
+fn mesh_triangles(scene_dir: &Path, m: &MeshShape) -> Vec<[DVec3; 3]> {
     let mesh = wisp_scene::target::load_mesh(&scene_dir.join(&m.path)).expect("mesh");
     mesh.triangles
         .iter()
@@ -217,8 +217,8 @@ fn inside_test(scene_dir: &Path, shape: &Shape) -> Box<dyn Fn(Vec3) -> bool> {
             let tris = mesh_triangles(scene_dir, &m);
             let tol = 1e-5;
             match m.fill {
-                wisp_scene::MeshFill::Volume => Box::new(move |p| in_mesh_volume(p, &tris, tol)),
-                wisp_scene::MeshFill::Surface => Box::new(move |p| {
+                MeshFill::Volume => Box::new(move |p| in_mesh_volume(p, &tris, tol)),
+                MeshFill::Surface => Box::new(move |p| {
                     let q = p.as_dvec3();
                     tris.iter().any(|t| tri_dist(q, t) <= tol)
                 }),

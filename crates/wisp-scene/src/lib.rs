@@ -3,8 +3,10 @@
 //! A scene is one JSON file (format v1, see `docs/scene-format.md`): particle
 //! groups and their emitters, forces, colliders, keyframes and output
 //! settings. This crate
-//! - defines the serde types of the format ([`Scene`] and everything under
-//!   it), every struct refusing unknown fields;
+//! - defines the serde types of the format in their own module ([`types`]:
+//!   [`types::Scene`] and everything under it, reached by path so that their
+//!   names do not collide with wisp-core's `Force`, `Collider`, `Hold`, ...),
+//!   every struct refusing unknown fields;
 //! - generates the JSON Schema from those types ([`json_schema`]);
 //! - parses ([`parse`]) and validates ([`validate`]) with errors that name the
 //!   file, the JSON path, the line and the column, on one line:
@@ -52,7 +54,6 @@ pub use load::{load, LoadedScene, OutputSettings};
 pub use parse::parse;
 pub use shapes::{build_shape, BuiltShape};
 pub use spec::build;
-pub use types::*;
 pub use validate::{validate, MAX_GROUPS, MAX_PARTICLES, MAX_SUBSTEPS};
 
 /// The JSON Schema (draft 2020-12) of scene files, generated from the types:
@@ -61,7 +62,7 @@ pub fn json_schema() -> serde_json::Value {
     let schema = schemars::generate::SchemaSettings::draft2020_12()
         .for_deserialize()
         .into_generator()
-        .into_root_schema_for::<Scene>();
+        .into_root_schema_for::<types::Scene>();
     let mut value = schema.to_value();
     if let Some(obj) = value.as_object_mut() {
         obj.insert("title".into(), "wisp scene, format v1".into());

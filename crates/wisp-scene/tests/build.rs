@@ -79,19 +79,19 @@ fn contract_example_parses_validates_and_round_trips() {
             ("mesh", 0.2, 0.3)
         ]
     );
-    let wisp_scene::Keyframe::Boundary(b) = &s.keyframes[0] else {
+    let wisp_scene::types::Keyframe::Boundary(b) = &s.keyframes[0] else {
         panic!("boundary expected")
     };
     assert_eq!(
         (b.start, b.end, b.hold, b.randomness),
-        (1.0, 3.0, wisp_scene::Hold::Seconds(1.5), 0.5)
+        (1.0, 3.0, wisp_scene::types::Hold::Seconds(1.5), 0.5)
     );
     let p = b.plausibility.expect("plausibility");
     assert_eq!(
         (p.attempts, p.lookahead, p.accept, p.sigma_d, p.k, p.c),
         (4, 8, 0.5, 0.3, 10.0, 1.0)
     );
-    let wisp_scene::Shape::Text(t) = &b.shape else {
+    let wisp_scene::types::Shape::Text(t) = &b.shape else {
         panic!("text expected")
     };
     assert_eq!(
@@ -99,7 +99,7 @@ fn contract_example_parses_validates_and_round_trips() {
         ("Howdy", 0.5, [0.0, 1.2, 0.0])
     );
     assert_eq!(s.keyframes[0].priority(), 2);
-    assert_eq!(s.output.formats, [wisp_scene::Format::Glb]);
+    assert_eq!(s.output.formats, [wisp_scene::types::Format::Glb]);
 
     // Serialise and parse again: nothing is lost.
     let json = serde_json::to_string_pretty(s).expect("serialise");
@@ -428,7 +428,7 @@ fn output_settings_resolve_against_the_scene_folder() {
     let l = load_at(TWO_GROUPS, Path::new("shots/howdy.json"));
     let o = l.output();
     assert_eq!(o.dir, PathBuf::from("shots/howdy"));
-    assert_eq!(o.formats, [wisp_scene::Format::Glb]);
+    assert_eq!(o.formats, [wisp_scene::types::Format::Glb]);
     let names: Vec<&str> = o.attributes.iter().map(|a| a.as_str()).collect();
     assert_eq!(names, ["velocity", "id", "radius"]);
 
@@ -440,9 +440,12 @@ fn output_settings_resolve_against_the_scene_folder() {
     assert_eq!(o.dir, PathBuf::from("shots/../caches/h"));
     assert_eq!(
         o.formats,
-        [wisp_scene::Format::Ply, wisp_scene::Format::Pc2]
+        [
+            wisp_scene::types::Format::Ply,
+            wisp_scene::types::Format::Pc2
+        ]
     );
-    assert_eq!(o.attributes, [wisp_scene::Attribute::Age]);
+    assert_eq!(o.attributes, [wisp_scene::types::Attribute::Age]);
 
     let bare = load_at(TWO_GROUPS, Path::new("howdy.json"));
     assert_eq!(bare.folder, PathBuf::from("."));

@@ -6,7 +6,8 @@ use glam::{Vec3, Vec4};
 use std::path::Path;
 use wisp_core::{Assignment, AttributeTarget, ColliderShape, Targets};
 use wisp_scene::target::{Target, TargetFill};
-use wisp_scene::{ErrorKind, LoadedScene, Shape};
+use wisp_scene::types::Shape;
+use wisp_scene::{ErrorKind, LoadedScene};
 use wisp_shapes::{Fill, Font, PlanarShape, Shape as _, TextOptions};
 
 /// A 4 × 3 test image: row 0 red, green, blue, white; row 1 black; row 2
@@ -195,7 +196,7 @@ fn a_boundary_keyframe_is_a_position_keyframe_toward_samples_of_its_shape() {
         &loaded,
         "x",
         &Shape::Text(match &loaded.scene.keyframes[0] {
-            wisp_scene::Keyframe::Boundary(b) => match &b.shape {
+            wisp_scene::types::Keyframe::Boundary(b) => match &b.shape {
                 Shape::Text(t) => t.clone(),
                 _ => unreachable!(),
             },
