@@ -37,6 +37,8 @@
 //! available yet" at their field (a position keyframe's `arrival_velocity`
 //! prescribes the velocity at arrival).
 
+mod adapters;
+mod convert;
 mod de;
 mod error;
 mod load;

@@ -3,6 +3,7 @@
 //! folder; every error is at the field that names the file, or at the field
 //! whose value makes no shape.
 
+use crate::convert::v3;
 use crate::error::{ErrorKind, SceneError};
 use crate::load::LoadedScene;
 use crate::target::{load_mesh, Target, TargetError};
@@ -35,10 +36,6 @@ impl std::fmt::Debug for BuiltShape {
             self.shape.measure()
         )
     }
-}
-
-fn v3(a: types::Vec3) -> Vec3 {
-    Vec3::from_array(a)
 }
 
 /// An error about the file at `at`, naming it.
@@ -224,11 +221,7 @@ pub(crate) fn build_unlocated(
         Shape::Mesh(m) => {
             let path_at = format!("{at}.path");
             let tri = mesh(loaded, &path_at, &m.path, m.scale, m.translate)?;
-            let fill = match m.fill {
-                types::MeshFill::Volume => Fill::Volume,
-                types::MeshFill::Surface => Fill::Surface,
-            };
-            let s = MeshShape::new(&tri, fill).map_err(|e| {
+            let s = MeshShape::new(&tri, m.fill.into()).map_err(|e| {
                 SceneError::at(
                     path_at,
                     ErrorKind::Invalid,

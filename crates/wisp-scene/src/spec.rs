@@ -1,21 +1,24 @@
 //! A loaded scene → [`wisp_core::SimSpec`]: initial particles, forces,
-//! colliders and keyframes.
+//! colliders and keyframes. This is the orchestration: emit the groups, read
+//! what keyframes and colliders name (shapes, images, point files, meshes),
+//! pick each keyframe's members, and assemble the spec; the mappings of scene
+//! values onto the solver's are in `convert.rs`, the shapes behind the
+//! solver's traits in `adapters.rs`.
 
+use crate::adapters::{ShapeMorph, ShapeRegion, SolidMesh};
+use crate::convert::{self, v3};
 use crate::error::{ErrorKind, SceneError};
 use crate::load::LoadedScene;
 use crate::shapes::{self, BuiltShape};
-use crate::types::{self, *};
-use glam::{Vec3 as V3, Vec4};
+use crate::types::{self, Keyframe, Paint, PositionTarget, Select};
+use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use wisp_core::rng::{self, Purpose, Stream};
 use wisp_core::{
-    AttributeKeyframe, AttributeTarget, Collider as CoreCollider,
-    ColliderShape as CoreColliderShape, DensityKeyframe as CoreDensityKeyframe, DensityTarget,
-    Force as CoreForce, Morph, MorphField, Particles, Plausibility as CorePlausibility,
-    PositionKeyframe as CorePositionKeyframe, Refine as CoreRefine, RefineSchedule as CoreSchedule,
-    Region, RegionRef, SimSpec, Targets, Timing,
+    AttributeKeyframe, AttributeTarget, DensityTarget, Morph, Particles, RegionRef, SimSpec,
+    Targets, Timing,
 };
 use wisp_shapes::{ImageShape, Shape as _};
 
@@ -25,12 +28,12 @@ enum Emitter {
     /// Spheres and boxes are sampled here, from each particle's own stream
     /// (the emission of scenes written before `wisp-shapes` stays as it was).
     Sphere {
-        center: V3,
+        center: Vec3,
         radius: f32,
     },
     Box {
-        min: V3,
-        max: V3,
+        min: Vec3,
+        max: Vec3,
     },
     /// Any other shape: `uniform_point(seed, id)`, a pure function of the id.
     Shape {
@@ -39,19 +42,19 @@ enum Emitter {
     },
     /// An image with `count` left out: one particle on each qualifying
     /// pixel's centre, row by row from the top-left.
-    Pixels(Vec<V3>),
+    Pixels(Vec<Vec3>),
 }
 
 impl Emitter {
     /// The position of particle `id` (the `k`-th of its group).
     #[inline]
-    fn sample(&self, seed: u64, id: u32, k: usize) -> V3 {
+    fn sample(&self, seed: u64, id: u32, k: usize) -> Vec3 {
         let s = || Stream::new(seed, id as u64, 0, rng::key(Purpose::EmitPosition, 0));
         match self {
             Emitter::Sphere { center, radius } => *center + *radius * s().in_unit_ball(),
             Emitter::Box { min, max } => {
                 let mut s = s();
-                let u = V3::new(s.uniform(), s.uniform(), s.uniform());
+                let u = Vec3::new(s.uniform(), s.uniform(), s.uniform());
                 *min + (*max - *min) * u
             }
             Emitter::Shape { shape, seed } => shape.uniform_point(*seed, id as u64),
@@ -60,66 +63,17 @@ impl Emitter {
     }
 }
 
-fn v3(a: types::Vec3) -> V3 {
-    V3::from_array(a)
-}
-
-/// A shape as a density region: inside test and uniform samples.
-struct ShapeRegion(Arc<dyn wisp_shapes::Shape>);
-
-impl Region for ShapeRegion {
-    fn contains(&self, p: V3) -> bool {
-        self.0.contains(p)
-    }
-
-    fn sample(&self, n: usize, seed: u64) -> Vec<V3> {
-        self.0.sample(n, seed, wisp_shapes::Sampling::Uniform)
-    }
-}
-
-/// A boundary morph: the blended signed distance of two shapes (paper §5).
-struct ShapeMorph {
-    from: Arc<dyn wisp_shapes::Shape>,
-    to: Arc<dyn wisp_shapes::Shape>,
-}
-
-impl MorphField for ShapeMorph {
-    fn distance_outside(&self, p: V3, w: f32) -> f32 {
-        let w = if w.is_nan() { 0.0 } else { w.clamp(0.0, 1.0) };
-        // At the ends only one shape counts: skip the other's query.
-        let d = if w == 0.0 {
-            self.from.signed_distance(p)
-        } else if w == 1.0 {
-            self.to.signed_distance(p)
-        } else {
-            wisp_shapes::blend(self.from.signed_distance(p), self.to.signed_distance(p), w)
-        };
-        d.max(0.0)
-    }
-}
-
-fn plausibility(p: Option<&types::Plausibility>) -> Option<CorePlausibility> {
-    p.map(|p| CorePlausibility {
-        attempts: p.attempts,
-        lookahead: p.lookahead,
-        accept: p.accept,
-        sigma_d: p.sigma_d,
-        k: p.k,
-        c: p.c,
-    })
-}
-
 /// The emitter of group `gi` whose `emit` is at `path`, and its particle count.
 fn emitter(
     loaded: &LoadedScene,
     gi: usize,
     path: &str,
-    shape: &Shape,
+    shape: &types::Shape,
     count: Option<u64>,
 ) -> Result<(Emitter, u64), SceneError> {
     let count_or = |n: u64| count.unwrap_or(n);
     Ok(match shape {
-        Shape::Sphere(s) => (
+        types::Shape::Sphere(s) => (
             Emitter::Sphere {
                 center: v3(s.center),
                 radius: s.radius,
@@ -127,7 +81,7 @@ fn emitter(
             count_or(0),
         ),
         // Flat boxes are valid emitters (a sheet), so boxes are not built as shapes.
-        Shape::Box(b) => (
+        types::Shape::Box(b) => (
             Emitter::Box {
                 min: v3(b.min),
                 max: v3(b.max),
@@ -138,7 +92,7 @@ fn emitter(
             let built = shapes::build_unlocated(loaded, path, other)?;
             match (&built.image, count) {
                 (Some(img), None) => {
-                    let pixels: Vec<V3> = img.pixel_points().iter().map(|p| p.position).collect();
+                    let pixels: Vec<Vec3> = img.pixel_points().iter().map(|p| p.position).collect();
                     let n = pixels.len() as u64;
                     (Emitter::Pixels(pixels), n)
                 }
@@ -188,16 +142,62 @@ fn build_spec(loaded: &LoadedScene) -> Result<SimSpec, SceneError> {
         frames: scene.frames,
     };
     let (particles, spans) = emit(loaded)?;
+    let keyframes = keyframes(loaded, &particles, &spans)?;
+    let forces = scene
+        .forces
+        .iter()
+        .enumerate()
+        .map(|(i, f)| convert::force(scene.seed, i, f))
+        .collect();
+    let colliders = scene
+        .colliders
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            convert::collider(c, |m| {
+                let at = format!("colliders[{i}].mesh.path");
+                let solid = shapes::solid_mesh(loaded, &at, &m.path, m.scale, m.translate)?;
+                Ok(wisp_core::ColliderShape::Solid(Arc::new(SolidMesh(solid))))
+            })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+
+    Ok(SimSpec {
+        seed: scene.seed,
+        timing,
+        particles,
+        groups: scene.groups.iter().map(|g| g.name.clone()).collect(),
+        forces,
+        colliders,
+        position_keyframes: keyframes.position,
+        density_keyframes: keyframes.density,
+        attribute_keyframes: keyframes.attribute,
+    })
+}
+
+/// The solver's keyframes, by kind, each list in the scene's order.
+#[derive(Default)]
+struct Keyframes {
+    position: Vec<wisp_core::PositionKeyframe>,
+    density: Vec<wisp_core::DensityKeyframe>,
+    attribute: Vec<AttributeKeyframe>,
+}
+
+/// Every keyframe of the scene as the solver's: position and boundary
+/// keyframes steer, density keyframes move counts, the rest are attributes.
+fn keyframes(
+    loaded: &LoadedScene,
+    particles: &Particles,
+    spans: &[Span],
+) -> Result<Keyframes, SceneError> {
+    let scene = &loaded.scene;
     let by_name: BTreeMap<&str, Span> = scene
         .groups
         .iter()
-        .zip(&spans)
+        .zip(spans)
         .map(|(g, s)| (g.name.as_str(), *s))
         .collect();
-
-    let mut position_keyframes = Vec::new();
-    let mut density_keyframes = Vec::new();
-    let mut attribute_keyframes = Vec::new();
+    let mut out = Keyframes::default();
     for (index, kf) in scene.keyframes.iter().enumerate() {
         let label = format!("keyframes[{index}].{}", kf.kind());
         let c = kf.common();
@@ -208,59 +208,30 @@ fn build_spec(loaded: &LoadedScene) -> Result<SimSpec, SceneError> {
                 format!("unknown group \"{}\"", c.group),
             )
         })?;
+        let members = || members(scene.seed, index, c.select, span);
+        let attribute = |target| convert::attribute_keyframe(&label, &c, members(), target);
         match kf {
             Keyframe::Position(pk) => {
-                position_keyframes.push(position_keyframe(loaded, &label, index, pk, span)?);
+                out.position
+                    .push(position_keyframe(loaded, &label, pk, members())?)
             }
             Keyframe::Boundary(b) => {
-                position_keyframes.push(boundary_keyframe(loaded, &label, index, b, span)?);
+                out.position
+                    .push(boundary_keyframe(loaded, &label, index, b, members())?)
             }
             Keyframe::Density(d) => {
-                density_keyframes.push(density_keyframe(loaded, &label, index, d, span)?);
+                out.density
+                    .push(density_keyframe(loaded, &label, d, members())?)
             }
-            Keyframe::Color(ck) => {
-                let target = match &ck.to {
-                    Paint::Constant(Color::Rgb(c)) => AttributeTarget::Rgb(v3(*c)),
-                    Paint::Constant(Color::Rgba(c)) => AttributeTarget::Rgba(Vec4::from_array(*c)),
-                    Paint::Image { image } => {
-                        let img = shapes::image(loaded, &format!("{label}.to.image"), image)?;
-                        let m = members(scene.seed, index, c.select, span);
-                        // Each member takes the pixel under where it was
-                        // emitted (projected along Z, clamped to the image):
-                        // fixed at build time, so it does not depend on where
-                        // physics has taken the particle by `start`.
-                        let colors = m
-                            .iter()
-                            .map(|&i| pixel_color(&img, particles.initial_position[i as usize]))
-                            .collect();
-                        attribute_keyframes.push(AttributeKeyframe {
-                            label: label.clone(),
-                            members: m,
-                            target: AttributeTarget::RgbaPerMember(colors),
-                            start: c.start,
-                            end: c.end,
-                            scaling: scaling(c.scaling),
-                            randomness: c.randomness,
-                        });
-                        continue;
-                    }
-                };
-                attribute_keyframes.push(attribute_keyframe(
-                    scene.seed, &label, index, &c, span, target,
-                ));
-            }
-            Keyframe::Alpha(a) => {
-                let target = AttributeTarget::Alpha(a.to);
-                attribute_keyframes.push(attribute_keyframe(
-                    scene.seed, &label, index, &c, span, target,
-                ));
-            }
-            Keyframe::Radius(r) => {
-                let target = AttributeTarget::Radius(r.to);
-                attribute_keyframes.push(attribute_keyframe(
-                    scene.seed, &label, index, &c, span, target,
-                ));
-            }
+            Keyframe::Color(ck) => out.attribute.push(attribute(color_target(
+                loaded,
+                &label,
+                &ck.to,
+                particles,
+                &members(),
+            )?)),
+            Keyframe::Alpha(a) => out.attribute.push(attribute(AttributeTarget::Alpha(a.to))),
+            Keyframe::Radius(r) => out.attribute.push(attribute(AttributeTarget::Radius(r.to))),
             Keyframe::Velocity(_) => {
                 return Err(SceneError::unavailable(
                     label,
@@ -270,43 +241,65 @@ fn build_spec(loaded: &LoadedScene) -> Result<SimSpec, SceneError> {
             }
         }
     }
+    Ok(out)
+}
 
-    let forces = scene
-        .forces
-        .iter()
-        .enumerate()
-        .map(|(i, f)| force(scene.seed, i, f))
-        .collect();
-    let colliders = scene
-        .colliders
-        .iter()
-        .enumerate()
-        .map(|(i, c)| collider(loaded, i, c))
-        .collect::<Result<Vec<_>, _>>()?;
-
-    Ok(SimSpec {
-        seed: scene.seed,
-        timing,
-        particles,
-        groups: scene.groups.iter().map(|g| g.name.clone()).collect(),
-        forces,
-        colliders,
-        position_keyframes,
-        density_keyframes,
-        attribute_keyframes,
+/// A colour keyframe's target: a constant, or with an image, each member's
+/// pixel under where it was emitted (projected along Z, clamped to the image):
+/// fixed at build time, so it does not depend on where physics has taken the
+/// particle by `start`.
+fn color_target(
+    loaded: &LoadedScene,
+    label: &str,
+    to: &Paint,
+    particles: &Particles,
+    members: &[u32],
+) -> Result<AttributeTarget, SceneError> {
+    Ok(match to {
+        Paint::Constant(c) => (*c).into(),
+        Paint::Image { image } => {
+            let img = shapes::image(loaded, &format!("{label}.to.image"), image)?;
+            let colors = members
+                .iter()
+                .map(|&i| pixel_color(&img, particles.initial_position[i as usize]))
+                .collect();
+            AttributeTarget::RgbaPerMember(colors)
+        }
     })
 }
 
 /// The colour of the pixel of `img` under `p`, projected along Z onto the
 /// image and clamped to its border.
-fn pixel_color(img: &ImageShape, p: V3) -> Vec4 {
+fn pixel_color(img: &ImageShape, p: Vec3) -> Vec4 {
     img.color_at(p).unwrap_or(Vec4::ONE)
+}
+
+/// A group's emitter, colour and particle count, before any particle exists.
+struct GroupPlan {
+    emitter: Emitter,
+    color: GroupColor,
+    count: u32,
 }
 
 /// Emit every group, in order; particle ids are consecutive across groups.
 fn emit(loaded: &LoadedScene) -> Result<(Particles, Vec<Span>), SceneError> {
     let scene = &loaded.scene;
-    let mut plan = Vec::with_capacity(scene.groups.len());
+    let plans = plan_groups(loaded)?;
+    let n: usize = plans.iter().map(|p| p.count as usize).sum();
+    let mut p = Particles::with_capacity(n);
+    let mut spans = Vec::with_capacity(plans.len());
+    for (gi, (g, plan)) in scene.groups.iter().zip(plans).enumerate() {
+        spans.push(emit_group(&mut p, scene.seed, gi, g, plan));
+    }
+    p.initial_position = p.position.clone();
+    Ok((p, spans))
+}
+
+/// Each group's emitter, colour and count, with the count checks emission
+/// relies on.
+fn plan_groups(loaded: &LoadedScene) -> Result<Vec<GroupPlan>, SceneError> {
+    let scene = &loaded.scene;
+    let mut plans = Vec::with_capacity(scene.groups.len());
     let mut total: u64 = 0;
     for (i, g) in scene.groups.iter().enumerate() {
         let path = format!("groups[{i}]");
@@ -333,53 +326,58 @@ fn emit(loaded: &LoadedScene) -> Result<(Particles, Vec<Span>), SceneError> {
                 "too many particles",
             ));
         }
-        plan.push((emitter, color, count as u32));
+        plans.push(GroupPlan {
+            emitter,
+            color,
+            count: count as u32,
+        });
         total += count;
     }
+    Ok(plans)
+}
 
-    let n = total as usize;
-    let mut p = Particles::with_capacity(n);
-    let mut spans = Vec::with_capacity(plan.len());
-    let seed = scene.seed;
-    for (gi, (g, (emitter, color, count))) in scene.groups.iter().zip(plan).enumerate() {
-        let first = p.len() as u32;
-        let ids = first..first + count;
-        let jitter = g.velocity_jitter;
-        let base_velocity = v3(g.velocity);
-        // Each particle's draws depend only on (seed, id): rayon's split of
-        // the range cannot change any value, and collect keeps the order.
-        p.position.par_extend(
-            ids.clone()
-                .into_par_iter()
-                .map(|id| emitter.sample(seed, id, (id - first) as usize)),
-        );
-        p.velocity.par_extend(ids.clone().into_par_iter().map(|id| {
-            if jitter > 0.0 {
-                let mut s = Stream::new(seed, id as u64, 0, rng::key(Purpose::EmitVelocity, 0));
-                base_velocity + jitter * s.in_unit_ball()
-            } else {
-                base_velocity
-            }
-        }));
-        match color {
-            GroupColor::Constant(c) => p.color.resize(p.position.len(), c),
-            GroupColor::Image(img) => {
-                let start = p.color.len();
-                let colors: Vec<Vec4> = p.position[start..]
-                    .par_iter()
-                    .map(|q| pixel_color(&img, *q))
-                    .collect();
-                p.color.extend(colors);
-            }
+/// Append group `gi`'s particles to `p`; returns where they are.
+fn emit_group(p: &mut Particles, seed: u64, gi: usize, g: &types::Group, plan: GroupPlan) -> Span {
+    let GroupPlan {
+        emitter,
+        color,
+        count,
+    } = plan;
+    let first = p.len() as u32;
+    let ids = first..first + count;
+    let jitter = g.velocity_jitter;
+    let base_velocity = v3(g.velocity);
+    // Each particle's draws depend only on (seed, id): rayon's split of
+    // the range cannot change any value, and collect keeps the order.
+    p.position.par_extend(
+        ids.clone()
+            .into_par_iter()
+            .map(|id| emitter.sample(seed, id, (id - first) as usize)),
+    );
+    p.velocity.par_extend(ids.clone().into_par_iter().map(|id| {
+        if jitter > 0.0 {
+            let mut s = Stream::new(seed, id as u64, 0, rng::key(Purpose::EmitVelocity, 0));
+            base_velocity + jitter * s.in_unit_ball()
+        } else {
+            base_velocity
         }
-        p.radius.resize(p.position.len(), g.radius);
-        p.id.extend(ids);
-        p.age.resize(p.position.len(), 0.0);
-        p.group.resize(p.position.len(), gi as u16);
-        spans.push(Span { first, count });
+    }));
+    match color {
+        GroupColor::Constant(c) => p.color.resize(p.position.len(), c),
+        GroupColor::Image(img) => {
+            let start = p.color.len();
+            let colors: Vec<Vec4> = p.position[start..]
+                .par_iter()
+                .map(|q| pixel_color(&img, *q))
+                .collect();
+            p.color.extend(colors);
+        }
     }
-    p.initial_position = p.position.clone();
-    Ok((p, spans))
+    p.radius.resize(p.position.len(), g.radius);
+    p.id.extend(ids);
+    p.age.resize(p.position.len(), 0.0);
+    p.group.resize(p.position.len(), gi as u16);
+    Span { first, count }
 }
 
 /// A group's colour, resolved.
@@ -407,31 +405,15 @@ fn members(seed: u64, index: usize, select: Option<Select>, span: Span) -> Vec<u
     m
 }
 
-fn scaling(s: Scaling) -> wisp_core::Scaling {
-    match s {
-        Scaling::Linear => wisp_core::Scaling::Linear,
-        Scaling::EaseIn => wisp_core::Scaling::EaseIn,
-        Scaling::EaseOut => wisp_core::Scaling::EaseOut,
-        Scaling::Smooth => wisp_core::Scaling::Smooth,
-    }
-}
-
-fn assignment(a: Assignment) -> wisp_core::Assignment {
-    match a {
-        Assignment::Random => wisp_core::Assignment::Random,
-        Assignment::Nearest => wisp_core::Assignment::Nearest,
-        Assignment::InOrder => wisp_core::Assignment::InOrder,
-    }
-}
-
+/// A position keyframe: its destinations are the initial positions, an
+/// image's qualifying pixels (with their colours) or a point file's points.
 fn position_keyframe(
     loaded: &LoadedScene,
     label: &str,
-    index: usize,
     pk: &types::PositionKeyframe,
-    span: Span,
-) -> Result<CorePositionKeyframe, SceneError> {
-    let c = pk.common();
+    members: Vec<u32>,
+) -> Result<wisp_core::PositionKeyframe, SceneError> {
+    let assignment = pk.assignment.into();
     let targets = match &pk.target {
         PositionTarget::Initial => Targets::Initial,
         PositionTarget::Image(img) => {
@@ -445,41 +427,47 @@ fn position_keyframe(
             Targets::Points {
                 points,
                 colors: Some(colors),
-                assignment: assignment(pk.assignment),
+                assignment,
             }
         }
-        PositionTarget::Points(file) => {
-            let path = loaded.resolve(file);
-            let points = wisp_export::points::read_points(&path).map_err(|e| {
-                SceneError::at(
-                    format!("{label}.target.points"),
-                    ErrorKind::Reference,
-                    format!("cannot read the points: {e}"),
-                )
-            })?;
-            if points.is_empty() {
-                return Err(SceneError::at(
-                    format!("{label}.target.points"),
-                    ErrorKind::Reference,
-                    format!("{}: the file holds no points", path.display()),
-                ));
-            }
-            Targets::Points {
-                colors: None,
-                points,
-                assignment: assignment(pk.assignment),
-            }
-        }
+        PositionTarget::Points(file) => Targets::Points {
+            colors: None,
+            points: read_points(loaded, label, file)?,
+            assignment,
+        },
     };
-    let seed = loaded.scene.seed;
-    Ok(steering_keyframe(
+    Ok(convert::position_keyframe(
         label,
-        &c,
-        members(seed, index, c.select, span),
+        &pk.common(),
+        members,
         targets,
         pk.arrival_velocity.map(|a| v3(a.vector())),
-        POSITION_PRIORITY,
+        types::POSITION_PRIORITY,
     ))
+}
+
+/// The points of a position keyframe's `target.points` file (not empty).
+fn read_points(
+    loaded: &LoadedScene,
+    label: &str,
+    file: &std::path::Path,
+) -> Result<Vec<Vec3>, SceneError> {
+    let path = loaded.resolve(file);
+    let points = wisp_export::points::read_points(&path).map_err(|e| {
+        SceneError::at(
+            format!("{label}.target.points"),
+            ErrorKind::Reference,
+            format!("cannot read the points: {e}"),
+        )
+    })?;
+    if points.is_empty() {
+        return Err(SceneError::at(
+            format!("{label}.target.points"),
+            ErrorKind::Reference,
+            format!("{}: the file holds no points", path.display()),
+        ));
+    }
+    Ok(points)
 }
 
 /// A boundary keyframe (paper §5) is a position keyframe whose destinations
@@ -490,9 +478,8 @@ fn boundary_keyframe(
     label: &str,
     index: usize,
     b: &types::BoundaryKeyframe,
-    span: Span,
-) -> Result<CorePositionKeyframe, SceneError> {
-    let c = b.common();
+    members: Vec<u32>,
+) -> Result<wisp_core::PositionKeyframe, SceneError> {
     let shape: BuiltShape = shapes::build_unlocated(loaded, &format!("{label}.shape"), &b.shape)?;
     // The morph from `morph_from` (w = 0) to `shape` (w = 1) confines the
     // particles through plausibility's h_s and is measured in the statistics.
@@ -504,11 +491,6 @@ fn boundary_keyframe(
         None => None,
     };
     let seed = loaded.scene.seed;
-    let members = members(seed, index, c.select, span);
-    let sampling = match b.sampling {
-        types::Sampling::Uniform => wisp_shapes::Sampling::Uniform,
-        types::Sampling::BlueNoise => wisp_shapes::Sampling::BlueNoise,
-    };
     let sample_seed = rng::hash(
         seed,
         index as u64,
@@ -517,13 +499,20 @@ fn boundary_keyframe(
     );
     let samples = shape
         .shape
-        .sample_with_colors(members.len(), sample_seed, sampling);
+        .sample_with_colors(members.len(), sample_seed, b.sampling.into());
     let targets = Targets::Points {
         points: samples.points,
         colors: samples.colors,
-        assignment: assignment(b.assignment),
+        assignment: b.assignment.into(),
     };
-    let mut kf = steering_keyframe(label, &c, members, targets, None, BOUNDARY_PRIORITY);
+    let mut kf = convert::position_keyframe(
+        label,
+        &b.common(),
+        members,
+        targets,
+        None,
+        types::BOUNDARY_PRIORITY,
+    );
     kf.morph = morph;
     Ok(kf)
 }
@@ -535,12 +524,10 @@ fn boundary_keyframe(
 fn density_keyframe(
     loaded: &LoadedScene,
     label: &str,
-    index: usize,
     d: &types::DensityKeyframe,
-    span: Span,
-) -> Result<CoreDensityKeyframe, SceneError> {
-    let c = d.common();
-    let region = |path: String, shape: &Shape| -> Result<RegionRef, SceneError> {
+    candidates: Vec<u32>,
+) -> Result<wisp_core::DensityKeyframe, SceneError> {
+    let region = |path: String, shape: &types::Shape| -> Result<RegionRef, SceneError> {
         let built = shapes::build_unlocated(loaded, &path, shape)?;
         Ok(RegionRef::new(ShapeRegion(built.shape)))
     };
@@ -559,163 +546,9 @@ fn density_keyframe(
             })
         })
         .collect::<Result<Vec<_>, SceneError>>()?;
-    let refine = match d.refine {
-        Refine::None => CoreRefine::None,
-        Refine::Random => CoreRefine::Random,
-        Refine::Tree(t) => CoreRefine::Tree {
-            schedule: match t.schedule {
-                RefineSchedule::Linear => CoreSchedule::Linear,
-                RefineSchedule::Late => CoreSchedule::Late,
-            },
-            leaf: t.leaf,
-        },
-    };
-    let steer = steering_keyframe(
-        label,
-        &c,
-        Vec::new(),
-        Targets::Initial,
-        None,
-        DENSITY_PRIORITY,
-    );
-    Ok(CoreDensityKeyframe {
-        label: label.to_string(),
-        candidates: members(loaded.scene.seed, index, c.select, span),
-        source,
-        targets,
-        refine,
-        start: steer.start,
-        end: steer.end,
-        hold: steer.hold,
-        hold_mode: steer.hold_mode,
-        scaling: steer.scaling,
-        randomness: steer.randomness,
-        plausibility: steer.plausibility,
-        priority: steer.priority,
-    })
-}
-
-/// The solver keyframe with the fields every steering keyframe shares.
-fn steering_keyframe(
-    label: &str,
-    c: &KeyframeCommon<'_>,
-    members: Vec<u32>,
-    targets: Targets,
-    arrival_velocity: Option<V3>,
-    default_priority: i32,
-) -> CorePositionKeyframe {
-    let (hold, hold_mode) = match c.hold {
-        Hold::Seconds(s) => (s, wisp_core::Hold::Pin),
-        Hold::Spring(s) => (
-            s.duration,
-            wisp_core::Hold::Spring {
-                stiffness: s.spring,
-                damping: s.damping(),
-            },
-        ),
-    };
-    CorePositionKeyframe {
-        label: label.to_string(),
-        members,
-        targets,
-        start: c.start,
-        end: c.end,
-        hold,
-        hold_mode,
-        scaling: scaling(c.scaling),
-        randomness: c.randomness,
-        arrival_velocity,
-        priority: c.priority.unwrap_or(default_priority),
-        plausibility: plausibility(c.plausibility),
-        morph: None,
-    }
-}
-
-fn attribute_keyframe(
-    seed: u64,
-    label: &str,
-    index: usize,
-    c: &KeyframeCommon<'_>,
-    span: Span,
-    target: AttributeTarget,
-) -> AttributeKeyframe {
-    AttributeKeyframe {
-        label: label.to_string(),
-        members: members(seed, index, c.select, span),
-        target,
-        start: c.start,
-        end: c.end,
-        scaling: scaling(c.scaling),
-        randomness: c.randomness,
-    }
-}
-
-fn force(seed: u64, index: usize, f: &Force) -> CoreForce {
-    match f {
-        Force::Gravity(g) => CoreForce::Gravity {
-            acceleration: v3(g.acceleration),
-        },
-        Force::Buoyancy(b) => CoreForce::Buoyancy {
-            acceleration: v3(b.acceleration),
-        },
-        Force::Drag(d) => CoreForce::Drag {
-            linear: d.linear,
-            quadratic: d.quadratic,
-        },
-        Force::Wind(w) => CoreForce::Wind {
-            velocity: v3(w.velocity),
-            strength: w.strength,
-        },
-        Force::Turbulence(t) => CoreForce::Turbulence {
-            amplitude: t.amplitude,
-            frequency: t.frequency,
-            evolution: t.evolution,
-            // Each turbulence entry gets its own field unless the scene pins one.
-            seed: t.seed.unwrap_or_else(|| {
-                (rng::hash(seed, index as u64, 0, rng::key(Purpose::Noise, 0)) >> 32) as u32
-            }),
-        },
-        Force::Vortex(v) => CoreForce::Vortex {
-            center: v3(v.center),
-            axis: v3(v.axis),
-            strength: v.strength,
-            falloff: v.falloff,
-        },
-        Force::Attractor(a) => CoreForce::Attractor {
-            center: v3(a.center),
-            strength: a.strength,
-            falloff: a.falloff,
-        },
-    }
-}
-
-fn collider(loaded: &LoadedScene, index: usize, c: &Collider) -> Result<CoreCollider, SceneError> {
-    let shape = match &c.shape {
-        ColliderShape::Plane(p) => CoreColliderShape::Plane {
-            point: v3(p.point),
-            normal: v3(p.normal),
-        },
-        ColliderShape::Sphere(s) => CoreColliderShape::Sphere {
-            center: v3(s.center),
-            radius: s.radius,
-        },
-        ColliderShape::Box(b) => CoreColliderShape::Box {
-            min: v3(b.min),
-            max: v3(b.max),
-        },
-        ColliderShape::Mesh(m) => CoreColliderShape::Solid(Arc::new(shapes::solid_mesh(
-            loaded,
-            &format!("colliders[{index}].mesh.path"),
-            &m.path,
-            m.scale,
-            m.translate,
-        )?)),
-    };
-    Ok(CoreCollider {
-        shape,
-        bounce: c.bounce,
-        friction: c.friction,
-    })
+    Ok(convert::density_keyframe(
+        label, d, candidates, source, targets,
+    ))
 }
 
 #[cfg(test)]
@@ -753,12 +586,12 @@ mod tests {
         assert_eq!(d.candidates, (0..300).collect::<Vec<u32>>());
         assert_eq!(
             d.refine,
-            CoreRefine::Tree {
-                schedule: CoreSchedule::Late,
+            wisp_core::Refine::Tree {
+                schedule: wisp_core::RefineSchedule::Late,
                 leaf: 2
             }
         );
-        assert_eq!(d.priority, DENSITY_PRIORITY);
+        assert_eq!(d.priority, types::DENSITY_PRIORITY);
         assert_eq!(
             d.plausibility.map(|p| (p.attempts, p.lookahead, p.sigma_d)),
             Some((2, 5, 0.3))
@@ -768,8 +601,8 @@ mod tests {
             [100, 150]
         );
         // Regions answer as their shapes do, and sample inside themselves.
-        assert!(d.targets[0].region.contains(V3::new(2.5, 0.5, 0.5)));
-        assert!(!d.targets[0].region.contains(V3::new(1.5, 0.5, 0.5)));
+        assert!(d.targets[0].region.contains(Vec3::new(2.5, 0.5, 0.5)));
+        assert!(!d.targets[0].region.contains(Vec3::new(1.5, 0.5, 0.5)));
         let samples = d.targets[1].region.sample(64, 9);
         assert_eq!(samples.len(), 64);
         assert!(samples.iter().all(|p| d.targets[1].region.contains(*p)));
@@ -793,16 +626,16 @@ mod tests {
         );
         let morph = spec.position_keyframes[0].morph.clone().expect("a morph");
         // (0.4, 0.4) is inside the square, outside the triangle.
-        let corner = V3::new(0.4, 0.4, 0.0);
+        let corner = Vec3::new(0.4, 0.4, 0.0);
         assert_eq!(morph.distance_outside(corner, 0.0), 0.0);
         assert!(morph.distance_outside(corner, 1.0) > 0.1);
         // Off the plane both flat shapes are 0.2 m away.
-        let above = V3::new(0.0, -0.4, 0.2);
+        let above = Vec3::new(0.0, -0.4, 0.2);
         for w in [0.0, 0.3, 1.0] {
             assert!((morph.distance_outside(above, w) - 0.2).abs() < 1e-5);
         }
         // Between the ends it is the blend of the two distances.
-        let p = V3::new(0.45, 0.45, 0.0);
+        let p = Vec3::new(0.45, 0.45, 0.0);
         let d1 = morph.distance_outside(p, 1.0);
         assert!((morph.distance_outside(p, 0.5) - (0.5 * d1 + 0.5 * -0.05).max(0.0)).abs() < 1e-5);
     }

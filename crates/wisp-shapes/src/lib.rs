@@ -37,8 +37,9 @@
 //! - **Colours**: [`ImageShape`] samples carry their pixel's linear RGBA
 //!   ([`Shape::sample_with_colors`]); [`ImageShape::pixel_points`] gives one
 //!   point per qualifying pixel for "one particle per pixel".
-//! - **Colliders**: a closed [`MeshShape`] implements wisp-core's
-//!   [`SolidSdf`](wisp_core::colliders::SolidSdf).
+//! - **Colliders**: a closed [`MeshShape`] gives its exact signed distance and
+//!   normal ([`MeshShape::distance_and_normal`]), which `wisp-scene` adapts to
+//!   wisp-core's `SolidSdf` collider trait.
 //!
 //! Morphing between shapes uses the blended signed distance
 //! `(1-w)·d0 + w·d1` ([`blend`], [`MorphShape`]).

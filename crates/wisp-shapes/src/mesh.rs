@@ -922,11 +922,11 @@ impl Shape for MeshShape {
     }
 }
 
-impl wisp_core::colliders::SolidSdf for MeshShape {
+impl MeshShape {
     /// Exact signed distance and the outward normal of the nearest surface
     /// point (the face normal when `p` is on the surface). For surface fill
     /// the distance is unsigned (a thin shell).
-    fn distance_and_normal(&self, p: Vec3) -> (f32, Vec3) {
+    pub fn distance_and_normal(&self, p: Vec3) -> (f32, Vec3) {
         let q = p.as_dvec3();
         let Some((id, c)) = self.nearest(q) else {
             return (f32::INFINITY, Vec3::Y);

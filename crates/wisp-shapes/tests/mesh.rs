@@ -2,7 +2,6 @@
 #![allow(clippy::unwrap_used)] // tests: a panic is the failure report
 use glam::Vec3;
 use std::f32::consts::TAU;
-use wisp_core::colliders::SolidSdf;
 use wisp_shapes::{Fill, MeshShape, Sampling, Shape, ShapeError, TriMesh};
 
 /// A unit cube centred at the origin, as OBJ quads. Two faces wind the wrong
@@ -157,8 +156,6 @@ fn cube_is_a_collider() {
         d.abs() < 1e-6 && (n - Vec3::NEG_Z).length() < 1e-6,
         "surface: {d} {n}"
     );
-    let collider = wisp_core::ColliderShape::Solid(std::sync::Arc::new(cube));
-    assert!((collider.distance_and_normal(Vec3::new(0.0, -1.0, 0.0)).0 - 0.5).abs() < 1e-6);
 }
 
 #[test]

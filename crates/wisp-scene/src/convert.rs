@@ -1,0 +1,261 @@
+//! Scene types → the solver's (and `wisp-shapes`') types: every mapping of a
+//! scene value onto a `wisp_core` value is here, as a `From` impl where the
+//! value alone decides the result, or as a small function where it needs more
+//! (the scene seed, a resolved member list). Scene types are written
+//! `types::X`, the solver's `wisp_core::X`, so the names that both crates use
+//! (`Force`, `Collider`, `Hold`, `Scaling`, `Plausibility`, ...) stay apart.
+//!
+//! Nothing here reads files: what a conversion needs from one (a mesh, an
+//! image, a region's shape) is built by `spec.rs` and handed in.
+
+use crate::error::SceneError;
+use crate::types::{self, KeyframeCommon};
+use glam::{Vec3, Vec4};
+use wisp_core::rng::{self, Purpose};
+use wisp_core::{AttributeKeyframe, AttributeTarget, Targets};
+
+/// A scene vector (`[x, y, z]`) as a glam vector.
+pub(crate) fn v3(a: types::Vec3) -> Vec3 {
+    Vec3::from_array(a)
+}
+
+impl From<types::Scaling> for wisp_core::Scaling {
+    fn from(s: types::Scaling) -> Self {
+        match s {
+            types::Scaling::Linear => wisp_core::Scaling::Linear,
+            types::Scaling::EaseIn => wisp_core::Scaling::EaseIn,
+            types::Scaling::EaseOut => wisp_core::Scaling::EaseOut,
+            types::Scaling::Smooth => wisp_core::Scaling::Smooth,
+        }
+    }
+}
+
+impl From<types::Assignment> for wisp_core::Assignment {
+    fn from(a: types::Assignment) -> Self {
+        match a {
+            types::Assignment::Random => wisp_core::Assignment::Random,
+            types::Assignment::Nearest => wisp_core::Assignment::Nearest,
+            types::Assignment::InOrder => wisp_core::Assignment::InOrder,
+        }
+    }
+}
+
+impl From<&types::Plausibility> for wisp_core::Plausibility {
+    fn from(p: &types::Plausibility) -> Self {
+        wisp_core::Plausibility {
+            attempts: p.attempts,
+            lookahead: p.lookahead,
+            accept: p.accept,
+            sigma_d: p.sigma_d,
+            k: p.k,
+            c: p.c,
+        }
+    }
+}
+
+impl From<types::RefineSchedule> for wisp_core::RefineSchedule {
+    fn from(s: types::RefineSchedule) -> Self {
+        match s {
+            types::RefineSchedule::Linear => wisp_core::RefineSchedule::Linear,
+            types::RefineSchedule::Late => wisp_core::RefineSchedule::Late,
+        }
+    }
+}
+
+impl From<types::Refine> for wisp_core::Refine {
+    fn from(r: types::Refine) -> Self {
+        match r {
+            types::Refine::None => wisp_core::Refine::None,
+            types::Refine::Random => wisp_core::Refine::Random,
+            types::Refine::Tree(t) => wisp_core::Refine::Tree {
+                schedule: t.schedule.into(),
+                leaf: t.leaf,
+            },
+        }
+    }
+}
+
+impl From<types::Sampling> for wisp_shapes::Sampling {
+    fn from(s: types::Sampling) -> Self {
+        match s {
+            types::Sampling::Uniform => wisp_shapes::Sampling::Uniform,
+            types::Sampling::BlueNoise => wisp_shapes::Sampling::BlueNoise,
+        }
+    }
+}
+
+impl From<types::MeshFill> for wisp_shapes::Fill {
+    fn from(f: types::MeshFill) -> Self {
+        match f {
+            types::MeshFill::Volume => wisp_shapes::Fill::Volume,
+            types::MeshFill::Surface => wisp_shapes::Fill::Surface,
+        }
+    }
+}
+
+/// A constant colour as a colour keyframe's target: RGB leaves alpha alone.
+impl From<types::Color> for AttributeTarget {
+    fn from(c: types::Color) -> Self {
+        match c {
+            types::Color::Rgb(c) => AttributeTarget::Rgb(v3(c)),
+            types::Color::Rgba(c) => AttributeTarget::Rgba(Vec4::from_array(c)),
+        }
+    }
+}
+
+/// A hold as the solver's duration (seconds) and mode.
+pub(crate) fn hold(h: types::Hold) -> (f32, wisp_core::Hold) {
+    match h {
+        types::Hold::Seconds(s) => (s, wisp_core::Hold::Pin),
+        types::Hold::Spring(s) => (
+            s.duration,
+            wisp_core::Hold::Spring {
+                stiffness: s.spring,
+                damping: s.damping(),
+            },
+        ),
+    }
+}
+
+/// Force `index` of the scene; a turbulence without its own `seed` gets a
+/// field of its own, drawn from the scene seed and the index.
+pub(crate) fn force(seed: u64, index: usize, f: &types::Force) -> wisp_core::Force {
+    match f {
+        types::Force::Gravity(g) => wisp_core::Force::Gravity {
+            acceleration: v3(g.acceleration),
+        },
+        types::Force::Buoyancy(b) => wisp_core::Force::Buoyancy {
+            acceleration: v3(b.acceleration),
+        },
+        types::Force::Drag(d) => wisp_core::Force::Drag {
+            linear: d.linear,
+            quadratic: d.quadratic,
+        },
+        types::Force::Wind(w) => wisp_core::Force::Wind {
+            velocity: v3(w.velocity),
+            strength: w.strength,
+        },
+        types::Force::Turbulence(t) => wisp_core::Force::Turbulence {
+            amplitude: t.amplitude,
+            frequency: t.frequency,
+            evolution: t.evolution,
+            // Each turbulence entry gets its own field unless the scene pins one.
+            seed: t.seed.unwrap_or_else(|| {
+                (rng::hash(seed, index as u64, 0, rng::key(Purpose::Noise, 0)) >> 32) as u32
+            }),
+        },
+        types::Force::Vortex(v) => wisp_core::Force::Vortex {
+            center: v3(v.center),
+            axis: v3(v.axis),
+            strength: v.strength,
+            falloff: v.falloff,
+        },
+        types::Force::Attractor(a) => wisp_core::Force::Attractor {
+            center: v3(a.center),
+            strength: a.strength,
+            falloff: a.falloff,
+        },
+    }
+}
+
+/// A collider; `mesh` builds the solid of a mesh collider (it reads the file).
+pub(crate) fn collider(
+    c: &types::Collider,
+    mesh: impl FnOnce(&types::MeshCollider) -> Result<wisp_core::ColliderShape, SceneError>,
+) -> Result<wisp_core::Collider, SceneError> {
+    let shape = match &c.shape {
+        types::ColliderShape::Plane(p) => wisp_core::ColliderShape::Plane {
+            point: v3(p.point),
+            normal: v3(p.normal),
+        },
+        types::ColliderShape::Sphere(s) => wisp_core::ColliderShape::Sphere {
+            center: v3(s.center),
+            radius: s.radius,
+        },
+        types::ColliderShape::Box(b) => wisp_core::ColliderShape::Box {
+            min: v3(b.min),
+            max: v3(b.max),
+        },
+        types::ColliderShape::Mesh(m) => mesh(m)?,
+    };
+    Ok(wisp_core::Collider {
+        shape,
+        bounce: c.bounce,
+        friction: c.friction,
+    })
+}
+
+/// The solver's position keyframe from the fields every steering keyframe
+/// shares, with its resolved members and targets; `default_priority` applies
+/// when the scene gives none.
+pub(crate) fn position_keyframe(
+    label: &str,
+    c: &KeyframeCommon<'_>,
+    members: Vec<u32>,
+    targets: Targets,
+    arrival_velocity: Option<Vec3>,
+    default_priority: i32,
+) -> wisp_core::PositionKeyframe {
+    let (hold, hold_mode) = hold(c.hold);
+    wisp_core::PositionKeyframe {
+        label: label.to_string(),
+        members,
+        targets,
+        start: c.start,
+        end: c.end,
+        hold,
+        hold_mode,
+        scaling: c.scaling.into(),
+        randomness: c.randomness,
+        arrival_velocity,
+        priority: c.priority.unwrap_or(default_priority),
+        plausibility: c.plausibility.map(Into::into),
+        morph: None,
+    }
+}
+
+/// The solver's density keyframe from the scene's, with its resolved
+/// candidates, source and targets.
+pub(crate) fn density_keyframe(
+    label: &str,
+    d: &types::DensityKeyframe,
+    candidates: Vec<u32>,
+    source: wisp_core::RegionRef,
+    targets: Vec<wisp_core::DensityTarget>,
+) -> wisp_core::DensityKeyframe {
+    let c = d.common();
+    let (hold, hold_mode) = hold(c.hold);
+    wisp_core::DensityKeyframe {
+        label: label.to_string(),
+        candidates,
+        source,
+        targets,
+        refine: d.refine.into(),
+        start: c.start,
+        end: c.end,
+        hold,
+        hold_mode,
+        scaling: c.scaling.into(),
+        randomness: c.randomness,
+        plausibility: c.plausibility.map(Into::into),
+        priority: c.priority.unwrap_or(types::DENSITY_PRIORITY),
+    }
+}
+
+/// The solver's attribute keyframe with its resolved members and target.
+pub(crate) fn attribute_keyframe(
+    label: &str,
+    c: &KeyframeCommon<'_>,
+    members: Vec<u32>,
+    target: AttributeTarget,
+) -> AttributeKeyframe {
+    AttributeKeyframe {
+        label: label.to_string(),
+        members,
+        target,
+        start: c.start,
+        end: c.end,
+        scaling: c.scaling.into(),
+        randomness: c.randomness,
+    }
+}
