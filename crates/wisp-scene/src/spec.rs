@@ -18,7 +18,7 @@ use std::sync::Arc;
 use wisp_core::rng::{self, Purpose, Stream};
 use wisp_core::{
     AttributeKeyframe, AttributeTarget, DensityTarget, Morph, Particles, RegionRef, SimSpec,
-    Targets, Timing,
+    Targets,
 };
 use wisp_shapes::{ImageShape, Shape as _};
 
@@ -135,12 +135,7 @@ pub fn build(loaded: &LoadedScene) -> Result<SimSpec, SceneError> {
 fn build_spec(loaded: &LoadedScene) -> Result<SimSpec, SceneError> {
     let scene = &loaded.scene;
     // `LoadedScene`'s fields are public; re-check what emission relies on.
-    crate::validate(scene)?;
-    let timing = Timing {
-        fps: scene.fps,
-        substeps: scene.substeps,
-        frames: scene.frames,
-    };
+    let timing = crate::validate::checked_timing(scene)?;
     let (particles, spans) = emit(loaded)?;
     let keyframes = keyframes(loaded, &particles, &spans)?;
     let forces = scene

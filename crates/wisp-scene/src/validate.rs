@@ -5,6 +5,7 @@
 use crate::error::SceneError;
 use crate::types::*;
 use std::collections::BTreeMap;
+use wisp_core::{Timing, TimingError, Window, WindowError};
 
 /// Particles a scene may hold in total: ids are `u32` and the solver indexes
 /// with `u32`, and past this the particle state alone needs well over 100 GB.
@@ -27,50 +28,45 @@ fn last_key(path: &str) -> &str {
 }
 
 fn finite(path: &str, v: f32) -> R {
-    if v.is_finite() {
+    number(path, v, true, "")
+}
+
+/// `Ok` when `v` is finite and `ok`; else the error at `path` that says it
+/// must be finite, or that it `must {what}`.
+fn number(path: &str, v: f32, ok: bool, what: &str) -> R {
+    if v.is_finite() && ok {
         Ok(())
     } else {
-        Err(SceneError::invalid(
-            path,
-            format!("`{}` must be a finite number, got {v}", last_key(path)),
-        ))
+        Err(bad_number(path, v, what))
     }
 }
+
+/// The error of a value at `path` that is not finite, or finite but not what
+/// it `must {what}`.
+fn bad_number(path: &str, v: f32, what: &str) -> SceneError {
+    let key = last_key(path);
+    let message = if v.is_finite() {
+        format!("`{key}` must {what}, got {v:?}")
+    } else {
+        format!("`{key}` must be a finite number, got {v}")
+    };
+    SceneError::invalid(path, message)
+}
+
+const POSITIVE: &str = "be greater than 0";
 
 fn positive(path: &str, v: f32) -> R {
-    finite(path, v)?;
-    if v > 0.0 {
-        Ok(())
-    } else {
-        Err(SceneError::invalid(
-            path,
-            format!("`{}` must be greater than 0, got {v:?}", last_key(path)),
-        ))
-    }
+    number(path, v, v > 0.0, POSITIVE)
 }
 
+const NOT_NEGATIVE: &str = "not be negative";
+
 fn non_negative(path: &str, v: f32) -> R {
-    finite(path, v)?;
-    if v >= 0.0 {
-        Ok(())
-    } else {
-        Err(SceneError::invalid(
-            path,
-            format!("`{}` must not be negative, got {v:?}", last_key(path)),
-        ))
-    }
+    number(path, v, v >= 0.0, NOT_NEGATIVE)
 }
 
 fn unit_range(path: &str, v: f32) -> R {
-    finite(path, v)?;
-    if (0.0..=1.0).contains(&v) {
-        Ok(())
-    } else {
-        Err(SceneError::invalid(
-            path,
-            format!("`{}` must be between 0 and 1, got {v:?}", last_key(path)),
-        ))
-    }
+    number(path, v, (0.0..=1.0).contains(&v), "be between 0 and 1")
 }
 
 fn finite_vec(path: &str, v: &[f32]) -> R {
@@ -206,6 +202,12 @@ pub(crate) fn shape(path: &str, s: &Shape) -> R {
 /// but no file or line: [`SceneError::locate`] adds those (as [`crate::load`]
 /// does).
 pub fn validate(scene: &Scene) -> Result<(), SceneError> {
+    checked_timing(scene).map(|_| ())
+}
+
+/// [`validate`], returning the scene's checked [`Timing`] (what
+/// [`crate::build`] hands the solver).
+pub(crate) fn checked_timing(scene: &Scene) -> Result<Timing, SceneError> {
     if scene.wisp != 1 {
         return Err(SceneError::invalid(
             "wisp",
@@ -215,20 +217,7 @@ pub fn validate(scene: &Scene) -> Result<(), SceneError> {
             ),
         ));
     }
-    positive("fps", scene.fps)?;
-    if !(1..=MAX_SUBSTEPS).contains(&scene.substeps) {
-        return Err(SceneError::invalid(
-            "substeps",
-            format!(
-                "`substeps` must be between 1 and {MAX_SUBSTEPS}, got {}",
-                scene.substeps
-            ),
-        ));
-    }
-    if scene.frames == 0 {
-        return Err(SceneError::invalid("frames", "`frames` must be at least 1"));
-    }
-
+    let timing = timing(scene)?;
     let counts = groups(scene)?;
 
     for (i, f) in scene.forces.iter().enumerate() {
@@ -237,15 +226,38 @@ pub fn validate(scene: &Scene) -> Result<(), SceneError> {
     for (i, c) in scene.colliders.iter().enumerate() {
         collider(&format!("colliders[{i}]"), c)?;
     }
-    // Steps per second, as the solver's `Timing::step_at` computes them.
-    let rate = scene.fps as f64 * scene.substeps as f64;
-    step_stability(scene, rate)?;
+    step_stability(scene, timing)?;
     for (i, k) in scene.keyframes.iter().enumerate() {
-        keyframe(&format!("keyframes[{i}].{}", k.kind()), k, &counts, rate)?;
+        keyframe(&format!("keyframes[{i}].{}", k.kind()), k, &counts, timing)?;
     }
-    arrivals_possible(scene, rate)?;
+    arrivals_possible(scene, timing)?;
     output(&scene.output)?;
-    crate::paths::check(scene)
+    crate::paths::check(scene)?;
+    Ok(timing)
+}
+
+/// The scene's step grid, checked by the solver's own rule ([`Timing::new`]:
+/// fps, then substeps, then frames) with the format's cap on substeps.
+fn timing(scene: &Scene) -> Result<Timing, SceneError> {
+    match Timing::new(scene.fps, scene.substeps, scene.frames) {
+        Err(TimingError::Fps(fps)) => Err(bad_number("fps", fps, POSITIVE)),
+        _ if !(1..=MAX_SUBSTEPS).contains(&scene.substeps) => Err(SceneError::invalid(
+            "substeps",
+            format!(
+                "`substeps` must be between 1 and {MAX_SUBSTEPS}, got {}",
+                scene.substeps
+            ),
+        )),
+        // With fps and substeps fine, what is left is the frame count.
+        Err(_) => Err(SceneError::invalid("frames", "`frames` must be at least 1")),
+        Ok(t) => Ok(t),
+    }
+}
+
+/// Integration steps per second (fps · substeps), in f64 as
+/// [`Timing::step_at`] computes them.
+fn steps_per_second(timing: Timing) -> f64 {
+    timing.fps as f64 * timing.substeps as f64
 }
 
 /// The integrator is explicit: velocity-proportional forces must not remove
@@ -255,7 +267,8 @@ pub fn validate(scene: &Scene) -> Result<(), SceneError> {
 /// at the larger of the terminal speed under the constant forces and the
 /// fastest initial speed. The first force that takes the sum past `1 / dt`
 /// is the error.
-fn step_stability(scene: &Scene, rate: f64) -> R {
+fn step_stability(scene: &Scene, timing: Timing) -> R {
+    let rate = steps_per_second(timing);
     let dt = 1.0 / rate;
     let mut constant = [0f64; 3];
     for f in &scene.forces {
@@ -335,7 +348,8 @@ fn step_stability(scene: &Scene, rate: f64) -> R {
 /// (higher priority; ties: later start, then later in the file) is steering
 /// the same particles at its last step. Keyframes with `select` may act on
 /// other particles and are not compared.
-fn arrivals_possible(scene: &Scene, rate: f64) -> R {
+fn arrivals_possible(scene: &Scene, timing: Timing) -> R {
+    let step_at = |t| timing.step_at(t);
     let whole = |k: &Keyframe| {
         matches!(k, Keyframe::Position(_) | Keyframe::Boundary(_)) && k.common().select.is_none()
     };
@@ -344,15 +358,15 @@ fn arrivals_possible(scene: &Scene, rate: f64) -> R {
             continue;
         }
         let cb = kb.common();
-        let arrival = step_at(cb.end, rate);
+        let arrival = step_at(cb.end);
         for (a, ka) in scene.keyframes.iter().enumerate() {
             let ca = ka.common();
             if a == b || !whole(ka) || ca.group != cb.group {
                 continue;
             }
-            let (sa, sb) = (step_at(ca.start, rate), step_at(cb.start, rate));
+            let (sa, sb) = (step_at(ca.start), step_at(cb.start));
             let wins = (ka.priority(), sa, a) > (kb.priority(), sb, b);
-            if wins && sa < arrival && arrival <= step_at(ca.end, rate) {
+            if wins && sa < arrival && arrival <= step_at(ca.end) {
                 return Err(SceneError::invalid(
                     format!("keyframes[{b}].{}.end", kb.kind()),
                     format!(
@@ -383,7 +397,7 @@ fn arrivals_possible(scene: &Scene, rate: f64) -> R {
 
 /// Group checks; returns each group's count by name (`None`: one per pixel,
 /// not known before the image is read).
-fn groups(scene: &Scene) -> Result<BTreeMap<&str, (usize, Option<u64>)>, SceneError> {
+fn groups(scene: &Scene) -> Result<GroupCounts<'_>, SceneError> {
     if scene.groups.is_empty() {
         return Err(SceneError::invalid(
             "groups",
@@ -496,65 +510,109 @@ fn collider(p: &str, c: &Collider) -> R {
     unit_range(&format!("{p}.friction"), c.friction)
 }
 
-/// The step index nearest to `t`, as the solver's `Timing::step_at` computes it.
-fn step_at(t: f32, rate: f64) -> i64 {
-    (t as f64 * rate).round() as i64
+/// Each group's index and count by name (`None`: one per pixel, not known
+/// before the image is read).
+type GroupCounts<'a> = BTreeMap<&'a str, (usize, Option<u64>)>;
+
+fn keyframe(p: &str, k: &Keyframe, groups: &GroupCounts<'_>, timing: Timing) -> R {
+    let c = k.common();
+    let group_count = keyframe_group(p, &c, groups)?;
+    window(p, &c, timing)?;
+    hold(p, &c.hold)?;
+    unit_range(&format!("{p}.randomness"), c.randomness)?;
+    let members = selected(p, &c, group_count)?;
+    steering_fields(p, k, &c)?;
+    match k {
+        Keyframe::Position(pk) => position(p, pk),
+        Keyframe::Boundary(b) => {
+            shape(&format!("{p}.shape"), &b.shape)?;
+            match &b.morph_from {
+                Some(m) => shape(&format!("{p}.morph_from"), m),
+                None => Ok(()),
+            }
+        }
+        Keyframe::Density(d) => density(p, d, members),
+        Keyframe::Color(ck) => paint(&format!("{p}.to"), &ck.to),
+        Keyframe::Alpha(a) => unit_range(&format!("{p}.to"), a.to),
+        Keyframe::Radius(r) => positive(&format!("{p}.to"), r.to),
+        Keyframe::Velocity(v) => finite_vec(&format!("{p}.to"), &v.to),
+    }
 }
 
-fn keyframe(p: &str, k: &Keyframe, groups: &BTreeMap<&str, (usize, Option<u64>)>, rate: f64) -> R {
-    let c = k.common();
-    let at = |f: &str| format!("{p}.{f}");
-    let group_count = match groups.get(c.group) {
-        Some((_, n)) => *n,
+/// The count of the keyframe's group; an unknown group is an error listing
+/// the scene's groups.
+fn keyframe_group(
+    p: &str,
+    c: &KeyframeCommon<'_>,
+    groups: &GroupCounts<'_>,
+) -> Result<Option<u64>, SceneError> {
+    match groups.get(c.group) {
+        Some((_, n)) => Ok(*n),
         None => {
             let names: Vec<String> = groups.keys().map(|n| format!("\"{n}\"")).collect();
-            return Err(SceneError::invalid(
-                at("group"),
+            Err(SceneError::invalid(
+                format!("{p}.group"),
                 format!(
                     "unknown group \"{}\" (the scene's groups: {})",
                     c.group,
                     names.join(", ")
                 ),
-            ));
+            ))
         }
-    };
-    non_negative(&at("start"), c.start)?;
-    finite(&at("end"), c.end)?;
-    if c.end <= c.start {
-        return Err(SceneError::invalid(
-            at("end"),
-            format!("end ({:?} s) must be after start ({:?} s)", c.end, c.start),
-        ));
     }
-    if step_at(c.end, rate) <= step_at(c.start, rate) {
-        return Err(SceneError::invalid(
-            at("end"),
+}
+
+/// The keyframe's `start` and `end`, checked by the solver's own rule
+/// ([`Window::steps`]: `start` finite and not negative, `end` finite and at
+/// least one integration step after `start`); an `end` not after `start` at
+/// all is said as such.
+fn window(p: &str, c: &KeyframeCommon<'_>, timing: Timing) -> R {
+    let (start, end) = (c.start, c.end);
+    match Window::span(start, end).steps(timing) {
+        Ok(_) => Ok(()),
+        Err(WindowError::Start(v)) => Err(bad_number(&format!("{p}.start"), v, NOT_NEGATIVE)),
+        // Only a non-finite `end` is refused before the steps are compared.
+        Err(WindowError::End(v)) => Err(bad_number(&format!("{p}.end"), v, "be finite")),
+        Err(_) if end <= start => Err(SceneError::invalid(
+            format!("{p}.end"),
+            format!("end ({end:?} s) must be after start ({start:?} s)"),
+        )),
+        Err(_) => Err(SceneError::invalid(
+            format!("{p}.end"),
             format!(
-                "end ({:?} s) must be at least one integration step ({:.4} s = 1/(fps·substeps)) after start ({:?} s)",
-                c.end,
-                1.0 / rate,
-                c.start
+                "end ({end:?} s) must be at least one integration step ({:.4} s = 1/(fps·substeps)) after start ({start:?} s)",
+                1.0 / steps_per_second(timing),
             ),
-        ));
+        )),
     }
-    match &c.hold {
-        Hold::Seconds(s) => non_negative(&at("hold"), *s)?,
+}
+
+/// A hold: seconds not negative, or a spring with a positive stiffness.
+fn hold(p: &str, h: &Hold) -> R {
+    match h {
+        Hold::Seconds(s) => non_negative(&format!("{p}.hold"), *s),
         Hold::Spring(s) => {
-            non_negative(&at("hold.duration"), s.duration)?;
-            positive(&at("hold.spring"), s.spring)?;
-            if let Some(d) = s.damping {
-                non_negative(&at("hold.damping"), d)?;
+            non_negative(&format!("{p}.hold.duration"), s.duration)?;
+            positive(&format!("{p}.hold.spring"), s.spring)?;
+            match s.damping {
+                Some(d) => non_negative(&format!("{p}.hold.damping"), d),
+                None => Ok(()),
             }
         }
     }
-    unit_range(&at("randomness"), c.randomness)?;
+}
 
-    // How many particles the keyframe acts on, when known.
-    let mut members = group_count;
+/// The `select` checks; returns how many particles the keyframe acts on,
+/// when known.
+fn selected(
+    p: &str,
+    c: &KeyframeCommon<'_>,
+    group_count: Option<u64>,
+) -> Result<Option<u64>, SceneError> {
     match c.select {
-        None => {}
+        None => Ok(group_count),
         Some(Select::Fraction(f)) => {
-            let sp = at("select.fraction");
+            let sp = format!("{p}.select.fraction");
             finite(&sp, f)?;
             if !(f > 0.0 && f <= 1.0) {
                 return Err(SceneError::invalid(
@@ -562,10 +620,10 @@ fn keyframe(p: &str, k: &Keyframe, groups: &BTreeMap<&str, (usize, Option<u64>)>
                     format!("`fraction` must be in (0, 1], got {f:?}"),
                 ));
             }
-            members = group_count.map(|n| ((n as f64 * f as f64).round() as u64).clamp(1, n));
+            Ok(group_count.map(|n| ((n as f64 * f as f64).round() as u64).clamp(1, n)))
         }
         Some(Select::Count(n)) => {
-            let sp = at("select.count");
+            let sp = format!("{p}.select.count");
             if n == 0 {
                 return Err(SceneError::invalid(sp, "`count` must be at least 1"));
             }
@@ -580,97 +638,92 @@ fn keyframe(p: &str, k: &Keyframe, groups: &BTreeMap<&str, (usize, Option<u64>)>
                     ));
                 }
             }
-            members = Some(n);
+            Ok(Some(n))
         }
     }
+}
 
+/// `plausibility` on keyframes that move particles; on attribute keyframes
+/// the fields that steer paths (`hold`, `plausibility`, `priority`) would
+/// silently do nothing, so they are refused.
+fn steering_fields(p: &str, k: &Keyframe, c: &KeyframeCommon<'_>) -> R {
     if k.moves_particles() {
-        if let Some(pl) = c.plausibility {
-            plausibility(&at("plausibility"), pl)?;
-        }
-    } else {
-        // These fields steer particle paths; on an attribute keyframe they
-        // would silently do nothing, so say so.
-        let kind = k.kind();
-        if c.hold != Hold::default() {
-            return Err(SceneError::invalid(
-                at("hold"),
-                format!("`hold` does not apply to {kind} keyframes"),
-            ));
-        }
-        if c.plausibility.is_some() {
-            return Err(SceneError::invalid(
-                at("plausibility"),
-                format!("`plausibility` does not apply to {kind} keyframes"),
-            ));
-        }
-        if c.priority.is_some() {
-            return Err(SceneError::invalid(
-                at("priority"),
-                format!("`priority` does not apply to {kind} keyframes (later ones apply over earlier ones)"),
-            ));
-        }
+        return match c.plausibility {
+            Some(pl) => plausibility(&format!("{p}.plausibility"), pl),
+            None => Ok(()),
+        };
     }
-
-    match k {
-        Keyframe::Position(pk) => {
-            match &pk.target {
-                PositionTarget::Initial => {}
-                PositionTarget::Image(img) => image_shape(&at("target.image"), img)?,
-                PositionTarget::Points(f) => non_empty_path(&at("target.points"), f)?,
-            }
-            if let Some(ArrivalVelocity::Velocity(v)) = &pk.arrival_velocity {
-                finite_vec(&at("arrival_velocity"), v)?;
-            }
-        }
-        Keyframe::Boundary(b) => {
-            shape(&at("shape"), &b.shape)?;
-            if let Some(m) = &b.morph_from {
-                shape(&at("morph_from"), m)?;
-            }
-        }
-        Keyframe::Density(d) => {
-            shape(&at("source"), &d.source)?;
-            if d.targets.is_empty() {
-                return Err(SceneError::invalid(
-                    at("targets"),
-                    "a density keyframe needs at least one target",
-                ));
-            }
-            let mut sum: u64 = 0;
-            for (i, t) in d.targets.iter().enumerate() {
-                shape(&at(&format!("targets[{i}].region")), &t.region)?;
-                if t.count == 0 {
-                    return Err(SceneError::invalid(
-                        at(&format!("targets[{i}].count")),
-                        "`count` must be at least 1",
-                    ));
-                }
-                sum = sum.saturating_add(t.count);
-            }
-            if let Some(n) = members {
-                if sum > n {
-                    return Err(SceneError::invalid(
-                        at("targets"),
-                        format!("the targets ask for {sum} particles but the keyframe acts on {n}"),
-                    ));
-                }
-            }
-            if let Refine::Tree(t) = d.refine {
-                if t.leaf == 0 {
-                    return Err(SceneError::invalid(
-                        at("refine.leaf"),
-                        "`leaf` must be at least 1",
-                    ));
-                }
-            }
-        }
-        Keyframe::Color(ck) => paint(&at("to"), &ck.to)?,
-        Keyframe::Alpha(a) => unit_range(&at("to"), a.to)?,
-        Keyframe::Radius(r) => positive(&at("to"), r.to)?,
-        Keyframe::Velocity(v) => finite_vec(&at("to"), &v.to)?,
+    let kind = k.kind();
+    if c.hold != Hold::default() {
+        return Err(SceneError::invalid(
+            format!("{p}.hold"),
+            format!("`hold` does not apply to {kind} keyframes"),
+        ));
+    }
+    if c.plausibility.is_some() {
+        return Err(SceneError::invalid(
+            format!("{p}.plausibility"),
+            format!("`plausibility` does not apply to {kind} keyframes"),
+        ));
+    }
+    if c.priority.is_some() {
+        return Err(SceneError::invalid(
+            format!("{p}.priority"),
+            format!("`priority` does not apply to {kind} keyframes (later ones apply over earlier ones)"),
+        ));
     }
     Ok(())
+}
+
+fn position(p: &str, pk: &PositionKeyframe) -> R {
+    match &pk.target {
+        PositionTarget::Initial => {}
+        PositionTarget::Image(img) => image_shape(&format!("{p}.target.image"), img)?,
+        PositionTarget::Points(f) => non_empty_path(&format!("{p}.target.points"), f)?,
+    }
+    match &pk.arrival_velocity {
+        Some(ArrivalVelocity::Velocity(v)) => finite_vec(&format!("{p}.arrival_velocity"), v),
+        _ => Ok(()),
+    }
+}
+
+/// A density keyframe's source, targets and refinement; `members` is how
+/// many particles it acts on, when known.
+fn density(p: &str, d: &DensityKeyframe, members: Option<u64>) -> R {
+    let at = |f: &str| format!("{p}.{f}");
+    shape(&at("source"), &d.source)?;
+    if d.targets.is_empty() {
+        return Err(SceneError::invalid(
+            at("targets"),
+            "a density keyframe needs at least one target",
+        ));
+    }
+    let mut sum: u64 = 0;
+    for (i, t) in d.targets.iter().enumerate() {
+        shape(&at(&format!("targets[{i}].region")), &t.region)?;
+        if t.count == 0 {
+            return Err(SceneError::invalid(
+                at(&format!("targets[{i}].count")),
+                "`count` must be at least 1",
+            ));
+        }
+        sum = sum.saturating_add(t.count);
+    }
+    if let Some(n) = members {
+        if sum > n {
+            return Err(SceneError::invalid(
+                at("targets"),
+                format!("the targets ask for {sum} particles but the keyframe acts on {n}"),
+            ));
+        }
+    }
+    match d.refine {
+        Refine::Tree(t) if t.leaf == 0 => Err(SceneError::invalid(
+            at("refine.leaf"),
+            "`leaf` must be at least 1",
+        )),
+        _ => Ok(()),
+    }
 }
 
 fn plausibility(p: &str, pl: &Plausibility) -> R {
