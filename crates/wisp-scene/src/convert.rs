@@ -19,26 +19,26 @@ pub(crate) fn v3(a: types::Vec3) -> Vec3 {
     Vec3::from_array(a)
 }
 
-impl From<types::Scaling> for wisp_core::Scaling {
-    fn from(s: types::Scaling) -> Self {
-        match s {
-            types::Scaling::Linear => wisp_core::Scaling::Linear,
-            types::Scaling::EaseIn => wisp_core::Scaling::EaseIn,
-            types::Scaling::EaseOut => wisp_core::Scaling::EaseOut,
-            types::Scaling::Smooth => wisp_core::Scaling::Smooth,
+/// `From` a scene enum to the solver's (or `wisp-shapes'`) enum of the same
+/// unit variants, variant by variant.
+macro_rules! same_variants {
+    ($scene:ty => $other:ty { $($variant:ident),+ $(,)? }) => {
+        impl From<$scene> for $other {
+            fn from(v: $scene) -> Self {
+                type Scene = $scene;
+                match v {
+                    $(Scene::$variant => Self::$variant,)+
+                }
+            }
         }
-    }
+    };
 }
 
-impl From<types::Assignment> for wisp_core::Assignment {
-    fn from(a: types::Assignment) -> Self {
-        match a {
-            types::Assignment::Random => wisp_core::Assignment::Random,
-            types::Assignment::Nearest => wisp_core::Assignment::Nearest,
-            types::Assignment::InOrder => wisp_core::Assignment::InOrder,
-        }
-    }
-}
+same_variants!(types::Scaling => wisp_core::Scaling { Linear, EaseIn, EaseOut, Smooth });
+same_variants!(types::Assignment => wisp_core::Assignment { Random, Nearest, InOrder });
+same_variants!(types::RefineSchedule => wisp_core::RefineSchedule { Linear, Late });
+same_variants!(types::Sampling => wisp_shapes::Sampling { Uniform, BlueNoise });
+same_variants!(types::MeshFill => wisp_shapes::Fill { Volume, Surface });
 
 impl From<&types::Plausibility> for wisp_core::Plausibility {
     fn from(p: &types::Plausibility) -> Self {
@@ -53,15 +53,6 @@ impl From<&types::Plausibility> for wisp_core::Plausibility {
     }
 }
 
-impl From<types::RefineSchedule> for wisp_core::RefineSchedule {
-    fn from(s: types::RefineSchedule) -> Self {
-        match s {
-            types::RefineSchedule::Linear => wisp_core::RefineSchedule::Linear,
-            types::RefineSchedule::Late => wisp_core::RefineSchedule::Late,
-        }
-    }
-}
-
 impl From<types::Refine> for wisp_core::Refine {
     fn from(r: types::Refine) -> Self {
         match r {
@@ -71,24 +62,6 @@ impl From<types::Refine> for wisp_core::Refine {
                 schedule: t.schedule.into(),
                 leaf: t.leaf,
             },
-        }
-    }
-}
-
-impl From<types::Sampling> for wisp_shapes::Sampling {
-    fn from(s: types::Sampling) -> Self {
-        match s {
-            types::Sampling::Uniform => wisp_shapes::Sampling::Uniform,
-            types::Sampling::BlueNoise => wisp_shapes::Sampling::BlueNoise,
-        }
-    }
-}
-
-impl From<types::MeshFill> for wisp_shapes::Fill {
-    fn from(f: types::MeshFill) -> Self {
-        match f {
-            types::MeshFill::Volume => wisp_shapes::Fill::Volume,
-            types::MeshFill::Surface => wisp_shapes::Fill::Surface,
         }
     }
 }

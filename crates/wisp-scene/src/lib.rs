@@ -37,6 +37,8 @@
 //! available yet" at their field (a position keyframe's `arrival_velocity`
 //! prescribes the velocity at arrival).
 
+#![cfg_attr(test, allow(clippy::unwrap_used))]
+
 mod adapters;
 mod convert;
 mod de;

@@ -169,48 +169,8 @@ pub(crate) fn build_unlocated(
         Shape::Box(b) => plain(Arc::new(
             Cuboid::new(v3(b.min), v3(b.max)).map_err(|e| shape_error(format!("{at}.max"), e))?,
         )),
-        Shape::Polygon(p) => {
-            let outline: Vec<Vec2> = p.points.iter().map(|q| Vec2::from_array(*q)).collect();
-            let holes: Vec<Vec<Vec2>> = p
-                .holes
-                .iter()
-                .map(|h| h.iter().map(|q| Vec2::from_array(*q)).collect())
-                .collect();
-            let s = PlanarShape::polygon(&outline, &holes, v3(p.center), p.depth).map_err(|e| {
-                let field = match &e {
-                    ShapeError::TooFewPoints { ring, .. } if *ring > 0 => {
-                        format!("{at}.holes[{}]", ring - 1)
-                    }
-                    _ => format!("{at}.points"),
-                };
-                shape_error(field, e)
-            })?;
-            plain(Arc::new(s))
-        }
-        Shape::Text(t) => {
-            let font = match &t.font {
-                None => Font::embedded(),
-                Some(f) => {
-                    let font_at = format!("{at}.font");
-                    let bytes = read(loaded, &font_at, f)?;
-                    Font::from_bytes(bytes)
-                        .map_err(|e| file_error(font_at, &loaded.resolve(f), e))?
-                }
-            };
-            let opts = TextOptions {
-                size: t.size,
-                center: v3(t.center),
-                depth: t.depth,
-                ..TextOptions::default()
-            };
-            let s = PlanarShape::text(&t.text, &font, &opts).map_err(|e| match (&e, &t.font) {
-                (ShapeError::Font(_), Some(f)) => {
-                    file_error(format!("{at}.font"), &loaded.resolve(f), e)
-                }
-                _ => shape_error(format!("{at}.text"), e),
-            })?;
-            plain(Arc::new(s))
-        }
+        Shape::Polygon(p) => plain(Arc::new(polygon(&at, p)?)),
+        Shape::Text(t) => plain(Arc::new(text(loaded, &at, t)?)),
         Shape::Image(img) => {
             let s = image(loaded, &at, img)?;
             BuiltShape {
@@ -238,5 +198,48 @@ pub(crate) fn build_unlocated(
                 .map_err(|e| file_error(at.clone(), &resolved, e))?;
             plain(s)
         }
+    })
+}
+
+/// A polygon shape at `at` (errors at its `points` or the hole that makes no
+/// outline).
+fn polygon(at: &str, p: &types::PolygonShape) -> Result<PlanarShape, SceneError> {
+    let outline: Vec<Vec2> = p.points.iter().map(|q| Vec2::from_array(*q)).collect();
+    let holes: Vec<Vec<Vec2>> = p
+        .holes
+        .iter()
+        .map(|h| h.iter().map(|q| Vec2::from_array(*q)).collect())
+        .collect();
+    PlanarShape::polygon(&outline, &holes, v3(p.center), p.depth).map_err(|e| {
+        let field = match &e {
+            ShapeError::TooFewPoints { ring, .. } if *ring > 0 => {
+                format!("{at}.holes[{}]", ring - 1)
+            }
+            _ => format!("{at}.points"),
+        };
+        shape_error(field, e)
+    })
+}
+
+/// A text shape at `at`, set in its font (the embedded one unless it names a
+/// file): errors at `font` for the font file, at `text` for what it cannot set.
+fn text(loaded: &LoadedScene, at: &str, t: &types::TextShape) -> Result<PlanarShape, SceneError> {
+    let font = match &t.font {
+        None => Font::embedded(),
+        Some(f) => {
+            let font_at = format!("{at}.font");
+            let bytes = read(loaded, &font_at, f)?;
+            Font::from_bytes(bytes).map_err(|e| file_error(font_at, &loaded.resolve(f), e))?
+        }
+    };
+    let opts = TextOptions {
+        size: t.size,
+        center: v3(t.center),
+        depth: t.depth,
+        ..TextOptions::default()
+    };
+    PlanarShape::text(&t.text, &font, &opts).map_err(|e| match (&e, &t.font) {
+        (ShapeError::Font(_), Some(f)) => file_error(format!("{at}.font"), &loaded.resolve(f), e),
+        _ => shape_error(format!("{at}.text"), e),
     })
 }

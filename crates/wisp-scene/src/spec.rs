@@ -17,8 +17,8 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 use wisp_core::rng::{self, Purpose, Stream};
 use wisp_core::{
-    AttributeKeyframe, AttributeTarget, DensityTarget, Morph, Particles, RegionRef, SimSpec,
-    Targets,
+    Aabb, AttributeKeyframe, AttributeTarget, Ball, DensityTarget, Morph, Particles, RegionRef,
+    SimSpec, Targets,
 };
 use wisp_shapes::{ImageShape, Shape as _};
 
@@ -27,14 +27,9 @@ use wisp_shapes::{ImageShape, Shape as _};
 enum Emitter {
     /// Spheres and boxes are sampled here, from each particle's own stream
     /// (the emission of scenes written before `wisp-shapes` stays as it was).
-    Sphere {
-        center: Vec3,
-        radius: f32,
-    },
-    Box {
-        min: Vec3,
-        max: Vec3,
-    },
+    Sphere(Ball),
+    /// A box, possibly flat (a sheet).
+    Box(Aabb),
     /// Any other shape: `uniform_point(seed, id)`, a pure function of the id.
     Shape {
         shape: Arc<dyn wisp_shapes::Shape>,
@@ -51,11 +46,11 @@ impl Emitter {
     fn sample(&self, seed: u64, id: u32, k: usize) -> Vec3 {
         let s = || Stream::new(seed, id as u64, 0, rng::key(Purpose::EmitPosition, 0));
         match self {
-            Emitter::Sphere { center, radius } => *center + *radius * s().in_unit_ball(),
-            Emitter::Box { min, max } => {
+            Emitter::Sphere(b) => b.center + b.radius * s().in_unit_ball(),
+            Emitter::Box(b) => {
                 let mut s = s();
                 let u = Vec3::new(s.uniform(), s.uniform(), s.uniform());
-                *min + (*max - *min) * u
+                b.min + (b.max - b.min) * u
             }
             Emitter::Shape { shape, seed } => shape.uniform_point(*seed, id as u64),
             Emitter::Pixels(p) => p[k],
@@ -74,18 +69,18 @@ fn emitter(
     let count_or = |n: u64| count.unwrap_or(n);
     Ok(match shape {
         types::Shape::Sphere(s) => (
-            Emitter::Sphere {
+            Emitter::Sphere(Ball {
                 center: v3(s.center),
                 radius: s.radius,
-            },
+            }),
             count_or(0),
         ),
         // Flat boxes are valid emitters (a sheet), so boxes are not built as shapes.
         types::Shape::Box(b) => (
-            Emitter::Box {
+            Emitter::Box(Aabb {
                 min: v3(b.min),
                 max: v3(b.max),
-            },
+            }),
             count_or(0),
         ),
         other => {

@@ -2,6 +2,7 @@
 //! colours, boundary keyframes, image targets, mesh colliders, saved targets,
 //! and shape errors located at the field that names the file.
 
+use crate::support;
 use glam::{Vec3, Vec4};
 use std::path::Path;
 use wisp_core::{Assignment, AttributeTarget, ColliderShape, Targets};
@@ -71,10 +72,7 @@ fn scene(dir: &Path, text: &str) -> LoadedScene {
 }
 
 fn build(dir: &Path, text: &str) -> wisp_core::SimSpec {
-    match wisp_scene::build(&scene(dir, text)) {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    }
+    support::build(&scene(dir, text))
 }
 
 fn build_err(dir: &Path, text: &str) -> wisp_scene::SceneError {
@@ -250,8 +248,11 @@ fn a_boundary_keyframe_is_a_position_keyframe_toward_samples_of_its_shape() {
         &boundary(text_shape, "").replace("\"seed\": 4", "\"seed\": 5"),
     );
     assert_ne!(other.position_keyframes[0].targets, k.targets);
+}
 
-    // An image shape colours its destinations.
+#[test]
+fn an_image_boundary_shape_colours_its_destinations() {
+    let dir = assets();
     let spec = build(
         dir.path(),
         &boundary(&format!(r#"{{ "image": {IMG} }}"#), ""),
@@ -454,7 +455,11 @@ fn shape_errors_name_the_field_and_the_file() {
             "{e}"
         );
     }
-    // A glTF mesh that is a valid file but not a target.
+}
+
+#[test]
+fn a_glb_mesh_that_is_no_target_is_refused_as_a_file_and_read_as_a_mesh() {
+    let dir = assets();
     let cube = wisp_shapes::TriMesh::from_obj(CUBE_OBJ.as_bytes(), |_| None).expect("cube");
     let mut glb = Target::from_mesh(&cube, Fill::Volume)
         .expect("target")

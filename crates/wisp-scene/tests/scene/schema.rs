@@ -1,5 +1,6 @@
 //! The JSON Schema: generated from the types, with every field described.
 
+use crate::support::{FORCE_KINDS, SHAPE_KINDS};
 use serde_json::Value;
 
 fn defs(schema: &Value) -> &serde_json::Map<String, Value> {
@@ -69,21 +70,7 @@ fn top_level_fields_defaults_and_required() {
 fn every_kind_of_the_contract_is_in_the_schema() {
     let s = wisp_scene::json_schema();
     let text = s.to_string();
-    for name in [
-        "sphere",
-        "box",
-        "polygon",
-        "text",
-        "image",
-        "mesh",
-        "file",
-        "gravity",
-        "buoyancy",
-        "drag",
-        "wind",
-        "turbulence",
-        "vortex",
-        "attractor",
+    let others = [
         "plane",
         "position",
         "boundary",
@@ -127,7 +114,8 @@ fn every_kind_of_the_contract_is_in_the_schema() {
         "pc2",
         "age",
         "id",
-    ] {
+    ];
+    for name in SHAPE_KINDS.iter().chain(&FORCE_KINDS).chain(&others) {
         assert!(
             text.contains(&format!("\"{name}\"")),
             "{name} is not in the schema"

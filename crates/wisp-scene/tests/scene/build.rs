@@ -1,34 +1,21 @@
 //! Building a `SimSpec` from scenes: emission, selection, keyframes, forces,
 //! colliders, output settings, and the contract's example scene.
 
+use crate::support::{build, load_at, FORCE_KINDS};
 use glam::{Vec3, Vec4};
 use std::path::{Path, PathBuf};
 use wisp_core::{AttributeTarget, ColliderShape, Force, Hold, Targets};
 use wisp_scene::{ErrorKind, LoadedScene, SceneError};
 
-fn load_at(text: &str, file: &Path) -> LoadedScene {
-    match LoadedScene::from_bytes(text.as_bytes().to_vec(), file) {
-        Ok(l) => l,
-        Err(e) => panic!("{e}"),
-    }
-}
-
 fn load(text: &str) -> LoadedScene {
     load_at(text, Path::new("scenes/test.json"))
-}
-
-fn build(l: &LoadedScene) -> wisp_core::SimSpec {
-    match wisp_scene::build(l) {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    }
 }
 
 fn build_err(text: &str) -> SceneError {
     wisp_scene::build(&load(text)).expect_err("build should fail")
 }
 
-const CONTRACT: &str = include_str!("data/contract_example.json");
+const CONTRACT: &str = include_str!("../data/contract_example.json");
 
 /// Two groups, a box and a sphere emitter.
 const TWO_GROUPS: &str = r#"{
@@ -52,18 +39,7 @@ fn contract_example_parses_validates_and_round_trips() {
         ("smoke", Some(6000), 0.006, 0.2)
     );
     let kinds: Vec<&str> = s.forces.iter().map(|f| f.kind()).collect();
-    assert_eq!(
-        kinds,
-        [
-            "gravity",
-            "buoyancy",
-            "drag",
-            "wind",
-            "turbulence",
-            "vortex",
-            "attractor"
-        ]
-    );
+    assert_eq!(kinds, FORCE_KINDS);
     let colliders: Vec<(&str, f32, f32)> = s
         .colliders
         .iter()
