@@ -76,9 +76,9 @@ impl From<types::Color> for AttributeTarget {
     }
 }
 
-/// A hold as the solver's duration (seconds) and mode.
-pub(crate) fn hold(h: types::Hold) -> (f32, wisp_core::Hold) {
-    match h {
+/// The keyframe's window (its hold as seconds) and the solver's hold mode.
+fn window(c: &KeyframeCommon<'_>) -> (wisp_core::Window, wisp_core::Hold) {
+    let (hold, mode) = match c.hold {
         types::Hold::Seconds(s) => (s, wisp_core::Hold::Pin),
         types::Hold::Spring(s) => (
             s.duration,
@@ -87,7 +87,13 @@ pub(crate) fn hold(h: types::Hold) -> (f32, wisp_core::Hold) {
                 damping: s.damping(),
             },
         ),
-    }
+    };
+    let window = wisp_core::Window {
+        start: c.start,
+        end: c.end,
+        hold,
+    };
+    (window, mode)
 }
 
 /// Force `index` of the scene; a turbulence without its own `seed` gets a
@@ -169,16 +175,12 @@ pub(crate) fn position_keyframe(
     arrival_velocity: Option<Vec3>,
     default_priority: i32,
 ) -> wisp_core::PositionKeyframe {
-    let (hold, hold_mode) = hold(c.hold);
+    let (window, hold_mode) = window(c);
     wisp_core::PositionKeyframe {
         label: label.to_string(),
         members,
         targets,
-        window: wisp_core::Window {
-            start: c.start,
-            end: c.end,
-            hold,
-        },
+        window,
         hold_mode,
         scaling: c.scaling.into(),
         randomness: c.randomness,
@@ -199,18 +201,14 @@ pub(crate) fn density_keyframe(
     targets: Vec<wisp_core::DensityTarget>,
 ) -> wisp_core::DensityKeyframe {
     let c = d.common();
-    let (hold, hold_mode) = hold(c.hold);
+    let (window, hold_mode) = window(&c);
     wisp_core::DensityKeyframe {
         label: label.to_string(),
         candidates,
         source,
         targets,
         refine: d.refine.into(),
-        window: wisp_core::Window {
-            start: c.start,
-            end: c.end,
-            hold,
-        },
+        window,
         hold_mode,
         scaling: c.scaling.into(),
         randomness: c.randomness,
