@@ -213,13 +213,12 @@ fn keyframes(
                 out.density
                     .push(density_keyframe(loaded, &label, d, members())?)
             }
-            Keyframe::Color(ck) => out.attribute.push(attribute(color_target(
-                loaded,
-                &label,
-                &ck.to,
-                particles,
-                &members(),
-            )?)),
+            Keyframe::Color(ck) => {
+                let m = members();
+                let target = color_target(loaded, &label, &ck.to, particles, &m)?;
+                out.attribute
+                    .push(convert::attribute_keyframe(&label, &c, m, target));
+            }
             Keyframe::Alpha(a) => out.attribute.push(attribute(AttributeTarget::Alpha(a.to))),
             Keyframe::Radius(r) => out.attribute.push(attribute(AttributeTarget::Radius(r.to))),
             Keyframe::Velocity(_) => {
