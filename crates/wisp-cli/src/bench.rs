@@ -2,12 +2,11 @@
 //! Performance targets live here, never in timed tests.
 //!
 //! Solver scenarios time [`Simulation::run`] into a null sink; end-to-end
-//! scenarios run the real `wisp run` pipeline ([`commands::run`]) on an
+//! scenarios run the real `wisp run` pipeline ([`crate::run::run`]) on an
 //! embedded scene into a temporary folder, glb output, and report where the
 //! time goes. `--all` also measures the machine's memory bandwidth (a
 //! stream-like copy) and the bound it sets on the first scenario.
 
-use crate::commands;
 use crate::error::CliError;
 use std::path::Path;
 use std::time::Instant;
@@ -220,18 +219,32 @@ pub fn measure(name: &str, build: impl FnOnce() -> SimSpec) -> Result<BenchResul
     })
 }
 
-/// What `wisp bench` was asked for.
-#[derive(Debug, Clone)]
-pub struct Options {
-    /// Particles of the solver and "Howdy" scenarios.
+/// Examples shown by `wisp bench --help`.
+pub const EXAMPLES: &str = "Examples:\n  wisp bench\n  wisp bench --n 100000 --runs 5 --json\n  wisp bench --all --n 100000\n  wisp bench --only letter_s,howdy_1m";
+
+/// Arguments of `wisp bench`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct BenchArgs {
+    /// Particles in the scenario.
+    #[arg(long, default_value_t = 1_000_000)]
     pub n: usize,
     /// Repetitions; the median is reported.
+    #[arg(long, default_value_t = 3)]
     pub runs: usize,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
     /// One JSON object per scenario instead of a table.
+    #[arg(long)]
     pub json: bool,
-    /// Every scenario, not only the first.
+    /// Every scenario, not only the first: plausibility, density_refine, thread scaling,
+    /// cost per particle-substep at 1e4..1e7, letter_s, Howdy and 10 M end to end with glb
+    /// output, memory bandwidth and the bound it sets (takes a few minutes).
+    #[arg(long)]
     pub all: bool,
-    /// Only these scenarios (names from [`SCENARIO_NAMES`]); overrides `all`.
+    /// Only these scenarios, comma separated: position_keyframe, plausibility,
+    /// density_refine, thread_scaling, cost, letter_s, howdy_1m, big_10m, bandwidth.
+    #[arg(long, value_delimiter = ',', value_name = "NAME")]
     pub only: Vec<String>,
 }
 
@@ -253,7 +266,8 @@ pub const SCENARIO_NAMES: [&str; 9] = [
 /// solver's, thread scaling, cost per particle-substep over sizes, the
 /// end-to-end runs, memory bandwidth), or those `only` names; the median of
 /// `runs` runs of each, as a table or as one JSON object per scenario.
-pub fn run(opts: &Options) -> Result<(), CliError> {
+pub fn run(opts: &BenchArgs) -> Result<(), CliError> {
+    crate::args::set_threads(opts.threads)?;
     if opts.n == 0 || opts.runs == 0 {
         return Err(CliError::user("--n and --runs must be at least 1"));
     }
@@ -384,7 +398,7 @@ fn median_within(
 }
 
 /// Scenario 1 on one thread and on two, each in its own pool.
-fn thread_scaling(opts: &Options) -> Result<BenchResult, CliError> {
+fn thread_scaling(opts: &BenchArgs) -> Result<BenchResult, CliError> {
     let mut rates = Vec::new();
     let mut last = BenchResult::default();
     for threads in [1, 2] {
@@ -410,7 +424,7 @@ fn thread_scaling(opts: &Options) -> Result<BenchResult, CliError> {
 
 /// Scenario 1 at 10⁴ … 10⁷ particles: nanoseconds per particle-substep.
 /// Small sizes repeat until about 10⁸ particle-substeps are timed.
-fn cost_over_sizes(opts: &Options) -> Result<Vec<BenchResult>, CliError> {
+fn cost_over_sizes(opts: &BenchArgs) -> Result<Vec<BenchResult>, CliError> {
     let mut rows = Vec::new();
     for n in [10_000usize, 100_000, 1_000_000, 10_000_000] {
         let reps = (1_000_000 / n).max(1);
@@ -518,7 +532,7 @@ fn end_to_end(
 
     reset_peak_memory();
     let t = Instant::now();
-    let (loaded, spec) = commands::load_and_build(&file)?;
+    let (loaded, spec) = crate::scene::load_and_build(&file)?;
     let load = t.elapsed().as_secs_f64();
     let (n, steps, frames) = (
         spec.particles.len(),
@@ -526,7 +540,7 @@ fn end_to_end(
         spec.timing.frames,
     );
     let t = Instant::now();
-    let mut sim = commands::new_simulation(&loaded, spec)?;
+    let mut sim = crate::scene::new_simulation(&loaded, spec)?;
     let prepare = t.elapsed().as_secs_f64();
     let t = Instant::now();
     sim.run(&mut NullSink, &mut |_, _| {})
@@ -538,18 +552,7 @@ fn end_to_end(
     reset_peak_memory();
     let base = proc_status_kib("VmRSS:").map(|kb| kb * 1024);
     let t = Instant::now();
-    commands::run(
-        &file,
-        commands::RunOptions {
-            out: Some(out.clone()),
-            formats: Some(vec!["glb".into()]),
-            quiet: true,
-            force: false,
-            shard: None,
-            resume: false,
-            checkpoint_every: commands::CheckpointEvery::Never,
-        },
-    )?;
+    crate::run::run(&crate::run::RunArgs::quiet_run(&file, &out, &["glb"]))?;
     let wall = t.elapsed().as_secs_f64();
     let peak = peak_memory_bytes();
     let cache_bytes = dir_bytes(&out);
@@ -616,7 +619,7 @@ fn end_to_end(
 const WRITER_FRAME_BUFFERS: f64 = 4.0;
 /// Bytes of one particle in a frame copy: position, velocity, colour,
 /// radius, id, age.
-const FRAME_COPY_BYTES: f64 = 12.0 + 12.0 + 16.0 + 4.0 + 4.0 + 4.0;
+const FRAME_COPY_BYTES: f64 = crate::limits::FRAME_COPY_BYTES as f64;
 /// Bytes per particle the glb encoder converts into its own buffer: the
 /// ids as f32.
 const GLB_BUFFER_BYTES: f64 = 4.0;

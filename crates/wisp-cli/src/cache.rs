@@ -4,18 +4,9 @@
 use crate::error::CliError;
 use std::sync::atomic::{AtomicBool, Ordering};
 use wisp_core::sink::{Frame, FrameSink, SinkError};
-use wisp_core::{KeyframeStats, SimError, Timing};
+use wisp_core::{SimError, Timing};
 use wisp_export::{manifest::Group, Attributes, CacheWriter, ExportError, RunInfo};
 use wisp_scene::{LoadedScene, OutputSettings};
-
-fn export_error(e: &ExportError) -> CliError {
-    match e {
-        ExportError::UnknownFormat { .. }
-        | ExportError::Io { .. }
-        | ExportError::Malformed { .. } => CliError::user(e.to_string()),
-        _ => CliError::internal(e.to_string()),
-    }
-}
 
 /// The cache writer for this run.
 pub fn open(
@@ -43,8 +34,7 @@ pub fn resume(
     groups: &[(String, u32, u32)],
     timing: Timing,
 ) -> Result<wisp_export::Resumed, CliError> {
-    let attributes = Attributes::from_names(output.attributes.iter().map(|a| a.as_str()))
-        .map_err(|e| export_error(&e))?;
+    let attributes = Attributes::from_names(output.attributes.iter().map(|a| a.as_str()))?;
     let names: Vec<&str> = formats.iter().map(String::as_str).collect();
     CacheWriter::resume(
         &output.dir,
@@ -54,10 +44,7 @@ pub fn resume(
         &wisp_export::EncoderRegistry::builtin(),
         wisp_export::WriterOptions::default(),
     )
-    .map_err(|e| match e {
-        ExportError::UnknownFormat { .. } => CliError::user(format!("--format: {e}")),
-        _ => CliError::user(e.to_string()),
-    })
+    .map_err(setup_error)
 }
 
 /// What the manifest records about the run of `loaded`.
@@ -93,15 +80,18 @@ pub fn open_run(
     attributes: &[impl AsRef<str>],
     run: RunInfo,
 ) -> Result<CacheWriter, CliError> {
-    let attributes = Attributes::from_names(attributes.iter().map(|a| a.as_ref()))
-        .map_err(|e| export_error(&e))?;
+    let attributes = Attributes::from_names(attributes.iter().map(|a| a.as_ref()))?;
     let names: Vec<&str> = formats.iter().map(String::as_str).collect();
-    // Every failure to set the cache up is about the request: an unknown or
-    // disabled format, an unwritable folder, a folder that is not a cache.
-    CacheWriter::new(dir, &names, attributes, run).map_err(|e| match e {
+    CacheWriter::new(dir, &names, attributes, run).map_err(setup_error)
+}
+
+/// Every failure to set the cache up is about the request: an unknown or
+/// disabled format, an unwritable folder, a folder that is not a cache.
+pub(crate) fn setup_error(e: ExportError) -> CliError {
+    match e {
         ExportError::UnknownFormat { .. } => CliError::user(format!("--format: {e}")),
         _ => CliError::user(e.to_string()),
-    })
+    }
 }
 
 /// A failure during the run: a sink error carries the export error inside.
@@ -114,7 +104,7 @@ pub fn sim_error(loaded: &LoadedScene, e: SimError) -> CliError {
             CliError::interrupted(source.to_string())
         }
         SimError::Sink { source, .. } => match source.downcast_ref::<ExportError>() {
-            Some(x) => export_error(x),
+            Some(x) => CliError::from_export(x),
             None => CliError::internal(e.to_string()),
         },
         _ => CliError::internal(e.to_string()),
@@ -131,6 +121,12 @@ pub fn stop_cleanly_on_interrupt() {
     // A second handler cannot be installed (tests call this repeatedly); the
     // first one stays in force.
     let _ = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst));
+}
+
+/// Whether Ctrl-C or SIGTERM has arrived (after
+/// [`stop_cleanly_on_interrupt`]).
+pub fn interrupted() -> bool {
+    INTERRUPTED.load(Ordering::SeqCst)
 }
 
 /// The run was interrupted by a signal.
@@ -152,39 +148,27 @@ pub struct FramesOnly<'a>(pub &'a mut CacheWriter);
 
 impl FrameSink for FramesOnly<'_> {
     fn write_frame(&mut self, frame: &Frame<'_>) -> Result<(), SinkError> {
-        if INTERRUPTED.load(Ordering::SeqCst) {
+        if interrupted() {
             return Err(Box::new(Interrupted));
         }
         self.0.write_frame(frame)
     }
 }
 
-/// One keyframe's statistics as the manifest records them.
-pub fn stats_json(s: &KeyframeStats) -> serde_json::Value {
-    let mut v =
-        serde_json::json!({ "keyframe": s.label, "finished": s.finished, "members": s.members });
-    if let Some(p) = &s.path {
-        v["path"] = serde_json::json!({
-            "collider_entry_fraction": p.collider_entry_fraction,
-            "mean_velocity_change": p.mean_velocity_change,
-            "morph_mean_sqdist": p.morph_mean_sqdist,
-        });
+/// Refuse, before simulating, merged-cache formats this wisp cannot write.
+pub fn check_formats(formats: &[String]) -> Result<(), CliError> {
+    let registry = wisp_export::EncoderRegistry::builtin();
+    let known: Vec<&str> = registry.names().collect();
+    if formats.is_empty() {
+        return Err(CliError::user("--format: no output format asked for"));
     }
-    if let Some(p) = &s.plausibility {
-        v["plausibility"] = serde_json::json!({
-            "choices": p.choices,
-            "candidates": p.candidates,
-            "mean_rating": p.mean_rating,
-            "acceptance_rate": p.acceptance_rate,
-            "collider_rejections": p.collider_rejections,
-        });
+    for f in formats {
+        if !known.contains(&f.as_str()) {
+            return Err(CliError::user(format!(
+                "--format: unknown output format \"{f}\" (known: {})",
+                known.join(", ")
+            )));
+        }
     }
-    if let Some(d) = &s.density {
-        v["density"] = serde_json::json!({
-            "in_source": d.in_source,
-            "region_counts": d.region_counts,
-            "corrections": d.corrections,
-        });
-    }
-    v
+    Ok(())
 }

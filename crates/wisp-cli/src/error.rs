@@ -67,3 +67,35 @@ impl fmt::Display for CliError {
         f.write_str(one_line.trim())
     }
 }
+
+impl CliError {
+    /// How every library error of a cache, a frame file or a point set
+    /// becomes a CLI error, in one place: what the user handed us (a missing
+    /// or malformed file, an unknown format, a cache written by another
+    /// version) exits 2; a broken writer contract or a dead writer thread is
+    /// ours and exits 1.
+    pub fn from_export(e: &wisp_export::ExportError) -> Self {
+        use wisp_export::ExportError as E;
+        match e {
+            E::Io { .. }
+            | E::Malformed { .. }
+            | E::UnsupportedVersion { .. }
+            | E::UnknownFormat { .. } => CliError::user(e.to_string()),
+            E::InvalidInput(_) | E::WriterStopped(_) => CliError::internal(e.to_string()),
+        }
+    }
+}
+
+/// See [`CliError::from_export`].
+impl From<wisp_export::ExportError> for CliError {
+    fn from(e: wisp_export::ExportError) -> Self {
+        Self::from_export(&e)
+    }
+}
+
+/// A scene that does not load, validate or build is the user's.
+impl From<wisp_scene::SceneError> for CliError {
+    fn from(e: wisp_scene::SceneError) -> Self {
+        CliError::user(e.to_string())
+    }
+}

@@ -22,7 +22,7 @@ const STATE_BYTES: u64 = 2 * (12 + 12 + 16 + 4 + 4 + 4 + 2 + 12);
 const KEYFRAME_BYTES: u64 = 32;
 /// One frame as the writer copies it (position, velocity, colour, radius,
 /// id, age); at most `queue_depth + 2` = 4 of them exist (bounded queue).
-const FRAME_COPY_BYTES: u64 = 12 + 12 + 16 + 4 + 4 + 4;
+pub(crate) const FRAME_COPY_BYTES: u64 = 12 + 12 + 16 + 4 + 4 + 4;
 const FRAME_COPIES: u64 = 4;
 /// Allowance for everything that does not grow with the particle count.
 const FIXED_MEMORY: u64 = 64 << 20;

@@ -14,13 +14,14 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use wisp_core::{Frame, FrameSink, SimError, SimSpec, Vec3, Vec4};
-use wisp_export::{ExportError, Manifest};
+use wisp_export::Manifest;
 use wisp_preview::{
     evenly_spaced, label_picture, render, write_png, Bounds, Camera, ContactSheet, GifWriter, Grid,
     Points, PreviewError, RenderOptions, RgbaImage, SheetLayout, View, DEFAULT_MARGIN,
 };
 use wisp_scene::LoadedScene;
 
+use crate::args::{parse_open_frames, parse_preview_size};
 use crate::error::CliError;
 
 /// `--help` examples.
@@ -66,7 +67,7 @@ pub struct PreviewArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Frames a..b (inclusive; a.. and ..b leave an end open); default: all.
-    #[arg(long, value_parser = parse_frames, conflicts_with = "frame")]
+    #[arg(long, value_parser = parse_open_frames, conflicts_with = "frame")]
     pub frames: Option<(Option<u32>, Option<u32>)>,
     /// One frame.
     #[arg(long)]
@@ -79,7 +80,7 @@ pub struct PreviewArgs {
     #[arg(long, value_parser = parse_view, default_value = "front")]
     pub view: View,
     /// Size of one picture, WxH pixels (see below for defaults).
-    #[arg(long, value_parser = parse_size)]
+    #[arg(long, value_parser = parse_preview_size)]
     pub size: Option<(u32, u32)>,
     /// Scale on every particle's projected radius.
     #[arg(long, value_parser = parse_point_size, default_value = "1")]
@@ -103,32 +104,6 @@ pub struct PreviewArgs {
     pub quiet: bool,
 }
 
-/// `a..b`, `a..=b`, `a..`, `..b` or `n`.
-pub fn parse_frames(s: &str) -> Result<(Option<u32>, Option<u32>), String> {
-    let num = |t: &str| -> Result<Option<u32>, String> {
-        let t = t.trim();
-        if t.is_empty() {
-            return Ok(None);
-        }
-        t.parse::<u32>()
-            .map(Some)
-            .map_err(|_| format!("\"{t}\" is not a frame number"))
-    };
-    let (a, b) = match s.split_once("..") {
-        Some((a, b)) => (num(a)?, num(b.strip_prefix('=').unwrap_or(b))?),
-        None => {
-            let n = num(s)?.ok_or("expected a..b or a frame number")?;
-            (Some(n), Some(n))
-        }
-    };
-    if let (Some(a), Some(b)) = (a, b) {
-        if a > b {
-            return Err(format!("{a}..{b}: the first frame is after the last"));
-        }
-    }
-    Ok((a, b))
-}
-
 /// `N` or `COLSxROWS`.
 pub fn parse_sheet(s: &str) -> Result<SheetArg, String> {
     let positive = |t: &str| match t.trim().parse::<u32>() {
@@ -145,17 +120,6 @@ pub fn parse_sheet(s: &str) -> Result<SheetArg, String> {
         }
     }
     Ok(sheet)
-}
-
-/// `WxH`, each 16..8192.
-pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let bad = || format!("\"{s}\": expected WxH, each 16..8192 pixels (e.g. 800x600)");
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
-    let dim = |t: &str| match t.trim().parse::<u32>() {
-        Ok(n) if (16..=8192).contains(&n) => Ok(n),
-        _ => Err(bad()),
-    };
-    Ok((dim(w)?, dim(h)?))
 }
 
 /// A positive finite scale.
@@ -260,7 +224,7 @@ impl Source {
                     "{shown}: not a wisp cache (no manifest.json); expected a cache directory, a scene .json or a .glb/.gltf/.ply point file"
                 )));
             }
-            let manifest = wisp_export::read_manifest(&dir).map_err(export_error)?;
+            let manifest = wisp_export::read_manifest(&dir)?;
             let format = ["glb", "ply"]
                 .into_iter()
                 .find(|f| manifest.formats.contains_key(*f))
@@ -279,14 +243,14 @@ impl Source {
         }
         match ext.as_deref() {
             Some("json") => {
-                let (loaded, spec) = crate::commands::load_and_build(input)?;
+                let (loaded, spec) = crate::scene::load_and_build(input)?;
                 Ok(Source::Scene {
                     loaded: Box::new(loaded),
                     spec: Box::new(spec),
                 })
             }
             Some("ply") => Ok(Source::Points {
-                points: wisp_export::read_points(input).map_err(export_error)?,
+                points: wisp_export::read_points(input)?,
             }),
             Some("glb" | "gltf" | "obj") => Ok(Source::Points {
                 points: mesh_or_points(input)?,
@@ -336,8 +300,7 @@ impl Source {
                     let data = match *format {
                         "glb" => wisp_export::read_glb_frame(&path),
                         _ => wisp_export::read_ply_frame(&path),
-                    }
-                    .map_err(export_error)?;
+                    }?;
                     let radii = data.radii.as_deref().unwrap_or(&[]);
                     f(
                         n,
@@ -400,7 +363,7 @@ fn mesh_or_points(path: &Path) -> Result<Vec<Vec3>, CliError> {
         }
         Err(e) if is_obj => Err(CliError::user(e.to_string())),
         // No triangles: the vertices are the points (read_points names the problem if any).
-        Err(_) => wisp_export::read_points(path).map_err(export_error),
+        Err(_) => wisp_export::read_points(path).map_err(CliError::from),
     }
 }
 
@@ -470,7 +433,7 @@ fn simulate(
     wanted: &[u32],
     f: &mut dyn FnMut(u32, FrameRef<'_>) -> Result<(), CliError>,
 ) -> Result<(), CliError> {
-    let mut sim = crate::commands::new_simulation(loaded, spec.clone())?;
+    let mut sim = crate::scene::new_simulation(loaded, spec.clone())?;
     let mut sink = PickFrames {
         wanted,
         f,
@@ -490,15 +453,6 @@ fn io_reason(e: &std::io::Error) -> String {
     match e.kind() {
         std::io::ErrorKind::NotFound => "no such file or directory".into(),
         _ => e.to_string(),
-    }
-}
-
-fn export_error(e: ExportError) -> CliError {
-    match e {
-        ExportError::WriterStopped(_) | ExportError::InvalidInput(_) => {
-            CliError::internal(e.to_string())
-        }
-        _ => CliError::user(e.to_string()),
     }
 }
 
@@ -668,24 +622,10 @@ impl Drop for Partial {
     }
 }
 
-/// `wisp preview`.
-pub fn preview(args: &PreviewArgs) -> Result<(), CliError> {
+/// `wisp preview INPUT --out PICTURE`.
+pub fn run(args: &PreviewArgs) -> Result<(), CliError> {
     let started = Instant::now();
-    let ext = args
-        .out
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase);
-    let is_gif = match ext.as_deref() {
-        Some("png") => false,
-        Some("gif") => true,
-        _ => {
-            return Err(CliError::user(format!(
-                "--out {}: expected a .png or .gif file name",
-                args.out.display()
-            )))
-        }
-    };
+    let is_gif = is_gif(&args.out)?;
     let source = Source::open(&args.input)?;
     let (frames, output) = plan(args, &source, is_gif)?;
     let (w, h) = args.size.unwrap_or(match output {
@@ -694,131 +634,14 @@ pub fn preview(args: &PreviewArgs) -> Result<(), CliError> {
         Output::Gif => (480, 360),
     });
     let labelled = !matches!(source, Source::Points { .. });
-
-    // Framing needs the bounds of every frame drawn before the first is drawn.
-    let mut kept: Option<Vec<Kept>> = None;
-    let mut count_hint = 0usize;
-    let bounds = match &source {
-        Source::Cache { manifest, .. } => {
-            count_hint = manifest.particle_count as usize;
-            manifest
-                .frames
-                .iter()
-                .filter(|e| frames.binary_search(&e.frame).is_ok())
-                .filter_map(|e| e.bounds)
-                .map(|b| Bounds {
-                    min: Vec3::from(b.min),
-                    max: Vec3::from(b.max),
-                })
-                .reduce(Bounds::union)
-        }
-        Source::Points { points } => {
-            count_hint = points.len();
-            Bounds::of(points)
-        }
-        Source::Scene { spec, .. } => {
-            let n = spec.particles.len() as u64;
-            let keep = n * frames.len() as u64 * 32 <= KEEP_BUDGET_BYTES;
-            let mut bounds: Option<Bounds> = None;
-            let mut store = Vec::new();
-            source.for_each_frame(&frames, &mut |number, f| {
-                count_hint = count_hint.max(f.positions.len());
-                if let Some(b) = Bounds::of(f.positions) {
-                    bounds = Some(bounds.map_or(b, |a| a.union(b)));
-                }
-                if keep {
-                    store.push(Kept {
-                        number,
-                        positions: f.positions.to_vec(),
-                        colors: f.colors.to_vec(),
-                        radii: f.radii.to_vec(),
-                    });
-                }
-                Ok(())
-            })?;
-            if keep {
-                kept = Some(store);
-            }
-            bounds
-        }
-    };
-    // Nothing anywhere: frame the origin.
-    let bounds = bounds.unwrap_or(Bounds {
-        min: Vec3::splat(-1.0),
-        max: Vec3::splat(1.0),
-    });
-    let camera = Camera::fit(args.view, bounds, w as f32 / h as f32, DEFAULT_MARGIN);
-    let options = RenderOptions {
-        width: w,
-        height: h,
-        background: args.background,
-        point_size: args.point_size,
-        default_radius: auto_radius(bounds, count_hint),
-        grid: (!args.no_grid).then(|| Grid::for_bounds(bounds)),
-        opacity: args.opacity,
-        depth_cue: args.depth_cue,
-        ..RenderOptions::default()
-    };
+    let framing = Framing::of(&source, &frames)?;
+    let painter = Painter::new(args, &framing, (w, h), labelled);
     let out = &args.out;
-    let draw = |number: u32, f: FrameRef<'_>| -> Result<RgbaImage, CliError> {
-        let points =
-            Points::new(f.positions, f.colors, f.radii).map_err(|e| preview_error(out, e))?;
-        let mut img = render(&points, &camera, &options).map_err(|e| preview_error(out, e))?;
-        if labelled {
-            label_picture(&mut img, (0, 0), (w, h), &number.to_string());
-        }
-        Ok(img)
-    };
-
     let (partial, writer) = Partial::create(out)?;
-    let mut drawn = 0usize;
-    let writer = match output {
-        Output::Gif => {
-            let mut gif =
-                GifWriter::new(writer, w, h, source.fps()).map_err(|e| preview_error(out, e))?;
-            let mut each = |number: u32, f: FrameRef<'_>| -> Result<(), CliError> {
-                gif.push(&draw(number, f)?)
-                    .map_err(|e| preview_error(out, e))?;
-                drawn += 1;
-                Ok(())
-            };
-            match kept {
-                Some(frames) => frames.iter().try_for_each(|k| each(k.number, k.as_ref()))?,
-                None => source.for_each_frame(&frames, &mut each)?,
-            }
-            gif.finish().map_err(|e| preview_error(out, e))?
-        }
+    let (writer, drawn) = match output {
+        Output::Gif => write_gif(&painter, &source, &frames, &framing, writer)?,
         Output::Single | Output::Sheet(_) => {
-            let mut picture: Option<RgbaImage> = None;
-            let mut sheet = match output {
-                Output::Sheet(layout) => Some(
-                    ContactSheet::new(layout, w, h, args.background)
-                        .map_err(|e| CliError::user(format!("--sheet: {e}")))?,
-                ),
-                _ => None,
-            };
-            let mut each = |number: u32, f: FrameRef<'_>| -> Result<(), CliError> {
-                let img = draw(number, f)?;
-                match sheet.as_mut() {
-                    Some(s) => s
-                        .place(drawn as u32, &img, "")
-                        .map_err(|e| preview_error(out, e))?,
-                    None => picture = Some(img),
-                }
-                drawn += 1;
-                Ok(())
-            };
-            match kept {
-                Some(frames) => frames.iter().try_for_each(|k| each(k.number, k.as_ref()))?,
-                None => source.for_each_frame(&frames, &mut each)?,
-            }
-            let img = match sheet {
-                Some(s) => s.into_image(),
-                None => picture.ok_or_else(|| CliError::internal("no frame was drawn"))?,
-            };
-            let mut writer = writer;
-            write_png(&img, &mut writer).map_err(|e| preview_error(out, e))?;
-            writer
+            write_still(&painter, &source, &frames, &framing, output, writer)?
         }
     };
     if drawn != frames.len() {
@@ -829,6 +652,7 @@ pub fn preview(args: &PreviewArgs) -> Result<(), CliError> {
     }
     partial.commit(writer)?;
     if !args.quiet {
+        let count_hint = framing.count_hint;
         let what = match output {
             _ if !labelled => format!("{count_hint} points"),
             Output::Single => format!("frame {}", frames[0]),
@@ -843,6 +667,214 @@ pub fn preview(args: &PreviewArgs) -> Result<(), CliError> {
         );
     }
     Ok(())
+}
+
+/// Whether `--out` names a GIF (else a PNG); anything else is refused.
+fn is_gif(out: &Path) -> Result<bool, CliError> {
+    let ext = out
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    match ext.as_deref() {
+        Some("png") => Ok(false),
+        Some("gif") => Ok(true),
+        _ => Err(CliError::user(format!(
+            "--out {}: expected a .png or .gif file name",
+            out.display()
+        ))),
+    }
+}
+
+/// What framing needs before the first frame is drawn: the bounds of every
+/// frame drawn, a particle count for the default radius and, for a scene
+/// small enough, the frames themselves (simulated once, drawn from memory).
+struct Framing {
+    bounds: Bounds,
+    count_hint: usize,
+    kept: Option<Vec<Kept>>,
+}
+
+impl Framing {
+    fn of(source: &Source, frames: &[u32]) -> Result<Self, CliError> {
+        let mut kept: Option<Vec<Kept>> = None;
+        let mut count_hint = 0usize;
+        let bounds = match source {
+            Source::Cache { manifest, .. } => {
+                count_hint = manifest.particle_count as usize;
+                manifest
+                    .frames
+                    .iter()
+                    .filter(|e| frames.binary_search(&e.frame).is_ok())
+                    .filter_map(|e| e.bounds)
+                    .map(|b| Bounds {
+                        min: Vec3::from(b.min),
+                        max: Vec3::from(b.max),
+                    })
+                    .reduce(Bounds::union)
+            }
+            Source::Points { points } => {
+                count_hint = points.len();
+                Bounds::of(points)
+            }
+            Source::Scene { spec, .. } => {
+                let n = spec.particles.len() as u64;
+                let keep = n * frames.len() as u64 * 32 <= KEEP_BUDGET_BYTES;
+                let mut bounds: Option<Bounds> = None;
+                let mut store = Vec::new();
+                source.for_each_frame(frames, &mut |number, f| {
+                    count_hint = count_hint.max(f.positions.len());
+                    if let Some(b) = Bounds::of(f.positions) {
+                        bounds = Some(bounds.map_or(b, |a| a.union(b)));
+                    }
+                    if keep {
+                        store.push(Kept {
+                            number,
+                            positions: f.positions.to_vec(),
+                            colors: f.colors.to_vec(),
+                            radii: f.radii.to_vec(),
+                        });
+                    }
+                    Ok(())
+                })?;
+                if keep {
+                    kept = Some(store);
+                }
+                bounds
+            }
+        };
+        // Nothing anywhere: frame the origin.
+        let bounds = bounds.unwrap_or(Bounds {
+            min: Vec3::splat(-1.0),
+            max: Vec3::splat(1.0),
+        });
+        Ok(Self {
+            bounds,
+            count_hint,
+            kept,
+        })
+    }
+
+    /// Calls `each` on every frame drawn: from memory when kept, else from
+    /// the source.
+    fn each_frame(
+        &self,
+        source: &Source,
+        frames: &[u32],
+        each: &mut dyn FnMut(u32, FrameRef<'_>) -> Result<(), CliError>,
+    ) -> Result<(), CliError> {
+        match &self.kept {
+            Some(kept) => kept.iter().try_for_each(|k| each(k.number, k.as_ref())),
+            None => source.for_each_frame(frames, each),
+        }
+    }
+}
+
+/// Draws one frame as the arguments ask.
+struct Painter<'a> {
+    camera: Camera,
+    options: RenderOptions,
+    size: (u32, u32),
+    labelled: bool,
+    background: [u8; 3],
+    out: &'a Path,
+}
+
+impl<'a> Painter<'a> {
+    fn new(args: &'a PreviewArgs, framing: &Framing, (w, h): (u32, u32), labelled: bool) -> Self {
+        let bounds = framing.bounds;
+        let camera = Camera::fit(args.view, bounds, w as f32 / h as f32, DEFAULT_MARGIN);
+        let options = RenderOptions {
+            width: w,
+            height: h,
+            background: args.background,
+            point_size: args.point_size,
+            default_radius: auto_radius(bounds, framing.count_hint),
+            grid: (!args.no_grid).then(|| Grid::for_bounds(bounds)),
+            opacity: args.opacity,
+            depth_cue: args.depth_cue,
+            ..RenderOptions::default()
+        };
+        Self {
+            camera,
+            options,
+            size: (w, h),
+            labelled,
+            background: args.background,
+            out: &args.out,
+        }
+    }
+
+    fn error(&self, e: PreviewError) -> CliError {
+        preview_error(self.out, e)
+    }
+
+    fn draw(&self, number: u32, f: FrameRef<'_>) -> Result<RgbaImage, CliError> {
+        let points = Points::new(f.positions, f.colors, f.radii).map_err(|e| self.error(e))?;
+        let mut img = render(&points, &self.camera, &self.options).map_err(|e| self.error(e))?;
+        if self.labelled {
+            label_picture(&mut img, (0, 0), self.size, &number.to_string());
+        }
+        Ok(img)
+    }
+}
+
+/// Every frame into one GIF; returns the writer and the frames drawn.
+fn write_gif(
+    painter: &Painter<'_>,
+    source: &Source,
+    frames: &[u32],
+    framing: &Framing,
+    writer: BufWriter<File>,
+) -> Result<(BufWriter<File>, usize), CliError> {
+    let (w, h) = painter.size;
+    let mut drawn = 0usize;
+    let mut gif = GifWriter::new(writer, w, h, source.fps()).map_err(|e| painter.error(e))?;
+    framing.each_frame(source, frames, &mut |number, f| {
+        gif.push(&painter.draw(number, f)?)
+            .map_err(|e| painter.error(e))?;
+        drawn += 1;
+        Ok(())
+    })?;
+    Ok((gif.finish().map_err(|e| painter.error(e))?, drawn))
+}
+
+/// One frame, or a contact sheet of them, into one PNG; returns the writer
+/// and the frames drawn.
+fn write_still(
+    painter: &Painter<'_>,
+    source: &Source,
+    frames: &[u32],
+    framing: &Framing,
+    output: Output,
+    mut writer: BufWriter<File>,
+) -> Result<(BufWriter<File>, usize), CliError> {
+    let (w, h) = painter.size;
+    let mut drawn = 0usize;
+    let mut picture: Option<RgbaImage> = None;
+    let mut sheet = match output {
+        Output::Sheet(layout) => Some(
+            ContactSheet::new(layout, w, h, painter.background)
+                .map_err(|e| CliError::user(format!("--sheet: {e}")))?,
+        ),
+        _ => None,
+    };
+    framing.each_frame(source, frames, &mut |number, f| {
+        let img = painter.draw(number, f)?;
+        match sheet.as_mut() {
+            Some(s) => s
+                .place(drawn as u32, &img, "")
+                .map_err(|e| painter.error(e))?,
+            None => picture = Some(img),
+        }
+        drawn += 1;
+        Ok(())
+    })?;
+    let img = match sheet {
+        Some(s) => s.into_image(),
+        None => picture.ok_or_else(|| CliError::internal("no frame was drawn"))?,
+    };
+    write_png(&img, &mut writer).map_err(|e| painter.error(e))?;
+    Ok((writer, drawn))
 }
 
 impl Kept {
@@ -860,31 +892,13 @@ mod tests {
     use super::*;
 
     #[test]
-    fn frame_ranges_parse() {
-        assert_eq!(parse_frames("3..9"), Ok((Some(3), Some(9))));
-        assert_eq!(parse_frames("3..=9"), Ok((Some(3), Some(9))));
-        assert_eq!(parse_frames("3.."), Ok((Some(3), None)));
-        assert_eq!(parse_frames("..9"), Ok((None, Some(9))));
-        assert_eq!(parse_frames("7"), Ok((Some(7), Some(7))));
-        assert!(parse_frames("9..3").is_err());
-        assert!(parse_frames("a..b").is_err());
-        assert!(parse_frames("").is_err());
-    }
-
-    #[test]
-    fn sheets_sizes_and_colours_parse() {
+    fn sheets_and_colours_parse() {
         assert_eq!(parse_sheet("4x3"), Ok(SheetArg::Grid(4, 3)));
         assert_eq!(parse_sheet("12"), Ok(SheetArg::Count(12)));
         assert!(
             parse_sheet("0").is_err()
                 && parse_sheet("4x0").is_err()
                 && parse_sheet("40x40").is_err()
-        );
-        assert_eq!(parse_size("800x600"), Ok((800, 600)));
-        assert!(
-            parse_size("8x600").is_err()
-                && parse_size("800").is_err()
-                && parse_size("axb").is_err()
         );
         assert_eq!(parse_background("1, 2,3"), Ok([1, 2, 3]));
         assert_eq!(parse_background("#ff8000"), Ok([255, 128, 0]));

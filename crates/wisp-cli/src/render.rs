@@ -5,7 +5,9 @@
 //! addon's `render.py`, which this binary carries inside itself so an
 //! installed `wisp` needs no checkout.
 
+use crate::args::{parse_frames, parse_render_size};
 use crate::error::CliError;
+use crate::tools::find_on_path;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -58,68 +60,44 @@ pub enum Engine {
     Blender,
 }
 
-/// Options of `wisp render`.
-pub struct RenderOptions {
+/// Examples shown by `wisp render --help`.
+pub const EXAMPLES: &str = "Examples:
+  wisp run samples/drift_and_return.json --format glb,pov
+  wisp render samples/drift_and_return --engine povray --frames 1..24 --size 640x360
+  wisp render samples/drift_and_return --engine blender --frames 73 --samples 32";
+
+/// Arguments of `wisp render`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RenderArgs {
+    /// The cache directory (holding manifest.json).
+    pub dir: PathBuf,
     /// Renderer.
+    #[arg(long, value_enum, default_value = "povray")]
     pub engine: Engine,
-    /// Inclusive frame range; default all.
+    /// Frames a..b or one frame n (default: all).
+    #[arg(long, value_parser = parse_frames)]
     pub frames: Option<(u32, u32)>,
-    /// Width, height in pixels.
+    /// Picture size WxH.
+    #[arg(long, value_parser = parse_render_size, default_value = "960x540")]
     pub size: (u32, u32),
-    /// Cycles samples (Blender).
+    /// Cycles samples per pixel (Blender).
+    #[arg(long, default_value_t = 32)]
     pub samples: u32,
-    /// Render smoke (Blender: the volume; POV-Ray: the pov_smoke frames).
+    /// Render as smoke (Blender: the volume; POV-Ray: the pov-smoke frames).
+    #[arg(long)]
     pub smoke: bool,
-    /// Output folder; default `DIR/render`.
+    /// Output folder for frame_NNNN.png (default: DIR/render).
+    #[arg(long)]
     pub out: Option<PathBuf>,
-    /// The Blender executable or a Python with `bpy`; default: searched.
+    /// Blender executable or a Python with bpy (default: WISP_BLENDER, PATH, then the bpy venvs of scripts/blender/install.sh).
+    #[arg(long)]
     pub blender: Option<PathBuf>,
 }
 
-/// Parse `a..b` or `n`.
-pub fn parse_frames(s: &str) -> Result<(u32, u32), String> {
-    let parse = |t: &str| {
-        t.trim()
-            .parse::<u32>()
-            .map_err(|_| format!("expected a..b or n, got {s:?}"))
-    };
-    let (a, b) = match s.split_once("..") {
-        Some((a, b)) => (parse(a)?, parse(b)?),
-        None => {
-            let n = parse(s)?;
-            (n, n)
-        }
-    };
-    if b < a {
-        return Err(format!("{s}: the last frame is before the first"));
-    }
-    Ok((a, b))
-}
-
-/// Parse `WxH`.
-pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let (w, h) = s
-        .to_lowercase()
-        .split_once('x')
-        .map(|(w, h)| (w.to_string(), h.to_string()))
-        .ok_or_else(|| format!("expected WxH, got {s:?}"))?;
-    let w: u32 = w
-        .trim()
-        .parse()
-        .map_err(|_| format!("expected WxH, got {s:?}"))?;
-    let h: u32 = h
-        .trim()
-        .parse()
-        .map_err(|_| format!("expected WxH, got {s:?}"))?;
-    if w == 0 || h == 0 || w > 16384 || h > 16384 {
-        return Err(format!("{s}: width and height must be 1..16384"));
-    }
-    Ok((w, h))
-}
-
-/// `wisp render`.
-pub fn render(dir: &Path, opts: &RenderOptions) -> Result<(), CliError> {
-    let manifest = wisp_export::read_manifest(dir).map_err(|e| CliError::user(e.to_string()))?;
+/// `wisp render DIR`.
+pub fn run(opts: &RenderArgs) -> Result<(), CliError> {
+    let dir = &opts.dir;
+    let manifest = wisp_export::read_manifest(dir)?;
     let (first, last) = opts
         .frames
         .unwrap_or((manifest.frame_start, manifest.frame_end));
@@ -147,7 +125,7 @@ fn povray(
     first: u32,
     last: u32,
     out: &Path,
-    opts: &RenderOptions,
+    opts: &RenderArgs,
 ) -> Result<(), CliError> {
     let wanted: &[&str] = if opts.smoke {
         &["pov-smoke"]
@@ -161,7 +139,7 @@ fn povray(
             wanted[0]
         )));
     };
-    let povray = which("povray").ok_or_else(|| {
+    let povray = find_on_path("povray").ok_or_else(|| {
         CliError::user("povray not found on PATH: install it (Debian: apt-get install povray)")
     })?;
     let out = std::fs::canonicalize(out)
@@ -213,13 +191,6 @@ fn povray(
     Ok(())
 }
 
-fn which(name: &str) -> Option<PathBuf> {
-    let path = std::env::var_os("PATH")?;
-    std::env::split_paths(&path)
-        .map(|d| d.join(name))
-        .find(|p| p.is_file())
-}
-
 /// A Blender to run: the executable (`-b -P script --`) or a Python with bpy.
 enum BlenderRunner {
     Executable(PathBuf),
@@ -244,7 +215,7 @@ fn find_blender(explicit: Option<&Path>) -> Option<BlenderRunner> {
     if let Some(p) = std::env::var_os("WISP_BLENDER") {
         return Some(classify(PathBuf::from(p)));
     }
-    if let Some(p) = which("blender") {
+    if let Some(p) = find_on_path("blender") {
         return Some(BlenderRunner::Executable(p));
     }
     // The bpy virtual environments scripts/blender/install.sh makes.
@@ -263,7 +234,7 @@ fn blender(
     first: u32,
     last: u32,
     out: &Path,
-    opts: &RenderOptions,
+    opts: &RenderArgs,
 ) -> Result<(), CliError> {
     let runner = find_blender(opts.blender.as_deref()).ok_or_else(|| {
         CliError::user(

@@ -2,6 +2,7 @@
 //! `.glb` triangle mesh that `{ "file": "x.glb" }` in a scene reads back
 //! (the format is `wisp_scene::target`).
 
+use crate::args::parse_vec3;
 use crate::error::CliError;
 use std::path::{Path, PathBuf};
 use wisp_scene::target::{load_mesh, Target};
@@ -14,21 +15,6 @@ pub enum FillArg {
     Volume,
     /// The surface, area-weighted (open meshes are fine).
     Surface,
-}
-
-/// Parse `x,y,z`.
-pub fn parse_vec3(s: &str) -> Result<[f32; 3], String> {
-    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
-    let [x, y, z] = parts.as_slice() else {
-        return Err(format!("expected x,y,z (three numbers), got {s:?}"));
-    };
-    let n = |t: &str| {
-        t.parse::<f32>()
-            .ok()
-            .filter(|v| v.is_finite())
-            .ok_or_else(|| format!("{t:?} is not a finite number"))
-    };
-    Ok([n(x)?, n(y)?, n(z)?])
 }
 
 fn positive(name: &str, v: f32) -> Result<(), CliError> {
@@ -52,12 +38,9 @@ fn write_atomically(out: &Path, bytes: &[u8]) -> Result<(), CliError> {
         name.to_string_lossy(),
         std::process::id()
     ));
-    std::fs::write(&tmp, bytes)
-        .and_then(|()| std::fs::rename(&tmp, out))
-        .map_err(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            CliError::user(format!("cannot write {}: {e}", out.display()))
-        })
+    crate::tools::write_then_rename(out, &tmp, bytes, |_, e| {
+        CliError::user(format!("cannot write {}: {e}", out.display()))
+    })
 }
 
 /// The one-line summary of a written target.
@@ -88,47 +71,77 @@ fn save(out: &Path, target: &Target) -> Result<(), CliError> {
     Ok(())
 }
 
+/// Examples shown by `wisp boundary --help`.
+pub const BOUNDARY_EXAMPLES: &str = "Examples:
+  wisp boundary logo.glb                        writes logo.target.glb beside it
+  wisp boundary rock.obj --fill surface --scale 0.5 --out rock_coat.glb
+Use it in a scene as { \"file\": \"logo.target.glb\" }.";
+
+/// Arguments of `wisp boundary`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct BoundaryArgs {
+    /// The mesh file.
+    pub mesh: PathBuf,
+    /// Fill the enclosed volume (closed meshes) or the surface.
+    #[arg(long, value_enum, default_value = "volume")]
+    pub fill: FillArg,
+    /// Uniform scale applied before --translate.
+    #[arg(long, default_value_t = 1.0)]
+    pub scale: f32,
+    /// Offset x,y,z (m) applied after scaling.
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub translate: Option<[f32; 3]>,
+    /// The target file (default: MESH's name with .target.glb, beside it).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
 /// `wisp boundary MESH`.
-pub fn boundary(
-    mesh: &Path,
-    fill: FillArg,
-    scale: f32,
-    translate: Option<[f32; 3]>,
-    out: Option<PathBuf>,
-) -> Result<(), CliError> {
-    positive("--scale", scale)?;
+pub fn boundary(args: &BoundaryArgs) -> Result<(), CliError> {
+    let mesh = &args.mesh;
+    positive("--scale", args.scale)?;
     let tri = load_mesh(mesh).map_err(|e| CliError::user(e.to_string()))?;
     let tri = tri.transformed(
-        Vec3::splat(scale),
-        Vec3::from_array(translate.unwrap_or([0.0; 3])),
+        Vec3::splat(args.scale),
+        Vec3::from_array(args.translate.unwrap_or([0.0; 3])),
     );
-    let fill = match fill {
+    let fill = match args.fill {
         FillArg::Volume => Fill::Volume,
         FillArg::Surface => Fill::Surface,
     };
     let target = Target::from_mesh(&tri, fill)
         .map_err(|e| CliError::user(format!("{}: {e}", mesh.display())))?;
-    let out = out.unwrap_or_else(|| {
+    let out = args.out.clone().unwrap_or_else(|| {
         let stem = mesh.file_stem().unwrap_or_default().to_string_lossy();
         mesh.with_file_name(format!("{stem}.target.glb"))
     });
     save(&out, &target)
 }
 
-/// Options of `wisp text`.
-#[derive(Debug, Clone)]
+/// Examples shown by `wisp text --help`.
+pub const TEXT_EXAMPLES: &str = "Examples:
+  wisp text Howdy --out howdy.glb
+  wisp text \"Hi there\" --font Some.ttf --size 0.3 --depth 0.05 --center 0,1.2,0 --out hi.glb";
+
+/// Arguments of `wisp text`.
+#[derive(Debug, Clone, clap::Args)]
 pub struct TextArgs {
-    /// The text (`\n` breaks lines).
+    /// The text (a \n in it breaks the line).
     pub text: String,
-    /// A TrueType/OpenType font; the embedded DejaVu Sans otherwise.
+    /// A TrueType/OpenType font (default: the embedded DejaVu Sans).
+    #[arg(long)]
     pub font: Option<PathBuf>,
     /// Cap height, m.
+    #[arg(long, default_value_t = 0.5)]
     pub size: f32,
-    /// Extrusion, m (0 = flat).
+    /// Extrusion thickness, m (0 = flat).
+    #[arg(long, default_value_t = 0.0)]
     pub depth: f32,
-    /// Centre of the text block, m.
+    /// Centre of the text block x,y,z, m.
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true, default_value = "0,0,0")]
     pub center: [f32; 3],
     /// The target file.
+    #[arg(long)]
     pub out: PathBuf,
 }
 

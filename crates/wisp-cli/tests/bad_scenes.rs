@@ -1,5 +1,6 @@
 //! Every bad scene of `tests/bad_scenes/` exits 2 with one line that names the
 //! problem, never panics, and leaves no output behind.
+#![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -9,6 +9,7 @@
 //! `wisp run` byte for byte and looks at the pictures; then it makes one
 //! shard fail, checks that the merge and render did not run and that
 //! `wisp farm status` names the shard, retries, and checks the cache again.
+#![allow(clippy::unwrap_used)]
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

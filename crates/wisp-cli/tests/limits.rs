@@ -1,6 +1,7 @@
 //! `wisp run` refuses, before emitting a particle or writing a file, a run
 //! whose estimated memory or cache size exceeds what is available (exit 2,
 //! one line with the estimate and the limit); `--force` runs it anyway.
+#![allow(clippy::unwrap_used)]
 
 mod common;
 

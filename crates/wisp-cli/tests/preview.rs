@@ -2,6 +2,7 @@
 //! back, the particles where the camera puts them and the background exact
 //! elsewhere, the same picture from a scene and from its cache, and user
 //! errors that leave nothing behind.
+#![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

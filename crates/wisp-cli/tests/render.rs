@@ -2,6 +2,7 @@
 //! Both are installed by the test command (scripts/test.sh). Each picture is
 //! checked: particle pixels differ from the background where the particles
 //! project, and the border far from them is background.
+#![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -4,6 +4,7 @@
 //! run — for every format that carries state across frames (pc2, pov), for
 //! density keyframes and for shards. Resuming with other settings or from a
 //! damaged checkpoint is refused with exit 2.
+#![allow(clippy::unwrap_used)]
 
 mod common;
 
@@ -27,9 +28,11 @@ fn partials(parent: &Path) -> Vec<PathBuf> {
 }
 
 /// Starts a run and waits until it has written a checkpoint and at least
-/// `frames` frame files after it began; returns the child.
+/// `frames` frame files after it began; returns the child, which the caller
+/// signals and waits for.
+#[allow(clippy::zombie_processes)] // returned to the caller, which waits
 fn start_and_wait(args: &[&str], parent: &Path, frames: usize) -> Child {
-    let child = Command::new(env!("CARGO_BIN_EXE_wisp"))
+    let mut child = Command::new(env!("CARGO_BIN_EXE_wisp"))
         .args(args)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
@@ -44,7 +47,11 @@ fn start_and_wait(args: &[&str], parent: &Path, frames: usize) -> Child {
         if ready {
             return child;
         }
-        assert!(Instant::now() < deadline, "no checkpoint appeared");
+        if Instant::now() >= deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("no checkpoint appeared");
+        }
         std::thread::sleep(Duration::from_millis(20));
     }
 }

@@ -1,5 +1,6 @@
 //! `wisp run` end to end: determinism across thread counts and runs, the
 //! Khronos glTF-Validator on every frame, and the sample's keyframe landing.
+#![allow(clippy::unwrap_used)]
 
 mod common;
 

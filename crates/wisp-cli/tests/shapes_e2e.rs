@@ -4,6 +4,7 @@
 //! arrive, and `wisp boundary` / `wisp text` targets pass the Khronos
 //! glTF-Validator and come back through `{ "file": ... }` with the same
 //! area or volume.
+#![allow(clippy::unwrap_used)]
 
 use glam::{DVec3, Vec2, Vec3, Vec4};
 use std::path::{Path, PathBuf};

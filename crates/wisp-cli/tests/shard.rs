@@ -2,6 +2,7 @@
 //! equal the single-machine cache byte for byte, for samples with position,
 //! boundary (with a morph and plausibility) and density keyframes, for 1, 2,
 //! 3 and 7 shards; bad shard sets are refused with exit 2 and no output.
+#![allow(clippy::unwrap_used)]
 
 mod common;
 

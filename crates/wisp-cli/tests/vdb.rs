@@ -1,6 +1,7 @@
 //! `--format vdb` end to end: with the feature, every points file read back
 //! through the OpenVDB shim holds exactly what the glb frame holds; without
 //! it, asking for vdb is a clear user error.
+#![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

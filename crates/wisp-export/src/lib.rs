@@ -12,7 +12,9 @@
 //!   OpenVDB points and density through `wisp-vdb-sys`);
 //! - reads caches back: [`read_manifest`], [`read_glb_frame`], [`read_ply_frame`]
 //!   into [`FrameData`];
-//! - reads target point sets: [`read_points`] (PLY, glb, gltf).
+//! - reads target point sets: [`read_points`] (PLY, glb, gltf);
+//! - merges the shard caches of one run ([`merge_shards`], `shard.json` in
+//!   [`shard`]) into the cache the whole run would have written.
 //!
 //! Nothing here panics on file content: every reader returns an
 //! [`ExportError`] naming the file and the problem.
@@ -68,11 +70,13 @@ mod frame_data;
 pub mod glb;
 mod gltf_read;
 pub mod manifest;
+pub mod merge;
 pub mod pc2;
 pub mod ply;
 mod ply_read;
 pub mod points;
 pub mod pov;
+pub mod shard;
 pub mod state;
 pub mod vdb;
 mod writer;
@@ -85,7 +89,8 @@ pub use encoder::{
 pub use error::ExportError;
 pub use frame_data::FrameData;
 pub use glb::{read_glb_frame, GlbEncoder};
-pub use manifest::{read_manifest, Manifest};
+pub use manifest::{read_manifest, KeyframeEntry, Manifest};
+pub use merge::{merge_shards, MergeError, ShardSet};
 pub use ply::{read_ply_frame, PlyEncoder};
 pub use points::read_points;
 pub use writer::{CacheSummary, CacheWriter, Resumed, WriterOptions};

@@ -3,6 +3,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use crate::ExportError;
@@ -15,7 +16,7 @@ pub const FORMAT_VERSION: u32 = 1;
 pub const MANIFEST_FILE: &str = "manifest.json";
 
 /// An axis-aligned box, metres.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Bounds {
     /// Smallest x, y, z.
     pub min: [f32; 3],
@@ -48,7 +49,7 @@ impl Bounds {
 }
 
 /// A named particle group: particles `first .. first + count` by id.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 pub struct Group {
     /// The group's name in the scene.
     pub name: String,
@@ -59,7 +60,7 @@ pub struct Group {
 }
 
 /// One per-point attribute a cache's frames carry.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 pub struct AttributeEntry {
     /// `position`, `color`, `velocity`, `id`, `radius` or `age`.
     pub name: String,
@@ -72,7 +73,7 @@ pub struct AttributeEntry {
 }
 
 /// How one output format names its files, plus anything format-specific.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct FormatEntry {
     /// printf-style file name with one integer conversion: `pattern % frame`.
     pub pattern: String,
@@ -151,7 +152,7 @@ pub fn expand_pattern(pattern: &str, frame: u32) -> Option<String> {
 }
 
 /// One frame's entry in the manifest.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct FrameEntry {
     /// Frame number.
     pub frame: u32,
@@ -168,7 +169,7 @@ pub struct FrameEntry {
 ///
 /// Reading ignores fields this version does not know (later versions of
 /// format 1 may add some) and refuses any other `format_version`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Manifest {
     /// Always `"wisp-cache"`.
     pub format: String,
@@ -214,7 +215,113 @@ pub struct Manifest {
     /// acceptance, collider rejections, density counts), as the solver
     /// reports them; absent when the run recorded none.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub keyframes: Vec<serde_json::Value>,
+    pub keyframes: Vec<KeyframeEntry>,
+}
+
+// The keyframe entries' fields are declared in alphabetical order: the
+// order the manifest has always had them in (they used to be written as
+// untyped JSON objects, whose keys serde_json sorts).
+
+/// One keyframe's statistics in the manifest's `keyframes` list: the
+/// figures of [`wisp_core::KeyframeStats`] without its raw sums.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct KeyframeEntry {
+    /// Density keyframes only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub density: Option<DensityEntry>,
+    /// True once the keyframe's `end` has passed (the figures are final).
+    pub finished: bool,
+    /// The keyframe's label (its JSON path in the scene).
+    pub keyframe: String,
+    /// Members steered.
+    pub members: u64,
+    /// The members' actual paths, when measured.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path: Option<PathEntry>,
+    /// Plausibility testing, when on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plausibility: Option<PlausibilityEntry>,
+}
+
+/// How a keyframe's members actually moved ([`wisp_core::PathStats`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct PathEntry {
+    /// Fraction of members whose path touched a collider.
+    pub collider_entry_fraction: f64,
+    /// Velocity smoothness: mean `|v_c - v_p| / |v_p|` over the members' steps.
+    pub mean_velocity_change: f64,
+    /// With a morph: mean squared distance of the members outside the
+    /// intermediate shape over the keyframe's steps, m²; `null` without one.
+    pub morph_mean_sqdist: Option<f64>,
+}
+
+/// Plausibility testing of a keyframe ([`wisp_core::PlausibilityStats`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct PlausibilityEntry {
+    /// Fraction of later candidates that replaced the current path.
+    pub acceptance_rate: f64,
+    /// Candidate paths simulated.
+    pub candidates: u64,
+    /// Path choices made (members × windows).
+    pub choices: u64,
+    /// Candidate paths rejected because they entered a collider.
+    pub collider_rejections: u64,
+    /// Mean rating of the chosen paths.
+    pub mean_rating: f64,
+}
+
+/// A density keyframe's counts ([`wisp_core::DensityStats`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct DensityEntry {
+    /// Members put on their destination on the last step because their
+    /// leaf's path left them outside their region.
+    pub corrections: u64,
+    /// Candidates inside the source at the keyframe's start.
+    pub in_source: u64,
+    /// Members inside each target region at the keyframe's end, in target order.
+    pub region_counts: Vec<u64>,
+}
+
+impl From<&wisp_core::KeyframeStats> for KeyframeEntry {
+    fn from(s: &wisp_core::KeyframeStats) -> Self {
+        Self {
+            density: s.density.as_ref().map(|d| DensityEntry {
+                corrections: d.corrections,
+                in_source: d.in_source,
+                region_counts: d.region_counts.clone(),
+            }),
+            finished: s.finished,
+            keyframe: s.label.clone(),
+            members: s.members,
+            path: s.path.as_ref().map(|p| PathEntry {
+                collider_entry_fraction: p.collider_entry_fraction,
+                mean_velocity_change: p.mean_velocity_change,
+                morph_mean_sqdist: p.morph_mean_sqdist,
+            }),
+            plausibility: s.plausibility.as_ref().map(|p| PlausibilityEntry {
+                acceptance_rate: p.acceptance_rate,
+                candidates: p.candidates,
+                choices: p.choices,
+                collider_rejections: p.collider_rejections,
+                mean_rating: p.mean_rating,
+            }),
+        }
+    }
+}
+
+/// The JSON Schema (draft 2020-12) of `manifest.json`, generated from
+/// [`Manifest`]; committed as `docs/manifest.schema.json`, which a test keeps
+/// equal to this.
+pub fn json_schema() -> serde_json::Value {
+    let schema = schemars::generate::SchemaSettings::draft2020_12()
+        .for_serialize()
+        .into_generator()
+        .into_root_schema_for::<Manifest>();
+    let mut value = schema.to_value();
+    if let Some(obj) = value.as_object_mut() {
+        obj.insert("title".into(), "wisp cache manifest, format v1".into());
+    }
+    value
 }
 
 impl Manifest {

@@ -139,7 +139,7 @@ pub struct CacheWriter {
     next_frame: u64,
     worker: Option<Worker>,
     committed: bool,
-    keyframe_stats: Vec<serde_json::Value>,
+    keyframe_stats: Vec<crate::manifest::KeyframeEntry>,
     extra_files: Vec<(String, Vec<u8>)>,
     /// Leave the hidden folder in place when dropped: it holds a checkpoint
     /// that `wisp run --resume` continues from.
@@ -452,7 +452,7 @@ impl CacheWriter {
 
     /// Per-keyframe statistics for the manifest's `keyframes` list; call
     /// before [`CacheWriter::commit`].
-    pub fn set_keyframe_stats(&mut self, stats: Vec<serde_json::Value>) {
+    pub fn set_keyframe_stats(&mut self, stats: Vec<crate::manifest::KeyframeEntry>) {
         self.keyframe_stats = stats;
     }
 

@@ -1,4 +1,5 @@
 //! Helpers shared by the CLI's end-to-end tests (each test binary uses some).
+#![allow(clippy::unwrap_used)]
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};

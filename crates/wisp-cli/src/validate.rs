@@ -1,0 +1,27 @@
+//! `wisp validate`: check a scene without simulating it.
+
+use std::path::PathBuf;
+
+use crate::error::CliError;
+use crate::scene::new_simulation;
+
+/// Arguments of `wisp validate`.
+#[derive(Debug, clap::Args)]
+pub struct ValidateArgs {
+    /// The scene file (JSON).
+    pub scene: PathBuf,
+}
+
+/// `wisp validate SCENE`.
+pub fn run(args: &ValidateArgs) -> Result<(), CliError> {
+    let scene = &args.scene;
+    let loaded = wisp_scene::load(scene)?;
+    // Building emits every particle: refuse what could not fit first.
+    crate::limits::check_memory(&loaded)?;
+    let spec = loaded.build()?;
+    let n = spec.particles.len();
+    let frames = spec.timing.frames;
+    new_simulation(&loaded, spec)?;
+    out!("{}: ok ({n} particles, {frames} frames)", scene.display());
+    Ok(())
+}

@@ -1,0 +1,241 @@
+//! Shard merge: the shard caches of one run (`wisp run --shard I/N`, see
+//! [`crate::shard`]) put back together byte for byte.
+//!
+//! Shard `i` owns the `i`-th contiguous particle range, so reading the
+//! shards' `state` frames in shard order concatenates them into the whole
+//! run's particle order; each merged frame is encoded with the real
+//! encoders, and the keyframe statistics are merged exactly (fixed-point
+//! sums, [`KeyframeStats::merge`]): the merged cache equals the
+//! single-machine cache byte for byte. See ARCHITECTURE.md, "Sharding".
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use wisp_core::{FrameSink, KeyframeStats};
+
+use crate::manifest::{expand_pattern, KeyframeEntry};
+use crate::shard::ShardInfo;
+use crate::state::{append_state_frame, StateFrame, STATE_PATTERN};
+use crate::{Attributes, CacheWriter, ExportError};
+
+/// Why a merge failed.
+#[derive(Debug)]
+pub enum MergeError {
+    /// The folders are not the complete, consistent shards of one run, or
+    /// a shard's file is missing or unreadable (the message names it).
+    Shards(String),
+    /// The merged cache's attributes are not known to this build.
+    Attributes(ExportError),
+    /// The merged cache could not be set up: an unknown format, an
+    /// unwritable folder, a folder that is not a cache.
+    Setup(ExportError),
+    /// Encoding or writing a merged frame or the manifest failed.
+    Write(ExportError),
+    /// Any other failure of the cache writer.
+    Other(String),
+    /// The caller's `stop` asked to stop between frames; nothing was written.
+    Stopped,
+}
+
+impl fmt::Display for MergeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            MergeError::Shards(m) | MergeError::Other(m) => f.write_str(m),
+            MergeError::Attributes(e) | MergeError::Setup(e) | MergeError::Write(e) => e.fmt(f),
+            MergeError::Stopped => f.write_str("interrupted: no cache was written"),
+        }
+    }
+}
+
+impl std::error::Error for MergeError {}
+
+/// The checked shards of one run, in shard order.
+#[derive(Debug)]
+pub struct ShardSet {
+    shards: Vec<(ShardInfo, PathBuf)>,
+}
+
+impl ShardSet {
+    /// Reads every folder's `shard.json` and checks that together they are
+    /// all shards of one run, each once, covering its particles in order.
+    pub fn open(dirs: &[PathBuf]) -> Result<Self, MergeError> {
+        let mut shards = Vec::with_capacity(dirs.len());
+        for d in dirs {
+            shards.push((ShardInfo::read(d).map_err(MergeError::Shards)?, d.clone()));
+        }
+        shards.sort_by_key(|(s, _)| s.index);
+        if shards.is_empty() {
+            return Err(MergeError::Shards("merge: no shard folders given".into()));
+        }
+        let set = Self { shards };
+        set.check_one_run()?;
+        set.check_each_once()?;
+        set.check_ranges()?;
+        Ok(set)
+    }
+
+    /// The first shard's description: the run, its formats and attributes.
+    pub fn info(&self) -> &ShardInfo {
+        &self.shards[0].0
+    }
+
+    fn check_one_run(&self) -> Result<(), MergeError> {
+        let (first, first_dir) = &self.shards[0];
+        for (s, d) in &self.shards {
+            let differs = |what: &str| {
+                MergeError::Shards(format!(
+                    "{}: {what} differs from {}'s; the shards are not of one run",
+                    d.display(),
+                    first_dir.display()
+                ))
+            };
+            if s.count != first.count {
+                return Err(differs("the shard count"));
+            }
+            if s.run != first.run || s.particles != first.particles {
+                return Err(differs("the run (scene, seed, timing or wisp version)"));
+            }
+            if s.formats != first.formats || s.attributes != first.attributes {
+                return Err(differs("the output formats or attributes"));
+            }
+            if s.keyframes.len() != first.keyframes.len() {
+                return Err(differs("the keyframe list"));
+            }
+        }
+        Ok(())
+    }
+
+    fn check_each_once(&self) -> Result<(), MergeError> {
+        let count = self.info().count;
+        for w in self.shards.windows(2) {
+            if w[0].0.index == w[1].0.index {
+                return Err(MergeError::Shards(format!(
+                    "{} and {} are both shard {}/{count}",
+                    w[0].1.display(),
+                    w[1].1.display(),
+                    w[0].0.index
+                )));
+            }
+        }
+        let missing: Vec<String> = (0..count)
+            .filter(|i| !self.shards.iter().any(|(s, _)| s.index == *i))
+            .map(|i| format!("{i}/{count}"))
+            .collect();
+        if !missing.is_empty() {
+            return Err(MergeError::Shards(format!(
+                "merge: shard {} missing (got {} of {count} shards)",
+                missing.join(", "),
+                self.shards.len()
+            )));
+        }
+        Ok(())
+    }
+
+    fn check_ranges(&self) -> Result<(), MergeError> {
+        let mut end = 0u64;
+        for (s, d) in &self.shards {
+            if s.first != end || s.end < s.first {
+                return Err(MergeError::Shards(format!(
+                    "{}: holds particles {}..{}, expected the range to start at {end}",
+                    d.display(),
+                    s.first,
+                    s.end
+                )));
+            }
+            end = s.end;
+        }
+        let particles = self.info().particles;
+        if end != particles {
+            return Err(MergeError::Shards(format!(
+                "merge: the shards hold {end} of {particles} particles"
+            )));
+        }
+        Ok(())
+    }
+
+    /// Reads frame `number` of every shard into `merged`, in shard order.
+    fn read_frame(&self, number: u32, merged: &mut StateFrame) -> Result<(), MergeError> {
+        merged.clear();
+        let name = expand_pattern(STATE_PATTERN, number).unwrap_or_default();
+        for (s, d) in &self.shards {
+            let before = merged.position.len() as u64;
+            append_state_frame(&d.join(&name), merged)
+                .map_err(|e| MergeError::Shards(e.to_string()))?;
+            let got = merged.position.len() as u64 - before;
+            if merged.number != number || got != s.end - s.first {
+                return Err(MergeError::Shards(format!(
+                    "{}: frame {} with {got} particles, expected frame {number} with {}",
+                    d.join(&name).display(),
+                    merged.number,
+                    s.end - s.first
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// The run's keyframe statistics: each keyframe's shard sums merged.
+    pub fn keyframe_stats(&self) -> Result<Vec<KeyframeEntry>, MergeError> {
+        let first = self.info();
+        let mut stats = Vec::with_capacity(first.keyframes.len());
+        for k in 0..first.keyframes.len() {
+            let parts: Vec<KeyframeStats> = self
+                .shards
+                .iter()
+                .map(|(s, _)| s.keyframes[k].clone())
+                .collect();
+            let merged = KeyframeStats::merge(&parts).ok_or_else(|| {
+                MergeError::Shards(format!(
+                    "merge: keyframe {k} (\"{}\") differs between the shards",
+                    first.keyframes[k].label
+                ))
+            })?;
+            stats.push(KeyframeEntry::from(&merged));
+        }
+        Ok(stats)
+    }
+
+    /// Writes the merged cache into `out`: every frame re-encoded in the
+    /// run's formats, then the merged statistics and the manifest. `stop`
+    /// is asked before each frame; when it says yes, the partial cache is
+    /// removed and [`MergeError::Stopped`] returned.
+    pub fn write(&self, out: &Path, stop: &dyn Fn() -> bool) -> Result<(), MergeError> {
+        let first = self.info();
+        let run = first.run.clone();
+        let (frame_start, frame_end) = (run.frame_start, run.frame_end);
+        let attributes = Attributes::from_names(first.attributes.iter().map(String::as_str))
+            .map_err(MergeError::Attributes)?;
+        let names: Vec<&str> = first.formats.iter().map(String::as_str).collect();
+        let mut writer =
+            CacheWriter::new(out, &names, attributes, run).map_err(MergeError::Setup)?;
+        let mut merged = StateFrame::default();
+        for number in frame_start..=frame_end {
+            self.read_frame(number, &mut merged)?;
+            if stop() {
+                return Err(MergeError::Stopped);
+            }
+            writer
+                .write_frame(&merged.frame())
+                .map_err(|e| match e.downcast::<ExportError>() {
+                    Ok(x) => MergeError::Write(*x),
+                    Err(e) => MergeError::Other(e.to_string()),
+                })?;
+        }
+        writer.set_keyframe_stats(self.keyframe_stats()?);
+        writer.commit().map_err(MergeError::Write)?;
+        Ok(())
+    }
+}
+
+/// `wisp merge`: checks the shard caches in `dirs` ([`ShardSet::open`]) and
+/// writes their merged cache into `out` ([`ShardSet::write`]); returns the
+/// first shard's description (the run, its formats) for the caller's report.
+pub fn merge_shards(
+    dirs: &[PathBuf],
+    out: &Path,
+    stop: &dyn Fn() -> bool,
+) -> Result<ShardInfo, MergeError> {
+    let set = ShardSet::open(dirs)?;
+    set.write(out, stop)?;
+    Ok(set.info().clone())
+}
