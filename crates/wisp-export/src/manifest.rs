@@ -223,7 +223,7 @@ pub struct Manifest {
 // untyped JSON objects, whose keys serde_json sorts).
 
 /// One keyframe's statistics in the manifest's `keyframes` list: the
-/// figures of [`wisp_core::KeyframeStats`] without its raw sums.
+/// figures of wisp-core's `KeyframeStats` without its raw sums.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct KeyframeEntry {
     /// Density keyframes only.
@@ -243,7 +243,7 @@ pub struct KeyframeEntry {
     pub plausibility: Option<PlausibilityEntry>,
 }
 
-/// How a keyframe's members actually moved ([`wisp_core::PathStats`]).
+/// How a keyframe's members actually moved (wisp-core's `PathStats`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct PathEntry {
     /// Fraction of members whose path touched a collider.
@@ -255,7 +255,7 @@ pub struct PathEntry {
     pub morph_mean_sqdist: Option<f64>,
 }
 
-/// Plausibility testing of a keyframe ([`wisp_core::PlausibilityStats`]).
+/// Plausibility testing of a keyframe (wisp-core's `PlausibilityStats`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct PlausibilityEntry {
     /// Fraction of later candidates that replaced the current path.
@@ -270,7 +270,7 @@ pub struct PlausibilityEntry {
     pub mean_rating: f64,
 }
 
-/// A density keyframe's counts ([`wisp_core::DensityStats`]).
+/// A density keyframe's counts (wisp-core's `DensityStats`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct DensityEntry {
     /// Members put on their destination on the last step because their
