@@ -281,29 +281,56 @@ pub fn run(opts: &BenchArgs) -> Result<(), CliError> {
             SCENARIO_NAMES.join(", ")
         )));
     }
-    let wanted = |name: &str| {
-        if opts.only.is_empty() {
-            opts.all || name == SCENARIO_NAMES[0]
-        } else {
-            opts.only.iter().any(|o| o == name)
-        }
-    };
     let mut out = Report::new(opts.json);
-    let internal = |e: SimError| CliError::internal(e.to_string());
-    let first = || {
-        median(opts.runs, || {
-            measure("position_keyframe", || position_keyframe_spec(opts.n, 1)).map_err(internal)
-        })
-    };
-    // The bandwidth bound compares with the first scenario.
+    let first_result = solver_scenarios(opts, &mut out)?;
+    end_to_end_scenarios(opts, &mut out)?;
+    if opts.wanted("bandwidth") {
+        let bw = bandwidth(opts.runs.max(3))?;
+        // The bandwidth bound compares with the first scenario.
+        let first = match first_result {
+            Some(r) => r,
+            None => first_scenario(opts)?,
+        };
+        out.row(&bound(&bw, &first))?;
+        out.row(&bw)?;
+    }
+    Ok(())
+}
+
+impl BenchArgs {
+    /// Whether scenario `name` runs: those `--only` names, else the first
+    /// or, with `--all`, every one.
+    fn wanted(&self, name: &str) -> bool {
+        if self.only.is_empty() {
+            self.all || name == SCENARIO_NAMES[0]
+        } else {
+            self.only.iter().any(|o| o == name)
+        }
+    }
+}
+
+fn internal(e: SimError) -> CliError {
+    CliError::internal(e.to_string())
+}
+
+/// The first scenario, `position_keyframe`.
+fn first_scenario(opts: &BenchArgs) -> Result<BenchResult, CliError> {
+    median(opts.runs, || {
+        measure("position_keyframe", || position_keyframe_spec(opts.n, 1)).map_err(internal)
+    })
+}
+
+/// The solver scenarios wanted, thread scaling and cost over sizes; returns
+/// the first scenario's result when it ran.
+fn solver_scenarios(opts: &BenchArgs, out: &mut Report) -> Result<Option<BenchResult>, CliError> {
     let mut first_result = None;
-    if wanted("position_keyframe") {
-        let r = first()?;
+    if opts.wanted("position_keyframe") {
+        let r = first_scenario(opts)?;
         out.row(&r)?;
         first_result = Some(r);
     }
     for (name, build) in &SCENARIOS[1..] {
-        if !wanted(name) {
+        if !opts.wanted(name) {
             continue;
         }
         let n = if *name == "density_refine" {
@@ -316,26 +343,31 @@ pub fn run(opts: &BenchArgs) -> Result<(), CliError> {
         })?;
         out.row(&r)?;
     }
-    if wanted("thread_scaling") {
+    if opts.wanted("thread_scaling") {
         out.row(&thread_scaling(opts)?)?;
     }
-    if wanted("cost") {
+    if opts.wanted("cost") {
         for r in cost_over_sizes(opts)? {
             out.row(&r)?;
         }
     }
+    Ok(first_result)
+}
+
+/// The end-to-end scenarios wanted, in a scratch folder.
+fn end_to_end_scenarios(opts: &BenchArgs, out: &mut Report) -> Result<(), CliError> {
     let dir = Scratch::new()?;
-    if wanted("letter_s") {
+    if opts.wanted("letter_s") {
         out.row(&median(opts.runs, || {
             end_to_end("letter_s", LETTER_S, None, dir.path())
         })?)?;
     }
-    if wanted("howdy_1m") {
+    if opts.wanted("howdy_1m") {
         out.row(&median_within(opts.runs, LONG_RUN, || {
             end_to_end("howdy_1m", HOWDY, Some((opts.n, 120)), dir.path())
         })?)?;
     }
-    if wanted("big_10m") {
+    if opts.wanted("big_10m") {
         // Once: 10 M particles and about 7 GB of glb per run.
         out.row(&end_to_end(
             "big_10m",
@@ -343,15 +375,6 @@ pub fn run(opts: &BenchArgs) -> Result<(), CliError> {
             Some((10_000_000, 24)),
             dir.path(),
         )?)?;
-    }
-    if wanted("bandwidth") {
-        let bw = bandwidth(opts.runs.max(3))?;
-        let first = match first_result {
-            Some(r) => r,
-            None => first()?,
-        };
-        out.row(&bound(&bw, &first))?;
-        out.row(&bw)?;
     }
     Ok(())
 }
@@ -519,15 +542,7 @@ fn end_to_end(
     dir: &Path,
 ) -> Result<BenchResult, CliError> {
     let internal = |e: String| CliError::internal(format!("bench {name}: {e}"));
-    let mut json: serde_json::Value =
-        serde_json::from_str(scene).map_err(|e| internal(e.to_string()))?;
-    if let Some((count, frames)) = size {
-        json["groups"][0]["count"] = count.into();
-        json["frames"] = frames.into();
-    }
-    let file = dir.join(format!("{name}.json"));
-    let text = serde_json::to_string_pretty(&json).map_err(|e| internal(e.to_string()))?;
-    std::fs::write(&file, text).map_err(|e| internal(e.to_string()))?;
+    let file = write_scene(name, scene, size, dir)?;
     let out = dir.join(name);
 
     reset_peak_memory();
@@ -558,15 +573,7 @@ fn end_to_end(
     let cache_bytes = dir_bytes(&out);
     let _ = std::fs::remove_dir_all(&out);
 
-    let startup = std::env::current_exe().ok().and_then(|exe| {
-        let t = Instant::now();
-        let ok = std::process::Command::new(exe)
-            .arg("--version")
-            .stdout(std::process::Stdio::null())
-            .status()
-            .is_ok_and(|s| s.success());
-        ok.then(|| t.elapsed().as_secs_f64())
-    });
+    let startup = process_startup_seconds();
     let mut r = BenchResult {
         name: name.to_string(),
         particles: n,
@@ -592,26 +599,71 @@ fn end_to_end(
     d.insert("cache_bytes".into(), cache_bytes.into());
     d.insert("frames".into(), frames.into());
     if let (Some(peak), Some(base)) = (peak, base) {
-        // The run's own growth over what the process held before it.
-        let grown = peak.saturating_sub(base);
-        d.insert("run_peak_growth_bytes".into(), grown.into());
-        let per = grown as f64 / n as f64;
-        d.insert("run_peak_bytes_per_particle".into(), per.into());
-        // Output buffers: the writer's frame copies (every attribute) and
-        // the glb encoder's own buffer, the ids as f32 (float attributes
-        // are written from the frame copy; the 4 MiB staging buffer of
-        // direct writes is not per particle).
-        let out = WRITER_FRAME_BUFFERS * FRAME_COPY_BYTES + GLB_BUFFER_BYTES;
-        d.insert("output_buffer_bytes_per_particle".into(), out.into());
-        d.insert(
-            "run_peak_bytes_per_particle_without_output_buffers".into(),
-            (per - out).into(),
-        );
+        insert_run_memory(d, peak, base, n);
     }
     if let Some(p) = solver_peak {
         d.insert("solver_peak_bytes".into(), p.into());
     }
     Ok(r)
+}
+
+/// The embedded `scene`, with `(count, frames)` set on its first group and
+/// timing, written to `dir/NAME.json`.
+fn write_scene(
+    name: &str,
+    scene: &str,
+    size: Option<(usize, u32)>,
+    dir: &Path,
+) -> Result<std::path::PathBuf, CliError> {
+    let internal = |e: String| CliError::internal(format!("bench {name}: {e}"));
+    let mut json: serde_json::Value =
+        serde_json::from_str(scene).map_err(|e| internal(e.to_string()))?;
+    if let Some((count, frames)) = size {
+        json["groups"][0]["count"] = count.into();
+        json["frames"] = frames.into();
+    }
+    let file = dir.join(format!("{name}.json"));
+    let text = serde_json::to_string_pretty(&json).map_err(|e| internal(e.to_string()))?;
+    std::fs::write(&file, text).map_err(|e| internal(e.to_string()))?;
+    Ok(file)
+}
+
+/// Seconds to start this binary for `--version`.
+fn process_startup_seconds() -> Option<f64> {
+    std::env::current_exe().ok().and_then(|exe| {
+        let t = Instant::now();
+        let ok = std::process::Command::new(exe)
+            .arg("--version")
+            .stdout(std::process::Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success());
+        ok.then(|| t.elapsed().as_secs_f64())
+    })
+}
+
+/// The run's memory figures: its peak's growth over `base` (what the
+/// process held before it), per particle, with and without output buffers.
+fn insert_run_memory(
+    d: &mut serde_json::Map<String, serde_json::Value>,
+    peak: u64,
+    base: u64,
+    n: usize,
+) {
+    // The run's own growth over what the process held before it.
+    let grown = peak.saturating_sub(base);
+    d.insert("run_peak_growth_bytes".into(), grown.into());
+    let per = grown as f64 / n as f64;
+    d.insert("run_peak_bytes_per_particle".into(), per.into());
+    // Output buffers: the writer's frame copies (every attribute) and
+    // the glb encoder's own buffer, the ids as f32 (float attributes
+    // are written from the frame copy; the 4 MiB staging buffer of
+    // direct writes is not per particle).
+    let out = WRITER_FRAME_BUFFERS * FRAME_COPY_BYTES + GLB_BUFFER_BYTES;
+    d.insert("output_buffer_bytes_per_particle".into(), out.into());
+    d.insert(
+        "run_peak_bytes_per_particle_without_output_buffers".into(),
+        (per - out).into(),
+    );
 }
 
 /// Frame copies the cache writer keeps (`queue_depth + 2`, depth 2 by

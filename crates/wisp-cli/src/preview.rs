@@ -527,17 +527,23 @@ fn plan(
     if output_is_gif {
         return Ok(((a..=b).collect(), Output::Gif));
     }
-    let count = match args.sheet {
+    Ok(still_frames(args.sheet, a, b))
+}
+
+/// A PNG of frames `a..=b`: one frame, or a contact sheet of `sheet`'s
+/// frames (default [`DEFAULT_SHEET_FRAMES`]) spread evenly over them.
+fn still_frames(sheet: Option<SheetArg>, a: u32, b: u32) -> (Vec<u32>, Output) {
+    let count = match sheet {
         Some(SheetArg::Count(n)) => n,
         Some(SheetArg::Grid(c, r)) => c * r,
         None => DEFAULT_SHEET_FRAMES,
     };
     let frames = evenly_spaced(a, b, count);
     let n = frames.len() as u32;
-    if n == 1 && args.sheet.is_none() {
-        return Ok((frames, Output::Single));
+    if n == 1 && sheet.is_none() {
+        return (frames, Output::Single);
     }
-    let layout = match args.sheet {
+    let layout = match sheet {
         Some(SheetArg::Grid(cols, _)) => {
             let cols = cols.min(n);
             SheetLayout {
@@ -547,7 +553,7 @@ fn plan(
         }
         _ => SheetLayout::for_count(n),
     };
-    Ok((frames, Output::Sheet(layout)))
+    (frames, Output::Sheet(layout))
 }
 
 /// A radius for particles that carry none: about a third of the mean

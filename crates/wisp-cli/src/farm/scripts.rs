@@ -4,7 +4,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use super::plan::Plan;
+use super::plan::{Plan, RenderPlan};
 use crate::error::CliError;
 
 /// Quote for bash: single quotes, with embedded ones closed and escaped.
@@ -117,17 +117,26 @@ pub(super) fn check_job_options(o: &JobOptions) -> Result<(), CliError> {
 
 /// The three scripts: (stage, text).
 pub(super) fn scripts(plan: &Plan, o: &JobOptions) -> Vec<(&'static str, String)> {
+    let mut out = vec![
+        ("shards", shard_script(plan, o)),
+        ("merge", merge_script(plan, o)),
+    ];
+    if let Some(r) = &plan.render {
+        out.push(("render", render_script(plan, r, o)));
+    }
+    out
+}
+
+/// The shard job array: task `i` runs `wisp run --shard i/N --resume`.
+fn shard_script(plan: &Plan, o: &JobOptions) -> String {
     let w = &plan.workdir;
-    let logs = w.join("logs");
-    let status_dir = w.join("status");
     let wisp = sh_path(&plan.wisp);
     let n = plan.shards;
     let formats = plan.formats.join(",");
-
     let mut shards = header(
         o,
         "wisp-shards",
-        &logs.join("shard-%a-job%A.log"),
+        &w.join("logs").join("shard-%a-job%A.log"),
         Some(&format!("0-{}", n - 1)),
     );
     shards.push_str(&format!(
@@ -135,7 +144,7 @@ pub(super) fn scripts(plan: &Plan, o: &JobOptions) -> Vec<(&'static str, String)
         plan.scene.display()
     ));
     shards.push_str(&body(
-        &status_dir,
+        &w.join("status"),
         "shard-$task",
         "task=${SLURM_ARRAY_TASK_ID:?run this script as a Slurm array task}\n",
         &format!(
@@ -147,64 +156,78 @@ pub(super) fn scripts(plan: &Plan, o: &JobOptions) -> Vec<(&'static str, String)
             o.cpus
         ),
     ));
+    shards
+}
 
-    let mut merge = header(o, "wisp-merge", &logs.join("merge-job%j.log"), None);
+/// The merge job: `wisp merge` of every shard into the cache.
+fn merge_script(plan: &Plan, o: &JobOptions) -> String {
+    let w = &plan.workdir;
+    let n = plan.shards;
+    let mut merge = header(
+        o,
+        "wisp-merge",
+        &w.join("logs").join("merge-job%j.log"),
+        None,
+    );
     merge.push_str(&format!(
         "# wisp farm: merge the {n} shards of {}\n",
         plan.scene.display()
     ));
     let inputs: Vec<String> = (0..n).map(|i| sh_path(&plan.shard_dir(i))).collect();
     merge.push_str(&body(
-        &status_dir,
+        &w.join("status"),
         "merge",
         "",
         &format!(
-            "{wisp} merge {} --out {}",
+            "{} merge {} --out {}",
+            sh_path(&plan.wisp),
             inputs.join(" "),
             sh_path(&plan.cache_dir())
         ),
     ));
+    merge
+}
 
-    let mut out = vec![("shards", shards), ("merge", merge)];
-    if let Some(r) = &plan.render {
-        let mut render = header(
-            o,
-            "wisp-render",
-            &logs.join("render-%a-job%A.log"),
-            Some(&format!("0-{}", r.tasks() - 1)),
-        );
-        render.push_str(&format!(
-            "# wisp farm: render frames {}..{} of {}, {} per task\n",
-            r.first,
-            r.last,
-            plan.cache_dir().display(),
-            r.frames_per_task
-        ));
-        let setup = format!(
-            "task=${{SLURM_ARRAY_TASK_ID:?run this script as a Slurm array task}}\n\
-             first=$(( {} + task * {} ))\n\
-             last=$(( first + {} ))\n\
-             if [ \"$last\" -gt {} ]; then last={}; fi\n",
-            r.first,
-            r.frames_per_task,
-            r.frames_per_task - 1,
-            r.last,
-            r.last
-        );
-        render.push_str(&body(
-            &status_dir,
-            "render-$task",
-            &setup,
-            &format!(
-                "{wisp} render {} --engine {} --frames \"$first..$last\" --size {}x{} --out {}",
-                sh_path(&plan.cache_dir()),
-                r.engine.name(),
-                r.size[0],
-                r.size[1],
-                sh_path(&plan.render_dir())
-            ),
-        ));
-        out.push(("render", render));
-    }
-    out
+/// The render job array: task `k` renders its frame range.
+fn render_script(plan: &Plan, r: &RenderPlan, o: &JobOptions) -> String {
+    let w = &plan.workdir;
+    let mut render = header(
+        o,
+        "wisp-render",
+        &w.join("logs").join("render-%a-job%A.log"),
+        Some(&format!("0-{}", r.tasks() - 1)),
+    );
+    render.push_str(&format!(
+        "# wisp farm: render frames {}..{} of {}, {} per task\n",
+        r.first,
+        r.last,
+        plan.cache_dir().display(),
+        r.frames_per_task
+    ));
+    let setup = format!(
+        "task=${{SLURM_ARRAY_TASK_ID:?run this script as a Slurm array task}}\n\
+         first=$(( {} + task * {} ))\n\
+         last=$(( first + {} ))\n\
+         if [ \"$last\" -gt {} ]; then last={}; fi\n",
+        r.first,
+        r.frames_per_task,
+        r.frames_per_task - 1,
+        r.last,
+        r.last
+    );
+    render.push_str(&body(
+        &w.join("status"),
+        "render-$task",
+        &setup,
+        &format!(
+            "{} render {} --engine {} --frames \"$first..$last\" --size {}x{} --out {}",
+            sh_path(&plan.wisp),
+            sh_path(&plan.cache_dir()),
+            r.engine.name(),
+            r.size[0],
+            r.size[1],
+            sh_path(&plan.render_dir())
+        ),
+    ));
+    render
 }

@@ -152,93 +152,9 @@ pub(super) fn report(workdir: &Path, need_queue: bool) -> Result<(Plan, Report),
         }
         Err(e) => return Err(e),
     };
-    let logs = plan.workdir.join("logs");
-
-    let with_log = |mut r: TaskReport| {
-        if matches!(r.state, TaskState::Failed { .. } | TaskState::Lost) {
-            r.last_log_line = r.log.as_deref().and_then(last_line);
-        }
-        r
-    };
-
-    let shards: Vec<TaskReport> = (0..plan.shards)
-        .map(|i| {
-            let job = latest(&plan, |s| s.shards.as_ref(), Some(i));
-            let id = job.map(|j| format!("{}_{i}", j.job));
-            let state = task_state(
-                &plan.status_file(&format!("shard-{i}")),
-                id.as_deref(),
-                &live,
-            );
-            with_log(TaskReport {
-                task: i,
-                state,
-                log: job.map(|j| logs.join(format!("shard-{i}-job{}.log", j.job))),
-                job: id,
-                frames: None,
-                last_log_line: None,
-            })
-        })
-        .collect();
-    let shards_ok = shards.iter().all(|r| r.state.finished_ok());
-    let failed_shards: Vec<String> = shards
-        .iter()
-        .filter(|r| matches!(r.state, TaskState::Failed { .. } | TaskState::Lost))
-        .map(|r| r.task.to_string())
-        .collect();
-
-    // A dependent job that left the queue without a status never started
-    // because of its dependency: say which.
-    let merge_job = latest(&plan, |s| s.merge.as_ref(), None);
-    let mut merge_state = task_state(
-        &plan.status_file("merge"),
-        merge_job.map(|j| j.job.as_str()),
-        &live,
-    );
-    if merge_state == TaskState::Lost && !shards_ok && !failed_shards.is_empty() {
-        merge_state = TaskState::NotRun {
-            because: format!("shard {} did not succeed", failed_shards.join(", ")),
-        };
-    }
-    let merge = with_log(TaskReport {
-        task: 0,
-        state: merge_state,
-        log: merge_job.map(|j| logs.join(format!("merge-job{}.log", j.job))),
-        job: merge_job.map(|j| j.job.clone()),
-        frames: None,
-        last_log_line: None,
-    });
-    let merge_ok = merge.state.finished_ok();
-
-    let render: Vec<TaskReport> = match &plan.render {
-        None => Vec::new(),
-        Some(r) => (0..r.tasks())
-            .map(|k| {
-                let job = latest(&plan, |s| s.render.as_ref(), Some(k));
-                let id = job.map(|j| format!("{}_{k}", j.job));
-                let mut state = task_state(
-                    &plan.status_file(&format!("render-{k}")),
-                    id.as_deref(),
-                    &live,
-                );
-                if state == TaskState::Lost && !merge_ok {
-                    state = TaskState::NotRun {
-                        because: "the merge did not succeed".into(),
-                    };
-                }
-                let (a, b) = r.frames_of(k);
-                with_log(TaskReport {
-                    task: k,
-                    state,
-                    log: job.map(|j| logs.join(format!("render-{k}-job{}.log", j.job))),
-                    job: id,
-                    frames: Some([a, b]),
-                    last_log_line: None,
-                })
-            })
-            .collect(),
-    };
-
+    let shards = shard_reports(&plan, &live);
+    let merge = merge_report(&plan, &live, &shards);
+    let render = render_reports(&plan, &live, merge.state.finished_ok());
     let all = || shards.iter().chain(std::iter::once(&merge)).chain(&render);
     let state = if all().all(|r| r.state.finished_ok()) {
         "complete"
@@ -258,6 +174,108 @@ pub(super) fn report(workdir: &Path, need_queue: bool) -> Result<(Plan, Report),
         retry,
     };
     Ok((plan, report))
+}
+
+/// A failed or lost task's report gains the last line of its log.
+fn with_log(mut r: TaskReport) -> TaskReport {
+    if matches!(r.state, TaskState::Failed { .. } | TaskState::Lost) {
+        r.last_log_line = r.log.as_deref().and_then(last_line);
+    }
+    r
+}
+
+fn shard_reports(plan: &Plan, live: &[(String, String, String)]) -> Vec<TaskReport> {
+    let logs = plan.workdir.join("logs");
+    (0..plan.shards)
+        .map(|i| {
+            let job = latest(plan, |s| s.shards.as_ref(), Some(i));
+            let id = job.map(|j| format!("{}_{i}", j.job));
+            let state = task_state(
+                &plan.status_file(&format!("shard-{i}")),
+                id.as_deref(),
+                live,
+            );
+            with_log(TaskReport {
+                task: i,
+                state,
+                log: job.map(|j| logs.join(format!("shard-{i}-job{}.log", j.job))),
+                job: id,
+                frames: None,
+                last_log_line: None,
+            })
+        })
+        .collect()
+}
+
+fn merge_report(
+    plan: &Plan,
+    live: &[(String, String, String)],
+    shards: &[TaskReport],
+) -> TaskReport {
+    let logs = plan.workdir.join("logs");
+    let shards_ok = shards.iter().all(|r| r.state.finished_ok());
+    let failed_shards: Vec<String> = shards
+        .iter()
+        .filter(|r| matches!(r.state, TaskState::Failed { .. } | TaskState::Lost))
+        .map(|r| r.task.to_string())
+        .collect();
+    // A dependent job that left the queue without a status never started
+    // because of its dependency: say which.
+    let merge_job = latest(plan, |s| s.merge.as_ref(), None);
+    let mut merge_state = task_state(
+        &plan.status_file("merge"),
+        merge_job.map(|j| j.job.as_str()),
+        live,
+    );
+    if merge_state == TaskState::Lost && !shards_ok && !failed_shards.is_empty() {
+        merge_state = TaskState::NotRun {
+            because: format!("shard {} did not succeed", failed_shards.join(", ")),
+        };
+    }
+    with_log(TaskReport {
+        task: 0,
+        state: merge_state,
+        log: merge_job.map(|j| logs.join(format!("merge-job{}.log", j.job))),
+        job: merge_job.map(|j| j.job.clone()),
+        frames: None,
+        last_log_line: None,
+    })
+}
+
+fn render_reports(
+    plan: &Plan,
+    live: &[(String, String, String)],
+    merge_ok: bool,
+) -> Vec<TaskReport> {
+    let logs = plan.workdir.join("logs");
+    let Some(r) = &plan.render else {
+        return Vec::new();
+    };
+    (0..r.tasks())
+        .map(|k| {
+            let job = latest(plan, |s| s.render.as_ref(), Some(k));
+            let id = job.map(|j| format!("{}_{k}", j.job));
+            let mut state = task_state(
+                &plan.status_file(&format!("render-{k}")),
+                id.as_deref(),
+                live,
+            );
+            if state == TaskState::Lost && !merge_ok {
+                state = TaskState::NotRun {
+                    because: "the merge did not succeed".into(),
+                };
+            }
+            let (a, b) = r.frames_of(k);
+            with_log(TaskReport {
+                task: k,
+                state,
+                log: job.map(|j| logs.join(format!("render-{k}-job{}.log", j.job))),
+                job: id,
+                frames: Some([a, b]),
+                last_log_line: None,
+            })
+        })
+        .collect()
 }
 
 pub(super) fn summary(reports: &[TaskReport]) -> String {
