@@ -11,30 +11,16 @@
 //! `wisp farm status` names the shard, retries, and checks the cache again.
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
+use common::{root, stderr, wisp_env};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
 fn scene() -> PathBuf {
     std::fs::canonicalize(root().join("samples/letter_s.json")).unwrap()
-}
-
-fn wisp(args: &[&str], env: &[(&str, &str)]) -> Output {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_wisp"));
-    c.args(args);
-    for (k, v) in env {
-        c.env(k, v);
-    }
-    c.output().expect("run wisp")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 fn stdout(o: &Output) -> String {
@@ -62,7 +48,7 @@ fn dry_run_writes_the_three_scripts_and_submits_nothing() {
     let tmp = tempfile::tempdir().unwrap();
     let work = tmp.path().join("w");
     // No sbatch on PATH: a dry run does not need one.
-    let o = wisp(
+    let o = wisp_env(
         &[
             "farm",
             p(&scene()),
@@ -144,29 +130,29 @@ fn bad_requests_are_one_line_and_exit_2() {
     let no_path = [("PATH", p(tmp.path()))];
     let base = ["farm", p(&s), "--shards", "3", "--workdir", p(&work)];
 
-    let o = wisp(&base, &no_path);
+    let o = wisp_env(&base, &no_path);
     assert_user_error(&o, "sbatch not found on PATH");
     assert!(!work.exists(), "nothing written without sbatch");
 
     let mut args = base.to_vec();
     args.extend(["--render", "povray", "--frames", "90..120", "--dry-run"]);
-    assert_user_error(&wisp(&args, &[]), "has frames 1..97");
+    assert_user_error(&wisp_env(&args, &[]), "has frames 1..97");
 
     let mut args = base.to_vec();
     args.extend(["--render", "povray", "--format", "ply", "--dry-run"]);
-    assert_user_error(&wisp(&args, &[]), "--render povray needs pov frames");
+    assert_user_error(&wisp_env(&args, &[]), "--render povray needs pov frames");
 
-    let o = wisp(&["farm", p(&s), "--shards", "0", "--dry-run"], &[]);
+    let o = wisp_env(&["farm", p(&s), "--shards", "0", "--dry-run"], &[]);
     assert_user_error(&o, "--shards must be at least 1");
 
-    let o = wisp(&["farm", p(&s), "--shards", "2", "--frames", "1..4"], &[]);
+    let o = wisp_env(&["farm", p(&s), "--shards", "2", "--frames", "1..4"], &[]);
     assert_eq!(o.status.code(), Some(2), "--frames without --render");
 
     let missing = tmp.path().join("nope.json");
-    let o = wisp(&["farm", p(&missing), "--shards", "2", "--dry-run"], &[]);
+    let o = wisp_env(&["farm", p(&missing), "--shards", "2", "--dry-run"], &[]);
     assert_user_error(&o, "nope.json");
 
-    let o = wisp(&["farm", "status", p(tmp.path())], &[]);
+    let o = wisp_env(&["farm", "status", p(tmp.path())], &[]);
     assert_user_error(&o, "not the work folder of a wisp farm submission");
 
     // An sbatch that refuses the job: its message, exit 2, no farm.json.
@@ -180,7 +166,7 @@ fn bad_requests_are_one_line_and_exit_2() {
     .unwrap();
     Command::new("chmod").arg("+x").arg(&fake).status().unwrap();
     let path = format!("{}:/usr/bin:/bin", p(&bin));
-    let o = wisp(&base, &[("PATH", &path)]);
+    let o = wisp_env(&base, &[("PATH", &path)]);
     assert_user_error(&o, "invalid partition specified: gpu");
     assert!(!work.join("farm.json").exists());
 }
@@ -213,7 +199,7 @@ fn status_and_retry_from_exit_codes_and_the_queue() {
     // installed Slurm cannot answer in their place.
     let env = [("PATH", p(&bin))];
     let work = tmp.path().join("w");
-    let o = wisp(
+    let o = wisp_env(
         &[
             "farm",
             p(&scene()),
@@ -244,7 +230,7 @@ fn status_and_retry_from_exit_codes_and_the_queue() {
         "{out}"
     );
     // Submitting into the same folder again is refused.
-    let again = wisp(
+    let again = wisp_env(
         &["farm", p(&scene()), "--shards", "3", "--workdir", p(&work)],
         &env,
     );
@@ -260,7 +246,7 @@ fn status_and_retry_from_exit_codes_and_the_queue() {
     .unwrap();
 
     // No squeue: status still reads the folder, with a warning; retry refuses.
-    let o = wisp(&["farm", "status", p(&work), "--json"], &env);
+    let o = wisp_env(&["farm", "status", p(&work), "--json"], &env);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains("squeue not found"), "{}", stderr(&o));
     let st: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
@@ -275,7 +261,7 @@ fn status_and_retry_from_exit_codes_and_the_queue() {
     assert_eq!(st["merge"]["because"], "shard 1, 2 did not succeed");
     assert_eq!(st["render"][1]["frames"], serde_json::json!([11, 20]));
     assert_user_error(
-        &wisp(&["farm", "retry", p(&work)], &env),
+        &wisp_env(&["farm", "retry", p(&work)], &env),
         "squeue not found",
     );
 
@@ -286,7 +272,7 @@ fn status_and_retry_from_exit_codes_and_the_queue() {
         &format!("#!/bin/sh\n/bin/cat {}\n", queue.display()),
     );
     std::fs::write(&queue, "101_2|RUNNING|None\n102|PENDING|Dependency\n").unwrap();
-    let o = wisp(&["farm", "status", p(&work)], &env);
+    let o = wisp_env(&["farm", "status", p(&work)], &env);
     let text = stdout(&o);
     assert!(text.contains("shard 2    running  job 101_2"), "{text}");
     assert!(
@@ -295,20 +281,20 @@ fn status_and_retry_from_exit_codes_and_the_queue() {
     );
     assert!(text.contains("state   running"), "{text}");
     assert_user_error(
-        &wisp(&["farm", "retry", p(&work)], &env),
+        &wisp_env(&["farm", "retry", p(&work)], &env),
         "still queued or running (101_2, 102)",
     );
 
     // Shard 2 ended without an exit code: retry reruns shards 1 and 2,
     // the merge after them and every render task after the merge.
     std::fs::write(&queue, "").unwrap();
-    let o = wisp(&["farm", "retry", p(&work), "--dry-run"], &env);
+    let o = wisp_env(&["farm", "retry", p(&work), "--dry-run"], &env);
     assert!(
         stdout(&o).contains("SHARDS=$(sbatch --parsable --array=1-2 "),
         "{}",
         stdout(&o)
     );
-    let o = wisp(&["farm", "retry", p(&work)], &env);
+    let o = wisp_env(&["farm", "retry", p(&work)], &env);
     assert!(o.status.success(), "{}", stderr(&o));
     let submitted = std::fs::read_to_string(&calls).unwrap();
     let retry: Vec<&str> = submitted.lines().skip(3).collect();
@@ -330,11 +316,11 @@ fn status_and_retry_from_exit_codes_and_the_queue() {
         std::fs::write(work.join(format!("status/{f}.exit")), "0\n").unwrap();
     }
     let st: serde_json::Value =
-        serde_json::from_slice(&wisp(&["farm", "status", p(&work), "--json"], &env).stdout)
+        serde_json::from_slice(&wisp_env(&["farm", "status", p(&work), "--json"], &env).stdout)
             .unwrap();
     assert_eq!(st["state"], "complete", "{st:#}");
     assert_eq!(st["shards"][1]["job"], "104_1", "the retry's job");
-    let o = wisp(&["farm", "retry", p(&work)], &env);
+    let o = wisp_env(&["farm", "retry", p(&work)], &env);
     assert!(stdout(&o).contains("nothing to retry"));
     assert_eq!(std::fs::read_to_string(&calls).unwrap().lines().count(), 6);
 }
@@ -381,7 +367,7 @@ impl Drop for Cluster {
 }
 
 fn status_json(work: &Path, cluster: &Cluster) -> serde_json::Value {
-    let o = wisp(&["farm", "status", p(work), "--json"], &cluster.env());
+    let o = wisp_env(&["farm", "status", p(work), "--json"], &cluster.env());
     assert!(o.status.success(), "{}", stderr(&o));
     serde_json::from_slice(&o.stdout).unwrap()
 }
@@ -508,7 +494,7 @@ fn slurm_end_to_end_shards_merge_render_fail_and_retry() {
 
     // The reference: the same scene and formats on this machine.
     let local = tmp.path().join("local");
-    let o = wisp(
+    let o = wisp_env(
         &[
             "run",
             p(&s),
@@ -523,7 +509,7 @@ fn slurm_end_to_end_shards_merge_render_fail_and_retry() {
     assert!(o.status.success(), "{}", stderr(&o));
 
     let farm = |work: &Path| {
-        wisp(
+        wisp_env(
             &[
                 "farm",
                 p(&s),
@@ -627,7 +613,7 @@ fn slurm_end_to_end_shards_merge_render_fail_and_retry() {
     let show = stdout(&o);
     assert!(show.contains("JobState=CANCELLED"), "{show}");
 
-    let o = wisp(&["farm", "status", p(&w2)], &cluster.env());
+    let o = wisp_env(&["farm", "status", p(&w2)], &cluster.env());
     let text = stdout(&o);
     assert!(o.status.success());
     let shard_job = shards[1]["job"].as_str().unwrap();
@@ -647,7 +633,7 @@ fn slurm_end_to_end_shards_merge_render_fail_and_retry() {
 
     // 3. Fix the cause, retry: only shard 1, then the merge and the render.
     std::fs::remove_dir_all(&blocker).unwrap();
-    let o = wisp(&["farm", "retry", p(&w2)], &cluster.env());
+    let o = wisp_env(&["farm", "retry", p(&w2)], &cluster.env());
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stdout(&o).contains("(1 tasks: 1)"), "{}", stdout(&o));
     let plan: serde_json::Value =
@@ -661,14 +647,14 @@ fn slurm_end_to_end_shards_merge_render_fail_and_retry() {
     for f in 61..=64 {
         assert!(w2.join(format!("render/frame_{f:04}.png")).exists());
     }
-    let o = wisp(&["farm", "retry", p(&w2)], &cluster.env());
+    let o = wisp_env(&["farm", "retry", p(&w2)], &cluster.env());
     assert!(stdout(&o).contains("nothing to retry"), "{}", stdout(&o));
 
     // 4. A shard killed before it recorded anything (here: cancelled while
     // held, so no race with the scheduler). Status calls it lost, the merge
     // is cancelled; retry reruns only that shard.
     let w3 = tmp.path().join("w3");
-    let o = wisp(
+    let o = wisp_env(
         &[
             "farm",
             p(&s),
@@ -701,7 +687,7 @@ fn slurm_end_to_end_shards_merge_render_fail_and_retry() {
     assert_eq!(st["shards"][0]["state"], "done");
     assert_eq!(st["merge"]["state"], "not_run", "{st:#}");
     assert!(!w3.join("cache").exists());
-    let o = wisp(&["farm", "retry", p(&w3)], &cluster.env());
+    let o = wisp_env(&["farm", "retry", p(&w3)], &cluster.env());
     assert!(o.status.success(), "{}", stderr(&o));
     let plan: serde_json::Value =
         serde_json::from_slice(&std::fs::read(w3.join("farm.json")).unwrap()).unwrap();

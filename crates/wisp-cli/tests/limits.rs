@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{root, SmallTmpfs};
+use common::{root, run_args, stderr, SmallTmpfs};
 use std::process::{Command, Output};
 
 /// `wisp ARGS` with its address space capped at 4 GiB, so that a check that
@@ -17,10 +17,6 @@ fn wisp_capped(args: &[&str]) -> Output {
         .arg(env!("CARGO_BIN_EXE_wisp"))
         .args(args);
     cmd.output().expect("run wisp")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 const BILLION: &str = r#"{ "wisp": 1, "frames": 48,
@@ -80,13 +76,7 @@ fn a_cache_larger_than_the_free_disk_is_refused_up_front() {
     };
     let scene = root().join("samples/drift_and_return.json");
     let out = mnt.join("cache");
-    let args = [
-        "run",
-        scene.to_str().expect("utf-8"),
-        "--out",
-        out.to_str().expect("utf-8"),
-        "-q",
-    ];
+    let args = run_args(&scene, &out, &["-q"]);
     let refused = wisp_capped(&args);
     let left_refused: Vec<_> = std::fs::read_dir(&mnt).expect("read").collect();
     let forced = wisp_capped(&[&args[..], &["--force"]].concat());

@@ -4,8 +4,10 @@
 //! errors that leave nothing behind.
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
+use common::{ok, root, s, wisp};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 use std::sync::OnceLock;
 
 use wisp_preview::image::{self, AnimationDecoder, RgbaImage};
@@ -13,32 +15,8 @@ use wisp_preview::{evenly_spaced, Bounds, Camera, View, DEFAULT_MARGIN};
 
 const BG: [u8; 3] = [14, 16, 22];
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
 fn sample() -> PathBuf {
-    root().join("samples/drift_and_return.json")
-}
-
-fn wisp(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_wisp"))
-        .args(args)
-        .output()
-        .expect("run wisp")
-}
-
-fn ok(args: &[&str]) {
-    let o = wisp(args);
-    assert!(
-        o.status.success(),
-        "wisp {args:?} failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 path")
+    common::sample("drift_and_return")
 }
 
 /// The sample's glb cache, simulated once for every test of this file.

@@ -4,33 +4,16 @@
 //! project, and the border far from them is background.
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
+use common::{run_args, sample, wisp};
 use std::path::{Path, PathBuf};
-use std::process::Command;
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn wisp(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_wisp"))
-        .args(args)
-        .output()
-        .expect("run wisp")
-}
 
 /// A cache of `samples/NAME.json` in the given formats.
 fn sample_cache(tmp: &Path, name: &str, formats: &str) -> PathBuf {
     let out = tmp.join(name);
-    let scene = root().join(format!("samples/{name}.json"));
-    let o = wisp(&[
-        "run",
-        scene.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--format",
-        formats,
-        "-q",
-    ]);
+    let scene = sample(name);
+    let o = wisp(&run_args(&scene, &out, &["--format", formats, "-q"]));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     out
 }

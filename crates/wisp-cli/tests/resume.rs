@@ -8,7 +8,7 @@
 
 mod common;
 
-use common::{assert_same_files, ok, refused, root, s};
+use common::{assert_same_files, ok, refused, root, run_args};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -67,31 +67,23 @@ fn killed_then_resumed(sample: &str, formats: &str, extra: &[&str]) {
     let tmp = tempfile::tempdir().unwrap();
     let scene = root().join(format!("samples/{sample}.json"));
     let whole = tmp.path().join("whole");
-    let mut args = vec![
-        "run",
-        s(&scene),
-        "--out",
-        s(&whole),
-        "--format",
-        formats,
-        "-q",
-    ];
+    let mut args = run_args(&scene, &whole, &["--format", formats, "-q"]);
     args.extend(extra);
     ok(&args);
 
     let out = tmp.path().join("res");
-    let mut args = vec![
-        "run",
-        s(&scene),
-        "--out",
-        s(&out),
-        "--format",
-        formats,
-        "--checkpoint-every",
-        "3",
-        "--threads",
-        "1",
-    ];
+    let mut args = run_args(
+        &scene,
+        &out,
+        &[
+            "--format",
+            formats,
+            "--checkpoint-every",
+            "3",
+            "--threads",
+            "1",
+        ],
+    );
     args.extend(extra);
     let mut child = start_and_wait(&args, tmp.path(), 12);
     let status = signal(&mut child, "-KILL");
@@ -102,15 +94,7 @@ fn killed_then_resumed(sample: &str, formats: &str, extra: &[&str]) {
     assert_eq!(left.len(), 1);
     assert!(!left[0].join("manifest.json").exists());
 
-    let mut args = vec![
-        "run",
-        s(&scene),
-        "--out",
-        s(&out),
-        "--format",
-        formats,
-        "--resume",
-    ];
+    let mut args = run_args(&scene, &out, &["--format", formats, "--resume"]);
     args.extend(extra);
     let err = ok(&args);
     assert!(err.contains("resuming"), "{err}");
@@ -139,18 +123,18 @@ fn ctrl_c_keeps_a_hidden_resumable_folder_and_refuses_other_settings() {
     let scene = root().join("samples/drift_and_return.json");
     let out = tmp.path().join("res");
     let mut child = start_and_wait(
-        &[
-            "run",
-            s(&scene),
-            "--out",
-            s(&out),
-            "--format",
-            "glb,pc2",
-            "--checkpoint-every",
-            "4",
-            "--threads",
-            "1",
-        ],
+        &run_args(
+            &scene,
+            &out,
+            &[
+                "--format",
+                "glb,pc2",
+                "--checkpoint-every",
+                "4",
+                "--threads",
+                "1",
+            ],
+        ),
         tmp.path(),
         8,
     );
@@ -163,15 +147,7 @@ fn ctrl_c_keeps_a_hidden_resumable_folder_and_refuses_other_settings() {
     assert_eq!(partials(tmp.path()).len(), 1);
 
     // Other formats: refused, the interrupted run left as it was.
-    let e = refused(&[
-        "run",
-        s(&scene),
-        "--out",
-        s(&out),
-        "--format",
-        "glb",
-        "--resume",
-    ]);
+    let e = refused(&run_args(&scene, &out, &["--format", "glb", "--resume"]));
     assert!(e.contains("other formats"), "{e}");
     assert!(!out.exists());
     assert_eq!(partials(tmp.path()).len(), 1);
@@ -182,15 +158,11 @@ fn ctrl_c_keeps_a_hidden_resumable_folder_and_refuses_other_settings() {
     let mid = bytes.len() / 2;
     bytes[mid] ^= 0x40;
     std::fs::write(&ck, &bytes).unwrap();
-    let e = refused(&[
-        "run",
-        s(&scene),
-        "--out",
-        s(&out),
-        "--format",
-        "glb,pc2",
-        "--resume",
-    ]);
+    let e = refused(&run_args(
+        &scene,
+        &out,
+        &["--format", "glb,pc2", "--resume"],
+    ));
     assert!(
         e.contains("checkpoint.wisp") && e.contains("damaged"),
         "{e}"
@@ -198,28 +170,16 @@ fn ctrl_c_keeps_a_hidden_resumable_folder_and_refuses_other_settings() {
     assert!(!out.exists());
 
     // Without --resume the run starts over and clears the old folder.
-    ok(&[
-        "run",
-        s(&scene),
-        "--out",
-        s(&out),
-        "--format",
-        "glb,pc2",
-        "-q",
-    ]);
+    ok(&run_args(&scene, &out, &["--format", "glb,pc2", "-q"]));
     assert!(partials(tmp.path()).is_empty());
     assert!(out.join("manifest.json").exists());
     // --resume with nothing to resume starts a run.
     let out2 = tmp.path().join("fresh");
-    let e = ok(&[
-        "run",
-        s(&scene),
-        "--out",
-        s(&out2),
-        "--format",
-        "glb,pc2",
-        "--resume",
-    ]);
+    let e = ok(&run_args(
+        &scene,
+        &out2,
+        &["--format", "glb,pc2", "--resume"],
+    ));
     assert!(e.contains("no interrupted run"), "{e}");
     assert_same_files(&out2, &out, "resumed cache");
 }

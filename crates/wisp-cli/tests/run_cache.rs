@@ -4,23 +4,17 @@
 
 mod common;
 
-use common::{files, root, wisp, SmallTmpfs};
+use common::{files, root, run_args, wisp, SmallTmpfs};
 use std::path::Path;
 use std::process::Command;
 
 fn run_sample(out: &Path, threads: &str, formats: &str) {
     let scene = root().join("samples/drift_and_return.json");
-    let o = wisp(&[
-        "run",
-        scene.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--threads",
-        threads,
-        "--format",
-        formats,
-        "--quiet",
-    ]);
+    let o = wisp(&run_args(
+        &scene,
+        out,
+        &["--threads", threads, "--format", formats, "--quiet"],
+    ));
     assert!(
         o.status.success(),
         "wisp run failed: {}",
@@ -141,13 +135,7 @@ fn a_full_disk_is_reported_and_leaves_nothing() {
     };
     let scene = root().join("samples/drift_and_return.json");
     let out = mnt.join("cache");
-    let o = wisp(&[
-        "run",
-        scene.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "-q",
-    ]);
+    let o = wisp(&run_args(&scene, &out, &["-q"]));
     let leftovers: Vec<_> = std::fs::read_dir(&mnt)
         .unwrap()
         .map(|e| e.unwrap().file_name())
@@ -168,13 +156,7 @@ fn manifest_records_keyframe_statistics() {
     let run = |name: &str| {
         let out = tmp.path().join(name);
         let scene = root().join(format!("samples/{name}.json"));
-        let o = wisp(&[
-            "run",
-            scene.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "-q",
-        ]);
+        let o = wisp(&run_args(&scene, &out, &["-q"]));
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let text = std::fs::read_to_string(out.join("manifest.json")).unwrap();
         serde_json::from_str::<serde_json::Value>(&text).unwrap()
@@ -335,12 +317,7 @@ fn closed_output_pipes_do_not_fail_the_run() {
         drop(child.stderr.take());
         child.wait().expect("wait for wisp")
     };
-    let status = run(&[
-        "run",
-        scene.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let status = run(&run_args(&scene, &out, &[]));
     assert_eq!(status.code(), Some(0));
     assert!(out.join("manifest.json").exists());
     let status = run(&[

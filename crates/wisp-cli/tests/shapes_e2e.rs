@@ -6,27 +6,15 @@
 //! area or volume.
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
+use common::{files, root, run_args, sample, wisp};
 use glam::{DVec3, Vec2, Vec3, Vec4};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use wisp_scene::{Keyframe, Shape};
 
 const SAMPLES: [&str; 4] = ["howdy", "letter_s", "image_morph", "mesh_fill"];
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn sample(name: &str) -> PathBuf {
-    root().join(format!("samples/{name}.json"))
-}
-
-fn wisp(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_wisp"))
-        .args(args)
-        .output()
-        .expect("run wisp")
-}
 
 fn ok(o: &std::process::Output) -> String {
     assert!(
@@ -45,13 +33,7 @@ fn frame(out: &Path, f: u32) -> (Vec<Vec3>, Vec<Vec4>) {
 }
 
 fn run(scene: &Path, out: &Path) {
-    ok(&wisp(&[
-        "run",
-        scene.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-    ]));
+    ok(&wisp(&run_args(scene, out, &["--quiet"])));
 }
 
 // ---- inside tests, independent of wisp-shapes' samplers and inside tests ----
@@ -572,26 +554,12 @@ fn shape_samples_are_byte_identical_for_any_thread_count() {
         for threads in ["1", "3"] {
             let out = tmp.path().join(format!("{name}-{threads}"));
             let scene = sample(name);
-            ok(&wisp(&[
-                "run",
-                scene.to_str().unwrap(),
-                "--out",
-                out.to_str().unwrap(),
-                "--threads",
-                threads,
-                "--quiet",
-            ]));
-            let mut files: Vec<(String, Vec<u8>)> = std::fs::read_dir(&out)
-                .unwrap()
-                .map(|e| {
-                    let e = e.unwrap();
-                    (
-                        e.file_name().into_string().unwrap(),
-                        std::fs::read(e.path()).unwrap(),
-                    )
-                })
-                .collect();
-            files.sort();
+            ok(&wisp(&run_args(
+                &scene,
+                &out,
+                &["--threads", threads, "--quiet"],
+            )));
+            let files = files(&out);
             caches.push(files);
         }
         assert_eq!(caches[0].len(), caches[1].len());

@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{assert_same_files, files, ok, root, s, wisp};
+use common::{assert_same_files, files, ok, root, run_args, s, wisp};
 use std::path::PathBuf;
 
 /// Run `sample` whole and in `counts` shard sets; every merge must equal the whole run.
@@ -14,15 +14,7 @@ fn check_sample(sample: &str, formats: &str, counts: &[u32]) {
     let tmp = tempfile::tempdir().unwrap();
     let scene = root().join(format!("samples/{sample}.json"));
     let whole = tmp.path().join("whole");
-    ok(&[
-        "run",
-        s(&scene),
-        "--out",
-        s(&whole),
-        "--format",
-        formats,
-        "-q",
-    ]);
+    ok(&run_args(&scene, &whole, &["--format", formats, "-q"]));
     let want = files(&whole);
     assert!(want.iter().any(|(n, _)| n == "manifest.json"));
     for &n in counts {
@@ -106,7 +98,7 @@ fn bad_shard_sets_are_refused_with_exit_2_and_no_output() {
         "-q",
     ]);
     let whole = d("whole");
-    ok(&["run", s(&scene), "--out", s(&whole), "-q"]);
+    ok(&run_args(&scene, &whole, &["-q"]));
 
     let out = d("merged");
     let cases: Vec<(Vec<PathBuf>, &str)> = vec![

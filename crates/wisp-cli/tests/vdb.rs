@@ -3,37 +3,24 @@
 //! it, asking for vdb is a clear user error.
 #![allow(clippy::unwrap_used)]
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+use common::{run_args, sample, wisp};
+use std::path::Path;
 
 fn run(out: &Path, formats: &str) -> std::process::Output {
     run_sample("drift_and_return", out, formats)
 }
 
 fn run_sample(name: &str, out: &Path, formats: &str) -> std::process::Output {
-    let scene = root().join(format!("samples/{name}.json"));
-    Command::new(env!("CARGO_BIN_EXE_wisp"))
-        .args([
-            "run",
-            scene.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--format",
-            formats,
-            "-q",
-        ])
-        .output()
-        .expect("run wisp")
+    let scene = sample(name);
+    wisp(&run_args(&scene, out, &["--format", formats, "-q"]))
 }
 
 #[cfg(feature = "vdb")]
 #[test]
 fn points_read_back_through_openvdb_equal_the_glb_frames_for_every_sample() {
-    let mut samples: Vec<String> = std::fs::read_dir(root().join("samples"))
+    let mut samples: Vec<String> = std::fs::read_dir(common::root().join("samples"))
         .unwrap()
         .filter_map(|e| e.unwrap().file_name().into_string().ok())
         .filter_map(|n| n.strip_suffix(".json").map(str::to_string))

@@ -10,12 +10,42 @@ pub fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
+/// `samples/NAME.json` of the repository.
+pub fn sample(name: &str) -> PathBuf {
+    root().join(format!("samples/{name}.json"))
+}
+
+/// The `wisp` binary under test as a command, not started yet.
+pub fn wisp_command(args: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_wisp"));
+    c.args(args);
+    c
+}
+
 /// Run the `wisp` binary under test.
 pub fn wisp(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_wisp"))
-        .args(args)
-        .output()
-        .expect("run wisp")
+    wisp_command(args).output().expect("run wisp")
+}
+
+/// Run `wisp` with extra environment variables.
+pub fn wisp_env(args: &[&str], env: &[(&str, &str)]) -> std::process::Output {
+    let mut c = wisp_command(args);
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    c.output().expect("run wisp")
+}
+
+/// The arguments `run SCENE --out OUT`, then `extra`.
+pub fn run_args<'a>(scene: &'a Path, out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut args = vec!["run", s(scene), "--out", s(out)];
+    args.extend_from_slice(extra);
+    args
+}
+
+/// Stderr as text.
+pub fn stderr(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 /// Run `wisp` and require success; returns its stderr.
