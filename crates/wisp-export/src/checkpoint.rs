@@ -12,13 +12,13 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
+use wisp_io::Durability;
 
 use crate::manifest::{Bounds, FrameEntry};
 use crate::ExportError;
 
 /// The checkpoint's file name inside the (hidden) cache folder.
 pub const CHECKPOINT_FILE: &str = "checkpoint.wisp";
-const TEMP_FILE: &str = "checkpoint.wisp.tmp";
 const MAGIC: &[u8; 8] = b"WISPCKPT";
 const VERSION: u32 = 1;
 
@@ -78,7 +78,8 @@ pub(crate) struct Checkpoint {
     pub payload: Vec<u8>,
 }
 
-/// Writes `c` into `dir` atomically (temporary file, then rename).
+/// Writes `c` into `dir` atomically (a hidden temporary sibling, then a
+/// rename; no `fsync`: the frames before it are not synced either).
 pub(crate) fn write(dir: &Path, c: &Checkpoint) -> Result<(), ExportError> {
     let body = postcard::to_stdvec(c).map_err(|e| {
         ExportError::WriterStopped(format!("the checkpoint could not be encoded: {e}"))
@@ -89,10 +90,8 @@ pub(crate) fn write(dir: &Path, c: &Checkpoint) -> Result<(), ExportError> {
     bytes.extend_from_slice(&body);
     let digest = Sha256::digest(&bytes);
     bytes.extend_from_slice(&digest);
-    let temp = dir.join(TEMP_FILE);
-    std::fs::write(&temp, &bytes).map_err(|e| ExportError::io(&temp, e))?;
-    let path = dir.join(CHECKPOINT_FILE);
-    std::fs::rename(&temp, &path).map_err(|e| ExportError::io(&path, e))
+    wisp_io::write_atomic(&dir.join(CHECKPOINT_FILE), &bytes, Durability::Rename)?;
+    Ok(())
 }
 
 /// Reads and verifies `dir`'s checkpoint.

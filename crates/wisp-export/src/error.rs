@@ -69,3 +69,13 @@ impl ExportError {
         }
     }
 }
+
+/// The same file and words: a container error reads exactly as before it moved.
+impl From<wisp_io::IoError> for ExportError {
+    fn from(e: wisp_io::IoError) -> Self {
+        match e {
+            wisp_io::IoError::Io { path, error } => Self::Io { path, error },
+            wisp_io::IoError::Malformed { path, message } => Self::Malformed { path, message },
+        }
+    }
+}
