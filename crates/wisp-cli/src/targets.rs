@@ -83,7 +83,10 @@ fn save(out: &Path, target: &Target) -> Result<(), CliError> {
     let shape = target
         .shape()
         .map_err(|e| CliError::internal(format!("the target does not rebuild: {e}")))?;
-    write_atomically(out, &target.to_glb())?;
+    let glb = target
+        .to_glb()
+        .map_err(|e| CliError::user(format!("{}: {e}", out.display())))?;
+    write_atomically(out, &glb)?;
     out!("{}", summary(out, target, shape.as_ref()));
     Ok(())
 }

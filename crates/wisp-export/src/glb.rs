@@ -9,13 +9,15 @@ use glam::{Vec3, Vec4};
 use gltf::accessor::{DataType, Dimensions};
 use serde::Serialize;
 use wisp_core::Frame;
+use wisp_io::glb;
 
 use crate::encoder::{
     extend_f32_le, write_file_parts, EncoderConfig, FileInfo, FrameEncoder, IdEncoding,
     F32_EXACT_IDS,
 };
 use crate::manifest::FormatEntry;
-use crate::{gltf_read, ExportError, FrameData};
+use crate::{ExportError, FrameData};
+use wisp_io::gltf_read;
 
 /// The glb file pattern.
 pub const GLB_PATTERN: &str = "frame_%04d.glb";
@@ -247,7 +249,7 @@ enum Part<'f> {
 }
 
 /// Encodes `frame`: everything before the BIN chunk's content (header,
-/// JSON chunk, BIN chunk header) into `out`, and the content as the pieces
+/// JSON chunk, BIN chunk header: [`wisp_io::glb::write_head`]) into `out`, and the content as the pieces
 /// returned, some of them in `bin`; the file is `out` then the pieces.
 fn encode_glb<'f>(
     frame: &Frame<'f>,
@@ -432,31 +434,20 @@ fn encode_glb<'f>(
             Vec::new()
         },
     };
-    let mut json = serde_json::to_vec(&root)
+    let json = serde_json::to_vec(&root)
         .map_err(|e| ExportError::InvalidInput(format!("glb JSON: {e}")))?;
-    while json.len() % 4 != 0 {
-        json.push(b' ');
+    // Every element size is a multiple of 4: no padding in practice.
+    let pad = glb::padding(length);
+    if pad > 0 {
+        parts.push(Part::Frame(&glb::PADDING[..pad]));
     }
-    let bin_chunk = if length == 0 { 0 } else { 8 + length };
-    let total = 12 + 8 + json.len() + bin_chunk;
-    let total32 = u32::try_from(total).map_err(|_| {
+    out.clear();
+    glb::write_head(out, &json, (length > 0).then_some(length)).map_err(|e| {
         ExportError::InvalidInput(format!(
-            "frame {}: {n} particles make a {total}-byte glb, over glTF's 4 GiB limit",
-            frame.number
+            "frame {}: {n} particles make a {}-byte glb, over glTF's 4 GiB limit",
+            frame.number, e.bytes
         ))
     })?;
-    out.clear();
-    out.reserve(total - length);
-    out.extend_from_slice(b"glTF");
-    out.extend_from_slice(&2u32.to_le_bytes());
-    out.extend_from_slice(&total32.to_le_bytes());
-    out.extend_from_slice(&(json.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"JSON");
-    out.extend_from_slice(&json);
-    if length > 0 {
-        out.extend_from_slice(&(length as u32).to_le_bytes());
-        out.extend_from_slice(b"BIN\0");
-    }
     Ok(parts)
 }
 
@@ -489,15 +480,14 @@ fn parse_glb_frame(path: &Path, bytes: &[u8]) -> Result<FrameData, ExportError> 
     let scene = gltf_read::main_scene(path, &loaded.doc)?;
     let mut first_node = None;
     let mut mesh_node = None;
-    gltf_read::walk_scene(path, &loaded.doc, &scene, &mut |node, _| {
+    for (node, _) in gltf_read::scene_nodes(path, &loaded.doc, &scene)? {
         if first_node.is_none() {
             first_node = Some(node.index());
         }
         if mesh_node.is_none() && node.mesh().is_some() {
             mesh_node = Some(node.index());
         }
-        Ok(())
-    })?;
+    }
     let mut data = FrameData::default();
     let node_index = mesh_node.or(first_node);
     if let Some(node) = node_index.and_then(|i| loaded.doc.nodes().nth(i)) {

@@ -10,7 +10,8 @@ use wisp_core::Frame;
 use crate::encoder::{write_file, Attributes, EncoderConfig, FileInfo, FrameEncoder};
 use crate::glb::{check_lengths, position_bounds};
 use crate::manifest::FormatEntry;
-use crate::{ply_read, ExportError, FrameData};
+use crate::{ExportError, FrameData};
+use wisp_io::ply_read;
 
 /// The ply file pattern.
 pub const PLY_PATTERN: &str = "frame_%04d.ply";
@@ -261,7 +262,7 @@ pub fn read_ply_frame(path: &Path) -> Result<FrameData, ExportError> {
         if let (Some(v), Some(k)) = (d.ids.as_mut(), id) {
             let x = r[k];
             if !(0.0..=f64::from(u32::MAX)).contains(&x) || x.fract() != 0.0 {
-                return Err(ExportError::malformed(
+                return Err(wisp_io::IoError::malformed(
                     path,
                     format!("vertex {}: id {x} is not a 32-bit unsigned integer", i + 1),
                 ));

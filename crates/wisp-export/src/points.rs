@@ -1,133 +1,19 @@
-//! Target point sets: read the points of a PLY or glTF file, to use as
-//! keyframe destinations (`{ "points": "file.ply" }` in a scene).
+//! Target point sets: the points of a PLY or glTF file, to use as keyframe
+//! destinations (`{ "points": "file.ply" }` in a scene). The reader lives in
+//! wisp-io ([`wisp_io::read_points`]); this is it with the crate's error.
 
 use std::path::Path;
 
 use glam::Vec3;
 
-use crate::{gltf_read, ply_read, ExportError};
+use crate::ExportError;
 
-/// Reads the points of a PLY (`.ply`) or glTF (`.glb`, `.gltf`) file.
-///
-/// - **PLY**: ascii, binary little or big endian. The `x`, `y`, `z` scalar
-///   properties (float, double or any integer type) of the `vertex` element;
-///   every other property and element is skipped.
-/// - **glTF**: the `POSITION` of every primitive of every mesh node of the
-///   default scene (else the first scene), whatever the primitive mode, with
-///   node transforms applied, in depth-first node order. Buffers may be the
-///   GLB `BIN` chunk, `data:` URIs or files next to `path`. wisp's own glb
-///   frames read this way too.
-///
-/// The format is recognised by the file's first bytes (`ply`, `glTF`), else
-/// by its extension. Every coordinate must be finite.
+/// Reads the points of a PLY (`.ply`) or glTF (`.glb`, `.gltf`) file: see
+/// [`wisp_io::read_points`] for the formats.
 ///
 /// # Errors
 /// [`ExportError::Io`] when the file cannot be read; [`ExportError::Malformed`]
-/// naming the file and what is wrong (truncated, no vertex element, no `x`
-/// property, count mismatch, non-finite coordinate, no `POSITION`, ...).
-/// Never panics, whatever the bytes.
+/// naming the file and what is wrong. Never panics, whatever the bytes.
 pub fn read_points(path: &Path) -> Result<Vec<Vec3>, ExportError> {
-    let bytes = std::fs::read(path).map_err(|e| ExportError::io(path, e))?;
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase);
-    let points = if bytes.starts_with(b"ply") {
-        ply_points(path, &bytes)?
-    } else if bytes.starts_with(b"glTF") || matches!(ext.as_deref(), Some("gltf" | "glb")) {
-        gltf_points(path, &bytes)?
-    } else if ext.as_deref() == Some("ply") {
-        // Let the PLY parser say what is wrong with the magic.
-        ply_points(path, &bytes)?
-    } else {
-        return Err(ExportError::malformed(
-            path,
-            "not a point file: expected PLY (.ply) or glTF (.glb, .gltf)",
-        ));
-    };
-    if let Some(i) = points.iter().position(|p| !p.is_finite()) {
-        return Err(ExportError::malformed(
-            path,
-            format!(
-                "point {} has a non-finite coordinate {:?}",
-                i + 1,
-                points[i]
-            ),
-        ));
-    }
-    Ok(points)
-}
-
-fn ply_points(path: &Path, bytes: &[u8]) -> Result<Vec<Vec3>, ExportError> {
-    let header = ply_read::parse_header(path, bytes)?;
-    let (vi, vertex) = header
-        .element("vertex")
-        .ok_or_else(|| ExportError::malformed(path, "no `vertex` element in the header"))?;
-    let mut cols = [0usize; 3];
-    for (c, name) in cols.iter_mut().zip(["x", "y", "z"]) {
-        *c = match vertex.property(name).map(|p| &p.kind) {
-            None => {
-                return Err(ExportError::malformed(
-                    path,
-                    format!("vertex element has no `{name}` property"),
-                ))
-            }
-            Some(ply_read::Kind::List { .. }) => {
-                return Err(ExportError::malformed(
-                    path,
-                    format!("vertex property `{name}` is a list, expected a number"),
-                ))
-            }
-            Some(ply_read::Kind::Scalar(_)) => vertex.scalar_index(name).unwrap_or(0),
-        };
-    }
-    let mut points = Vec::new();
-    ply_read::read_rows(path, bytes, &header, vi, |i, row| {
-        if i == 0 {
-            points.reserve_exact(vertex.count);
-        }
-        points.push(Vec3::new(
-            row[cols[0]] as f32,
-            row[cols[1]] as f32,
-            row[cols[2]] as f32,
-        ));
-        Ok(())
-    })?;
-    Ok(points)
-}
-
-fn gltf_points(path: &Path, bytes: &[u8]) -> Result<Vec<Vec3>, ExportError> {
-    let loaded = gltf_read::load(path, bytes)?;
-    let scene = gltf_read::main_scene(path, &loaded.doc)?;
-    let mut points = Vec::new();
-    let mut primitives = 0usize;
-    gltf_read::walk_scene(path, &loaded.doc, &scene, &mut |node, world| {
-        let Some(mesh) = node.mesh() else {
-            return Ok(());
-        };
-        for prim in mesh.primitives() {
-            let Some(acc) = prim.get(&gltf::Semantic::Positions) else {
-                continue;
-            };
-            primitives += 1;
-            let what = format!(
-                "POSITION of mesh {} primitive {}",
-                mesh.index(),
-                prim.index()
-            );
-            let v = loaded.read_f32(path, &acc, gltf::accessor::Dimensions::Vec3, &what)?;
-            points.extend(
-                v.chunks_exact(3)
-                    .map(|c| world.transform_point3(Vec3::new(c[0], c[1], c[2]))),
-            );
-        }
-        Ok(())
-    })?;
-    if primitives == 0 {
-        return Err(ExportError::malformed(
-            path,
-            "the default scene has no mesh primitive with a POSITION attribute",
-        ));
-    }
-    Ok(points)
+    Ok(wisp_io::read_points(path)?)
 }

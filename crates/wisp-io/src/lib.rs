@@ -6,6 +6,14 @@
 //!
 //! - [`atomic`]: write-then-rename ([`write_atomic`], [`AtomicFile`]): a
 //!   file appears whole under its name or not at all.
+//! - [`glb`]: the GLB container's framing, lengths checked ([`glb::write_head`],
+//!   [`glb::glb_bytes`]).
+//! - [`gltf_read`]: glTF and GLB read defensively: the guard against inputs
+//!   the `gltf` crate panics on ([`gltf_read::check_gltf_bytes`]), checked
+//!   accessor reads, and one node walk bounded by the node count
+//!   ([`gltf_read::walk_nodes`]), used by the cache reader and the mesh reader.
+//! - [`ply_read`]: a defensive PLY parser (ascii, binary either endian).
+//! - [`points`]: target point sets ([`read_points`]: PLY, glb, gltf).
 //!
 //! Nothing here panics on file content: every reader returns an [`IoError`]
 //! naming the file and the problem.
@@ -14,6 +22,11 @@
 
 pub mod atomic;
 mod error;
+pub mod glb;
+pub mod gltf_read;
+pub mod ply_read;
+pub mod points;
 
 pub use atomic::{write_atomic, AtomicFile, Durability};
 pub use error::IoError;
+pub use points::read_points;

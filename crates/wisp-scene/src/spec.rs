@@ -450,7 +450,7 @@ fn position_keyframe(
         }
         PositionTarget::Points(file) => {
             let path = loaded.resolve(file);
-            let points = wisp_export::points::read_points(&path).map_err(|e| {
+            let points = wisp_io::read_points(&path).map_err(|e| {
                 SceneError::at(
                     format!("{label}.target.points"),
                     ErrorKind::Reference,

@@ -306,7 +306,11 @@ impl Target {
     }
 
     /// The target as a `.glb` file's bytes.
-    pub fn to_glb(&self) -> Vec<u8> {
+    ///
+    /// # Errors
+    /// [`GlbTooLarge`](wisp_io::glb::GlbTooLarge) when the file would be
+    /// 4 GiB or more (glTF's lengths are `u32`).
+    pub fn to_glb(&self) -> Result<Vec<u8>, wisp_io::glb::GlbTooLarge> {
         let m = &self.mesh;
         let mut bin = Vec::with_capacity(m.positions.len() * 12 + m.triangles.len() * 12);
         let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
@@ -345,30 +349,17 @@ impl Target {
             "buffers": [ { "byteLength": bin.len() } ]
         });
         // serde_json cannot fail on a Value.
-        let mut text = serde_json::to_vec(&doc).unwrap_or_default();
-        while text.len() % 4 != 0 {
-            text.push(b' ');
-        }
-        while bin.len() % 4 != 0 {
-            bin.push(0);
-        }
-        let total = 12 + 8 + text.len() + 8 + bin.len();
-        let mut out = Vec::with_capacity(total);
-        out.extend_from_slice(b"glTF");
-        out.extend_from_slice(&2u32.to_le_bytes());
-        out.extend_from_slice(&(total as u32).to_le_bytes());
-        out.extend_from_slice(&(text.len() as u32).to_le_bytes());
-        out.extend_from_slice(b"JSON");
-        out.extend_from_slice(&text);
-        out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
-        out.extend_from_slice(b"BIN\0");
-        out.extend_from_slice(&bin);
-        out
+        let text = serde_json::to_vec(&doc).unwrap_or_default();
+        wisp_io::glb::glb_bytes(&text, Some(&bin))
     }
 
     /// Write the target to `path` as `.glb`.
     pub fn write(&self, path: &Path) -> Result<(), TargetError> {
-        std::fs::write(path, self.to_glb()).map_err(|source| TargetError::Io {
+        let bytes = self.to_glb().map_err(|e| TargetError::Format {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        std::fs::write(path, bytes).map_err(|source| TargetError::Io {
             path: path.to_path_buf(),
             source,
         })
@@ -400,7 +391,7 @@ impl Target {
             path: path.to_path_buf(),
             message,
         };
-        wisp_shapes::check_gltf_bytes(bytes).map_err(|e| TargetError::File {
+        wisp_io::gltf_read::check_gltf_bytes(bytes).map_err(|e| TargetError::File {
             path: path.to_path_buf(),
             source: ShapeError::Mesh(format!("glTF: {e}")),
         })?;

@@ -457,7 +457,8 @@ fn shape_errors_name_the_field_and_the_file() {
     let cube = wisp_shapes::TriMesh::from_obj(CUBE_OBJ.as_bytes(), |_| None).expect("cube");
     let mut glb = Target::from_mesh(&cube, Fill::Volume)
         .expect("target")
-        .to_glb();
+        .to_glb()
+        .expect("glb");
     let json_len = u32::from_le_bytes([glb[12], glb[13], glb[14], glb[15]]) as usize;
     let json = String::from_utf8(glb[20..20 + json_len].to_vec()).expect("utf8");
     let stripped = json.replace("wisp_target", "other_thing");
@@ -483,7 +484,8 @@ fn targets_round_trip_through_glb() {
     let text = PlanarShape::text("Howdy", &font, &flat).expect("text");
     let t = Target::from_planar(&text);
     assert_eq!(t.fill, TargetFill::Area);
-    let back = Target::from_glb(&t.to_glb(), Path::new("t.glb"), |_| None).expect("read");
+    let back =
+        Target::from_glb(&t.to_glb().expect("glb"), Path::new("t.glb"), |_| None).expect("read");
     assert_eq!(back, t);
     let s = back.shape().expect("shape");
     assert_eq!(s.dimension(), 2);
@@ -518,8 +520,8 @@ fn targets_round_trip_through_glb() {
     let cube = wisp_shapes::TriMesh::from_obj(CUBE_OBJ.as_bytes(), |_| None).expect("cube");
     for (fill, measure) in [(Fill::Volume, 8.0), (Fill::Surface, 24.0)] {
         let t = Target::from_mesh(&cube, fill).expect("target");
-        assert_eq!(t.to_glb(), t.to_glb());
-        let s = Target::from_glb(&t.to_glb(), Path::new("t.glb"), |_| None)
+        assert_eq!(t.to_glb().expect("glb"), t.to_glb().expect("glb"));
+        let s = Target::from_glb(&t.to_glb().expect("glb"), Path::new("t.glb"), |_| None)
             .expect("read")
             .shape()
             .expect("shape");

@@ -68,7 +68,7 @@ mod text;
 pub use contain::panic_is_contained;
 pub use error::ShapeError;
 pub use image_shape::{ImageOptions, ImageShape, PixelPoint, MAX_PIXELS};
-pub use mesh::{check_gltf_bytes, Fill, MeshShape, TriMesh};
+pub use mesh::{Fill, MeshShape, TriMesh};
 pub use morph::{blend, MorphShape};
 pub use planar::PlanarShape;
 pub use primitives::{Cuboid, Sphere};

@@ -18,6 +18,10 @@ use glam::{DMat4, DVec3, Mat4, Vec3};
 use std::cell::RefCell;
 use std::collections::HashMap;
 use std::io::Cursor;
+use wisp_io::gltf_read::{check_gltf_bytes, walk_nodes, Order, WalkError};
+
+/// The deepest glTF node the mesh reader follows (roots are at depth 0).
+const MAX_NODE_DEPTH: usize = 256;
 
 /// A triangle soup: positions (m) and vertex-index triples.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -176,20 +180,30 @@ impl TriMesh {
         let mut instances: Vec<(gltf::Mesh<'_>, DMat4)> = Vec::new();
         let scene = gltf.default_scene().or_else(|| gltf.scenes().next());
         if let Some(scene) = scene {
-            let mut stack: Vec<(gltf::Node<'_>, DMat4, usize)> =
-                scene.nodes().map(|n| (n, DMat4::IDENTITY, 0)).collect();
-            while let Some((node, parent, depth)) = stack.pop() {
-                if depth > 256 {
-                    return Err(mesh_err(
-                        "glTF node hierarchy is deeper than 256 (a cycle?)",
-                    ));
-                }
-                let m = parent * Mat4::from_cols_array_2d(&node.transform().matrix()).as_dmat4();
-                if let Some(mesh) = node.mesh() {
-                    instances.push((mesh, m));
-                }
-                stack.extend(node.children().map(|c| (c, m, depth + 1)));
-            }
+            // Last child first (the order triangles, and so samples, have
+            // always come in); at most one visit per node, so a file whose
+            // nodes list the next one twice cannot blow up.
+            let nodes = walk_nodes(
+                scene.nodes(),
+                gltf.nodes().len(),
+                Order::LastFirst,
+                Some(MAX_NODE_DEPTH),
+                DMat4::IDENTITY,
+                |node, parent| {
+                    parent * Mat4::from_cols_array_2d(&node.transform().matrix()).as_dmat4()
+                },
+            )
+            .map_err(|e| match e {
+                WalkError::TooDeep(_) => mesh_err(format!(
+                    "glTF node hierarchy is deeper than {MAX_NODE_DEPTH} (a cycle?)"
+                )),
+                WalkError::NotATree => mesh_err(format!("glTF: {e}")),
+            })?;
+            instances.extend(
+                nodes
+                    .into_iter()
+                    .filter_map(|(node, m)| node.mesh().map(|mesh| (mesh, m))),
+            );
         } else {
             instances.extend(gltf.meshes().map(|m| (m, DMat4::IDENTITY)));
         }
@@ -946,62 +960,4 @@ impl wisp_core::colliders::SolidSdf for MeshShape {
         };
         (if inside { -d as f32 } else { d as f32 }, n.as_vec3())
     }
-}
-
-/// Checks on glTF / GLB bytes before the gltf crate parses them, for inputs
-/// it panics on (both found by the fuzz targets):
-/// - a GLB header declaring a total length shorter than the 12-byte header
-///   (it subtracts 12 unchecked: an overflow panic with overflow checks on);
-/// - a primitive whose `POSITION` names an accessor that does not exist (its
-///   validation indexes the accessor list before checking the index).
-pub fn check_gltf_bytes(bytes: &[u8]) -> Result<(), String> {
-    let json: &[u8] = if let Some(rest) = bytes.strip_prefix(b"glTF") {
-        let len = rest
-            .get(4..8)
-            .and_then(|b| <[u8; 4]>::try_from(b).ok())
-            .map(u32::from_le_bytes);
-        if let Some(len) = len.filter(|len| *len < 12) {
-            return Err(format!(
-                "the GLB header declares a length of {len} bytes, less than the 12-byte header"
-            ));
-        }
-        // Anything else wrong with the container is the parser's to report.
-        match gltf::binary::Glb::from_slice(bytes) {
-            Ok(glb) => return check_position_indices(&glb.json),
-            Err(_) => return Ok(()),
-        }
-    } else {
-        bytes
-    };
-    check_position_indices(json)
-}
-
-/// Every primitive's `POSITION` must name an existing accessor.
-fn check_position_indices(json: &[u8]) -> Result<(), String> {
-    // Lossy: the gltf parser skips unknown keys without checking their UTF-8
-    // (the fuzz targets found a key with a stray byte), so this must too.
-    let text = String::from_utf8_lossy(json);
-    let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
-        return Ok(()); // the parser reports the syntax error
-    };
-    let accessors = v
-        .get("accessors")
-        .and_then(|a| a.as_array())
-        .map_or(0, Vec::len);
-    let meshes = v.get("meshes").and_then(|m| m.as_array());
-    for (mi, mesh) in meshes.into_iter().flatten().enumerate() {
-        let prims = mesh.get("primitives").and_then(|p| p.as_array());
-        for (pi, prim) in prims.into_iter().flatten().enumerate() {
-            let pos = prim.get("attributes").and_then(|a| a.get("POSITION"));
-            if let Some(i) = pos.and_then(|i| i.as_u64()) {
-                if i >= accessors as u64 {
-                    return Err(format!(
-                        "mesh {mi} primitive {pi}: POSITION refers to accessor {i}, \
-                         but the file has {accessors} accessor(s)"
-                    ));
-                }
-            }
-        }
-    }
-    Ok(())
 }

@@ -1,28 +1,33 @@
-//! Reading glTF (.gltf and .glb) defensively: structure from the `gltf`
+//! Reading glTF (.gltf and .glb) defensively: a guard against inputs the
+//! `gltf` crate panics on ([`check_gltf_bytes`]), structure from the `gltf`
 //! crate (which validates indices), accessor bytes read here with every
-//! offset, stride and count checked, so hostile files give errors, not panics.
+//! offset, stride and count checked, and one node walk bounded by the number
+//! of nodes ([`walk_nodes`]), so hostile files give errors, not panics,
+//! endless loops or exhausted memory.
 
 use std::path::Path;
 
 use gltf::accessor::{DataType, Dimensions};
 use gltf::{Accessor, Document};
 
-use crate::ExportError;
+use crate::IoError;
 
 /// A loaded glTF document with its buffers resolved.
-pub(crate) struct Loaded {
+pub struct Loaded {
+    /// The document's structure.
     pub doc: Document,
+    /// Its buffers' bytes, by buffer index.
     pub buffers: Vec<gltf::buffer::Data>,
 }
 
 /// Parses `bytes` (the content of `path`, a .glb or .gltf) and resolves its
 /// buffers: the GLB `BIN` chunk, `data:` URIs and files next to `path`.
-pub(crate) fn load(path: &Path, bytes: &[u8]) -> Result<Loaded, ExportError> {
+pub fn load(path: &Path, bytes: &[u8]) -> Result<Loaded, IoError> {
     // Inputs the gltf crate panics on (a GLB length below its header, a
     // dangling POSITION accessor) are refused first.
-    wisp_shapes::check_gltf_bytes(bytes).map_err(|m| ExportError::malformed(path, m))?;
+    check_gltf_bytes(bytes).map_err(|m| IoError::malformed(path, m))?;
     let gltf = gltf::Gltf::from_slice(bytes)
-        .map_err(|e| ExportError::malformed(path, format!("not a valid glTF file: {e}")))?;
+        .map_err(|e| IoError::malformed(path, format!("not a valid glTF file: {e}")))?;
     let base = path.parent().map(|p| {
         if p.as_os_str().is_empty() {
             Path::new(".")
@@ -36,7 +41,7 @@ pub(crate) fn load(path: &Path, bytes: &[u8]) -> Result<Loaded, ExportError> {
     for b in document.buffers() {
         if let gltf::buffer::Source::Uri(uri) = b.source() {
             if !uri.starts_with("data:") && !is_local_reference(uri) {
-                return Err(ExportError::malformed(
+                return Err(IoError::malformed(
                     path,
                     format!(
                         "buffer {} refers to {uri:?}, outside the file's folder \
@@ -48,7 +53,7 @@ pub(crate) fn load(path: &Path, bytes: &[u8]) -> Result<Loaded, ExportError> {
         }
     }
     let buffers = gltf::import_buffers(&document, base, blob)
-        .map_err(|e| ExportError::malformed(path, format!("cannot load its buffers: {e}")))?;
+        .map_err(|e| IoError::malformed(path, format!("cannot load its buffers: {e}")))?;
     Ok(Loaded {
         doc: document,
         buffers,
@@ -103,7 +108,7 @@ fn dims_count(d: Dimensions) -> usize {
 }
 
 /// Human name of an accessor's element type, for error messages.
-pub(crate) fn type_name(a: &Accessor<'_>) -> String {
+pub fn type_name(a: &Accessor<'_>) -> String {
     let c = match a.data_type() {
         DataType::I8 => "i8",
         DataType::U8 => "u8",
@@ -122,17 +127,17 @@ pub(crate) fn type_name(a: &Accessor<'_>) -> String {
 
 impl Loaded {
     /// The bytes of buffer view `view`, checked against its buffer.
-    fn view_bytes(&self, path: &Path, view: &gltf::buffer::View<'_>) -> Result<&[u8], ExportError> {
+    fn view_bytes(&self, path: &Path, view: &gltf::buffer::View<'_>) -> Result<&[u8], IoError> {
         let data = self
             .buffers
             .get(view.buffer().index())
             .map(|d| &d.0[..])
-            .ok_or_else(|| ExportError::malformed(path, "bufferView names a missing buffer"))?;
+            .ok_or_else(|| IoError::malformed(path, "bufferView names a missing buffer"))?;
         view.offset()
             .checked_add(view.length())
             .and_then(|end| data.get(view.offset()..end))
             .ok_or_else(|| {
-                ExportError::malformed(
+                IoError::malformed(
                     path,
                     format!("bufferView {} lies outside its buffer", view.index()),
                 )
@@ -149,11 +154,11 @@ impl Loaded {
         offset: usize,
         count: usize,
         elem: usize,
-    ) -> Result<Vec<u8>, ExportError> {
+    ) -> Result<Vec<u8>, IoError> {
         let bytes = self.view_bytes(path, view)?;
         let stride = view.stride().unwrap_or(elem);
         if stride < elem {
-            return Err(ExportError::malformed(
+            return Err(IoError::malformed(
                 path,
                 format!("{what}: byteStride {stride} is smaller than its element ({elem} bytes)"),
             ));
@@ -166,7 +171,7 @@ impl Loaded {
             .and_then(|s| s.checked_add(offset))
             .and_then(|s| s.checked_add(elem));
         let src = end.and_then(|end| bytes.get(offset..end)).ok_or_else(|| {
-            ExportError::malformed(
+            IoError::malformed(
                 path,
                 format!(
                     "{what}: {count} elements do not fit in bufferView {}",
@@ -186,7 +191,7 @@ impl Loaded {
 
     /// The elements of `accessor` as tightly packed little-endian bytes
     /// (`count × components × component size`), sparse substitution applied.
-    pub fn accessor_bytes(&self, path: &Path, a: &Accessor<'_>) -> Result<Vec<u8>, ExportError> {
+    pub fn accessor_bytes(&self, path: &Path, a: &Accessor<'_>) -> Result<Vec<u8>, IoError> {
         let what = format!("accessor {}", a.index());
         let elem = component_size(a.data_type()) * dims_count(a.dimensions());
         let count = a.count();
@@ -196,7 +201,7 @@ impl Loaded {
                 // Without a view the base values are zeros; refuse sizes the
                 // file could not plausibly describe before allocating them.
                 if a.sparse().is_none() {
-                    return Err(ExportError::malformed(
+                    return Err(IoError::malformed(
                         path,
                         format!("{what} has neither a bufferView nor sparse values"),
                     ));
@@ -205,7 +210,7 @@ impl Loaded {
                     .checked_mul(elem)
                     .filter(|&n| n <= 1 << 28)
                     .ok_or_else(|| {
-                        ExportError::malformed(path, format!("{what}: count {count} is too large"))
+                        IoError::malformed(path, format!("{what}: count {count} is too large"))
                     })?;
                 vec![0u8; total]
             }
@@ -228,7 +233,7 @@ impl Loaded {
                     .get_mut(i * elem..(i + 1) * elem)
                     .filter(|_| i < count)
                     .ok_or_else(|| {
-                        ExportError::malformed(
+                        IoError::malformed(
                             path,
                             format!("{what}: sparse index {i} is out of range (count {count})"),
                         )
@@ -246,9 +251,9 @@ impl Loaded {
         a: &Accessor<'_>,
         dims: Dimensions,
         what: &str,
-    ) -> Result<Vec<f32>, ExportError> {
+    ) -> Result<Vec<f32>, IoError> {
         if a.data_type() != DataType::F32 || a.dimensions() != dims {
-            return Err(ExportError::malformed(
+            return Err(IoError::malformed(
                 path,
                 format!(
                     "{what} (accessor {}) is {}, expected f32{}",
@@ -270,46 +275,153 @@ impl Loaded {
 }
 
 /// The scene whose nodes count: the default one, else the first one.
-pub(crate) fn main_scene<'a>(
-    path: &Path,
-    doc: &'a Document,
-) -> Result<gltf::Scene<'a>, ExportError> {
+pub fn main_scene<'a>(path: &Path, doc: &'a Document) -> Result<gltf::Scene<'a>, IoError> {
     doc.default_scene()
         .or_else(|| doc.scenes().next())
-        .ok_or_else(|| ExportError::malformed(path, "the glTF file has no scene"))
+        .ok_or_else(|| IoError::malformed(path, "the glTF file has no scene"))
 }
 
-/// Calls `visit(node, world_matrix)` for every node under the scene's roots,
-/// depth first in file order. A node reached through a path longer than the
-/// number of nodes means the hierarchy has a cycle (invalid glTF): an error.
-pub(crate) fn walk_scene(
-    path: &Path,
-    doc: &Document,
-    scene: &gltf::Scene<'_>,
-    visit: &mut dyn FnMut(&gltf::Node<'_>, glam::Mat4) -> Result<(), ExportError>,
-) -> Result<(), ExportError> {
-    let limit = doc.nodes().len();
-    let mut stack: Vec<(gltf::Node<'_>, glam::Mat4, usize)> = scene
-        .nodes()
-        .map(|n| (n, glam::Mat4::IDENTITY, 0))
-        .collect();
-    stack.reverse();
-    let mut visits = 0usize;
+/// The order in which [`walk_nodes`] visits siblings (always depth first,
+/// a node before its children).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Order {
+    /// Roots and children in file order.
+    File,
+    /// The last root and the last child first: the mesh reader's order,
+    /// which fixes its triangle order (and so its samples).
+    LastFirst,
+}
+
+/// Why [`walk_nodes`] stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum WalkError {
+    /// A node was reached more often than the file has nodes: a cycle, or a
+    /// node listed as the child of several nodes (both invalid glTF). The
+    /// walk stops there, so a small file whose nodes each list the next one
+    /// twice cannot make it visit 2^depth paths.
+    #[error("the node hierarchy is not a tree (a cycle, or a node with several parents)")]
+    NotATree,
+    /// A node deeper than the `max_depth` asked for.
+    #[error("the node hierarchy is deeper than {0}")]
+    TooDeep(usize),
+}
+
+/// Every node under `roots`, depth first in `order`, each with the value
+/// `step(node, parent's value)` (the roots' parent value is `root`): a
+/// world transform, say, in whatever precision the caller composes it.
+///
+/// The walk visits at most `node_count` nodes (a valid file's hierarchy is
+/// a set of disjoint trees, so none is reached twice) and, with `max_depth`,
+/// no node deeper than that (roots are at depth 0).
+///
+/// # Errors
+/// [`WalkError`] on the first visit past either bound.
+pub fn walk_nodes<'a, T: Copy>(
+    roots: impl Iterator<Item = gltf::Node<'a>>,
+    node_count: usize,
+    order: Order,
+    max_depth: Option<usize>,
+    root: T,
+    mut step: impl FnMut(&gltf::Node<'a>, T) -> T,
+) -> Result<Vec<(gltf::Node<'a>, T)>, WalkError> {
+    // Popped from the end: file order pushes siblings reversed.
+    let mut stack: Vec<(gltf::Node<'a>, T, usize)> = roots.map(|n| (n, root, 0)).collect();
+    if order == Order::File {
+        stack.reverse();
+    }
+    let mut out = Vec::new();
     while let Some((node, parent, depth)) = stack.pop() {
-        visits += 1;
-        // In a valid file every node has at most one parent, so no node is
-        // reached twice; this also bounds the work on a hostile file.
-        if depth >= limit || visits > limit {
-            return Err(ExportError::malformed(
-                path,
-                "the node hierarchy is not a tree (a cycle, or a node with several parents)",
+        if out.len() >= node_count {
+            return Err(WalkError::NotATree);
+        }
+        if max_depth.is_some_and(|m| depth > m) {
+            return Err(WalkError::TooDeep(max_depth.unwrap_or(depth)));
+        }
+        let value = step(&node, parent);
+        let first = stack.len();
+        stack.extend(node.children().map(|c| (c, value, depth + 1)));
+        if order == Order::File {
+            stack[first..].reverse();
+        }
+        out.push((node, value));
+    }
+    Ok(out)
+}
+
+/// The nodes of `scene` (see [`main_scene`]) in file order with their world
+/// transforms (f32), bounded by the file's node count.
+///
+/// # Errors
+/// [`IoError::Malformed`] naming `path` when the hierarchy is not a tree.
+pub fn scene_nodes<'a>(
+    path: &Path,
+    doc: &'a Document,
+    scene: &gltf::Scene<'a>,
+) -> Result<Vec<(gltf::Node<'a>, glam::Mat4)>, IoError> {
+    walk_nodes(
+        scene.nodes(),
+        doc.nodes().len(),
+        Order::File,
+        None,
+        glam::Mat4::IDENTITY,
+        |node, parent| parent * glam::Mat4::from_cols_array_2d(&node.transform().matrix()),
+    )
+    .map_err(|e| IoError::malformed(path, e.to_string()))
+}
+
+/// Checks on glTF / GLB bytes before the gltf crate parses them, for inputs
+/// it panics on (both found by the fuzz targets):
+/// - a GLB header declaring a total length shorter than the 12-byte header
+///   (it subtracts 12 unchecked: an overflow panic with overflow checks on);
+/// - a primitive whose `POSITION` names an accessor that does not exist (its
+///   validation indexes the accessor list before checking the index).
+pub fn check_gltf_bytes(bytes: &[u8]) -> Result<(), String> {
+    let json: &[u8] = if let Some(rest) = bytes.strip_prefix(b"glTF") {
+        let len = rest
+            .get(4..8)
+            .and_then(|b| <[u8; 4]>::try_from(b).ok())
+            .map(u32::from_le_bytes);
+        if let Some(len) = len.filter(|len| *len < 12) {
+            return Err(format!(
+                "the GLB header declares a length of {len} bytes, less than the 12-byte header"
             ));
         }
-        let world = parent * glam::Mat4::from_cols_array_2d(&node.transform().matrix());
-        visit(&node, world)?;
-        let children: Vec<_> = node.children().collect();
-        for child in children.into_iter().rev() {
-            stack.push((child, world, depth + 1));
+        // Anything else wrong with the container is the parser's to report.
+        match gltf::binary::Glb::from_slice(bytes) {
+            Ok(glb) => return check_position_indices(&glb.json),
+            Err(_) => return Ok(()),
+        }
+    } else {
+        bytes
+    };
+    check_position_indices(json)
+}
+
+/// Every primitive's `POSITION` must name an existing accessor.
+fn check_position_indices(json: &[u8]) -> Result<(), String> {
+    // Lossy: the gltf parser skips unknown keys without checking their UTF-8
+    // (the fuzz targets found a key with a stray byte), so this must too.
+    let text = String::from_utf8_lossy(json);
+    let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
+        return Ok(()); // the parser reports the syntax error
+    };
+    let accessors = v
+        .get("accessors")
+        .and_then(|a| a.as_array())
+        .map_or(0, Vec::len);
+    let meshes = v.get("meshes").and_then(|m| m.as_array());
+    for (mi, mesh) in meshes.into_iter().flatten().enumerate() {
+        let prims = mesh.get("primitives").and_then(|p| p.as_array());
+        for (pi, prim) in prims.into_iter().flatten().enumerate() {
+            let pos = prim.get("attributes").and_then(|a| a.get("POSITION"));
+            if let Some(i) = pos.and_then(|i| i.as_u64()) {
+                if i >= accessors as u64 {
+                    return Err(format!(
+                        "mesh {mi} primitive {pi}: POSITION refers to accessor {i}, \
+                         but the file has {accessors} accessor(s)"
+                    ));
+                }
+            }
         }
     }
     Ok(())

@@ -7,26 +7,37 @@
 
 use std::path::Path;
 
-use crate::ExportError;
+use crate::IoError;
 
 /// How the body after `end_header` is stored.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Encoding {
+pub enum Encoding {
+    /// `format ascii 1.0`.
     Ascii,
+    /// `format binary_little_endian 1.0`.
     BinaryLe,
+    /// `format binary_big_endian 1.0`.
     BinaryBe,
 }
 
 /// A PLY scalar type.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Scalar {
+pub enum Scalar {
+    /// `char` / `int8`.
     I8,
+    /// `uchar` / `uint8`.
     U8,
+    /// `short` / `int16`.
     I16,
+    /// `ushort` / `uint16`.
     U16,
+    /// `int` / `int32`.
     I32,
+    /// `uint` / `uint32`.
     U32,
+    /// `float` / `float32`.
     F32,
+    /// `double` / `float64`.
     F64,
 }
 
@@ -87,23 +98,35 @@ impl Scalar {
 
 /// A property of an element.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub(crate) enum Kind {
+pub enum Kind {
+    /// One number per row.
     Scalar(Scalar),
-    List { count: Scalar, item: Scalar },
+    /// A count, then that many items, per row.
+    List {
+        /// The count's type.
+        count: Scalar,
+        /// The items' type.
+        item: Scalar,
+    },
 }
 
 /// One `property` line.
 #[derive(Debug, Clone)]
-pub(crate) struct Property {
+pub struct Property {
+    /// The property's name.
     pub name: String,
+    /// Its type.
     pub kind: Kind,
 }
 
 /// One `element` line and its properties.
 #[derive(Debug, Clone)]
-pub(crate) struct Element {
+pub struct Element {
+    /// The element's name (`vertex`, `face`, ...).
     pub name: String,
+    /// Its row count, as declared.
     pub count: usize,
+    /// Its properties, in order.
     pub props: Vec<Property>,
 }
 
@@ -117,6 +140,7 @@ impl Element {
             .position(|p| p.name == name)
     }
 
+    /// The property `name`, if the element has one.
     pub fn property(&self, name: &str) -> Option<&Property> {
         self.props.iter().find(|p| p.name == name)
     }
@@ -154,8 +178,10 @@ impl Element {
 
 /// A parsed header.
 #[derive(Debug, Clone)]
-pub(crate) struct Header {
+pub struct Header {
+    /// How the body is stored.
     pub encoding: Encoding,
+    /// The elements, in file order.
     pub elements: Vec<Element>,
     /// The text of the `comment` lines, in order.
     pub comments: Vec<String>,
@@ -164,6 +190,7 @@ pub(crate) struct Header {
 }
 
 impl Header {
+    /// The index and description of the element `name`, if any.
     pub fn element(&self, name: &str) -> Option<(usize, &Element)> {
         self.elements
             .iter()
@@ -173,8 +200,8 @@ impl Header {
 }
 
 /// Parses the header of `bytes`, a whole PLY file read from `path`.
-pub(crate) fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, ExportError> {
-    let bad = |m: String| ExportError::malformed(path, m);
+pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, IoError> {
+    let bad = |m: String| IoError::malformed(path, m);
     let mut pos = 0usize;
     let mut line_no = 0usize;
     let mut encoding = None;
@@ -255,7 +282,7 @@ pub(crate) fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, ExportEr
                         "header line {line_no}: property before any element"
                     )));
                 };
-                let ty = |w: Option<&&str>| -> Result<Scalar, ExportError> {
+                let ty = |w: Option<&&str>| -> Result<Scalar, IoError> {
                     let w = w.copied().unwrap_or("");
                     Scalar::parse(w).ok_or_else(|| {
                         bad(format!(
@@ -312,13 +339,13 @@ pub(crate) fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, ExportEr
 /// `row(i, values)` is called with the row index `i`; the element's count in
 /// the header has been checked against the file size before the first call,
 /// so a caller may reserve that many rows at `i == 0`.
-pub(crate) fn read_rows(
+pub fn read_rows(
     path: &Path,
     bytes: &[u8],
     header: &Header,
     wanted: usize,
-    mut row: impl FnMut(usize, &[f64]) -> Result<(), ExportError>,
-) -> Result<(), ExportError> {
+    mut row: impl FnMut(usize, &[f64]) -> Result<(), IoError>,
+) -> Result<(), IoError> {
     let body = bytes.get(header.body..).unwrap_or(&[]);
     match header.encoding {
         Encoding::Ascii => read_ascii(path, body, header, wanted, &mut row),
@@ -334,10 +361,10 @@ pub(crate) fn read_rows(
 }
 
 /// The per-row callback of [`read_rows`].
-type RowFn<'a> = dyn FnMut(usize, &[f64]) -> Result<(), ExportError> + 'a;
+type RowFn<'a> = dyn FnMut(usize, &[f64]) -> Result<(), IoError> + 'a;
 
-fn truncated(path: &Path, el: &Element, i: usize) -> ExportError {
-    ExportError::malformed(
+fn truncated(path: &Path, el: &Element, i: usize) -> IoError {
+    IoError::malformed(
         path,
         format!(
             "truncated file: it ends in {} {} of {} declared by the header",
@@ -355,7 +382,7 @@ fn read_binary(
     wanted: usize,
     big: bool,
     row: &mut RowFn<'_>,
-) -> Result<(), ExportError> {
+) -> Result<(), IoError> {
     let mut pos = 0usize;
     for (ei, el) in header.elements.iter().enumerate() {
         let remaining = body.len() - pos;
@@ -393,7 +420,7 @@ fn read_binary(
                         let n = count.decode(b, big);
                         pos += count.size();
                         if n < 0.0 {
-                            return Err(ExportError::malformed(
+                            return Err(IoError::malformed(
                                 path,
                                 format!(
                                     "{} {}: list `{}` has a negative length",
@@ -426,12 +453,12 @@ fn read_ascii(
     header: &Header,
     wanted: usize,
     row: &mut RowFn<'_>,
-) -> Result<(), ExportError> {
+) -> Result<(), IoError> {
     let mut tokens = body
         .split(|b| b.is_ascii_whitespace())
         .filter(|t| !t.is_empty());
     let bad_number = |el: &Element, i: usize, t: &[u8]| {
-        ExportError::malformed(
+        IoError::malformed(
             path,
             format!(
                 "{} {}: `{}` is not a number",
@@ -464,7 +491,7 @@ fn read_ascii(
                     }
                     Kind::List { .. } => {
                         if v < 0.0 || v.fract() != 0.0 {
-                            return Err(ExportError::malformed(
+                            return Err(IoError::malformed(
                                 path,
                                 format!(
                                     "{} {}: list `{}` length `{}` is not a count",
@@ -493,7 +520,7 @@ fn read_ascii(
             .iter()
             .map(|e| format!("{} {}", e.count, e.name))
             .collect();
-        return Err(ExportError::malformed(
+        return Err(IoError::malformed(
             path,
             format!(
                 "count mismatch: the header declares {} but more values follow",
