@@ -8,13 +8,12 @@
 //! `.gif` an animation encoded frame by frame. Output goes to a hidden
 //! temporary file beside the target, renamed into place when complete.
 
-use std::fs::File;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use wisp_core::{Frame, FrameSink, SimError, SimSpec, Vec3, Vec4};
 use wisp_export::Manifest;
+use wisp_io::{AtomicFile, Durability};
 use wisp_preview::{
     evenly_spaced, label_picture, render, write_png, Bounds, Camera, ContactSheet, GifWriter, Grid,
     Points, PreviewError, RenderOptions, RgbaImage, SheetLayout, View, DEFAULT_MARGIN,
@@ -569,63 +568,39 @@ fn auto_radius(bounds: Bounds, count: usize) -> f32 {
 }
 
 /// The output file while it is written: a hidden sibling renamed into place
-/// by [`Partial::commit`], removed if dropped before.
-struct Partial {
-    temp: PathBuf,
-    target: PathBuf,
-    committed: bool,
-}
-
-impl Partial {
-    fn create(target: &Path) -> Result<(Self, BufWriter<File>), CliError> {
-        let name = target.file_name().ok_or_else(|| {
-            CliError::user(format!("--out {}: not a file name", target.display()))
-        })?;
-        let folder = match target.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p,
-            _ => Path::new("."),
+/// by [`commit`], removed if dropped before.
+fn create_out(target: &Path) -> Result<AtomicFile, CliError> {
+    if target.file_name().is_none() {
+        return Err(CliError::user(format!(
+            "--out {}: not a file name",
+            target.display()
+        )));
+    }
+    if target.is_dir() {
+        return Err(CliError::user(format!(
+            "--out {}: is a directory",
+            target.display()
+        )));
+    }
+    AtomicFile::create(target).map_err(|e| {
+        let reason = match &e {
+            wisp_io::IoError::Io { error, .. } => io_reason(error),
+            other => other.to_string(),
         };
-        if target.is_dir() {
-            return Err(CliError::user(format!(
-                "--out {}: is a directory",
-                target.display()
-            )));
-        }
-        let temp = folder.join(format!(
-            ".{}.partial-{}",
-            name.to_string_lossy(),
-            std::process::id()
-        ));
-        let file = File::create(&temp).map_err(|e| {
-            CliError::user(format!("--out {}: {}", target.display(), io_reason(&e)))
-        })?;
-        Ok((
-            Self {
-                temp,
-                target: target.to_path_buf(),
-                committed: false,
-            },
-            BufWriter::new(file),
-        ))
-    }
-
-    fn commit(mut self, writer: BufWriter<File>) -> Result<(), CliError> {
-        let fail = |e: std::io::Error| CliError::user(format!("{}: {e}", self.target.display()));
-        let file = writer.into_inner().map_err(|e| fail(e.into_error()))?;
-        file.sync_all().map_err(fail)?;
-        drop(file);
-        std::fs::rename(&self.temp, &self.target).map_err(fail)?;
-        self.committed = true;
-        Ok(())
-    }
+        CliError::user(format!("--out {}: {reason}", target.display()))
+    })
 }
 
-impl Drop for Partial {
-    fn drop(&mut self) {
-        if !self.committed {
-            let _ = std::fs::remove_file(&self.temp);
-        }
-    }
+/// Syncs the picture to disk and renames it into place.
+fn commit(file: AtomicFile) -> Result<(), CliError> {
+    let target = file.target().to_path_buf();
+    file.commit(Durability::Fsync).map_err(|e| {
+        CliError::user(format!(
+            "{}: {}",
+            target.display(),
+            crate::tools::os_reason(&e)
+        ))
+    })
 }
 
 /// `wisp preview INPUT --out PICTURE`.
@@ -643,7 +618,7 @@ pub fn run(args: &PreviewArgs) -> Result<(), CliError> {
     let framing = Framing::of(&source, &frames)?;
     let painter = Painter::new(args, &framing, (w, h), labelled);
     let out = &args.out;
-    let (partial, writer) = Partial::create(out)?;
+    let writer = create_out(out)?;
     let (writer, drawn) = match output {
         Output::Gif => write_gif(&painter, &source, &frames, &framing, writer)?,
         Output::Single | Output::Sheet(_) => {
@@ -656,7 +631,7 @@ pub fn run(args: &PreviewArgs) -> Result<(), CliError> {
             frames.len()
         )));
     }
-    partial.commit(writer)?;
+    commit(writer)?;
     if !args.quiet {
         let count_hint = framing.count_hint;
         let what = match output {
@@ -830,8 +805,8 @@ fn write_gif(
     source: &Source,
     frames: &[u32],
     framing: &Framing,
-    writer: BufWriter<File>,
-) -> Result<(BufWriter<File>, usize), CliError> {
+    writer: AtomicFile,
+) -> Result<(AtomicFile, usize), CliError> {
     let (w, h) = painter.size;
     let mut drawn = 0usize;
     let mut gif = GifWriter::new(writer, w, h, source.fps()).map_err(|e| painter.error(e))?;
@@ -852,8 +827,8 @@ fn write_still(
     frames: &[u32],
     framing: &Framing,
     output: Output,
-    mut writer: BufWriter<File>,
-) -> Result<(BufWriter<File>, usize), CliError> {
+    mut writer: AtomicFile,
+) -> Result<(AtomicFile, usize), CliError> {
     let (w, h) = painter.size;
     let mut drawn = 0usize;
     let mut picture: Option<RgbaImage> = None;

@@ -30,16 +30,18 @@ fn positive(name: &str, v: f32) -> Result<(), CliError> {
 /// Write `bytes` to `out` through a temporary sibling, so a failed write
 /// leaves no half-written target.
 fn write_atomically(out: &Path, bytes: &[u8]) -> Result<(), CliError> {
-    let name = out
-        .file_name()
-        .ok_or_else(|| CliError::user(format!("{}: not a file name", out.display())))?;
-    let tmp = out.with_file_name(format!(
-        ".{}.partial-{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    crate::tools::write_then_rename(out, &tmp, bytes, |_, e| {
-        CliError::user(format!("cannot write {}: {e}", out.display()))
+    if out.file_name().is_none() {
+        return Err(CliError::user(format!(
+            "{}: not a file name",
+            out.display()
+        )));
+    }
+    wisp_io::write_atomic(out, bytes, wisp_io::Durability::Rename).map_err(|e| {
+        CliError::user(format!(
+            "cannot write {}: {}",
+            out.display(),
+            crate::tools::os_reason(&e)
+        ))
     })
 }
 

@@ -1,9 +1,8 @@
 //! Finding the external programs the CLI runs (povray, blender, sbatch,
-//! squeue, scancel), and writing files whole.
+//! squeue, scancel), and the operating system's reason in a
+//! [`wisp_io::IoError`].
 
-use std::path::{Path, PathBuf};
-
-use crate::error::CliError;
+use std::path::PathBuf;
 
 /// The first file called `name` in a folder of `PATH`.
 pub(crate) fn find_on_path(name: &str) -> Option<PathBuf> {
@@ -13,21 +12,11 @@ pub(crate) fn find_on_path(name: &str) -> Option<PathBuf> {
         .find(|p| p.is_file())
 }
 
-/// Writes `bytes` to `path` through the hidden sibling `tmp`, renamed into
-/// place, so a failed write never leaves a half-written `path`; `fail` words
-/// the error (with the path that failed).
-pub(crate) fn write_then_rename(
-    path: &Path,
-    tmp: &Path,
-    bytes: &[u8],
-    fail: impl Fn(&Path, std::io::Error) -> CliError,
-) -> Result<(), CliError> {
-    std::fs::write(tmp, bytes).map_err(|e| {
-        let _ = std::fs::remove_file(tmp);
-        fail(tmp, e)
-    })?;
-    std::fs::rename(tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(tmp);
-        fail(path, e)
-    })
+/// What the operating system said, without the path a
+/// [`wisp_io::IoError`] names (for messages that name the file themselves).
+pub(crate) fn os_reason(e: &wisp_io::IoError) -> String {
+    match e {
+        wisp_io::IoError::Io { error, .. } => error.to_string(),
+        other => other.to_string(),
+    }
 }

@@ -151,6 +151,11 @@ pub(super) fn write_plan(plan: &Plan) -> Result<(), CliError> {
     let tmp = plan.workdir.join(format!(".{PLAN_FILE}.tmp"));
     let text = serde_json::to_string_pretty(plan)
         .map_err(|e| CliError::internal(format!("serialising {PLAN_FILE}: {e}")))?;
-    std::fs::write(&tmp, text + "\n").map_err(|e| user_io(&tmp, e))?;
-    std::fs::rename(&tmp, &path).map_err(|e| user_io(&path, e))
+    // Errors name the temporary file, or the plan when the rename fails.
+    let mut file =
+        wisp_io::AtomicFile::with_temp(&path, tmp).map_err(|e| CliError::user(e.to_string()))?;
+    file.write_all((text + "\n").as_bytes())
+        .map_err(|e| CliError::user(e.to_string()))?;
+    file.commit(wisp_io::Durability::Rename)
+        .map_err(|e| CliError::user(e.to_string()))
 }
