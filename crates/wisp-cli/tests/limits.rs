@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{root, run_args, stderr, SmallTmpfs};
+use common::{run_args, sample, stderr, SmallTmpfs};
 use std::process::{Command, Output};
 
 /// `wisp ARGS` with its address space capped at 4 GiB, so that a check that
@@ -70,11 +70,10 @@ fn validate_refuses_what_cannot_be_built_in_memory() {
 fn a_cache_larger_than_the_free_disk_is_refused_up_front() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let mnt = tmp.path().join("small");
-    let Some(tmpfs) = SmallTmpfs::mount(&mnt) else {
-        eprintln!("skipped: cannot mount a tmpfs here (not root?)");
+    let Some(tmpfs) = SmallTmpfs::mount_or_skip(&mnt) else {
         return;
     };
-    let scene = root().join("samples/drift_and_return.json");
+    let scene = sample("drift_and_return");
     let out = mnt.join("cache");
     let args = run_args(&scene, &out, &["-q"]);
     let refused = wisp_capped(&args);

@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{files, root, run_args, wisp, SmallTmpfs};
+use common::{files, root, run_args, sample, wisp, SmallTmpfs};
 use std::path::Path;
 use std::process::Command;
 
@@ -129,11 +129,10 @@ fn sample_returns_home_exactly_and_every_glb_passes_the_khronos_validator() {
 fn a_full_disk_is_reported_and_leaves_nothing() {
     let tmp = tempfile::tempdir().unwrap();
     let mnt = tmp.path().join("small");
-    let Some(tmpfs) = SmallTmpfs::mount(&mnt) else {
-        eprintln!("skipped: cannot mount a tmpfs here (not root?)");
+    let Some(tmpfs) = SmallTmpfs::mount_or_skip(&mnt) else {
         return;
     };
-    let scene = root().join("samples/drift_and_return.json");
+    let scene = sample("drift_and_return");
     let out = mnt.join("cache");
     let o = wisp(&run_args(&scene, &out, &["-q"]));
     let leftovers: Vec<_> = std::fs::read_dir(&mnt)

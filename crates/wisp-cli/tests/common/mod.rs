@@ -102,6 +102,16 @@ impl SmallTmpfs {
             .is_ok_and(|s| s.success());
         mounted.then(|| Self(dir.to_path_buf()))
     }
+
+    /// [`SmallTmpfs::mount`], saying on stderr that the test is skipped
+    /// when it cannot be mounted.
+    pub fn mount_or_skip(dir: &Path) -> Option<Self> {
+        let mounted = Self::mount(dir);
+        if mounted.is_none() {
+            eprintln!("skipped: cannot mount a tmpfs here (not root?)");
+        }
+        mounted
+    }
 }
 
 impl Drop for SmallTmpfs {
