@@ -8,6 +8,7 @@ mod common;
 use common::{run_args, sample, wisp};
 use std::path::Path;
 
+#[cfg(not(feature = "vdb"))]
 fn run(out: &Path, formats: &str) -> std::process::Output {
     run_sample("drift_and_return", out, formats)
 }
