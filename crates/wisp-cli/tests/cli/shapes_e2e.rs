@@ -6,7 +6,7 @@
 //! area or volume.
 #![allow(clippy::unwrap_used)]
 
-mod common;
+use crate::common;
 
 use common::{files, root, run_args, sample, wisp};
 use glam::{DVec3, Vec2, Vec3, Vec4};

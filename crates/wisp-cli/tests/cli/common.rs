@@ -1,4 +1,4 @@
-//! Helpers shared by the CLI's end-to-end tests (each test binary uses some).
+//! Helpers shared by the CLI's end-to-end tests (each module uses some).
 #![allow(clippy::unwrap_used)]
 #![allow(dead_code)]
 

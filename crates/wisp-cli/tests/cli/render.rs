@@ -4,7 +4,7 @@
 //! project, and the border far from them is background.
 #![allow(clippy::unwrap_used)]
 
-mod common;
+use crate::common;
 
 use common::{run_args, sample, wisp};
 use std::path::{Path, PathBuf};

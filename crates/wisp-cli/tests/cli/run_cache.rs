@@ -2,7 +2,7 @@
 //! Khronos glTF-Validator on every frame, and the sample's keyframe landing.
 #![allow(clippy::unwrap_used)]
 
-mod common;
+use crate::common;
 
 use common::{files, root, run_args, sample, wisp, SmallTmpfs};
 use std::path::Path;

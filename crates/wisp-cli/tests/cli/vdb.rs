@@ -3,7 +3,7 @@
 //! it, asking for vdb is a clear user error.
 #![allow(clippy::unwrap_used)]
 
-mod common;
+use crate::common;
 
 use common::{run_args, sample, wisp};
 use std::path::Path;

@@ -4,7 +4,7 @@
 //! 3 and 7 shards; bad shard sets are refused with exit 2 and no output.
 #![allow(clippy::unwrap_used)]
 
-mod common;
+use crate::common;
 
 use common::{assert_same_files, files, ok, root, run_args, s, wisp};
 use std::path::PathBuf;

@@ -3,7 +3,7 @@
 //! one line with the estimate and the limit); `--force` runs it anyway.
 #![allow(clippy::unwrap_used)]
 
-mod common;
+use crate::common;
 
 use common::{run_args, sample, stderr, SmallTmpfs};
 use std::process::{Command, Output};

@@ -11,7 +11,7 @@
 //! `wisp farm status` names the shard, retries, and checks the cache again.
 #![allow(clippy::unwrap_used)]
 
-mod common;
+use crate::common;
 
 use common::{root, stderr, wisp_env};
 use std::collections::BTreeMap;

@@ -4,7 +4,7 @@
 //! errors that leave nothing behind.
 #![allow(clippy::unwrap_used)]
 
-mod common;
+use crate::common;
 
 use common::{ok, root, s, wisp};
 use std::path::{Path, PathBuf};

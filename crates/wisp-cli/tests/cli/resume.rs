@@ -6,7 +6,7 @@
 //! damaged checkpoint is refused with exit 2.
 #![allow(clippy::unwrap_used)]
 
-mod common;
+use crate::common;
 
 use common::{assert_same_files, ok, refused, root, run_args};
 use std::path::{Path, PathBuf};
