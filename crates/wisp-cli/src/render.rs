@@ -179,16 +179,23 @@ fn povray(
                 dir.display()
             )));
         }
-        let target = out.join(format!("frame_{frame:04}.png"));
-        std::fs::rename(&produced, &target)
-            .or_else(|_| {
-                std::fs::copy(&produced, &target)
-                    .map(|_| ())
-                    .and_then(|_| std::fs::remove_file(&produced))
-            })
-            .map_err(|e| CliError::user(format!("{}: {e}", target.display())))?;
+        move_into_place(&produced, &out.join(format!("frame_{frame:04}.png")))?;
     }
     Ok(())
+}
+
+/// Moves a finished picture from the hidden name it was rendered under to
+/// `to`: a rename, or across file systems a write-then-rename of its bytes,
+/// so `to` never holds half a picture.
+fn move_into_place(from: &Path, to: &Path) -> Result<(), CliError> {
+    if std::fs::rename(from, to).is_ok() {
+        return Ok(());
+    }
+    let fail = |e: String| CliError::user(format!("{}: {e}", to.display()));
+    let bytes = std::fs::read(from).map_err(|e| fail(e.to_string()))?;
+    wisp_io::write_atomic(to, &bytes, wisp_io::Durability::Rename)
+        .map_err(|e| fail(crate::tools::os_reason(&e)))?;
+    std::fs::remove_file(from).map_err(|e| fail(e.to_string()))
 }
 
 /// A Blender to run: the executable (`-b -P script --`) or a Python with bpy.
