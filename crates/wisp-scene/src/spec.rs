@@ -442,7 +442,7 @@ fn read_points(
     file: &std::path::Path,
 ) -> Result<Vec<Vec3>, SceneError> {
     let path = loaded.resolve(file);
-    let points = wisp_export::points::read_points(&path).map_err(|e| {
+    let points = wisp_io::read_points(&path).map_err(|e| {
         SceneError::at(
             format!("{label}.target.points"),
             ErrorKind::Reference,

@@ -2,10 +2,11 @@
 //! equal the single-machine cache byte for byte, for samples with position,
 //! boundary (with a morph and plausibility) and density keyframes, for 1, 2,
 //! 3 and 7 shards; bad shard sets are refused with exit 2 and no output.
+#![allow(clippy::unwrap_used)]
 
-mod common;
+use crate::common;
 
-use common::{assert_same_files, files, ok, root, s, wisp};
+use common::{assert_same_files, files, ok, root, run_args, s, wisp};
 use std::path::PathBuf;
 
 /// Run `sample` whole and in `counts` shard sets; every merge must equal the whole run.
@@ -13,15 +14,7 @@ fn check_sample(sample: &str, formats: &str, counts: &[u32]) {
     let tmp = tempfile::tempdir().unwrap();
     let scene = root().join(format!("samples/{sample}.json"));
     let whole = tmp.path().join("whole");
-    ok(&[
-        "run",
-        s(&scene),
-        "--out",
-        s(&whole),
-        "--format",
-        formats,
-        "-q",
-    ]);
+    ok(&run_args(&scene, &whole, &["--format", formats, "-q"]));
     let want = files(&whole);
     assert!(want.iter().any(|(n, _)| n == "manifest.json"));
     for &n in counts {
@@ -105,7 +98,7 @@ fn bad_shard_sets_are_refused_with_exit_2_and_no_output() {
         "-q",
     ]);
     let whole = d("whole");
-    ok(&["run", s(&scene), "--out", s(&whole), "-q"]);
+    ok(&run_args(&scene, &whole, &["-q"]));
 
     let out = d("merged");
     let cases: Vec<(Vec<PathBuf>, &str)> = vec![

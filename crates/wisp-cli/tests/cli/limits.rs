@@ -1,10 +1,11 @@
 //! `wisp run` refuses, before emitting a particle or writing a file, a run
 //! whose estimated memory or cache size exceeds what is available (exit 2,
 //! one line with the estimate and the limit); `--force` runs it anyway.
+#![allow(clippy::unwrap_used)]
 
-mod common;
+use crate::common;
 
-use common::{root, SmallTmpfs};
+use common::{run_args, sample, stderr, SmallTmpfs};
 use std::process::{Command, Output};
 
 /// `wisp ARGS` with its address space capped at 4 GiB, so that a check that
@@ -16,10 +17,6 @@ fn wisp_capped(args: &[&str]) -> Output {
         .arg(env!("CARGO_BIN_EXE_wisp"))
         .args(args);
     cmd.output().expect("run wisp")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 const BILLION: &str = r#"{ "wisp": 1, "frames": 48,
@@ -73,19 +70,12 @@ fn validate_refuses_what_cannot_be_built_in_memory() {
 fn a_cache_larger_than_the_free_disk_is_refused_up_front() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let mnt = tmp.path().join("small");
-    let Some(tmpfs) = SmallTmpfs::mount(&mnt) else {
-        eprintln!("skipped: cannot mount a tmpfs here (not root?)");
+    let Some(tmpfs) = SmallTmpfs::mount_or_skip(&mnt) else {
         return;
     };
-    let scene = root().join("samples/drift_and_return.json");
+    let scene = sample("drift_and_return");
     let out = mnt.join("cache");
-    let args = [
-        "run",
-        scene.to_str().expect("utf-8"),
-        "--out",
-        out.to_str().expect("utf-8"),
-        "-q",
-    ];
+    let args = run_args(&scene, &out, &["-q"]);
     let refused = wisp_capped(&args);
     let left_refused: Vec<_> = std::fs::read_dir(&mnt).expect("read").collect();
     let forced = wisp_capped(&[&args[..], &["--force"]].concat());
