@@ -60,7 +60,7 @@ make_venv() {
     log "venv ready: $dir"
 }
 
-make_venv "$TOOLS/py-tests" "numpy, pytest" numpy pytest
+make_venv "$TOOLS/py-tests" "numpy, pytest, jsonschema" numpy pytest jsonschema
 make_venv "$TOOLS/bpy-4.5" "bpy, numpy" "bpy==4.5.4" numpy
 make_venv "$TOOLS/bpy-5.0" "bpy, numpy" "bpy==5.0.1" numpy
 log "done (tools in $TOOLS)"

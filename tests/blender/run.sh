@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The Blender test suite: installs the three Blenders (scripts/blender/install.sh), then runs
-#   1. the bpy-free unit tests of the cache reader (pytest);
+#   1. the bpy-free unit tests of the cache reader, and the reader held against the
+#      manifest's JSON Schema (docs/manifest.schema.json) (pytest);
 #   2. the in-Blender tests on Debian's Blender 3.4, bpy 4.5 and bpy 5.0, on
 #      - a real cache made by `wisp run` from tests/blender/scenes/blender_small.json,
 #      - fixture caches (count changing halfway; both _ID encodings),
@@ -44,8 +45,9 @@ step() {
 }
 
 # --- 1. unit tests -------------------------------------------------------------------
-step "cache reader unit tests (pytest)" \
-    "$tools/py-tests/bin/python" -m pytest -q -p no:cacheprovider "$here/test_cache.py"
+step "cache reader unit tests and the manifest schema (pytest)" \
+    "$tools/py-tests/bin/python" -m pytest -q -p no:cacheprovider "$here/test_cache.py" \
+    "$here/test_manifest_schema.py"
 
 # --- caches ---------------------------------------------------------------------------
 fixture_py="$tools/py-tests/bin/python"

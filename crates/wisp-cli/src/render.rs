@@ -30,8 +30,16 @@ const ADDON: &[(&str, &str)] = &[
         include_str!("../../../blender_addon/wisp_blender/cache.py"),
     ),
     (
+        "glb.py",
+        include_str!("../../../blender_addon/wisp_blender/glb.py"),
+    ),
+    (
         "handlers.py",
         include_str!("../../../blender_addon/wisp_blender/handlers.py"),
+    ),
+    (
+        "manifest.py",
+        include_str!("../../../blender_addon/wisp_blender/manifest.py"),
     ),
     (
         "operators.py",
@@ -325,4 +333,24 @@ fn tempfile_dir() -> Result<PathBuf, CliError> {
     std::fs::create_dir_all(&base)
         .map_err(|e| CliError::internal(format!("{}: {e}", base.display())))?;
     Ok(base)
+}
+
+#[cfg(test)]
+mod tests {
+    /// `wisp render --engine blender` writes the embedded addon out: a file the
+    /// addon gains must be embedded too, or the render fails on its import.
+    #[test]
+    fn every_addon_file_is_embedded() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../blender_addon/wisp_blender");
+        let mut on_disk: Vec<String> = std::fs::read_dir(&dir)
+            .expect("the addon folder")
+            .map(|e| e.expect("an entry").file_name().to_string_lossy().into_owned())
+            .filter(|n| n.ends_with(".py") || n.ends_with(".toml"))
+            .collect();
+        on_disk.sort();
+        let mut embedded: Vec<String> = super::ADDON.iter().map(|(n, _)| n.to_string()).collect();
+        embedded.sort();
+        assert_eq!(embedded, on_disk);
+    }
 }

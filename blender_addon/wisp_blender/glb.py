@@ -1,0 +1,358 @@
+"""One glb frame of a wisp cache (docs/cache-format.md): a single POINTS primitive whose
+accessors are read with numpy, every offset and size checked. Plain Python + numpy, no bpy.
+
+Nothing read from a file is ever evaluated: JSON goes through ``json.loads`` and binary data
+through ``struct`` and ``numpy.frombuffer``.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from dataclasses import dataclass, replace
+from typing import Any, Dict, List, Optional, Tuple
+
+import numpy as np
+
+from .manifest import CacheError, y_up_to_z_up
+
+MAX_ID_F32 = 1 << 24
+"""Ids stored as float are exact below 2**24 (docs/cache-format.md)."""
+
+_GLB_MAGIC = 0x46546C67  # b"glTF"
+_CHUNK_JSON = 0x4E4F534A  # b"JSON"
+_CHUNK_BIN = 0x004E4942  # b"BIN\0"
+
+# glTF componentType -> numpy little-endian dtype.
+_COMPONENT_DTYPES = {
+    5120: np.dtype("<i1"),
+    5121: np.dtype("<u1"),
+    5122: np.dtype("<i2"),
+    5123: np.dtype("<u2"),
+    5125: np.dtype("<u4"),
+    5126: np.dtype("<f4"),
+}
+_TYPE_WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}
+
+# Manifest attribute name -> glb attribute name.
+GLB_NAMES = {"velocity": "_VELOCITY", "id": "_ID", "radius": "_RADIUS", "age": "_AGE"}
+
+
+@dataclass
+class FrameData:
+    """The particles of one frame, as numpy arrays with one row per particle."""
+
+    positions: np.ndarray
+    """(N, 3) float32, metres."""
+    colors: np.ndarray
+    """(N, 4) float32, linear RGBA."""
+    velocities: Optional[np.ndarray] = None
+    """(N, 3) float32, m/s, or None when the frame has no ``_VELOCITY``."""
+    ids: Optional[np.ndarray] = None
+    """(N,) int64, or None when the frame has no ``_ID``."""
+    radius: Optional[np.ndarray] = None
+    """(N,) float32, metres, or None when the frame has no ``_RADIUS``."""
+    age: Optional[np.ndarray] = None
+    """(N,) float32, seconds, or None when the frame has no ``_AGE``."""
+    up: str = "+Y"
+    """Up axis of ``positions`` and ``velocities``: ``"+Y"`` as stored, ``"+Z"`` after to_z_up."""
+
+    @property
+    def count(self) -> int:
+        """Number of particles."""
+        return int(self.positions.shape[0])
+
+    def to_z_up(self) -> "FrameData":
+        """A copy in Blender's +Z-up axes: (x, y, z) -> (x, -z, y). Idempotent."""
+        if self.up == "+Z":
+            return self
+        return replace(
+            self,
+            positions=y_up_to_z_up(self.positions),
+            velocities=None if self.velocities is None else y_up_to_z_up(self.velocities),
+            up="+Z",
+        )
+
+    @staticmethod
+    def empty() -> "FrameData":
+        """A frame with no particles."""
+        return FrameData(
+            positions=np.zeros((0, 3), np.float32), colors=np.zeros((0, 4), np.float32)
+        )
+
+
+def read_glb(
+    path: str,
+    expected_count: Optional[int] = None,
+    required: Tuple[str, ...] | List[str] = (),
+    id_encoding: Optional[str] = None,
+) -> FrameData:
+    """Read one glb frame. +Y up, as stored.
+
+    ``expected_count`` (from the manifest) must match the vertex count; every glb attribute
+    named in ``required`` must be present; ``id_encoding`` (``"f32"``/``"u16x2"``), when
+    given, must match the ``_ID`` accessor.
+    """
+    try:
+        with open(path, "rb") as fh:
+            blob = fh.read()
+    except FileNotFoundError:
+        raise CacheError(f"{path}: frame file missing") from None
+    except OSError as err:
+        raise CacheError(f"{path}: cannot read: {err.strerror or err}") from None
+    return parse_glb(blob, path, expected_count, required, id_encoding)
+
+
+def parse_glb(
+    blob: bytes,
+    path: str = "<glb>",
+    expected_count: Optional[int] = None,
+    required: Tuple[str, ...] | List[str] = (),
+    id_encoding: Optional[str] = None,
+) -> FrameData:
+    """Like read_glb, from bytes already in memory; ``path`` names them in errors."""
+    doc, bin_chunk = _split_glb(blob, path)
+    reader = _Accessors(doc, bin_chunk, path)
+
+    prim = _points_primitive(doc, path, expected_count)
+    if prim is None:
+        return FrameData.empty()
+    attrs = prim.get("attributes")
+    if not isinstance(attrs, dict) or "POSITION" not in attrs:
+        raise CacheError(f"{path}: the primitive has no POSITION attribute")
+    for name in required:
+        if name not in attrs:
+            raise CacheError(f"{path}: attribute {name} is missing though the manifest lists it")
+
+    positions = reader.read(attrs["POSITION"], "POSITION", ("VEC3",), (5126,))
+    count = positions.shape[0]
+    if expected_count is not None and count != expected_count:
+        raise CacheError(f"{path}: holds {count} particles, the manifest says {expected_count}")
+    if not np.isfinite(positions).all():
+        raise CacheError(f"{path}: POSITION holds non-finite values")
+
+    def same_count(arr: np.ndarray, name: str) -> np.ndarray:
+        if arr.shape[0] != count:
+            raise CacheError(f"{path}: {name} has {arr.shape[0]} elements, POSITION has {count}")
+        return arr
+
+    if "COLOR_0" in attrs:
+        colors = same_count(_read_color(reader, attrs["COLOR_0"]), "COLOR_0")
+    else:
+        raise CacheError(f"{path}: the primitive has no COLOR_0 attribute")
+
+    velocities = None
+    if "_VELOCITY" in attrs:
+        velocities = same_count(reader.read(attrs["_VELOCITY"], "_VELOCITY", ("VEC3",), (5126,)), "_VELOCITY")
+    ids = None
+    if "_ID" in attrs:
+        ids = same_count(_read_ids(reader, attrs["_ID"], path, id_encoding), "_ID")
+    radius = None
+    if "_RADIUS" in attrs:
+        radius = same_count(reader.read(attrs["_RADIUS"], "_RADIUS", ("SCALAR",), (5126,)), "_RADIUS")
+    age = None
+    if "_AGE" in attrs:
+        age = same_count(reader.read(attrs["_AGE"], "_AGE", ("SCALAR",), (5126,)), "_AGE")
+
+    return FrameData(
+        positions=positions.astype(np.float32, copy=False),
+        colors=colors,
+        velocities=velocities,
+        ids=ids,
+        radius=radius,
+        age=age,
+    )
+
+
+def _split_glb(blob: bytes, path: str) -> Tuple[Dict[str, Any], bytes]:
+    """Check the 12-byte header and the chunks; return the JSON document and the BIN chunk."""
+    size = len(blob)
+    if size < 12:
+        raise CacheError(f"{path}: truncated: {size} bytes, shorter than the 12-byte glb header")
+    magic, version, length = struct.unpack_from("<III", blob, 0)
+    if magic != _GLB_MAGIC:
+        raise CacheError(f"{path}: not a glb file (bad magic {blob[:4]!r})")
+    if version != 2:
+        raise CacheError(f"{path}: glb container version {version}, expected 2")
+    if length != size:
+        what = "truncated" if size < length else "corrupt"
+        raise CacheError(f"{path}: {what}: the header says {length} bytes, the file has {size}")
+    offset = 12
+    chunks: List[Tuple[int, bytes]] = []
+    while offset < size:
+        if size - offset < 8:
+            raise CacheError(f"{path}: corrupt: {size - offset} stray bytes after the last chunk")
+        chunk_len, chunk_type = struct.unpack_from("<II", blob, offset)
+        offset += 8
+        if chunk_len > size - offset:
+            raise CacheError(
+                f"{path}: corrupt: chunk {len(chunks)} claims {chunk_len} bytes, "
+                f"only {size - offset} remain"
+            )
+        chunks.append((chunk_type, blob[offset : offset + chunk_len]))
+        offset += chunk_len
+    if not chunks or chunks[0][0] != _CHUNK_JSON:
+        raise CacheError(f"{path}: corrupt: the first chunk is not JSON")
+    try:
+        doc = json.loads(chunks[0][1].decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise CacheError(f"{path}: corrupt JSON chunk: {err}") from None
+    if not isinstance(doc, dict):
+        raise CacheError(f"{path}: corrupt JSON chunk: expected an object")
+    bin_chunk = b""
+    if len(chunks) > 1:
+        if chunks[1][0] != _CHUNK_BIN:
+            raise CacheError(f"{path}: corrupt: the second chunk is not BIN")
+        bin_chunk = chunks[1][1]
+    return doc, bin_chunk
+
+
+def _points_primitive(doc: Dict[str, Any], path: str, expected_count: Optional[int]) -> Optional[Dict[str, Any]]:
+    """The frame's single POINTS primitive; None for an empty frame with no mesh at all."""
+    meshes = doc.get("meshes")
+    if not meshes:
+        # glTF accessors cannot have count 0, so an empty frame may carry no mesh.
+        if expected_count in (None, 0):
+            return None
+        raise CacheError(f"{path}: holds no mesh, the manifest says {expected_count} particles")
+    if not isinstance(meshes, list) or not isinstance(meshes[0], dict):
+        raise CacheError(f"{path}: meshes: expected a list of objects")
+    prims = meshes[0].get("primitives")
+    if not isinstance(prims, list) or not prims or not isinstance(prims[0], dict):
+        raise CacheError(f"{path}: meshes[0] has no primitive")
+    prim = prims[0]
+    mode = prim.get("mode", 4)  # glTF's default mode is TRIANGLES
+    if mode != 0:
+        raise CacheError(f"{path}: the primitive has mode {mode!r}, expected 0 (POINTS)")
+    if "indices" in prim:
+        raise CacheError(f"{path}: the POINTS primitive has indices; wisp frames have none")
+    return prim
+
+
+class _Accessors:
+    """Reads glTF accessors out of the BIN chunk with every offset and size checked."""
+
+    def __init__(self, doc: Dict[str, Any], bin_chunk: bytes, path: str):
+        self.doc = doc
+        self.bin = bin_chunk
+        self.path = path
+        buffers = doc.get("buffers") or []
+        if not isinstance(buffers, list):
+            raise CacheError(f"{path}: buffers: expected a list")
+        if buffers:
+            buf0 = buffers[0]
+            if not isinstance(buf0, dict) or "uri" in buf0:
+                raise CacheError(f"{path}: buffer 0 must be the glb's BIN chunk (no uri)")
+            blen = buf0.get("byteLength")
+            if isinstance(blen, bool) or not isinstance(blen, int) or blen < 0:
+                raise CacheError(f"{path}: buffers[0].byteLength: expected an integer, got {blen!r}")
+            if blen > len(bin_chunk):
+                raise CacheError(
+                    f"{path}: corrupt: buffer 0 claims {blen} bytes, the BIN chunk has {len(bin_chunk)}"
+                )
+            if len(bin_chunk) - blen > 3:  # the chunk may only pad the buffer to 4 bytes
+                raise CacheError(
+                    f"{path}: corrupt: BIN chunk is {len(bin_chunk)} bytes for a {blen}-byte buffer"
+                )
+        self.buffer_len = buffers[0]["byteLength"] if buffers else 0
+
+    def _item(self, key: str, index: Any, what: str) -> Dict[str, Any]:
+        items = self.doc.get(key)
+        if isinstance(index, bool) or not isinstance(index, int) or not isinstance(items, list):
+            raise CacheError(f"{self.path}: {what}: bad {key} index {index!r}")
+        if not 0 <= index < len(items) or not isinstance(items[index], dict):
+            raise CacheError(f"{self.path}: {what}: {key}[{index}] does not exist")
+        return items[index]
+
+    def _int(self, obj: Dict[str, Any], key: str, default: Optional[int], what: str) -> int:
+        value = obj.get(key, default)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise CacheError(f"{self.path}: {what}.{key}: expected a non-negative integer, got {value!r}")
+        return value
+
+    def read(self, index: Any, name: str, types: Tuple[str, ...], components: Tuple[int, ...]) -> np.ndarray:
+        """Accessor ``index`` as an (N,) or (N, k) array of its component dtype (a copy)."""
+        acc = self._item("accessors", index, name)
+        what = f"{name} (accessor {index})"
+        if "sparse" in acc:
+            raise CacheError(f"{self.path}: {what}: sparse accessors are not used by wisp")
+        acc_type = acc.get("type")
+        comp = acc.get("componentType")
+        if acc_type not in types or comp not in components:
+            raise CacheError(
+                f"{self.path}: {what}: type {acc_type} / componentType {comp}, expected "
+                f"{' or '.join(types)} of {' or '.join(str(c) for c in components)}"
+            )
+        count = self._int(acc, "count", None, what)
+        width = _TYPE_WIDTHS[acc_type]
+        dtype = _COMPONENT_DTYPES[comp]
+        elem = width * dtype.itemsize
+        if "bufferView" not in acc:
+            raise CacheError(f"{self.path}: {what}: has no bufferView")
+        view = self._item("bufferViews", acc["bufferView"], what)
+        if view.get("buffer", 0) != 0:
+            raise CacheError(f"{self.path}: {what}: bufferView refers to buffer {view.get('buffer')!r}")
+        v_off = self._int(view, "byteOffset", 0, what + " bufferView")
+        v_len = self._int(view, "byteLength", None, what + " bufferView")
+        if v_off + v_len > self.buffer_len:
+            raise CacheError(
+                f"{self.path}: corrupt: {what}: bufferView bytes {v_off}..{v_off + v_len} "
+                f"exceed the {self.buffer_len}-byte buffer"
+            )
+        stride = view.get("byteStride", elem)
+        if isinstance(stride, bool) or not isinstance(stride, int) or stride < elem:
+            raise CacheError(f"{self.path}: {what}: byteStride {stride!r} is smaller than an element")
+        a_off = self._int(acc, "byteOffset", 0, what)
+        needed = 0 if count == 0 else a_off + stride * (count - 1) + elem
+        if needed > v_len:
+            raise CacheError(
+                f"{self.path}: corrupt: {what}: {count} elements need {needed} bytes, "
+                f"the bufferView has {v_len}"
+            )
+        if count == 0:
+            shape = (0,) if width == 1 else (0, width)
+            return np.zeros(shape, dtype)
+        start = v_off + a_off
+        raw = np.frombuffer(self.bin, dtype=np.uint8, count=stride * (count - 1) + elem, offset=start)
+        if stride == elem:
+            arr = raw.view(dtype)
+        else:
+            rows = np.lib.stride_tricks.as_strided(raw, shape=(count, elem), strides=(stride, 1))
+            arr = np.ascontiguousarray(rows).view(dtype)
+        arr = arr.reshape((count,) if width == 1 else (count, width))
+        return arr.copy()
+
+
+def _read_color(reader: _Accessors, index: Any) -> np.ndarray:
+    """COLOR_0 as (N, 4) float32: VEC3/VEC4 float, or normalised u8/u16 (glTF allows all)."""
+    acc = reader._item("accessors", index, "COLOR_0")
+    arr = reader.read(index, "COLOR_0", ("VEC3", "VEC4"), (5126, 5121, 5123))
+    if arr.dtype != np.float32:
+        if not acc.get("normalized", False):
+            raise CacheError(f"{reader.path}: COLOR_0: integer colours must be normalized")
+        arr = arr.astype(np.float32) / float(np.iinfo(arr.dtype).max)
+    if arr.shape[1] == 3:
+        arr = np.concatenate([arr, np.ones((arr.shape[0], 1), np.float32)], axis=1)
+    if not np.isfinite(arr).all():
+        raise CacheError(f"{reader.path}: COLOR_0 holds non-finite values")
+    return arr.astype(np.float32, copy=False)
+
+
+def _read_ids(reader: _Accessors, index: Any, path: str, encoding: Optional[str]) -> np.ndarray:
+    """_ID in either encoding of the doc, as int64."""
+    acc = reader._item("accessors", index, "_ID")
+    found = "u16x2" if acc.get("type") == "VEC2" else "f32"
+    if encoding is not None and encoding != found:
+        raise CacheError(f"{path}: _ID is stored as {found}, the manifest says {encoding}")
+    if found == "u16x2":
+        if acc.get("normalized", False):
+            raise CacheError(f"{path}: _ID: u16x2 ids must not be normalized")
+        pairs = reader.read(index, "_ID", ("VEC2",), (5123,)).astype(np.int64)
+        return pairs[:, 0] + (pairs[:, 1] << 16)
+    values = reader.read(index, "_ID", ("SCALAR",), (5126,))
+    if not np.isfinite(values).all() or np.any(values < 0) or np.any(values >= MAX_ID_F32):
+        raise CacheError(f"{path}: _ID holds values outside 0..2^24 (f32 ids must be exact)")
+    ids = values.astype(np.int64)
+    if np.any(ids != values):
+        raise CacheError(f"{path}: _ID holds non-integer values")
+    return ids
