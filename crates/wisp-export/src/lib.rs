@@ -60,6 +60,8 @@
 //! # }
 //! ```
 
+#![cfg_attr(test, allow(clippy::unwrap_used))]
+
 mod checkpoint;
 mod encoder;
 mod error;

@@ -1,6 +1,7 @@
 //! The cache writer end to end: round trips of every attribute through glb and
 //! ply, id encodings, atomic install and clean-up, replacement, manifest,
 //! determinism across thread counts, and fuzzing of the frame readers.
+#![allow(clippy::unwrap_used)] // tests: a panic is the failure report
 
 use std::path::{Path, PathBuf};
 

@@ -1,5 +1,6 @@
 //! Inputs found by the fuzz targets of `fuzz/` (scripts/fuzz.sh), each named
 //! after the crash it caused; the files live in `tests/fuzz_regressions/`.
+#![allow(clippy::unwrap_used)] // tests: a panic is the failure report
 
 use std::path::{Path, PathBuf};
 

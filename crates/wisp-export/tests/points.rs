@@ -1,5 +1,6 @@
 //! `read_points` on PLY (ascii, binary LE, binary BE) and glTF (glb, gltf with
 //! an external buffer), node transforms, and the errors for broken files.
+#![allow(clippy::unwrap_used)] // tests: a panic is the failure report
 
 use std::path::{Path, PathBuf};
 
@@ -226,27 +227,9 @@ fn bin() -> Vec<u8> {
     v.iter().flat_map(|f| f.to_le_bytes()).collect()
 }
 
+/// A GLB file of `json` and `bin`, framed by the writer wisp's files use.
 fn glb(json: &str, bin: &[u8]) -> Vec<u8> {
-    let mut j = json.as_bytes().to_vec();
-    while j.len() % 4 != 0 {
-        j.push(b' ');
-    }
-    let mut b = bin.to_vec();
-    while b.len() % 4 != 0 {
-        b.push(0);
-    }
-    let total = 12 + 8 + j.len() + 8 + b.len();
-    let mut out = Vec::new();
-    out.extend_from_slice(b"glTF");
-    out.extend_from_slice(&2u32.to_le_bytes());
-    out.extend_from_slice(&(total as u32).to_le_bytes());
-    out.extend_from_slice(&(j.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"JSON");
-    out.extend_from_slice(&j);
-    out.extend_from_slice(&(b.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"BIN\0");
-    out.extend_from_slice(&b);
-    out
+    wisp_io::glb::glb_bytes(json.as_bytes(), Some(bin)).unwrap()
 }
 
 /// Scene 1 holds node 0 (scale 2, mesh 0 = two points) and its child node 1

@@ -134,4 +134,39 @@ mod tests {
         assert_eq!(head_only.len(), 24);
         assert_eq!(&head_only[20..], b"{}  ");
     }
+
+    /// A file framed here reads back through the gltf crate: the JSON, the
+    /// BIN chunk and an accessor over it.
+    #[test]
+    fn written_files_round_trip_through_the_gltf_crate() {
+        let points: [f32; 9] = [0.0, 1.0, 2.0, -1.0, 0.5, 0.25, 3.0, 3.0, 3.0];
+        let mut bin: Vec<u8> = points.iter().flat_map(|f| f.to_le_bytes()).collect();
+        bin.extend_from_slice(&[7, 8]); // an odd tail: padded with zeros
+        let json = serde_json::json!({
+            "asset": { "version": "2.0" },
+            "scene": 0,
+            "scenes": [ { "nodes": [0] } ],
+            "nodes": [ { "mesh": 0, "name": "n" } ],
+            "meshes": [ { "primitives": [ { "attributes": { "POSITION": 0 }, "mode": 0 } ] } ],
+            "accessors": [ { "bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
+                             "min": [-1.0, 0.5, 0.25], "max": [3.0, 3.0, 3.0] } ],
+            "bufferViews": [ { "buffer": 0, "byteLength": 36 } ],
+            "buffers": [ { "byteLength": bin.len() } ]
+        });
+        let text = serde_json::to_vec(&json).unwrap();
+        let bytes = glb_bytes(&text, Some(&bin)).unwrap();
+        assert_eq!(bytes.len() % 4, 0);
+        let glb = gltf::binary::Glb::from_slice(&bytes).unwrap();
+        assert_eq!(glb.header.length as usize, bytes.len());
+        assert_eq!(glb.json.len() % 4, 0);
+        let blob = glb.bin.unwrap();
+        assert_eq!(&blob[..bin.len()], &bin[..]);
+        assert_eq!(&blob[bin.len()..], [0, 0]);
+        let g = gltf::Gltf::from_slice(&bytes).unwrap();
+        let prim = g.meshes().next().unwrap().primitives().next().unwrap();
+        let reader = prim.reader(|_| g.blob.as_deref());
+        let read: Vec<[f32; 3]> = reader.read_positions().unwrap().collect();
+        assert_eq!(read, [[0.0, 1.0, 2.0], [-1.0, 0.5, 0.25], [3.0, 3.0, 3.0]]);
+        assert_eq!(g.nodes().next().unwrap().name(), Some("n"));
+    }
 }

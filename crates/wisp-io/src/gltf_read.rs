@@ -426,3 +426,72 @@ fn check_position_indices(json: &[u8]) -> Result<(), String> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Node 0 has children 1 and 2, node 2 has child 3; scene roots 0 and 4.
+    const TREE: &str = r#"{"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0,4]}],
+        "nodes":[{"children":[1,2]},{},{"children":[3]},{},{"translation":[1,0,0]}]}"#;
+
+    fn order(doc: &Document, order: Order) -> Vec<(usize, usize)> {
+        let scene = doc.scenes().next().unwrap();
+        walk_nodes(scene.nodes(), doc.nodes().len(), order, None, 0, |_, d| {
+            d + 1
+        })
+        .unwrap()
+        .into_iter()
+        .map(|(n, depth)| (n.index(), depth))
+        .collect()
+    }
+
+    #[test]
+    fn the_walk_is_depth_first_in_either_order() {
+        let doc = gltf::Gltf::from_slice(TREE.as_bytes()).unwrap().document;
+        assert_eq!(
+            order(&doc, Order::File),
+            [(0, 1), (1, 2), (2, 2), (3, 3), (4, 1)]
+        );
+        assert_eq!(
+            order(&doc, Order::LastFirst),
+            [(4, 1), (0, 1), (2, 2), (3, 3), (1, 2)]
+        );
+        let scene = doc.scenes().next().unwrap();
+        let deep = walk_nodes(scene.nodes(), 5, Order::File, Some(1), (), |_, ()| ());
+        assert_eq!(deep.unwrap_err(), WalkError::TooDeep(1));
+        let path = Path::new("t.gltf");
+        let world = scene_nodes(path, &doc, &scene).unwrap();
+        assert_eq!(world[4].1.w_axis.x, 1.0);
+    }
+
+    /// 34 levels of nodes that each list the next twice: 2^34 paths, refused
+    /// after 34 visits (the mesh reader used to take 6 GB on it).
+    #[test]
+    fn a_node_listed_twice_stops_the_walk_at_once() {
+        let bytes = crate::testing::doubling_nodes_gltf(34);
+        assert!(bytes.len() < 1500, "{} bytes", bytes.len());
+        check_gltf_bytes(&bytes).unwrap();
+        let doc = gltf::Gltf::from_slice(&bytes).unwrap().document;
+        let scene = doc.scenes().next().unwrap();
+        for o in [Order::File, Order::LastFirst] {
+            let walk = walk_nodes(
+                scene.nodes(),
+                doc.nodes().len(),
+                o,
+                Some(256),
+                (),
+                |_, ()| (),
+            );
+            assert_eq!(walk.unwrap_err(), WalkError::NotATree);
+        }
+        let path = Path::new("dir/x.gltf");
+        let e = scene_nodes(path, &doc, &scene).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "dir/x.gltf: the node hierarchy is not a tree (a cycle, or a node with several parents)"
+        );
+        let e = crate::read_points(&std::env::temp_dir().join("no-such-wisp-file.gltf"));
+        assert!(matches!(e, Err(IoError::Io { .. })));
+    }
+}

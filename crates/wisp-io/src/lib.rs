@@ -26,6 +26,8 @@ pub mod glb;
 pub mod gltf_read;
 pub mod ply_read;
 pub mod points;
+#[doc(hidden)]
+pub mod testing;
 
 pub use atomic::{write_atomic, AtomicFile, Durability};
 pub use error::IoError;

@@ -40,6 +40,8 @@
 //! # }
 //! ```
 
+#![cfg_attr(test, allow(clippy::unwrap_used))]
+
 mod camera;
 mod color;
 mod encode;

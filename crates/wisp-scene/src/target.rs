@@ -442,3 +442,26 @@ impl Target {
         Ok(Target { mesh, fill })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 1.4 KB glTF whose nodes each list the next one twice (2^34 paths)
+    /// is refused at once, in one line that names the file.
+    #[test]
+    fn a_doubling_node_hierarchy_is_one_line_naming_the_file() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("doubling.gltf");
+        std::fs::write(&path, wisp_io::testing::doubling_nodes_gltf(34)).expect("write");
+        let e = load_mesh(&path).expect_err("refused").to_string();
+        assert_eq!(
+            e,
+            format!(
+                "{}: invalid mesh: glTF: the node hierarchy is not a tree \
+                 (a cycle, or a node with several parents)",
+                path.display()
+            )
+        );
+    }
+}

@@ -53,6 +53,8 @@
 //! assert!(points.iter().all(|p| howdy.contains(*p)));
 //! ```
 
+#![cfg_attr(test, allow(clippy::unwrap_used))]
+
 mod bvh;
 mod contain;
 mod error;

@@ -52,12 +52,10 @@ fn fuzz_gltf_mesh_huge_vertices_infinite_measure() {
     assert!(too_large > 0, "the huge mesh was not refused as too large");
 
     let big = 1e30f32;
-    let e = Sphere::new(Vec3::ZERO, big)
-        .err()
-        .expect("huge radius refused");
+    let e = Sphere::new(Vec3::ZERO, big).expect_err("huge radius refused");
     assert!(e.to_string().contains("sphere radius"), "{e}");
     assert!(Cuboid::new(Vec3::ZERO, Vec3::splat(big)).is_err());
-    let tri = [[0.0, 0.0], [big, 0.0], [0.0, big]].map(|p| glam::Vec2::from_array(p));
+    let tri = [[0.0, 0.0], [big, 0.0], [0.0, big]].map(glam::Vec2::from_array);
     assert!(PlanarShape::polygon(&tri, &[], Vec3::ZERO, 0.0).is_err());
     // At the limit everything is still finite.
     let s = Sphere::new(Vec3::ZERO, 1e12).expect("at the limit");

@@ -206,9 +206,7 @@ fn huge_dimensions_are_refused_before_decoding() {
         width: 1.0,
         ..ImageOptions::default()
     };
-    let e = ImageShape::from_bytes(&bytes, &opts)
-        .err()
-        .expect("refused");
+    let e = ImageShape::from_bytes(&bytes, &opts).expect_err("refused");
     assert!(matches!(e, ShapeError::Image(_)), "{e}");
     assert!(e.to_string().contains("100000x100000 pixels"), "{e}");
     // The untouched file still decodes.

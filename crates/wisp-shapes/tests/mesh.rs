@@ -321,27 +321,9 @@ fn gltf_json(uri: Option<&str>, len: usize) -> serde_json::Value {
     })
 }
 
+/// A GLB file of `json` and `bin`, framed by the writer wisp's files use.
 fn glb(json: &serde_json::Value, bin: &[u8]) -> Vec<u8> {
-    let mut j = serde_json::to_vec(json).unwrap();
-    while j.len() % 4 != 0 {
-        j.push(b' ');
-    }
-    let mut b = bin.to_vec();
-    while b.len() % 4 != 0 {
-        b.push(0);
-    }
-    let total = 12 + 8 + j.len() + 8 + b.len();
-    let mut out = Vec::new();
-    out.extend_from_slice(b"glTF");
-    out.extend_from_slice(&2u32.to_le_bytes());
-    out.extend_from_slice(&(total as u32).to_le_bytes());
-    out.extend_from_slice(&(j.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"JSON");
-    out.extend_from_slice(&j);
-    out.extend_from_slice(&(b.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"BIN\0");
-    out.extend_from_slice(&b);
-    out
+    wisp_io::glb::glb_bytes(&serde_json::to_vec(json).unwrap(), Some(bin)).unwrap()
 }
 
 fn check_transformed_cube(mesh: &TriMesh) {
@@ -373,6 +355,20 @@ fn glb_with_node_transforms() {
         moved.bounds(),
         (Vec3::new(2.0, 2.5, -0.5), Vec3::new(3.0, 3.5, 0.5))
     );
+}
+
+/// 34 levels of nodes that each list the next one twice as children (a
+/// 1.4 KB file, 2^34 paths; it used to take 6 GB): refused at once, in one line.
+#[test]
+fn a_node_hierarchy_that_doubles_is_refused_quickly() {
+    let started = std::time::Instant::now();
+    let bytes = wisp_io::testing::doubling_nodes_gltf(34);
+    let e = TriMesh::from_gltf(&bytes, no_files).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "invalid mesh: glTF: the node hierarchy is not a tree (a cycle, or a node with several parents)"
+    );
+    assert!(started.elapsed().as_secs() < 5);
 }
 
 #[test]

@@ -37,6 +37,8 @@
 //! (`scripts/install-vdb-deps.sh`); the crate is left out of the workspace's
 //! default members so a plain `cargo build` needs no C++.
 
+#![cfg_attr(test, allow(clippy::unwrap_used))]
+
 mod sys;
 
 use std::path::{Path, PathBuf};
