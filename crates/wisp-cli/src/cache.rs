@@ -10,9 +10,7 @@ use wisp_scene::{LoadedScene, OutputSettings};
 
 fn export_error(e: &ExportError) -> CliError {
     match e {
-        ExportError::UnknownFormat { .. }
-        | ExportError::Io { .. }
-        | ExportError::Malformed { .. } => CliError::user(e.to_string()),
+        ExportError::UnknownFormat { .. } | ExportError::File(_) => CliError::user(e.to_string()),
         _ => CliError::internal(e.to_string()),
     }
 }

@@ -2,28 +2,19 @@
 
 use std::path::{Path, PathBuf};
 
+pub use wisp_io::IoError;
+
 /// Everything that can go wrong while writing or reading a cache or a point set.
 ///
 /// Every variant that concerns a file names it, so the message alone tells the
 /// user what to fix (`targets/logo.ply: vertex element has no \`x\` property`).
 #[derive(Debug, thiserror::Error)]
 pub enum ExportError {
-    /// The operating system refused a read, write, rename or delete.
-    #[error("{}: {error}", path.display())]
-    Io {
-        /// The file or folder concerned.
-        path: PathBuf,
-        /// What the operating system said.
-        error: std::io::Error,
-    },
-    /// A file's content is not what its format requires.
-    #[error("{}: {message}", path.display())]
-    Malformed {
-        /// The file concerned.
-        path: PathBuf,
-        /// What is wrong, in words.
-        message: String,
-    },
+    /// A file could not be read or written, or its content is not what its
+    /// format requires ([`IoError::Io`], [`IoError::Malformed`]): the same
+    /// type, and so the same messages, as wisp-io's readers and writers.
+    #[error(transparent)]
+    File(#[from] IoError),
     /// A cache directory's manifest says a `format_version` this build cannot read.
     #[error("{}: cache format_version {found} is not supported (this wisp reads version {supported})", path.display())]
     UnsupportedVersion {
@@ -53,29 +44,13 @@ pub enum ExportError {
 }
 
 impl ExportError {
-    /// An [`ExportError::Io`] for `path`.
+    /// An [`IoError::Io`] for `path`.
     pub fn io(path: impl AsRef<Path>, error: std::io::Error) -> Self {
-        Self::Io {
-            path: path.as_ref().to_path_buf(),
-            error,
-        }
+        Self::File(IoError::io(path, error))
     }
 
-    /// An [`ExportError::Malformed`] for `path`.
+    /// An [`IoError::Malformed`] for `path`.
     pub fn malformed(path: impl AsRef<Path>, message: impl Into<String>) -> Self {
-        Self::Malformed {
-            path: path.as_ref().to_path_buf(),
-            message: message.into(),
-        }
-    }
-}
-
-/// The same file and words: a container error reads exactly as before it moved.
-impl From<wisp_io::IoError> for ExportError {
-    fn from(e: wisp_io::IoError) -> Self {
-        match e {
-            wisp_io::IoError::Io { path, error } => Self::Io { path, error },
-            wisp_io::IoError::Malformed { path, message } => Self::Malformed { path, message },
-        }
+        Self::File(IoError::malformed(path, message))
     }
 }

@@ -467,7 +467,7 @@ fn resolve<'a>(parts: &'a [Part<'a>], bin: &'a [u8]) -> impl Iterator<Item = &'a
 /// A scene whose node has no mesh reads as an empty frame.
 ///
 /// # Errors
-/// [`ExportError::Io`] or [`ExportError::Malformed`] naming the file and the
+/// [`ExportError::File`] (`Io`) or [`ExportError::File`] (`Malformed`) naming the file and the
 /// problem. Never panics, whatever the bytes.
 pub fn read_glb_frame(path: &Path) -> Result<FrameData, ExportError> {
     let bytes = std::fs::read(path).map_err(|e| ExportError::io(path, e))?;

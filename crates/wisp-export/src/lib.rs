@@ -82,7 +82,7 @@ pub use encoder::{
     Attributes, EncoderConfig, EncoderFactory, EncoderRegistry, FileInfo, FrameEncoder, IdEncoding,
     RunInfo, F32_EXACT_IDS,
 };
-pub use error::ExportError;
+pub use error::{ExportError, IoError};
 pub use frame_data::FrameData;
 pub use glb::{read_glb_frame, GlbEncoder};
 pub use manifest::{read_manifest, Manifest};

@@ -242,8 +242,8 @@ impl Manifest {
 /// file itself, when `dir` is a file).
 ///
 /// # Errors
-/// [`ExportError::Io`] when it cannot be read, [`ExportError::UnsupportedVersion`]
-/// for another `format_version`, [`ExportError::Malformed`] naming the JSON
+/// [`ExportError::File`] (`Io`) when it cannot be read, [`ExportError::UnsupportedVersion`]
+/// for another `format_version`, [`ExportError::File`] (`Malformed`) naming the JSON
 /// path of a missing or mistyped field, or a pattern without its frame number.
 pub fn read_manifest(dir: &Path) -> Result<Manifest, ExportError> {
     let path = if dir.is_file() {

@@ -359,7 +359,10 @@ mod tests {
         let p = Particles::new(ball(5, Vec3::ZERO, 1.0), 0.1);
         let mut enc = Pc2Encoder::new(&config(5, 1));
         let err = enc.encode(&p.frame(1), &dir).unwrap_err();
-        assert!(matches!(err, ExportError::Io { .. }), "{err}");
+        assert!(
+            matches!(err, ExportError::File(crate::IoError::Io { .. })),
+            "{err}"
+        );
         assert!(enc.finish(&dir).is_err());
     }
 }

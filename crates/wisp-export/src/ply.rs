@@ -195,7 +195,7 @@ impl FrameEncoder for PlyEncoder {
 /// when present, else white; `vx vy vz`, `id`, `radius`, `age` when present).
 ///
 /// # Errors
-/// [`ExportError::Io`] or [`ExportError::Malformed`] naming the file and the
+/// [`ExportError::File`] (`Io`) or [`ExportError::File`] (`Malformed`) naming the file and the
 /// problem (truncated, missing `x`, an `id` that is not a non-negative integer, ...).
 pub fn read_ply_frame(path: &Path) -> Result<FrameData, ExportError> {
     let bytes = std::fs::read(path).map_err(|e| ExportError::io(path, e))?;

@@ -12,7 +12,7 @@ use crate::ExportError;
 /// [`wisp_io::read_points`] for the formats.
 ///
 /// # Errors
-/// [`ExportError::Io`] when the file cannot be read; [`ExportError::Malformed`]
+/// [`ExportError::File`] (`Io`) when the file cannot be read; [`ExportError::File`] (`Malformed`)
 /// naming the file and what is wrong. Never panics, whatever the bytes.
 pub fn read_points(path: &Path) -> Result<Vec<Vec3>, ExportError> {
     Ok(wisp_io::read_points(path)?)

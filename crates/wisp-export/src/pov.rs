@@ -959,7 +959,10 @@ mod tests {
             )
             .unwrap();
             let err = enc.encode(&p.frame(1), &dir).unwrap_err();
-            assert!(matches!(err, ExportError::Io { .. }), "{err}");
+            assert!(
+                matches!(err, ExportError::File(crate::IoError::Io { .. })),
+                "{err}"
+            );
             assert!(enc.finish(&dir).is_err());
         }
     }

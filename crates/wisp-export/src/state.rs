@@ -163,14 +163,11 @@ impl StateFrame {
 /// one [`StateFrame`].
 ///
 /// # Errors
-/// [`ExportError::Io`], or [`ExportError::Malformed`] naming the file when the
+/// [`ExportError::File`] (`Io`), or [`ExportError::File`] (`Malformed`) naming the file when the
 /// magic, version or size is wrong.
 pub fn append_state_frame(path: &Path, out: &mut StateFrame) -> Result<(), ExportError> {
     let bytes = std::fs::read(path).map_err(|e| ExportError::io(path, e))?;
-    let bad = |m: String| ExportError::Malformed {
-        path: path.to_path_buf(),
-        message: m,
-    };
+    let bad = |m: String| ExportError::malformed(path, m);
     if bytes.len() < HEADER || &bytes[..8] != MAGIC {
         return Err(bad("not a wisp state file (no WISPSTAT header)".into()));
     }

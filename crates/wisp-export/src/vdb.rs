@@ -862,36 +862,7 @@ pub(crate) mod test_support {
     }
 
     #[cfg(feature = "vdb")]
-    /// Debian's pyopenvdb through the system interpreter (a pyenv or venv
-    /// `python3` first on PATH does not see it); panics with the fix if absent.
-    pub(crate) fn pyopenvdb(script: &str, args: &[&std::path::Path]) -> String {
-        use std::process::Command;
-        let python = ["/usr/bin/python3", "python3"]
-            .into_iter()
-            .find(|p| {
-                Command::new(p)
-                    .args(["-c", "import pyopenvdb"])
-                    .output()
-                    .is_ok_and(|o| o.status.success())
-            })
-            .unwrap_or_else(|| {
-                panic!(
-                    "pyopenvdb not importable: run scripts/install-vdb-deps.sh (python3-openvdb)"
-                )
-            });
-        let out = Command::new(python)
-            .arg("-c")
-            .arg(script)
-            .args(args)
-            .output()
-            .unwrap_or_else(|e| panic!("cannot run {python}: {e}"));
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        String::from_utf8_lossy(&out.stdout).into_owned()
-    }
+    pub(crate) use wisp_vdb_sys::testing::pyopenvdb;
 }
 
 #[cfg(all(test, not(feature = "vdb")))]
@@ -1069,7 +1040,10 @@ for path in sys.argv[1:]:
             .create("vdb", &config(10, 1))
             .unwrap();
         let err = enc.encode(&p.frame(1), &dir).unwrap_err();
-        assert!(matches!(err, crate::ExportError::Io { .. }), "{err}");
+        assert!(
+            matches!(err, crate::ExportError::File(crate::IoError::Io { .. })),
+            "{err}"
+        );
         assert!(err.to_string().contains("plain_file"), "{err}");
     }
 

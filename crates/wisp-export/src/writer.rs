@@ -215,7 +215,7 @@ impl CacheWriter {
     ///
     /// # Errors
     /// [`ExportError::UnknownFormat`], [`ExportError::InvalidInput`] for bad
-    /// run numbers or a `dir` that must not be replaced, [`ExportError::Io`].
+    /// run numbers or a `dir` that must not be replaced, [`ExportError::File`] (`Io`).
     pub fn with_registry(
         dir: impl Into<PathBuf>,
         formats: &[&str],
@@ -252,7 +252,7 @@ impl CacheWriter {
     /// # Errors
     /// Those of [`CacheWriter::with_registry`]; [`ExportError::InvalidInput`]
     /// when the interrupted run was written with other formats, attributes or
-    /// run settings; [`ExportError::Malformed`] for a damaged checkpoint.
+    /// run settings; [`ExportError::File`] (`Malformed`) for a damaged checkpoint.
     pub fn resume(
         dir: impl Into<PathBuf>,
         formats: &[&str],

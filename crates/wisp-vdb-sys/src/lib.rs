@@ -410,4 +410,6 @@ pub fn read_density(path: &Path, grid_name: Option<&str>) -> Result<DensityGrid,
     })
 }
 
+#[doc(hidden)]
+pub mod testing;
 mod uuid;

@@ -4,8 +4,8 @@
 #![allow(clippy::unwrap_used)] // tests: a panic is the failure report
 
 use std::path::Path;
-use std::process::Command;
 
+use wisp_vdb_sys::testing::pyopenvdb;
 use wisp_vdb_sys::{
     read_density, read_points, write_density, write_points, DensityVoxels, GridClass,
     PointAttributes, PointsOptions, VdbError, DENSITY_GRID,
@@ -259,21 +259,23 @@ fn blob() -> (Vec<[i32; 3]>, Vec<f32>) {
     (ijk, val)
 }
 
+/// Writes [`blob`] to `path` (voxel size 0.05) and returns it.
+fn write_blob(path: &Path) -> (Vec<[i32; 3]>, Vec<f32>) {
+    let (ijk, val) = blob();
+    let voxels = DensityVoxels {
+        voxel_size: 0.05,
+        ijk: &ijk,
+        values: &val,
+    };
+    write_density(path, DENSITY_GRID, &voxels).unwrap();
+    (ijk, val)
+}
+
 #[test]
 fn density_round_trips_through_the_shim() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("density_0001.vdb");
-    let (ijk, val) = blob();
-    write_density(
-        &path,
-        DENSITY_GRID,
-        &DensityVoxels {
-            voxel_size: 0.05,
-            ijk: &ijk,
-            values: &val,
-        },
-    )
-    .unwrap();
+    let (ijk, val) = write_blob(&path);
     let back = read_density(&path, Some(DENSITY_GRID)).unwrap();
     assert_eq!(back.class, GridClass::FogVolume);
     assert_eq!(back.voxel_size, 0.05);
@@ -304,47 +306,11 @@ fn density_rejects_duplicates_and_negative_values() {
     assert!(write_density(&path, DENSITY_GRID, &neg).is_err());
 }
 
-/// Debian's python3-openvdb, run with the system interpreter (a pyenv or
-/// venv `python3` on PATH would not see it).
-fn pyopenvdb(script: &str, path: &Path) -> String {
-    let python = ["/usr/bin/python3", "python3"]
-        .into_iter()
-        .find(|p| {
-            Command::new(p)
-                .args(["-c", "import pyopenvdb"])
-                .output()
-                .is_ok_and(|o| o.status.success())
-        })
-        .expect("pyopenvdb not importable: run scripts/install-vdb-deps.sh (python3-openvdb)");
-    let out = Command::new(python)
-        .arg("-c")
-        .arg(script)
-        .arg(path)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
 #[test]
 fn density_reads_in_pyopenvdb() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("density_0001.vdb");
-    let (ijk, val) = blob();
-    write_density(
-        &path,
-        DENSITY_GRID,
-        &DensityVoxels {
-            voxel_size: 0.05,
-            ijk: &ijk,
-            values: &val,
-        },
-    )
-    .unwrap();
+    let (ijk, val) = write_blob(&path);
     let script = r#"
 import sys, pyopenvdb as vdb
 g = vdb.read(sys.argv[1], "density")
@@ -352,7 +318,7 @@ total = sum(v.value for v in g.citerOnValues())
 lo, hi = g.evalActiveVoxelBoundingBox()
 print(type(g).__name__, g.gridClass, g.activeVoxelCount(), repr(total), *lo, *hi, g.transform.voxelSize()[0], sep="|")
 "#;
-    let out = pyopenvdb(script, &path);
+    let out = pyopenvdb(script, &[&path]);
     let f: Vec<&str> = out.trim().split('|').collect();
     assert_eq!(f[0], "FloatGrid", "{out}");
     assert_eq!(f[1], "fog volume", "{out}");
