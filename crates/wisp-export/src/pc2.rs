@@ -270,18 +270,18 @@ mod tests {
     use glam::Vec3;
 
     use super::*;
-    use crate::vdb::test_support::{ball, config, unwritable_dir, Particles};
+    use crate::vdb::test_support::{ball, config, unwritable_dir, StateFrame};
 
     #[test]
     fn header_and_positions_round_trip() {
         let dir = tempfile::tempdir().unwrap();
-        let frames: Vec<Particles> = (0..3)
-            .map(|k| Particles::new(ball(7, Vec3::new(k as f32, -1.0, 2.5), 0.5), 0.01))
+        let frames: Vec<StateFrame> = (0..3)
+            .map(|k| StateFrame::test_particles(ball(7, Vec3::new(k as f32, -1.0, 2.5), 0.5), 0.01))
             .collect();
         let mut enc = Pc2Encoder::new(&config(7, 3));
         for (k, p) in frames.iter().enumerate() {
             assert!(enc
-                .encode(&p.frame(k as u32 + 1), dir.path())
+                .encode(&p.numbered(k as u32 + 1), dir.path())
                 .unwrap()
                 .is_empty());
         }
@@ -319,19 +319,19 @@ mod tests {
     #[test]
     fn changing_particle_count_or_order_is_an_error() {
         let dir = tempfile::tempdir().unwrap();
-        let a = Particles::new(ball(5, Vec3::ZERO, 1.0), 0.1);
-        let b = Particles::new(ball(4, Vec3::ZERO, 1.0), 0.1);
+        let a = StateFrame::test_particles(ball(5, Vec3::ZERO, 1.0), 0.1);
+        let b = StateFrame::test_particles(ball(4, Vec3::ZERO, 1.0), 0.1);
         let mut enc = Pc2Encoder::new(&config(5, 3));
-        enc.encode(&a.frame(1), dir.path()).unwrap();
-        let err = enc.encode(&b.frame(2), dir.path()).unwrap_err();
+        enc.encode(&a.numbered(1), dir.path()).unwrap();
+        let err = enc.encode(&b.numbered(2), dir.path()).unwrap_err();
         assert!(
             err.to_string()
                 .contains("frame 2 has 4 particles, frame 1 had 5"),
             "{err}"
         );
-        let mut c = Particles::new(ball(5, Vec3::ZERO, 1.0), 0.1);
+        let mut c = StateFrame::test_particles(ball(5, Vec3::ZERO, 1.0), 0.1);
         c.id.swap(0, 1);
-        let err = enc.encode(&c.frame(2), dir.path()).unwrap_err();
+        let err = enc.encode(&c.numbered(2), dir.path()).unwrap_err();
         assert!(err.to_string().contains("same order"), "{err}");
     }
 
@@ -356,9 +356,9 @@ mod tests {
     fn unwritable_folder_is_an_error() {
         let tmp = tempfile::tempdir().unwrap();
         let dir = unwritable_dir(tmp.path());
-        let p = Particles::new(ball(5, Vec3::ZERO, 1.0), 0.1);
+        let p = StateFrame::test_particles(ball(5, Vec3::ZERO, 1.0), 0.1);
         let mut enc = Pc2Encoder::new(&config(5, 1));
-        let err = enc.encode(&p.frame(1), &dir).unwrap_err();
+        let err = enc.encode(&p.numbered(1), &dir).unwrap_err();
         assert!(
             matches!(err, ExportError::File(crate::IoError::Io { .. })),
             "{err}"

@@ -610,7 +610,7 @@ mod tests {
     use glam::Vec3;
 
     use super::*;
-    use crate::vdb::test_support::{ball, config, unwritable_dir, Particles};
+    use crate::vdb::test_support::{ball, config, unwritable_dir, StateFrame};
 
     /// An 8-bit RGB picture.
     struct Picture {
@@ -707,13 +707,13 @@ mod tests {
     }
 
     /// Two separated balls of particles: a shape with known empty space.
-    fn two_balls() -> Particles {
+    fn two_balls() -> StateFrame {
         let mut pos = ball(150, Vec3::new(-0.6, 0.5, 0.0), 0.18);
         pos.extend(ball(150, Vec3::new(0.6, 0.5, 0.0), 0.18));
-        Particles::new(pos, 0.04)
+        StateFrame::test_particles(pos, 0.04)
     }
 
-    fn encode_one(style: PovStyle, p: &Particles, dir: &Path) -> PovOptions {
+    fn encode_one(style: PovStyle, p: &StateFrame, dir: &Path) -> PovOptions {
         let options = PovOptions {
             style,
             width: 160,
@@ -722,7 +722,7 @@ mod tests {
         };
         let mut enc =
             PovEncoder::new(&config(p.position.len() as u32, 1), options.clone()).unwrap();
-        enc.encode(&p.frame(1), dir).unwrap();
+        enc.encode(&p.numbered(1), dir).unwrap();
         enc.finish(dir).unwrap();
         options
     }
@@ -743,7 +743,7 @@ mod tests {
             bg.iter().all(|&c| c < 60),
             "dark background expected, got {bg:?}"
         );
-        let (lo, hi) = sphere_bounds(&p.frame(1)).unwrap();
+        let (lo, hi) = sphere_bounds(&p.numbered(1)).unwrap();
         let px: Vec<(f32, f32)> = p
             .position
             .iter()
@@ -799,7 +799,7 @@ mod tests {
     fn smoke_renders_inside_its_box_only() {
         let dir = tempfile::tempdir().unwrap();
         let center = Vec3::new(0.2, 1.0, -0.3);
-        let p = Particles::new(ball(400, center, 0.3), 0.06);
+        let p = StateFrame::test_particles(ball(400, center, 0.3), 0.06);
         let o = encode_one(PovStyle::Smoke, &p, dir.path());
         let df3 = std::fs::read(dir.path().join("pov_smoke_0001.df3")).unwrap();
         let dims: Vec<usize> = (0..3)
@@ -833,11 +833,11 @@ mod tests {
     #[test]
     fn sequence_ini_renders_every_frame() {
         let dir = tempfile::tempdir().unwrap();
-        let a = Particles::new(ball(50, Vec3::ZERO, 0.2), 0.03);
-        let b = Particles::new(ball(50, Vec3::new(0.3, 0.1, 0.0), 0.2), 0.03);
+        let a = StateFrame::test_particles(ball(50, Vec3::ZERO, 0.2), 0.03);
+        let b = StateFrame::test_particles(ball(50, Vec3::new(0.3, 0.1, 0.0), 0.2), 0.03);
         let mut enc = PovEncoder::new(&config(50, 2), PovOptions::default()).unwrap();
-        enc.encode(&a.frame(1), dir.path()).unwrap();
-        enc.encode(&b.frame(2), dir.path()).unwrap();
+        enc.encode(&a.numbered(1), dir.path()).unwrap();
+        enc.encode(&b.numbered(2), dir.path()).unwrap();
         let files = enc.finish(dir.path()).unwrap();
         assert_eq!(files.len(), 2);
         let ini = std::fs::read_to_string(dir.path().join("pov_sequence.ini")).unwrap();
@@ -870,9 +870,9 @@ mod tests {
     #[test]
     fn scene_text_is_deterministic_and_mirrors_z() {
         let dir = tempfile::tempdir().unwrap();
-        let p = Particles::new(vec![Vec3::new(0.25, 0.5, 2.0)], 0.125);
+        let p = StateFrame::test_particles(vec![Vec3::new(0.25, 0.5, 2.0)], 0.125);
         let mut enc = PovEncoder::new(&config(1, 1), PovOptions::default()).unwrap();
-        enc.encode(&p.frame(1), dir.path()).unwrap();
+        enc.encode(&p.numbered(1), dir.path()).unwrap();
         let inc = std::fs::read_to_string(dir.path().join("pov_0001.inc")).unwrap();
         let c = p.color[0];
         let want = format!(
@@ -885,7 +885,7 @@ mod tests {
         assert!(scene.contains("#include \"pov_0001.inc\""));
         let again = tempfile::tempdir().unwrap();
         let mut enc = PovEncoder::new(&config(1, 1), PovOptions::default()).unwrap();
-        enc.encode(&p.frame(1), again.path()).unwrap();
+        enc.encode(&p.numbered(1), again.path()).unwrap();
         assert_eq!(
             scene,
             std::fs::read_to_string(again.path().join("pov_0001.pov")).unwrap()
@@ -912,7 +912,7 @@ mod tests {
     #[test]
     fn empty_frames_and_bad_input() {
         let dir = tempfile::tempdir().unwrap();
-        let empty = Particles::new(Vec::new(), 0.1);
+        let empty = StateFrame::test_particles(Vec::new(), 0.1);
         for style in [PovStyle::Spheres, PovStyle::Smoke] {
             let mut enc = PovEncoder::new(
                 &config(0, 1),
@@ -922,16 +922,17 @@ mod tests {
                 },
             )
             .unwrap();
-            enc.encode(&empty.frame(1), dir.path()).unwrap();
+            enc.encode(&empty.numbered(1), dir.path()).unwrap();
             enc.finish(dir.path()).unwrap();
             // An empty frame still parses and renders (the background only).
             let pic = render(dir.path(), &format!("{}_0001.pov", style.prefix()), 32, 24);
             assert!(pic.rgb.chunks(3).all(|c| c == &pic.rgb[..3]));
         }
-        let mut bad = Particles::new(vec![Vec3::ZERO, Vec3::new(f32::INFINITY, 0.0, 0.0)], 0.1);
+        let mut bad =
+            StateFrame::test_particles(vec![Vec3::ZERO, Vec3::new(f32::INFINITY, 0.0, 0.0)], 0.1);
         bad.radius[0] = 0.2;
         let mut enc = PovEncoder::new(&config(2, 1), PovOptions::default()).unwrap();
-        let err = enc.encode(&bad.frame(1), dir.path()).unwrap_err();
+        let err = enc.encode(&bad.numbered(1), dir.path()).unwrap_err();
         assert!(err.to_string().contains("particle 1"), "{err}");
         let err = PovEncoder::new(
             &config(2, 1),
@@ -958,7 +959,7 @@ mod tests {
                 },
             )
             .unwrap();
-            let err = enc.encode(&p.frame(1), &dir).unwrap_err();
+            let err = enc.encode(&p.numbered(1), &dir).unwrap_err();
             assert!(
                 matches!(err, ExportError::File(crate::IoError::Io { .. })),
                 "{err}"

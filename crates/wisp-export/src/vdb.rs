@@ -774,20 +774,12 @@ pub(crate) mod test_support {
 
     use crate::encoder::{Attributes, EncoderConfig, IdEncoding, RunInfo};
     use crate::manifest::Group;
+    pub(crate) use crate::state::StateFrame;
 
-    /// Owned particle arrays that lend themselves out as a [`Frame`].
-    pub(crate) struct Particles {
-        pub position: Vec<Vec3>,
-        pub velocity: Vec<Vec3>,
-        pub color: Vec<Vec4>,
-        pub radius: Vec<f32>,
-        pub id: Vec<u32>,
-        pub age: Vec<f32>,
-    }
-
-    impl Particles {
+    /// Test particles: owned arrays ([`StateFrame`]) lent out as any frame.
+    impl StateFrame {
         /// `position` with the given radius and varied, known other attributes.
-        pub(crate) fn new(position: Vec<Vec3>, radius: f32) -> Self {
+        pub(crate) fn test_particles(position: Vec<Vec3>, radius: f32) -> Self {
             let n = position.len();
             let f = |i: usize, k: usize| ((i * 31 + k * 17) % 97) as f32 / 97.0;
             Self {
@@ -801,19 +793,16 @@ pub(crate) mod test_support {
                 id: (0..n as u32).collect(),
                 age: (0..n).map(|i| f(i, 5) * 3.0).collect(),
                 position,
+                ..Self::default()
             }
         }
 
-        pub(crate) fn frame(&self, number: u32) -> Frame<'_> {
+        /// Borrowed as frame `number` (at 24 fps).
+        pub(crate) fn numbered(&self, number: u32) -> Frame<'_> {
             Frame {
                 number,
                 time: (number - 1) as f32 / 24.0,
-                position: &self.position,
-                velocity: &self.velocity,
-                color: &self.color,
-                radius: &self.radius,
-                id: &self.id,
-                age: &self.age,
+                ..self.frame()
             }
         }
     }
@@ -885,18 +874,18 @@ mod encoder_tests {
     #![allow(clippy::unwrap_used)]
     use glam::Vec3;
 
-    use super::test_support::{ball, config, pyopenvdb, unwritable_dir, Particles};
+    use super::test_support::{ball, config, pyopenvdb, unwritable_dir, StateFrame};
     use super::*;
     use crate::EncoderRegistry;
 
     #[test]
     fn points_read_back_with_every_attribute() {
         let dir = tempfile::tempdir().unwrap();
-        let p = Particles::new(ball(2000, Vec3::new(1.0, 2.0, -0.5), 0.4), 0.03);
+        let p = StateFrame::test_particles(ball(2000, Vec3::new(1.0, 2.0, -0.5), 0.4), 0.03);
         let mut enc = EncoderRegistry::builtin()
             .create("vdb", &config(2000, 1))
             .unwrap();
-        let files = enc.encode(&p.frame(1), dir.path()).unwrap();
+        let files = enc.encode(&p.numbered(1), dir.path()).unwrap();
         let names: Vec<_> = files
             .iter()
             .map(|f| f.path.file_name().unwrap().to_string_lossy().into_owned())
@@ -934,20 +923,20 @@ mod encoder_tests {
         let dir = tempfile::tempdir().unwrap();
         let n = 3000;
         let center = Vec3::new(-0.3, 1.2, 0.4);
-        let p = Particles::new(ball(n, center, 0.5), 0.04);
+        let p = StateFrame::test_particles(ball(n, center, 0.5), 0.04);
         let mut enc = EncoderRegistry::builtin()
             .create("vdb", &config(n as u32, 2))
             .unwrap();
-        enc.encode(&p.frame(1), dir.path()).unwrap();
+        enc.encode(&p.numbered(1), dir.path()).unwrap();
         // Frame 2: the cloud has spread; the voxel size must stay the same.
-        let spread = Particles::new(
+        let spread = StateFrame::test_particles(
             p.position
                 .iter()
                 .map(|&x| center + (x - center) * 1.7)
                 .collect(),
             0.04,
         );
-        enc.encode(&spread.frame(2), dir.path()).unwrap();
+        enc.encode(&spread.numbered(2), dir.path()).unwrap();
 
         let script = r#"
 import sys, pyopenvdb as vdb
@@ -1017,13 +1006,13 @@ for path in sys.argv[1:]:
 
     #[test]
     fn vdb_files_are_deterministic() {
-        let p = Particles::new(ball(1500, Vec3::ZERO, 0.3), 0.02);
+        let p = StateFrame::test_particles(ball(1500, Vec3::ZERO, 0.3), 0.02);
         let write = || {
             let dir = tempfile::tempdir().unwrap();
             let mut enc = EncoderRegistry::builtin()
                 .create("vdb", &config(1500, 1))
                 .unwrap();
-            enc.encode(&p.frame(1), dir.path()).unwrap();
+            enc.encode(&p.numbered(1), dir.path()).unwrap();
             let pts = std::fs::read(dir.path().join("points_0001.vdb")).unwrap();
             let den = std::fs::read(dir.path().join("density_0001.vdb")).unwrap();
             (pts, den)
@@ -1035,11 +1024,11 @@ for path in sys.argv[1:]:
     fn unwritable_folder_is_an_error() {
         let tmp = tempfile::tempdir().unwrap();
         let dir = unwritable_dir(tmp.path());
-        let p = Particles::new(ball(10, Vec3::ZERO, 0.3), 0.02);
+        let p = StateFrame::test_particles(ball(10, Vec3::ZERO, 0.3), 0.02);
         let mut enc = EncoderRegistry::builtin()
             .create("vdb", &config(10, 1))
             .unwrap();
-        let err = enc.encode(&p.frame(1), &dir).unwrap_err();
+        let err = enc.encode(&p.numbered(1), &dir).unwrap_err();
         assert!(
             matches!(err, crate::ExportError::File(crate::IoError::Io { .. })),
             "{err}"
@@ -1064,7 +1053,7 @@ mod cache_tests {
     use glam::Vec3;
     use wisp_core::FrameSink;
 
-    use super::test_support::{ball, config, Particles};
+    use super::test_support::{ball, config, StateFrame};
     use crate::manifest::expand_pattern;
     use crate::{read_manifest, Attributes, CacheWriter};
 
@@ -1079,8 +1068,11 @@ mod cache_tests {
         let run = config(200, 3).run;
         let mut sink = CacheWriter::new(&dir, &formats, Attributes::ALL, run).unwrap();
         for n in 1..=3u32 {
-            let p = Particles::new(ball(200, Vec3::new(0.0, n as f32 * 0.1, 0.0), 0.3), 0.03);
-            sink.write_frame(&p.frame(n)).unwrap();
+            let p = StateFrame::test_particles(
+                ball(200, Vec3::new(0.0, n as f32 * 0.1, 0.0), 0.3),
+                0.03,
+            );
+            sink.write_frame(&p.numbered(n)).unwrap();
         }
         sink.finish().unwrap();
         let m = read_manifest(&dir).unwrap();

@@ -9,46 +9,19 @@ use glam::{Vec3, Vec4};
 use wisp_core::{Frame, FrameSink};
 use wisp_export::manifest::{parse_manifest, Group};
 use wisp_export::ply::{linear_to_srgb8, srgb8_to_linear};
+use wisp_export::state::StateFrame;
 use wisp_export::{
     read_glb_frame, read_manifest, read_ply_frame, read_points, Attributes, CacheWriter,
     EncoderConfig, EncoderRegistry, ExportError, FileInfo, FrameData, FrameEncoder, IdEncoding,
     RunInfo, WriterOptions,
 };
 
-/// Owned particle arrays for one frame.
-#[derive(Clone)]
-struct Owned {
-    number: u32,
-    time: f32,
-    position: Vec<Vec3>,
-    velocity: Vec<Vec3>,
-    color: Vec<Vec4>,
-    radius: Vec<f32>,
-    id: Vec<u32>,
-    age: Vec<f32>,
-}
-
-impl Owned {
-    fn frame(&self) -> Frame<'_> {
-        Frame {
-            number: self.number,
-            time: self.time,
-            position: &self.position,
-            velocity: &self.velocity,
-            color: &self.color,
-            radius: &self.radius,
-            id: &self.id,
-            age: &self.age,
-        }
-    }
-}
-
 /// Frame `number` of a deterministic, irregular particle set whose ids start at `first_id`.
-fn make_frame(number: u32, n: usize, first_id: u32) -> Owned {
+fn make_frame(number: u32, n: usize, first_id: u32) -> StateFrame {
     let t = (number - 1) as f32 / 24.0;
     let f =
         |i: usize, k: u32| ((i as f32 * 0.618_034 + k as f32 * 0.414_213 + t).fract() - 0.5) * 3.0;
-    Owned {
+    StateFrame {
         number,
         time: t,
         position: (0..n)
@@ -108,7 +81,7 @@ fn write_cache(
     dir: &Path,
     formats: &[&str],
     attributes: Attributes,
-    frames: &[Owned],
+    frames: &[StateFrame],
     run: RunInfo,
 ) -> Result<wisp_export::CacheSummary, ExportError> {
     let mut w = CacheWriter::new(dir, formats, attributes, run)?;
@@ -122,7 +95,7 @@ fn write_cache(
 fn glb_round_trip_every_attribute() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let dir = tmp.path().join("cache");
-    let frames: Vec<Owned> = (1..=3).map(|k| make_frame(k, 1000, 0)).collect();
+    let frames: Vec<StateFrame> = (1..=3).map(|k| make_frame(k, 1000, 0)).collect();
     let summary =
         write_cache(&dir, &["glb"], Attributes::ALL, &frames, run_info(3, 1000)).expect("write");
     assert_eq!(summary.files, 4);
@@ -169,7 +142,7 @@ fn glb_without_optional_attributes_has_none_of_them() {
 fn ply_round_trip_every_attribute() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let dir = tmp.path().join("cache");
-    let frames: Vec<Owned> = (1..=2).map(|k| make_frame(k, 777, 0)).collect();
+    let frames: Vec<StateFrame> = (1..=2).map(|k| make_frame(k, 777, 0)).collect();
     write_cache(&dir, &["ply"], Attributes::ALL, &frames, run_info(2, 777)).expect("write");
     for f in &frames {
         let path = dir.join(format!("frame_{:04}.ply", f.number));
@@ -336,7 +309,7 @@ fn a_failing_sink_leaves_no_folder_and_no_temp_folder() {
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     assert_eq!(name, format!(".cache.partial-{}", std::process::id()));
-    let frames: Vec<Owned> = (1..=10).map(|k| make_frame(k, 50, 0)).collect();
+    let frames: Vec<StateFrame> = (1..=10).map(|k| make_frame(k, 50, 0)).collect();
     let mut err = None;
     for f in &frames {
         if let Err(e) = w.write_frame(&f.frame()) {
@@ -417,9 +390,9 @@ fn a_non_finite_position_is_an_error_naming_the_particle() {
 fn replacing_an_existing_cache() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let dir = tmp.path().join("cache");
-    let a: Vec<Owned> = (1..=4).map(|k| make_frame(k, 30, 0)).collect();
+    let a: Vec<StateFrame> = (1..=4).map(|k| make_frame(k, 30, 0)).collect();
     write_cache(&dir, &["glb", "ply"], Attributes::ALL, &a, run_info(4, 30)).expect("first");
-    let b: Vec<Owned> = (1..=2).map(|k| make_frame(k, 5, 0)).collect();
+    let b: Vec<StateFrame> = (1..=2).map(|k| make_frame(k, 5, 0)).collect();
     write_cache(&dir, &["glb"], Attributes::NONE, &b, run_info(2, 5)).expect("second");
     let m = read_manifest(&dir).expect("manifest");
     assert_eq!((m.frame_end, m.particle_count), (2, 5));
@@ -512,7 +485,7 @@ fn stale_temp_folders_of_dead_processes_are_removed() {
 fn manifest_round_trip_and_content() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let dir = tmp.path().join("cache");
-    let mut frames: Vec<Owned> = (1..=3).map(|k| make_frame(k, 40, 0)).collect();
+    let mut frames: Vec<StateFrame> = (1..=3).map(|k| make_frame(k, 40, 0)).collect();
     let s = write_cache(
         &dir,
         &["ply", "glb"],
@@ -623,7 +596,7 @@ fn cache_bytes(dir: &Path) -> Vec<(String, Vec<u8>)> {
 fn byte_identical_whatever_the_thread_count() {
     let tmp = tempfile::tempdir().expect("tempdir");
     // Enough particles for the ply encoder to split work across tasks.
-    let frames: Vec<Owned> = (1..=3).map(|k| make_frame(k, 40_000, 0)).collect();
+    let frames: Vec<StateFrame> = (1..=3).map(|k| make_frame(k, 40_000, 0)).collect();
     let mut outputs: Vec<Vec<(String, Vec<u8>)>> = Vec::new();
     for threads in [1usize, 3] {
         let dir: PathBuf = tmp.path().join(format!("t{threads}"));

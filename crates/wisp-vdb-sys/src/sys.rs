@@ -138,16 +138,33 @@ unsafe fn copy_out<T: Copy>(ptr: *const T, len: usize) -> Option<Vec<T>> {
     }
 }
 
-/// Runs a shim reader that returns a handle through its `out` argument
-/// (`call(out, err, err_len)`) and checks its code and the handle; `what`
-/// names the result in the error when the handle is null.
+/// A shim reader: `(path, grid name or null, out, err, err_len) -> code`.
+type Reader<H> =
+    unsafe extern "C" fn(*const c_char, *const c_char, *mut *mut H, *mut c_char, usize) -> i32;
+
+/// Runs the shim reader `reader` on `path` and `grid` (None: the first grid
+/// of its type) and checks its code and the handle it returns; `what` names
+/// the result in the error when the handle is null.
 fn read_handle<H>(
     what: &str,
-    call: impl FnOnce(*mut *mut H, *mut c_char, usize) -> i32,
+    reader: Reader<H>,
+    path: &CStr,
+    grid: Option<&CStr>,
 ) -> Result<*mut H, ShimError> {
     let mut err = [0 as c_char; ERR_LEN];
     let mut handle: *mut H = std::ptr::null_mut();
-    let rc = call(&mut handle, err.as_mut_ptr(), ERR_LEN);
+    // SAFETY: valid NUL-terminated strings (or null for "first grid"), a
+    // valid out pointer and error buffer of ERR_LEN bytes, as every shim
+    // reader takes them.
+    let rc = unsafe {
+        reader(
+            path.as_ptr(),
+            grid.map_or(std::ptr::null(), CStr::as_ptr),
+            &mut handle,
+            err.as_mut_ptr(),
+            ERR_LEN,
+        )
+    };
     check(rc, &err)?;
     if handle.is_null() {
         return Err(ShimError {
@@ -159,19 +176,7 @@ fn read_handle<H>(
 }
 
 pub(crate) fn read_points(path: &CStr, grid: Option<&CStr>) -> Result<OwnedPoints, ShimError> {
-    let handle = read_handle("points", |out, err, err_len| {
-        // SAFETY: valid NUL-terminated strings (or null for "first grid"),
-        // a valid out pointer and error buffer of `err_len` bytes.
-        unsafe {
-            bindings::wisp_vdb_read_points(
-                path.as_ptr(),
-                grid.map_or(std::ptr::null(), CStr::as_ptr),
-                out,
-                err,
-                err_len,
-            )
-        }
-    })?;
+    let handle = read_handle("points", bindings::wisp_vdb_read_points, path, grid)?;
     // SAFETY: `handle` is a live result of wisp_vdb_read_points; zeroed
     // view is a valid all-null POD; the view's arrays have the lengths the
     // shim documents (count or 3 * count) and live until the free below.
@@ -234,18 +239,7 @@ pub(crate) struct OwnedDensity {
 }
 
 pub(crate) fn read_density(path: &CStr, grid: Option<&CStr>) -> Result<OwnedDensity, ShimError> {
-    let handle = read_handle("grid", |out, err, err_len| {
-        // SAFETY: as in read_points.
-        unsafe {
-            bindings::wisp_vdb_read_density(
-                path.as_ptr(),
-                grid.map_or(std::ptr::null(), CStr::as_ptr),
-                out,
-                err,
-                err_len,
-            )
-        }
-    })?;
+    let handle = read_handle("grid", bindings::wisp_vdb_read_density, path, grid)?;
     // SAFETY: as in read_points; arrays hold count and 3 * count values.
     unsafe {
         let mut view: bindings::WispVdbDensityView = std::mem::zeroed();
