@@ -65,15 +65,26 @@ fn run_info(frames: u32, particles: u32) -> RunInfo {
 }
 
 fn hidden_siblings(dir: &Path) -> Vec<String> {
-    let parent = dir.parent().expect("parent");
-    let mut v: Vec<String> = std::fs::read_dir(parent)
-        .expect("read parent")
+    let mut v = file_names(dir.parent().expect("parent"));
+    v.retain(|n| n.starts_with('.'));
+    v
+}
+
+/// The names in `folder`, sorted.
+fn file_names(folder: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(folder)
+        .expect("list")
         .flatten()
         .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|n| n.starts_with('.'))
         .collect();
     v.sort();
     v
+}
+
+/// Nothing hidden left beside `dir` (no temporary folder or file).
+fn assert_no_hidden_siblings(dir: &Path) {
+    let left = hidden_siblings(dir);
+    assert!(left.is_empty(), "{left:?}");
 }
 
 /// Writes `frames` into `dir` with the builtin formats.
@@ -106,11 +117,7 @@ fn glb_round_trip_every_attribute() {
         // Our frames are valid point sets too.
         assert_eq!(read_points(&path).expect("points"), f.position);
     }
-    assert!(
-        hidden_siblings(&dir).is_empty(),
-        "{:?}",
-        hidden_siblings(&dir)
-    );
+    assert_no_hidden_siblings(&dir);
 }
 
 #[test]
@@ -190,6 +197,22 @@ fn srgb_quantisation_round_trips_every_code() {
     assert_eq!(linear_to_srgb8(7.0), 255);
 }
 
+/// Writes `f` as a glb and ply cache of `run` into `dir`, checks the id
+/// encoding the manifest names and returns the glb frame read back.
+fn id_cache(dir: &Path, f: &StateFrame, run: &RunInfo, encoding: &str) -> FrameData {
+    let s = write_cache(
+        dir,
+        &["glb", "ply"],
+        Attributes::ALL,
+        std::slice::from_ref(f),
+        run.clone(),
+    )
+    .expect("write");
+    let named = s.manifest.attribute("id").and_then(|a| a.encoding.clone());
+    assert_eq!(named.as_deref(), Some(encoding));
+    read_glb_frame(&dir.join("frame_0001.glb")).expect("glb")
+}
+
 #[test]
 fn ids_exact_at_the_f32_limit_and_beyond_it() {
     let tmp = tempfile::tempdir().expect("tempdir");
@@ -197,21 +220,7 @@ fn ids_exact_at_the_f32_limit_and_beyond_it() {
     let dir = tmp.path().join("f32");
     let f = make_frame(1, 3, (1 << 24) - 3);
     let mut run = run_info(1, 1 << 24);
-    let s = write_cache(
-        &dir,
-        &["glb", "ply"],
-        Attributes::ALL,
-        std::slice::from_ref(&f),
-        run.clone(),
-    )
-    .expect("write");
-    assert_eq!(
-        s.manifest
-            .attribute("id")
-            .and_then(|a| a.encoding.as_deref()),
-        Some("f32")
-    );
-    let back = read_glb_frame(&dir.join("frame_0001.glb")).expect("glb");
+    let back = id_cache(&dir, &f, &run, "f32");
     assert_eq!(
         back.ids,
         Some(vec![(1 << 24) - 3, (1 << 24) - 2, (1 << 24) - 1])
@@ -222,21 +231,7 @@ fn ids_exact_at_the_f32_limit_and_beyond_it() {
     let mut f = make_frame(1, 4, 0);
     f.id = vec![1 << 24, (1 << 24) + 1, 0x1234_5678, u32::MAX];
     run.groups[0].count = u32::MAX;
-    let s = write_cache(
-        &dir,
-        &["glb", "ply"],
-        Attributes::ALL,
-        &[f.clone()],
-        run.clone(),
-    )
-    .expect("write");
-    assert_eq!(
-        s.manifest
-            .attribute("id")
-            .and_then(|a| a.encoding.as_deref()),
-        Some("u16x2")
-    );
-    let back = read_glb_frame(&dir.join("frame_0001.glb")).expect("glb");
+    let back = id_cache(&dir, &f, &run, "u16x2");
     assert_eq!(back.ids.as_deref(), Some(&f.id[..]));
     let back = read_ply_frame(&dir.join("frame_0001.ply")).expect("ply");
     assert_eq!(back.ids.as_deref(), Some(&f.id[..]));
@@ -247,7 +242,7 @@ fn ids_exact_at_the_f32_limit_and_beyond_it() {
     let msg = r.expect_err("f32 cache with an id above 2^24").to_string();
     assert!(msg.contains("2^24"), "{msg}");
     assert!(!dir.exists());
-    assert!(hidden_siblings(&dir).is_empty());
+    assert_no_hidden_siblings(&dir);
 }
 
 /// An encoder that fails on frame `fail_at`.
@@ -329,7 +324,7 @@ fn a_failing_sink_leaves_no_folder_and_no_temp_folder() {
     drop(w);
     assert!(!dir.exists());
     assert!(!temp.exists());
-    assert!(hidden_siblings(&dir).is_empty());
+    assert_no_hidden_siblings(&dir);
 }
 
 #[test]
@@ -347,7 +342,7 @@ fn a_panic_mid_run_leaves_nothing() {
     });
     assert!(r.is_err());
     assert!(!dir.exists());
-    assert!(hidden_siblings(&dir).is_empty());
+    assert_no_hidden_siblings(&dir);
 }
 
 #[test]
@@ -370,7 +365,7 @@ fn missing_or_out_of_order_frames_are_errors() {
     assert!(msg.contains("only frames 1..3 of 1..=3"), "{msg}");
     drop(w);
     assert!(!dir.exists());
-    assert!(hidden_siblings(&dir).is_empty());
+    assert_no_hidden_siblings(&dir);
 }
 
 #[test]
@@ -396,18 +391,11 @@ fn replacing_an_existing_cache() {
     write_cache(&dir, &["glb"], Attributes::NONE, &b, run_info(2, 5)).expect("second");
     let m = read_manifest(&dir).expect("manifest");
     assert_eq!((m.frame_end, m.particle_count), (2, 5));
-    let mut files: Vec<String> = std::fs::read_dir(&dir)
-        .expect("list")
-        .flatten()
-        .map(|e| e.file_name().to_string_lossy().into_owned())
-        .collect();
-    files.sort();
-    assert_eq!(files, ["frame_0001.glb", "frame_0002.glb", "manifest.json"]);
-    assert!(
-        hidden_siblings(&dir).is_empty(),
-        "{:?}",
-        hidden_siblings(&dir)
+    assert_eq!(
+        file_names(&dir),
+        ["frame_0001.glb", "frame_0002.glb", "manifest.json"]
     );
+    assert_no_hidden_siblings(&dir);
 }
 
 #[test]
@@ -424,7 +412,7 @@ fn refuses_to_replace_a_folder_that_is_not_a_cache() {
         std::fs::read(dir.join("thesis.tex")).expect("still there"),
         b"precious"
     );
-    assert!(hidden_siblings(&dir).is_empty());
+    assert_no_hidden_siblings(&dir);
     // An empty folder is fine.
     let empty = tmp.path().join("empty");
     std::fs::create_dir(&empty).expect("mkdir");
@@ -455,7 +443,7 @@ fn unknown_and_duplicate_formats_are_errors() {
         .to_string();
     assert!(msg.contains("twice"), "{msg}");
     assert!(!dir.exists());
-    assert!(hidden_siblings(&dir).is_empty());
+    assert_no_hidden_siblings(&dir);
 }
 
 #[test]

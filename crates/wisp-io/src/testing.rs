@@ -20,3 +20,12 @@ pub fn doubling_nodes_gltf(levels: usize) -> Vec<u8> {
     )
     .into_bytes()
 }
+
+/// The bytes of `tests/fuzz_regressions/NAME` (inputs the fuzz targets of
+/// `fuzz/` found); panics naming the file when it cannot be read.
+pub fn fuzz_input(name: &str) -> Vec<u8> {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/fuzz_regressions")
+        .join(name);
+    std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}

@@ -2,14 +2,8 @@
 //! after the crash it caused; the files live in `tests/fuzz_regressions/`.
 
 use std::path::Path;
+use wisp_io::testing::fuzz_input as input;
 use wisp_scene::target::Target;
-
-fn input(name: &str) -> Vec<u8> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../tests/fuzz_regressions")
-        .join(name);
-    std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
-}
 
 /// A saved target whose GLB header declares a length below 12 made the gltf
 /// crate subtract with overflow before the `wisp_target` extras were read.

@@ -321,17 +321,7 @@ impl Shape for ImageShape {
         let d = p.as_dvec3() - self.center;
         let d2 = self.signed_distance_2d(d.truncate());
         let dz = d.z.abs() - self.depth * 0.5;
-        let r = if self.depth > 0.0 {
-            DVec2::new(d2, dz).max(DVec2::ZERO).length() + d2.max(dz).min(0.0)
-        } else {
-            let off = DVec2::new(d2.max(0.0), dz).length();
-            if off > 0.0 {
-                off
-            } else {
-                d2
-            }
-        };
-        r as f32
+        crate::planar::extruded_distance(d2, dz, self.depth) as f32
     }
 
     fn bounds(&self) -> (Vec3, Vec3) {

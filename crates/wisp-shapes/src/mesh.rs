@@ -495,24 +495,11 @@ impl MeshShape {
             interior: (bounds.min + bounds.max) * 0.5,
         };
         if fill == Fill::Volume {
-            shape.tris = idx.iter().map(|t| t.map(|i| pos[i as usize])).collect();
-            shape.bvh = Bvh::build(
-                &shape
-                    .tris
-                    .iter()
-                    .map(|t| Aabb::from_points(t))
-                    .collect::<Vec<_>>(),
-            );
+            // Orienting casts rays through the triangles as they are.
+            shape.set_triangles(&idx, &pos);
             shape.orient_outward(&mut idx, &pos);
         }
-        shape.tris = idx.iter().map(|t| t.map(|i| pos[i as usize])).collect();
-        shape.bvh = Bvh::build(
-            &shape
-                .tris
-                .iter()
-                .map(|t| Aabb::from_points(t))
-                .collect::<Vec<_>>(),
-        );
+        shape.set_triangles(&idx, &pos);
         let areas: Vec<f64> = shape
             .tris
             .iter()
@@ -567,6 +554,18 @@ impl MeshShape {
     }
 
     /// Ray parity along one direction.
+    /// The triangles `idx` over `pos`, and their BVH.
+    fn set_triangles(&mut self, idx: &[[u32; 3]], pos: &[DVec3]) {
+        self.tris = idx.iter().map(|t| t.map(|i| pos[i as usize])).collect();
+        self.bvh = Bvh::build(
+            &self
+                .tris
+                .iter()
+                .map(|t| Aabb::from_points(t))
+                .collect::<Vec<_>>(),
+        );
+    }
+
     fn parity(&self, p: DVec3, dir: DVec3) -> bool {
         let inv = dir.recip();
         let mut inside = false;

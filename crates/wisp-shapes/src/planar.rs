@@ -532,17 +532,7 @@ impl Shape for PlanarShape {
         let (q, dz) = self.local(p);
         let d2 = self.signed_distance_2d(q);
         let dz = dz.abs() - self.depth * 0.5;
-        let d = if self.depth > 0.0 {
-            DVec2::new(d2, dz).max(DVec2::ZERO).length() + d2.max(dz).min(0.0)
-        } else {
-            let off = DVec2::new(d2.max(0.0), dz).length();
-            if off > 0.0 {
-                off
-            } else {
-                d2
-            }
-        };
-        d as f32
+        extruded_distance(d2, dz, self.depth) as f32
     }
 
     fn bounds(&self) -> (Vec3, Vec3) {
@@ -584,5 +574,22 @@ impl Shape for PlanarShape {
             0.0
         };
         (self.center + q.extend(z)).as_vec3()
+    }
+}
+
+/// The signed distance to a flat region extruded to `depth` (0: the flat
+/// region itself, which off its plane is the exact positive distance and on
+/// it the in-plane signed distance), from the in-plane signed distance `d2`
+/// and `dz = |z| - depth / 2`, the signed distance to the nearer cap plane.
+pub(crate) fn extruded_distance(d2: f64, dz: f64, depth: f64) -> f64 {
+    if depth > 0.0 {
+        DVec2::new(d2, dz).max(DVec2::ZERO).length() + d2.max(dz).min(0.0)
+    } else {
+        let off = DVec2::new(d2.max(0.0), dz).length();
+        if off > 0.0 {
+            off
+        } else {
+            d2
+        }
     }
 }

@@ -1,15 +1,8 @@
 //! Inputs found by the fuzz targets of `fuzz/` (scripts/fuzz.sh), each named
 //! after the crash it caused; the files live in `tests/fuzz_regressions/`.
 
-use std::path::Path;
+use wisp_io::testing::fuzz_input as input;
 use wisp_shapes::TriMesh;
-
-fn input(name: &str) -> Vec<u8> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../tests/fuzz_regressions")
-        .join(name);
-    std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
-}
 
 /// A GLB header declaring a total length below 12 made the gltf crate
 /// subtract with overflow (a panic with overflow checks on).
