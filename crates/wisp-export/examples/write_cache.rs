@@ -9,8 +9,9 @@
 use std::time::Instant;
 
 use glam::{Vec3, Vec4};
-use wisp_core::{Frame, FrameSink};
+use wisp_core::FrameSink;
 use wisp_export::manifest::Group;
+use wisp_export::state::StateFrame;
 use wisp_export::{Attributes, CacheWriter, EncoderRegistry, IdEncoding, RunInfo, WriterOptions};
 
 fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
@@ -45,7 +46,7 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
         id_encoding: wide.then_some(IdEncoding::U16x2),
         ..WriterOptions::default()
     };
-    let mut position: Vec<Vec3> = (0..n)
+    let position: Vec<Vec3> = (0..n)
         .map(|i| {
             let f = i as f32;
             Vec3::new(
@@ -63,7 +64,16 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
         .collect();
     let radius = vec![0.01f32; n];
     let id: Vec<u32> = (0..n as u32).collect();
-    let mut age = vec![0f32; n];
+    let mut state = StateFrame {
+        number: 1,
+        time: 0.0,
+        position,
+        velocity,
+        color,
+        radius,
+        id,
+        age: vec![0f32; n],
+    };
     if out == "mem" {
         // Encoding only, no disk: what the encoders cost per frame.
         let config = wisp_export::EncoderConfig {
@@ -71,16 +81,7 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
             id_encoding: IdEncoding::for_id_limit(n as u64),
             run: run.clone(),
         };
-        let frame = Frame {
-            number: 1,
-            time: 0.0,
-            position: &position,
-            velocity: &velocity,
-            color: &color,
-            radius: &radius,
-            id: &id,
-            age: &age,
-        };
+        let frame = state.frame();
         let mut buf = Vec::new();
         let mut glb = wisp_export::GlbEncoder::new(&config);
         let ply = wisp_export::PlyEncoder::new(&config);
@@ -99,20 +100,12 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     let start = Instant::now();
     for k in 1..=frames {
         let time = (k - 1) as f32 / 24.0;
-        w.write_frame(&Frame {
-            number: k,
-            time,
-            position: &position,
-            velocity: &velocity,
-            color: &color,
-            radius: &radius,
-            id: &id,
-            age: &age,
-        })?;
-        for (p, v) in position.iter_mut().zip(&velocity) {
+        (state.number, state.time) = (k, time);
+        w.write_frame(&state.frame())?;
+        for (p, v) in state.position.iter_mut().zip(&state.velocity) {
             *p += *v / 24.0;
         }
-        age.fill(time);
+        state.age.fill(time);
     }
     let summary = w.commit()?;
     let secs = start.elapsed().as_secs_f64();
