@@ -248,35 +248,33 @@ enum Part<'f> {
     Bin(std::ops::Range<usize>),
 }
 
-/// Encodes `frame`: everything before the BIN chunk's content (header,
-/// JSON chunk, BIN chunk header: [`wisp_io::glb::write_head`]) into `out`, and the content as the pieces
-/// returned, some of them in `bin`; the file is `out` then the pieces.
-fn encode_glb<'f>(
-    frame: &Frame<'f>,
-    config: &EncoderConfig,
-    bin: &mut Vec<u8>,
-    out: &mut Vec<u8>,
-) -> Result<Vec<Part<'f>>, ExportError> {
-    check_lengths(frame)?;
-    let bounds = position_bounds(frame)?;
-    let n = frame.len();
-    let a = config.attributes;
-    bin.clear();
-    let mut accessors = Vec::new();
-    let mut views = Vec::new();
-    let mut attributes = BTreeMap::new();
-    // One tightly packed bufferView per attribute; every element size is a
-    // multiple of 4, so every view stays 4-byte aligned without padding.
-    // Float attributes are the frame's own bytes on little-endian hosts: the
-    // file is written from them, not from a copy.
-    let mut parts = Vec::new();
-    let mut length = 0usize;
-    let mut add = |bin: &mut Vec<u8>,
-                   name: &'static str,
-                   ty: &'static str,
-                   component_type: u32,
-                   data: Data<'f, '_>,
-                   minmax: Option<(Vec3, Vec3)>| {
+/// The BIN chunk being laid out: one tightly packed bufferView and accessor
+/// per attribute, and where each piece of the chunk's bytes is.
+#[derive(Default)]
+struct Layout<'f> {
+    accessors: Vec<AccessorJ>,
+    views: Vec<ViewJ>,
+    attributes: BTreeMap<&'static str, u32>,
+    parts: Vec<Part<'f>>,
+    /// The chunk's content length so far, bytes.
+    length: usize,
+    /// The elements of every attribute: the frame's particle count.
+    count: usize,
+}
+
+impl<'f> Layout<'f> {
+    /// Appends attribute `name`: float attributes are the frame's own
+    /// bytes on little-endian hosts (the file is written from them, not
+    /// from a copy); the rest goes into `bin`.
+    fn add(
+        &mut self,
+        bin: &mut Vec<u8>,
+        name: &'static str,
+        ty: &'static str,
+        component_type: u32,
+        data: Data<'f, '_>,
+        minmax: Option<(Vec3, Vec3)>,
+    ) {
         let part = match data {
             Data::Floats(f) if cfg!(target_endian = "little") => {
                 Part::Frame(bytemuck::cast_slice(f))
@@ -296,145 +294,180 @@ fn encode_glb<'f>(
             Part::Frame(b) => b.len(),
             Part::Bin(r) => r.len(),
         };
-        let index = accessors.len() as u32;
-        views.push(ViewJ {
+        let index = self.accessors.len() as u32;
+        self.views.push(ViewJ {
             buffer: 0,
-            byte_offset: length,
+            byte_offset: self.length,
             byte_length: bytes,
             target: ARRAY_BUFFER,
         });
-        length += bytes;
-        parts.push(part);
-        accessors.push(AccessorJ {
+        self.length += bytes;
+        self.parts.push(part);
+        self.accessors.push(AccessorJ {
             buffer_view: index,
             component_type,
-            count: n,
+            count: self.count,
             ty,
             min: minmax.map(|m| m.0.to_array()),
             max: minmax.map(|m| m.1.to_array()),
         });
-        attributes.insert(name, index);
+        self.attributes.insert(name, index);
+    }
+}
+
+/// Lays out the attributes of a non-empty `frame` that `config` asks for.
+/// Every element size is a multiple of 4, so every view stays 4-byte
+/// aligned without padding.
+fn lay_out<'f>(
+    frame: &Frame<'f>,
+    config: &EncoderConfig,
+    bounds: Option<(Vec3, Vec3)>,
+    bin: &mut Vec<u8>,
+) -> Result<Layout<'f>, ExportError> {
+    let n = frame.len();
+    let a = config.attributes;
+    let mut l = Layout {
+        count: n,
+        ..Layout::default()
     };
-    if n > 0 {
-        add(
+    let vec3 = |v: &'f [Vec3]| Data::Floats(bytemuck::cast_slice::<Vec3, f32>(v));
+    l.add(bin, "POSITION", "VEC3", FLOAT, vec3(frame.position), bounds);
+    let color = Data::Floats(bytemuck::cast_slice::<Vec4, f32>(frame.color));
+    l.add(bin, "COLOR_0", "VEC4", FLOAT, color, None);
+    if a.velocity {
+        l.add(bin, "_VELOCITY", "VEC3", FLOAT, vec3(frame.velocity), None);
+    }
+    if a.id {
+        add_ids(&mut l, frame, config.id_encoding, bin)?;
+    }
+    if a.radius {
+        l.add(
             bin,
-            "POSITION",
-            "VEC3",
+            "_RADIUS",
+            "SCALAR",
             FLOAT,
-            Data::Floats(bytemuck::cast_slice::<Vec3, f32>(frame.position)),
-            bounds,
-        );
-        add(
-            bin,
-            "COLOR_0",
-            "VEC4",
-            FLOAT,
-            Data::Floats(bytemuck::cast_slice::<Vec4, f32>(frame.color)),
+            Data::Floats(frame.radius),
             None,
         );
-        if a.velocity {
-            add(
-                bin,
-                "_VELOCITY",
-                "VEC3",
-                FLOAT,
-                Data::Floats(bytemuck::cast_slice::<Vec3, f32>(frame.velocity)),
-                None,
-            );
-        }
-        if a.id {
-            match config.id_encoding {
-                IdEncoding::F32 => {
-                    if let Some(&id) = frame.id.iter().find(|&&id| id >= F32_EXACT_IDS) {
-                        return Err(ExportError::InvalidInput(format!(
-                            "frame {}: particle id {id} is not below 2^24, so it cannot be \
-                             stored exactly in this cache's f32 ids (the run's groups cover \
-                             fewer ids than the solver emitted)",
-                            frame.number
-                        )));
-                    }
-                    add(
-                        bin,
-                        "_ID",
-                        "SCALAR",
-                        FLOAT,
-                        Data::Encoded(&|b| {
-                            b.reserve(n * 4);
-                            for &id in frame.id {
-                                b.extend_from_slice(&(id as f32).to_le_bytes());
-                            }
-                        }),
-                        None,
-                    );
-                }
-                IdEncoding::U16x2 => add(
-                    bin,
-                    "_ID",
-                    "VEC2",
-                    UNSIGNED_SHORT,
-                    Data::Encoded(&|b| {
-                        b.reserve(n * 4);
-                        for &id in frame.id {
-                            b.extend_from_slice(&((id & 0xFFFF) as u16).to_le_bytes());
-                            b.extend_from_slice(&((id >> 16) as u16).to_le_bytes());
-                        }
-                    }),
-                    None,
-                ),
+    }
+    if a.age {
+        l.add(bin, "_AGE", "SCALAR", FLOAT, Data::Floats(frame.age), None);
+    }
+    Ok(l)
+}
+
+/// Appends `_ID` in `encoding`: f32 (exact below 2^24, else an error) or
+/// two u16 halves.
+fn add_ids<'f>(
+    l: &mut Layout<'f>,
+    frame: &Frame<'f>,
+    encoding: IdEncoding,
+    bin: &mut Vec<u8>,
+) -> Result<(), ExportError> {
+    let n = frame.len();
+    match encoding {
+        IdEncoding::F32 => {
+            if let Some(&id) = frame.id.iter().find(|&&id| id >= F32_EXACT_IDS) {
+                return Err(ExportError::InvalidInput(format!(
+                    "frame {}: particle id {id} is not below 2^24, so it cannot be \
+                     stored exactly in this cache's f32 ids (the run's groups cover \
+                     fewer ids than the solver emitted)",
+                    frame.number
+                )));
             }
+            let write = |b: &mut Vec<u8>| {
+                b.reserve(n * 4);
+                for &id in frame.id {
+                    b.extend_from_slice(&(id as f32).to_le_bytes());
+                }
+            };
+            l.add(bin, "_ID", "SCALAR", FLOAT, Data::Encoded(&write), None);
         }
-        if a.radius {
-            add(
+        IdEncoding::U16x2 => {
+            let write = |b: &mut Vec<u8>| {
+                b.reserve(n * 4);
+                for &id in frame.id {
+                    b.extend_from_slice(&((id & 0xFFFF) as u16).to_le_bytes());
+                    b.extend_from_slice(&((id >> 16) as u16).to_le_bytes());
+                }
+            };
+            l.add(
                 bin,
-                "_RADIUS",
-                "SCALAR",
-                FLOAT,
-                Data::Floats(frame.radius),
+                "_ID",
+                "VEC2",
+                UNSIGNED_SHORT,
+                Data::Encoded(&write),
                 None,
             );
-        }
-        if a.age {
-            add(bin, "_AGE", "SCALAR", FLOAT, Data::Floats(frame.age), None);
         }
     }
-    let generator = format!("wisp {}", config.run.wisp_version);
-    // glTF accessors may not have count 0: an empty frame is a node without a mesh.
-    let root = Root {
+    Ok(())
+}
+
+/// The glTF JSON of `frame` with the BIN chunk `layout`. glTF accessors
+/// may not have count 0: an empty frame is a node without a mesh.
+fn root<'a>(frame: &Frame<'_>, generator: &'a str, layout: Layout<'_>) -> Root<'a> {
+    let has_mesh = !frame.is_empty();
+    Root {
         asset: Asset {
             version: "2.0",
-            generator: &generator,
+            generator,
         },
         scene: 0,
         scenes: [SceneJ { nodes: [0] }],
         nodes: [NodeJ {
             name: format!("wisp_frame_{:04}", frame.number),
-            mesh: (n > 0).then_some(0),
+            mesh: has_mesh.then_some(0),
             extras: NodeExtras {
                 wisp_frame: frame.number,
                 time: frame.time,
             },
         }],
-        meshes: if n > 0 {
+        meshes: if has_mesh {
             vec![MeshJ {
                 primitives: [PrimJ {
-                    attributes,
+                    attributes: layout.attributes,
                     mode: POINTS,
                 }],
             }]
         } else {
             Vec::new()
         },
-        accessors,
-        buffer_views: views,
-        buffers: if n > 0 {
+        accessors: layout.accessors,
+        buffer_views: layout.views,
+        buffers: if has_mesh {
             vec![BufferJ {
-                byte_length: length,
+                byte_length: layout.length,
             }]
         } else {
             Vec::new()
         },
+    }
+}
+
+/// Encodes `frame`: everything before the BIN chunk's content (header,
+/// JSON chunk, BIN chunk header: [`wisp_io::glb::write_head`]) into `out`,
+/// and the content as the pieces returned, some of them in `bin`; the file
+/// is `out` then the pieces.
+fn encode_glb<'f>(
+    frame: &Frame<'f>,
+    config: &EncoderConfig,
+    bin: &mut Vec<u8>,
+    out: &mut Vec<u8>,
+) -> Result<Vec<Part<'f>>, ExportError> {
+    check_lengths(frame)?;
+    let bounds = position_bounds(frame)?;
+    let n = frame.len();
+    bin.clear();
+    let mut layout = if n > 0 {
+        lay_out(frame, config, bounds, bin)?
+    } else {
+        Layout::default()
     };
-    let json = serde_json::to_vec(&root)
+    let mut parts = std::mem::take(&mut layout.parts);
+    let length = layout.length;
+    let generator = format!("wisp {}", config.run.wisp_version);
+    let json = serde_json::to_vec(&root(frame, &generator, layout))
         .map_err(|e| ExportError::InvalidInput(format!("glb JSON: {e}")))?;
     // Every element size is a multiple of 4: no padding in practice.
     let pad = glb::padding(length);
