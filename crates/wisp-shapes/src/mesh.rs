@@ -151,137 +151,18 @@ impl TriMesh {
     /// buffer and returns its bytes; base64 `data:` URIs are decoded here.
     pub fn from_gltf(
         bytes: &[u8],
-        mut resolve: impl FnMut(&str) -> Option<Vec<u8>>,
+        resolve: impl FnMut(&str) -> Option<Vec<u8>>,
     ) -> Result<TriMesh, ShapeError> {
         check_gltf_bytes(bytes).map_err(|e| mesh_err(format!("glTF: {e}")))?;
         let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| mesh_err(format!("glTF: {e}")))?;
-        let mut buffers: Vec<Vec<u8>> = Vec::new();
-        for b in gltf.buffers() {
-            let data = match b.source() {
-                gltf::buffer::Source::Bin => gltf
-                    .blob
-                    .clone()
-                    .ok_or_else(|| mesh_err("glTF buffer refers to a missing GLB binary chunk"))?,
-                gltf::buffer::Source::Uri(uri) if uri.starts_with("data:") => decode_data_uri(uri)?,
-                gltf::buffer::Source::Uri(uri) => resolve(uri)
-                    .ok_or_else(|| mesh_err(format!("glTF buffer {uri:?} could not be read")))?,
-            };
-            if data.len() < b.length() {
-                return Err(mesh_err(format!(
-                    "glTF buffer {} has {} bytes, {} declared",
-                    b.index(),
-                    data.len(),
-                    b.length()
-                )));
-            }
-            buffers.push(data);
-        }
-        // Instances: (mesh, world transform).
-        let mut instances: Vec<(gltf::Mesh<'_>, DMat4)> = Vec::new();
-        let scene = gltf.default_scene().or_else(|| gltf.scenes().next());
-        if let Some(scene) = scene {
-            // Last child first (the order triangles, and so samples, have
-            // always come in); at most one visit per node, so a file whose
-            // nodes list the next one twice cannot blow up.
-            let nodes = walk_nodes(
-                scene.nodes(),
-                gltf.nodes().len(),
-                Order::LastFirst,
-                Some(MAX_NODE_DEPTH),
-                DMat4::IDENTITY,
-                |node, parent| {
-                    parent * Mat4::from_cols_array_2d(&node.transform().matrix()).as_dmat4()
-                },
-            )
-            .map_err(|e| match e {
-                WalkError::TooDeep(_) => mesh_err(format!(
-                    "glTF node hierarchy is deeper than {MAX_NODE_DEPTH} (a cycle?)"
-                )),
-                WalkError::NotATree => mesh_err(format!("glTF: {e}")),
-            })?;
-            instances.extend(
-                nodes
-                    .into_iter()
-                    .filter_map(|(node, m)| node.mesh().map(|mesh| (mesh, m))),
-            );
-        } else {
-            instances.extend(gltf.meshes().map(|m| (m, DMat4::IDENTITY)));
-        }
+        let buffers = gltf_buffers(&gltf, resolve)?;
+        let instances = gltf_instances(&gltf)?;
         let mut positions = Vec::new();
         let mut triangles = Vec::new();
         let read = crate::contain::contain(|| -> Result<(), ShapeError> {
             for (mesh, m) in &instances {
                 for prim in mesh.primitives() {
-                    let mode = prim.mode();
-                    if !matches!(
-                        mode,
-                        gltf::mesh::Mode::Triangles
-                            | gltf::mesh::Mode::TriangleStrip
-                            | gltf::mesh::Mode::TriangleFan
-                    ) {
-                        continue;
-                    }
-                    // The gltf reader assumes the types the spec requires (with
-                    // debug assertions, a panic; found by the `gltf_mesh` fuzz target).
-                    use gltf::accessor::{DataType, Dimensions};
-                    if let Some(a) = prim.get(&gltf::Semantic::Positions) {
-                        if a.data_type() != DataType::F32 || a.dimensions() != Dimensions::Vec3 {
-                            return Err(mesh_err(format!(
-                                "glTF POSITION accessor {} is {:?} {:?}, expected Vec3 F32",
-                                a.index(),
-                                a.dimensions(),
-                                a.data_type()
-                            )));
-                        }
-                    }
-                    if let Some(a) = prim.indices() {
-                        let int =
-                            matches!(a.data_type(), DataType::U8 | DataType::U16 | DataType::U32);
-                        if !int || a.dimensions() != Dimensions::Scalar {
-                            return Err(mesh_err(format!(
-                                "glTF index accessor {} is {:?} {:?}, expected Scalar U8, U16 or U32",
-                                a.index(),
-                                a.dimensions(),
-                                a.data_type()
-                            )));
-                        }
-                    }
-                    let reader = prim.reader(|b| buffers.get(b.index()).map(|d| d.as_slice()));
-                    let Some(pos) = reader.read_positions() else {
-                        continue;
-                    };
-                    let base = positions.len() as u32;
-                    let local: Vec<Vec3> = pos
-                        .map(|p| m.transform_point3(Vec3::from(p).as_dvec3()).as_vec3())
-                        .collect();
-                    let count = local.len() as u32;
-                    positions.extend(local);
-                    let idx: Vec<u32> = match reader.read_indices() {
-                        Some(i) => i.into_u32().collect(),
-                        None => (0..count).collect(),
-                    };
-                    if let Some(bad) = idx.iter().find(|&&i| i >= count) {
-                        return Err(mesh_err(format!(
-                            "glTF index {bad} past the {count} vertices of its primitive"
-                        )));
-                    }
-                    let tri = |a: u32, b: u32, c: u32| [base + a, base + b, base + c];
-                    match mode {
-                        gltf::mesh::Mode::Triangles => {
-                            triangles.extend(idx.chunks_exact(3).map(|c| tri(c[0], c[1], c[2])))
-                        }
-                        gltf::mesh::Mode::TriangleStrip => {
-                            triangles.extend((2..idx.len()).map(|i| {
-                                if i % 2 == 0 {
-                                    tri(idx[i - 2], idx[i - 1], idx[i])
-                                } else {
-                                    tri(idx[i - 1], idx[i - 2], idx[i])
-                                }
-                            }))
-                        }
-                        _ => triangles
-                            .extend((2..idx.len()).map(|i| tri(idx[0], idx[i - 1], idx[i]))),
-                    }
+                    append_primitive(&prim, m, &buffers, &mut positions, &mut triangles)?;
                 }
             }
             Ok(())
@@ -339,6 +220,150 @@ impl TriMesh {
         let (_, tris) = self.welded();
         open_edges(&tris)
     }
+}
+
+/// The bytes of every buffer of `gltf`: the GLB BIN chunk, base64 `data:`
+/// URIs, or what `resolve` returns for other URIs; each at least as long as
+/// declared.
+fn gltf_buffers(
+    gltf: &gltf::Gltf,
+    mut resolve: impl FnMut(&str) -> Option<Vec<u8>>,
+) -> Result<Vec<Vec<u8>>, ShapeError> {
+    let mut buffers: Vec<Vec<u8>> = Vec::new();
+    for b in gltf.buffers() {
+        let data = match b.source() {
+            gltf::buffer::Source::Bin => gltf
+                .blob
+                .clone()
+                .ok_or_else(|| mesh_err("glTF buffer refers to a missing GLB binary chunk"))?,
+            gltf::buffer::Source::Uri(uri) if uri.starts_with("data:") => decode_data_uri(uri)?,
+            gltf::buffer::Source::Uri(uri) => resolve(uri)
+                .ok_or_else(|| mesh_err(format!("glTF buffer {uri:?} could not be read")))?,
+        };
+        if data.len() < b.length() {
+            return Err(mesh_err(format!(
+                "glTF buffer {} has {} bytes, {} declared",
+                b.index(),
+                data.len(),
+                b.length()
+            )));
+        }
+        buffers.push(data);
+    }
+    Ok(buffers)
+}
+
+/// The mesh instances of the default scene (else the first; else every
+/// mesh untransformed) with their world transforms, in the reader's order.
+fn gltf_instances(gltf: &gltf::Gltf) -> Result<Vec<(gltf::Mesh<'_>, DMat4)>, ShapeError> {
+    // Instances: (mesh, world transform).
+    let mut instances: Vec<(gltf::Mesh<'_>, DMat4)> = Vec::new();
+    let scene = gltf.default_scene().or_else(|| gltf.scenes().next());
+    if let Some(scene) = scene {
+        // Last child first (the order triangles, and so samples, have
+        // always come in); at most one visit per node, so a file whose
+        // nodes list the next one twice cannot blow up.
+        let nodes = walk_nodes(
+            scene.nodes(),
+            gltf.nodes().len(),
+            Order::LastFirst,
+            Some(MAX_NODE_DEPTH),
+            DMat4::IDENTITY,
+            |node, parent| parent * Mat4::from_cols_array_2d(&node.transform().matrix()).as_dmat4(),
+        )
+        .map_err(|e| match e {
+            WalkError::TooDeep(_) => mesh_err(format!(
+                "glTF node hierarchy is deeper than {MAX_NODE_DEPTH} (a cycle?)"
+            )),
+            WalkError::NotATree => mesh_err(format!("glTF: {e}")),
+        })?;
+        instances.extend(
+            nodes
+                .into_iter()
+                .filter_map(|(node, m)| node.mesh().map(|mesh| (mesh, m))),
+        );
+    } else {
+        instances.extend(gltf.meshes().map(|m| (m, DMat4::IDENTITY)));
+    }
+    Ok(instances)
+}
+
+/// Appends the triangles of `prim` (triangles, strips, fans; other modes
+/// are skipped) transformed by `m`.
+fn append_primitive(
+    prim: &gltf::Primitive<'_>,
+    m: &DMat4,
+    buffers: &[Vec<u8>],
+    positions: &mut Vec<Vec3>,
+    triangles: &mut Vec<[u32; 3]>,
+) -> Result<(), ShapeError> {
+    let mode = prim.mode();
+    if !matches!(
+        mode,
+        gltf::mesh::Mode::Triangles
+            | gltf::mesh::Mode::TriangleStrip
+            | gltf::mesh::Mode::TriangleFan
+    ) {
+        return Ok(());
+    }
+    // The gltf reader assumes the types the spec requires (with
+    // debug assertions, a panic; found by the `gltf_mesh` fuzz target).
+    use gltf::accessor::{DataType, Dimensions};
+    if let Some(a) = prim.get(&gltf::Semantic::Positions) {
+        if a.data_type() != DataType::F32 || a.dimensions() != Dimensions::Vec3 {
+            return Err(mesh_err(format!(
+                "glTF POSITION accessor {} is {:?} {:?}, expected Vec3 F32",
+                a.index(),
+                a.dimensions(),
+                a.data_type()
+            )));
+        }
+    }
+    if let Some(a) = prim.indices() {
+        let int = matches!(a.data_type(), DataType::U8 | DataType::U16 | DataType::U32);
+        if !int || a.dimensions() != Dimensions::Scalar {
+            return Err(mesh_err(format!(
+                "glTF index accessor {} is {:?} {:?}, expected Scalar U8, U16 or U32",
+                a.index(),
+                a.dimensions(),
+                a.data_type()
+            )));
+        }
+    }
+    let reader = prim.reader(|b| buffers.get(b.index()).map(|d| d.as_slice()));
+    let Some(pos) = reader.read_positions() else {
+        return Ok(());
+    };
+    let base = positions.len() as u32;
+    let local: Vec<Vec3> = pos
+        .map(|p| m.transform_point3(Vec3::from(p).as_dvec3()).as_vec3())
+        .collect();
+    let count = local.len() as u32;
+    positions.extend(local);
+    let idx: Vec<u32> = match reader.read_indices() {
+        Some(i) => i.into_u32().collect(),
+        None => (0..count).collect(),
+    };
+    if let Some(bad) = idx.iter().find(|&&i| i >= count) {
+        return Err(mesh_err(format!(
+            "glTF index {bad} past the {count} vertices of its primitive"
+        )));
+    }
+    let tri = |a: u32, b: u32, c: u32| [base + a, base + b, base + c];
+    match mode {
+        gltf::mesh::Mode::Triangles => {
+            triangles.extend(idx.chunks_exact(3).map(|c| tri(c[0], c[1], c[2])))
+        }
+        gltf::mesh::Mode::TriangleStrip => triangles.extend((2..idx.len()).map(|i| {
+            if i % 2 == 0 {
+                tri(idx[i - 2], idx[i - 1], idx[i])
+            } else {
+                tri(idx[i - 1], idx[i - 2], idx[i])
+            }
+        })),
+        _ => triangles.extend((2..idx.len()).map(|i| tri(idx[0], idx[i - 1], idx[i]))),
+    }
+    Ok(())
 }
 
 fn edge_key(a: u32, b: u32) -> u64 {
