@@ -510,17 +510,7 @@ pub fn read_glb_frame(path: &Path) -> Result<FrameData, ExportError> {
 fn parse_glb_frame(path: &Path, bytes: &[u8]) -> Result<FrameData, ExportError> {
     let bad = |m: String| ExportError::malformed(path, m);
     let loaded = gltf_read::load(path, bytes)?;
-    let scene = gltf_read::main_scene(path, &loaded.doc)?;
-    let mut first_node = None;
-    let mut mesh_node = None;
-    for (node, _) in gltf_read::scene_nodes(path, &loaded.doc, &scene)? {
-        if first_node.is_none() {
-            first_node = Some(node.index());
-        }
-        if mesh_node.is_none() && node.mesh().is_some() {
-            mesh_node = Some(node.index());
-        }
-    }
+    let (first_node, mesh_node) = frame_nodes(path, &loaded)?;
     let mut data = FrameData::default();
     let node_index = mesh_node.or(first_node);
     if let Some(node) = node_index.and_then(|i| loaded.doc.nodes().nth(i)) {
@@ -561,17 +551,7 @@ fn parse_glb_frame(path: &Path, bytes: &[u8]) -> Result<FrameData, ExportError> 
         }
     };
     let col = get("COLOR_0").ok_or_else(|| bad("the primitive has no COLOR_0".into()))?;
-    data.colors = if col.dimensions() == Dimensions::Vec3 {
-        let c = loaded.read_f32(path, &col, Dimensions::Vec3, "COLOR_0")?;
-        c.chunks_exact(3)
-            .map(|c| Vec4::new(c[0], c[1], c[2], 1.0))
-            .collect()
-    } else {
-        let c = loaded.read_f32(path, &col, Dimensions::Vec4, "COLOR_0")?;
-        c.chunks_exact(4)
-            .map(|c| Vec4::new(c[0], c[1], c[2], c[3]))
-            .collect()
-    };
+    data.colors = read_colors(path, &loaded, &col)?;
     same(data.colors.len(), "COLOR_0")?;
     if let Some(acc) = get("_VELOCITY") {
         let v = loaded.read_f32(path, &acc, Dimensions::Vec3, "_VELOCITY")?;
@@ -583,30 +563,7 @@ fn parse_glb_frame(path: &Path, bytes: &[u8]) -> Result<FrameData, ExportError> 
         data.velocities = Some(v);
     }
     if let Some(acc) = get("_ID") {
-        let ids = if acc.dimensions() == Dimensions::Vec2 && acc.data_type() == DataType::U16 {
-            if acc.normalized() {
-                return Err(bad("_ID: u16x2 ids must not be normalized".into()));
-            }
-            let b = loaded.accessor_bytes(path, &acc)?;
-            b.chunks_exact(4)
-                .map(|c| {
-                    u32::from(u16::from_le_bytes([c[0], c[1]]))
-                        | (u32::from(u16::from_le_bytes([c[2], c[3]])) << 16)
-                })
-                .collect::<Vec<u32>>()
-        } else {
-            let f = loaded.read_f32(path, &acc, Dimensions::Scalar, "_ID (or u16x2)")?;
-            let mut ids = Vec::with_capacity(f.len());
-            for (i, v) in f.into_iter().enumerate() {
-                if !(0.0..F32_EXACT_IDS as f32).contains(&v) || v.fract() != 0.0 {
-                    return Err(bad(format!(
-                        "_ID {i} is {v}: f32 ids must be integers in 0..2^24"
-                    )));
-                }
-                ids.push(v as u32);
-            }
-            ids
-        };
+        let ids = read_ids(path, &loaded, &acc)?;
         same(ids.len(), "_ID")?;
         data.ids = Some(ids);
     }
@@ -618,6 +575,80 @@ fn parse_glb_frame(path: &Path, bytes: &[u8]) -> Result<FrameData, ExportError> 
         }
     }
     Ok(data)
+}
+
+/// The first node of the frame's scene and its first node with a mesh.
+fn frame_nodes(
+    path: &Path,
+    loaded: &gltf_read::Loaded,
+) -> Result<(Option<usize>, Option<usize>), ExportError> {
+    let scene = gltf_read::main_scene(path, &loaded.doc)?;
+    let mut first_node = None;
+    let mut mesh_node = None;
+    for (node, _) in gltf_read::scene_nodes(path, &loaded.doc, &scene)? {
+        if first_node.is_none() {
+            first_node = Some(node.index());
+        }
+        if mesh_node.is_none() && node.mesh().is_some() {
+            mesh_node = Some(node.index());
+        }
+    }
+    Ok((first_node, mesh_node))
+}
+
+/// `COLOR_0` as RGBA: float RGB (alpha 1) or RGBA.
+fn read_colors(
+    path: &Path,
+    loaded: &gltf_read::Loaded,
+    col: &gltf::Accessor<'_>,
+) -> Result<Vec<Vec4>, ExportError> {
+    Ok(if col.dimensions() == Dimensions::Vec3 {
+        let c = loaded.read_f32(path, col, Dimensions::Vec3, "COLOR_0")?;
+        c.chunks_exact(3)
+            .map(|c| Vec4::new(c[0], c[1], c[2], 1.0))
+            .collect()
+    } else {
+        let c = loaded.read_f32(path, col, Dimensions::Vec4, "COLOR_0")?;
+        c.chunks_exact(4)
+            .map(|c| Vec4::new(c[0], c[1], c[2], c[3]))
+            .collect()
+    })
+}
+
+/// `_ID` as u32: VEC2 unsigned short halves, or integral floats below 2^24.
+fn read_ids(
+    path: &Path,
+    loaded: &gltf_read::Loaded,
+    acc: &gltf::Accessor<'_>,
+) -> Result<Vec<u32>, ExportError> {
+    if acc.dimensions() == Dimensions::Vec2 && acc.data_type() == DataType::U16 {
+        if acc.normalized() {
+            return Err(ExportError::malformed(
+                path,
+                "_ID: u16x2 ids must not be normalized",
+            ));
+        }
+        let b = loaded.accessor_bytes(path, acc)?;
+        Ok(b.chunks_exact(4)
+            .map(|c| {
+                u32::from(u16::from_le_bytes([c[0], c[1]]))
+                    | (u32::from(u16::from_le_bytes([c[2], c[3]])) << 16)
+            })
+            .collect())
+    } else {
+        let f = loaded.read_f32(path, acc, Dimensions::Scalar, "_ID (or u16x2)")?;
+        let mut ids = Vec::with_capacity(f.len());
+        for (i, v) in f.into_iter().enumerate() {
+            if !(0.0..F32_EXACT_IDS as f32).contains(&v) || v.fract() != 0.0 {
+                return Err(ExportError::malformed(
+                    path,
+                    format!("_ID {i} is {v}: f32 ids must be integers in 0..2^24"),
+                ));
+            }
+            ids.push(v as u32);
+        }
+        Ok(ids)
+    }
 }
 
 #[cfg(test)]

@@ -239,81 +239,17 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, IoError> {
         match keyword {
             "comment" => comments.push(line.trim_start()["comment".len()..].trim().to_string()),
             "obj_info" => {}
-            "format" => {
-                let enc = match words.first().copied() {
-                    Some("ascii") => Encoding::Ascii,
-                    Some("binary_little_endian") => Encoding::BinaryLe,
-                    Some("binary_big_endian") => Encoding::BinaryBe,
-                    other => {
-                        return Err(bad(format!(
-                            "header line {line_no}: unknown format `{}`",
-                            other.unwrap_or("")
-                        )))
-                    }
-                };
-                if words.get(1).is_some_and(|v| *v != "1.0") {
-                    return Err(bad(format!(
-                        "header line {line_no}: PLY version `{}` is not supported (only 1.0)",
-                        words[1]
-                    )));
-                }
-                encoding = Some(enc);
-            }
-            "element" => {
-                let (Some(name), Some(count)) = (words.first(), words.get(1)) else {
-                    return Err(bad(format!(
-                        "header line {line_no}: expected `element NAME COUNT`"
-                    )));
-                };
-                let count: usize = count.parse().map_err(|_| {
-                    bad(format!(
-                        "header line {line_no}: element count `{count}` is not a non-negative integer"
-                    ))
-                })?;
-                elements.push(Element {
-                    name: (*name).to_string(),
-                    count,
-                    props: Vec::new(),
-                });
-            }
+            "format" => encoding = Some(parse_format(&words, line_no).map_err(bad)?),
+            "element" => elements.push(parse_element(&words, line_no).map_err(bad)?),
             "property" => {
                 let Some(element) = elements.last_mut() else {
                     return Err(bad(format!(
                         "header line {line_no}: property before any element"
                     )));
                 };
-                let ty = |w: Option<&&str>| -> Result<Scalar, IoError> {
-                    let w = w.copied().unwrap_or("");
-                    Scalar::parse(w).ok_or_else(|| {
-                        bad(format!(
-                            "header line {line_no}: unknown property type `{w}`"
-                        ))
-                    })
-                };
-                let (kind, name) = if words.first() == Some(&"list") {
-                    let count = ty(words.get(1))?;
-                    if !count.is_integer() {
-                        return Err(bad(format!(
-                            "header line {line_no}: list count type must be an integer type"
-                        )));
-                    }
-                    (
-                        Kind::List {
-                            count,
-                            item: ty(words.get(2))?,
-                        },
-                        words.get(3),
-                    )
-                } else {
-                    (Kind::Scalar(ty(words.first())?), words.get(1))
-                };
-                let Some(name) = name else {
-                    return Err(bad(format!("header line {line_no}: property has no name")));
-                };
-                element.props.push(Property {
-                    name: (*name).to_string(),
-                    kind,
-                });
+                element
+                    .props
+                    .push(parse_property(&words, line_no).map_err(bad)?);
             }
             "end_header" => break,
             other => {
@@ -329,6 +265,79 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, IoError> {
         elements,
         comments,
         body: pos,
+    })
+}
+
+/// The encoding of a `format` line's words (after the keyword).
+fn parse_format(words: &[&str], line_no: usize) -> Result<Encoding, String> {
+    let enc = match words.first().copied() {
+        Some("ascii") => Encoding::Ascii,
+        Some("binary_little_endian") => Encoding::BinaryLe,
+        Some("binary_big_endian") => Encoding::BinaryBe,
+        other => {
+            return Err(format!(
+                "header line {line_no}: unknown format `{}`",
+                other.unwrap_or("")
+            ))
+        }
+    };
+    if words.get(1).is_some_and(|v| *v != "1.0") {
+        return Err(format!(
+            "header line {line_no}: PLY version `{}` is not supported (only 1.0)",
+            words[1]
+        ));
+    }
+    Ok(enc)
+}
+
+/// The element of an `element NAME COUNT` line's words, without properties.
+fn parse_element(words: &[&str], line_no: usize) -> Result<Element, String> {
+    let (Some(name), Some(count)) = (words.first(), words.get(1)) else {
+        return Err(format!(
+            "header line {line_no}: expected `element NAME COUNT`"
+        ));
+    };
+    let count: usize = count.parse().map_err(|_| {
+        format!("header line {line_no}: element count `{count}` is not a non-negative integer")
+    })?;
+    Ok(Element {
+        name: (*name).to_string(),
+        count,
+        props: Vec::new(),
+    })
+}
+
+/// The property of a `property TYPE NAME` or `property list COUNT ITEM NAME`
+/// line's words.
+fn parse_property(words: &[&str], line_no: usize) -> Result<Property, String> {
+    let ty = |w: Option<&&str>| -> Result<Scalar, String> {
+        let w = w.copied().unwrap_or("");
+        Scalar::parse(w)
+            .ok_or_else(|| format!("header line {line_no}: unknown property type `{w}`"))
+    };
+    let (kind, name) = if words.first() == Some(&"list") {
+        let count = ty(words.get(1))?;
+        if !count.is_integer() {
+            return Err(format!(
+                "header line {line_no}: list count type must be an integer type"
+            ));
+        }
+        (
+            Kind::List {
+                count,
+                item: ty(words.get(2))?,
+            },
+            words.get(3),
+        )
+    } else {
+        (Kind::Scalar(ty(words.first())?), words.get(1))
+    };
+    let Some(name) = name else {
+        return Err(format!("header line {line_no}: property has no name"));
+    };
+    Ok(Property {
+        name: (*name).to_string(),
+        kind,
     })
 }
 
