@@ -124,62 +124,14 @@ impl ImageShape {
         pixels: &[[f32; 4]],
         opts: &ImageOptions,
     ) -> Result<ImageShape, ShapeError> {
-        finite("image width", opts.width)?;
-        finite("image threshold", opts.threshold)?;
-        finite("image depth", opts.depth)?;
-        finite3("image center", opts.center)?;
-        if opts.width <= 0.0 {
-            return Err(ShapeError::InvalidParameter {
-                what: "image width",
-                expected: "> 0",
-                got: opts.width as f64,
-            });
-        }
-        if !(0.0..=1.0).contains(&opts.threshold) {
-            return Err(ShapeError::InvalidParameter {
-                what: "image threshold",
-                expected: "in [0, 1]",
-                got: opts.threshold as f64,
-            });
-        }
-        if opts.depth < 0.0 {
-            return Err(ShapeError::InvalidParameter {
-                what: "image depth",
-                expected: ">= 0",
-                got: opts.depth as f64,
-            });
-        }
+        check_options(opts)?;
         if w == 0 || h == 0 || pixels.len() != w as usize * h as usize {
             return Err(ShapeError::Image(format!(
                 "{w}x{h} image with {} pixel values",
                 pixels.len()
             )));
         }
-        let mut mask = Vec::with_capacity(pixels.len());
-        let mut colors = Vec::with_capacity(pixels.len());
-        let mut filled = Vec::new();
-        for (i, px) in pixels.iter().enumerate() {
-            let [r, g, b, a] = px.map(|c| {
-                if c.is_finite() {
-                    c.clamp(0.0, 1.0)
-                } else {
-                    0.0
-                }
-            });
-            let luma = 0.2126 * r + 0.7152 * g + 0.0722 * b;
-            let v = a * if opts.invert { 1.0 - luma } else { luma };
-            let on = v > opts.threshold;
-            mask.push(on);
-            if on {
-                filled.push(i as u32);
-            }
-            colors.push(Vec4::new(
-                srgb_to_linear(r),
-                srgb_to_linear(g),
-                srgb_to_linear(b),
-                a,
-            ));
-        }
+        let (mask, colors, filled) = classify(pixels, opts);
         if filled.is_empty() {
             return Err(ShapeError::EmptyImage {
                 width: w,
@@ -190,30 +142,7 @@ impl ImageShape {
         }
         let pixel = opts.width as f64 / w as f64;
         let top_left = DVec2::new(-0.5 * opts.width as f64, 0.5 * pixel * h as f64);
-        // Horizontal runs of equal mask value, as rectangles.
-        let (mut runs_in, mut runs_out) = (Vec::new(), Vec::new());
-        for y in 0..h as usize {
-            let row = &mask[y * w as usize..(y + 1) * w as usize];
-            let mut x0 = 0;
-            while x0 < row.len() {
-                let mut x1 = x0;
-                while x1 < row.len() && row[x1] == row[x0] {
-                    x1 += 1;
-                }
-                let min = top_left + DVec2::new(x0 as f64 * pixel, -((y + 1) as f64) * pixel);
-                let max = top_left + DVec2::new(x1 as f64 * pixel, -(y as f64) * pixel);
-                let b = Aabb {
-                    min: min.extend(0.0),
-                    max: max.extend(0.0),
-                };
-                if row[x0] {
-                    runs_in.push(b);
-                } else {
-                    runs_out.push(b);
-                }
-                x0 = x1;
-            }
-        }
+        let (runs_in, runs_out) = mask_runs(&mask, w as usize, pixel, top_left);
         let bvh_in = Bvh::build(&runs_in);
         let bvh_out = Bvh::build(&runs_out);
         let center = opts.center.as_dvec3();
@@ -303,6 +232,98 @@ impl ImageShape {
             _ => Self::nearest(&self.bvh_in, &self.runs_in, q),
         }
     }
+}
+
+/// The options' numbers: finite, a positive width, a threshold in [0, 1]
+/// and a non-negative depth.
+fn check_options(opts: &ImageOptions) -> Result<(), ShapeError> {
+    finite("image width", opts.width)?;
+    finite("image threshold", opts.threshold)?;
+    finite("image depth", opts.depth)?;
+    finite3("image center", opts.center)?;
+    if opts.width <= 0.0 {
+        return Err(ShapeError::InvalidParameter {
+            what: "image width",
+            expected: "> 0",
+            got: opts.width as f64,
+        });
+    }
+    if !(0.0..=1.0).contains(&opts.threshold) {
+        return Err(ShapeError::InvalidParameter {
+            what: "image threshold",
+            expected: "in [0, 1]",
+            got: opts.threshold as f64,
+        });
+    }
+    if opts.depth < 0.0 {
+        return Err(ShapeError::InvalidParameter {
+            what: "image depth",
+            expected: ">= 0",
+            got: opts.depth as f64,
+        });
+    }
+    Ok(())
+}
+
+/// Per pixel, whether it passes the threshold and its linear colour, and
+/// the indices of those that pass.
+fn classify(pixels: &[[f32; 4]], opts: &ImageOptions) -> (Vec<bool>, Vec<Vec4>, Vec<u32>) {
+    let mut mask = Vec::with_capacity(pixels.len());
+    let mut colors = Vec::with_capacity(pixels.len());
+    let mut filled = Vec::new();
+    for (i, px) in pixels.iter().enumerate() {
+        let [r, g, b, a] = px.map(|c| {
+            if c.is_finite() {
+                c.clamp(0.0, 1.0)
+            } else {
+                0.0
+            }
+        });
+        let luma = 0.2126 * r + 0.7152 * g + 0.0722 * b;
+        let v = a * if opts.invert { 1.0 - luma } else { luma };
+        let on = v > opts.threshold;
+        mask.push(on);
+        if on {
+            filled.push(i as u32);
+        }
+        colors.push(Vec4::new(
+            srgb_to_linear(r),
+            srgb_to_linear(g),
+            srgb_to_linear(b),
+            a,
+        ));
+    }
+    (mask, colors, filled)
+}
+
+/// Horizontal runs of equal mask value in rows of `w` pixels, as rectangles
+/// (`pixel` metres square, the image's top left at `top_left`): those of
+/// filled pixels, then those of empty ones.
+fn mask_runs(mask: &[bool], w: usize, pixel: f64, top_left: DVec2) -> (Vec<Aabb>, Vec<Aabb>) {
+    // Horizontal runs of equal mask value, as rectangles.
+    let (mut runs_in, mut runs_out) = (Vec::new(), Vec::new());
+    for (y, row) in mask.chunks_exact(w).enumerate() {
+        let mut x0 = 0;
+        while x0 < row.len() {
+            let mut x1 = x0;
+            while x1 < row.len() && row[x1] == row[x0] {
+                x1 += 1;
+            }
+            let min = top_left + DVec2::new(x0 as f64 * pixel, -((y + 1) as f64) * pixel);
+            let max = top_left + DVec2::new(x1 as f64 * pixel, -(y as f64) * pixel);
+            let b = Aabb {
+                min: min.extend(0.0),
+                max: max.extend(0.0),
+            };
+            if row[x0] {
+                runs_in.push(b);
+            } else {
+                runs_out.push(b);
+            }
+            x0 = x1;
+        }
+    }
+    (runs_in, runs_out)
 }
 
 impl Shape for ImageShape {
