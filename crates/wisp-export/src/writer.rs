@@ -73,7 +73,8 @@ enum Job {
     Checkpoint(Vec<u8>),
 }
 
-/// What the writer thread starts from: nothing, or a checkpoint's state.
+/// What the writer thread starts from (nothing, or a checkpoint's state),
+/// then its running state: the manifest entries and files written so far.
 #[derive(Default)]
 struct WorkerStart {
     frames: Vec<FrameEntry>,
@@ -849,16 +850,10 @@ fn run_worker(
     start: WorkerStart,
     fingerprint: &str,
 ) -> Result<WorkerOutput, ExportError> {
-    let WorkerStart {
-        mut frames,
-        mut fixed_ids,
-        mut written,
-        mut files,
-        mut bytes,
-    } = start;
-    let mut first = frames.is_empty();
+    let mut s = start;
+    let mut first = s.frames.is_empty();
     // A resumed run's folder holds the checkpoint it resumed from.
-    let mut checkpoint = frames.last().map(|f| f.frame);
+    let mut checkpoint = s.frames.last().map(|f| f.frame);
     while let Ok(job) = rx.recv() {
         if abort.load(Ordering::Relaxed) {
             break;
@@ -866,77 +861,107 @@ fn run_worker(
         let buf = match job {
             Job::Frame(buf) => buf,
             Job::Checkpoint(payload) => {
-                let encoder_states = encoders
-                    .iter_mut()
-                    .map(|e| e.save_state())
-                    .collect::<Result<Vec<_>, _>>()?;
-                crate::checkpoint::write(
-                    dir,
-                    &crate::checkpoint::Checkpoint {
-                        fingerprint: fingerprint.to_string(),
-                        frames: frames.iter().map(Into::into).collect(),
-                        fixed_ids: fixed_ids.clone(),
-                        written: written.clone(),
-                        files,
-                        bytes,
-                        encoder_states,
-                        payload,
-                    },
-                )?;
-                checkpoint = frames.last().map(|f| f.frame);
+                save_checkpoint(&mut encoders, dir, fingerprint, &s, payload)?;
+                checkpoint = s.frames.last().map(|f| f.frame);
                 continue;
             }
         };
         let frame = buf.frame();
-        let bounds = position_bounds(&frame)?.map(|(lo, hi)| Bounds {
-            min: lo.to_array(),
-            max: hi.to_array(),
-        });
-        let count = u32::try_from(frame.len()).map_err(|_| {
-            ExportError::InvalidInput(format!(
-                "frame {}: {} particles is more than a cache holds (2^32 - 1)",
-                frame.number,
-                frame.len()
-            ))
-        })?;
+        let entry = frame_entry(&frame)?;
         if first {
             first = false;
             // Fixed-count caches store particles in increasing id order.
             if frame.id.windows(2).all(|w| w[0] < w[1]) {
-                fixed_ids = Some(frame.id.to_vec());
+                s.fixed_ids = Some(frame.id.to_vec());
             }
-        } else if fixed_ids.as_deref().is_some_and(|ids| ids != frame.id) {
-            fixed_ids = None;
+        } else if s.fixed_ids.as_deref().is_some_and(|ids| ids != frame.id) {
+            s.fixed_ids = None;
         }
-        frames.push(FrameEntry {
-            frame: frame.number,
-            time: frame.time,
-            count,
-            bounds,
-        });
-        // Each encoder is sequential in frames; different formats run in
-        // parallel. Errors are reported in format order, whatever finished first.
-        let results: Vec<Result<Vec<FileInfo>, ExportError>> = encoders
-            .par_iter_mut()
-            .map(|e| e.encode(&frame, dir))
-            .collect();
-        for r in results {
-            for f in r? {
-                files += 1;
-                bytes += f.bytes;
-                if let Some(name) = f.path.file_name() {
-                    written.push(name.to_string_lossy().into_owned());
-                }
-            }
-        }
+        s.frames.push(entry);
+        encode_frame(&mut encoders, &frame, dir, &mut s)?;
         let _ = back.try_send(buf);
     }
     Ok(WorkerOutput {
         encoders,
-        frames,
-        fixed_ids,
-        files,
-        bytes,
+        frames: s.frames,
+        fixed_ids: s.fixed_ids,
+        files: s.files,
+        bytes: s.bytes,
         checkpoint,
     })
+}
+
+/// Writes `checkpoint.wisp`: the writer's state `s`, each encoder's and the
+/// caller's `payload`.
+fn save_checkpoint(
+    encoders: &mut [Box<dyn FrameEncoder>],
+    dir: &Path,
+    fingerprint: &str,
+    s: &WorkerStart,
+    payload: Vec<u8>,
+) -> Result<(), ExportError> {
+    let encoder_states = encoders
+        .iter_mut()
+        .map(|e| e.save_state())
+        .collect::<Result<Vec<_>, _>>()?;
+    crate::checkpoint::write(
+        dir,
+        &crate::checkpoint::Checkpoint {
+            fingerprint: fingerprint.to_string(),
+            frames: s.frames.iter().map(Into::into).collect(),
+            fixed_ids: s.fixed_ids.clone(),
+            written: s.written.clone(),
+            files: s.files,
+            bytes: s.bytes,
+            encoder_states,
+            payload,
+        },
+    )
+}
+
+/// The manifest entry of `frame`: its count and bounds (an error naming the
+/// first non-finite position).
+fn frame_entry(frame: &Frame<'_>) -> Result<FrameEntry, ExportError> {
+    let bounds = position_bounds(frame)?.map(|(lo, hi)| Bounds {
+        min: lo.to_array(),
+        max: hi.to_array(),
+    });
+    let count = u32::try_from(frame.len()).map_err(|_| {
+        ExportError::InvalidInput(format!(
+            "frame {}: {} particles is more than a cache holds (2^32 - 1)",
+            frame.number,
+            frame.len()
+        ))
+    })?;
+    Ok(FrameEntry {
+        frame: frame.number,
+        time: frame.time,
+        count,
+        bounds,
+    })
+}
+
+/// Encodes `frame` with every encoder and records the files in `s`. Each
+/// encoder is sequential in frames; different formats run in parallel.
+/// Errors are reported in format order, whatever finished first.
+fn encode_frame(
+    encoders: &mut [Box<dyn FrameEncoder>],
+    frame: &Frame<'_>,
+    dir: &Path,
+    s: &mut WorkerStart,
+) -> Result<(), ExportError> {
+    let results: Vec<Result<Vec<FileInfo>, ExportError>> = encoders
+        .par_iter_mut()
+        .map(|e| e.encode(frame, dir))
+        .collect();
+    for r in results {
+        for f in r? {
+            s.files += 1;
+            s.bytes += f.bytes;
+            if let Some(name) = f.path.file_name() {
+                s.written.push(name.to_string_lossy().into_owned());
+            }
+        }
+    }
+    Ok(())
 }
