@@ -258,6 +258,51 @@ pub fn rasterize_density(
     voxel_size: f64,
     options: &DensityOptions,
 ) -> Result<SparseDensity, ExportError> {
+    check_density_inputs(position, radius, voxel_size, options)?;
+    let vs = voxel_size;
+    let splats: Vec<Splat> = position
+        .par_iter()
+        .zip(radius.par_iter())
+        .enumerate()
+        .map(|(i, (&p, &r))| plan_splat(i, p, r, vs, options))
+        .collect::<Result<_, _>>()?;
+
+    let pairs = brick_pairs(&splats);
+
+    let mut runs: Vec<(usize, usize)> = Vec::new();
+    let mut start = 0;
+    for i in 1..=pairs.len() {
+        if i == pairs.len() || pairs[i].0 != pairs[start].0 {
+            runs.push((start, i));
+            start = i;
+        }
+    }
+
+    let bricks: Vec<Vec<([i32; 3], f32)>> = runs
+        .par_iter()
+        .map(|&(a, b)| accumulate_brick(&pairs[a..b], &splats, vs))
+        .collect();
+
+    let total: usize = bricks.iter().map(Vec::len).sum();
+    let mut grid = SparseDensity {
+        voxel_size: vs,
+        ijk: Vec::with_capacity(total),
+        values: Vec::with_capacity(total),
+    };
+    for (c, v) in bricks.into_iter().flatten() {
+        grid.ijk.push(c);
+        grid.values.push(v);
+    }
+    Ok(grid)
+}
+
+/// The checks of [`rasterize_density`]'s inputs.
+fn check_density_inputs(
+    position: &[Vec3],
+    radius: &[f32],
+    voxel_size: f64,
+    options: &DensityOptions,
+) -> Result<(), ExportError> {
     if position.len() != radius.len() {
         return Err(ExportError::InvalidInput(format!(
             "density: {} positions but {} radii",
@@ -282,16 +327,13 @@ pub fn rasterize_density(
             options.radius_scale
         )));
     }
-    let vs = voxel_size;
-    let splats: Vec<Splat> = position
-        .par_iter()
-        .zip(radius.par_iter())
-        .enumerate()
-        .map(|(i, (&p, &r))| plan_splat(i, p, r, vs, options))
-        .collect::<Result<_, _>>()?;
+    Ok(())
+}
 
-    // (brick, particle) pairs; a stable sort keeps particles in index order
-    // inside each brick, which fixes the summation order.
+/// Every (brick, particle) pair of the splats, sorted by brick (z, y, x);
+/// the stable sort keeps particles in index order inside each brick, which
+/// fixes the summation order.
+fn brick_pairs(splats: &[Splat]) -> Vec<([i32; 3], u32)> {
     let mut pairs: Vec<([i32; 3], u32)> = splats
         .par_iter()
         .enumerate()
@@ -305,63 +347,42 @@ pub fn rasterize_density(
         })
         .collect();
     pairs.par_sort_by_key(|&(b, _)| [b[2], b[1], b[0]]);
+    pairs
+}
 
-    let mut runs: Vec<(usize, usize)> = Vec::new();
-    let mut start = 0;
-    for i in 1..=pairs.len() {
-        if i == pairs.len() || pairs[i].0 != pairs[start].0 {
-            runs.push((start, i));
-            start = i;
+/// The non-zero voxels of one brick: the sum, in particle order, of the
+/// splats of `pairs` (all in that brick).
+fn accumulate_brick(pairs: &[([i32; 3], u32)], splats: &[Splat], vs: f64) -> Vec<([i32; 3], f32)> {
+    let origin = pairs[0].0.map(|c| c * BRICK);
+    let mut acc = [0.0f64; (BRICK * BRICK * BRICK) as usize];
+    for &(_, pi) in pairs {
+        let s = &splats[pi as usize];
+        let h2 = s.h * s.h;
+        let lo: [i32; 3] = std::array::from_fn(|k| s.lo[k].max(origin[k]));
+        let hi: [i32; 3] = std::array::from_fn(|k| s.hi[k].min(origin[k] + BRICK - 1));
+        for z in lo[2]..=hi[2] {
+            for y in lo[1]..=hi[1] {
+                for x in lo[0]..=hi[0] {
+                    let w = kernel(dist2(&s.center, [x, y, z], vs), h2);
+                    let idx = (((z - origin[2]) * BRICK + (y - origin[1])) * BRICK
+                        + (x - origin[0])) as usize;
+                    acc[idx] += w * s.scale;
+                }
+            }
         }
     }
-
-    let bricks: Vec<Vec<([i32; 3], f32)>> = runs
-        .par_iter()
-        .map(|&(a, b)| {
-            let origin = pairs[a].0.map(|c| c * BRICK);
-            let mut acc = [0.0f64; (BRICK * BRICK * BRICK) as usize];
-            for &(_, pi) in &pairs[a..b] {
-                let s = &splats[pi as usize];
-                let h2 = s.h * s.h;
-                let lo: [i32; 3] = std::array::from_fn(|k| s.lo[k].max(origin[k]));
-                let hi: [i32; 3] = std::array::from_fn(|k| s.hi[k].min(origin[k] + BRICK - 1));
-                for z in lo[2]..=hi[2] {
-                    for y in lo[1]..=hi[1] {
-                        for x in lo[0]..=hi[0] {
-                            let w = kernel(dist2(&s.center, [x, y, z], vs), h2);
-                            let idx = (((z - origin[2]) * BRICK + (y - origin[1])) * BRICK
-                                + (x - origin[0])) as usize;
-                            acc[idx] += w * s.scale;
-                        }
-                    }
-                }
-            }
-            let mut out = Vec::new();
-            for (idx, &v) in acc.iter().enumerate() {
-                let v = v as f32;
-                if v > 0.0 {
-                    let idx = idx as i32;
-                    let x = idx % BRICK;
-                    let y = (idx / BRICK) % BRICK;
-                    let z = idx / (BRICK * BRICK);
-                    out.push(([origin[0] + x, origin[1] + y, origin[2] + z], v));
-                }
-            }
-            out
-        })
-        .collect();
-
-    let total: usize = bricks.iter().map(Vec::len).sum();
-    let mut grid = SparseDensity {
-        voxel_size: vs,
-        ijk: Vec::with_capacity(total),
-        values: Vec::with_capacity(total),
-    };
-    for (c, v) in bricks.into_iter().flatten() {
-        grid.ijk.push(c);
-        grid.values.push(v);
+    let mut out = Vec::new();
+    for (idx, &v) in acc.iter().enumerate() {
+        let v = v as f32;
+        if v > 0.0 {
+            let idx = idx as i32;
+            let x = idx % BRICK;
+            let y = (idx / BRICK) % BRICK;
+            let z = idx / (BRICK * BRICK);
+            out.push(([origin[0] + x, origin[1] + y, origin[2] + z], v));
+        }
     }
-    Ok(grid)
+    out
 }
 
 /// The voxel size for a sequence: the configured one, or the automatic one
