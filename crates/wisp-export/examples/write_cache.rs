@@ -27,53 +27,12 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
         .split(',')
         .collect();
     let wide = args.get(4).is_some_and(|s| s == "u16x2");
-    let run = RunInfo {
-        scene: "synthetic.json".into(),
-        scene_hash: "sha256:0".into(),
-        seed: 1,
-        fps: 24.0,
-        substeps: 4,
-        frame_start: 1,
-        frame_end: frames,
-        groups: vec![Group {
-            name: "all".into(),
-            first: 0,
-            count: n as u32,
-        }],
-        wisp_version: env!("CARGO_PKG_VERSION").into(),
-    };
+    let run = run_info(n, frames);
     let options = WriterOptions {
         id_encoding: wide.then_some(IdEncoding::U16x2),
         ..WriterOptions::default()
     };
-    let position: Vec<Vec3> = (0..n)
-        .map(|i| {
-            let f = i as f32;
-            Vec3::new(
-                (f * 0.618).fract(),
-                (f * 0.414).fract() + 0.5,
-                (f * 0.732).fract(),
-            )
-        })
-        .collect();
-    let velocity: Vec<Vec3> = (0..n)
-        .map(|i| Vec3::new(0.0, 0.1 + (i % 5) as f32 * 0.01, 0.0))
-        .collect();
-    let color: Vec<Vec4> = (0..n)
-        .map(|i| Vec4::new((i % 255) as f32 / 255.0, 0.5, 0.25, 1.0))
-        .collect();
-    let radius = vec![0.01f32; n];
-    let id: Vec<u32> = (0..n as u32).collect();
-    let mut state = StateFrame {
-        number: 1,
-        time: 0.0,
-        position,
-        velocity,
-        color,
-        radius,
-        id,
-        age: vec![0f32; n],
-    };
+    let mut state = synthetic(n);
     if out == "mem" {
         // Encoding only, no disk: what the encoders cost per frame.
         let config = wisp_export::EncoderConfig {
@@ -144,4 +103,55 @@ fn time_encoder(
         buf.len() as f64 / 1e6 / per
     );
     Ok(())
+}
+
+/// The run of a synthetic cache of `n` particles and `frames` frames.
+fn run_info(n: usize, frames: u32) -> RunInfo {
+    RunInfo {
+        scene: "synthetic.json".into(),
+        scene_hash: "sha256:0".into(),
+        seed: 1,
+        fps: 24.0,
+        substeps: 4,
+        frame_start: 1,
+        frame_end: frames,
+        groups: vec![Group {
+            name: "all".into(),
+            first: 0,
+            count: n as u32,
+        }],
+        wisp_version: env!("CARGO_PKG_VERSION").into(),
+    }
+}
+
+/// Frame 1 of `n` particles spread over a unit box, rising slowly.
+fn synthetic(n: usize) -> StateFrame {
+    let position: Vec<Vec3> = (0..n)
+        .map(|i| {
+            let f = i as f32;
+            Vec3::new(
+                (f * 0.618).fract(),
+                (f * 0.414).fract() + 0.5,
+                (f * 0.732).fract(),
+            )
+        })
+        .collect();
+    let velocity: Vec<Vec3> = (0..n)
+        .map(|i| Vec3::new(0.0, 0.1 + (i % 5) as f32 * 0.01, 0.0))
+        .collect();
+    let color: Vec<Vec4> = (0..n)
+        .map(|i| Vec4::new((i % 255) as f32 / 255.0, 0.5, 0.25, 1.0))
+        .collect();
+    let radius = vec![0.01f32; n];
+    let id: Vec<u32> = (0..n as u32).collect();
+    StateFrame {
+        number: 1,
+        time: 0.0,
+        position,
+        velocity,
+        color,
+        radius,
+        id,
+        age: vec![0f32; n],
+    }
 }
