@@ -466,17 +466,6 @@ fn read_ascii(
     let mut tokens = body
         .split(|b| b.is_ascii_whitespace())
         .filter(|t| !t.is_empty());
-    let bad_number = |el: &Element, i: usize, t: &[u8]| {
-        IoError::malformed(
-            path,
-            format!(
-                "{} {}: `{}` is not a number",
-                el.name,
-                i + 1,
-                String::from_utf8_lossy(t)
-            ),
-        )
-    };
     for (ei, el) in header.elements.iter().enumerate() {
         // Every value takes at least two bytes (a digit and a separator).
         let min_values = el.props.len().max(1);
@@ -489,35 +478,7 @@ fn read_ascii(
         }
         let mut values = vec![0f64; el.scalar_count()];
         for i in 0..el.count {
-            let mut vi = 0;
-            for p in &el.props {
-                let t = tokens.next().ok_or_else(|| truncated(path, el, i))?;
-                let v = parse_number(t).ok_or_else(|| bad_number(el, i, t))?;
-                match p.kind {
-                    Kind::Scalar(_) => {
-                        values[vi] = v;
-                        vi += 1;
-                    }
-                    Kind::List { .. } => {
-                        if v < 0.0 || v.fract() != 0.0 {
-                            return Err(IoError::malformed(
-                                path,
-                                format!(
-                                    "{} {}: list `{}` length `{}` is not a count",
-                                    el.name,
-                                    i + 1,
-                                    p.name,
-                                    String::from_utf8_lossy(t)
-                                ),
-                            ));
-                        }
-                        for _ in 0..(v as u64) {
-                            let t = tokens.next().ok_or_else(|| truncated(path, el, i))?;
-                            parse_number(t).ok_or_else(|| bad_number(el, i, t))?;
-                        }
-                    }
-                }
-            }
+            ascii_row(path, el, i, &mut tokens, &mut values)?;
             if ei == wanted {
                 row(i, &values)?;
             }
@@ -538,6 +499,60 @@ fn read_ascii(
         ));
     }
     Ok(())
+}
+
+/// Reads row `i` of `el` from `tokens`: its scalars into `values`, its lists
+/// checked and skipped.
+fn ascii_row<'t>(
+    path: &Path,
+    el: &Element,
+    i: usize,
+    tokens: &mut impl Iterator<Item = &'t [u8]>,
+    values: &mut [f64],
+) -> Result<(), IoError> {
+    let mut vi = 0;
+    for p in &el.props {
+        let t = tokens.next().ok_or_else(|| truncated(path, el, i))?;
+        let v = parse_number(t).ok_or_else(|| not_a_number(path, el, i, t))?;
+        match p.kind {
+            Kind::Scalar(_) => {
+                values[vi] = v;
+                vi += 1;
+            }
+            Kind::List { .. } => {
+                if v < 0.0 || v.fract() != 0.0 {
+                    return Err(IoError::malformed(
+                        path,
+                        format!(
+                            "{} {}: list `{}` length `{}` is not a count",
+                            el.name,
+                            i + 1,
+                            p.name,
+                            String::from_utf8_lossy(t)
+                        ),
+                    ));
+                }
+                for _ in 0..(v as u64) {
+                    let t = tokens.next().ok_or_else(|| truncated(path, el, i))?;
+                    parse_number(t).ok_or_else(|| not_a_number(path, el, i, t))?;
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The error for a token `t` of row `i` of `el` that is not a number.
+fn not_a_number(path: &Path, el: &Element, i: usize, t: &[u8]) -> IoError {
+    IoError::malformed(
+        path,
+        format!(
+            "{} {}: `{}` is not a number",
+            el.name,
+            i + 1,
+            String::from_utf8_lossy(t)
+        ),
+    )
 }
 
 fn parse_number(t: &[u8]) -> Option<f64> {
