@@ -9,8 +9,9 @@
 use std::time::Instant;
 
 use glam::{Vec3, Vec4};
-use wisp_core::{Frame, FrameSink};
+use wisp_core::FrameSink;
 use wisp_export::manifest::Group;
+use wisp_export::state::StateFrame;
 use wisp_export::{Attributes, CacheWriter, EncoderRegistry, IdEncoding, RunInfo, WriterOptions};
 
 fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
@@ -26,44 +27,12 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
         .split(',')
         .collect();
     let wide = args.get(4).is_some_and(|s| s == "u16x2");
-    let run = RunInfo {
-        scene: "synthetic.json".into(),
-        scene_hash: "sha256:0".into(),
-        seed: 1,
-        fps: 24.0,
-        substeps: 4,
-        frame_start: 1,
-        frame_end: frames,
-        groups: vec![Group {
-            name: "all".into(),
-            first: 0,
-            count: n as u32,
-        }],
-        wisp_version: env!("CARGO_PKG_VERSION").into(),
-    };
+    let run = run_info(n, frames);
     let options = WriterOptions {
         id_encoding: wide.then_some(IdEncoding::U16x2),
         ..WriterOptions::default()
     };
-    let mut position: Vec<Vec3> = (0..n)
-        .map(|i| {
-            let f = i as f32;
-            Vec3::new(
-                (f * 0.618).fract(),
-                (f * 0.414).fract() + 0.5,
-                (f * 0.732).fract(),
-            )
-        })
-        .collect();
-    let velocity: Vec<Vec3> = (0..n)
-        .map(|i| Vec3::new(0.0, 0.1 + (i % 5) as f32 * 0.01, 0.0))
-        .collect();
-    let color: Vec<Vec4> = (0..n)
-        .map(|i| Vec4::new((i % 255) as f32 / 255.0, 0.5, 0.25, 1.0))
-        .collect();
-    let radius = vec![0.01f32; n];
-    let id: Vec<u32> = (0..n as u32).collect();
-    let mut age = vec![0f32; n];
+    let mut state = synthetic(n);
     if out == "mem" {
         // Encoding only, no disk: what the encoders cost per frame.
         let config = wisp_export::EncoderConfig {
@@ -71,16 +40,7 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
             id_encoding: IdEncoding::for_id_limit(n as u64),
             run: run.clone(),
         };
-        let frame = Frame {
-            number: 1,
-            time: 0.0,
-            position: &position,
-            velocity: &velocity,
-            color: &color,
-            radius: &radius,
-            id: &id,
-            age: &age,
-        };
+        let frame = state.frame();
         let mut buf = Vec::new();
         let mut glb = wisp_export::GlbEncoder::new(&config);
         let ply = wisp_export::PlyEncoder::new(&config);
@@ -99,20 +59,12 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     let start = Instant::now();
     for k in 1..=frames {
         let time = (k - 1) as f32 / 24.0;
-        w.write_frame(&Frame {
-            number: k,
-            time,
-            position: &position,
-            velocity: &velocity,
-            color: &color,
-            radius: &radius,
-            id: &id,
-            age: &age,
-        })?;
-        for (p, v) in position.iter_mut().zip(&velocity) {
+        (state.number, state.time) = (k, time);
+        w.write_frame(&state.frame())?;
+        for (p, v) in state.position.iter_mut().zip(&state.velocity) {
             *p += *v / 24.0;
         }
-        age.fill(time);
+        state.age.fill(time);
     }
     let summary = w.commit()?;
     let secs = start.elapsed().as_secs_f64();
@@ -151,4 +103,55 @@ fn time_encoder(
         buf.len() as f64 / 1e6 / per
     );
     Ok(())
+}
+
+/// The run of a synthetic cache of `n` particles and `frames` frames.
+fn run_info(n: usize, frames: u32) -> RunInfo {
+    RunInfo {
+        scene: "synthetic.json".into(),
+        scene_hash: "sha256:0".into(),
+        seed: 1,
+        fps: 24.0,
+        substeps: 4,
+        frame_start: 1,
+        frame_end: frames,
+        groups: vec![Group {
+            name: "all".into(),
+            first: 0,
+            count: n as u32,
+        }],
+        wisp_version: env!("CARGO_PKG_VERSION").into(),
+    }
+}
+
+/// Frame 1 of `n` particles spread over a unit box, rising slowly.
+fn synthetic(n: usize) -> StateFrame {
+    let position: Vec<Vec3> = (0..n)
+        .map(|i| {
+            let f = i as f32;
+            Vec3::new(
+                (f * 0.618).fract(),
+                (f * 0.414).fract() + 0.5,
+                (f * 0.732).fract(),
+            )
+        })
+        .collect();
+    let velocity: Vec<Vec3> = (0..n)
+        .map(|i| Vec3::new(0.0, 0.1 + (i % 5) as f32 * 0.01, 0.0))
+        .collect();
+    let color: Vec<Vec4> = (0..n)
+        .map(|i| Vec4::new((i % 255) as f32 / 255.0, 0.5, 0.25, 1.0))
+        .collect();
+    let radius = vec![0.01f32; n];
+    let id: Vec<u32> = (0..n as u32).collect();
+    StateFrame {
+        number: 1,
+        time: 0.0,
+        position,
+        velocity,
+        color,
+        radius,
+        id,
+        age: vec![0f32; n],
+    }
 }

@@ -62,6 +62,8 @@
 //! # }
 //! ```
 
+#![cfg_attr(test, allow(clippy::unwrap_used))]
+
 mod checkpoint;
 mod encoder;
 mod error;
@@ -84,7 +86,7 @@ pub use encoder::{
     Attributes, EncoderConfig, EncoderFactory, EncoderRegistry, FileInfo, FrameEncoder, IdEncoding,
     RunInfo, F32_EXACT_IDS,
 };
-pub use error::ExportError;
+pub use error::{ExportError, IoError};
 pub use frame_data::FrameData;
 pub use glb::{read_glb_frame, GlbEncoder};
 pub use manifest::{read_manifest, KeyframeEntry, Manifest};

@@ -258,6 +258,51 @@ pub fn rasterize_density(
     voxel_size: f64,
     options: &DensityOptions,
 ) -> Result<SparseDensity, ExportError> {
+    check_density_inputs(position, radius, voxel_size, options)?;
+    let vs = voxel_size;
+    let splats: Vec<Splat> = position
+        .par_iter()
+        .zip(radius.par_iter())
+        .enumerate()
+        .map(|(i, (&p, &r))| plan_splat(i, p, r, vs, options))
+        .collect::<Result<_, _>>()?;
+
+    let pairs = brick_pairs(&splats);
+
+    let mut runs: Vec<(usize, usize)> = Vec::new();
+    let mut start = 0;
+    for i in 1..=pairs.len() {
+        if i == pairs.len() || pairs[i].0 != pairs[start].0 {
+            runs.push((start, i));
+            start = i;
+        }
+    }
+
+    let bricks: Vec<Vec<([i32; 3], f32)>> = runs
+        .par_iter()
+        .map(|&(a, b)| accumulate_brick(&pairs[a..b], &splats, vs))
+        .collect();
+
+    let total: usize = bricks.iter().map(Vec::len).sum();
+    let mut grid = SparseDensity {
+        voxel_size: vs,
+        ijk: Vec::with_capacity(total),
+        values: Vec::with_capacity(total),
+    };
+    for (c, v) in bricks.into_iter().flatten() {
+        grid.ijk.push(c);
+        grid.values.push(v);
+    }
+    Ok(grid)
+}
+
+/// The checks of [`rasterize_density`]'s inputs.
+fn check_density_inputs(
+    position: &[Vec3],
+    radius: &[f32],
+    voxel_size: f64,
+    options: &DensityOptions,
+) -> Result<(), ExportError> {
     if position.len() != radius.len() {
         return Err(ExportError::InvalidInput(format!(
             "density: {} positions but {} radii",
@@ -282,16 +327,13 @@ pub fn rasterize_density(
             options.radius_scale
         )));
     }
-    let vs = voxel_size;
-    let splats: Vec<Splat> = position
-        .par_iter()
-        .zip(radius.par_iter())
-        .enumerate()
-        .map(|(i, (&p, &r))| plan_splat(i, p, r, vs, options))
-        .collect::<Result<_, _>>()?;
+    Ok(())
+}
 
-    // (brick, particle) pairs; a stable sort keeps particles in index order
-    // inside each brick, which fixes the summation order.
+/// Every (brick, particle) pair of the splats, sorted by brick (z, y, x);
+/// the stable sort keeps particles in index order inside each brick, which
+/// fixes the summation order.
+fn brick_pairs(splats: &[Splat]) -> Vec<([i32; 3], u32)> {
     let mut pairs: Vec<([i32; 3], u32)> = splats
         .par_iter()
         .enumerate()
@@ -305,63 +347,42 @@ pub fn rasterize_density(
         })
         .collect();
     pairs.par_sort_by_key(|&(b, _)| [b[2], b[1], b[0]]);
+    pairs
+}
 
-    let mut runs: Vec<(usize, usize)> = Vec::new();
-    let mut start = 0;
-    for i in 1..=pairs.len() {
-        if i == pairs.len() || pairs[i].0 != pairs[start].0 {
-            runs.push((start, i));
-            start = i;
+/// The non-zero voxels of one brick: the sum, in particle order, of the
+/// splats of `pairs` (all in that brick).
+fn accumulate_brick(pairs: &[([i32; 3], u32)], splats: &[Splat], vs: f64) -> Vec<([i32; 3], f32)> {
+    let origin = pairs[0].0.map(|c| c * BRICK);
+    let mut acc = [0.0f64; (BRICK * BRICK * BRICK) as usize];
+    for &(_, pi) in pairs {
+        let s = &splats[pi as usize];
+        let h2 = s.h * s.h;
+        let lo: [i32; 3] = std::array::from_fn(|k| s.lo[k].max(origin[k]));
+        let hi: [i32; 3] = std::array::from_fn(|k| s.hi[k].min(origin[k] + BRICK - 1));
+        for z in lo[2]..=hi[2] {
+            for y in lo[1]..=hi[1] {
+                for x in lo[0]..=hi[0] {
+                    let w = kernel(dist2(&s.center, [x, y, z], vs), h2);
+                    let idx = (((z - origin[2]) * BRICK + (y - origin[1])) * BRICK
+                        + (x - origin[0])) as usize;
+                    acc[idx] += w * s.scale;
+                }
+            }
         }
     }
-
-    let bricks: Vec<Vec<([i32; 3], f32)>> = runs
-        .par_iter()
-        .map(|&(a, b)| {
-            let origin = pairs[a].0.map(|c| c * BRICK);
-            let mut acc = [0.0f64; (BRICK * BRICK * BRICK) as usize];
-            for &(_, pi) in &pairs[a..b] {
-                let s = &splats[pi as usize];
-                let h2 = s.h * s.h;
-                let lo: [i32; 3] = std::array::from_fn(|k| s.lo[k].max(origin[k]));
-                let hi: [i32; 3] = std::array::from_fn(|k| s.hi[k].min(origin[k] + BRICK - 1));
-                for z in lo[2]..=hi[2] {
-                    for y in lo[1]..=hi[1] {
-                        for x in lo[0]..=hi[0] {
-                            let w = kernel(dist2(&s.center, [x, y, z], vs), h2);
-                            let idx = (((z - origin[2]) * BRICK + (y - origin[1])) * BRICK
-                                + (x - origin[0])) as usize;
-                            acc[idx] += w * s.scale;
-                        }
-                    }
-                }
-            }
-            let mut out = Vec::new();
-            for (idx, &v) in acc.iter().enumerate() {
-                let v = v as f32;
-                if v > 0.0 {
-                    let idx = idx as i32;
-                    let x = idx % BRICK;
-                    let y = (idx / BRICK) % BRICK;
-                    let z = idx / (BRICK * BRICK);
-                    out.push(([origin[0] + x, origin[1] + y, origin[2] + z], v));
-                }
-            }
-            out
-        })
-        .collect();
-
-    let total: usize = bricks.iter().map(Vec::len).sum();
-    let mut grid = SparseDensity {
-        voxel_size: vs,
-        ijk: Vec::with_capacity(total),
-        values: Vec::with_capacity(total),
-    };
-    for (c, v) in bricks.into_iter().flatten() {
-        grid.ijk.push(c);
-        grid.values.push(v);
+    let mut out = Vec::new();
+    for (idx, &v) in acc.iter().enumerate() {
+        let v = v as f32;
+        if v > 0.0 {
+            let idx = idx as i32;
+            let x = idx % BRICK;
+            let y = (idx / BRICK) % BRICK;
+            let z = idx / (BRICK * BRICK);
+            out.push(([origin[0] + x, origin[1] + y, origin[2] + z], v));
+        }
     }
-    Ok(grid)
+    out
 }
 
 /// The voxel size for a sequence: the configured one, or the automatic one
@@ -774,20 +795,12 @@ pub(crate) mod test_support {
 
     use crate::encoder::{Attributes, EncoderConfig, IdEncoding, RunInfo};
     use crate::manifest::Group;
+    pub(crate) use crate::state::StateFrame;
 
-    /// Owned particle arrays that lend themselves out as a [`Frame`].
-    pub(crate) struct Particles {
-        pub position: Vec<Vec3>,
-        pub velocity: Vec<Vec3>,
-        pub color: Vec<Vec4>,
-        pub radius: Vec<f32>,
-        pub id: Vec<u32>,
-        pub age: Vec<f32>,
-    }
-
-    impl Particles {
+    /// Test particles: owned arrays ([`StateFrame`]) lent out as any frame.
+    impl StateFrame {
         /// `position` with the given radius and varied, known other attributes.
-        pub(crate) fn new(position: Vec<Vec3>, radius: f32) -> Self {
+        pub(crate) fn test_particles(position: Vec<Vec3>, radius: f32) -> Self {
             let n = position.len();
             let f = |i: usize, k: usize| ((i * 31 + k * 17) % 97) as f32 / 97.0;
             Self {
@@ -801,19 +814,16 @@ pub(crate) mod test_support {
                 id: (0..n as u32).collect(),
                 age: (0..n).map(|i| f(i, 5) * 3.0).collect(),
                 position,
+                ..Self::default()
             }
         }
 
-        pub(crate) fn frame(&self, number: u32) -> Frame<'_> {
+        /// Borrowed as frame `number` (at 24 fps).
+        pub(crate) fn numbered(&self, number: u32) -> Frame<'_> {
             Frame {
                 number,
                 time: (number - 1) as f32 / 24.0,
-                position: &self.position,
-                velocity: &self.velocity,
-                color: &self.color,
-                radius: &self.radius,
-                id: &self.id,
-                age: &self.age,
+                ..self.frame()
             }
         }
     }
@@ -862,36 +872,7 @@ pub(crate) mod test_support {
     }
 
     #[cfg(feature = "vdb")]
-    /// Debian's pyopenvdb through the system interpreter (a pyenv or venv
-    /// `python3` first on PATH does not see it); panics with the fix if absent.
-    pub(crate) fn pyopenvdb(script: &str, args: &[&std::path::Path]) -> String {
-        use std::process::Command;
-        let python = ["/usr/bin/python3", "python3"]
-            .into_iter()
-            .find(|p| {
-                Command::new(p)
-                    .args(["-c", "import pyopenvdb"])
-                    .output()
-                    .is_ok_and(|o| o.status.success())
-            })
-            .unwrap_or_else(|| {
-                panic!(
-                    "pyopenvdb not importable: run scripts/install-vdb-deps.sh (python3-openvdb)"
-                )
-            });
-        let out = Command::new(python)
-            .arg("-c")
-            .arg(script)
-            .args(args)
-            .output()
-            .unwrap_or_else(|e| panic!("cannot run {python}: {e}"));
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        String::from_utf8_lossy(&out.stdout).into_owned()
-    }
+    pub(crate) use wisp_vdb_sys::testing::pyopenvdb;
 }
 
 #[cfg(all(test, not(feature = "vdb")))]
@@ -914,18 +895,18 @@ mod encoder_tests {
     #![allow(clippy::unwrap_used)]
     use glam::Vec3;
 
-    use super::test_support::{ball, config, pyopenvdb, unwritable_dir, Particles};
+    use super::test_support::{ball, config, pyopenvdb, unwritable_dir, StateFrame};
     use super::*;
     use crate::EncoderRegistry;
 
     #[test]
     fn points_read_back_with_every_attribute() {
         let dir = tempfile::tempdir().unwrap();
-        let p = Particles::new(ball(2000, Vec3::new(1.0, 2.0, -0.5), 0.4), 0.03);
+        let p = StateFrame::test_particles(ball(2000, Vec3::new(1.0, 2.0, -0.5), 0.4), 0.03);
         let mut enc = EncoderRegistry::builtin()
             .create("vdb", &config(2000, 1))
             .unwrap();
-        let files = enc.encode(&p.frame(1), dir.path()).unwrap();
+        let files = enc.encode(&p.numbered(1), dir.path()).unwrap();
         let names: Vec<_> = files
             .iter()
             .map(|f| f.path.file_name().unwrap().to_string_lossy().into_owned())
@@ -963,20 +944,20 @@ mod encoder_tests {
         let dir = tempfile::tempdir().unwrap();
         let n = 3000;
         let center = Vec3::new(-0.3, 1.2, 0.4);
-        let p = Particles::new(ball(n, center, 0.5), 0.04);
+        let p = StateFrame::test_particles(ball(n, center, 0.5), 0.04);
         let mut enc = EncoderRegistry::builtin()
             .create("vdb", &config(n as u32, 2))
             .unwrap();
-        enc.encode(&p.frame(1), dir.path()).unwrap();
+        enc.encode(&p.numbered(1), dir.path()).unwrap();
         // Frame 2: the cloud has spread; the voxel size must stay the same.
-        let spread = Particles::new(
+        let spread = StateFrame::test_particles(
             p.position
                 .iter()
                 .map(|&x| center + (x - center) * 1.7)
                 .collect(),
             0.04,
         );
-        enc.encode(&spread.frame(2), dir.path()).unwrap();
+        enc.encode(&spread.numbered(2), dir.path()).unwrap();
 
         let script = r#"
 import sys, pyopenvdb as vdb
@@ -1046,13 +1027,13 @@ for path in sys.argv[1:]:
 
     #[test]
     fn vdb_files_are_deterministic() {
-        let p = Particles::new(ball(1500, Vec3::ZERO, 0.3), 0.02);
+        let p = StateFrame::test_particles(ball(1500, Vec3::ZERO, 0.3), 0.02);
         let write = || {
             let dir = tempfile::tempdir().unwrap();
             let mut enc = EncoderRegistry::builtin()
                 .create("vdb", &config(1500, 1))
                 .unwrap();
-            enc.encode(&p.frame(1), dir.path()).unwrap();
+            enc.encode(&p.numbered(1), dir.path()).unwrap();
             let pts = std::fs::read(dir.path().join("points_0001.vdb")).unwrap();
             let den = std::fs::read(dir.path().join("density_0001.vdb")).unwrap();
             (pts, den)
@@ -1064,12 +1045,15 @@ for path in sys.argv[1:]:
     fn unwritable_folder_is_an_error() {
         let tmp = tempfile::tempdir().unwrap();
         let dir = unwritable_dir(tmp.path());
-        let p = Particles::new(ball(10, Vec3::ZERO, 0.3), 0.02);
+        let p = StateFrame::test_particles(ball(10, Vec3::ZERO, 0.3), 0.02);
         let mut enc = EncoderRegistry::builtin()
             .create("vdb", &config(10, 1))
             .unwrap();
-        let err = enc.encode(&p.frame(1), &dir).unwrap_err();
-        assert!(matches!(err, crate::ExportError::Io { .. }), "{err}");
+        let err = enc.encode(&p.numbered(1), &dir).unwrap_err();
+        assert!(
+            matches!(err, crate::ExportError::File(crate::IoError::Io { .. })),
+            "{err}"
+        );
         assert!(err.to_string().contains("plain_file"), "{err}");
     }
 
@@ -1090,7 +1074,7 @@ mod cache_tests {
     use glam::Vec3;
     use wisp_core::FrameSink;
 
-    use super::test_support::{ball, config, Particles};
+    use super::test_support::{ball, config, StateFrame};
     use crate::manifest::expand_pattern;
     use crate::{read_manifest, Attributes, CacheWriter};
 
@@ -1105,8 +1089,11 @@ mod cache_tests {
         let run = config(200, 3).run;
         let mut sink = CacheWriter::new(&dir, &formats, Attributes::ALL, run).unwrap();
         for n in 1..=3u32 {
-            let p = Particles::new(ball(200, Vec3::new(0.0, n as f32 * 0.1, 0.0), 0.3), 0.03);
-            sink.write_frame(&p.frame(n)).unwrap();
+            let p = StateFrame::test_particles(
+                ball(200, Vec3::new(0.0, n as f32 * 0.1, 0.0), 0.3),
+                0.03,
+            );
+            sink.write_frame(&p.numbered(n)).unwrap();
         }
         sink.finish().unwrap();
         let m = read_manifest(&dir).unwrap();

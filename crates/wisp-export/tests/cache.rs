@@ -1,6 +1,7 @@
 //! The cache writer end to end: round trips of every attribute through glb and
 //! ply, id encodings, atomic install and clean-up, replacement, manifest,
 //! determinism across thread counts, and fuzzing of the frame readers.
+#![allow(clippy::unwrap_used)] // tests: a panic is the failure report
 
 use std::path::{Path, PathBuf};
 
@@ -8,46 +9,19 @@ use glam::{Vec3, Vec4};
 use wisp_core::{Frame, FrameSink};
 use wisp_export::manifest::{parse_manifest, Group};
 use wisp_export::ply::{linear_to_srgb8, srgb8_to_linear};
+use wisp_export::state::StateFrame;
 use wisp_export::{
     read_glb_frame, read_manifest, read_ply_frame, read_points, Attributes, CacheWriter,
     EncoderConfig, EncoderRegistry, ExportError, FileInfo, FrameData, FrameEncoder, IdEncoding,
     RunInfo, WriterOptions,
 };
 
-/// Owned particle arrays for one frame.
-#[derive(Clone)]
-struct Owned {
-    number: u32,
-    time: f32,
-    position: Vec<Vec3>,
-    velocity: Vec<Vec3>,
-    color: Vec<Vec4>,
-    radius: Vec<f32>,
-    id: Vec<u32>,
-    age: Vec<f32>,
-}
-
-impl Owned {
-    fn frame(&self) -> Frame<'_> {
-        Frame {
-            number: self.number,
-            time: self.time,
-            position: &self.position,
-            velocity: &self.velocity,
-            color: &self.color,
-            radius: &self.radius,
-            id: &self.id,
-            age: &self.age,
-        }
-    }
-}
-
 /// Frame `number` of a deterministic, irregular particle set whose ids start at `first_id`.
-fn make_frame(number: u32, n: usize, first_id: u32) -> Owned {
+fn make_frame(number: u32, n: usize, first_id: u32) -> StateFrame {
     let t = (number - 1) as f32 / 24.0;
     let f =
         |i: usize, k: u32| ((i as f32 * 0.618_034 + k as f32 * 0.414_213 + t).fract() - 0.5) * 3.0;
-    Owned {
+    StateFrame {
         number,
         time: t,
         position: (0..n)
@@ -91,15 +65,26 @@ fn run_info(frames: u32, particles: u32) -> RunInfo {
 }
 
 fn hidden_siblings(dir: &Path) -> Vec<String> {
-    let parent = dir.parent().expect("parent");
-    let mut v: Vec<String> = std::fs::read_dir(parent)
-        .expect("read parent")
+    let mut v = file_names(dir.parent().expect("parent"));
+    v.retain(|n| n.starts_with('.'));
+    v
+}
+
+/// The names in `folder`, sorted.
+fn file_names(folder: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(folder)
+        .expect("list")
         .flatten()
         .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|n| n.starts_with('.'))
         .collect();
     v.sort();
     v
+}
+
+/// Nothing hidden left beside `dir` (no temporary folder or file).
+fn assert_no_hidden_siblings(dir: &Path) {
+    let left = hidden_siblings(dir);
+    assert!(left.is_empty(), "{left:?}");
 }
 
 /// Writes `frames` into `dir` with the builtin formats.
@@ -107,7 +92,7 @@ fn write_cache(
     dir: &Path,
     formats: &[&str],
     attributes: Attributes,
-    frames: &[Owned],
+    frames: &[StateFrame],
     run: RunInfo,
 ) -> Result<wisp_export::CacheSummary, ExportError> {
     let mut w = CacheWriter::new(dir, formats, attributes, run)?;
@@ -121,7 +106,7 @@ fn write_cache(
 fn glb_round_trip_every_attribute() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let dir = tmp.path().join("cache");
-    let frames: Vec<Owned> = (1..=3).map(|k| make_frame(k, 1000, 0)).collect();
+    let frames: Vec<StateFrame> = (1..=3).map(|k| make_frame(k, 1000, 0)).collect();
     let summary =
         write_cache(&dir, &["glb"], Attributes::ALL, &frames, run_info(3, 1000)).expect("write");
     assert_eq!(summary.files, 4);
@@ -132,11 +117,7 @@ fn glb_round_trip_every_attribute() {
         // Our frames are valid point sets too.
         assert_eq!(read_points(&path).expect("points"), f.position);
     }
-    assert!(
-        hidden_siblings(&dir).is_empty(),
-        "{:?}",
-        hidden_siblings(&dir)
-    );
+    assert_no_hidden_siblings(&dir);
 }
 
 #[test]
@@ -168,7 +149,7 @@ fn glb_without_optional_attributes_has_none_of_them() {
 fn ply_round_trip_every_attribute() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let dir = tmp.path().join("cache");
-    let frames: Vec<Owned> = (1..=2).map(|k| make_frame(k, 777, 0)).collect();
+    let frames: Vec<StateFrame> = (1..=2).map(|k| make_frame(k, 777, 0)).collect();
     write_cache(&dir, &["ply"], Attributes::ALL, &frames, run_info(2, 777)).expect("write");
     for f in &frames {
         let path = dir.join(format!("frame_{:04}.ply", f.number));
@@ -216,6 +197,22 @@ fn srgb_quantisation_round_trips_every_code() {
     assert_eq!(linear_to_srgb8(7.0), 255);
 }
 
+/// Writes `f` as a glb and ply cache of `run` into `dir`, checks the id
+/// encoding the manifest names and returns the glb frame read back.
+fn id_cache(dir: &Path, f: &StateFrame, run: &RunInfo, encoding: &str) -> FrameData {
+    let s = write_cache(
+        dir,
+        &["glb", "ply"],
+        Attributes::ALL,
+        std::slice::from_ref(f),
+        run.clone(),
+    )
+    .expect("write");
+    let named = s.manifest.attribute("id").and_then(|a| a.encoding.clone());
+    assert_eq!(named.as_deref(), Some(encoding));
+    read_glb_frame(&dir.join("frame_0001.glb")).expect("glb")
+}
+
 #[test]
 fn ids_exact_at_the_f32_limit_and_beyond_it() {
     let tmp = tempfile::tempdir().expect("tempdir");
@@ -223,21 +220,7 @@ fn ids_exact_at_the_f32_limit_and_beyond_it() {
     let dir = tmp.path().join("f32");
     let f = make_frame(1, 3, (1 << 24) - 3);
     let mut run = run_info(1, 1 << 24);
-    let s = write_cache(
-        &dir,
-        &["glb", "ply"],
-        Attributes::ALL,
-        std::slice::from_ref(&f),
-        run.clone(),
-    )
-    .expect("write");
-    assert_eq!(
-        s.manifest
-            .attribute("id")
-            .and_then(|a| a.encoding.as_deref()),
-        Some("f32")
-    );
-    let back = read_glb_frame(&dir.join("frame_0001.glb")).expect("glb");
+    let back = id_cache(&dir, &f, &run, "f32");
     assert_eq!(
         back.ids,
         Some(vec![(1 << 24) - 3, (1 << 24) - 2, (1 << 24) - 1])
@@ -248,21 +231,7 @@ fn ids_exact_at_the_f32_limit_and_beyond_it() {
     let mut f = make_frame(1, 4, 0);
     f.id = vec![1 << 24, (1 << 24) + 1, 0x1234_5678, u32::MAX];
     run.groups[0].count = u32::MAX;
-    let s = write_cache(
-        &dir,
-        &["glb", "ply"],
-        Attributes::ALL,
-        &[f.clone()],
-        run.clone(),
-    )
-    .expect("write");
-    assert_eq!(
-        s.manifest
-            .attribute("id")
-            .and_then(|a| a.encoding.as_deref()),
-        Some("u16x2")
-    );
-    let back = read_glb_frame(&dir.join("frame_0001.glb")).expect("glb");
+    let back = id_cache(&dir, &f, &run, "u16x2");
     assert_eq!(back.ids.as_deref(), Some(&f.id[..]));
     let back = read_ply_frame(&dir.join("frame_0001.ply")).expect("ply");
     assert_eq!(back.ids.as_deref(), Some(&f.id[..]));
@@ -273,7 +242,7 @@ fn ids_exact_at_the_f32_limit_and_beyond_it() {
     let msg = r.expect_err("f32 cache with an id above 2^24").to_string();
     assert!(msg.contains("2^24"), "{msg}");
     assert!(!dir.exists());
-    assert!(hidden_siblings(&dir).is_empty());
+    assert_no_hidden_siblings(&dir);
 }
 
 /// An encoder that fails on frame `fail_at`.
@@ -335,7 +304,7 @@ fn a_failing_sink_leaves_no_folder_and_no_temp_folder() {
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     assert_eq!(name, format!(".cache.partial-{}", std::process::id()));
-    let frames: Vec<Owned> = (1..=10).map(|k| make_frame(k, 50, 0)).collect();
+    let frames: Vec<StateFrame> = (1..=10).map(|k| make_frame(k, 50, 0)).collect();
     let mut err = None;
     for f in &frames {
         if let Err(e) = w.write_frame(&f.frame()) {
@@ -355,7 +324,7 @@ fn a_failing_sink_leaves_no_folder_and_no_temp_folder() {
     drop(w);
     assert!(!dir.exists());
     assert!(!temp.exists());
-    assert!(hidden_siblings(&dir).is_empty());
+    assert_no_hidden_siblings(&dir);
 }
 
 #[test]
@@ -373,7 +342,7 @@ fn a_panic_mid_run_leaves_nothing() {
     });
     assert!(r.is_err());
     assert!(!dir.exists());
-    assert!(hidden_siblings(&dir).is_empty());
+    assert_no_hidden_siblings(&dir);
 }
 
 #[test]
@@ -396,7 +365,7 @@ fn missing_or_out_of_order_frames_are_errors() {
     assert!(msg.contains("only frames 1..3 of 1..=3"), "{msg}");
     drop(w);
     assert!(!dir.exists());
-    assert!(hidden_siblings(&dir).is_empty());
+    assert_no_hidden_siblings(&dir);
 }
 
 #[test]
@@ -416,24 +385,17 @@ fn a_non_finite_position_is_an_error_naming_the_particle() {
 fn replacing_an_existing_cache() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let dir = tmp.path().join("cache");
-    let a: Vec<Owned> = (1..=4).map(|k| make_frame(k, 30, 0)).collect();
+    let a: Vec<StateFrame> = (1..=4).map(|k| make_frame(k, 30, 0)).collect();
     write_cache(&dir, &["glb", "ply"], Attributes::ALL, &a, run_info(4, 30)).expect("first");
-    let b: Vec<Owned> = (1..=2).map(|k| make_frame(k, 5, 0)).collect();
+    let b: Vec<StateFrame> = (1..=2).map(|k| make_frame(k, 5, 0)).collect();
     write_cache(&dir, &["glb"], Attributes::NONE, &b, run_info(2, 5)).expect("second");
     let m = read_manifest(&dir).expect("manifest");
     assert_eq!((m.frame_end, m.particle_count), (2, 5));
-    let mut files: Vec<String> = std::fs::read_dir(&dir)
-        .expect("list")
-        .flatten()
-        .map(|e| e.file_name().to_string_lossy().into_owned())
-        .collect();
-    files.sort();
-    assert_eq!(files, ["frame_0001.glb", "frame_0002.glb", "manifest.json"]);
-    assert!(
-        hidden_siblings(&dir).is_empty(),
-        "{:?}",
-        hidden_siblings(&dir)
+    assert_eq!(
+        file_names(&dir),
+        ["frame_0001.glb", "frame_0002.glb", "manifest.json"]
     );
+    assert_no_hidden_siblings(&dir);
 }
 
 #[test]
@@ -450,7 +412,7 @@ fn refuses_to_replace_a_folder_that_is_not_a_cache() {
         std::fs::read(dir.join("thesis.tex")).expect("still there"),
         b"precious"
     );
-    assert!(hidden_siblings(&dir).is_empty());
+    assert_no_hidden_siblings(&dir);
     // An empty folder is fine.
     let empty = tmp.path().join("empty");
     std::fs::create_dir(&empty).expect("mkdir");
@@ -481,7 +443,7 @@ fn unknown_and_duplicate_formats_are_errors() {
         .to_string();
     assert!(msg.contains("twice"), "{msg}");
     assert!(!dir.exists());
-    assert!(hidden_siblings(&dir).is_empty());
+    assert_no_hidden_siblings(&dir);
 }
 
 #[test]
@@ -511,7 +473,7 @@ fn stale_temp_folders_of_dead_processes_are_removed() {
 fn manifest_round_trip_and_content() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let dir = tmp.path().join("cache");
-    let mut frames: Vec<Owned> = (1..=3).map(|k| make_frame(k, 40, 0)).collect();
+    let mut frames: Vec<StateFrame> = (1..=3).map(|k| make_frame(k, 40, 0)).collect();
     let s = write_cache(
         &dir,
         &["ply", "glb"],
@@ -622,7 +584,7 @@ fn cache_bytes(dir: &Path) -> Vec<(String, Vec<u8>)> {
 fn byte_identical_whatever_the_thread_count() {
     let tmp = tempfile::tempdir().expect("tempdir");
     // Enough particles for the ply encoder to split work across tasks.
-    let frames: Vec<Owned> = (1..=3).map(|k| make_frame(k, 40_000, 0)).collect();
+    let frames: Vec<StateFrame> = (1..=3).map(|k| make_frame(k, 40_000, 0)).collect();
     let mut outputs: Vec<Vec<(String, Vec<u8>)>> = Vec::new();
     for threads in [1usize, 3] {
         let dir: PathBuf = tmp.path().join(format!("t{threads}"));

@@ -138,13 +138,26 @@ unsafe fn copy_out<T: Copy>(ptr: *const T, len: usize) -> Option<Vec<T>> {
     }
 }
 
-pub(crate) fn read_points(path: &CStr, grid: Option<&CStr>) -> Result<OwnedPoints, ShimError> {
+/// A shim reader: `(path, grid name or null, out, err, err_len) -> code`.
+type Reader<H> =
+    unsafe extern "C" fn(*const c_char, *const c_char, *mut *mut H, *mut c_char, usize) -> i32;
+
+/// Runs the shim reader `reader` on `path` and `grid` (None: the first grid
+/// of its type) and checks its code and the handle it returns; `what` names
+/// the result in the error when the handle is null.
+fn read_handle<H>(
+    what: &str,
+    reader: Reader<H>,
+    path: &CStr,
+    grid: Option<&CStr>,
+) -> Result<*mut H, ShimError> {
     let mut err = [0 as c_char; ERR_LEN];
-    let mut handle: *mut bindings::WispVdbPoints = std::ptr::null_mut();
+    let mut handle: *mut H = std::ptr::null_mut();
     // SAFETY: valid NUL-terminated strings (or null for "first grid"), a
-    // valid out pointer and buffer.
+    // valid out pointer and error buffer of ERR_LEN bytes, as every shim
+    // reader takes them.
     let rc = unsafe {
-        bindings::wisp_vdb_read_points(
+        reader(
             path.as_ptr(),
             grid.map_or(std::ptr::null(), CStr::as_ptr),
             &mut handle,
@@ -156,9 +169,14 @@ pub(crate) fn read_points(path: &CStr, grid: Option<&CStr>) -> Result<OwnedPoint
     if handle.is_null() {
         return Err(ShimError {
             code: code::OPENVDB,
-            message: "shim returned no points".into(),
+            message: format!("shim returned no {what}"),
         });
     }
+    Ok(handle)
+}
+
+pub(crate) fn read_points(path: &CStr, grid: Option<&CStr>) -> Result<OwnedPoints, ShimError> {
+    let handle = read_handle("points", bindings::wisp_vdb_read_points, path, grid)?;
     // SAFETY: `handle` is a live result of wisp_vdb_read_points; zeroed
     // view is a valid all-null POD; the view's arrays have the lengths the
     // shim documents (count or 3 * count) and live until the free below.
@@ -221,25 +239,7 @@ pub(crate) struct OwnedDensity {
 }
 
 pub(crate) fn read_density(path: &CStr, grid: Option<&CStr>) -> Result<OwnedDensity, ShimError> {
-    let mut err = [0 as c_char; ERR_LEN];
-    let mut handle: *mut bindings::WispVdbDensity = std::ptr::null_mut();
-    // SAFETY: as in read_points.
-    let rc = unsafe {
-        bindings::wisp_vdb_read_density(
-            path.as_ptr(),
-            grid.map_or(std::ptr::null(), CStr::as_ptr),
-            &mut handle,
-            err.as_mut_ptr(),
-            ERR_LEN,
-        )
-    };
-    check(rc, &err)?;
-    if handle.is_null() {
-        return Err(ShimError {
-            code: code::OPENVDB,
-            message: "shim returned no grid".into(),
-        });
-    }
+    let handle = read_handle("grid", bindings::wisp_vdb_read_density, path, grid)?;
     // SAFETY: as in read_points; arrays hold count and 3 * count values.
     unsafe {
         let mut view: bindings::WispVdbDensityView = std::mem::zeroed();
