@@ -77,9 +77,9 @@ impl CliError {
     pub fn from_export(e: &wisp_export::ExportError) -> Self {
         use wisp_export::ExportError as E;
         match e {
-            E::File(_)
-            | E::UnsupportedVersion { .. }
-            | E::UnknownFormat { .. } => CliError::user(e.to_string()),
+            E::File(_) | E::UnsupportedVersion { .. } | E::UnknownFormat { .. } => {
+                CliError::user(e.to_string())
+            }
             E::InvalidInput(_) | E::WriterStopped(_) => CliError::internal(e.to_string()),
         }
     }

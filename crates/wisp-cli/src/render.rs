@@ -345,7 +345,12 @@ mod tests {
             .join("../../blender_addon/wisp_blender");
         let mut on_disk: Vec<String> = std::fs::read_dir(&dir)
             .expect("the addon folder")
-            .map(|e| e.expect("an entry").file_name().to_string_lossy().into_owned())
+            .map(|e| {
+                e.expect("an entry")
+                    .file_name()
+                    .to_string_lossy()
+                    .into_owned()
+            })
             .filter(|n| n.ends_with(".py") || n.ends_with(".toml"))
             .collect();
         on_disk.sort();
