@@ -15,15 +15,14 @@ use std::path::Path;
 use wisp_scene::types::{Attribute, Group, Keyframe, Shape};
 use wisp_scene::{LoadedScene, OutputSettings};
 
-/// Solver state per particle: position, velocity, colour, radius, id, age,
-/// group, initial position (as wisp-scene's count limit assumes), plus the
+/// Solver state per particle (as wisp-scene's count limit assumes), plus the
 /// emitted copy the scene builder hands over.
-const STATE_BYTES: u64 = 2 * (12 + 12 + 16 + 4 + 4 + 4 + 2 + 12);
+const STATE_BYTES: u64 = 2 * wisp_core::Particles::STATE_BYTES as u64;
 /// Per member of a particle-moving keyframe: destination, plan and index.
 const KEYFRAME_BYTES: u64 = 32;
 /// One frame as the writer copies it (position, velocity, colour, radius,
 /// id, age); at most `queue_depth + 2` = 4 of them exist (bounded queue).
-pub(crate) const FRAME_COPY_BYTES: u64 = 12 + 12 + 16 + 4 + 4 + 4;
+pub(crate) const FRAME_COPY_BYTES: u64 = wisp_core::Particles::FRAME_BYTES as u64;
 const FRAME_COPIES: u64 = 4;
 /// Allowance for everything that does not grow with the particle count.
 const FIXED_MEMORY: u64 = 64 << 20;

@@ -25,6 +25,18 @@ pub struct Particles {
 }
 
 impl Particles {
+    /// Bytes of one particle's state in the solver (every array above), for
+    /// memory estimates.
+    pub const STATE_BYTES: usize =
+        Self::FRAME_BYTES + std::mem::size_of::<u16>() + std::mem::size_of::<Vec3>();
+
+    /// Bytes of one particle in a frame as the solver hands it to a sink
+    /// (position, velocity, colour, radius, id, age): the writer's frame copy
+    /// and the lossless `state` format hold exactly these.
+    pub const FRAME_BYTES: usize = 2 * std::mem::size_of::<Vec3>()
+        + std::mem::size_of::<Vec4>()
+        + 3 * std::mem::size_of::<f32>();
+
     /// An empty set with room for `n` particles.
     pub fn with_capacity(n: usize) -> Self {
         Self {
@@ -60,5 +72,18 @@ impl Particles {
         self.age.push(0.0);
         self.group.push(group);
         self.initial_position.push(position);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Particles;
+
+    /// The sizes every memory estimate and the `state` format rely on: the
+    /// format's documented 52 bytes a particle (docs/cache-format.md).
+    #[test]
+    fn per_particle_sizes() {
+        assert_eq!(Particles::FRAME_BYTES, 12 + 12 + 16 + 4 + 4 + 4);
+        assert_eq!(Particles::STATE_BYTES, Particles::FRAME_BYTES + 2 + 12);
     }
 }

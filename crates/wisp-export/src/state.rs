@@ -22,7 +22,7 @@ pub const STATE_PATTERN: &str = "state_%04d.bin";
 const MAGIC: &[u8; 8] = b"WISPSTAT";
 const VERSION: u32 = 1;
 const HEADER: usize = 24;
-const PER_PARTICLE: usize = 52;
+const PER_PARTICLE: usize = wisp_core::Particles::FRAME_BYTES;
 
 /// The `state` format.
 #[derive(Debug, Default)]

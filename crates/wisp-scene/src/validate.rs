@@ -11,9 +11,8 @@ use wisp_core::{Timing, TimingError, Window, WindowError};
 /// with `u32`, and past this the particle state alone needs well over 100 GB.
 pub const MAX_PARTICLES: u64 = 1 << 31;
 
-/// Bytes of particle state per particle in the solver (position, velocity,
-/// colour, radius, id, age, group, initial position), for the memory estimate.
-pub(crate) const BYTES_PER_PARTICLE: u64 = 12 + 12 + 16 + 4 + 4 + 4 + 2 + 12;
+/// Bytes of particle state per particle in the solver, for the memory estimate.
+pub(crate) const BYTES_PER_PARTICLE: u64 = wisp_core::Particles::STATE_BYTES as u64;
 
 /// Groups a scene may hold: `Particles::group` is a `u16`.
 pub const MAX_GROUPS: usize = u16::MAX as usize + 1;
