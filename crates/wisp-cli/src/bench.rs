@@ -42,7 +42,7 @@ pub struct BenchResult {
 }
 
 /// The foundation scenario: `n` particles uniform in the unit ball, destinations
-/// uniform in [-1,1]×[0,1]×[-0.1,0.1] assigned randomly, gravity, linear drag 0.5,
+/// uniform in \[-1,1\]×\[0,1\]×\[-0.1,0.1\] assigned randomly, gravity, linear drag 0.5,
 /// wind (0.3,0,0) strength 1, a position keyframe from 0.5 s to 2.0 s, 2.5 s at
 /// 24 fps × 4 substeps, no output.
 pub fn position_keyframe_spec(n: usize, seed: u64) -> SimSpec {

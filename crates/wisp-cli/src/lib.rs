@@ -1,13 +1,13 @@
 //! `wisp` — keyframe physically simulated particles from the command line.
 //!
-//! The library behind the binary: [`run`] parses the arguments, calls the
+//! The library behind the binary: [`run`](fn@run) parses the arguments, calls the
 //! subcommand's `run` with its whole argument struct, and maps errors to
 //! exit codes: 0 success, 2 user error (bad scene, missing file, bad
 //! arguments, a cache written by another version), 1 internal error, 130
 //! interrupted. One file per subcommand, each with its clap `Args` struct:
 //! [`run`](mod@run), [`merge`], [`validate`], [`schema`], [`inspect`],
 //! [`render`], [`targets`] (`boundary`, `text`), [`preview`], [`farm`],
-//! [`bench`]; shared argument parsers in [`args`], errors in [`error`].
+//! [`bench`](mod@bench); shared argument parsers in [`args`], errors in [`error`].
 #![cfg_attr(test, allow(clippy::unwrap_used))]
 
 /// `eprintln!` that survives a closed stderr (`wisp run … 2>&1 | head -1`):

@@ -75,7 +75,7 @@ impl RunArgs {
     }
 }
 
-/// `wisp run SCENE`: sizes the thread pool, then [`simulate`].
+/// `wisp run SCENE`: sizes the thread pool, then simulates and writes the cache.
 pub fn run(args: &RunArgs) -> Result<(), CliError> {
     set_threads(args.threads)?;
     simulate(args)
