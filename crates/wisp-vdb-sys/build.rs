@@ -31,6 +31,20 @@ fn main() {
     println!("cargo:rerun-if-env-changed=WISP_OPENVDB_INCLUDE_DIR");
     println!("cargo:rerun-if-env-changed=WISP_OPENVDB_LIB_DIR");
 
+    let (include_dirs, lib_dirs) = search_dirs();
+    let (vdb_include, vdb_lib) = locate_openvdb(&include_dirs, &lib_dirs);
+
+    let manifest_dir = PathBuf::from(env::var("CARGO_MANIFEST_DIR").unwrap_or_default());
+    let shim = manifest_dir.join("shim");
+
+    compile_shim(&shim, &vdb_include);
+    link_openvdb(&vdb_lib);
+    generate_bindings(&shim);
+}
+
+/// The include and library directories to search, most specific first: the
+/// `WISP_OPENVDB_*` overrides, then pkg-config, then the usual system places.
+fn search_dirs() -> (Vec<PathBuf>, Vec<PathBuf>) {
     let arch = env::var("CARGO_CFG_TARGET_ARCH").unwrap_or_else(|_| "x86_64".into());
     let mut include_dirs: Vec<PathBuf> = Vec::new();
     let mut lib_dirs: Vec<PathBuf> = Vec::new();
@@ -58,50 +72,63 @@ fn main() {
         ]
         .map(PathBuf::from),
     );
+    (include_dirs, lib_dirs)
+}
 
-    let Some(vdb_include) = find_file(&include_dirs, "openvdb/openvdb.h") else {
+/// Checks every header and library the shim needs, so a missing package is
+/// named up front instead of surfacing as a compiler or linker error; returns
+/// the directories holding the OpenVDB headers and `libopenvdb.so`.
+fn locate_openvdb(include_dirs: &[PathBuf], lib_dirs: &[PathBuf]) -> (PathBuf, PathBuf) {
+    let Some(vdb_include) = find_file(include_dirs, "openvdb/openvdb.h") else {
         fail("OpenVDB headers (openvdb/openvdb.h) not found");
     };
-    if find_file(&include_dirs, "boost/version.hpp").is_none() {
+    if find_file(include_dirs, "boost/version.hpp").is_none() {
         fail("Boost headers (boost/version.hpp, needed by the OpenVDB headers) not found");
     }
-    if find_file(&include_dirs, "tbb/tbb.h").is_none() {
+    if find_file(include_dirs, "tbb/tbb.h").is_none() {
         fail("oneTBB headers (tbb/tbb.h) not found");
     }
-    if find_file(&include_dirs, "Imath/half.h").is_none() {
+    if find_file(include_dirs, "Imath/half.h").is_none() {
         fail("Imath headers (Imath/half.h) not found");
     }
-    let Some(vdb_lib) = find_file(&lib_dirs, "libopenvdb.so") else {
+    let Some(vdb_lib) = find_file(lib_dirs, "libopenvdb.so") else {
         fail("the OpenVDB library (libopenvdb.so) not found");
     };
     for (lib, file) in [("tbb", "libtbb.so"), ("Imath-3_1", "libImath-3_1.so")] {
-        if find_file(&lib_dirs, file).is_none() {
+        if find_file(lib_dirs, file).is_none() {
             fail(&format!("the {lib} library ({file}) not found"));
         }
     }
+    (vdb_include, vdb_lib)
+}
 
-    let manifest_dir = PathBuf::from(env::var("CARGO_MANIFEST_DIR").unwrap_or_default());
-    let shim = manifest_dir.join("shim");
-
+/// Compiles `shim/wisp_vdb.cpp` against the OpenVDB headers.
+fn compile_shim(shim: &Path, vdb_include: &Path) {
     // The OpenVDB headers are heavy templates: an unoptimised shim would make
     // every debug-profile test crawl, so it is always built with -O2.
     cc::Build::new()
         .cpp(true)
         .std("c++17")
         .file(shim.join("wisp_vdb.cpp"))
-        .include(&shim)
-        .include(&vdb_include)
+        .include(shim)
+        .include(vdb_include)
         .opt_level(2)
         .debug(false)
         .flag_if_supported("-fvisibility-inlines-hidden")
         .compile("wisp_vdb_shim");
+}
 
+/// Tells cargo to link the shim with OpenVDB and the libraries its headers pull in.
+fn link_openvdb(vdb_lib: &Path) {
     println!("cargo:rustc-link-search=native={}", vdb_lib.display());
     println!("cargo:rustc-link-lib=dylib=openvdb");
     println!("cargo:rustc-link-lib=dylib=tbb");
     // Without Imath the link fails on `imath_half_to_float_table`.
     println!("cargo:rustc-link-lib=dylib=Imath-3_1");
+}
 
+/// Generates `$OUT_DIR/bindings.rs` from `shim/wisp_vdb.h`.
+fn generate_bindings(shim: &Path) {
     let header = shim.join("wisp_vdb.h");
     let bindings = bindgen::Builder::default()
         .header(path_str(&header))
