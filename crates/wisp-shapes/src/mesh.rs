@@ -578,7 +578,6 @@ impl MeshShape {
         self.tris.len()
     }
 
-    /// Ray parity along one direction.
     /// The triangles `idx` over `pos`, and their BVH.
     fn set_triangles(&mut self, idx: &[[u32; 3]], pos: &[DVec3]) {
         self.tris = idx.iter().map(|t| t.map(|i| pos[i as usize])).collect();
@@ -591,6 +590,7 @@ impl MeshShape {
         );
     }
 
+    /// Ray parity along one direction.
     fn parity(&self, p: DVec3, dir: DVec3) -> bool {
         let inv = dir.recip();
         let mut inside = false;
@@ -658,80 +658,58 @@ impl MeshShape {
             if seen[start] {
                 continue;
             }
-            // Breadth-first over one shell, flipping neighbours to agree.
-            let mut component = vec![start as u32];
-            seen[start] = true;
-            let mut head = 0;
-            while head < component.len() {
-                let t = component[head] as usize;
-                head += 1;
-                let tv = if flip[t] {
-                    [idx[t][0], idx[t][2], idx[t][1]]
-                } else {
-                    idx[t]
-                };
-                for k in 0..3 {
-                    let (a, b) = (tv[k], tv[(k + 1) % 3]);
-                    for o in edge_triangles(&edges, edge_key(a, b)) {
-                        let o = o as usize;
-                        if o == t || seen[o] {
-                            continue;
-                        }
-                        // A consistent neighbour runs the shared edge as b → a.
-                        let ov = idx[o];
-                        let same_dir = (0..3).any(|j| ov[j] == a && ov[(j + 1) % 3] == b);
-                        flip[o] = same_dir;
-                        seen[o] = true;
-                        component.push(o as u32);
-                    }
-                }
-            }
+            let component = consistent_shell(idx, &edges, start, &mut flip, &mut seen);
             for &t in &component {
                 if flip[t as usize] {
                     let v = &mut idx[t as usize];
                     v.swap(1, 2);
                 }
             }
-            // Decide outward by probing just behind and in front of the largest face.
-            let (big, big_area) = component
-                .iter()
-                .map(|&t| {
-                    let [a, b, c] = idx[t as usize].map(|i| pos[i as usize]);
-                    (t, (b - a).cross(c - a).length())
-                })
-                .fold(
-                    (component[0], -1.0),
-                    |acc, x| if x.1 > acc.1 { x } else { acc },
-                );
-            let [a, b, c] = idx[big as usize].map(|i| pos[i as usize]);
-            let normal = (b - a).cross(c - a).normalize_or_zero();
-            let centroid = (a + b + c) / 3.0;
-            let eps = (big_area.sqrt() * 1e-3).max(self.tol);
-            let behind = self.inside_parity(centroid - normal * eps);
-            let front = self.inside_parity(centroid + normal * eps);
-            let outward = if behind != front {
-                if behind {
-                    self.interior = centroid - normal * eps;
-                } else {
-                    self.interior = centroid + normal * eps;
-                }
-                behind
-            } else {
-                // Ambiguous probe (a face inside another solid): fall back to the shell's own volume sign.
-                component
-                    .iter()
-                    .map(|&t| {
-                        let [a, b, c] = idx[t as usize].map(|i| pos[i as usize]);
-                        a.dot(b.cross(c))
-                    })
-                    .sum::<f64>()
-                    >= 0.0
-            };
-            if !outward {
+            if !self.shell_faces_outward(idx, pos, &component) {
                 for &t in &component {
                     idx[t as usize].swap(1, 2);
                 }
             }
+        }
+    }
+
+    /// Whether the consistently wound shell `component` faces outward, decided
+    /// by probing just behind and in front of its largest face; a probe that
+    /// lands inside becomes `interior`.
+    fn shell_faces_outward(&mut self, idx: &[[u32; 3]], pos: &[DVec3], component: &[u32]) -> bool {
+        let (big, big_area) = component
+            .iter()
+            .map(|&t| {
+                let [a, b, c] = idx[t as usize].map(|i| pos[i as usize]);
+                (t, (b - a).cross(c - a).length())
+            })
+            .fold(
+                (component[0], -1.0),
+                |acc, x| if x.1 > acc.1 { x } else { acc },
+            );
+        let [a, b, c] = idx[big as usize].map(|i| pos[i as usize]);
+        let normal = (b - a).cross(c - a).normalize_or_zero();
+        let centroid = (a + b + c) / 3.0;
+        let eps = (big_area.sqrt() * 1e-3).max(self.tol);
+        let behind = self.inside_parity(centroid - normal * eps);
+        let front = self.inside_parity(centroid + normal * eps);
+        if behind != front {
+            if behind {
+                self.interior = centroid - normal * eps;
+            } else {
+                self.interior = centroid + normal * eps;
+            }
+            behind
+        } else {
+            // Ambiguous probe (a face inside another solid): fall back to the shell's own volume sign.
+            component
+                .iter()
+                .map(|&t| {
+                    let [a, b, c] = idx[t as usize].map(|i| pos[i as usize]);
+                    a.dot(b.cross(c))
+                })
+                .sum::<f64>()
+                >= 0.0
         }
     }
 
@@ -779,83 +757,59 @@ impl MeshShape {
 
     /// Classify a coarse grid for volume sampling (see the `cells` field).
     fn build_cells(&mut self) {
-        let ext = (self.bounds.max - self.bounds.min).max(DVec3::splat(self.tol));
-        let side = ext.max_element() / CELLS_PER_AXIS as f64;
-        let dims = [0, 1, 2].map(|a| ((ext[a] / side).ceil() as usize).clamp(1, CELLS_PER_AXIS));
-        let cell = DVec3::new(
-            ext.x / dims[0] as f64,
-            ext.y / dims[1] as f64,
-            ext.z / dims[2] as f64,
-        );
-        let index = |x: usize, y: usize, z: usize| (z * dims[1] + y) * dims[0] + x;
-        let mut cells = vec![0u8; dims[0] * dims[1] * dims[2]];
-        let to_cell = |p: DVec3| {
-            let q = (p - self.bounds.min) / cell;
-            [0, 1, 2].map(|a| (q[a].max(0.0) as usize).min(dims[a] - 1))
-        };
-        // Cells a triangle's box touches may hold surface (a conservative test).
+        let grid = CellGrid::over(&self.bounds, self.tol);
+        let mut cells = self.surface_cells(&grid);
+        self.classify_free_cells(&grid, &mut cells);
+        self.draw = (0..cells.len() as u32)
+            .filter(|&i| cells[i as usize] != 0)
+            .collect();
+        self.cells = cells;
+        self.dims = grid.dims;
+        self.cell = grid.cell;
+    }
+
+    /// The grid with every cell a triangle's box touches marked 2 (may hold
+    /// surface: a conservative test) and the others [`UNKNOWN`].
+    fn surface_cells(&self, grid: &CellGrid) -> Vec<u8> {
+        let mut cells = vec![UNKNOWN; grid.len()];
         for t in &self.tris {
             let b = Aabb::from_points(t);
             let (lo, hi) = (
-                to_cell(b.min - DVec3::splat(self.tol)),
-                to_cell(b.max + DVec3::splat(self.tol)),
+                grid.to_cell(b.min - DVec3::splat(self.tol)),
+                grid.to_cell(b.max + DVec3::splat(self.tol)),
             );
             for z in lo[2]..=hi[2] {
                 for y in lo[1]..=hi[1] {
                     for x in lo[0]..=hi[0] {
-                        cells[index(x, y, z)] = 2;
+                        cells[grid.index(x, y, z)] = 2;
                     }
                 }
             }
         }
-        // Surface-free cells connected to each other lie on one side: flood
-        // fill each such region and classify it by one parity test.
-        const UNKNOWN: u8 = 0;
+        cells
+    }
+
+    /// Surface-free cells connected to each other lie on one side: flood
+    /// fill each such region and classify it (1 inside, 0 outside) by one
+    /// parity test at the centre of its first cell.
+    fn classify_free_cells(&self, grid: &CellGrid, cells: &mut [u8]) {
         let mut region = vec![u8::MAX; cells.len()];
         for s in 0..cells.len() {
             if cells[s] != UNKNOWN || region[s] != u8::MAX {
                 continue;
             }
-            let (x, y, z) = (
-                s % dims[0],
-                (s / dims[0]) % dims[1],
-                s / (dims[0] * dims[1]),
-            );
-            let center = self.bounds.min + (DVec3::new(x as f64, y as f64, z as f64) + 0.5) * cell;
+            let (x, y, z) = grid.coords(s);
+            let center = grid.min + (DVec3::new(x as f64, y as f64, z as f64) + 0.5) * grid.cell;
             let side = if self.inside_parity(center) { 1u8 } else { 0u8 };
             let mut stack = vec![s];
             region[s] = side;
             while let Some(c) = stack.pop() {
-                let (x, y, z) = (
-                    c % dims[0],
-                    (c / dims[0]) % dims[1],
-                    c / (dims[0] * dims[1]),
-                );
-                let mut push = |nx: usize, ny: usize, nz: usize| {
-                    let ni = index(nx, ny, nz);
+                grid.for_each_neighbour(c, |ni| {
                     if cells[ni] == UNKNOWN && region[ni] == u8::MAX {
                         region[ni] = side;
                         stack.push(ni);
                     }
-                };
-                if x > 0 {
-                    push(x - 1, y, z);
-                }
-                if x + 1 < dims[0] {
-                    push(x + 1, y, z);
-                }
-                if y > 0 {
-                    push(x, y - 1, z);
-                }
-                if y + 1 < dims[1] {
-                    push(x, y + 1, z);
-                }
-                if z > 0 {
-                    push(x, y, z - 1);
-                }
-                if z + 1 < dims[2] {
-                    push(x, y, z + 1);
-                }
+                });
             }
         }
         for (c, r) in cells.iter_mut().zip(&region) {
@@ -863,12 +817,125 @@ impl MeshShape {
                 *c = *r;
             }
         }
-        self.draw = (0..cells.len() as u32)
-            .filter(|&i| cells[i as usize] != 0)
-            .collect();
-        self.cells = cells;
-        self.dims = dims;
-        self.cell = cell;
+    }
+}
+
+/// Breadth-first over the shell of triangle `start`, setting `flip` on every
+/// triangle that must be reversed to agree with `start`'s winding; returns
+/// the shell's triangles in visiting order.
+fn consistent_shell(
+    idx: &[[u32; 3]],
+    edges: &[(u64, u32)],
+    start: usize,
+    flip: &mut [bool],
+    seen: &mut [bool],
+) -> Vec<u32> {
+    let mut component = vec![start as u32];
+    seen[start] = true;
+    let mut head = 0;
+    while head < component.len() {
+        let t = component[head] as usize;
+        head += 1;
+        let tv = if flip[t] {
+            [idx[t][0], idx[t][2], idx[t][1]]
+        } else {
+            idx[t]
+        };
+        for k in 0..3 {
+            let (a, b) = (tv[k], tv[(k + 1) % 3]);
+            for o in edge_triangles(edges, edge_key(a, b)) {
+                let o = o as usize;
+                if o == t || seen[o] {
+                    continue;
+                }
+                // A consistent neighbour runs the shared edge as b → a.
+                let ov = idx[o];
+                let same_dir = (0..3).any(|j| ov[j] == a && ov[(j + 1) % 3] == b);
+                flip[o] = same_dir;
+                seen[o] = true;
+                component.push(o as u32);
+            }
+        }
+    }
+    component
+}
+
+/// A cell of the volume grid not yet classified (neither surface nor a side).
+const UNKNOWN: u8 = 0;
+
+/// The coarse volume-sampling grid over a mesh's bounds: `dims` cells of
+/// size `cell`, x fastest, starting at `min`.
+struct CellGrid {
+    min: DVec3,
+    dims: [usize; 3],
+    cell: DVec3,
+}
+
+impl CellGrid {
+    /// At most [`CELLS_PER_AXIS`] near-cubic cells along the longest side of
+    /// `bounds` (each side at least `tol` long).
+    fn over(bounds: &Aabb, tol: f64) -> CellGrid {
+        let ext = (bounds.max - bounds.min).max(DVec3::splat(tol));
+        let side = ext.max_element() / CELLS_PER_AXIS as f64;
+        let dims = [0, 1, 2].map(|a| ((ext[a] / side).ceil() as usize).clamp(1, CELLS_PER_AXIS));
+        let cell = DVec3::new(
+            ext.x / dims[0] as f64,
+            ext.y / dims[1] as f64,
+            ext.z / dims[2] as f64,
+        );
+        CellGrid {
+            min: bounds.min,
+            dims,
+            cell,
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.dims[0] * self.dims[1] * self.dims[2]
+    }
+
+    fn index(&self, x: usize, y: usize, z: usize) -> usize {
+        (z * self.dims[1] + y) * self.dims[0] + x
+    }
+
+    fn coords(&self, i: usize) -> (usize, usize, usize) {
+        let dims = self.dims;
+        (
+            i % dims[0],
+            (i / dims[0]) % dims[1],
+            i / (dims[0] * dims[1]),
+        )
+    }
+
+    /// The cell holding `p`, clamped into the grid.
+    fn to_cell(&self, p: DVec3) -> [usize; 3] {
+        let q = (p - self.min) / self.cell;
+        [0, 1, 2].map(|a| (q[a].max(0.0) as usize).min(self.dims[a] - 1))
+    }
+
+    /// Calls `f` with the index of each face neighbour of cell `c` (−x, +x,
+    /// −y, +y, −z, +z) that lies in the grid.
+    fn for_each_neighbour(&self, c: usize, mut f: impl FnMut(usize)) {
+        let (x, y, z) = self.coords(c);
+        let dims = self.dims;
+        if x > 0 {
+            f(self.index(x - 1, y, z));
+        }
+        if x + 1 < dims[0] {
+            f(self.index(x + 1, y, z));
+        }
+        if y > 0 {
+            f(self.index(x, y - 1, z));
+        }
+        if y + 1 < dims[1] {
+            f(self.index(x, y + 1, z));
+        }
+        if z > 0 {
+            f(self.index(x, y, z - 1));
+        }
+        if z + 1 < dims[2] {
+            f(self.index(x, y, z + 1));
+        }
     }
 }
 

@@ -165,87 +165,106 @@ fn odd_segments(segs: impl IntoIterator<Item = [DVec2; 2]>) -> Vec<[DVec2; 2]> {
 /// the pass repeats until nothing changes (rarely more than twice).
 fn split_segments(mut segs: Vec<[DVec2; 2]>, crossings: bool) -> Vec<[DVec2; 2]> {
     for _round in 0..6 {
-        let bvh = Bvh::build(&segs.iter().map(seg_box).collect::<Vec<_>>());
-        let mut splits: Vec<Vec<DVec2>> = vec![Vec::new(); segs.len()];
-        let mut any = false;
-        for (i, s) in segs.iter().enumerate() {
-            let bi = seg_box(s);
-            let [a, b] = *s;
-            bvh.traverse(
-                |bb| {
-                    bb.min.x <= bi.max.x
-                        && bb.max.x >= bi.min.x
-                        && bb.min.y <= bi.max.y
-                        && bb.max.y >= bi.min.y
-                },
-                |j| {
-                    let j = j as usize;
-                    if j <= i {
-                        return true;
-                    }
-                    let [c, d] = segs[j];
-                    let (d1, d2) = (orient(c, d, a), orient(c, d, b));
-                    let (d3, d4) = (orient(a, b, c), orient(a, b, d));
-                    if crossings
-                        && ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0))
-                        && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0))
-                    {
-                        // Compute the point from the canonically smaller segment so that
-                        // the same geometric pair always yields the same point.
-                        let x = if seg_key(&segs[i]) <= seg_key(&segs[j]) {
-                            a + (b - a) * (d1 / (d1 - d2))
-                        } else {
-                            c + (d - c) * (d3 / (d3 - d4))
-                        };
-                        // Rounding may land the point on an endpoint: then nothing to split.
-                        if x != a && x != b {
-                            splits[i].push(x);
-                        }
-                        if x != c && x != d {
-                            splits[j].push(x);
-                        }
-                    }
-                    // Touching (T-junctions, collinear overlaps): split at the touching endpoint.
-                    if d3 == 0.0 && strictly_between(a, b, c) {
-                        splits[i].push(c);
-                    }
-                    if d4 == 0.0 && strictly_between(a, b, d) {
-                        splits[i].push(d);
-                    }
-                    if d1 == 0.0 && strictly_between(c, d, a) {
-                        splits[j].push(a);
-                    }
-                    if d2 == 0.0 && strictly_between(c, d, b) {
-                        splits[j].push(b);
-                    }
-                    true
-                },
-            );
-        }
-        let mut out = Vec::with_capacity(segs.len());
-        for (s, mut pts) in segs.iter().zip(splits) {
-            if pts.is_empty() {
-                out.push(*s);
-                continue;
-            }
-            any = true;
-            let [a, b] = *s;
-            let dir = b - a;
-            pts.sort_by(|p, q| (*p - a).dot(dir).total_cmp(&(*q - a).dot(dir)));
-            let mut prev = a;
-            for p in pts.into_iter().chain(std::iter::once(b)) {
-                if p != prev {
-                    out.push([prev, p]);
-                    prev = p;
-                }
-            }
-        }
+        let splits = find_splits(&segs, crossings);
+        let (out, any) = cut_at_splits(&segs, splits);
         segs = out;
         if !any {
             break;
         }
     }
     segs
+}
+
+/// For each segment, the points where it must be split: where another
+/// segment touches it and, with `crossings`, where one crosses it. Only
+/// segments whose boxes overlap are compared, each pair once.
+fn find_splits(segs: &[[DVec2; 2]], crossings: bool) -> Vec<Vec<DVec2>> {
+    let bvh = Bvh::build(&segs.iter().map(seg_box).collect::<Vec<_>>());
+    let mut splits: Vec<Vec<DVec2>> = vec![Vec::new(); segs.len()];
+    for (i, s) in segs.iter().enumerate() {
+        let bi = seg_box(s);
+        bvh.traverse(
+            |bb| {
+                bb.min.x <= bi.max.x
+                    && bb.max.x >= bi.min.x
+                    && bb.min.y <= bi.max.y
+                    && bb.max.y >= bi.min.y
+            },
+            |j| {
+                let j = j as usize;
+                if j > i {
+                    split_pair(segs, i, j, crossings, &mut splits);
+                }
+                true
+            },
+        );
+    }
+    splits
+}
+
+/// Records in `splits` where segments `i` and `j` (`i < j`) split each other.
+fn split_pair(segs: &[[DVec2; 2]], i: usize, j: usize, crossings: bool, splits: &mut [Vec<DVec2>]) {
+    let [a, b] = segs[i];
+    let [c, d] = segs[j];
+    let (d1, d2) = (orient(c, d, a), orient(c, d, b));
+    let (d3, d4) = (orient(a, b, c), orient(a, b, d));
+    if crossings
+        && ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0))
+        && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0))
+    {
+        // Compute the point from the canonically smaller segment so that
+        // the same geometric pair always yields the same point.
+        let x = if seg_key(&segs[i]) <= seg_key(&segs[j]) {
+            a + (b - a) * (d1 / (d1 - d2))
+        } else {
+            c + (d - c) * (d3 / (d3 - d4))
+        };
+        // Rounding may land the point on an endpoint: then nothing to split.
+        if x != a && x != b {
+            splits[i].push(x);
+        }
+        if x != c && x != d {
+            splits[j].push(x);
+        }
+    }
+    // Touching (T-junctions, collinear overlaps): split at the touching endpoint.
+    if d3 == 0.0 && strictly_between(a, b, c) {
+        splits[i].push(c);
+    }
+    if d4 == 0.0 && strictly_between(a, b, d) {
+        splits[i].push(d);
+    }
+    if d1 == 0.0 && strictly_between(c, d, a) {
+        splits[j].push(a);
+    }
+    if d2 == 0.0 && strictly_between(c, d, b) {
+        splits[j].push(b);
+    }
+}
+
+/// Cuts every segment at its split points (in order along it, dropping
+/// repeats); also says whether any segment was cut.
+fn cut_at_splits(segs: &[[DVec2; 2]], splits: Vec<Vec<DVec2>>) -> (Vec<[DVec2; 2]>, bool) {
+    let mut any = false;
+    let mut out = Vec::with_capacity(segs.len());
+    for (s, mut pts) in segs.iter().zip(splits) {
+        if pts.is_empty() {
+            out.push(*s);
+            continue;
+        }
+        any = true;
+        let [a, b] = *s;
+        let dir = b - a;
+        pts.sort_by(|p, q| (*p - a).dot(dir).total_cmp(&(*q - a).dot(dir)));
+        let mut prev = a;
+        for p in pts.into_iter().chain(std::iter::once(b)) {
+            if p != prev {
+                out.push([prev, p]);
+                prev = p;
+            }
+        }
+    }
+    (out, any)
 }
 
 fn triangulate_inner(rings: &[Vec<DVec2>]) -> Result<Region, ShapeError> {

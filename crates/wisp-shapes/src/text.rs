@@ -73,6 +73,9 @@ pub struct TextOutline {
     pub origins: Vec<Vec2>,
 }
 
+/// A glyph and its pen position (x, baseline y) in font units.
+type PlacedGlyph = (GlyphId, DVec2);
+
 /// Collects flattened contours in font units.
 struct Flattener {
     tol: f64,
@@ -281,26 +284,7 @@ impl Font {
 
     /// Lay out `text` and return its glyph outlines (relative to the text centre).
     pub fn layout(&self, text: &str, opts: &TextOptions) -> Result<TextOutline, ShapeError> {
-        finite("text size", opts.size)?;
-        finite("text tolerance", opts.tolerance)?;
-        finite("text line_spacing", opts.line_spacing)?;
-        if opts.size <= 0.0 {
-            return Err(ShapeError::InvalidParameter {
-                what: "text size",
-                expected: "> 0",
-                got: opts.size as f64,
-            });
-        }
-        if opts.tolerance <= 0.0 {
-            return Err(ShapeError::InvalidParameter {
-                what: "text tolerance",
-                expected: "> 0",
-                got: opts.tolerance as f64,
-            });
-        }
-        if text.trim().is_empty() {
-            return Err(ShapeError::EmptyText);
-        }
+        check_layout_options(text, opts)?;
         let face = self.face()?;
         let cap = Self::cap_height(&face);
         let scale = opts.size as f64 / cap;
@@ -308,11 +292,31 @@ impl Font {
         let line_height = (face.ascender() as f64 - face.descender() as f64
             + face.line_gap() as f64)
             * opts.line_spacing as f64;
-        let space = face.glyph_index(' ');
         let lines: Vec<&str> = text.split('\n').map(|l| l.trim_end_matches('\r')).collect();
 
-        // Glyph ids and pen positions in font units, line by line.
-        let mut placed: Vec<(GlyphId, DVec2)> = Vec::new();
+        let (placed, origins) = Self::place_glyphs(&face, &lines, line_height)?;
+        // Centre the block between the first cap top and the last baseline.
+        let mid = (cap - (lines.len() as f64 - 1.0) * line_height) * 0.5;
+        let to_local = |p: DVec2| (p - DVec2::new(0.0, mid)) * scale;
+
+        let glyphs = Self::outline_glyphs(&face, &placed, tol_units, &to_local);
+        Ok(TextOutline {
+            glyphs,
+            origins: origins.into_iter().map(|o| to_local(o).as_vec2()).collect(),
+        })
+    }
+
+    /// Glyph ids and pen positions in font units, line by line, each line
+    /// centred on its advance width; also the pen position of every drawn
+    /// character and tab (the `origins` of [`TextOutline`], not yet centred
+    /// on the block).
+    fn place_glyphs(
+        face: &Face<'_>,
+        lines: &[&str],
+        line_height: f64,
+    ) -> Result<(Vec<PlacedGlyph>, Vec<DVec2>), ShapeError> {
+        let space = face.glyph_index(' ');
+        let mut placed: Vec<PlacedGlyph> = Vec::new();
         let mut origins: Vec<DVec2> = Vec::new();
         for (li, line) in lines.iter().enumerate() {
             let baseline = -(li as f64) * line_height;
@@ -331,9 +335,9 @@ impl Font {
                 if ch.is_control() {
                     continue;
                 }
-                let g = Self::glyph(&face, ch)?;
+                let g = Self::glyph(face, ch)?;
                 if let Some(p) = prev {
-                    pen += Self::kerning_units(&face, p, g) as f64;
+                    pen += Self::kerning_units(face, p, g) as f64;
                 }
                 origins.push(DVec2::new(pen, baseline));
                 placed.push((g, DVec2::new(pen, baseline)));
@@ -345,12 +349,19 @@ impl Font {
             placed[first..].iter_mut().for_each(|(_, o)| *o += shift);
             origins[first_origin..].iter_mut().for_each(|o| *o += shift);
         }
-        // Centre the block between the first cap top and the last baseline.
-        let mid = (cap - (lines.len() as f64 - 1.0) * line_height) * 0.5;
-        let to_local = |p: DVec2| (p - DVec2::new(0.0, mid)) * scale;
+        Ok((placed, origins))
+    }
 
+    /// The flattened rings of every placed glyph that has an outline, moved
+    /// to its pen position and mapped to metres by `to_local`.
+    fn outline_glyphs(
+        face: &Face<'_>,
+        placed: &[PlacedGlyph],
+        tol_units: f64,
+        to_local: &impl Fn(DVec2) -> DVec2,
+    ) -> Vec<Vec<Vec<Vec2>>> {
         let mut glyphs = Vec::new();
-        for (g, origin) in &placed {
+        for (g, origin) in placed {
             let mut fl = Flattener {
                 tol: tol_units,
                 rings: Vec::new(),
@@ -370,11 +381,34 @@ impl Font {
                 .collect();
             glyphs.push(rings);
         }
-        Ok(TextOutline {
-            glyphs,
-            origins: origins.into_iter().map(|o| to_local(o).as_vec2()).collect(),
-        })
+        glyphs
     }
+}
+
+/// Rejects what [`Font::layout`] cannot lay out before the font is parsed:
+/// non-finite or non-positive size and tolerance, and blank text.
+fn check_layout_options(text: &str, opts: &TextOptions) -> Result<(), ShapeError> {
+    finite("text size", opts.size)?;
+    finite("text tolerance", opts.tolerance)?;
+    finite("text line_spacing", opts.line_spacing)?;
+    if opts.size <= 0.0 {
+        return Err(ShapeError::InvalidParameter {
+            what: "text size",
+            expected: "> 0",
+            got: opts.size as f64,
+        });
+    }
+    if opts.tolerance <= 0.0 {
+        return Err(ShapeError::InvalidParameter {
+            what: "text tolerance",
+            expected: "> 0",
+            got: opts.tolerance as f64,
+        });
+    }
+    if text.trim().is_empty() {
+        return Err(ShapeError::EmptyText);
+    }
+    Ok(())
 }
 
 impl PlanarShape {
