@@ -187,6 +187,115 @@ pub const DEFAULT_MARGIN: f32 = 0.04;
 /// Vertical field of view of [`View::Perspective`] framing: 35°, a normal lens.
 pub const DEFAULT_FOV_Y: f32 = 35.0 * std::f32::consts::PI / 180.0;
 
+/// What [`Camera::fit`] frames: the view's axes and the box's centre and corners.
+struct Frame {
+    right: Vec3,
+    up: Vec3,
+    forward: Vec3,
+    center: Vec3,
+    corners: [Vec3; 8],
+}
+
+impl Frame {
+    /// The perspective eye and projection showing every corner within the
+    /// field of view narrowed by `margin`, the box's picture centred.
+    fn fit_perspective(&self, aspect: f32, margin: f32) -> (Vec3, Projection) {
+        let Frame {
+            right,
+            up,
+            forward,
+            center,
+            corners,
+        } = *self;
+        let tan_y = (DEFAULT_FOV_Y * 0.5).tan() / (1.0 + 2.0 * margin);
+        let tan_x = tan_y * aspect;
+        // Eye at target − d·forward; corner q is inside when |x| ≤ tan·(d + z).
+        let distance = |target: Vec3| {
+            corners.iter().fold(0.0f32, |d, &q| {
+                let rel = q - target;
+                let (x, y, z) = (rel.dot(right), rel.dot(up), rel.dot(forward));
+                d.max(x.abs() / tan_x - z).max(y.abs() / tan_y - z)
+            })
+        };
+        let mut target = center;
+        let mut d = distance(target);
+        if d.is_nan() || d <= 1e-6 {
+            d = 1.0 / tan_y;
+        } else {
+            // Perspective draws the near side of the box larger: pan so the
+            // box's picture is centred, then back off until it fits again.
+            for _ in 0..3 {
+                target += self.off_centre(target - forward * d);
+                d = distance(target);
+            }
+        }
+        let eye = target - forward * d;
+        let nearest = corners
+            .iter()
+            .map(|&q| (q - eye).dot(forward))
+            .fold(f32::MAX, f32::min);
+        let projection = Projection::Perspective {
+            fov_y: DEFAULT_FOV_Y,
+            near: (nearest * 0.5).max(d * 1e-3),
+        };
+        (eye, projection)
+    }
+
+    /// How far, at the box centre's depth, the middle of the box's
+    /// perspective picture from `eye` lies off the view axis.
+    fn off_centre(&self, eye: Vec3) -> Vec3 {
+        let Frame {
+            right,
+            up,
+            forward,
+            center,
+            corners,
+        } = *self;
+        let (mut lo, mut hi) = (glam::Vec2::MAX, glam::Vec2::MIN);
+        for q in corners {
+            let rel = q - eye;
+            let t = glam::Vec2::new(rel.dot(right), rel.dot(up)) / rel.dot(forward);
+            lo = lo.min(t);
+            hi = hi.max(t);
+        }
+        let mid = (lo + hi) * 0.5;
+        let depth = (center - eye).dot(forward);
+        (right * mid.x + up * mid.y) * depth
+    }
+
+    /// The orthographic eye and projection framing the box's extent across
+    /// the view plus `margin`, the eye behind everything (`diag` is the
+    /// box's diagonal).
+    fn fit_orthographic(&self, diag: f32, aspect: f32, margin: f32) -> (Vec3, Projection) {
+        let Frame {
+            right,
+            up,
+            forward,
+            center,
+            corners,
+        } = *self;
+        let (mut lo_r, mut hi_r, mut lo_u, mut hi_u) = (f32::MAX, f32::MIN, f32::MAX, f32::MIN);
+        for q in corners {
+            let (r, u) = (q.dot(right), q.dot(up));
+            lo_r = lo_r.min(r);
+            hi_r = hi_r.max(r);
+            lo_u = lo_u.min(u);
+            hi_u = hi_u.max(u);
+        }
+        let mut half =
+            ((hi_u - lo_u) * 0.5).max((hi_r - lo_r) * 0.5 / aspect) * (1.0 + 2.0 * margin);
+        if half.is_nan() || half <= 1e-6 {
+            half = 1.0;
+        }
+        let projection = Projection::Orthographic { half_height: half };
+        let along = center.dot(forward);
+        let framed = right * ((lo_r + hi_r) * 0.5) + up * ((lo_u + hi_u) * 0.5) + forward * along;
+        // Behind everything, so every point has a positive depth.
+        let eye = framed - forward * (diag * 0.5 + 1.0);
+        (eye, projection)
+    }
+}
+
 impl Camera {
     /// A camera at `eye` looking at `target`, with `up` hinting which way is up.
     ///
@@ -262,74 +371,18 @@ impl Camera {
         let (forward, up_hint) = view.axes();
         let right = forward.cross(up_hint).normalize();
         let up = right.cross(forward);
-        let center = bounds.center();
-        let corners = bounds.corners();
-        let diag = bounds.size().length();
-        let projection;
-        let eye;
-        if view == View::Perspective {
-            let tan_y = (DEFAULT_FOV_Y * 0.5).tan() / (1.0 + 2.0 * margin);
-            let tan_x = tan_y * aspect;
-            // Eye at target − d·forward; corner q is inside when |x| ≤ tan·(d + z).
-            let distance = |target: Vec3| {
-                corners.iter().fold(0.0f32, |d, &q| {
-                    let rel = q - target;
-                    let (x, y, z) = (rel.dot(right), rel.dot(up), rel.dot(forward));
-                    d.max(x.abs() / tan_x - z).max(y.abs() / tan_y - z)
-                })
-            };
-            let mut target = center;
-            let mut d = distance(target);
-            if d.is_nan() || d <= 1e-6 {
-                d = 1.0 / tan_y;
-            } else {
-                // Perspective draws the near side of the box larger: pan so the
-                // box's picture is centred, then back off until it fits again.
-                for _ in 0..3 {
-                    let eye = target - forward * d;
-                    let (mut lo, mut hi) = (glam::Vec2::MAX, glam::Vec2::MIN);
-                    for q in corners {
-                        let rel = q - eye;
-                        let t = glam::Vec2::new(rel.dot(right), rel.dot(up)) / rel.dot(forward);
-                        lo = lo.min(t);
-                        hi = hi.max(t);
-                    }
-                    let mid = (lo + hi) * 0.5;
-                    let depth = (center - eye).dot(forward);
-                    target += (right * mid.x + up * mid.y) * depth;
-                    d = distance(target);
-                }
-            }
-            eye = target - forward * d;
-            let nearest = corners
-                .iter()
-                .map(|&q| (q - eye).dot(forward))
-                .fold(f32::MAX, f32::min);
-            projection = Projection::Perspective {
-                fov_y: DEFAULT_FOV_Y,
-                near: (nearest * 0.5).max(d * 1e-3),
-            };
+        let frame = Frame {
+            right,
+            up,
+            forward,
+            center: bounds.center(),
+            corners: bounds.corners(),
+        };
+        let (eye, projection) = if view == View::Perspective {
+            frame.fit_perspective(aspect, margin)
         } else {
-            let (mut lo_r, mut hi_r, mut lo_u, mut hi_u) = (f32::MAX, f32::MIN, f32::MAX, f32::MIN);
-            for q in corners {
-                let (r, u) = (q.dot(right), q.dot(up));
-                lo_r = lo_r.min(r);
-                hi_r = hi_r.max(r);
-                lo_u = lo_u.min(u);
-                hi_u = hi_u.max(u);
-            }
-            let mut half =
-                ((hi_u - lo_u) * 0.5).max((hi_r - lo_r) * 0.5 / aspect) * (1.0 + 2.0 * margin);
-            if half.is_nan() || half <= 1e-6 {
-                half = 1.0;
-            }
-            projection = Projection::Orthographic { half_height: half };
-            let along = center.dot(forward);
-            let framed =
-                right * ((lo_r + hi_r) * 0.5) + up * ((lo_u + hi_u) * 0.5) + forward * along;
-            // Behind everything, so every point has a positive depth.
-            eye = framed - forward * (diag * 0.5 + 1.0);
-        }
+            frame.fit_orthographic(bounds.size().length(), aspect, margin)
+        };
         Self {
             eye,
             right,

@@ -5,7 +5,6 @@ use glam::Vec3;
 
 use crate::camera::{Bounds, Camera, Projection};
 use crate::color::srgb8_to_linear;
-use crate::render::RenderOptions;
 
 /// A square grid with lines every `spacing` metres, and the three world axes
 /// tinted as in Blender (X red, Y green, Z blue).
@@ -88,29 +87,55 @@ const AXES: [[u8; 3]; 3] = [[120, 52, 56], [64, 112, 60], [56, 76, 132]];
 /// How many lines a grid may draw per direction; past this, spacing doubles.
 const MAX_LINES: i64 = 400;
 
-/// The background layer, or `None` when there is no grid (the flat
-/// background colour is used directly).
-pub(crate) fn background_layer(options: &RenderOptions, camera: &Camera) -> Option<Layer> {
-    let grid = options.grid?;
+/// The background layer (`background` over `size` pixels with `grid` drawn
+/// in), or `None` when there is no grid (the flat background colour is used
+/// directly).
+pub(crate) fn background_layer(
+    grid: Option<Grid>,
+    size: (u32, u32),
+    background: [u8; 3],
+    camera: &Camera,
+) -> Option<Layer> {
+    let grid = grid?;
     if !(grid.spacing > 0.0 && grid.spacing.is_finite()) {
         return None;
     }
-    let (w, h) = (options.width, options.height);
-    let bg = options.background.map(srgb8_to_linear);
+    let (w, h) = size;
+    let bg = background.map(srgb8_to_linear);
     let mut layer = Layer {
         pixels: vec![bg; (w * h) as usize],
     };
-    // Plane: the axis it is perpendicular to, its offset, and the ranges of
-    // its two in-plane axes.
-    let (normal, offset, ranges) = match camera.projection() {
-        Projection::Perspective { .. } => (
-            1usize,
-            grid.ground_y,
-            [
+    let plane = grid_plane(&grid, camera, size);
+    let mut spacing = grid.spacing;
+    let lines = |s: f32, (a, b): (f32, f32)| ((b - a) / s) as i64;
+    while lines(spacing, plane.ranges[0]).max(lines(spacing, plane.ranges[1])) > MAX_LINES {
+        spacing *= 2.0;
+    }
+    draw_lines(&mut layer, camera, size, &plane, spacing);
+    Some(layer)
+}
+
+/// The plane a grid is drawn in: the axis it is perpendicular to, its
+/// offset along that axis, and the ranges of its two in-plane axes (in the
+/// order of [`in_plane`]).
+struct GridPlane {
+    normal: usize,
+    offset: f32,
+    ranges: [(f32, f32); 2],
+}
+
+/// The ground plane of the grid in perspective; in orthographic views the
+/// coordinate plane facing the camera, over the part the picture shows.
+fn grid_plane(grid: &Grid, camera: &Camera, (w, h): (u32, u32)) -> GridPlane {
+    match camera.projection() {
+        Projection::Perspective { .. } => GridPlane {
+            normal: 1,
+            offset: grid.ground_y,
+            ranges: [
                 (grid.min_xz[0], grid.max_xz[0]),
                 (grid.min_xz[1], grid.max_xz[1]),
             ],
-        ),
+        },
         Projection::Orthographic { half_height } => {
             let f = camera.forward().abs();
             let normal = if f.x >= f.y && f.x >= f.z {
@@ -134,21 +159,31 @@ pub(crate) fn background_layer(options: &RenderOptions, camera: &Camera) -> Opti
                 }
             }
             let axes = in_plane(normal);
-            (
+            GridPlane {
                 normal,
-                0.0,
-                [(lo[axes[0]], hi[axes[0]]), (lo[axes[1]], hi[axes[1]])],
-            )
+                offset: 0.0,
+                ranges: [(lo[axes[0]], hi[axes[0]]), (lo[axes[1]], hi[axes[1]])],
+            }
         }
-    };
-    let axes = in_plane(normal);
-    let mut spacing = grid.spacing;
-    let lines = |s: f32, (a, b): (f32, f32)| ((b - a) / s) as i64;
-    while lines(spacing, ranges[0]).max(lines(spacing, ranges[1])) > MAX_LINES {
-        spacing *= 2.0;
     }
+}
+
+/// Draws the lines of `plane` every `spacing` metres: minor lines first,
+/// the axes over them.
+fn draw_lines(
+    layer: &mut Layer,
+    camera: &Camera,
+    size: (u32, u32),
+    plane: &GridPlane,
+    spacing: f32,
+) {
+    let GridPlane {
+        normal,
+        offset,
+        ranges,
+    } = *plane;
+    let axes = in_plane(normal);
     let minor = MINOR.map(srgb8_to_linear);
-    // Minor lines first, axes over them.
     for pass in [false, true] {
         for (i, &along) in axes.iter().enumerate() {
             // Lines running along `along`, at multiples of `spacing` of the other axis.
@@ -177,11 +212,10 @@ pub(crate) fn background_layer(options: &RenderOptions, camera: &Camera) -> Opti
                 } else {
                     minor
                 };
-                draw_segment(&mut layer, camera, (w, h), a, b, color);
+                draw_segment(layer, camera, size, a, b, color);
             }
         }
     }
-    Some(layer)
 }
 
 /// The two axes spanning the plane perpendicular to `normal`.
@@ -269,6 +303,9 @@ mod tests {
     use crate::camera::View;
     use crate::color::linear_to_srgb8;
 
+    /// The default background of `RenderOptions`.
+    const BACKGROUND: [u8; 3] = [14, 16, 22];
+
     #[test]
     fn nice_steps_are_round() {
         assert_eq!(nice_step(0.3), 0.5);
@@ -285,13 +322,8 @@ mod tests {
             max: Vec3::new(1.0, 2.0, 1.0),
         };
         let cam = Camera::fit(View::Front, bounds, 1.0, 0.1);
-        let o = RenderOptions {
-            width: 100,
-            height: 100,
-            grid: Some(Grid::for_bounds(bounds)),
-            ..RenderOptions::default()
-        };
-        let layer = background_layer(&o, &cam).expect("grid");
+        let layer = background_layer(Some(Grid::for_bounds(bounds)), (100, 100), BACKGROUND, &cam)
+            .expect("grid");
         let p = cam
             .project(Vec3::new(0.5, 0.0, 0.0), 100, 100)
             .expect("visible");
@@ -300,11 +332,11 @@ mod tests {
         let code = |x, y| layer.at(x, y, 100).map(linear_to_srgb8);
         // The X axis (red) crosses the picture at the ground's row.
         let on = code(col, row);
-        assert!(on[0] > on[1] && on[0] > o.background[0] + 20, "{on:?}");
+        assert!(on[0] > on[1] && on[0] > BACKGROUND[0] + 20, "{on:?}");
         // Halfway between grid lines is plain background.
         let spacing_px = Grid::for_bounds(bounds).spacing * p.pixels_per_metre;
         let off = code(col, (p.y - spacing_px * 0.5) as u32);
-        assert_eq!(off, o.background);
+        assert_eq!(off, BACKGROUND);
     }
 
     #[test]
@@ -322,17 +354,11 @@ mod tests {
         };
         assert_eq!(Grid::for_bounds(high).ground_y, 50.0);
         let cam = Camera::fit(View::Perspective, bounds, 1.0, 0.1);
-        let o = RenderOptions {
-            width: 120,
-            height: 120,
-            grid: Some(g),
-            ..RenderOptions::default()
-        };
-        let layer = background_layer(&o, &cam).expect("grid");
+        let layer = background_layer(Some(g), (120, 120), BACKGROUND, &cam).expect("grid");
         let lit = layer
             .pixels
             .iter()
-            .filter(|p| p.map(linear_to_srgb8) != o.background)
+            .filter(|p| p.map(linear_to_srgb8) != BACKGROUND)
             .count();
         assert!(lit > 300, "{lit} grid pixels");
     }

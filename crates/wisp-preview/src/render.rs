@@ -240,17 +240,85 @@ pub fn render(
 ) -> Result<RgbaImage, PreviewError> {
     options.validate()?;
     let (w, h) = (options.width, options.height);
-    let tiles_x = w.div_ceil(TILE);
-    let tiles_y = h.div_ceil(TILE);
-    let tile_count = (tiles_x * tiles_y) as usize;
+    let tiles = Tiles {
+        x: w.div_ceil(TILE),
+        y: h.div_ceil(TILE),
+        width: w,
+        height: h,
+    };
+    let binned = bin_points(points, camera, options, &tiles);
+    let cue = Cue::over(&binned, options.depth_cue);
+    let background = grid::background_layer(options.grid, (w, h), options.background, camera);
+    let bg_linear = options.background.map(srgb8_to_linear);
+
+    // Each tile gathers its splats from every chunk, in chunk order, sorts
+    // them front to back and composites them on its own.
+    let pixels: Vec<Vec<[u8; 4]>> = (0..tiles.count())
+        .into_par_iter()
+        .map(|t| {
+            let (list, order) = tile_splats(&binned, t);
+            let rect = tiles.rect(t);
+            composite_tile(&list, &order, cue, rect, w, background.as_ref(), bg_linear)
+        })
+        .collect();
+    drop(binned);
+    Ok(tiles.assemble(&pixels))
+}
+
+/// The picture cut into [`TILE`]-pixel tiles, `x` across and `y` down,
+/// numbered row by row.
+struct Tiles {
+    x: u32,
+    y: u32,
+    width: u32,
+    height: u32,
+}
+
+impl Tiles {
+    fn count(&self) -> usize {
+        (self.x * self.y) as usize
+    }
+
+    /// Tile `t`'s left, top, width and height, pixels.
+    fn rect(&self, t: usize) -> (u32, u32, u32, u32) {
+        let x0 = (t as u32 % self.x) * TILE;
+        let y0 = (t as u32 / self.x) * TILE;
+        (
+            x0,
+            y0,
+            TILE.min(self.width - x0),
+            TILE.min(self.height - y0),
+        )
+    }
+
+    /// The picture from each tile's pixels (row by row within the tile).
+    fn assemble(&self, tiles: &[Vec<[u8; 4]>]) -> RgbaImage {
+        let mut img = RgbaImage::new(self.width, self.height);
+        for (t, pixels) in tiles.iter().enumerate() {
+            let (x0, y0, tw, _) = self.rect(t);
+            for (k, px) in pixels.iter().enumerate() {
+                let (dx, dy) = (k as u32 % tw, k as u32 / tw);
+                img.put_pixel(x0 + dx, y0 + dy, image::Rgba(*px));
+            }
+        }
+        img
+    }
+}
+
+/// Projects and bins every particle, in fixed-size chunks in parallel: each
+/// chunk's splats ordered by tile, then particle.
+fn bin_points(
+    points: &Points<'_>,
+    camera: &Camera,
+    options: &RenderOptions,
+    tiles: &Tiles,
+) -> Vec<Binned> {
     let n = points.len();
     // Fixed-size chunks (never a function of the thread count), large
     // enough that the per-chunk tile tables stay small beside the splats.
-    let chunk = CHUNK.max(tile_count * 4);
+    let chunk = CHUNK.max(tiles.count() * 4);
     let chunks = n.div_ceil(chunk);
-
-    // Project and bin each chunk: its splats ordered by tile, then particle.
-    let binned: Vec<Binned> = (0..chunks)
+    (0..chunks)
         .into_par_iter()
         .map(|c| {
             bin_chunk(
@@ -258,67 +326,31 @@ pub fn render(
                 c * chunk..n.min((c + 1) * chunk),
                 camera,
                 options,
-                tiles_x,
-                tiles_y,
+                tiles.x,
+                tiles.y,
             )
         })
-        .collect();
+        .collect()
+}
 
-    // Min and max are exact whatever the order: the shading is deterministic.
-    let (near, far) = binned
+/// Tile `t`'s splats gathered from every chunk in chunk order, and the sort
+/// keys that put them front to back.
+fn tile_splats(binned: &[Binned], t: usize) -> (Vec<Entry>, Vec<u64>) {
+    let list: Vec<Entry> = binned
         .iter()
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |a, b| {
-            (a.0.min(b.depths.0), a.1.max(b.depths.1))
-        });
-    let cue = Cue {
-        near,
-        per_metre: if far > near {
-            options.depth_cue / (far - near)
-        } else {
-            0.0
-        },
-    };
-    let background = grid::background_layer(options, camera);
-    let bg_linear = options.background.map(srgb8_to_linear);
-
-    // Each tile gathers its splats from every chunk, in chunk order, sorts
-    // them front to back and composites them on its own.
-    let tiles: Vec<Vec<[u8; 4]>> = (0..tile_count)
-        .into_par_iter()
-        .map(|t| {
-            let list: Vec<Entry> = binned
-                .iter()
-                .flat_map(|b| &b.entries[b.starts[t] as usize..b.starts[t + 1] as usize])
-                .copied()
-                .collect();
-            // `list` is in particle order, so (depth, position in `list`)
-            // orders as (depth, particle index) and never ties: the
-            // unstable sort has one possible result.
-            let mut order: Vec<u64> = list
-                .iter()
-                .enumerate()
-                .map(|(k, e)| sort_key(e.depth, k as u32))
-                .collect();
-            order.sort_unstable();
-            let x0 = (t as u32 % tiles_x) * TILE;
-            let y0 = (t as u32 / tiles_x) * TILE;
-            let rect = (x0, y0, TILE.min(w - x0), TILE.min(h - y0));
-            composite_tile(&list, &order, cue, rect, w, background.as_ref(), bg_linear)
-        })
+        .flat_map(|b| &b.entries[b.starts[t] as usize..b.starts[t + 1] as usize])
+        .copied()
         .collect();
-    drop(binned);
-
-    let mut img = RgbaImage::new(w, h);
-    for (t, pixels) in tiles.iter().enumerate() {
-        let x0 = (t as u32 % tiles_x) * TILE;
-        let y0 = (t as u32 / tiles_x) * TILE;
-        let tw = TILE.min(w - x0);
-        for (k, px) in pixels.iter().enumerate() {
-            let (dx, dy) = (k as u32 % tw, k as u32 / tw);
-            img.put_pixel(x0 + dx, y0 + dy, image::Rgba(*px));
-        }
-    }
-    Ok(img)
+    // `list` is in particle order, so (depth, position in `list`)
+    // orders as (depth, particle index) and never ties: the
+    // unstable sort has one possible result.
+    let mut order: Vec<u64> = list
+        .iter()
+        .enumerate()
+        .map(|(k, e)| sort_key(e.depth, k as u32))
+        .collect();
+    order.sort_unstable();
+    (list, order)
 }
 
 /// Depth cue: brightness `1 − (depth − near) · per_metre`.
@@ -326,6 +358,26 @@ pub fn render(
 struct Cue {
     near: f32,
     per_metre: f32,
+}
+
+impl Cue {
+    /// The cue darkening the farthest of the `binned` splats by `depth_cue`.
+    fn over(binned: &[Binned], depth_cue: f32) -> Cue {
+        // Min and max are exact whatever the order: the shading is deterministic.
+        let (near, far) = binned
+            .iter()
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |a, b| {
+                (a.0.min(b.depths.0), a.1.max(b.depths.1))
+            });
+        Cue {
+            near,
+            per_metre: if far > near {
+                depth_cue / (far - near)
+            } else {
+                0.0
+            },
+        }
+    }
 }
 
 /// Particles per binning task.
