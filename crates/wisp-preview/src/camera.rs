@@ -200,13 +200,8 @@ impl Frame {
     /// The perspective eye and projection showing every corner within the
     /// field of view narrowed by `margin`, the box's picture centred.
     fn fit_perspective(&self, aspect: f32, margin: f32) -> (Vec3, Projection) {
-        let Frame {
-            right,
-            up,
-            forward,
-            center,
-            corners,
-        } = *self;
+        let (right, up, forward) = (self.right, self.up, self.forward);
+        let (center, corners) = (self.center, self.corners);
         let tan_y = (DEFAULT_FOV_Y * 0.5).tan() / (1.0 + 2.0 * margin);
         let tan_x = tan_y * aspect;
         // Eye at target − d·forward; corner q is inside when |x| ≤ tan·(d + z).
@@ -244,22 +239,16 @@ impl Frame {
     /// How far, at the box centre's depth, the middle of the box's
     /// perspective picture from `eye` lies off the view axis.
     fn off_centre(&self, eye: Vec3) -> Vec3 {
-        let Frame {
-            right,
-            up,
-            forward,
-            center,
-            corners,
-        } = *self;
+        let (right, up, forward) = (self.right, self.up, self.forward);
         let (mut lo, mut hi) = (glam::Vec2::MAX, glam::Vec2::MIN);
-        for q in corners {
+        for q in self.corners {
             let rel = q - eye;
             let t = glam::Vec2::new(rel.dot(right), rel.dot(up)) / rel.dot(forward);
             lo = lo.min(t);
             hi = hi.max(t);
         }
         let mid = (lo + hi) * 0.5;
-        let depth = (center - eye).dot(forward);
+        let depth = (self.center - eye).dot(forward);
         (right * mid.x + up * mid.y) * depth
     }
 
@@ -267,15 +256,9 @@ impl Frame {
     /// the view plus `margin`, the eye behind everything (`diag` is the
     /// box's diagonal).
     fn fit_orthographic(&self, diag: f32, aspect: f32, margin: f32) -> (Vec3, Projection) {
-        let Frame {
-            right,
-            up,
-            forward,
-            center,
-            corners,
-        } = *self;
+        let (right, up, forward) = (self.right, self.up, self.forward);
         let (mut lo_r, mut hi_r, mut lo_u, mut hi_u) = (f32::MAX, f32::MIN, f32::MAX, f32::MIN);
-        for q in corners {
+        for q in self.corners {
             let (r, u) = (q.dot(right), q.dot(up));
             lo_r = lo_r.min(r);
             hi_r = hi_r.max(r);
@@ -288,7 +271,7 @@ impl Frame {
             half = 1.0;
         }
         let projection = Projection::Orthographic { half_height: half };
-        let along = center.dot(forward);
+        let along = self.center.dot(forward);
         let framed = right * ((lo_r + hi_r) * 0.5) + up * ((lo_u + hi_u) * 0.5) + forward * along;
         // Behind everything, so every point has a positive depth.
         let eye = framed - forward * (diag * 0.5 + 1.0);
