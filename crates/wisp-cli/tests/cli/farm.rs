@@ -177,16 +177,9 @@ fn write_tool(path: &Path, script: &str) {
     assert!(o.success());
 }
 
-/// Status and retry read exit codes, logs and the queue. Here sbatch and
-/// squeue are stand-ins that log their arguments and print what a
-/// cluster would, so every branch runs without Slurm.
-#[test]
-fn status_and_retry_from_exit_codes_and_the_queue() {
-    let tmp = tempfile::tempdir().unwrap();
-    let bin = tmp.path().join("bin");
-    std::fs::create_dir_all(&bin).unwrap();
-    let calls = tmp.path().join("sbatch.calls");
-    let counter = tmp.path().join("next_id");
+/// The stand-in `sbatch` in `bin`: it numbers jobs from 101 up (the last id
+/// in `counter`), logs its arguments to `calls` and answers like a cluster.
+fn write_stand_in_sbatch(bin: &Path, calls: &Path, counter: &Path) {
     write_tool(
         &bin.join("sbatch"),
         &format!(
@@ -195,10 +188,11 @@ fn status_and_retry_from_exit_codes_and_the_queue() {
             calls = calls.display()
         ),
     );
-    // Only the stand-ins on PATH (they call tools by absolute path), so an
-    // installed Slurm cannot answer in their place.
-    let env = [("PATH", p(&bin))];
-    let work = tmp.path().join("w");
+}
+
+/// The first submission: three sbatch calls chained by dependencies, the
+/// job ids printed, and a second submission into the same folder refused.
+fn submit_three_shards_with_render(work: &Path, env: &[(&str, &str)], calls: &Path) {
     let o = wisp_env(
         &[
             "farm",
@@ -210,12 +204,12 @@ fn status_and_retry_from_exit_codes_and_the_queue() {
             "--frames",
             "1..20",
             "--workdir",
-            p(&work),
+            p(work),
         ],
-        &env,
+        env,
     );
     assert!(o.status.success(), "{}", stderr(&o));
-    let submitted = std::fs::read_to_string(&calls).unwrap();
+    let submitted = std::fs::read_to_string(calls).unwrap();
     let lines: Vec<&str> = submitted.lines().collect();
     assert_eq!(lines.len(), 3, "{submitted}");
     assert!(
@@ -231,12 +225,15 @@ fn status_and_retry_from_exit_codes_and_the_queue() {
     );
     // Submitting into the same folder again is refused.
     let again = wisp_env(
-        &["farm", p(&scene()), "--shards", "3", "--workdir", p(&work)],
-        &env,
+        &["farm", p(&scene()), "--shards", "3", "--workdir", p(work)],
+        env,
     );
     assert_user_error(&again, "already holds a farm submission");
+}
 
-    // Shard 0 succeeded, shard 1 failed with a message, shard 2 vanished.
+/// Shard 0 succeeded, shard 1 failed with a message, shard 2 vanished; with
+/// no squeue, status still reads the folder (with a warning) and retry refuses.
+fn status_without_squeue(work: &Path, env: &[(&str, &str)]) {
     std::fs::write(work.join("status/shard-0.exit"), "0\n").unwrap();
     std::fs::write(work.join("status/shard-1.exit"), "1\n").unwrap();
     std::fs::write(
@@ -245,8 +242,7 @@ fn status_and_retry_from_exit_codes_and_the_queue() {
     )
     .unwrap();
 
-    // No squeue: status still reads the folder, with a warning; retry refuses.
-    let o = wisp_env(&["farm", "status", p(&work), "--json"], &env);
+    let o = wisp_env(&["farm", "status", p(work), "--json"], env);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains("squeue not found"), "{}", stderr(&o));
     let st: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
@@ -261,18 +257,16 @@ fn status_and_retry_from_exit_codes_and_the_queue() {
     assert_eq!(st["merge"]["because"], "shard 1, 2 did not succeed");
     assert_eq!(st["render"][1]["frames"], serde_json::json!([11, 20]));
     assert_user_error(
-        &wisp_env(&["farm", "retry", p(&work)], &env),
+        &wisp_env(&["farm", "retry", p(work)], env),
         "squeue not found",
     );
+}
 
-    // Shard 2 still running: status says so, retry waits.
-    let queue = tmp.path().join("queue");
-    write_tool(
-        &bin.join("squeue"),
-        &format!("#!/bin/sh\n/bin/cat {}\n", queue.display()),
-    );
-    std::fs::write(&queue, "101_2|RUNNING|None\n102|PENDING|Dependency\n").unwrap();
-    let o = wisp_env(&["farm", "status", p(&work)], &env);
+/// Shard 2 still running (a stand-in squeue prints `queue`): status says
+/// so, retry waits.
+fn status_while_shard_2_runs(work: &Path, env: &[(&str, &str)], queue: &Path) {
+    std::fs::write(queue, "101_2|RUNNING|None\n102|PENDING|Dependency\n").unwrap();
+    let o = wisp_env(&["farm", "status", p(work)], env);
     let text = stdout(&o);
     assert!(text.contains("shard 2    running  job 101_2"), "{text}");
     assert!(
@@ -281,22 +275,29 @@ fn status_and_retry_from_exit_codes_and_the_queue() {
     );
     assert!(text.contains("state   running"), "{text}");
     assert_user_error(
-        &wisp_env(&["farm", "retry", p(&work)], &env),
+        &wisp_env(&["farm", "retry", p(work)], env),
         "still queued or running (101_2, 102)",
     );
+}
 
-    // Shard 2 ended without an exit code: retry reruns shards 1 and 2,
-    // the merge after them and every render task after the merge.
-    std::fs::write(&queue, "").unwrap();
-    let o = wisp_env(&["farm", "retry", p(&work), "--dry-run"], &env);
+/// Shard 2 ended without an exit code: retry reruns shards 1 and 2, the
+/// merge after them and every render task after the merge.
+fn retry_reruns_failed_and_lost_shards(
+    work: &Path,
+    env: &[(&str, &str)],
+    queue: &Path,
+    calls: &Path,
+) {
+    std::fs::write(queue, "").unwrap();
+    let o = wisp_env(&["farm", "retry", p(work), "--dry-run"], env);
     assert!(
         stdout(&o).contains("SHARDS=$(sbatch --parsable --array=1-2 "),
         "{}",
         stdout(&o)
     );
-    let o = wisp_env(&["farm", "retry", p(&work)], &env);
+    let o = wisp_env(&["farm", "retry", p(work)], env);
     assert!(o.status.success(), "{}", stderr(&o));
-    let submitted = std::fs::read_to_string(&calls).unwrap();
+    let submitted = std::fs::read_to_string(calls).unwrap();
     let retry: Vec<&str> = submitted.lines().skip(3).collect();
     assert_eq!(retry.len(), 3, "{submitted}");
     assert!(
@@ -310,19 +311,49 @@ fn status_and_retry_from_exit_codes_and_the_queue() {
         "stale exit code removed"
     );
     assert!(work.join("status/shard-0.exit").exists(), "done shard kept");
+}
 
-    // Everything recorded 0: complete, nothing to retry.
+/// Everything recorded 0: complete, nothing to retry, no further sbatch call.
+fn complete_leaves_nothing_to_retry(work: &Path, env: &[(&str, &str)], calls: &Path) {
     for f in ["shard-1", "shard-2", "merge", "render-0", "render-1"] {
         std::fs::write(work.join(format!("status/{f}.exit")), "0\n").unwrap();
     }
     let st: serde_json::Value =
-        serde_json::from_slice(&wisp_env(&["farm", "status", p(&work), "--json"], &env).stdout)
+        serde_json::from_slice(&wisp_env(&["farm", "status", p(work), "--json"], env).stdout)
             .unwrap();
     assert_eq!(st["state"], "complete", "{st:#}");
     assert_eq!(st["shards"][1]["job"], "104_1", "the retry's job");
-    let o = wisp_env(&["farm", "retry", p(&work)], &env);
+    let o = wisp_env(&["farm", "retry", p(work)], env);
     assert!(stdout(&o).contains("nothing to retry"));
-    assert_eq!(std::fs::read_to_string(&calls).unwrap().lines().count(), 6);
+    assert_eq!(std::fs::read_to_string(calls).unwrap().lines().count(), 6);
+}
+
+/// Status and retry read exit codes, logs and the queue. Here sbatch and
+/// squeue are stand-ins that log their arguments and print what a
+/// cluster would, so every branch runs without Slurm.
+#[test]
+fn status_and_retry_from_exit_codes_and_the_queue() {
+    let tmp = tempfile::tempdir().unwrap();
+    let bin = tmp.path().join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    let calls = tmp.path().join("sbatch.calls");
+    let counter = tmp.path().join("next_id");
+    write_stand_in_sbatch(&bin, &calls, &counter);
+    // Only the stand-ins on PATH (they call tools by absolute path), so an
+    // installed Slurm cannot answer in their place.
+    let env = [("PATH", p(&bin))];
+    let work = tmp.path().join("w");
+    submit_three_shards_with_render(&work, &env, &calls);
+    status_without_squeue(&work, &env);
+
+    let queue = tmp.path().join("queue");
+    write_tool(
+        &bin.join("squeue"),
+        &format!("#!/bin/sh\n/bin/cat {}\n", queue.display()),
+    );
+    status_while_shard_2_runs(&work, &env, &queue);
+    retry_reruns_failed_and_lost_shards(&work, &env, &queue, &calls);
+    complete_leaves_nothing_to_retry(&work, &env, &calls);
 }
 
 // ---------------------------------------------------------------- Slurm
@@ -471,13 +502,15 @@ fn is_root() -> bool {
         .unwrap_or(false)
 }
 
-#[test]
-fn slurm_end_to_end_shards_merge_render_fail_and_retry() {
+/// Whether the end-to-end test can run: root (slurmd must run as root to
+/// start jobs), Slurm installed (install.sh installs it when missing) and
+/// POV-Ray present. Prints a SKIPPED line when not root.
+fn slurm_and_povray_ready() -> bool {
     if !is_root() {
         eprintln!(
             "SKIPPED slurm_end_to_end: needs root (slurmd must run as root to start jobs); CI runs as root"
         );
-        return;
+        return false;
     }
     let install = Command::new("bash")
         .arg(root().join("scripts/slurm/install.sh"))
@@ -487,68 +520,54 @@ fn slurm_end_to_end_shards_merge_render_fail_and_retry() {
     if Command::new("povray").arg("--version").output().is_err() {
         panic!("povray is missing: scripts/install-vdb-deps.sh installs it");
     }
+    true
+}
 
-    let tmp = tempfile::tempdir().unwrap();
-    let cluster = Cluster::start(&tmp.path().join("cluster"));
-    let s = scene();
-
-    // The reference: the same scene and formats on this machine.
-    let local = tmp.path().join("local");
+/// The reference: the same scene and formats run on this machine into `local`.
+fn run_locally(s: &Path, local: &Path) {
     let o = wisp_env(
-        &[
-            "run",
-            p(&s),
-            "--out",
-            p(&local),
-            "--format",
-            "glb,pov",
-            "-q",
-        ],
+        &["run", p(s), "--out", p(local), "--format", "glb,pov", "-q"],
         &[],
     );
     assert!(o.status.success(), "{}", stderr(&o));
+}
 
-    let farm = |work: &Path| {
-        wisp_env(
-            &[
-                "farm",
-                p(&s),
-                "--shards",
-                "3",
-                "--render",
-                "povray",
-                "--frames",
-                "61..64",
-                "--frames-per-task",
-                "2",
-                "--size",
-                "160x90",
-                "--format",
-                "glb,pov",
-                "--workdir",
-                p(work),
-            ],
-            &cluster.env(),
-        )
-    };
+/// `wisp farm` of `s` in 3 shards with a POV-Ray render of frames 61..64
+/// (2 frames a task) into `work`.
+fn farm_with_render(s: &Path, work: &Path, cluster: &Cluster) -> Output {
+    wisp_env(
+        &[
+            "farm",
+            p(s),
+            "--shards",
+            "3",
+            "--render",
+            "povray",
+            "--frames",
+            "61..64",
+            "--frames-per-task",
+            "2",
+            "--size",
+            "160x90",
+            "--format",
+            "glb,pov",
+            "--workdir",
+            p(work),
+        ],
+        &cluster.env(),
+    )
+}
 
-    // 1. Everything succeeds.
-    let w1 = tmp.path().join("w1");
-    let o = farm(&w1);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let out = stdout(&o);
-    for stage in ["shards  job ", "merge   job ", "render  job "] {
-        assert!(out.contains(stage), "{stage} not in {out}");
-    }
-    let plan: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(w1.join("farm.json")).unwrap()).unwrap();
-    let shard_job = plan["submissions"][0]["shards"]["job"].as_str().unwrap();
-    assert!(out.contains(&format!("shards  job {shard_job} ")), "{out}");
-    let st = wait(&w1, &cluster);
-    assert_eq!(st["state"], "complete", "{st:#}");
-    assert_same_cache(&w1.join("cache"), &local);
+/// The farm's record of its submissions, `work/farm.json`.
+fn farm_plan(work: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(work.join("farm.json")).unwrap()).unwrap()
+}
+
+/// Frames 61..64 rendered to pictures that show particles (neither empty
+/// nor flat), and no frame outside the range.
+fn assert_rendered_pictures(work: &Path) {
     for f in 61..=64 {
-        let png = w1.join(format!("render/frame_{f:04}.png"));
+        let png = work.join(format!("render/frame_{f:04}.png"));
         let (cover, var) = picture_stats(&png);
         assert!(
             cover > 0.01 && cover < 0.9,
@@ -561,8 +580,26 @@ fn slurm_end_to_end_shards_merge_render_fail_and_retry() {
             png.display()
         );
     }
-    assert!(!w1.join("render/frame_0060.png").exists());
-    assert!(!w1.join("render/frame_0065.png").exists());
+    assert!(!work.join("render/frame_0060.png").exists());
+    assert!(!work.join("render/frame_0065.png").exists());
+}
+
+/// Step 1: Everything succeeds: the three stages submitted, the merged cache equal
+/// to the local run, the pictures rendered and every shard log ending in exit 0.
+fn farm_succeeds(s: &Path, w1: &Path, local: &Path, cluster: &Cluster) {
+    let o = farm_with_render(s, w1, cluster);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    for stage in ["shards  job ", "merge   job ", "render  job "] {
+        assert!(out.contains(stage), "{stage} not in {out}");
+    }
+    let plan = farm_plan(w1);
+    let shard_job = plan["submissions"][0]["shards"]["job"].as_str().unwrap();
+    assert!(out.contains(&format!("shards  job {shard_job} ")), "{out}");
+    let st = wait(w1, cluster);
+    assert_eq!(st["state"], "complete", "{st:#}");
+    assert_same_cache(&w1.join("cache"), local);
+    assert_rendered_pictures(w1);
     for i in 0..3 {
         let log = w1.join(format!("logs/shard-{i}-job{shard_job}.log"));
         let text = std::fs::read_to_string(&log).unwrap();
@@ -572,16 +609,17 @@ fn slurm_end_to_end_shards_merge_render_fail_and_retry() {
             log.display()
         );
     }
+}
 
-    // 2. Shard 1 fails: its output folder is taken by something that is not
-    // a cache, which wisp refuses to replace (exit 2, a real user error).
-    let w2 = tmp.path().join("w2");
-    let blocker = w2.join("shards/shard-1-of-3");
-    std::fs::create_dir_all(&blocker).unwrap();
+/// Step 2: Shard 1 fails: its output folder (`blocker`) is taken by something
+/// that is not a cache, which wisp refuses to replace (exit 2, a real user
+/// error). The merge and render do not run, and status says why.
+fn farm_with_failing_shard(s: &Path, w2: &Path, blocker: &Path, cluster: &Cluster) {
+    std::fs::create_dir_all(blocker).unwrap();
     std::fs::write(blocker.join("notes.txt"), "not a cache").unwrap();
-    let o = farm(&w2);
+    let o = farm_with_render(s, w2, cluster);
     assert!(o.status.success(), "{}", stderr(&o));
-    let st = wait(&w2, &cluster);
+    let st = wait(w2, cluster);
     assert_eq!(st["state"], "failed", "{st:#}");
     let shards = st["shards"].as_array().unwrap();
     assert_eq!(shards[0]["state"], "done");
@@ -603,7 +641,12 @@ fn slurm_end_to_end_shards_merge_render_fail_and_retry() {
     assert!(!w2.join("cache").exists(), "the merge must not have run");
     assert!(!w2.join("status/merge.exit").exists());
     assert!(!w2.join("render").join("frame_0061.png").exists());
-    // The dependents were cancelled by Slurm, not left pending.
+    assert_merge_cancelled(&st, cluster);
+    assert_status_names_failed_shard(w2, shards[1]["job"].as_str().unwrap(), cluster);
+}
+
+/// The dependents of a failed shard were cancelled by Slurm, not left pending.
+fn assert_merge_cancelled(st: &serde_json::Value, cluster: &Cluster) {
     let merge_job = st["merge"]["job"].as_str().unwrap().to_string();
     let o = Command::new("scontrol")
         .args(["show", "job", &merge_job])
@@ -612,11 +655,14 @@ fn slurm_end_to_end_shards_merge_render_fail_and_retry() {
         .unwrap();
     let show = stdout(&o);
     assert!(show.contains("JobState=CANCELLED"), "{show}");
+}
 
-    let o = wisp_env(&["farm", "status", p(&w2)], &cluster.env());
+/// The text status names the failed shard 1 (its job `shard_job`, exit code
+/// and log), why the merge did not run, and the retry command.
+fn assert_status_names_failed_shard(w2: &Path, shard_job: &str, cluster: &Cluster) {
+    let o = wisp_env(&["farm", "status", p(w2)], &cluster.env());
     let text = stdout(&o);
     assert!(o.status.success());
-    let shard_job = shards[1]["job"].as_str().unwrap();
     assert!(
         text.contains(&format!("shard 1    failed (exit 2)  job {shard_job}")),
         "{text}"
@@ -627,70 +673,71 @@ fn slurm_end_to_end_shards_merge_render_fail_and_retry() {
         "{text}"
     );
     assert!(
-        text.contains(&format!("retry   wisp farm retry {}", p(&w2))),
+        text.contains(&format!("retry   wisp farm retry {}", p(w2))),
         "{text}"
     );
+}
 
-    // 3. Fix the cause, retry: only shard 1, then the merge and the render.
-    std::fs::remove_dir_all(&blocker).unwrap();
-    let o = wisp_env(&["farm", "retry", p(&w2)], &cluster.env());
+/// Step 3: Fix the cause, retry: only shard 1, then the merge and the render;
+/// after that there is nothing to retry.
+fn retry_after_fix(w2: &Path, blocker: &Path, local: &Path, cluster: &Cluster) {
+    std::fs::remove_dir_all(blocker).unwrap();
+    let o = wisp_env(&["farm", "retry", p(w2)], &cluster.env());
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stdout(&o).contains("(1 tasks: 1)"), "{}", stdout(&o));
-    let plan: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(w2.join("farm.json")).unwrap()).unwrap();
+    let plan = farm_plan(w2);
     let retry = &plan["submissions"][1];
     assert_eq!(retry["shards"]["tasks"], serde_json::json!([1]));
     assert_eq!(retry["render"]["tasks"], serde_json::json!([0, 1]));
-    let st = wait(&w2, &cluster);
+    let st = wait(w2, cluster);
     assert_eq!(st["state"], "complete", "{st:#}");
-    assert_same_cache(&w2.join("cache"), &local);
+    assert_same_cache(&w2.join("cache"), local);
     for f in 61..=64 {
         assert!(w2.join(format!("render/frame_{f:04}.png")).exists());
     }
-    let o = wisp_env(&["farm", "retry", p(&w2)], &cluster.env());
+    let o = wisp_env(&["farm", "retry", p(w2)], &cluster.env());
     assert!(stdout(&o).contains("nothing to retry"), "{}", stdout(&o));
+}
 
-    // 4. A shard killed before it recorded anything (here: cancelled while
-    // held, so no race with the scheduler). Status calls it lost, the merge
-    // is cancelled; retry reruns only that shard.
-    let w3 = tmp.path().join("w3");
+/// Step 4: A shard killed before it recorded anything (here: cancelled while
+/// held, so no race with the scheduler). Status calls it lost, the merge
+/// is cancelled; retry reruns only that shard.
+fn lost_shard_and_retry(s: &Path, w3: &Path, local: &Path, cluster: &Cluster) {
     let o = wisp_env(
         &[
             "farm",
-            p(&s),
+            p(s),
             "--shards",
             "3",
             "--format",
             "glb,pov",
             "--workdir",
-            p(&w3),
+            p(w3),
             "--sbatch-arg=--hold",
         ],
         &cluster.env(),
     );
     assert!(o.status.success(), "{}", stderr(&o));
-    let plan: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(w3.join("farm.json")).unwrap()).unwrap();
+    let plan = farm_plan(w3);
     let shards_job = plan["submissions"][0]["shards"]["job"].as_str().unwrap();
     let merge_job = plan["submissions"][0]["merge"]["job"].as_str().unwrap();
-    let st = status_json(&w3, &cluster);
+    let st = status_json(w3, cluster);
     assert_eq!(st["state"], "running");
     assert!(
         st["shards"][0]["reason"].as_str().unwrap().contains("Held"),
         "{st:#}"
     );
-    slurm(&cluster, "scancel", &[&format!("{shards_job}_1")]);
-    slurm(&cluster, "scontrol", &["release", shards_job, merge_job]);
-    let st = wait(&w3, &cluster);
+    slurm(cluster, "scancel", &[&format!("{shards_job}_1")]);
+    slurm(cluster, "scontrol", &["release", shards_job, merge_job]);
+    let st = wait(w3, cluster);
     assert_eq!(st["state"], "failed", "{st:#}");
     assert_eq!(st["shards"][1]["state"], "lost", "{st:#}");
     assert_eq!(st["shards"][0]["state"], "done");
     assert_eq!(st["merge"]["state"], "not_run", "{st:#}");
     assert!(!w3.join("cache").exists());
-    let o = wisp_env(&["farm", "retry", p(&w3)], &cluster.env());
+    let o = wisp_env(&["farm", "retry", p(w3)], &cluster.env());
     assert!(o.status.success(), "{}", stderr(&o));
-    let plan: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(w3.join("farm.json")).unwrap()).unwrap();
+    let plan = farm_plan(w3);
     let retry = &plan["submissions"][1];
     assert_eq!(retry["shards"]["tasks"], serde_json::json!([1]));
     // The scripts still say --hold: release the retry as well.
@@ -698,12 +745,14 @@ fn slurm_end_to_end_shards_merge_render_fail_and_retry() {
         retry["shards"]["job"].as_str().unwrap(),
         retry["merge"]["job"].as_str().unwrap(),
     ];
-    slurm(&cluster, "scontrol", &["release", ids[0], ids[1]]);
-    let st = wait(&w3, &cluster);
+    slurm(cluster, "scontrol", &["release", ids[0], ids[1]]);
+    let st = wait(w3, cluster);
     assert_eq!(st["state"], "complete", "{st:#}");
-    assert_same_cache(&w3.join("cache"), &local);
+    assert_same_cache(&w3.join("cache"), local);
+}
 
-    // The daemons the test started are gone after the cluster stops.
+/// Stops the cluster; the daemons the test started are gone after it.
+fn stop_and_assert_daemons_gone(cluster: Cluster) {
     let pids: Vec<String> = ["slurmctld", "slurmd", "munged"]
         .iter()
         .map(|d| std::fs::read_to_string(cluster.dir.join(format!("{d}.pid"))).unwrap())
@@ -715,4 +764,24 @@ fn slurm_end_to_end_shards_merge_render_fail_and_retry() {
             "daemon {pid} still runs"
         );
     }
+}
+
+#[test]
+fn slurm_end_to_end_shards_merge_render_fail_and_retry() {
+    if !slurm_and_povray_ready() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let cluster = Cluster::start(&tmp.path().join("cluster"));
+    let s = scene();
+    let local = tmp.path().join("local");
+    run_locally(&s, &local);
+
+    farm_succeeds(&s, &tmp.path().join("w1"), &local, &cluster);
+    let w2 = tmp.path().join("w2");
+    let blocker = w2.join("shards/shard-1-of-3");
+    farm_with_failing_shard(&s, &w2, &blocker, &cluster);
+    retry_after_fix(&w2, &blocker, &local, &cluster);
+    lost_shard_and_retry(&s, &tmp.path().join("w3"), &local, &cluster);
+    stop_and_assert_daemons_gone(cluster);
 }
