@@ -338,43 +338,41 @@ fn fails(args: &[&str], fragments: &[&str]) {
     assert!(err.starts_with("wisp: "), "{err}");
 }
 
-#[test]
-fn user_errors_exit_2_with_one_line_and_leave_nothing() {
-    let tmp = tempfile::tempdir().expect("tempdir");
-    let out = tmp.path().join("x.png");
-    let gif = tmp.path().join("x.gif");
+/// Errors in the options, found by preview (one line) or by clap (with its
+/// hint line); `out` and `gif` are outputs in the test's folder `dir`.
+fn option_errors(dir: &Path, out: &Path, gif: &Path) {
     let c = s(cache());
     fails(
-        &["preview", "/nowhere/cache", "--out", s(&out)],
+        &["preview", "/nowhere/cache", "--out", s(out)],
         &["/nowhere/cache", "no such file"],
     );
     fails(
-        &["preview", c, "--out", s(&tmp.path().join("x.jpg"))],
+        &["preview", c, "--out", s(&dir.join("x.jpg"))],
         &["x.jpg", ".png or .gif"],
     );
     fails(
-        &["preview", c, "--out", s(&out), "--frame", "999"],
+        &["preview", c, "--out", s(out), "--frame", "999"],
         &["--frame 999", "1..145"],
     );
     fails(
-        &["preview", c, "--out", s(&out), "--frames", "100..200"],
+        &["preview", c, "--out", s(out), "--frames", "100..200"],
         &["100..200", "1..145"],
     );
     fails(
-        &["preview", c, "--out", s(&gif), "--sheet", "4"],
+        &["preview", c, "--out", s(gif), "--sheet", "4"],
         &["--sheet", ".png"],
     );
     // Argument errors come from clap (with its hint line), still exit 2.
     rejected(
-        &["preview", c, "--out", s(&out), "--size", "10x10"],
+        &["preview", c, "--out", s(out), "--size", "10x10"],
         &["--size", "WxH"],
     );
     rejected(
-        &["preview", c, "--out", s(&out), "--view", "iso"],
+        &["preview", c, "--out", s(out), "--view", "iso"],
         &["iso", "persp"],
     );
     rejected(
-        &["preview", c, "--out", s(&out), "--background", "1,2"],
+        &["preview", c, "--out", s(out), "--background", "1,2"],
         &["R,G,B"],
     );
     rejected(
@@ -382,7 +380,7 @@ fn user_errors_exit_2_with_one_line_and_leave_nothing() {
             "preview",
             c,
             "--out",
-            s(&out),
+            s(out),
             "--frame",
             "3",
             "--frames",
@@ -390,31 +388,33 @@ fn user_errors_exit_2_with_one_line_and_leave_nothing() {
         ],
         &["--frame"],
     );
+}
+
+/// Inputs preview cannot use: an output folder that does not exist, a
+/// folder or file that is not a cache, a point file without a camera
+/// frame, and a scene with an error.
+fn input_errors(dir: &Path, out: &Path) {
+    let c = s(cache());
     fails(
-        &[
-            "preview",
-            c,
-            "--out",
-            s(&tmp.path().join("no/such/dir/x.png")),
-        ],
+        &["preview", c, "--out", s(&dir.join("no/such/dir/x.png"))],
         &["no/such/dir/x.png"],
     );
-    let folder = tmp.path().join("plain");
+    let folder = dir.join("plain");
     std::fs::create_dir(&folder).expect("mkdir");
     fails(
-        &["preview", s(&folder), "--out", s(&out)],
+        &["preview", s(&folder), "--out", s(out)],
         &["plain", "not a wisp cache"],
     );
-    let txt = tmp.path().join("notes.txt");
+    let txt = dir.join("notes.txt");
     std::fs::write(&txt, "hello").expect("write");
     fails(
-        &["preview", s(&txt), "--out", s(&out)],
+        &["preview", s(&txt), "--out", s(out)],
         &["notes.txt", "expected a cache directory"],
     );
-    let ply = tmp.path().join("p.ply");
+    let ply = dir.join("p.ply");
     std::fs::write(&ply, "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 0\n").expect("write");
     fails(
-        &["preview", s(&ply), "--out", s(&out), "--frame", "1"],
+        &["preview", s(&ply), "--out", s(out), "--frame", "1"],
         &["point file"],
     );
     fails(
@@ -422,13 +422,15 @@ fn user_errors_exit_2_with_one_line_and_leave_nothing() {
             "preview",
             s(&root().join("tests/bad_scenes/misspelled_fps.json")),
             "--out",
-            s(&out),
+            s(out),
         ],
         &["misspelled_fps.json", "fsp"],
     );
+}
 
-    // A damaged cache fails part-way through a GIF: no output, no temp file.
-    let damaged = tmp.path().join("damaged");
+/// A damaged cache fails part-way through a GIF (written to `gif`).
+fn damaged_cache_fails_mid_gif(dir: &Path, gif: &Path) {
+    let damaged = dir.join("damaged");
     std::fs::create_dir(&damaged).expect("mkdir");
     for e in std::fs::read_dir(cache()).expect("ls") {
         let e = e.expect("entry");
@@ -436,20 +438,29 @@ fn user_errors_exit_2_with_one_line_and_leave_nothing() {
     }
     std::fs::write(damaged.join("frame_0010.glb"), b"glTF truncated").expect("damage");
     fails(
-        &[
-            "preview",
-            s(&damaged),
-            "--out",
-            s(&gif),
-            "--frames",
-            "1..12",
-        ],
+        &["preview", s(&damaged), "--out", s(gif), "--frames", "1..12"],
         &["frame_0010.glb"],
     );
-    let left: Vec<String> = std::fs::read_dir(tmp.path())
+}
+
+/// No picture or temporary picture file is left in `dir`.
+fn assert_no_pictures_left(dir: &Path) {
+    let left: Vec<String> = std::fs::read_dir(dir)
         .expect("ls")
         .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
         .filter(|n| n.contains(".png") || n.contains(".gif"))
         .collect();
     assert!(left.is_empty(), "left behind: {left:?}");
+}
+
+#[test]
+fn user_errors_exit_2_with_one_line_and_leave_nothing() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("x.png");
+    let gif = tmp.path().join("x.gif");
+    option_errors(tmp.path(), &out, &gif);
+    input_errors(tmp.path(), &out);
+    // A damaged cache fails part-way through a GIF: no output, no temp file.
+    damaged_cache_fails_mid_gif(tmp.path(), &gif);
+    assert_no_pictures_left(tmp.path());
 }

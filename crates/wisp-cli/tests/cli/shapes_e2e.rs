@@ -394,12 +394,9 @@ fn close(a: f32, b: f32) -> bool {
     (a - b).abs() <= 0.01 * b.abs()
 }
 
-#[test]
-fn saved_targets_pass_the_gltf_validator_and_come_back_with_the_same_measure() {
-    let tmp = tempfile::tempdir().unwrap();
-    let d = tmp.path();
-    let torus = root().join("samples/assets/torus.obj");
-    let ball = root().join("samples/assets/ball.glb");
+/// Saves four targets into `d` with `wisp text` and `wisp boundary` (from
+/// the meshes `torus` and `ball`): each prints one summary line.
+fn save_targets(d: &Path, torus: &Path, ball: &Path) -> Vec<std::path::PathBuf> {
     let files = [
         ("howdy.glb", vec!["text", "Howdy", "--size", "0.5", "--out"]),
         (
@@ -439,10 +436,12 @@ fn saved_targets_pass_the_gltf_validator_and_come_back_with_the_same_measure() {
         );
         written.push(out);
     }
-    validate_gltf(&written.iter().map(|p| p.as_path()).collect::<Vec<_>>());
-    std::fs::copy(&torus, d.join("torus.obj")).unwrap();
-    std::fs::copy(&ball, d.join("ball.glb")).unwrap();
+    written
+}
 
+/// Each saved target, used as a scene's `file` shape, has the dimension and
+/// (within 1 %) the measure of the shape it was saved from.
+fn assert_saved_measures_match_direct(d: &Path) {
     let pairs = [
         (
             r#"{ "file": "howdy.glb" }"#,
@@ -471,6 +470,11 @@ fn saved_targets_pass_the_gltf_validator_and_come_back_with_the_same_measure() {
         assert_eq!((da, db), (dim, dim), "{file}");
         assert!(close(a, b), "{file}: {a} vs {direct}: {b}");
     }
+}
+
+/// The saved torus against independent numbers, and the text summary line
+/// against the measure a scene gets; the same command writes the same bytes.
+fn assert_torus_volume_and_text_summary(d: &Path) {
     // Independent numbers: the torus volume is 2π²Rr² (scaled by 2: R 1, r 0.4),
     // less the polygonal approximation's few per cent.
     let (v, _) = measure(d, r#"{ "file": "torus.glb" }"#);
@@ -493,6 +497,20 @@ fn saved_targets_pass_the_gltf_validator_and_come_back_with_the_same_measure() {
         std::fs::read(d.join("again.glb")).unwrap(),
         std::fs::read(d.join("howdy.glb")).unwrap()
     );
+}
+
+#[test]
+fn saved_targets_pass_the_gltf_validator_and_come_back_with_the_same_measure() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let torus = root().join("samples/assets/torus.obj");
+    let ball = root().join("samples/assets/ball.glb");
+    let written = save_targets(d, &torus, &ball);
+    validate_gltf(&written.iter().map(|p| p.as_path()).collect::<Vec<_>>());
+    std::fs::copy(&torus, d.join("torus.obj")).unwrap();
+    std::fs::copy(&ball, d.join("ball.glb")).unwrap();
+    assert_saved_measures_match_direct(d);
+    assert_torus_volume_and_text_summary(d);
 }
 
 #[test]

@@ -7,7 +7,7 @@
 use crate::common;
 
 use common::{assert_same_files, files, ok, root, run_args, s, wisp};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Run `sample` whole and in `counts` shard sets; every merge must equal the whole run.
 fn check_sample(sample: &str, formats: &str, counts: &[u32]) {
@@ -71,16 +71,14 @@ fn merged_density_shards_equal_the_single_run() {
     check_sample("density_split", "glb,ply,pc2", &[1, 2, 3, 7]);
 }
 
-#[test]
-fn bad_shard_sets_are_refused_with_exit_2_and_no_output() {
-    let tmp = tempfile::tempdir().unwrap();
-    let scene = root().join("samples/letter_s.json");
-    let other = root().join("samples/image_morph.json");
-    let d = |name: &str| tmp.path().join(name);
+/// Shard caches in `tmp` to merge: `a0`..`a2`, the three shards of `scene`;
+/// `b1`, a shard of `other`; and `whole`, `scene` run unsharded.
+fn make_shard_caches(tmp: &Path, scene: &Path, other: &Path) {
+    let d = |name: &str| tmp.join(name);
     for (i, dir) in [(0, "a0"), (1, "a1"), (2, "a2")] {
         ok(&[
             "run",
-            s(&scene),
+            s(scene),
             "--shard",
             &format!("{i}/3"),
             "--out",
@@ -90,17 +88,21 @@ fn bad_shard_sets_are_refused_with_exit_2_and_no_output() {
     }
     ok(&[
         "run",
-        s(&other),
+        s(other),
         "--shard",
         "1/3",
         "--out",
         s(&d("b1")),
         "-q",
     ]);
-    let whole = d("whole");
-    ok(&run_args(&scene, &whole, &["-q"]));
+    ok(&run_args(scene, &d("whole"), &["-q"]));
+}
 
-    let out = d("merged");
+/// Sets that are not one run's complete shards: each merge into `out` exits
+/// 2 with one line that says why, and writes nothing.
+fn assert_bad_sets_refused(tmp: &Path, out: &Path) {
+    let d = |name: &str| tmp.join(name);
+    let whole = d("whole");
     let cases: Vec<(Vec<PathBuf>, &str)> = vec![
         (vec![d("a0"), d("a2")], "shard 1/3 missing"),
         (vec![d("a0"), d("b1"), d("a2")], "not of one run"),
@@ -114,7 +116,7 @@ fn bad_shard_sets_are_refused_with_exit_2_and_no_output() {
     for (dirs, want) in cases {
         let mut args = vec!["merge".to_string()];
         args.extend(dirs.iter().map(|p| s(p).to_string()));
-        args.extend(["--out".into(), s(&out).into()]);
+        args.extend(["--out".into(), s(out).into()]);
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         let o = wisp(&args);
         let err = String::from_utf8_lossy(&o.stderr);
@@ -126,8 +128,11 @@ fn bad_shard_sets_are_refused_with_exit_2_and_no_output() {
         assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
         assert!(!out.exists(), "{args:?} wrote output");
     }
+}
 
-    // A damaged frame in a shard: refused, naming the file, nothing written.
+/// A damaged frame in a shard: refused, naming the file, nothing written.
+fn assert_damaged_shard_refused(tmp: &Path, out: &Path) {
+    let d = |name: &str| tmp.join(name);
     let frame = d("a1").join("state_0002.bin");
     let bytes = std::fs::read(&frame).unwrap();
     std::fs::write(&frame, &bytes[..bytes.len() / 2]).unwrap();
@@ -137,30 +142,47 @@ fn bad_shard_sets_are_refused_with_exit_2_and_no_output() {
         s(&d("a1")),
         s(&d("a2")),
         "--out",
-        s(&out),
+        s(out),
     ]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("state_0002.bin"), "{err}");
     assert!(!out.exists());
+}
 
+/// Bad `--shard` values, and a format a merge cannot make, are refused
+/// before simulating: exit 2 and no output folder `c`.
+fn assert_bad_shard_runs_refused(tmp: &Path, scene: &Path) {
+    let c = tmp.join("c");
     for bad in ["3/3", "0/0", "x", "1/-2"] {
-        let o = wisp(&["run", s(&scene), "--shard", bad, "--out", s(&d("c"))]);
+        let o = wisp(&["run", s(scene), "--shard", bad, "--out", s(&c)]);
         assert_eq!(o.status.code(), Some(2), "--shard {bad}");
-        assert!(!d("c").exists());
+        assert!(!c.exists());
     }
     // An unknown merged format is refused before simulating.
     let o = wisp(&[
         "run",
-        s(&scene),
+        s(scene),
         "--shard",
         "0/2",
         "--format",
         "gif",
         "--out",
-        s(&d("c")),
+        s(&c),
     ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("gif"));
-    assert!(!d("c").exists());
+    assert!(!c.exists());
+}
+
+#[test]
+fn bad_shard_sets_are_refused_with_exit_2_and_no_output() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = root().join("samples/letter_s.json");
+    let other = root().join("samples/image_morph.json");
+    make_shard_caches(tmp.path(), &scene, &other);
+    let out = tmp.path().join("merged");
+    assert_bad_sets_refused(tmp.path(), &out);
+    assert_damaged_shard_refused(tmp.path(), &out);
+    assert_bad_shard_runs_refused(tmp.path(), &scene);
 }
