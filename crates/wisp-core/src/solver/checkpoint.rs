@@ -181,6 +181,16 @@ impl Simulation {
     /// Everything [`Simulation::restore`] relies on, checked up front so
     /// that no later index can be out of range.
     fn check(&self, s: &State) -> Result<(), SimError> {
+        self.check_same_run(s)?;
+        self.check_timing_and_shard(s)?;
+        self.check_keys(s)?;
+        check_control(s)?;
+        self.check_attrs(s)
+    }
+
+    /// The checkpoint is of this run: the same particles (counts, ids,
+    /// groups, seed), paths and keyframe counts.
+    fn check_same_run(&self, s: &State) -> Result<(), SimError> {
         let n = self.particles.len();
         let p = &s.particles;
         let lens = [
@@ -210,6 +220,13 @@ impl Simulation {
         if s.keys.len() != self.keys.len() || s.attrs.len() != self.attrs.len() {
             return Err(bad("the checkpoint is of a run with other keyframes"));
         }
+        Ok(())
+    }
+
+    /// The checkpoint's frame and step fit this run's timing, and it is of
+    /// this shard's particles.
+    fn check_timing_and_shard(&self, s: &State) -> Result<(), SimError> {
+        let n = self.particles.len();
         let frames_end = u64::from(self.timing.frames);
         let steps = u64::from(self.timing.substeps);
         if s.frame == 0
@@ -231,6 +248,13 @@ impl Simulation {
                 self.owned.start, self.owned.end
             )));
         }
+        Ok(())
+    }
+
+    /// Every keyframe's members, targets, radii, colours and density state
+    /// fit this run's particles (indices in range, lengths equal).
+    fn check_keys(&self, s: &State) -> Result<(), SimError> {
+        let n = self.particles.len();
         for (key, k) in self.keys.iter().zip(&s.keys) {
             let m = k.members.len();
             let fits = k.members.iter().all(|&i| (i as usize) < n)
@@ -253,18 +277,11 @@ impl Simulation {
                 )));
             }
         }
-        for (c, k) in s.control.iter().zip(0..) {
-            let ok = match c.0 {
-                NONE | DORMANT => true,
-                key => s
-                    .keys
-                    .get(key as usize)
-                    .is_some_and(|kk| (c.1 as usize) < kk.members.len()),
-            };
-            if !ok {
-                return Err(bad(format!("particle {k}'s control does not fit")));
-            }
-        }
+        Ok(())
+    }
+
+    /// Every captured attribute keyframe holds a value per member.
+    fn check_attrs(&self, s: &State) -> Result<(), SimError> {
         for (a, k) in self.attrs.iter().zip(&s.attrs) {
             if k.captured && k.from.len() != a.members.len() {
                 return Err(bad("an attribute keyframe does not fit this run"));
@@ -272,4 +289,21 @@ impl Simulation {
         }
         Ok(())
     }
+}
+
+/// Every particle's control names no keyframe or a member of one.
+fn check_control(s: &State) -> Result<(), SimError> {
+    for (c, k) in s.control.iter().zip(0..) {
+        let ok = match c.0 {
+            NONE | DORMANT => true,
+            key => s
+                .keys
+                .get(key as usize)
+                .is_some_and(|kk| (c.1 as usize) < kk.members.len()),
+        };
+        if !ok {
+            return Err(bad(format!("particle {k}'s control does not fit")));
+        }
+    }
+    Ok(())
 }
