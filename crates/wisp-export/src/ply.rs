@@ -203,33 +203,30 @@ pub fn read_ply_frame(path: &Path) -> Result<FrameData, ExportError> {
     let (vi, vertex) = header
         .element("vertex")
         .ok_or_else(|| ExportError::malformed(path, "no `vertex` element in the header"))?;
-    let col = |name: &str| vertex.scalar_index(name);
-    let need = |name: &str| {
-        col(name).ok_or_else(|| {
-            ExportError::malformed(
-                path,
-                format!("vertex element has no scalar `{name}` property"),
-            )
-        })
-    };
-    let xyz = [need("x")?, need("y")?, need("z")?];
-    let rgb = match (col("red"), col("green"), col("blue")) {
-        (Some(r), Some(g), Some(b)) => Some([r, g, b]),
-        _ => None,
-    };
-    let alpha = col("alpha");
-    let vel = match (col("vx"), col("vy"), col("vz")) {
-        (Some(x), Some(y), Some(z)) => Some([x, y, z]),
-        _ => None,
-    };
-    let (id, radius, age) = (col("id"), col("radius"), col("age"));
+    let cols = Columns::find(path, vertex)?;
     let mut d = FrameData {
-        velocities: vel.map(|_| Vec::new()),
-        ids: id.map(|_| Vec::new()),
-        radii: radius.map(|_| Vec::new()),
-        ages: age.map(|_| Vec::new()),
+        velocities: cols.vel.map(|_| Vec::new()),
+        ids: cols.id.map(|_| Vec::new()),
+        radii: cols.radius.map(|_| Vec::new()),
+        ages: cols.age.map(|_| Vec::new()),
         ..FrameData::default()
     };
+    read_frame_comments(&header, &mut d);
+    let lut: Vec<f32> = (0..=255u8).map(srgb8_to_linear).collect();
+    ply_read::read_rows(path, &bytes, &header, vi, |i, r| {
+        if i == 0 {
+            let n = vertex.count;
+            d.positions.reserve_exact(n);
+            d.colors.reserve_exact(n);
+        }
+        cols.push_row(path, &lut, i, r, &mut d)
+    })?;
+    Ok(d)
+}
+
+/// The frame number and time wisp writes as `wisp_frame N` and `time T`
+/// header comments, when present and readable.
+fn read_frame_comments(header: &ply_read::Header, d: &mut FrameData) {
     for c in &header.comments {
         let mut w = c.split_ascii_whitespace();
         match (w.next(), w.next()) {
@@ -238,28 +235,85 @@ pub fn read_ply_frame(path: &Path) -> Result<FrameData, ExportError> {
             _ => {}
         }
     }
-    let lut: Vec<f32> = (0..=255u8).map(srgb8_to_linear).collect();
-    let channel = |v: f64| lut[v.clamp(0.0, 255.0) as usize];
-    ply_read::read_rows(path, &bytes, &header, vi, |i, r| {
-        if i == 0 {
-            let n = vertex.count;
-            d.positions.reserve_exact(n);
-            d.colors.reserve_exact(n);
-        }
+}
+
+/// Where each attribute the reader knows sits in a vertex row: `x y z` are
+/// required, the rest are read when the file has them (colours and
+/// velocities only when all three channels are there).
+struct Columns {
+    xyz: [usize; 3],
+    rgb: Option<[usize; 3]>,
+    alpha: Option<usize>,
+    vel: Option<[usize; 3]>,
+    id: Option<usize>,
+    radius: Option<usize>,
+    age: Option<usize>,
+}
+
+impl Columns {
+    /// The columns of `vertex`; an error names `path` when `x`, `y` or `z`
+    /// is missing.
+    fn find(path: &Path, vertex: &ply_read::Element) -> Result<Columns, ExportError> {
+        let col = |name: &str| vertex.scalar_index(name);
+        let need = |name: &str| {
+            col(name).ok_or_else(|| {
+                ExportError::malformed(
+                    path,
+                    format!("vertex element has no scalar `{name}` property"),
+                )
+            })
+        };
+        let xyz = [need("x")?, need("y")?, need("z")?];
+        let rgb = match (col("red"), col("green"), col("blue")) {
+            (Some(r), Some(g), Some(b)) => Some([r, g, b]),
+            _ => None,
+        };
+        let alpha = col("alpha");
+        let vel = match (col("vx"), col("vy"), col("vz")) {
+            (Some(x), Some(y), Some(z)) => Some([x, y, z]),
+            _ => None,
+        };
+        let (id, radius, age) = (col("id"), col("radius"), col("age"));
+        Ok(Columns {
+            xyz,
+            rgb,
+            alpha,
+            vel,
+            id,
+            radius,
+            age,
+        })
+    }
+
+    /// Appends vertex `i` (row `r`) to `d`: sRGB colours through `lut`
+    /// (white when the file has none), and an error naming `path` when an
+    /// `id` is not a 32-bit unsigned integer.
+    fn push_row(
+        &self,
+        path: &Path,
+        lut: &[f32],
+        i: usize,
+        r: &[f64],
+        d: &mut FrameData,
+    ) -> Result<(), wisp_io::IoError> {
+        let channel = |v: f64| lut[v.clamp(0.0, 255.0) as usize];
+        let xyz = self.xyz;
         d.positions.push(Vec3::new(
             r[xyz[0]] as f32,
             r[xyz[1]] as f32,
             r[xyz[2]] as f32,
         ));
-        let a = alpha.map_or(1.0, |k| (r[k].clamp(0.0, 255.0) / 255.0) as f32);
-        d.colors.push(match rgb {
+        let a = self
+            .alpha
+            .map_or(1.0, |k| (r[k].clamp(0.0, 255.0) / 255.0) as f32);
+        d.colors.push(match self.rgb {
             Some([cr, cg, cb]) => Vec4::new(channel(r[cr]), channel(r[cg]), channel(r[cb]), a),
             None => Vec4::new(1.0, 1.0, 1.0, a),
         });
-        if let (Some(v), Some(k)) = (d.velocities.as_mut(), vel) {
+        if let (Some(v), Some(k)) = (d.velocities.as_mut(), self.vel) {
             v.push(Vec3::new(r[k[0]] as f32, r[k[1]] as f32, r[k[2]] as f32));
         }
-        if let (Some(v), Some(k)) = (d.ids.as_mut(), id) {
+        if let (Some(v), Some(k)) = (d.ids.as_mut(), self.id) {
             let x = r[k];
             if !(0.0..=f64::from(u32::MAX)).contains(&x) || x.fract() != 0.0 {
                 return Err(wisp_io::IoError::malformed(
@@ -269,13 +323,12 @@ pub fn read_ply_frame(path: &Path) -> Result<FrameData, ExportError> {
             }
             v.push(x as u32);
         }
-        if let (Some(v), Some(k)) = (d.radii.as_mut(), radius) {
+        if let (Some(v), Some(k)) = (d.radii.as_mut(), self.radius) {
             v.push(r[k] as f32);
         }
-        if let (Some(v), Some(k)) = (d.ages.as_mut(), age) {
+        if let (Some(v), Some(k)) = (d.ages.as_mut(), self.age) {
             v.push(r[k] as f32);
         }
         Ok(())
-    })?;
-    Ok(d)
+    }
 }

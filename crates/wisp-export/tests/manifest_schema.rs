@@ -122,6 +122,22 @@ fn check(root: &Value, schema: &Value, v: &Value, at: &str) -> Result<(), String
         let name = r.strip_prefix("#/$defs/").ok_or(format!("{at}: ref {r}"))?;
         return check(root, &root["$defs"][name], v, at);
     }
+    check_alternatives(root, schema, v, at)?;
+    check_type(schema, v, at)?;
+    check_value(schema, v, at)?;
+    if let Some(obj) = v.as_object() {
+        check_fields(root, schema, obj, at)?;
+    }
+    if let (Some(items), Some(a)) = (schema.get("items"), v.as_array()) {
+        for (i, x) in a.iter().enumerate() {
+            check(root, items, x, &format!("{at}[{i}]"))?;
+        }
+    }
+    Ok(())
+}
+
+/// `anyOf`: at least one option fits; `oneOf`: exactly one does.
+fn check_alternatives(root: &Value, schema: &Value, v: &Value, at: &str) -> Result<(), String> {
     for key in ["anyOf", "oneOf"] {
         if let Some(options) = schema.get(key).and_then(Value::as_array) {
             let fits = options
@@ -133,6 +149,11 @@ fn check(root: &Value, schema: &Value, v: &Value, at: &str) -> Result<(), String
             }
         }
     }
+    Ok(())
+}
+
+/// `type`, one name or a list of them.
+fn check_type(schema: &Value, v: &Value, at: &str) -> Result<(), String> {
     if let Some(t) = schema.get("type") {
         let types: Vec<&str> = match t {
             Value::Array(a) => a.iter().filter_map(Value::as_str).collect(),
@@ -152,6 +173,11 @@ fn check(root: &Value, schema: &Value, v: &Value, at: &str) -> Result<(), String
             return Err(format!("{at}: {v} is not of type {t}"));
         }
     }
+    Ok(())
+}
+
+/// The value itself: `enum`, `const` and `minimum`.
+fn check_value(schema: &Value, v: &Value, at: &str) -> Result<(), String> {
     if let Some(e) = schema.get("enum").and_then(Value::as_array) {
         if !e.contains(v) {
             return Err(format!("{at}: {v} is not one of {e:?}"));
@@ -167,33 +193,37 @@ fn check(root: &Value, schema: &Value, v: &Value, at: &str) -> Result<(), String
             return Err(format!("{at}: {x} is below {min}"));
         }
     }
-    if let Some(obj) = v.as_object() {
-        let props = schema.get("properties").and_then(Value::as_object);
-        for name in schema
-            .get("required")
-            .and_then(Value::as_array)
-            .into_iter()
-            .flatten()
-            .filter_map(Value::as_str)
-        {
-            if !obj.contains_key(name) {
-                return Err(format!("{at}: required field {name} is missing"));
-            }
-        }
-        for (k, x) in obj {
-            let sub = props
-                .and_then(|p| p.get(k))
-                .or(schema.get("additionalProperties"));
-            match sub {
-                Some(Value::Bool(false)) => return Err(format!("{at}: unexpected field {k}")),
-                Some(s) if s.is_object() => check(root, s, x, &format!("{at}.{k}"))?,
-                _ => {}
-            }
+    Ok(())
+}
+
+/// An object's fields: every `required` one present, each checked against
+/// its `properties` entry or `additionalProperties` (`false`: not allowed).
+fn check_fields(
+    root: &Value,
+    schema: &Value,
+    obj: &serde_json::Map<String, Value>,
+    at: &str,
+) -> Result<(), String> {
+    let props = schema.get("properties").and_then(Value::as_object);
+    for name in schema
+        .get("required")
+        .and_then(Value::as_array)
+        .into_iter()
+        .flatten()
+        .filter_map(Value::as_str)
+    {
+        if !obj.contains_key(name) {
+            return Err(format!("{at}: required field {name} is missing"));
         }
     }
-    if let (Some(items), Some(a)) = (schema.get("items"), v.as_array()) {
-        for (i, x) in a.iter().enumerate() {
-            check(root, items, x, &format!("{at}[{i}]"))?;
+    for (k, x) in obj {
+        let sub = props
+            .and_then(|p| p.get(k))
+            .or(schema.get("additionalProperties"));
+        match sub {
+            Some(Value::Bool(false)) => return Err(format!("{at}: unexpected field {k}")),
+            Some(s) if s.is_object() => check(root, s, x, &format!("{at}.{k}"))?,
+            _ => {}
         }
     }
     Ok(())
