@@ -894,6 +894,7 @@ mod disabled_tests {
 mod encoder_tests {
     #![allow(clippy::unwrap_used)]
     use glam::Vec3;
+    use std::path::Path;
 
     use super::test_support::{ball, config, pyopenvdb, unwritable_dir, StateFrame};
     use super::*;
@@ -939,27 +940,9 @@ mod encoder_tests {
         assert!(max_err < 1e-6, "position error {max_err}");
     }
 
-    #[test]
-    fn density_total_and_bounds_in_pyopenvdb() {
-        let dir = tempfile::tempdir().unwrap();
-        let n = 3000;
-        let center = Vec3::new(-0.3, 1.2, 0.4);
-        let p = StateFrame::test_particles(ball(n, center, 0.5), 0.04);
-        let mut enc = EncoderRegistry::builtin()
-            .create("vdb", &config(n as u32, 2))
-            .unwrap();
-        enc.encode(&p.numbered(1), dir.path()).unwrap();
-        // Frame 2: the cloud has spread; the voxel size must stay the same.
-        let spread = StateFrame::test_particles(
-            p.position
-                .iter()
-                .map(|&x| center + (x - center) * 1.7)
-                .collect(),
-            0.04,
-        );
-        enc.encode(&spread.numbered(2), dir.path()).unwrap();
-
-        let script = r#"
+    /// Prints a line per density file: grid names, grid type and class,
+    /// active voxel count, total value, active voxel bounds and voxel size.
+    const DENSITY_SUMMARY_PY: &str = r#"
 import sys, pyopenvdb as vdb
 for path in sys.argv[1:]:
     names = [g.name for g in vdb.readAllGridMetadata(path)]
@@ -969,9 +952,90 @@ for path in sys.argv[1:]:
     print(",".join(names), type(g).__name__, g.gridClass.replace(" ", "_"), g.activeVoxelCount(),
           repr(total), *lo, *hi, repr(g.transform.voxelSize()[0]))
 "#;
+
+    /// Two frames of `n` particles around `center` written into `dir` by one
+    /// encoder: a ball, then the same ball spread 1.7 times wider.
+    fn encode_ball_then_spread(dir: &Path, n: usize, center: Vec3) -> (StateFrame, StateFrame) {
+        let p = StateFrame::test_particles(ball(n, center, 0.5), 0.04);
+        let mut enc = EncoderRegistry::builtin()
+            .create("vdb", &config(n as u32, 2))
+            .unwrap();
+        enc.encode(&p.numbered(1), dir).unwrap();
+        // Frame 2: the cloud has spread; the voxel size must stay the same.
+        let spread = StateFrame::test_particles(
+            p.position
+                .iter()
+                .map(|&x| center + (x - center) * 1.7)
+                .collect(),
+            0.04,
+        );
+        enc.encode(&spread.numbered(2), dir).unwrap();
+        (p, spread)
+    }
+
+    /// One line `f` of [`DENSITY_SUMMARY_PY`] (all of it in `out`) for `frame`
+    /// of `n` particles: only a fog-volume float density grid, the voxel size
+    /// `vs0` of the first frame, the mass of `n` particles.
+    fn assert_density_summary(f: &[&str], frame: &StateFrame, n: usize, vs0: f64, out: &str) {
+        assert_eq!(f[0], "density", "only the density grid: {out}");
+        assert_eq!(f[1], "FloatGrid");
+        assert_eq!(f[2], "fog_volume");
+        let vs: f64 = f[11].parse().unwrap();
+        assert_eq!(vs, vs0, "one voxel size for the sequence");
+        assert!(
+            (vs - 0.04 / MIN_SUPPORT_VOXELS).abs() < 1e-6,
+            "auto voxel size {vs}"
+        );
+        let total: f64 = f[4].parse().unwrap();
+        let mass = total * vs.powi(3);
+        // Each splat is normalised on the lattice: only f32 rounding of
+        // the stored voxels separates the total from the count.
+        assert!(
+            ((mass - n as f64) / n as f64).abs() < 1e-5,
+            "mass {mass} for {n} particles"
+        );
+        assert_active_bounds_fit(f, frame, vs);
+    }
+
+    /// The active voxel bounds of line `f` (voxel size `vs`) hold every
+    /// particle of `frame` and reach at most a splat radius and a voxel beyond.
+    fn assert_active_bounds_fit(f: &[&str], frame: &StateFrame, vs: f64) {
+        let lo: Vec<f64> = f[5..8]
+            .iter()
+            .map(|s| s.parse::<f64>().unwrap() * vs)
+            .collect();
+        let hi: Vec<f64> = f[8..11]
+            .iter()
+            .map(|s| s.parse::<f64>().unwrap() * vs)
+            .collect();
+        let (plo, phi) = frame
+            .position
+            .iter()
+            .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(a, b), &x| {
+                (a.min(x), b.max(x))
+            });
+        for a in 0..3 {
+            let (pl, ph) = (f64::from(plo[a]), f64::from(phi[a]));
+            assert!(
+                lo[a] <= pl && hi[a] >= ph,
+                "axis {a}: voxels {lo:?}..{hi:?} vs particles {plo}..{phi}"
+            );
+            // ... and not much more: at most the splat radius plus a voxel.
+            assert!(
+                lo[a] >= pl - 0.04 - vs && hi[a] <= ph + 0.04 + vs,
+                "axis {a}: too wide"
+            );
+        }
+    }
+
+    #[test]
+    fn density_total_and_bounds_in_pyopenvdb() {
+        let dir = tempfile::tempdir().unwrap();
+        let n = 3000;
+        let (p, spread) = encode_ball_then_spread(dir.path(), n, Vec3::new(-0.3, 1.2, 0.4));
         let d1 = dir.path().join("density_0001.vdb");
         let d2 = dir.path().join("density_0002.vdb");
-        let out = pyopenvdb(script, &[&d1, &d2]);
+        let out = pyopenvdb(DENSITY_SUMMARY_PY, &[&d1, &d2]);
         let lines: Vec<Vec<&str>> = out
             .lines()
             .map(|l| l.split_whitespace().collect())
@@ -979,49 +1043,7 @@ for path in sys.argv[1:]:
         assert_eq!(lines.len(), 2, "{out}");
         let vs0: f64 = lines[0][11].parse().unwrap();
         for (f, frame) in lines.iter().zip([&p, &spread]) {
-            assert_eq!(f[0], "density", "only the density grid: {out}");
-            assert_eq!(f[1], "FloatGrid");
-            assert_eq!(f[2], "fog_volume");
-            let vs: f64 = f[11].parse().unwrap();
-            assert_eq!(vs, vs0, "one voxel size for the sequence");
-            assert!(
-                (vs - 0.04 / MIN_SUPPORT_VOXELS).abs() < 1e-6,
-                "auto voxel size {vs}"
-            );
-            let total: f64 = f[4].parse().unwrap();
-            let mass = total * vs.powi(3);
-            // Each splat is normalised on the lattice: only f32 rounding of
-            // the stored voxels separates the total from the count.
-            assert!(
-                ((mass - n as f64) / n as f64).abs() < 1e-5,
-                "mass {mass} for {n} particles"
-            );
-            let lo: Vec<f64> = f[5..8]
-                .iter()
-                .map(|s| s.parse::<f64>().unwrap() * vs)
-                .collect();
-            let hi: Vec<f64> = f[8..11]
-                .iter()
-                .map(|s| s.parse::<f64>().unwrap() * vs)
-                .collect();
-            let (plo, phi) = frame
-                .position
-                .iter()
-                .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(a, b), &x| {
-                    (a.min(x), b.max(x))
-                });
-            for a in 0..3 {
-                let (pl, ph) = (f64::from(plo[a]), f64::from(phi[a]));
-                assert!(
-                    lo[a] <= pl && hi[a] >= ph,
-                    "axis {a}: voxels {lo:?}..{hi:?} vs particles {plo}..{phi}"
-                );
-                // ... and not much more: at most the splat radius plus a voxel.
-                assert!(
-                    lo[a] >= pl - 0.04 - vs && hi[a] <= ph + 0.04 + vs,
-                    "axis {a}: too wide"
-                );
-            }
+            assert_density_summary(f, frame, n, vs0, &out);
         }
     }
 
