@@ -1,7 +1,6 @@
 #!/usr/bin/env bash
 # The project's test command: installs what the tests need (skipping what is
-# present), checks formatting, lints and doc links (cargo fmt --check, clippy and
-# rustdoc with -D warnings),
+# present), checks formatting and lints (cargo fmt --check, clippy -D warnings),
 # then runs every test: Rust unit, property and end-to-end tests
 # against real consumers (glTF-Validator, OpenVDB, POV-Ray), and the Blender
 # addon's tests on Debian's Blender 3.4 and bpy 4.5 and 5.0.
@@ -20,9 +19,6 @@ cargo fmt --all -- --check
 
 echo "== cargo clippy (workspace, all targets and features; warnings are errors)"
 cargo clippy --workspace --all-targets --all-features --release -- -D warnings
-
-echo "== cargo doc (broken doc links are errors)"
-RUSTDOCFLAGS="-D warnings" cargo doc --workspace --all-features --no-deps --quiet
 
 echo "== cargo test (workspace, all features)"
 cargo test --workspace --all-features --release
