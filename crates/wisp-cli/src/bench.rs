@@ -102,6 +102,7 @@ pub fn position_keyframe_spec(n: usize, seed: u64) -> SimSpec {
             priority: 3,
             plausibility: None,
             morph: None,
+            confine: 1.0,
         }],
         density_keyframes: vec![],
         attribute_keyframes: vec![],
@@ -120,7 +121,39 @@ pub fn plausibility_spec(n: usize, seed: u64) -> SimSpec {
             sigma_d: 0.3,
             k: 10.0,
             c: 1.0,
+            target: None,
         });
+    }
+    spec
+}
+
+/// The morph scenario's shapes: from the unit ball the foundation
+/// scenario's particles fill to the box its destinations fill.
+struct BallToBox;
+
+impl MorphField for BallToBox {
+    fn blend(&self, p: Vec3, w: f32) -> f32 {
+        let ball = p.length() - 1.0;
+        let q = (p - Vec3::new(0.0, 0.5, 0.0)).abs() - Vec3::new(1.0, 0.5, 0.1);
+        let cube = q.max(Vec3::ZERO).length() + q.max_element().min(0.0);
+        (1.0 - w) * ball + w * cube
+    }
+
+    fn scale(&self) -> f32 {
+        2.5
+    }
+}
+
+/// The morph scenario: the foundation scenario without gravity (its
+/// particles stay near the ball until the keyframe starts) as a boundary
+/// morph from the ball to the box of its destinations (analytic signed
+/// distances, confine 1): the cost of temporary targets and their tracking.
+pub fn morph_spec(n: usize, seed: u64) -> SimSpec {
+    let mut spec = position_keyframe_spec(n, seed);
+    spec.forces.retain(|f| !matches!(f, Force::Gravity { .. }));
+    for kf in &mut spec.position_keyframes {
+        kf.morph = Some(Morph::new(BallToBox));
+        kf.confine = 1.0;
     }
     spec
 }
@@ -170,10 +203,11 @@ pub fn density_spec(n: usize, seed: u64) -> SimSpec {
 pub type Scenario = fn(usize, u64) -> SimSpec;
 
 /// The solver scenarios, by name, in the order `wisp bench --all` runs them.
-pub const SCENARIOS: [(&str, Scenario); 3] = [
+pub const SCENARIOS: [(&str, Scenario); 4] = [
     ("position_keyframe", position_keyframe_spec),
     ("plausibility", plausibility_spec),
     ("density_refine", density_spec),
+    ("morph", morph_spec),
 ];
 
 /// The density scenario re-partitions every member every step (a minute at
@@ -240,23 +274,24 @@ pub struct BenchArgs {
     /// One JSON object per scenario instead of a table.
     #[arg(long)]
     pub json: bool,
-    /// Every scenario, not only the first: plausibility, density_refine, thread scaling,
+    /// Every scenario, not only the first: plausibility, density_refine, morph, thread scaling,
     /// cost per particle-substep at 1e4..1e7, letter_s, Howdy and 10 M end to end with glb
     /// output, memory bandwidth and the bound it sets (takes a few minutes).
     #[arg(long)]
     pub all: bool,
     /// Only these scenarios, comma separated: position_keyframe, plausibility,
-    /// density_refine, thread_scaling, cost, letter_s, howdy_1m, big_10m, bandwidth.
+    /// density_refine, morph, thread_scaling, cost, letter_s, howdy_1m, big_10m, bandwidth.
     #[arg(long, value_delimiter = ',', value_name = "NAME")]
     pub only: Vec<String>,
 }
 
 /// Every scenario `wisp bench --all` runs, in its order; `--only` takes
 /// these names.
-pub const SCENARIO_NAMES: [&str; 9] = [
+pub const SCENARIO_NAMES: [&str; 10] = [
     "position_keyframe",
     "plausibility",
     "density_refine",
+    "morph",
     "thread_scaling",
     "cost",
     "letter_s",

@@ -115,10 +115,15 @@ pub struct PositionKeyframe {
     pub priority: i32,
     /// Plausibility testing of the members' paths; off when `None`.
     pub plausibility: Option<Plausibility>,
-    /// Morph confinement (boundary keyframes): scored by plausibility's `h_s`
-    /// and measured in [`crate::PathStats::morph_mean_sqdist`], with
-    /// `w = scaling.ease(progress)`.
+    /// A boundary morph: the members follow temporary targets inside the
+    /// in-between shape `S(w)`, `w = scaling.ease(progress)` ([`crate::morph`]);
+    /// plausibility's `h_s` and [`crate::PathStats::morph_mean_sqdist`]
+    /// measure the distance from them.
     pub morph: Option<Morph>,
+    /// How tightly a morph's members follow their temporary targets, 0 to 1:
+    /// 0 aims at the destination only (free swirl), 1 at the temporary
+    /// target [`crate::morph::TRACK_HORIZON`] ahead. Default 1.
+    pub confine: f32,
 }
 
 impl Default for PositionKeyframe {
@@ -136,6 +141,7 @@ impl Default for PositionKeyframe {
             priority: 3,
             plausibility: None,
             morph: None,
+            confine: 1.0,
         }
     }
 }

@@ -18,7 +18,8 @@
 //!   holds its members ([`density`]).
 //!
 //! Keyframes: position and boundary keyframes ([`PositionKeyframe`], with an
-//! optional [`Morph`] for boundary morphs), density keyframes
+//! optional [`Morph`] for boundary morphs, whose members stay inside the
+//! in-between shape along temporary targets: [`morph`]), density keyframes
 //! ([`DensityKeyframe`] over [`Region`]s, refined by an adaptive kd-tree),
 //! attribute keyframes, and plausibility testing of paths ([`Plausibility`]);
 //! [`Simulation::stats`] reports what each steering keyframe did.
@@ -34,6 +35,7 @@ pub mod colliders;
 pub mod density;
 pub mod forces;
 pub mod keyframe;
+pub mod morph;
 pub mod noise;
 pub mod particles;
 pub mod plausibility;

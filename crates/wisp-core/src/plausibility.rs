@@ -15,13 +15,16 @@
 //! - `g(d) = exp(-|pos - dest|² / 2σ_d²) / (σ_d √(2π))` at the path's last step
 //!   (for density keyframes on the member's leaf centre of mass);
 //! - `g(p) = h_c·h_s`: `h_c = 0` when the path enters a collider at any step,
-//!   `h_s = exp(-k·mean sqrdist)` with `sqrdist` the squared distance outside
-//!   the morph's intermediate shape at each step (1 without a morph);
+//!   `h_s = exp(-k·mean sqrdist)` with `sqrdist` the squared distance from
+//!   the member's temporary target inside the morph's intermediate shape at
+//!   each step ([`crate::morph`]; 1 without a morph);
 //! - `g(v) = Π exp(-c·|v_c - v_p|/|v_p|)` over the path's steps (steps that
 //!   start below [`V_MIN`] are not rated: the ratio has no meaning at rest).
 //!
 //! The first candidate is accepted; a later one replaces the current choice
-//! when `g(cand)/g(curr) > accept`. The chosen `r_i` holds until the next
+//! when `g(cand)/g(curr) > accept`. With a `target`, a member's search stops
+//! at the first candidate whose `g` reaches it (the remaining attempts are
+//! not simulated). The chosen `r_i` holds until the next
 //! window. Ratings are compared as logarithms (`h_c = 0` is `-∞`), so long
 //! paths never underflow.
 
@@ -45,6 +48,10 @@ pub struct Plausibility {
     pub k: f32,
     /// Weight of velocity changes in `g(v)`, ≥ 0. Default 1.
     pub c: f32,
+    /// Stop a member's search in a window once a candidate's rating `g`
+    /// reaches this (the paper's "user specified level of plausibility"),
+    /// > 0; `None` always tries every attempt. Default `None`.
+    pub target: Option<f32>,
 }
 
 impl Default for Plausibility {
@@ -56,6 +63,7 @@ impl Default for Plausibility {
             sigma_d: 0.3,
             k: 10.0,
             c: 1.0,
+            target: None,
         }
     }
 }
@@ -73,6 +81,9 @@ impl Plausibility {
         }
         if !(non_negative(self.k) && non_negative(self.c)) {
             return Err("plausibility k and c must not be negative".into());
+        }
+        if self.target.is_some_and(|t| !positive(t)) {
+            return Err("plausibility target must be positive".into());
         }
         Ok(())
     }
@@ -92,7 +103,7 @@ pub(crate) struct Rating {
     pub entered: bool,
     /// Σ |v_c - v_p| / |v_p| over rated steps.
     pub dv: f64,
-    /// Σ squared distance outside the morph shape.
+    /// Σ squared distance from the temporary target (morphs).
     pub sq: f64,
     /// Steps simulated.
     pub steps: u32,
@@ -130,7 +141,7 @@ pub fn velocity_change(previous: Vec3, current: Vec3) -> Option<f32> {
 pub(crate) struct PathAcc {
     /// Σ velocity change ratio over rated steps.
     pub dv: f32,
-    /// Σ squared distance outside the morph shape over steps.
+    /// Σ squared distance from the morph's temporary target over steps.
     pub sq: f32,
     /// Rated steps (velocity change).
     pub rated: u32,
@@ -162,8 +173,9 @@ pub struct PathStats {
     /// Velocity smoothness: mean `|v_c - v_p| / |v_p|` over the members' steps
     /// (steps starting below [`V_MIN`] left out).
     pub mean_velocity_change: f64,
-    /// With a morph: mean squared distance of the members outside the
-    /// intermediate shape `S(t)` over the keyframe's steps, m².
+    /// With a morph: mean squared distance of the members from their
+    /// temporary targets inside the intermediate shape `S(t)` over the
+    /// keyframe's steps, m² (a bound on the squared distance outside `S(t)`).
     pub morph_mean_sqdist: Option<f64>,
 }
 
@@ -220,7 +232,7 @@ pub struct KeyframeSums {
     pub velocity_change: i128,
     /// Member-steps of the keyframe (`steered` × its length).
     pub steps: u64,
-    /// Σ squared distance outside the morph shape (fixed point).
+    /// Σ squared distance from the morph's temporary targets (fixed point).
     pub morph_sqdist: i128,
     /// Plausibility: path choices, candidates, later candidates, later
     /// candidates that replaced the path, collider rejections.

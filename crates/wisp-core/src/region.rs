@@ -2,8 +2,8 @@
 //! shapes built elsewhere (`wisp-shapes`, adapted in `wisp-scene`).
 //!
 //! The solver never needs a full shape: density keyframes ask a region
-//! whether it holds a point and for uniform samples inside it; plausibility's
-//! `h_s` asks a morph how far a point lies outside the intermediate shape.
+//! whether it holds a point and for uniform samples inside it; a boundary
+//! morph asks for the blended signed distance of its two shapes.
 
 use crate::rng::Stream;
 use glam::Vec3;
@@ -23,11 +23,25 @@ pub trait Region: Send + Sync {
 /// The signed-distance blend of a morph (paper §5): the intermediate shape
 /// `S(w)` is the zero level set of `(1-w)·d0 + w·d1`, where `d0` and `d1`
 /// are the signed distances of the from- and to-shapes and `w` is the
-/// keyframe's easing of its progress.
+/// keyframe's easing of its progress. Boundary morphs steer their members
+/// through `S(w)` along temporary targets made from it ([`crate::morph`]).
 pub trait MorphField: Send + Sync {
-    /// How far `p` lies outside `S(w)`, metres: `max(0, (1-w)·d0(p) + w·d1(p))`.
-    /// Plausibility's `h_s = exp(-k·d²)` uses its square.
-    fn distance_outside(&self, p: Vec3, w: f32) -> f32;
+    /// `(1-w)·d0(p) + w·d1(p)`, metres, negative inside `S(w)`.
+    fn blend(&self, p: Vec3, w: f32) -> f32;
+
+    /// The size of the shapes, metres (for example the larger diagonal of
+    /// their bounds): sets the finite-difference step of the blend's
+    /// gradient and how far inside temporary targets are placed.
+    fn scale(&self) -> f32 {
+        1.0
+    }
+
+    /// `Some(c)` when both shapes are flat in the plane `z = c` (flat shapes
+    /// are inside only on their plane): temporary targets are then kept on
+    /// it and pulled inside within it.
+    fn plane(&self) -> Option<f32> {
+        None
+    }
 }
 
 /// A shared [`MorphField`]; compares by identity, so keyframes holding one
@@ -41,10 +55,27 @@ impl Morph {
         Morph(Arc::new(field))
     }
 
-    /// [`MorphField::distance_outside`] of the wrapped field.
+    /// [`MorphField::blend`] of the wrapped field.
+    #[inline]
+    pub fn blend(&self, p: Vec3, w: f32) -> f32 {
+        self.0.blend(p, w)
+    }
+
+    /// How far `p` lies outside `S(w)`, metres: `max(0, blend)`.
     #[inline]
     pub fn distance_outside(&self, p: Vec3, w: f32) -> f32 {
-        self.0.distance_outside(p, w)
+        self.0.blend(p, w).max(0.0)
+    }
+
+    /// [`MorphField::scale`] of the wrapped field, at least 1 mm.
+    #[inline]
+    pub fn scale(&self) -> f32 {
+        let s = self.0.scale();
+        if s.is_finite() {
+            s.max(1e-3)
+        } else {
+            1.0
+        }
     }
 }
 
@@ -60,11 +91,10 @@ impl PartialEq for Morph {
     }
 }
 
-/// Any `Fn(p, w) -> signed blend` works as a morph field: the closure returns
-/// the blended signed distance and negative values count as inside.
+/// Any `Fn(p, w) -> signed blend` works as a morph field (of scale 1 m).
 impl<F: Fn(Vec3, f32) -> f32 + Send + Sync> MorphField for F {
-    fn distance_outside(&self, p: Vec3, w: f32) -> f32 {
-        self(p, w).max(0.0)
+    fn blend(&self, p: Vec3, w: f32) -> f32 {
+        self(p, w)
     }
 }
 

@@ -31,17 +31,37 @@ pub(crate) struct ShapeMorph {
 }
 
 impl MorphField for ShapeMorph {
-    fn distance_outside(&self, p: Vec3, w: f32) -> f32 {
+    fn blend(&self, p: Vec3, w: f32) -> f32 {
         let w = if w.is_nan() { 0.0 } else { w.clamp(0.0, 1.0) };
         // At the ends only one shape counts: skip the other's query.
-        let d = if w == 0.0 {
+        if w == 0.0 {
             self.from.signed_distance(p)
         } else if w == 1.0 {
             self.to.signed_distance(p)
         } else {
             wisp_shapes::blend(self.from.signed_distance(p), self.to.signed_distance(p), w)
+        }
+    }
+
+    fn scale(&self) -> f32 {
+        let diagonal = |s: &Arc<dyn Shape>| {
+            let (lo, hi) = s.bounds();
+            (hi - lo).length()
         };
-        d.max(0.0)
+        diagonal(&self.from).max(diagonal(&self.to))
+    }
+
+    fn plane(&self) -> Option<f32> {
+        // Flat shapes (no depth) are inside only on their plane: a morph
+        // between two in the same plane keeps its targets on it.
+        let flat = |s: &Arc<dyn Shape>| {
+            let (lo, hi) = s.bounds();
+            (s.dimension() == 2 && lo.z == hi.z).then_some(lo.z)
+        };
+        match (flat(&self.from), flat(&self.to)) {
+            (Some(a), Some(b)) if a == b => Some(a),
+            _ => None,
+        }
     }
 }
 

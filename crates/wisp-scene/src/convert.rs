@@ -49,6 +49,7 @@ impl From<&types::Plausibility> for wisp_core::Plausibility {
             sigma_d: p.sigma_d,
             k: p.k,
             c: p.c,
+            target: p.target,
         }
     }
 }
@@ -188,6 +189,7 @@ pub(crate) fn position_keyframe(
         priority: c.priority.unwrap_or(default_priority),
         plausibility: c.plausibility.map(Into::into),
         morph: None,
+        confine: 1.0,
     }
 }
 

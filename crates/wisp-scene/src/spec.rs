@@ -470,8 +470,8 @@ fn boundary_keyframe(
     members: Vec<u32>,
 ) -> Result<wisp_core::PositionKeyframe, SceneError> {
     let shape: BuiltShape = shapes::build_unlocated(loaded, &format!("{label}.shape"), &b.shape)?;
-    // The morph from `morph_from` (w = 0) to `shape` (w = 1) confines the
-    // particles through plausibility's h_s and is measured in the statistics.
+    // The morph from `morph_from` (w = 0) to `shape` (w = 1): its members
+    // follow temporary targets inside the in-between shapes.
     let morph = match &b.morph_from {
         Some(m) => Some(Morph::new(ShapeMorph {
             from: shapes::build_unlocated(loaded, &format!("{label}.morph_from"), m)?.shape,
@@ -503,6 +503,7 @@ fn boundary_keyframe(
         types::BOUNDARY_PRIORITY,
     );
     kf.morph = morph;
+    kf.confine = b.confine.unwrap_or(1.0);
     Ok(kf)
 }
 

@@ -625,12 +625,15 @@ pub struct Plausibility {
     /// Width of the distance term `g(d)`, m, > 0. Default 0.3.
     #[serde(default = "default_sigma_d")]
     pub sigma_d: f32,
-    /// Weight of the squared distance to the morph shape in `h_s = exp(-k·d²)`, ≥ 0. Default 10.
+    /// Weight of the squared distance from the morph's temporary target in `h_s = exp(-k·d²)`, ≥ 0. Default 10.
     #[serde(default = "default_k")]
     pub k: f32,
     /// Weight of velocity changes in `g(v)`, ≥ 0. Default 1.
     #[serde(default = "one")]
     pub c: f32,
+    /// Stop a particle's search once a candidate's rating `g` reaches this level, > 0. Default: try every attempt.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target: Option<f32>,
 }
 
 fn default_attempts() -> u32 {
@@ -658,6 +661,7 @@ impl Default for Plausibility {
             sigma_d: default_sigma_d(),
             k: default_k(),
             c: 1.0,
+            target: None,
         }
     }
 }
@@ -904,10 +908,15 @@ keyframe_struct! {
         /// How destinations are matched to particles. Default `random`.
         #[serde(default)]
         assignment: Assignment,
-        /// A source shape: particles are confined near the intermediate shape
-        /// of the signed-distance blend (scored by plausibility's `h_s`). Default: none.
+        /// A source shape: the particles morph from it into `shape` through the
+        /// in-between shapes of the signed-distance blend, staying inside them. Default: none.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         morph_from: Option<Shape>,
+        /// With `morph_from`: how tightly the particles follow the in-between shape,
+        /// 0 (aim at the destination only: free swirl) to 1 (inside). Default 1.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        #[schemars(range(min = 0.0, max = 1.0))]
+        confine: Option<f32>,
     }
 }
 

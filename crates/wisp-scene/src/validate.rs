@@ -525,6 +525,9 @@ fn keyframe(p: &str, k: &Keyframe, groups: &GroupCounts<'_>, timing: Timing) -> 
         Keyframe::Position(pk) => position(p, pk),
         Keyframe::Boundary(b) => {
             shape(&format!("{p}.shape"), &b.shape)?;
+            if let Some(c) = b.confine {
+                unit_range(&format!("{p}.confine"), c)?;
+            }
             match &b.morph_from {
                 Some(m) => shape(&format!("{p}.morph_from"), m),
                 None => Ok(()),
@@ -743,7 +746,11 @@ fn plausibility(p: &str, pl: &Plausibility) -> R {
     // k = 0 or c = 0 switch a criterion off, which is meaningful; negative
     // values would reward what the criteria penalise.
     non_negative(&format!("{p}.k"), pl.k)?;
-    non_negative(&format!("{p}.c"), pl.c)
+    non_negative(&format!("{p}.c"), pl.c)?;
+    match pl.target {
+        Some(t) => positive(&format!("{p}.target"), t),
+        None => Ok(()),
+    }
 }
 
 fn output(o: &Output) -> R {

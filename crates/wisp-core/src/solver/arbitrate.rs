@@ -129,6 +129,12 @@ impl Simulation {
             }
         }
         self.put_to_sleep();
+        let (particles, control) = (&self.particles, &self.control);
+        for key in &mut self.keys {
+            if key.start_step == step {
+                key.start_morph(particles, |i| control[i as usize].key == DORMANT);
+            }
+        }
         Ok(())
     }
 }

@@ -18,7 +18,7 @@ use crate::plausibility::{KeyframeStats, PathAcc};
 use crate::SimError;
 
 /// Layout version: bump when the state below changes.
-const VERSION: u32 = 1;
+const VERSION: u32 = 2;
 
 #[derive(Serialize, Deserialize)]
 struct DensityState {
@@ -33,6 +33,8 @@ struct DensityState {
 struct KeyState {
     members: Vec<u32>,
     targets: Vec<Vec3>,
+    /// A morph's temporary-target knots (made when it starts).
+    knots: Vec<Vec3>,
     colors: Option<(Vec<Vec4>, Vec<Vec4>)>,
     r: Vec<f32>,
     measure: bool,
@@ -83,6 +85,7 @@ impl Simulation {
             .map(|k| KeyState {
                 members: k.members.clone(),
                 targets: k.targets.clone(),
+                knots: k.knots.clone(),
                 colors: k.colors.clone(),
                 r: k.r.clone(),
                 measure: k.measure,
@@ -153,6 +156,7 @@ impl Simulation {
         for (key, k) in self.keys.iter_mut().zip(s.keys) {
             key.members = k.members;
             key.targets = k.targets;
+            key.knots = k.knots;
             key.colors = k.colors;
             key.r = k.r;
             key.measure = k.measure;
@@ -259,6 +263,8 @@ impl Simulation {
             let m = k.members.len();
             let fits = k.members.iter().all(|&i| (i as usize) < n)
                 && (k.targets.is_empty() || k.targets.len() == m)
+                && (k.knots.is_empty()
+                    || (key.morph.is_some() && k.knots.len() == m * (crate::morph::SEGMENTS + 1)))
                 && (k.r.is_empty() || k.r.len() == m)
                 && k.colors
                     .as_ref()

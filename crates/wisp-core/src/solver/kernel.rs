@@ -8,6 +8,7 @@ use super::{Control, Simulation, DORMANT, NONE};
 use crate::colliders::{plane_distance, plane_normal, Collider, ColliderShape};
 use crate::forces::ForceField;
 use crate::keyframe::{soft_landing_acceleration, Hold};
+use crate::morph;
 use crate::particles::Particles;
 use crate::plausibility::{velocity_change, PathAcc, Plausibility, Rating, V_MIN};
 use crate::rng::{self, Purpose, Stream};
@@ -43,9 +44,12 @@ struct Plan {
     t: f32,
     /// Steps left including this one (`k`).
     left: u64,
-    /// `k·dt`.
+    /// Steps the plan aims ahead (`h ≤ k`): `k` but for a morph's members,
+    /// which aim at their temporary target `h` steps ahead while `h < k`.
+    ahead: u64,
+    /// `h·dt`.
     kdt: f32,
-    /// `2 / (dt² k (k+1))`: the arrival plan's gain.
+    /// `2 / (dt² h (h+1))`: the arrival plan's gain.
     gain: f32,
     /// The physics weight `s_i` at the end of the step.
     s: f32,
@@ -55,18 +59,30 @@ impl Plan {
     #[inline(always)]
     fn new(key: &Key, step: u64, dt: f32) -> Plan {
         let left = key.end_step.saturating_sub(step);
-        let k = left as f32;
+        let ahead = if key.knots.is_empty() {
+            left
+        } else {
+            morph::horizon(key.confine, left, dt)
+        };
+        let h = ahead as f32;
         Plan {
             t: step as f32 * dt,
             left,
-            kdt: k * dt,
-            gain: 2.0 / (dt * dt * k * (k + 1.0)),
+            ahead,
+            kdt: h * dt,
+            gain: 2.0 / (dt * dt * h * (h + 1.0)),
             s: key.scaling.physics_weight(key.progress(step)),
         }
     }
 
+    /// Whether the plan aims at a temporary target rather than the destination.
+    #[inline(always)]
+    fn tracks(&self) -> bool {
+        self.ahead < self.left
+    }
+
     /// [`arrival_acceleration`](crate::keyframe::arrival_acceleration) with
-    /// its divisions hoisted: `(p_n - p - k v dt) · 2 / (dt² k (k+1))`.
+    /// its divisions hoisted: `(p_h - p - h v dt) · 2 / (dt² h (h+1))`.
     #[cfg(test)]
     fn arrive(&self, p: Vec3, v: Vec3, target: Vec3) -> Vec3 {
         (target - p - self.kdt * v) * self.gain
@@ -94,7 +110,11 @@ struct Lanes {
     /// Velocity before the step (path measurement).
     before: Axes,
     target: Axes,
+    /// Where a morph's members aim this step: their temporary targets.
+    track: Axes,
     steer: Axes,
+    /// Each lane's member index in its key.
+    member: [u32; LANES],
     r: [f32; LANES],
     lands: [bool; LANES],
     dv: [f32; LANES],
@@ -126,7 +146,9 @@ impl Lanes {
             a: z,
             before: z,
             target: z,
+            track: z,
             steer: z,
+            member: [0; LANES],
             r: [0.0; LANES],
             lands: [false; LANES],
             dv: [0.0; LANES],
@@ -372,6 +394,7 @@ fn advance_block(
             let m = ctl[j].member as usize;
             let t = key.targets[m];
             (tx[j], ty[j], tz[j], r[j]) = (t.x, t.y, t.z, key.r[m]);
+            l.member[j] = m as u32;
         }
     }
     if key.density.is_none() {
@@ -431,13 +454,23 @@ fn steer_lanes(
     if measure {
         l.before = l.v;
     }
-    let own_plan = !leaf && key.arrival_velocity.is_none();
+    let tracks = plan.tracks();
+    if tracks {
+        // A morph: aim at each member's temporary target `h` steps ahead.
+        let x = key.progress(step + plan.ahead - 1);
+        for j in 0..n {
+            let q = key.temporary_target(l.member[j] as usize, x);
+            set(&mut l.track, j, q);
+        }
+    }
+    let own_plan = !leaf && (tracks || key.arrival_velocity.is_none());
     if let (true, true, Some((c, lin))) = (own_plan, plan.left > 1, env.field.linear_only()) {
         // The common case in one pass per axis: a linear force field and the
         // member's own arrival plan, `v += (r s (c - l v) + f) dt; p += v dt`.
         let (s, r) = (plan.s, &l.r[..n]);
+        let aim = if tracks { &l.track } else { &l.target };
         for k in 0..3 {
-            let (p, v, t) = (&mut l.p[k][..n], &mut l.v[k][..n], &l.target[k][..n]);
+            let (p, v, t) = (&mut l.p[k][..n], &mut l.v[k][..n], &aim[k][..n]);
             let c = c[k];
             for j in 0..n {
                 let a = c - lin * v[j];
@@ -451,7 +484,7 @@ fn steer_lanes(
         return;
     }
     if !leaf {
-        match key.arrival_velocity {
+        match key.arrival_velocity.filter(|_| !tracks) {
             Some(va) => {
                 for j in 0..n {
                     let f = soft_landing_acceleration(
@@ -466,11 +499,12 @@ fn steer_lanes(
                 }
             }
             None => {
+                let aim = if tracks { &l.track } else { &l.target };
                 for k in 0..3 {
                     let (p, v, t, f) = (
                         &l.p[k][..n],
                         &l.v[k][..n],
-                        &l.target[k][..n],
+                        &aim[k][..n],
                         &mut l.steer[k][..n],
                     );
                     for j in 0..n {
@@ -535,11 +569,11 @@ fn rate_lanes(key: &Key, l: &mut Lanes, n: usize, step: u64) {
             l.rdv[j] += x as f64;
         }
     }
-    if let Some(morph) = &key.morph {
-        let w = key.scaling.ease(key.progress(step));
+    if !key.knots.is_empty() {
+        let x = key.progress(step);
         for j in 0..n {
-            let d = morph.distance_outside(get(&l.p, j), w);
-            l.rsq[j] += (d * d) as f64;
+            let q = key.temporary_target(l.member[j] as usize, x);
+            l.rsq[j] += get(&l.p, j).distance_squared(q) as f64;
         }
     }
 }
@@ -580,6 +614,7 @@ pub(super) fn choose_block(
                 continue;
             }
             slot[n] = j as u16;
+            l.member[n] = m as u32;
             set(&mut l.p0, n, particles.position[i]);
             set(&mut l.v0, n, particles.velocity[i]);
             set(&mut l.target, n, key.targets[m]);
@@ -604,14 +639,22 @@ pub(super) fn choose_block(
         }
         let leaf = key.density.as_ref().is_some_and(|d| d.grouped());
         let ln_accept = (params.accept as f64).ln();
+        let ln_target = params.target.map_or(f64::INFINITY, |t| (t as f64).ln());
         let randomness = key.randomness.clamp(0.0, 1.0);
         let mut best = [Choice {
             r: 0.0,
             log_g: f64::NEG_INFINITY,
+            attempts: 0,
             replaced: 0,
             rejections: 0,
         }; LANES];
+        // Lanes whose search reached the target level: still stepped with the
+        // others (lane-wise), no longer rated.
+        let mut done = [false; LANES];
         for attempt in 0..params.attempts {
+            if done[..n].iter().all(|&d| d) {
+                break;
+            }
             for j in 0..n {
                 l.r[j] = 1.0 - randomness * l.draws[j].uniform();
             }
@@ -624,6 +667,9 @@ pub(super) fn choose_block(
                 steer_lanes(&env, key, leaf, l, n, s, Track::Rating);
             }
             for j in 0..n {
+                if done[j] {
+                    continue;
+                }
                 let rating = Rating {
                     entered: l.touched[j] != 0,
                     dv: l.rdv[j],
@@ -632,6 +678,7 @@ pub(super) fn choose_block(
                 };
                 let g = rating.log_g(params, get(&l.p, j), get(&l.aim, j));
                 let b = &mut best[j];
+                b.attempts += 1;
                 b.rejections += rating.entered as u32;
                 if attempt == 0 {
                     (b.r, b.log_g) = (l.r[j], g);
@@ -639,6 +686,7 @@ pub(super) fn choose_block(
                     (b.r, b.log_g) = (l.r[j], g);
                     b.replaced += 1;
                 }
+                done[j] = b.log_g >= ln_target;
             }
         }
         for j in 0..n {
@@ -661,11 +709,11 @@ fn measure_lanes(key: &Key, l: &mut Lanes, n: usize, step: u64) {
         l.dv[j] += if rated { x } else { 0.0 };
         l.rated[j] += rated as u32;
     }
-    if let Some(morph) = &key.morph {
-        let w = key.scaling.ease(key.progress(step));
+    if !key.knots.is_empty() {
+        let x = key.progress(step);
         for j in 0..n {
-            let d = morph.distance_outside(get(&l.p, j), w);
-            l.sq[j] += d * d;
+            let q = key.temporary_target(l.member[j] as usize, x);
+            l.sq[j] += get(&l.p, j).distance_squared(q);
         }
     }
 }
@@ -725,6 +773,10 @@ fn steered_step(
     let target = key.targets[m];
     let steer = match (leaf, key.arrival_velocity) {
         (Some(f), _) => f,
+        (None, _) if plan.tracks() => {
+            let x = key.progress(step + plan.ahead - 1);
+            plan.arrive(*p, *v, key.temporary_target(m, x))
+        }
         (None, Some(va)) => soft_landing_acceleration(*p, *v, target, va, plan.left, dt),
         (None, None) => plan.arrive(*p, *v, target),
     };
@@ -909,13 +961,19 @@ mod tests {
         // holds it does not land exactly.
         let lands = leaf.is_none() && key.snaps(m);
         let ln_accept = (params.accept as f64).ln();
+        let ln_target = params.target.map_or(f64::INFINITY, |t| (t as f64).ln());
         let mut best = Choice {
             r: key.r[m],
             log_g: f64::NEG_INFINITY,
+            attempts: 0,
             replaced: 0,
             rejections: 0,
         };
         for attempt in 0..params.attempts {
+            if best.log_g >= ln_target {
+                break;
+            }
+            best.attempts += 1;
             let r = 1.0 - key.randomness.clamp(0.0, 1.0) * draws.uniform();
             let (mut p, mut v) = (p0, v0);
             let mut rating = Rating::default();
@@ -928,9 +986,9 @@ mod tests {
                 if let Some(x) = velocity_change(before, v) {
                     rating.dv += x as f64;
                 }
-                if let Some(morph) = &key.morph {
-                    let d = morph.distance_outside(p, key.scaling.ease(key.progress(s)));
-                    rating.sq += (d * d) as f64;
+                if !key.knots.is_empty() {
+                    let q = key.temporary_target(m, key.progress(s));
+                    rating.sq += p.distance_squared(q) as f64;
                 }
             }
             let g = rating.log_g(params, p, aim);

@@ -8,12 +8,14 @@ use super::{Control, SimError};
 use crate::assign;
 use crate::density::DensityKeyframe;
 use crate::keyframe::{Assignment, Hold, PositionKeyframe, Scaling, Targets};
+use crate::morph;
 use crate::particles::Particles;
 use crate::plausibility::{self, KeyframeStats, PathAcc, PathStats, Plausibility};
 use crate::region::Morph;
 use crate::rng::{self, Purpose};
 use crate::time::{Timing, Window, WindowSteps};
 use glam::{Vec3, Vec4};
+use rayon::prelude::*;
 
 /// Destinations matched to members only when the keyframe starts: points,
 /// their colours, and how they are matched.
@@ -45,6 +47,11 @@ pub(super) struct Key {
     pub(super) index: u32,
     pub(super) plausibility: Option<Plausibility>,
     pub(super) morph: Option<Morph>,
+    /// How tightly a morph's members follow their temporary targets.
+    pub(super) confine: f32,
+    /// A morph's temporary-target knots, `SEGMENTS + 1` per member, made
+    /// when the key starts (empty before, and for keys without a morph).
+    pub(super) knots: Vec<Vec3>,
     /// Sum up the members' actual paths (see `Simulation::measure_paths`).
     pub(super) measure: bool,
     pub(super) density: Option<Box<DensityKey>>,
@@ -221,6 +228,8 @@ impl Key {
             measure: s.plausibility.is_some(),
             plausibility: s.plausibility,
             morph: None,
+            confine: 0.0,
+            knots: Vec::new(),
             density: None,
         })
     }
@@ -245,6 +254,7 @@ impl Key {
             priority,
             plausibility,
             morph,
+            confine,
         } = kf;
         let steering = Steering {
             hold_mode,
@@ -267,6 +277,11 @@ impl Key {
             r,
             arrival_velocity,
             morph,
+            confine: if confine.is_finite() {
+                confine.clamp(0.0, 1.0)
+            } else {
+                1.0
+            },
             ..key
         })
     }
@@ -328,6 +343,43 @@ impl Key {
         self.density
             .as_ref()
             .is_none_or(|d| !d.grouped() || d.single[m])
+    }
+
+    /// Member `m`'s temporary target at progress `x` (keys with a morph,
+    /// once started).
+    #[inline(always)]
+    pub(super) fn temporary_target(&self, m: usize, x: f32) -> Vec3 {
+        let n = morph::SEGMENTS + 1;
+        morph::temporary_target(&self.knots[m * n..(m + 1) * n], x)
+    }
+
+    /// Make a morph's temporary-target knots when the key starts, from where
+    /// the members are now, for every member not in `asleep` (a shard's
+    /// particles it will not step again; their knots stay zero).
+    pub(super) fn start_morph(
+        &mut self,
+        particles: &Particles,
+        asleep: impl Fn(u32) -> bool + Sync,
+    ) {
+        let Some(morph) = &self.morph else {
+            return;
+        };
+        let n = morph::SEGMENTS + 1;
+        let mut knots = vec![Vec3::ZERO; self.members.len() * n];
+        let (members, targets, scaling) = (&self.members, &self.targets, self.scaling);
+        knots.par_chunks_mut(n).enumerate().for_each(|(m, out)| {
+            let i = members[m];
+            if !asleep(i) {
+                morph::knots(
+                    morph,
+                    scaling,
+                    particles.position[i as usize],
+                    targets[m],
+                    out,
+                );
+            }
+        });
+        self.knots = knots;
     }
 
     /// Where plausibility's `g(d)` aims for member `m`.

@@ -22,6 +22,8 @@ pub(super) struct PathContext<'a> {
 pub(super) struct Choice {
     pub(super) r: f32,
     pub(super) log_g: f64,
+    /// Candidates simulated (fewer than the attempts once one reaches the target level).
+    pub(super) attempts: u32,
     pub(super) replaced: u32,
     pub(super) rejections: u32,
 }
@@ -91,8 +93,8 @@ impl Simulation {
                 }
                 let s = &mut key.stats.sums;
                 s.choices += 1;
-                s.candidates += params.attempts as u64;
-                s.later += params.attempts as u64 - 1;
+                s.candidates += c.attempts as u64;
+                s.later += c.attempts.saturating_sub(1) as u64;
                 s.replaced += c.replaced as u64;
                 s.rejections += c.rejections as u64;
                 s.rating += plausibility::fixed(c.log_g.exp());

@@ -102,6 +102,7 @@ fn params(lookahead: u32) -> Plausibility {
         sigma_d: 0.3,
         k: 10.0,
         c: 1.0,
+        target: None,
     }
 }
 
@@ -182,8 +183,8 @@ fn morph_field(p: Vec3, w: f32) -> f32 {
     (1.0 - w) * sphere_sdf(p, FROM.0, FROM.1) + w * box_sdf(p, TO.0, TO.1)
 }
 
-/// A ball morphing into a box under turbulence.
-fn morph(plausibility: Option<Plausibility>) -> SimSpec {
+/// A ball morphing into a box under turbulence, confined as given.
+fn morph(plausibility: Option<Plausibility>, confine: f32) -> SimSpec {
     let n = 400;
     let targets = Aabb {
         min: TO.0 - TO.1,
@@ -200,6 +201,7 @@ fn morph(plausibility: Option<Plausibility>) -> SimSpec {
         position_keyframes: vec![PositionKeyframe {
             scaling: Scaling::Smooth,
             morph: Some(Morph::new(morph_field)),
+            confine,
             ..everyone_to("morph", targets, Assignment::Nearest, plausibility)
         }],
         ..common::spec(
@@ -231,23 +233,29 @@ fn the_morph_blend_is_the_source_at_zero_and_the_target_at_one() {
     }
 }
 
+fn morph_sqdist(s: &KeyframeStats) -> f64 {
+    s.path
+        .as_ref()
+        .and_then(|p| p.morph_mean_sqdist)
+        .expect("morph stats")
+}
+
 #[test]
-fn plausibility_keeps_a_morph_closer_to_its_intermediate_shape() {
-    let (off, _) = run_stats(morph(None));
+fn plausibility_keeps_a_free_morph_closer_to_its_temporary_targets() {
+    // confine 0: the v0.1 free swirl, where plausibility's h_s is the only pull.
+    let (off, _) = run_stats(morph(None, 0.0));
     let on = |lookahead| {
-        run_stats(morph(Some(Plausibility {
-            k: 20.0,
-            ..params(lookahead)
-        })))
+        run_stats(morph(
+            Some(Plausibility {
+                k: 20.0,
+                ..params(lookahead)
+            }),
+            0.0,
+        ))
         .0
     };
     let (short, whole) = (on(4), on(1000));
-    let d = |s: &KeyframeStats| {
-        s.path
-            .as_ref()
-            .and_then(|p| p.morph_mean_sqdist)
-            .expect("morph stats")
-    };
+    let d = morph_sqdist;
     eprintln!(
         "morph mean sqdist: off {:.5}, lookahead 4 {:.5}, whole {:.5}",
         d(&off),
@@ -257,6 +265,15 @@ fn plausibility_keeps_a_morph_closer_to_its_intermediate_shape() {
     assert!(d(&off) > 0.0);
     assert!(d(&short) < d(&off), "{short:?} vs {off:?}");
     assert!(d(&whole) < d(&off), "{whole:?} vs {off:?}");
+}
+
+#[test]
+fn confinement_keeps_a_morph_on_its_temporary_targets() {
+    let d = |confine| morph_sqdist(&run_stats(morph(None, confine)).0);
+    let (free, half, full) = (d(0.0), d(0.5), d(1.0));
+    eprintln!("morph mean sqdist: confine 0 {free:.5}, 0.5 {half:.5}, 1 {full:.5}");
+    assert!(half < free && full < half, "{free} {half} {full}");
+    assert!(full < 0.1 * free, "{free} vs {full}");
 }
 
 #[test]
