@@ -34,12 +34,16 @@ pub const TRACK_HORIZON: f32 = 0.1;
 const PULL_STEPS: usize = 10;
 
 /// The look-ahead, in steps, of a member with `left` steps to go (this one
-/// included) under confinement `confine` ∈ [0, 1]: `left` at 0 (aim at the
-/// destination only, the unconfined plan), [`TRACK_HORIZON`] at 1, and
-/// geometrically in between. Never more than `left`, never less than 1.
+/// included) and `since` steps of its keyframe behind it, under confinement
+/// `confine` ∈ [0, 1]: `left` at 0 (aim at the destination only, the
+/// unconfined plan), [`TRACK_HORIZON`] at 1, and geometrically in between.
+/// The track's look-ahead starts at 2 steps and grows by one a step, so that
+/// members that drifted out of the source shape before the keyframe began
+/// are gathered into it within a frame or two. Never more than `left`,
+/// never less than 1.
 #[inline]
-pub fn horizon(confine: f32, left: u64, dt: f32) -> u64 {
-    let near = ((TRACK_HORIZON / dt).round() as u64).max(2);
+pub fn horizon(confine: f32, left: u64, since: u64, dt: f32) -> u64 {
+    let near = ((TRACK_HORIZON / dt).round() as u64).max(2).min(since + 2);
     if left <= near || confine <= 0.0 {
         return left;
     }
@@ -222,12 +226,15 @@ mod tests {
     #[test]
     fn the_horizon_runs_from_the_destination_to_the_track() {
         let dt = 1.0 / 96.0;
-        assert_eq!(horizon(0.0, 200, dt), 200);
-        assert_eq!(horizon(1.0, 200, dt), 10);
-        let mid = horizon(0.5, 200, dt);
+        assert_eq!(horizon(0.0, 200, 50, dt), 200);
+        assert_eq!(horizon(1.0, 200, 50, dt), 10);
+        let mid = horizon(0.5, 200, 50, dt);
         assert!(mid > 10 && mid < 200, "{mid}");
+        // The track's look-ahead grows from 2 steps at the start.
+        assert_eq!(horizon(1.0, 200, 0, dt), 2);
+        assert_eq!(horizon(1.0, 200, 5, dt), 7);
         // Near the end every confinement aims at the destination.
-        assert_eq!(horizon(1.0, 7, dt), 7);
-        assert_eq!(horizon(1.0, 1, dt), 1);
+        assert_eq!(horizon(1.0, 7, 50, dt), 7);
+        assert_eq!(horizon(1.0, 1, 50, dt), 1);
     }
 }

@@ -492,7 +492,13 @@ fn boundary_keyframe(
     let targets = Targets::Points {
         points: samples.points,
         colors: samples.colors,
-        assignment: b.assignment.into(),
+        assignment: b
+            .assignment
+            .unwrap_or(match b.morph_from {
+                Some(_) => types::Assignment::Nearest,
+                None => types::Assignment::Random,
+            })
+            .into(),
     };
     let mut kf = convert::position_keyframe(
         label,

@@ -905,9 +905,10 @@ keyframe_struct! {
         /// How destinations are drawn inside the shape. Default `uniform`.
         #[serde(default)]
         sampling: Sampling,
-        /// How destinations are matched to particles. Default `random`.
-        #[serde(default)]
-        assignment: Assignment,
+        /// How destinations are matched to particles. Default `random`, or
+        /// `nearest` with `morph_from` (a morph carries each particle to a near point).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        assignment: Option<Assignment>,
         /// A source shape: the particles morph from it into `shape` through the
         /// in-between shapes of the signed-distance blend, staying inside them. Default: none.
         #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -62,7 +62,7 @@ impl Plan {
         let ahead = if key.knots.is_empty() {
             left
         } else {
-            morph::horizon(key.confine, left, dt)
+            morph::horizon(key.confine, left, step - key.start_step, dt)
         };
         let h = ahead as f32;
         Plan {

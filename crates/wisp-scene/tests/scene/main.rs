@@ -6,6 +6,7 @@
 mod build;
 mod errors;
 mod fuzz_regressions;
+mod morph;
 mod schema;
 mod shapes;
 mod support;
