@@ -315,6 +315,9 @@ fn simulate(args: &RunArgs) -> Result<(), CliError> {
     cache::stop_cleanly_on_interrupt();
     let started = Instant::now();
     let job = prepare(args)?;
+    for w in wisp_scene::warnings(&job.loaded) {
+        say!("warning: {w}");
+    }
     let spec = job.loaded.build()?;
     let particles = spec.particles.len();
     let frames = spec.timing.frames;
@@ -333,7 +336,8 @@ fn simulate(args: &RunArgs) -> Result<(), CliError> {
     if let Err(e) = result {
         return Err(failed(&args.scene, &job, &mut writer, e));
     }
-    writer.set_keyframe_stats(sim.stats().iter().map(Into::into).collect());
+    let stats = sim.stats();
+    writer.set_keyframe_stats(stats.iter().map(Into::into).collect());
     if let Some(s) = args.shard {
         let info = shard_info(&job, &sim, s, particles, &groups, timing);
         let bytes = info
@@ -352,6 +356,9 @@ fn simulate(args: &RunArgs) -> Result<(), CliError> {
             },
         )
     })?;
+    for w in wisp_scene::run_warnings(&job.loaded, &stats) {
+        say!("warning: {w}");
+    }
     if !args.quiet {
         say!(
             "wisp: wrote {} ({frames} frames, {particles} particles, {}) in {:.2} s",

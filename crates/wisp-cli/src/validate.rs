@@ -16,6 +16,9 @@ pub struct ValidateArgs {
 pub fn run(args: &ValidateArgs) -> Result<(), CliError> {
     let scene = &args.scene;
     let loaded = wisp_scene::load(scene)?;
+    for w in wisp_scene::warnings(&loaded) {
+        say!("warning: {w}");
+    }
     // Building emits every particle: refuse what could not fit first.
     crate::limits::check_memory(&loaded)?;
     let spec = loaded.build()?;

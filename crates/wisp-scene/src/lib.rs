@@ -52,6 +52,7 @@ mod spec;
 pub mod target;
 pub mod types;
 mod validate;
+mod warnings;
 
 pub use error::{ErrorKind, Location, SceneError};
 pub use load::{load, LoadedScene, OutputSettings};
@@ -59,6 +60,7 @@ pub use parse::parse;
 pub use shapes::{build_shape, BuiltShape};
 pub use spec::build;
 pub use validate::{validate, MAX_GROUPS, MAX_PARTICLES, MAX_SUBSTEPS};
+pub use warnings::{run_warnings, warnings};
 
 /// The JSON Schema (draft 2020-12) of scene files, generated from the types:
 /// every field's doc comment is its description, with its unit and default.

@@ -15,3 +15,4 @@ mod run_cache;
 mod shapes_e2e;
 mod shard;
 mod vdb;
+mod warnings;

@@ -2,7 +2,7 @@
 //! leaves no complete-looking cache, and `wisp run --resume` continues it
 //! from its last checkpoint into a cache byte-identical to an uninterrupted
 //! run — for every format that carries state across frames (pc2, pov), for
-//! density keyframes and for shards. Resuming with other settings or from a
+//! density keyframes, morphs and shards. Resuming with other settings or from a
 //! damaged checkpoint is refused with exit 2.
 #![allow(clippy::unwrap_used)]
 
@@ -110,6 +110,12 @@ fn a_killed_run_resumes_into_the_same_cache() {
 #[test]
 fn a_killed_density_run_resumes_into_the_same_cache() {
     killed_then_resumed("density_split", "glb,pc2", &[]);
+}
+
+#[test]
+fn a_killed_morph_run_resumes_into_the_same_cache() {
+    // The morph starts at frame 6: the checkpoint holds its temporary targets.
+    killed_then_resumed("ball_to_torus", "glb,pc2", &[]);
 }
 
 #[test]

@@ -51,6 +51,23 @@ fn caches_are_byte_identical_for_any_thread_count_and_across_runs() {
 }
 
 #[test]
+fn morph_caches_are_byte_identical_for_any_thread_count() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = root().join("samples/text_morph.json");
+    let mut reference: Option<Vec<(String, Vec<u8>)>> = None;
+    for threads in ["1", "2", "8"] {
+        let out = tmp.path().join(format!("t{threads}"));
+        let o = wisp(&run_args(&scene, &out, &["--threads", threads, "--quiet"]));
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let got = files(&out);
+        match &reference {
+            None => reference = Some(got),
+            Some(r) => assert!(r == &got, "text_morph differs with --threads {threads}"),
+        }
+    }
+}
+
+#[test]
 fn sample_returns_home_exactly_and_every_glb_passes_the_khronos_validator() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("drift");
