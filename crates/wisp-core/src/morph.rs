@@ -129,10 +129,18 @@ pub fn knots(morph: &Morph, scaling: Scaling, start: Vec3, dest: Vec3, out: &mut
 /// (clamped to [0, 1]).
 #[inline(always)]
 pub fn temporary_target(knots: &[Vec3], x: f32) -> Vec3 {
+    let (i, f) = knot_interval(x);
+    let (a, b) = (knots[i], knots[i + 1]);
+    a + (b - a) * f
+}
+
+/// The knot interval holding progress `x` (clamped to [0, 1]) and where in
+/// it `x` lies, 0 to 1.
+#[inline(always)]
+pub fn knot_interval(x: f32) -> (usize, f32) {
     let s = x.clamp(0.0, 1.0) * SEGMENTS as f32;
     let i = (s as usize).min(SEGMENTS - 1);
-    let (a, b) = (knots[i], knots[i + 1]);
-    a + (b - a) * (s - i as f32)
+    (i, s - i as f32)
 }
 
 #[cfg(test)]

@@ -112,6 +112,12 @@ struct Lanes {
     target: Axes,
     /// Where a morph's members aim this step: their temporary targets.
     track: Axes,
+    /// A morph's temporary targets at the end of this step (measurement).
+    aim_now: Axes,
+    /// Knots `knot_lo`, `+1`, `+2` of each lane's member (a morph), and
+    /// `knot_lo` (`usize::MAX`: none loaded for these lanes).
+    knots: [Axes; 3],
+    knot_lo: usize,
     steer: Axes,
     /// Each lane's member index in its key.
     member: [u32; LANES],
@@ -147,6 +153,9 @@ impl Lanes {
             before: z,
             target: z,
             track: z,
+            aim_now: z,
+            knots: [z; 3],
+            knot_lo: usize::MAX,
             steer: z,
             member: [0; LANES],
             r: [0.0; LANES],
@@ -397,6 +406,7 @@ fn advance_block(
             l.member[j] = m as u32;
         }
     }
+    l.knot_lo = usize::MAX;
     if key.density.is_none() {
         l.lands[..n].fill(true);
     } else {
@@ -455,13 +465,8 @@ fn steer_lanes(
         l.before = l.v;
     }
     let tracks = plan.tracks();
-    if tracks {
-        // A morph: aim at each member's temporary target `h` steps ahead.
-        let x = key.progress(step + plan.ahead - 1);
-        for j in 0..n {
-            let q = key.temporary_target(l.member[j] as usize, x);
-            set(&mut l.track, j, q);
-        }
+    if !key.knots.is_empty() && (tracks || measure) {
+        morph_targets(key, l, n, step, &plan, measure);
     }
     let own_plan = !leaf && (tracks || key.arrival_velocity.is_none());
     if let (true, true, Some((c, lin))) = (own_plan, plan.left > 1, env.field.linear_only()) {
@@ -480,7 +485,7 @@ fn steer_lanes(
             }
         }
         collide(env.colliders, l, n, measure);
-        track_lanes(key, l, n, step, track);
+        track_lanes(key, l, n, track);
         return;
     }
     if !leaf {
@@ -548,32 +553,85 @@ fn steer_lanes(
         }
         collide(env.colliders, l, n, measure);
     }
-    track_lanes(key, l, n, step, track);
+    track_lanes(key, l, n, track);
+}
+
+/// A morph key's temporary targets for the first `n` lanes this step: where
+/// each member aims (`track`, `plan.ahead` steps on) when the plan tracks,
+/// and where it should be at the end of the step (`aim_now`) when paths are
+/// measured or rated. Knots come from the block's cache of three per lane,
+/// reloaded when the step's knot interval leaves it (every other interval),
+/// so the per-step work is a vectorised blend in L1 rather than a gather
+/// from the key's knot array; an aim further ahead than the cache reaches
+/// (knot intervals shorter than the look-ahead) is gathered directly.
+#[inline(always)]
+fn morph_targets(key: &Key, l: &mut Lanes, n: usize, step: u64, plan: &Plan, now: bool) {
+    let (i_now, f_now) = morph::knot_interval(key.progress(step));
+    if !(l.knot_lo..=l.knot_lo.saturating_add(1)).contains(&i_now) {
+        let lo = i_now;
+        for (c, axes) in l.knots.iter_mut().enumerate() {
+            let c = (lo + c).min(morph::SEGMENTS);
+            for j in 0..n {
+                set(axes, j, key.knot(c, l.member[j] as usize));
+            }
+        }
+        l.knot_lo = lo;
+    }
+    let blend = |l: &mut Lanes, i: usize, f: f32, into_track: bool| {
+        let c = i - l.knot_lo;
+        let ([a, b], out) = (
+            [&l.knots[c], &l.knots[c + 1]],
+            if into_track {
+                &mut l.track
+            } else {
+                &mut l.aim_now
+            },
+        );
+        for k in 0..3 {
+            let (a, b, o) = (&a[k][..n], &b[k][..n], &mut out[k][..n]);
+            for j in 0..n {
+                o[j] = a[j] + (b[j] - a[j]) * f;
+            }
+        }
+    };
+    if now {
+        blend(l, i_now, f_now, false);
+    }
+    if plan.tracks() {
+        let (i, f) = morph::knot_interval(key.progress(step + plan.ahead - 1));
+        if i <= l.knot_lo.saturating_add(1) {
+            blend(l, i, f, true);
+        } else {
+            for j in 0..n {
+                let m = l.member[j] as usize;
+                let (a, b) = (key.knot(i, m), key.knot(i + 1, m));
+                set(&mut l.track, j, a + (b - a) * f);
+            }
+        }
+    }
 }
 
 #[inline(always)]
-fn track_lanes(key: &Key, l: &mut Lanes, n: usize, step: u64, track: Track) {
+fn track_lanes(key: &Key, l: &mut Lanes, n: usize, track: Track) {
     match track {
         Track::Off => {}
-        Track::Path => measure_lanes(key, l, n, step),
-        Track::Rating => rate_lanes(key, l, n, step),
+        Track::Path => measure_lanes(key, l, n),
+        Track::Rating => rate_lanes(key, l, n),
     }
 }
 
 /// Add one step to the rating sums of the first `n` lanes, as
 /// `choose_path` does for one particle (f64 sums).
 #[inline(always)]
-fn rate_lanes(key: &Key, l: &mut Lanes, n: usize, step: u64) {
+fn rate_lanes(key: &Key, l: &mut Lanes, n: usize) {
     for j in 0..n {
         if let Some(x) = velocity_change(get(&l.before, j), get(&l.v, j)) {
             l.rdv[j] += x as f64;
         }
     }
     if !key.knots.is_empty() {
-        let x = key.progress(step);
         for j in 0..n {
-            let q = key.temporary_target(l.member[j] as usize, x);
-            l.rsq[j] += get(&l.p, j).distance_squared(q) as f64;
+            l.rsq[j] += get(&l.p, j).distance_squared(get(&l.aim_now, j)) as f64;
         }
     }
 }
@@ -660,6 +718,7 @@ pub(super) fn choose_block(
             }
             l.p = l.p0;
             l.v = l.v0;
+            l.knot_lo = usize::MAX;
             l.touched[..n].fill(0);
             l.rdv[..n].fill(0.0);
             l.rsq[..n].fill(0.0);
@@ -698,7 +757,7 @@ pub(super) fn choose_block(
 /// Add one step to the path sums of the first `n` lanes (the lane-wise twin
 /// of the solver's per-particle measurement).
 #[inline(always)]
-fn measure_lanes(key: &Key, l: &mut Lanes, n: usize, step: u64) {
+fn measure_lanes(key: &Key, l: &mut Lanes, n: usize) {
     let min2 = V_MIN * V_MIN;
     for j in 0..n {
         // `velocity_change` without its branch: unrated lanes add nothing.
@@ -710,10 +769,11 @@ fn measure_lanes(key: &Key, l: &mut Lanes, n: usize, step: u64) {
         l.rated[j] += rated as u32;
     }
     if !key.knots.is_empty() {
-        let x = key.progress(step);
-        for j in 0..n {
-            let q = key.temporary_target(l.member[j] as usize, x);
-            l.sq[j] += get(&l.p, j).distance_squared(q);
+        for k in 0..3 {
+            let (p, q, sq) = (&l.p[k][..n], &l.aim_now[k][..n], &mut l.sq[..n]);
+            for j in 0..n {
+                sq[j] += (p[j] - q[j]) * (p[j] - q[j]);
+            }
         }
     }
 }

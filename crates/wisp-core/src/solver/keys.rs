@@ -49,8 +49,9 @@ pub(super) struct Key {
     pub(super) morph: Option<Morph>,
     /// How tightly a morph's members follow their temporary targets.
     pub(super) confine: f32,
-    /// A morph's temporary-target knots, `SEGMENTS + 1` per member, made
-    /// when the key starts (empty before, and for keys without a morph).
+    /// A morph's temporary-target knots, `SEGMENTS + 1` per member, knot by
+    /// knot (see `start_morph`), made when the key starts (empty before, and
+    /// for keys without a morph).
     pub(super) knots: Vec<Vec3>,
     /// Sum up the members' actual paths (see `Simulation::measure_paths`).
     pub(super) measure: bool,
@@ -346,16 +347,25 @@ impl Key {
     }
 
     /// Member `m`'s temporary target at progress `x` (keys with a morph,
-    /// once started).
-    #[inline(always)]
+    /// once started): the one-particle reference of the kernel's lanes.
+    #[cfg(test)]
     pub(super) fn temporary_target(&self, m: usize, x: f32) -> Vec3 {
-        let n = morph::SEGMENTS + 1;
-        morph::temporary_target(&self.knots[m * n..(m + 1) * n], x)
+        let (i, f) = morph::knot_interval(x);
+        let (a, b) = (self.knot(i, m), self.knot(i + 1, m));
+        a + (b - a) * f
+    }
+
+    /// Knot `c` of member `m` (a morph, once started).
+    #[inline(always)]
+    pub(super) fn knot(&self, c: usize, m: usize) -> Vec3 {
+        self.knots[c * self.members.len() + m]
     }
 
     /// Make a morph's temporary-target knots when the key starts, from where
     /// the members are now, for every member not in `asleep` (a shard's
-    /// particles it will not step again; their knots stay zero).
+    /// particles it will not step again; their knots stay zero). Stored knot
+    /// by knot (`knots[c·members + m]`), so a block of consecutive members
+    /// reads each knot as one contiguous run.
     pub(super) fn start_morph(
         &mut self,
         particles: &Particles,
@@ -364,21 +374,34 @@ impl Key {
         let Some(morph) = &self.morph else {
             return;
         };
-        let n = morph::SEGMENTS + 1;
-        let mut knots = vec![Vec3::ZERO; self.members.len() * n];
+        let per = morph::SEGMENTS + 1;
+        let mut by_member = vec![Vec3::ZERO; self.members.len() * per];
         let (members, targets, scaling) = (&self.members, &self.targets, self.scaling);
-        knots.par_chunks_mut(n).enumerate().for_each(|(m, out)| {
-            let i = members[m];
-            if !asleep(i) {
-                morph::knots(
-                    morph,
-                    scaling,
-                    particles.position[i as usize],
-                    targets[m],
-                    out,
-                );
-            }
-        });
+        by_member
+            .par_chunks_mut(per)
+            .enumerate()
+            .for_each(|(m, out)| {
+                let i = members[m];
+                if !asleep(i) {
+                    morph::knots(
+                        morph,
+                        scaling,
+                        particles.position[i as usize],
+                        targets[m],
+                        out,
+                    );
+                }
+            });
+        let n = members.len();
+        let mut knots = vec![Vec3::ZERO; n * per];
+        knots
+            .par_chunks_mut(n.max(1))
+            .enumerate()
+            .for_each(|(c, out)| {
+                for (m, q) in out.iter_mut().enumerate() {
+                    *q = by_member[m * per + c];
+                }
+            });
         self.knots = knots;
     }
 
