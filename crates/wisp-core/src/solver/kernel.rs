@@ -569,10 +569,20 @@ fn morph_targets(key: &Key, l: &mut Lanes, n: usize, step: u64, plan: &Plan, now
     let (i_now, f_now) = morph::knot_interval(key.progress(step));
     if !(l.knot_lo..=l.knot_lo.saturating_add(1)).contains(&i_now) {
         let lo = i_now;
+        // Blocks are mostly consecutive members: then each knot is one run.
+        let first = l.member[0] as usize;
+        let run = l.member[..n]
+            .iter()
+            .enumerate()
+            .all(|(j, &m)| m as usize == first + j);
         for (c, axes) in l.knots.iter_mut().enumerate() {
             let c = (lo + c).min(morph::SEGMENTS);
-            for j in 0..n {
-                set(axes, j, key.knot(c, l.member[j] as usize));
+            if run {
+                load(axes, key.knot_run(c, first, n));
+            } else {
+                for j in 0..n {
+                    set(axes, j, key.knot(c, l.member[j] as usize));
+                }
             }
         }
         l.knot_lo = lo;

@@ -361,6 +361,13 @@ impl Key {
         self.knots[c * self.members.len() + m]
     }
 
+    /// Knot `c` of the `len` members from `m` on.
+    #[inline(always)]
+    pub(super) fn knot_run(&self, c: usize, m: usize, len: usize) -> &[Vec3] {
+        let at = c * self.members.len() + m;
+        &self.knots[at..at + len]
+    }
+
     /// Make a morph's temporary-target knots when the key starts, from where
     /// the members are now, for every member not in `asleep` (a shard's
     /// particles it will not step again; their knots stay zero). Stored knot
@@ -375,33 +382,42 @@ impl Key {
             return;
         };
         let per = morph::SEGMENTS + 1;
-        let mut by_member = vec![Vec3::ZERO; self.members.len() * per];
         let (members, targets, scaling) = (&self.members, &self.targets, self.scaling);
-        by_member
-            .par_chunks_mut(per)
+        // Chunks of members in parallel, each knot by knot; then one copy
+        // per chunk and knot into the key's layout.
+        const CHUNK: usize = 2048;
+        let chunks: Vec<Vec<Vec3>> = members
+            .par_chunks(CHUNK)
             .enumerate()
-            .for_each(|(m, out)| {
-                let i = members[m];
-                if !asleep(i) {
+            .map(|(b, chunk)| {
+                let mut local = vec![Vec3::ZERO; chunk.len() * per];
+                let mut k = [Vec3::ZERO; morph::SEGMENTS + 1];
+                for (j, &i) in chunk.iter().enumerate() {
+                    if asleep(i) {
+                        continue;
+                    }
+                    let m = b * CHUNK + j;
                     morph::knots(
                         morph,
                         scaling,
                         particles.position[i as usize],
                         targets[m],
-                        out,
+                        &mut k,
                     );
+                    for (c, &q) in k.iter().enumerate() {
+                        local[c * chunk.len() + j] = q;
+                    }
                 }
-            });
-        let n = members.len();
-        let mut knots = vec![Vec3::ZERO; n * per];
-        knots
-            .par_chunks_mut(n.max(1))
-            .enumerate()
-            .for_each(|(c, out)| {
-                for (m, q) in out.iter_mut().enumerate() {
-                    *q = by_member[m * per + c];
-                }
-            });
+                local
+            })
+            .collect();
+        let mut knots = Vec::with_capacity(members.len() * per);
+        for c in 0..per {
+            for local in &chunks {
+                let len = local.len() / per;
+                knots.extend_from_slice(&local[c * len..(c + 1) * len]);
+            }
+        }
         self.knots = knots;
     }
 
