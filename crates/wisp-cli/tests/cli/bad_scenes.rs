@@ -12,6 +12,11 @@ fn corpus() -> PathBuf {
 /// (case, fragments the one-line message must contain)
 const CASES: &[(&str, &[&str])] = &[
     ("malformed_json", &["malformed_json.json", "line"]),
+    ("confine_above_one", &["keyframes[0].boundary.confine"]),
+    (
+        "zero_plausibility_target",
+        &["keyframes[0].boundary.plausibility.target"],
+    ),
     ("truncated_json", &["truncated_json.json", "line"]),
     ("empty_file", &["empty_file.json"]),
     ("not_an_object", &["not_an_object.json"]),

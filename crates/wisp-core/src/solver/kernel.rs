@@ -1164,10 +1164,12 @@ mod tests {
             ],
             Hold::Pin,
         );
-        for kf in &mut spec.position_keyframes {
+        for (i, kf) in spec.position_keyframes.iter_mut().enumerate() {
+            // The second keyframe stops a search at a middling rating.
             kf.plausibility = Some(Plausibility {
                 attempts: 4,
                 lookahead: 5,
+                target: (i == 1).then_some(0.02),
                 ..Plausibility::default()
             });
             kf.morph = Some(crate::region::Morph::new(|p: Vec3, w: f32| {
@@ -1181,7 +1183,7 @@ mod tests {
             field: &sim.field,
             colliders: &sim.colliders,
         };
-        let mut compared = 0;
+        let (mut compared, mut stopped_early) = (0, 0);
         for (k, key) in sim.keys.iter().enumerate() {
             let params = key.plausibility.expect("plausibility on");
             let mut out = vec![None; key.members.len()];
@@ -1217,12 +1219,14 @@ mod tests {
                 assert_eq!(got.r.to_bits(), want.r.to_bits(), "member {m}");
                 assert_eq!(got.log_g.to_bits(), want.log_g.to_bits(), "member {m}");
                 assert_eq!(
-                    (got.replaced, got.rejections),
-                    (want.replaced, want.rejections)
+                    (got.attempts, got.replaced, got.rejections),
+                    (want.attempts, want.replaced, want.rejections)
                 );
+                stopped_early += (got.attempts < params.attempts) as u32;
                 compared += 1;
             }
         }
         assert_eq!(compared, 400 + 150);
+        assert!(stopped_early > 0 && stopped_early < 150, "{stopped_early}");
     }
 }

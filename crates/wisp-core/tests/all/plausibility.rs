@@ -277,6 +277,39 @@ fn confinement_keeps_a_morph_on_its_temporary_targets() {
 }
 
 #[test]
+fn a_target_level_ends_the_search_early() {
+    let run = |target| {
+        run_stats(morph(
+            Some(Plausibility {
+                target,
+                ..params(8)
+            }),
+            1.0,
+        ))
+        .0
+    };
+    let all = run(None);
+    let p = all.plausibility.as_ref().unwrap();
+    assert_eq!(p.candidates, p.choices * 6);
+    // A level every first candidate reaches: one candidate per choice.
+    let first = run(Some(1e-30));
+    let q = first.plausibility.as_ref().unwrap();
+    assert_eq!((q.choices, q.candidates), (p.choices, p.choices));
+    // A level between: fewer candidates, a better mean rating than taking the first.
+    let some = run(Some(0.5));
+    let r = some.plausibility.as_ref().unwrap();
+    eprintln!(
+        "candidates: {} all, {} at 0.5; rating {} vs {}",
+        p.candidates, r.candidates, r.mean_rating, q.mean_rating
+    );
+    assert!(
+        r.candidates > q.candidates && r.candidates < p.candidates,
+        "{r:?}"
+    );
+    assert!(r.mean_rating > q.mean_rating);
+}
+
+#[test]
 fn members_still_arrive_exactly_with_plausibility() {
     for lookahead in [1, 4, 1000] {
         let spec = obstacle(Some(params(lookahead)));

@@ -95,6 +95,8 @@ fn every_kind_of_the_contract_is_in_the_schema() {
         "blue_noise",
         "arrival_velocity",
         "morph_from",
+        "confine",
+        "target",
         "refine",
         "targets",
         "region",
@@ -121,6 +123,9 @@ fn every_kind_of_the_contract_is_in_the_schema() {
             "{name} is not in the schema"
         );
     }
+    let boundary = &defs(&s)["BoundaryKeyframe"]["properties"];
+    assert_eq!(boundary["confine"]["maximum"], serde_json::json!(1.0));
+    assert!(defs(&s)["Plausibility"]["properties"]["target"].is_object());
     let priority = &defs(&s)["PositionKeyframe"]["properties"]["priority"]["description"];
     assert!(priority
         .as_str()
