@@ -85,7 +85,7 @@ impl Morph {
         for _ in 0..PULL_STEPS {
             let g = self.gradient(q, w, f, h, flat.is_some());
             let g2 = g.length_squared();
-            if !(g2 > 1e-8) {
+            if g2.is_nan() || g2 <= 1e-8 {
                 break;
             }
             let step = g * ((f + depth) / g2);

@@ -42,6 +42,8 @@ struct Env<'a> {
 struct Plan {
     /// Time at the start of the step (forces), s.
     t: f32,
+    /// The step, s.
+    dt: f32,
     /// Steps left including this one (`k`).
     left: u64,
     /// Steps the plan aims ahead (`h ≤ k`): `k` but for a morph's members,
@@ -51,8 +53,16 @@ struct Plan {
     kdt: f32,
     /// `2 / (dt² h (h+1))`: the arrival plan's gain.
     gain: f32,
-    /// The physics weight `s_i` at the end of the step.
-    s: f32,
+    /// Tracking a morph's temporary target `T` moving at `u`, a soft landing
+    /// on it `h` steps ahead: `f = (T - p - h dt v)·track_p - (u - v)·track_v`
+    /// with `track_p = 6 / (dt² h (h+1))`, `track_v = 2 / (h dt)`.
+    track_p: f32,
+    /// See `track_p`.
+    track_v: f32,
+    /// The physics weight `s_i` at the end of the step, per axis: a flat
+    /// morph keeps `1 − confine` of it across its plane (z), so confined
+    /// particles stay on the plane its shapes lie in.
+    s_axes: [f32; 3],
 }
 
 impl Plan {
@@ -65,13 +75,18 @@ impl Plan {
             morph::horizon(key.confine, left, step - key.start_step, dt)
         };
         let h = ahead as f32;
+        let s = key.scaling.physics_weight(key.progress(step));
+        let across = if key.planar { 1.0 - key.confine } else { 1.0 };
         Plan {
             t: step as f32 * dt,
+            dt,
             left,
             ahead,
             kdt: h * dt,
             gain: 2.0 / (dt * dt * h * (h + 1.0)),
-            s: key.scaling.physics_weight(key.progress(step)),
+            track_p: 6.0 / (dt * dt * h * (h + 1.0)),
+            track_v: 2.0 / (h * dt),
+            s_axes: [s, s, s * across],
         }
     }
 
@@ -86,6 +101,13 @@ impl Plan {
     #[cfg(test)]
     fn arrive(&self, p: Vec3, v: Vec3, target: Vec3) -> Vec3 {
         (target - p - self.kdt * v) * self.gain
+    }
+
+    /// The tracking acceleration toward a temporary target at `target`
+    /// moving at `u` (see `track_p`).
+    #[cfg(test)]
+    fn follow(&self, p: Vec3, v: Vec3, target: Vec3, u: Vec3) -> Vec3 {
+        (target - p - self.kdt * v) * self.track_p - (u - v) * self.track_v
     }
 }
 
@@ -110,8 +132,10 @@ struct Lanes {
     /// Velocity before the step (path measurement).
     before: Axes,
     target: Axes,
-    /// Where a morph's members aim this step: their temporary targets.
+    /// Where a morph's members aim this step: their temporary targets, and
+    /// how fast those move.
     track: Axes,
+    track_u: Axes,
     /// A morph's temporary targets at the end of this step (measurement).
     aim_now: Axes,
     /// Knots `knot_lo`, `+1`, `+2` of each lane's member (a morph), and
@@ -153,6 +177,7 @@ impl Lanes {
             before: z,
             target: z,
             track: z,
+            track_u: z,
             aim_now: z,
             knots: [z; 3],
             knot_lo: usize::MAX,
@@ -472,16 +497,27 @@ fn steer_lanes(
     if let (true, true, Some((c, lin))) = (own_plan, plan.left > 1, env.field.linear_only()) {
         // The common case in one pass per axis: a linear force field and the
         // member's own arrival plan, `v += (r s (c - l v) + f) dt; p += v dt`.
-        let (s, r) = (plan.s, &l.r[..n]);
-        let aim = if tracks { &l.track } else { &l.target };
+        let r = &l.r[..n];
         for k in 0..3 {
-            let (p, v, t) = (&mut l.p[k][..n], &mut l.v[k][..n], &aim[k][..n]);
-            let c = c[k];
-            for j in 0..n {
-                let a = c - lin * v[j];
-                let f = (t[j] - p[j] - plan.kdt * v[j]) * plan.gain;
-                v[j] += (r[j] * s * a + f) * dt;
-                p[j] += v[j] * dt;
+            let (c, s) = (c[k], plan.s_axes[k]);
+            if tracks {
+                let (p, v) = (&mut l.p[k][..n], &mut l.v[k][..n]);
+                let (t, u) = (&l.track[k][..n], &l.track_u[k][..n]);
+                for j in 0..n {
+                    let a = c - lin * v[j];
+                    let f = (t[j] - p[j] - plan.kdt * v[j]) * plan.track_p
+                        - (u[j] - v[j]) * plan.track_v;
+                    v[j] += (r[j] * s * a + f) * dt;
+                    p[j] += v[j] * dt;
+                }
+            } else {
+                let (p, v, t) = (&mut l.p[k][..n], &mut l.v[k][..n], &l.target[k][..n]);
+                for j in 0..n {
+                    let a = c - lin * v[j];
+                    let f = (t[j] - p[j] - plan.kdt * v[j]) * plan.gain;
+                    v[j] += (r[j] * s * a + f) * dt;
+                    p[j] += v[j] * dt;
+                }
             }
         }
         collide(env.colliders, l, n, measure);
@@ -503,13 +539,22 @@ fn steer_lanes(
                     set(&mut l.steer, j, f);
                 }
             }
+            None if tracks => {
+                for k in 0..3 {
+                    let (p, v, f) = (&l.p[k][..n], &l.v[k][..n], &mut l.steer[k][..n]);
+                    let (t, u) = (&l.track[k][..n], &l.track_u[k][..n]);
+                    for j in 0..n {
+                        f[j] = (t[j] - p[j] - plan.kdt * v[j]) * plan.track_p
+                            - (u[j] - v[j]) * plan.track_v;
+                    }
+                }
+            }
             None => {
-                let aim = if tracks { &l.track } else { &l.target };
                 for k in 0..3 {
                     let (p, v, t, f) = (
                         &l.p[k][..n],
                         &l.v[k][..n],
-                        &aim[k][..n],
+                        &l.target[k][..n],
                         &mut l.steer[k][..n],
                     );
                     for j in 0..n {
@@ -537,9 +582,9 @@ fn steer_lanes(
         }
     } else {
         forces(env.field, l, n, plan.t);
-        let s = plan.s;
         let r = &l.r[..n];
         for k in 0..3 {
+            let s = plan.s_axes[k];
             let (p, v, a, f) = (
                 &mut l.p[k][..n],
                 &mut l.v[k][..n],
@@ -587,16 +632,8 @@ fn morph_targets(key: &Key, l: &mut Lanes, n: usize, step: u64, plan: &Plan, now
         }
         l.knot_lo = lo;
     }
-    let blend = |l: &mut Lanes, i: usize, f: f32, into_track: bool| {
-        let c = i - l.knot_lo;
-        let ([a, b], out) = (
-            [&l.knots[c], &l.knots[c + 1]],
-            if into_track {
-                &mut l.track
-            } else {
-                &mut l.aim_now
-            },
-        );
+    let now_blend = |l: &mut Lanes, c: usize, f: f32| {
+        let ([a, b], out) = ([&l.knots[c], &l.knots[c + 1]], &mut l.aim_now);
         for k in 0..3 {
             let (a, b, o) = (&a[k][..n], &b[k][..n], &mut out[k][..n]);
             for j in 0..n {
@@ -605,17 +642,29 @@ fn morph_targets(key: &Key, l: &mut Lanes, n: usize, step: u64, plan: &Plan, now
         }
     };
     if now {
-        blend(l, i_now, f_now, false);
+        now_blend(l, i_now - l.knot_lo, f_now);
     }
     if plan.tracks() {
         let (i, f) = morph::knot_interval(key.progress(step + plan.ahead - 1));
+        let rate = key.knot_rate(plan.dt);
         if i <= l.knot_lo.saturating_add(1) {
-            blend(l, i, f, true);
+            let c = i - l.knot_lo;
+            let [a, b] = [&l.knots[c], &l.knots[c + 1]];
+            for k in 0..3 {
+                let (a, b) = (&a[k][..n], &b[k][..n]);
+                let (t, u) = (&mut l.track[k][..n], &mut l.track_u[k][..n]);
+                for j in 0..n {
+                    let d = b[j] - a[j];
+                    t[j] = a[j] + d * f;
+                    u[j] = d * rate;
+                }
+            }
         } else {
             for j in 0..n {
                 let m = l.member[j] as usize;
                 let (a, b) = (key.knot(i, m), key.knot(i + 1, m));
                 set(&mut l.track, j, a + (b - a) * f);
+                set(&mut l.track_u, j, (b - a) * rate);
             }
         }
     }
@@ -845,7 +894,8 @@ fn steered_step(
         (Some(f), _) => f,
         (None, _) if plan.tracks() => {
             let x = key.progress(step + plan.ahead - 1);
-            plan.arrive(*p, *v, key.temporary_target(m, x))
+            let (t, u) = (key.temporary_target(m, x), key.temporary_velocity(m, x, dt));
+            plan.follow(*p, *v, t, u)
         }
         (None, Some(va)) => soft_landing_acceleration(*p, *v, target, va, plan.left, dt),
         (None, None) => plan.arrive(*p, *v, target),
@@ -868,7 +918,7 @@ fn steered_step(
         return false;
     }
     let force = ctx.field.acceleration(*p, *v, plan.t);
-    *v += (r * plan.s * force + steer) * dt;
+    *v += (r * Vec3::from(plan.s_axes) * force + steer) * dt;
     *p += *v * dt;
     let mut touched = false;
     for c in ctx.colliders {

@@ -49,6 +49,8 @@ pub(super) struct Key {
     pub(super) morph: Option<Morph>,
     /// How tightly a morph's members follow their temporary targets.
     pub(super) confine: f32,
+    /// A morph between two shapes in one plane (`MorphField::plane`).
+    pub(super) planar: bool,
     /// A morph's temporary-target knots, `SEGMENTS + 1` per member, knot by
     /// knot (see `start_morph`), made when the key starts (empty before, and
     /// for keys without a morph).
@@ -230,6 +232,7 @@ impl Key {
             plausibility: s.plausibility,
             morph: None,
             confine: 0.0,
+            planar: false,
             knots: Vec::new(),
             density: None,
         })
@@ -277,6 +280,7 @@ impl Key {
             pending,
             r,
             arrival_velocity,
+            planar: morph.as_ref().is_some_and(|m| m.0.plane().is_some()),
             morph,
             confine: if confine.is_finite() {
                 confine.clamp(0.0, 1.0)
@@ -353,6 +357,21 @@ impl Key {
         let (i, f) = morph::knot_interval(x);
         let (a, b) = (self.knot(i, m), self.knot(i + 1, m));
         a + (b - a) * f
+    }
+
+    /// How fast member `m`'s temporary target moves at progress `x`, m/s
+    /// (the one-particle reference of the kernel's lanes).
+    #[cfg(test)]
+    pub(super) fn temporary_velocity(&self, m: usize, x: f32, dt: f32) -> Vec3 {
+        let (i, _) = morph::knot_interval(x);
+        (self.knot(i + 1, m) - self.knot(i, m)) * self.knot_rate(dt)
+    }
+
+    /// Knot intervals per second: a temporary target crosses one interval
+    /// in `1 / SEGMENTS` of the window.
+    #[inline(always)]
+    pub(super) fn knot_rate(&self, dt: f32) -> f32 {
+        morph::SEGMENTS as f32 / ((self.end_step - self.start_step) as f32 * dt)
     }
 
     /// Knot `c` of member `m` (a morph, once started).

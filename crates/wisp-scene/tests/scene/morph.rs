@@ -111,7 +111,7 @@ fn fits(
         let nz = if flat { 1.0 } else { n.z };
         let qz = if flat { 0.0 } else { q.z };
         (q.x >= 0.0 && q.y >= 0.0 && qz >= 0.0 && q.x < n.x && q.y < n.y && qz < nz)
-            .then(|| ((q.x * n.y + q.y) * nz + qz) as usize)
+            .then_some(((q.x * n.y + q.y) * nz + qz) as usize)
     };
     let mut out = Vec::new();
     for (time, points) in frames {
