@@ -1,5 +1,6 @@
 //! The central guarantee of position keyframes: whatever the forces, fps,
-//! substeps, window, scaling and randomness, every member is on its target
+//! substeps, window, scaling, randomness, soft landing and morph confinement,
+//! every member is on its target
 //! at the keyframe's end (to float rounding).
 
 use crate::common::{scaling, spec, timing, v3, Capture};
@@ -69,6 +70,7 @@ proptest! {
         randomness in 0.0f32..=1.0,
         soft in any::<bool>(),
         floor in any::<bool>(),
+        morph in prop::option::of(0.0f32..=1.0),
         targets in prop::collection::vec(vecs_target(), 1..40),
     ) {
         let mut particles = Particles::with_capacity(targets.len());
@@ -91,6 +93,13 @@ proptest! {
                 scaling,
                 randomness,
                 arrival_velocity: soft.then_some(Vec3::new(0.0, -0.3, 0.0)),
+                // A morph from a ball around the particles to a ball around the
+                // targets, confined as drawn: its tracking must hand over to
+                // the exact plan.
+                morph: morph.map(|_| Morph::new(|p: Vec3, w: f32| {
+                    (1.0 - w) * ((p - Vec3::new(0.0, 1.0, 0.3)).length() - 1.5) + w * (p.length() - 5.5)
+                })),
+                confine: morph.unwrap_or(1.0),
                 ..PositionKeyframe::default()
             }],
             ..spec(seed, Timing { fps, substeps, frames: end_frame + 3 }, particles)
