@@ -19,7 +19,11 @@ trap 'rm -rf "$work"' EXIT
 
 for scene in samples/*.json; do
   name="$(basename "$scene" .json)"
-  "$wisp" preview "$scene" --out "$out/$name.png" --sheet 4x2 --size 240x180 -q
+  view=front
+  case "$name" in
+    ball_to_torus) view=top ;;  # the torus's hole opens toward the sky
+  esac
+  "$wisp" preview "$scene" --out "$out/$name.png" --sheet 4x2 --size 240x180 --view "$view" -q
   echo "docs/images/$name.png"
 done
 
