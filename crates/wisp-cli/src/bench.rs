@@ -195,6 +195,7 @@ pub fn density_spec(n: usize, seed: u64) -> SimSpec {
         randomness: kf.randomness,
         plausibility: None,
         priority: 1,
+        arrival_velocity: None,
     });
     spec
 }

@@ -140,6 +140,9 @@ pub struct DensityKeyframe {
     pub randomness: f32,
     /// Plausibility testing of the paths (`g(d)` on each member's leaf centre of mass).
     pub plausibility: Option<Plausibility>,
+    /// Velocity every leaf's centre of mass (and so every single-particle
+    /// leaf) arrives with, m/s; `None` leaves it free.
+    pub arrival_velocity: Option<glam::Vec3>,
     /// Higher wins when keyframes overlap on a particle (scene default 1,
     /// below position 3 and boundary 2).
     pub priority: i32,

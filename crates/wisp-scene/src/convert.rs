@@ -216,7 +216,14 @@ pub(crate) fn density_keyframe(
         randomness: c.randomness,
         plausibility: c.plausibility.map(Into::into),
         priority: c.priority.unwrap_or(types::DENSITY_PRIORITY),
+        arrival_velocity: arrival(d.arrival_velocity),
     }
+}
+
+/// A steering keyframe's arrival velocity for the solver: `"zero"` when the
+/// scene says nothing, `None` for `"free"`.
+pub(crate) fn arrival(a: Option<types::ArrivalVelocity>) -> Option<Vec3> {
+    a.unwrap_or_default().vector().map(Vec3::from)
 }
 
 /// The solver's attribute keyframe with its resolved members and target.

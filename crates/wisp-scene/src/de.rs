@@ -113,12 +113,13 @@ impl<'de> Deserialize<'de> for ArrivalVelocity {
         impl<'de> Visitor<'de> for V {
             type Value = ArrivalVelocity;
             fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
-                f.write_str("a velocity [x, y, z] or \"zero\"")
+                f.write_str("a velocity [x, y, z], \"zero\" or \"free\"")
             }
             fn visit_str<E: de::Error>(self, v: &str) -> Result<ArrivalVelocity, E> {
                 match v {
                     "zero" => Ok(ArrivalVelocity::Zero),
-                    other => Err(E::unknown_variant(other, &["zero"])),
+                    "free" => Ok(ArrivalVelocity::Free),
+                    other => Err(E::unknown_variant(other, &["zero", "free"])),
                 }
             }
             fn visit_seq<A: SeqAccess<'de>>(self, seq: A) -> Result<ArrivalVelocity, A::Error> {
@@ -134,6 +135,7 @@ impl Serialize for ArrivalVelocity {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         match self {
             ArrivalVelocity::Zero => s.serialize_str("zero"),
+            ArrivalVelocity::Free => s.serialize_str("free"),
             ArrivalVelocity::Velocity(v) => v.serialize(s),
         }
     }
@@ -146,8 +148,8 @@ impl JsonSchema for ArrivalVelocity {
     fn json_schema(generator: &mut SchemaGenerator) -> Schema {
         let vector = generator.subschema_for::<Vec3>();
         json_schema!({
-            "description": "Velocity to arrive with (soft landing): [x, y, z] m/s, or \"zero\" to arrive at rest.",
-            "oneOf": [ { "const": "zero" }, vector ]
+            "description": "Velocity to arrive with (soft landing): [x, y, z] m/s, \"zero\" to arrive at rest (the default), or \"free\" to plan only the position.",
+            "oneOf": [ { "const": "zero" }, { "const": "free" }, vector ]
         })
     }
 }

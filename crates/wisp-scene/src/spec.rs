@@ -430,7 +430,7 @@ fn position_keyframe(
         &pk.common(),
         members,
         targets,
-        pk.arrival_velocity.map(|a| v3(a.vector())),
+        convert::arrival(pk.arrival_velocity),
         types::POSITION_PRIORITY,
     ))
 }
@@ -505,7 +505,7 @@ fn boundary_keyframe(
         &b.common(),
         members,
         targets,
-        None,
+        convert::arrival(b.arrival_velocity),
         types::BOUNDARY_PRIORITY,
     );
     kf.morph = morph;

@@ -704,21 +704,27 @@ pub enum PositionTarget {
     Points(PathBuf),
 }
 
-/// Velocity to arrive with (soft landing): `[x, y, z]` m/s or `"zero"`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Velocity to arrive with (soft landing): `[x, y, z]` m/s, `"zero"` or
+/// `"free"`. Default `"zero"`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum ArrivalVelocity {
-    /// `"zero"`: arrive at rest.
+    /// `"zero"`: arrive at rest (the default).
+    #[default]
     Zero,
     /// Arrive with this velocity, m/s.
     Velocity(Vec3),
+    /// `"free"`: only the position is planned; particles arrive at whatever
+    /// speed the plan gives them (the fastest at the end, from rest: wisp 0.1).
+    Free,
 }
 
 impl ArrivalVelocity {
-    /// The velocity, m/s.
-    pub fn vector(&self) -> Vec3 {
+    /// The velocity, m/s; `None` for `"free"`.
+    pub fn vector(&self) -> Option<Vec3> {
         match self {
-            ArrivalVelocity::Zero => [0.0; 3],
-            ArrivalVelocity::Velocity(v) => *v,
+            ArrivalVelocity::Zero => Some([0.0; 3]),
+            ArrivalVelocity::Velocity(v) => Some(*v),
+            ArrivalVelocity::Free => None,
         }
     }
 }
@@ -891,7 +897,7 @@ keyframe_struct! {
         /// How destinations are matched to particles (points and image targets). Default `random`.
         #[serde(default)]
         assignment: Assignment,
-        /// Velocity to arrive with, `[x, y, z]` m/s or `"zero"`. Default: free.
+        /// Velocity to arrive with (a soft landing), `[x, y, z]` m/s, `"zero"` or `"free"`. Default `"zero"`.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         arrival_velocity: Option<ArrivalVelocity>,
     }
@@ -913,6 +919,9 @@ keyframe_struct! {
         /// in-between shapes of the signed-distance blend, staying inside them. Default: none.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         morph_from: Option<Shape>,
+        /// Velocity to arrive with (a soft landing), `[x, y, z]` m/s, `"zero"` or `"free"`. Default `"zero"`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        arrival_velocity: Option<ArrivalVelocity>,
         /// With `morph_from`: how tightly the particles follow the in-between shape,
         /// 0 (aim at the destination only: free swirl) to 1 (inside). Default 1.
         #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -932,6 +941,10 @@ keyframe_struct! {
         /// Path refinement. Default `{ "schedule": "linear", "leaf": 1 }`.
         #[serde(default)]
         refine: Refine,
+        /// Velocity every leaf's centre of mass arrives with (a soft landing),
+        /// `[x, y, z]` m/s, `"zero"` or `"free"`. Default `"zero"`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        arrival_velocity: Option<ArrivalVelocity>,
     }
 }
 

@@ -528,12 +528,16 @@ fn keyframe(p: &str, k: &Keyframe, groups: &GroupCounts<'_>, timing: Timing) -> 
             if let Some(c) = b.confine {
                 unit_range(&format!("{p}.confine"), c)?;
             }
+            arrival(p, &b.arrival_velocity)?;
             match &b.morph_from {
                 Some(m) => shape(&format!("{p}.morph_from"), m),
                 None => Ok(()),
             }
         }
-        Keyframe::Density(d) => density(p, d, members),
+        Keyframe::Density(d) => {
+            arrival(p, &d.arrival_velocity)?;
+            density(p, d, members)
+        }
         Keyframe::Color(ck) => paint(&format!("{p}.to"), &ck.to),
         Keyframe::Alpha(a) => unit_range(&format!("{p}.to"), a.to),
         Keyframe::Radius(r) => positive(&format!("{p}.to"), r.to),
@@ -683,7 +687,11 @@ fn position(p: &str, pk: &PositionKeyframe) -> R {
         PositionTarget::Image(img) => image_shape(&format!("{p}.target.image"), img)?,
         PositionTarget::Points(f) => non_empty_path(&format!("{p}.target.points"), f)?,
     }
-    match &pk.arrival_velocity {
+    arrival(p, &pk.arrival_velocity)
+}
+
+fn arrival(p: &str, a: &Option<ArrivalVelocity>) -> R {
+    match a {
         Some(ArrivalVelocity::Velocity(v)) => finite_vec(&format!("{p}.arrival_velocity"), v),
         _ => Ok(()),
     }

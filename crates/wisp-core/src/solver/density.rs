@@ -10,7 +10,7 @@ use super::keys::randomness_draws;
 use super::{Control, SimError, Simulation, NONE};
 use crate::assign;
 use crate::density::{self, DensityStats, DensityTarget, Refine};
-use crate::keyframe::arrival_acceleration;
+use crate::keyframe::{arrival_acceleration, soft_landing_acceleration};
 use crate::region::RegionRef;
 use crate::rng::{self, Purpose};
 use glam::Vec3;
@@ -283,6 +283,7 @@ impl Simulation {
             let x = (step + 1 - key.start_step) as f32 / (key.end_step - key.start_step) as f32;
             let moving = Moving {
                 k: k as u32,
+                arrival: key.arrival_velocity,
                 members: &key.members,
                 targets: &key.targets,
                 control: &self.control,
@@ -299,6 +300,8 @@ impl Simulation {
 /// destinations, and where the particles it controls are.
 struct Moving<'a> {
     k: u32,
+    /// The soft landing of every leaf's centre of mass, if any.
+    arrival: Option<Vec3>,
     members: &'a [u32],
     targets: &'a [Vec3],
     control: &'a [Control],
@@ -310,7 +313,8 @@ impl DensityKey {
     /// Split each target's members (those key `k` controls) into this step's
     /// kd-tree leaves and give every member its leaf's steering: the exact
     /// arrival acceleration of the leaf's centre of mass toward the centre of
-    /// mass of its members' destinations. Sums run in leaf order, in f64.
+    /// mass of its members' destinations (a soft landing there with an
+    /// arrival velocity). Sums run in leaf order, in f64.
     fn plan_leaves(&mut self, at: &Moving<'_>, x: f32, left: u64, dt: f32) {
         let (members, targets, velocity) = (at.members, at.targets, at.velocity);
         for ti in 0..self.ranges.len() {
@@ -344,7 +348,11 @@ impl DensityKey {
                         (v * inv).as_vec3(),
                         (dest * inv).as_vec3(),
                     );
-                    (arrival_acceleration(c, v, dest, left, dt), dest, c)
+                    let f = match at.arrival {
+                        Some(va) => soft_landing_acceleration(c, v, dest, va, left, dt),
+                        None => arrival_acceleration(c, v, dest, left, dt),
+                    };
+                    (f, dest, c)
                 }));
             for (&(lo, hi), &(f, dest, c)) in self.leaves.iter().zip(&self.leaf_plans) {
                 for &(p, m) in &work[lo as usize..hi as usize] {

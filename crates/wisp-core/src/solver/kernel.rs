@@ -7,7 +7,7 @@ use super::paths::{Choice, PathContext};
 use super::{Control, Simulation, DORMANT, NONE};
 use crate::colliders::{plane_distance, plane_normal, Collider, ColliderShape};
 use crate::forces::ForceField;
-use crate::keyframe::{soft_landing_acceleration, Hold};
+use crate::keyframe::Hold;
 use crate::morph;
 use crate::particles::Particles;
 use crate::plausibility::{velocity_change, PathAcc, Plausibility, Rating, V_MIN};
@@ -53,9 +53,11 @@ struct Plan {
     kdt: f32,
     /// `2 / (dt² h (h+1))`: the arrival plan's gain.
     gain: f32,
-    /// Tracking a morph's temporary target `T` moving at `u`, a soft landing
-    /// on it `h` steps ahead: `f = (T - p - h dt v)·track_p - (u - v)·track_v`
-    /// with `track_p = 6 / (dt² h (h+1))`, `track_v = 2 / (h dt)`.
+    /// A soft landing `h` steps ahead on `T` moving at `u` (a morph's
+    /// temporary target, or the destination and the arrival velocity):
+    /// `f = (T - p - h dt v)·track_p - (u - v)·track_v` with
+    /// `track_p = 6 / (dt² h (h+1))`, `track_v = 2 / (h dt)`, the first
+    /// acceleration of [`soft_landing_acceleration`](crate::keyframe::soft_landing_acceleration).
     track_p: f32,
     /// See `track_p`.
     track_v: f32,
@@ -75,7 +77,7 @@ impl Plan {
             morph::horizon(key.confine, left, step - key.start_step, dt)
         };
         let h = ahead as f32;
-        let s = key.scaling.physics_weight(key.progress(step));
+        let s = key.physics_weight(step);
         let across = if key.planar { 1.0 - key.confine } else { 1.0 };
         Plan {
             t: step as f32 * dt,
@@ -493,15 +495,21 @@ fn steer_lanes(
     if !key.knots.is_empty() && (tracks || measure) {
         morph_targets(key, l, n, step, &plan, measure);
     }
-    let own_plan = !leaf && (tracks || key.arrival_velocity.is_none());
-    if let (true, true, Some((c, lin))) = (own_plan, plan.left > 1, env.field.linear_only()) {
+    // Past the last step's position-only plan, a soft landing is the
+    // tracking plan with the destination as its target, at rest or moving at
+    // the arrival velocity: one formula, so one fused pass for all.
+    let soft = match key.arrival_velocity {
+        Some(va) if !tracks && plan.left > 1 => Some(va),
+        _ => None,
+    };
+    if let (false, true, Some((c, lin))) = (leaf, plan.left > 1, env.field.linear_only()) {
         // The common case in one pass per axis: a linear force field and the
-        // member's own arrival plan, `v += (r s (c - l v) + f) dt; p += v dt`.
+        // member's own plan, `v += (r s (c - l v) + f) dt; p += v dt`.
         let r = &l.r[..n];
         for k in 0..3 {
             let (c, s) = (c[k], plan.s_axes[k]);
+            let (p, v) = (&mut l.p[k][..n], &mut l.v[k][..n]);
             if tracks {
-                let (p, v) = (&mut l.p[k][..n], &mut l.v[k][..n]);
                 let (t, u) = (&l.track[k][..n], &l.track_u[k][..n]);
                 for j in 0..n {
                     let a = c - lin * v[j];
@@ -510,8 +518,17 @@ fn steer_lanes(
                     v[j] += (r[j] * s * a + f) * dt;
                     p[j] += v[j] * dt;
                 }
+            } else if let Some(va) = soft {
+                let (t, u) = (&l.target[k][..n], va[k]);
+                for j in 0..n {
+                    let a = c - lin * v[j];
+                    let f =
+                        (t[j] - p[j] - plan.kdt * v[j]) * plan.track_p - (u - v[j]) * plan.track_v;
+                    v[j] += (r[j] * s * a + f) * dt;
+                    p[j] += v[j] * dt;
+                }
             } else {
-                let (p, v, t) = (&mut l.p[k][..n], &mut l.v[k][..n], &l.target[k][..n]);
+                let t = &l.target[k][..n];
                 for j in 0..n {
                     let a = c - lin * v[j];
                     let f = (t[j] - p[j] - plan.kdt * v[j]) * plan.gain;
@@ -525,41 +542,24 @@ fn steer_lanes(
         return;
     }
     if !leaf {
-        match key.arrival_velocity.filter(|_| !tracks) {
-            Some(va) => {
+        for k in 0..3 {
+            let (p, v, f) = (&l.p[k][..n], &l.v[k][..n], &mut l.steer[k][..n]);
+            if tracks {
+                let (t, u) = (&l.track[k][..n], &l.track_u[k][..n]);
                 for j in 0..n {
-                    let f = soft_landing_acceleration(
-                        get(&l.p, j),
-                        get(&l.v, j),
-                        get(&l.target, j),
-                        va,
-                        plan.left,
-                        dt,
-                    );
-                    set(&mut l.steer, j, f);
+                    f[j] = (t[j] - p[j] - plan.kdt * v[j]) * plan.track_p
+                        - (u[j] - v[j]) * plan.track_v;
                 }
-            }
-            None if tracks => {
-                for k in 0..3 {
-                    let (p, v, f) = (&l.p[k][..n], &l.v[k][..n], &mut l.steer[k][..n]);
-                    let (t, u) = (&l.track[k][..n], &l.track_u[k][..n]);
-                    for j in 0..n {
-                        f[j] = (t[j] - p[j] - plan.kdt * v[j]) * plan.track_p
-                            - (u[j] - v[j]) * plan.track_v;
-                    }
+            } else if let Some(va) = soft {
+                let (t, u) = (&l.target[k][..n], va[k]);
+                for j in 0..n {
+                    f[j] =
+                        (t[j] - p[j] - plan.kdt * v[j]) * plan.track_p - (u - v[j]) * plan.track_v;
                 }
-            }
-            None => {
-                for k in 0..3 {
-                    let (p, v, t, f) = (
-                        &l.p[k][..n],
-                        &l.v[k][..n],
-                        &l.target[k][..n],
-                        &mut l.steer[k][..n],
-                    );
-                    for j in 0..n {
-                        f[j] = (t[j] - p[j] - plan.kdt * v[j]) * plan.gain;
-                    }
+            } else {
+                let t = &l.target[k][..n];
+                for j in 0..n {
+                    f[j] = (t[j] - p[j] - plan.kdt * v[j]) * plan.gain;
                 }
             }
         }
@@ -897,8 +897,9 @@ fn steered_step(
             let (t, u) = (key.temporary_target(m, x), key.temporary_velocity(m, x, dt));
             plan.follow(*p, *v, t, u)
         }
-        (None, Some(va)) => soft_landing_acceleration(*p, *v, target, va, plan.left, dt),
-        (None, None) => plan.arrive(*p, *v, target),
+        // `soft_landing_acceleration` with its divisions hoisted.
+        (None, Some(va)) if plan.left > 1 => plan.follow(*p, *v, target, va),
+        (None, _) => plan.arrive(*p, *v, target),
     };
     if plan.left == 1 {
         *v += steer * dt;

@@ -306,6 +306,7 @@ impl Key {
             randomness,
             plausibility,
             priority,
+            arrival_velocity,
         } = kf;
         let steering = Steering {
             hold_mode,
@@ -319,6 +320,7 @@ impl Key {
         let density = DensityKey::new(&key.label, candidates, source, targets, refine)?;
         Ok(Key {
             density: Some(Box::new(density)),
+            arrival_velocity,
             ..key
         })
     }
@@ -331,6 +333,15 @@ impl Key {
     #[inline]
     pub(super) fn progress(&self, step: u64) -> f32 {
         (step + 1 - self.start_step) as f32 / (self.end_step - self.start_step) as f32
+    }
+
+    /// The physics weight `s_i` of `step` (at its end). A soft landing meets
+    /// two end conditions, position and velocity, so physics must be off for
+    /// its last two steps: its weight reaches 0 one step early.
+    #[inline]
+    pub(super) fn physics_weight(&self, step: u64) -> f32 {
+        let early = self.arrival_velocity.is_some() as u64;
+        self.scaling.physics_weight(self.progress(step + early))
     }
 
     /// The constant steering of member `m` when a density leaf steers it.

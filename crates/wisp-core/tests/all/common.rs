@@ -32,6 +32,8 @@ pub struct Capture {
     pub at_frame: u32,
     /// Its positions, once written.
     pub positions: Vec<Vec3>,
+    /// Its velocities, once written.
+    pub velocities: Vec<Vec3>,
 }
 
 impl Capture {
@@ -40,6 +42,7 @@ impl Capture {
         Capture {
             at_frame,
             positions: vec![],
+            velocities: vec![],
         }
     }
 }
@@ -48,6 +51,7 @@ impl FrameSink for Capture {
     fn write_frame(&mut self, frame: &Frame<'_>) -> Result<(), SinkError> {
         if frame.number == self.at_frame {
             self.positions = frame.position.to_vec();
+            self.velocities = frame.velocity.to_vec();
         }
         Ok(())
     }

@@ -60,6 +60,8 @@ fn spec(
             randomness,
             plausibility: None,
             priority: 1,
+            // Half the cases land their leaves softly.
+            arrival_velocity: (seed % 2 == 0).then_some(Vec3::ZERO),
         }],
         ..common::spec(
             seed,

@@ -112,6 +112,16 @@ proptest! {
             let err = (*p - v3(*t)).length();
             prop_assert!(err < 1e-4, "missed target {t:?} by {err} m (at {p})");
         }
+        // A soft landing meets the velocity too, given two steps or more
+        // (one step can only meet the position) and no collider (a contact
+        // on the second-to-last step changes the velocity; only the last
+        // step skips contacts).
+        if soft && !floor && length_frames * substeps >= 2 {
+            for (v, p) in cap.velocities.iter().zip(&cap.positions) {
+                let err = (*v - Vec3::new(0.0, -0.3, 0.0)).length();
+                prop_assert!(err < 1e-3 * (1.0 + p.length()), "arrived at {v} m/s, not (0, -0.3, 0)");
+            }
+        }
     }
 }
 

@@ -386,6 +386,7 @@ fn density_keyframes_take_plausibility_and_keep_their_counts() {
         randomness: 1.0,
         plausibility: Some(params(8)),
         priority: 1,
+        arrival_velocity: None,
     });
     let mut sim = Simulation::new(spec).expect("valid");
     sim.run(&mut NullSink, &mut |_, _| {}).expect("runs");

@@ -108,6 +108,7 @@ fn spec(seed: u64, n: usize, refine: Refine, plausibility: bool) -> SimSpec {
             randomness: 0.3,
             plausibility: pl,
             priority: 1,
+            arrival_velocity: None,
         }],
         ..common::spec(seed, common::timing(FPS, 2, 22), cloud(ball, n, seed))
     }
