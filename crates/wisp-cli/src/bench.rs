@@ -102,6 +102,7 @@ pub fn position_keyframe_spec(n: usize, seed: u64) -> SimSpec {
             priority: 3,
             plausibility: None,
             morph: None,
+            stagger: None,
             confine: 1.0,
         }],
         density_keyframes: vec![],

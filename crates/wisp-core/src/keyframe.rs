@@ -70,6 +70,30 @@ pub enum Assignment {
     InOrder,
 }
 
+/// What orders a staggered arrival.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StaggerBy {
+    /// The destination's coordinate on an axis (0 = x, 1 = y, 2 = z).
+    Axis(usize),
+    /// The distance from the destination when the keyframe starts.
+    Distance,
+    /// A seeded draw per particle.
+    Random,
+}
+
+/// Staggered arrival: member `i` arrives at `t_i = end - spread·(1 - q_i)`,
+/// `q_i ∈ [0, 1]` its rank by `by` among the members (reversed by
+/// `reverse`), then holds until `end + hold`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stagger {
+    /// The ordering.
+    pub by: StaggerBy,
+    /// Seconds between the first and the last arrival, `0 ≤ spread < end - start`.
+    pub spread: f32,
+    /// Reverse the order (the largest coordinate first).
+    pub reverse: bool,
+}
+
 /// Where a position keyframe sends its members.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Targets {
@@ -120,6 +144,8 @@ pub struct PositionKeyframe {
     /// plausibility's `h_s` and [`crate::PathStats::morph_mean_sqdist`]
     /// measure the distance from them.
     pub morph: Option<Morph>,
+    /// Staggered arrival times; `None`: every member arrives at `end`.
+    pub stagger: Option<Stagger>,
     /// How tightly a morph's members follow their temporary targets, 0 to 1:
     /// 0 aims at the destination only (free swirl), 1 at the temporary
     /// target [`crate::morph::TRACK_HORIZON`] ahead. Default 1.
@@ -141,6 +167,7 @@ impl Default for PositionKeyframe {
             priority: 3,
             plausibility: None,
             morph: None,
+            stagger: None,
             confine: 1.0,
         }
     }

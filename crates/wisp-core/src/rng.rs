@@ -20,6 +20,7 @@ pub enum Purpose {
     Plausibility = 9,
     HoldJitter = 10,
     Density = 11,
+    Stagger = 12,
 }
 
 #[inline]

@@ -189,6 +189,7 @@ pub(crate) fn position_keyframe(
         priority: c.priority.unwrap_or(default_priority),
         plausibility: c.plausibility.map(Into::into),
         morph: None,
+        stagger: None,
         confine: 1.0,
     }
 }
@@ -218,6 +219,22 @@ pub(crate) fn density_keyframe(
         priority: c.priority.unwrap_or(types::DENSITY_PRIORITY),
         arrival_velocity: arrival(d.arrival_velocity),
     }
+}
+
+/// A stagger for the solver.
+pub(crate) fn stagger(s: Option<types::Stagger>) -> Option<wisp_core::keyframe::Stagger> {
+    use wisp_core::keyframe::StaggerBy;
+    s.map(|s| wisp_core::keyframe::Stagger {
+        by: match s.by {
+            types::StaggerBy::X => StaggerBy::Axis(0),
+            types::StaggerBy::Y => StaggerBy::Axis(1),
+            types::StaggerBy::Z => StaggerBy::Axis(2),
+            types::StaggerBy::Distance => StaggerBy::Distance,
+            types::StaggerBy::Random => StaggerBy::Random,
+        },
+        spread: s.spread,
+        reverse: s.reverse,
+    })
 }
 
 /// A steering keyframe's arrival velocity for the solver: `"zero"` when the

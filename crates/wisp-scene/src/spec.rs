@@ -425,14 +425,16 @@ fn position_keyframe(
             assignment,
         },
     };
-    Ok(convert::position_keyframe(
+    let mut kf = convert::position_keyframe(
         label,
         &pk.common(),
         members,
         targets,
         convert::arrival(pk.arrival_velocity),
         types::POSITION_PRIORITY,
-    ))
+    );
+    kf.stagger = convert::stagger(pk.stagger);
+    Ok(kf)
 }
 
 /// The points of a position keyframe's `target.points` file (not empty).
@@ -510,6 +512,7 @@ fn boundary_keyframe(
     );
     kf.morph = morph;
     kf.confine = b.confine.unwrap_or(1.0);
+    kf.stagger = convert::stagger(b.stagger);
     Ok(kf)
 }
 

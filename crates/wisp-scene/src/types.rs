@@ -680,6 +680,40 @@ pub enum Assignment {
     InOrder,
 }
 
+/// Staggered arrival (position and boundary keyframes): particle `i` lands at
+/// `t_i = end - spread·(1 - q_i)`, `q_i ∈ [0, 1]` the rank of what `by` names,
+/// then holds until `end + hold`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Stagger {
+    /// What orders the arrivals: the destination's `x`, `y` or `z`, the
+    /// particle's `distance` from its destination at `start`, or a seeded
+    /// `random` draw. Required.
+    pub by: StaggerBy,
+    /// Seconds from the first arrival to the last (at `end`), ≥ 0 and shorter
+    /// than the window. Required.
+    pub spread: f32,
+    /// The other way round: the largest value first. Default false.
+    #[serde(default)]
+    pub reverse: bool,
+}
+
+/// What orders a staggered arrival.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum StaggerBy {
+    /// The destination's x: left to right.
+    X,
+    /// The destination's y: bottom to top.
+    Y,
+    /// The destination's z: back to front.
+    Z,
+    /// Distance from the destination at `start`: the nearest first.
+    Distance,
+    /// A seeded draw per particle.
+    Random,
+}
+
 /// How destinations are drawn inside a boundary shape. Default `uniform`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
@@ -900,6 +934,9 @@ keyframe_struct! {
         /// Velocity to arrive with (a soft landing), `[x, y, z]` m/s, `"zero"` or `"free"`. Default `"zero"`.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         arrival_velocity: Option<ArrivalVelocity>,
+        /// Staggered arrival times. Default: every particle arrives at `end`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        stagger: Option<Stagger>,
     }
 }
 
@@ -922,6 +959,9 @@ keyframe_struct! {
         /// Velocity to arrive with (a soft landing), `[x, y, z]` m/s, `"zero"` or `"free"`. Default `"zero"`.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         arrival_velocity: Option<ArrivalVelocity>,
+        /// Staggered arrival times. Default: every particle arrives at `end`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        stagger: Option<Stagger>,
         /// With `morph_from`: how tightly the particles follow the in-between shape,
         /// 0 (aim at the destination only: free swirl) to 1 (inside). Default 1.
         #[serde(default, skip_serializing_if = "Option::is_none")]

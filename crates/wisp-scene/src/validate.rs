@@ -522,13 +522,23 @@ fn keyframe(p: &str, k: &Keyframe, groups: &GroupCounts<'_>, timing: Timing) -> 
     let members = selected(p, &c, group_count)?;
     steering_fields(p, k, &c)?;
     match k {
-        Keyframe::Position(pk) => position(p, pk),
+        Keyframe::Position(pk) => {
+            stagger(p, &pk.stagger, &c)?;
+            position(p, pk)
+        }
         Keyframe::Boundary(b) => {
             shape(&format!("{p}.shape"), &b.shape)?;
             if let Some(c) = b.confine {
                 unit_range(&format!("{p}.confine"), c)?;
             }
             arrival(p, &b.arrival_velocity)?;
+            stagger(p, &b.stagger, &c)?;
+            if b.stagger.is_some() && b.morph_from.is_some() {
+                return Err(SceneError::invalid(
+                    format!("{p}.stagger"),
+                    "`stagger` does not combine with `morph_from` yet",
+                ));
+            }
             match &b.morph_from {
                 Some(m) => shape(&format!("{p}.morph_from"), m),
                 None => Ok(()),
@@ -688,6 +698,24 @@ fn position(p: &str, pk: &PositionKeyframe) -> R {
         PositionTarget::Points(f) => non_empty_path(&format!("{p}.target.points"), f)?,
     }
     arrival(p, &pk.arrival_velocity)
+}
+
+/// A stagger's spread: a number of seconds ≥ 0 that fits in the window.
+fn stagger(p: &str, s: &Option<Stagger>, c: &KeyframeCommon<'_>) -> R {
+    let Some(s) = s else { return Ok(()) };
+    let at = format!("{p}.stagger.spread");
+    non_negative(&at, s.spread)?;
+    let window = c.end - c.start;
+    if s.spread >= window {
+        return Err(SceneError::invalid(
+            at,
+            format!(
+                "`spread` ({} s) must be shorter than the keyframe's window ({window} s: start {} s to end {} s)",
+                s.spread, c.start, c.end
+            ),
+        ));
+    }
+    Ok(())
 }
 
 fn arrival(p: &str, a: &Option<ArrivalVelocity>) -> R {

@@ -4,7 +4,7 @@
 //! particles a shard lets sleep.
 
 use super::{Control, SimError, Simulation, DORMANT, FREE, NONE};
-use crate::keyframe::Assignment;
+use crate::keyframe::{Assignment, StaggerBy};
 use crate::plausibility::PathAcc;
 
 impl Simulation {
@@ -43,7 +43,10 @@ impl Simulation {
                 for &i in &d.candidates {
                     until[i as usize] = until[i as usize].max(key.end_step);
                 }
-            } else if matches!(key.pending, Some((_, _, Assignment::Nearest))) {
+            } else if matches!(key.pending, Some((_, _, Assignment::Nearest)))
+                || key.stagger.is_some_and(|s| s.by == StaggerBy::Distance)
+            {
+                // Both rank every member by where they all are at the start.
                 for &i in &key.members {
                     until[i as usize] = until[i as usize].max(key.start_step);
                 }
@@ -133,6 +136,7 @@ impl Simulation {
         for key in &mut self.keys {
             if key.start_step == step {
                 key.start_morph(particles, |i| control[i as usize].key == DORMANT);
+                key.start_stagger(self.seed, particles, self.dt);
             }
         }
         Ok(())

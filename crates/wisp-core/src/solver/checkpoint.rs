@@ -35,6 +35,8 @@ struct KeyState {
     targets: Vec<Vec3>,
     /// A morph's temporary-target knots (made when it starts).
     knots: Vec<Vec3>,
+    /// A staggered key's end step per member (made when it starts).
+    ends: Vec<u64>,
     colors: Option<(Vec<Vec4>, Vec<Vec4>)>,
     r: Vec<f32>,
     measure: bool,
@@ -86,6 +88,7 @@ impl Simulation {
                 members: k.members.clone(),
                 targets: k.targets.clone(),
                 knots: k.knots.clone(),
+                ends: k.ends.clone(),
                 colors: k.colors.clone(),
                 r: k.r.clone(),
                 measure: k.measure,
@@ -157,6 +160,7 @@ impl Simulation {
             key.members = k.members;
             key.targets = k.targets;
             key.knots = k.knots;
+            key.ends = k.ends;
             key.colors = k.colors;
             key.r = k.r;
             key.measure = k.measure;
@@ -263,6 +267,7 @@ impl Simulation {
             let m = k.members.len();
             let fits = k.members.iter().all(|&i| (i as usize) < n)
                 && (k.targets.is_empty() || k.targets.len() == m)
+                && (k.ends.is_empty() || (key.stagger.is_some() && k.ends.len() == m))
                 && (k.knots.is_empty()
                     || (key.morph.is_some() && k.knots.len() == m * (crate::morph::SEGMENTS + 1)))
                 && (k.r.is_empty() || k.r.len() == m)

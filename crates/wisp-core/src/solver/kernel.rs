@@ -485,6 +485,9 @@ fn steer_lanes(
     step: u64,
     track: Track,
 ) {
+    if !key.ends.is_empty() {
+        return stagger_lanes(env, key, l, n, step, track);
+    }
     let dt = env.dt;
     let plan = Plan::new(key, step, dt);
     let measure = track != Track::Off;
@@ -665,6 +668,81 @@ fn morph_targets(key: &Key, l: &mut Lanes, n: usize, step: u64, plan: &Plan, now
                 let (a, b) = (key.knot(i, m), key.knot(i + 1, m));
                 set(&mut l.track, j, a + (b - a) * f);
                 set(&mut l.track_u, j, (b - a) * rate);
+            }
+        }
+    }
+}
+
+/// One step of the first `n` lanes of a staggered key, lane by lane: each
+/// member has its own end step (`Key::ends`), steers toward it with its own
+/// plan and physics weight (the step kernel's formulas, per lane), and holds
+/// on its destination after it.
+#[allow(clippy::needless_range_loop)] // lanes are read and written by index
+fn stagger_lanes(env: &Env<'_>, key: &Key, l: &mut Lanes, n: usize, step: u64, track: Track) {
+    let dt = env.dt;
+    let t = step as f32 * dt;
+    let early = key.arrival_velocity.is_some() as u64;
+    for j in 0..n {
+        let end = key.end_of(l.member[j] as usize);
+        let (mut p, mut v, target) = (get(&l.p, j), get(&l.v, j), get(&l.target, j));
+        if step >= end {
+            match key.hold_mode {
+                Hold::Pin => (p, v) = (target, Vec3::ZERO),
+                Hold::Spring { stiffness, damping } => {
+                    let a =
+                        env.field.acceleration(p, v, t) + stiffness * (target - p) - damping * v;
+                    v += a * dt;
+                    p += v * dt;
+                    for c in env.colliders {
+                        c.resolve(&mut p, &mut v);
+                    }
+                }
+            }
+            set(&mut l.p, j, p);
+            set(&mut l.v, j, v);
+            continue;
+        }
+        let before = v;
+        let left = end - step;
+        let k = left as f32;
+        let x = (step + 1 + early - key.start_step) as f32 / (end - key.start_step) as f32;
+        let s = key.scaling.physics_weight(x);
+        let steer = match key.arrival_velocity {
+            Some(va) if left > 1 => {
+                (target - p - k * dt * v) * (6.0 / (dt * dt * k * (k + 1.0)))
+                    - (va - v) * (2.0 / (k * dt))
+            }
+            _ => (target - p - k * dt * v) * (2.0 / (dt * dt * k * (k + 1.0))),
+        };
+        let mut touched = false;
+        if left == 1 {
+            v += steer * dt;
+            p = if l.lands[j] { target } else { p + v * dt };
+        } else {
+            let f = env.field.acceleration(p, v, t);
+            v += (l.r[j] * s * f + steer) * dt;
+            p += v * dt;
+            for c in env.colliders {
+                touched |= c.resolve(&mut p, &mut v);
+            }
+        }
+        set(&mut l.p, j, p);
+        set(&mut l.v, j, v);
+        let change = velocity_change(before, v);
+        match track {
+            Track::Off => {}
+            Track::Path => {
+                if let Some(x) = change {
+                    l.dv[j] += x;
+                    l.rated[j] += 1;
+                }
+                l.touched[j] |= touched as u32;
+            }
+            Track::Rating => {
+                if let Some(x) = change {
+                    l.rdv[j] += x as f64;
+                }
+                l.touched[j] |= touched as u32;
             }
         }
     }

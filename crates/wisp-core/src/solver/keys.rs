@@ -7,7 +7,7 @@ use super::density::DensityKey;
 use super::{Control, SimError};
 use crate::assign;
 use crate::density::DensityKeyframe;
-use crate::keyframe::{Assignment, Hold, PositionKeyframe, Scaling, Targets};
+use crate::keyframe::{Assignment, Hold, PositionKeyframe, Scaling, Stagger, StaggerBy, Targets};
 use crate::morph;
 use crate::particles::Particles;
 use crate::plausibility::{self, KeyframeStats, PathAcc, PathStats, Plausibility};
@@ -51,6 +51,10 @@ pub(super) struct Key {
     pub(super) confine: f32,
     /// A morph between two shapes in one plane (`MorphField::plane`).
     pub(super) planar: bool,
+    /// Staggered arrival, and once started each member's own end step
+    /// (empty: every member ends at `end_step`).
+    pub(super) stagger: Option<Stagger>,
+    pub(super) ends: Vec<u64>,
     /// A morph's temporary-target knots, `SEGMENTS + 1` per member, knot by
     /// knot (see `start_morph`), made when the key starts (empty before, and
     /// for keys without a morph).
@@ -120,6 +124,32 @@ fn check_window(
         p.check().map_err(|e| SimError::keyframe(label, e))?;
     }
     Ok(steps)
+}
+
+/// A stagger fits its keyframe: a spread that leaves the first arrival at
+/// least one step after the start, and no morph (whose temporary targets
+/// run on the whole window).
+fn check_stagger(key: &Key, s: &Stagger, morph: bool, dt: f32) -> Result<(), SimError> {
+    let window = (key.end_step - key.start_step) as f32 * dt;
+    if !(s.spread.is_finite() && s.spread >= 0.0) {
+        return Err(SimError::keyframe(
+            &key.label,
+            "stagger spread must be a number of seconds ≥ 0",
+        ));
+    }
+    if ((s.spread / dt).round() as u64) >= key.end_step - key.start_step {
+        return Err(SimError::keyframe(
+            &key.label,
+            format!("stagger spread {} s does not fit in the window ({window} s): the first arrival would come before the start", s.spread),
+        ));
+    }
+    if morph {
+        return Err(SimError::keyframe(
+            &key.label,
+            "stagger does not combine with morph_from yet",
+        ));
+    }
+    Ok(())
 }
 
 /// Every index in `list` names one of the `n` particles.
@@ -233,6 +263,8 @@ impl Key {
             morph: None,
             confine: 0.0,
             planar: false,
+            stagger: None,
+            ends: Vec::new(),
             knots: Vec::new(),
             density: None,
         })
@@ -259,6 +291,7 @@ impl Key {
             plausibility,
             morph,
             confine,
+            stagger,
         } = kf;
         let steering = Steering {
             hold_mode,
@@ -269,6 +302,9 @@ impl Key {
         };
         let mut key = Key::new(t, label, index, &window, steering)?;
         check_members(&key.label, &members, particles.len())?;
+        if let Some(s) = &stagger {
+            check_stagger(&key, s, morph.is_some(), t.dt())?;
+        }
         let (targets, pending) =
             position_targets(&key.label, targets, &members, &particles.initial_position)?;
         let r = randomness_draws(seed, &particles.id, &members, index, randomness);
@@ -281,6 +317,7 @@ impl Key {
             r,
             arrival_velocity,
             planar: morph.as_ref().is_some_and(|m| m.0.plane().is_some()),
+            stagger,
             morph,
             confine: if confine.is_finite() {
                 confine.clamp(0.0, 1.0)
@@ -376,6 +413,53 @@ impl Key {
     pub(super) fn temporary_velocity(&self, m: usize, x: f32, dt: f32) -> Vec3 {
         let (i, _) = morph::knot_interval(x);
         (self.knot(i + 1, m) - self.knot(i, m)) * self.knot_rate(dt)
+    }
+
+    /// Give each member its own end step when a staggered key starts (its
+    /// destinations matched, its members where they are now): member `i`
+    /// ends `spread·(1 − q_i)` before the key, `q_i` its rank by the
+    /// stagger's ordering (ties by member), at least one step after the start.
+    pub(super) fn start_stagger(&mut self, seed: u64, particles: &Particles, dt: f32) {
+        let Some(s) = self.stagger else {
+            return;
+        };
+        let n = self.members.len();
+        let value = |m: usize| -> f64 {
+            let i = self.members[m] as usize;
+            match s.by {
+                StaggerBy::Axis(a) => self.targets[m][a] as f64,
+                StaggerBy::Distance => particles.position[i].distance(self.targets[m]) as f64,
+                StaggerBy::Random => rng::Stream::new(
+                    seed,
+                    particles.id[i] as u64,
+                    0,
+                    rng::key(Purpose::Stagger, self.index),
+                )
+                .uniform() as f64,
+            }
+        };
+        let values: Vec<f64> = (0..n).map(value).collect();
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by(|&a, &b| values[a].total_cmp(&values[b]).then(a.cmp(&b)));
+        let spread_steps = (s.spread / dt) as f64;
+        let mut ends = vec![self.end_step; n];
+        for (rank, &m) in order.iter().enumerate() {
+            let q = if n > 1 {
+                rank as f64 / (n - 1) as f64
+            } else {
+                1.0
+            };
+            let q = if s.reverse { 1.0 - q } else { q };
+            let early = (spread_steps * (1.0 - q)).round() as u64;
+            ends[m] = self.end_step.saturating_sub(early).max(self.start_step + 1);
+        }
+        self.ends = ends;
+    }
+
+    /// Member `m`'s own end step.
+    #[inline(always)]
+    pub(super) fn end_of(&self, m: usize) -> u64 {
+        self.ends.get(m).copied().unwrap_or(self.end_step)
     }
 
     /// Knot intervals per second: a temporary target crosses one interval
