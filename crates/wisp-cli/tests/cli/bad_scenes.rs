@@ -14,6 +14,10 @@ const CASES: &[(&str, &[&str])] = &[
     ("malformed_json", &["malformed_json.json", "line"]),
     ("confine_above_one", &["keyframes[0].boundary.confine"]),
     (
+        "stagger_longer_than_window",
+        &["keyframes[0].boundary.stagger.spread", "window"],
+    ),
+    (
         "zero_plausibility_target",
         &["keyframes[0].boundary.plausibility.target"],
     ),

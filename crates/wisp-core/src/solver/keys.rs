@@ -126,9 +126,9 @@ fn check_window(
     Ok(steps)
 }
 
-/// A stagger fits its keyframe: a spread that leaves the first arrival at
-/// least one step after the start, and no morph (whose temporary targets
-/// run on the whole window).
+/// A stagger fits its keyframe: a spread shorter than the window (the first
+/// arrival comes at least one step after the start), and no morph (whose
+/// temporary targets run on the whole window).
 fn check_stagger(key: &Key, s: &Stagger, morph: bool, dt: f32) -> Result<(), SimError> {
     let window = (key.end_step - key.start_step) as f32 * dt;
     if !(s.spread.is_finite() && s.spread >= 0.0) {
@@ -137,10 +137,13 @@ fn check_stagger(key: &Key, s: &Stagger, morph: bool, dt: f32) -> Result<(), Sim
             "stagger spread must be a number of seconds ≥ 0",
         ));
     }
-    if ((s.spread / dt).round() as u64) >= key.end_step - key.start_step {
+    if s.spread >= window {
         return Err(SimError::keyframe(
             &key.label,
-            format!("stagger spread {} s does not fit in the window ({window} s): the first arrival would come before the start", s.spread),
+            format!(
+                "stagger spread {} s does not fit in the window ({window} s)",
+                s.spread
+            ),
         ));
     }
     if morph {

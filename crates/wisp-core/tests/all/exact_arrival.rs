@@ -71,6 +71,7 @@ proptest! {
         soft in any::<bool>(),
         floor in any::<bool>(),
         morph in prop::option::of(0.0f32..=1.0),
+        stagger in prop::option::of((0usize..4, 0.0f32..0.9, any::<bool>())),
         targets in prop::collection::vec(vecs_target(), 1..40),
     ) {
         let mut particles = Particles::with_capacity(targets.len());
@@ -96,7 +97,14 @@ proptest! {
                 // A morph from a ball around the particles to a ball around the
                 // targets, confined as drawn: its tracking must hand over to
                 // the exact plan.
-                morph: morph.map(|_| Morph::new(|p: Vec3, w: f32| {
+                // Staggered (by an axis or at random) over a fraction of the
+                // window: each lands at its own time and holds until the end.
+                stagger: stagger.map(|(by, frac, reverse)| wisp_core::keyframe::Stagger {
+                    by: if by < 3 { wisp_core::keyframe::StaggerBy::Axis(by) } else { wisp_core::keyframe::StaggerBy::Random },
+                    spread: frac * length_frames as f32 / fps,
+                    reverse,
+                }),
+                morph: morph.filter(|_| stagger.is_none()).map(|_| Morph::new(|p: Vec3, w: f32| {
                     (1.0 - w) * ((p - Vec3::new(0.0, 1.0, 0.3)).length() - 1.5) + w * (p.length() - 5.5)
                 })),
                 confine: morph.unwrap_or(1.0),
@@ -116,7 +124,7 @@ proptest! {
         // (one step can only meet the position) and no collider (a contact
         // on the second-to-last step changes the velocity; only the last
         // step skips contacts).
-        if soft && !floor && length_frames * substeps >= 2 {
+        if soft && !floor && stagger.is_none() && length_frames * substeps >= 2 {
             for (v, p) in cap.velocities.iter().zip(&cap.positions) {
                 let err = (*v - Vec3::new(0.0, -0.3, 0.0)).length();
                 prop_assert!(err < 1e-3 * (1.0 + p.length()), "arrived at {v} m/s, not (0, -0.3, 0)");

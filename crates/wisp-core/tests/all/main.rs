@@ -5,7 +5,8 @@
 //! - `plausibility`: plausibility testing steers around colliders and keeps
 //!   morphs in shape, exactly and deterministically;
 //! - `shard_and_resume`: shards and resumed runs equal the whole run;
-//! - `numerical_safety`: extreme valid scenes stay finite.
+//! - `numerical_safety`: extreme valid scenes stay finite;
+//! - `stagger`: staggered arrivals land in order over their spread.
 
 #![allow(clippy::unwrap_used)]
 
@@ -15,3 +16,4 @@ mod exact_arrival;
 mod numerical_safety;
 mod plausibility;
 mod shard_and_resume;
+mod stagger;
