@@ -3,6 +3,7 @@
 //! the fuzz regressions. Shared helpers are in `support`.
 #![allow(clippy::unwrap_used)] // tests: a panic is the failure report
 
+mod arrivals;
 mod build;
 mod errors;
 mod fuzz_regressions;

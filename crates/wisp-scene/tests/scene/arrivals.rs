@@ -1,0 +1,75 @@
+//! Arrivals that read well (issue 21): a text boundary keyframe under
+//! turbulence (`samples/howdy.json` with half its particles), landing softly by default, forms progressively — the median
+//! particle has at most 0.45 of its distance left at 3/4 of the window — and
+//! slows down into its letter: its speed over the last frame is at most a
+//! quarter of its peak. `"free"` keeps the v0.1 plan (fastest at the end).
+
+use crate::support::{build, load_at};
+use std::path::Path;
+use wisp_core::sink::{Frame, FrameSink, SinkError};
+use wisp_core::{Simulation, Vec3};
+
+#[derive(Default)]
+struct Frames(Vec<Vec<Vec3>>);
+
+impl FrameSink for Frames {
+    fn write_frame(&mut self, f: &Frame<'_>) -> Result<(), SinkError> {
+        self.0.push(f.position.to_vec());
+        Ok(())
+    }
+}
+
+fn median(mut v: Vec<f32>) -> f32 {
+    v.sort_by(f32::total_cmp);
+    v[v.len() / 2]
+}
+
+/// (distance left at 3/4 over distance at the start, last frame's speed over
+/// the peak), medians over the particles, for `arrival` ("" = the default).
+fn forming(arrival: &str) -> (f32, f32) {
+    let scene = format!(
+        r#"{{ "wisp": 1, "seed": 42, "fps": 24, "substeps": 4, "frames": 60,
+        "groups": [ {{ "name": "smoke", "count": 3000,
+            "emit": {{ "sphere": {{ "center": [0, 1.2, 0], "radius": 0.35 }} }}, "velocity_jitter": 0.15 }} ],
+        "forces": [ {{ "buoyancy": {{ "acceleration": [0, 0.4, 0] }} }}, {{ "drag": {{ "linear": 0.6 }} }},
+                    {{ "turbulence": {{ "amplitude": 2.0, "frequency": 1.5, "evolution": 0.5 }} }} ],
+        "keyframes": [ {{ "boundary": {{ "group": "smoke", "start": 0.5, "end": 2.0, "hold": 0.2,
+            "shape": {{ "text": {{ "text": "Howdy", "size": 0.5, "center": [0, 1.2, 0] }} }},
+            "sampling": "blue_noise", "assignment": "nearest", "scaling": "smooth",
+            "randomness": 0.4 {arrival} }} }} ] }}"#
+    );
+    let loaded = load_at(&scene, Path::new("forming.json"));
+    let mut sim = Simulation::new(build(&loaded)).expect("valid");
+    let mut frames = Frames::default();
+    sim.run(&mut frames, &mut |_, _| {}).expect("runs");
+    // Frame f (0-based) is time f/24: start 12, 3/4 at 39, end 48.
+    let f = &frames.0;
+    let dest = &f[48];
+    let dist = |k: usize| median(f[k].iter().zip(dest).map(|(p, d)| p.distance(*d)).collect());
+    let speed = |k: usize| {
+        median(
+            f[k].iter()
+                .zip(&f[k + 1])
+                .map(|(a, b)| a.distance(*b) * 24.0)
+                .collect(),
+        )
+    };
+    let peak = (12..48).map(speed).fold(0.0, f32::max);
+    (dist(39) / dist(12), speed(47) / peak)
+}
+
+#[test]
+fn soft_landings_form_progressively_and_slow_down_into_the_shape() {
+    let (left, slow) = forming("");
+    eprintln!(
+        "default: {left:.3} of the distance left at 3/4, last-frame speed {slow:.3} of the peak"
+    );
+    assert!(left <= 0.45, "{left}");
+    assert!(slow <= 0.25, "{slow}");
+    let (left, slow) = forming(r#", "arrival_velocity": "free""#);
+    eprintln!("free: {left:.3}, {slow:.3}");
+    assert!(
+        left > 0.6 && slow > 0.9,
+        "free should keep the late, fast arrival: {left} {slow}"
+    );
+}
