@@ -106,6 +106,7 @@ pub fn position_keyframe_spec(n: usize, seed: u64) -> SimSpec {
             confine: 1.0,
         }],
         density_keyframes: vec![],
+        velocity_keyframes: vec![],
         attribute_keyframes: vec![],
     }
 }

@@ -173,6 +173,26 @@ impl Default for PositionKeyframe {
     }
 }
 
+/// A velocity keyframe (paper §7): its members' velocity arrives exactly at
+/// `to` at the window's end under the scene's forces, which fade by
+/// `scaling`; positions stay free. It may not overlap, on the same
+/// particles, a position, boundary or density keyframe.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VelocityKeyframe {
+    /// Name for messages and statistics, e.g. `keyframes[4].velocity`.
+    pub label: String,
+    /// Indices of the particles steered.
+    pub members: Vec<u32>,
+    /// The velocity to arrive at, m/s.
+    pub to: Vec3,
+    /// From `start` to `end` (no hold: the particles go on freely).
+    pub window: Window,
+    /// How physics fades out.
+    pub scaling: Scaling,
+    /// 0: every `r_i` is 1; 1: `r_i` uniform in (0, 1].
+    pub randomness: f32,
+}
+
 /// The value an attribute keyframe moves toward.
 #[derive(Debug, Clone, PartialEq)]
 pub enum AttributeTarget {

@@ -221,6 +221,25 @@ pub(crate) fn density_keyframe(
     }
 }
 
+/// The solver's velocity keyframe: members, the velocity to reach, the
+/// window (validation refuses a hold), scaling and randomness.
+pub(crate) fn velocity_keyframe(
+    label: &str,
+    c: &KeyframeCommon<'_>,
+    members: Vec<u32>,
+    to: [f32; 3],
+) -> wisp_core::keyframe::VelocityKeyframe {
+    let (window, _) = window(c);
+    wisp_core::keyframe::VelocityKeyframe {
+        label: label.to_string(),
+        members,
+        to: Vec3::from(to),
+        window,
+        scaling: c.scaling.into(),
+        randomness: c.randomness,
+    }
+}
+
 /// A stagger for the solver.
 pub(crate) fn stagger(s: Option<types::Stagger>) -> Option<wisp_core::keyframe::Stagger> {
     use wisp_core::keyframe::StaggerBy;

@@ -38,8 +38,6 @@ pub enum ErrorKind {
     Invalid,
     /// A file the scene refers to is missing or unreadable.
     Reference,
-    /// A feature this build cannot do yet.
-    Unavailable,
 }
 
 /// Why a scene cannot be loaded, validated or built. Displays as one line:
@@ -117,11 +115,6 @@ impl SceneError {
     /// A validation error at `path`.
     pub(crate) fn invalid(path: impl Into<String>, message: impl Into<String>) -> Self {
         Self::at(path, ErrorKind::Invalid, message)
-    }
-
-    /// A "not available yet" error at `path`.
-    pub(crate) fn unavailable(path: impl Into<String>, message: impl Into<String>) -> Self {
-        Self::at(path, ErrorKind::Unavailable, message)
     }
 
     /// Attach the scene file's name and fill in the line and column of the

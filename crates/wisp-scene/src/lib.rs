@@ -33,9 +33,7 @@
 //! `.glb` files of `wisp boundary` and `wisp text`). Density keyframes map
 //! their source and target shapes onto the solver's regions, `morph_from`
 //! onto a blended signed distance, and `plausibility` onto the solver's path
-//! testing. Velocity attribute keyframes are parsed but reported as "not
-//! available yet" at their field (a position keyframe's `arrival_velocity`
-//! prescribes the velocity at arrival).
+//! testing, and velocity keyframes onto the solver's velocity plans.
 
 #![cfg_attr(test, allow(clippy::unwrap_used))]
 

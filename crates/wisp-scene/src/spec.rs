@@ -161,6 +161,7 @@ fn build_spec(loaded: &LoadedScene) -> Result<SimSpec, SceneError> {
         colliders,
         position_keyframes: keyframes.position,
         density_keyframes: keyframes.density,
+        velocity_keyframes: keyframes.velocity,
         attribute_keyframes: keyframes.attribute,
     })
 }
@@ -170,6 +171,7 @@ fn build_spec(loaded: &LoadedScene) -> Result<SimSpec, SceneError> {
 struct Keyframes {
     position: Vec<wisp_core::PositionKeyframe>,
     density: Vec<wisp_core::DensityKeyframe>,
+    velocity: Vec<wisp_core::keyframe::VelocityKeyframe>,
     attribute: Vec<AttributeKeyframe>,
 }
 
@@ -221,12 +223,9 @@ fn keyframes(
             }
             Keyframe::Alpha(a) => out.attribute.push(attribute(AttributeTarget::Alpha(a.to))),
             Keyframe::Radius(r) => out.attribute.push(attribute(AttributeTarget::Radius(r.to))),
-            Keyframe::Velocity(_) => {
-                return Err(SceneError::unavailable(
-                    label,
-                    "velocity keyframes are not available yet (a position keyframe's \
-                     `arrival_velocity` sets the velocity particles arrive with)",
-                ));
+            Keyframe::Velocity(vk) => {
+                out.velocity
+                    .push(convert::velocity_keyframe(&label, &c, members(), vk.to))
             }
         }
     }

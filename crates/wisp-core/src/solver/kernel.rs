@@ -488,6 +488,9 @@ fn steer_lanes(
     if !key.ends.is_empty() {
         return stagger_lanes(env, key, l, n, step, track);
     }
+    if let Some(to) = key.velocity {
+        return velocity_lanes(env, key, l, n, step, track, to);
+    }
     let dt = env.dt;
     let plan = Plan::new(key, step, dt);
     let measure = track != Track::Off;
@@ -671,6 +674,43 @@ fn morph_targets(key: &Key, l: &mut Lanes, n: usize, step: u64, plan: &Plan, now
             }
         }
     }
+}
+
+/// One step of the first `n` lanes of a velocity key: `v += (r s F + (V -
+/// v)/(k dt)) dt`, the plan that reaches `V` in the `k` steps left, positions
+/// free. Physics is off on the last step and contacts are skipped there, so
+/// the velocity lands on `V` to rounding.
+#[inline(always)]
+fn velocity_lanes(
+    env: &Env<'_>,
+    key: &Key,
+    l: &mut Lanes,
+    n: usize,
+    step: u64,
+    track: Track,
+    to: Vec3,
+) {
+    let dt = env.dt;
+    let plan = Plan::new(key, step, dt);
+    let measure = track != Track::Off;
+    if measure {
+        l.before = l.v;
+    }
+    let gain = 1.0 / (plan.left as f32 * dt);
+    forces(env.field, l, n, plan.t);
+    let r = &l.r[..n];
+    for k in 0..3 {
+        let (s, u) = (plan.s_axes[k], to[k]);
+        let (p, v, a) = (&mut l.p[k][..n], &mut l.v[k][..n], &l.a[k][..n]);
+        for j in 0..n {
+            v[j] += (r[j] * s * a[j] + (u - v[j]) * gain) * dt;
+            p[j] += v[j] * dt;
+        }
+    }
+    if plan.left > 1 {
+        collide(env.colliders, l, n, measure);
+    }
+    track_lanes(key, l, n, track);
 }
 
 /// One step of the first `n` lanes of a staggered key, lane by lane: each

@@ -7,7 +7,9 @@ use super::density::DensityKey;
 use super::{Control, SimError};
 use crate::assign;
 use crate::density::DensityKeyframe;
-use crate::keyframe::{Assignment, Hold, PositionKeyframe, Scaling, Stagger, StaggerBy, Targets};
+use crate::keyframe::{
+    Assignment, Hold, PositionKeyframe, Scaling, Stagger, StaggerBy, Targets, VelocityKeyframe,
+};
 use crate::morph;
 use crate::particles::Particles;
 use crate::plausibility::{self, KeyframeStats, PathAcc, PathStats, Plausibility};
@@ -55,6 +57,8 @@ pub(super) struct Key {
     /// (empty: every member ends at `end_step`).
     pub(super) stagger: Option<Stagger>,
     pub(super) ends: Vec<u64>,
+    /// A velocity keyframe's velocity to arrive at (positions stay free).
+    pub(super) velocity: Option<Vec3>,
     /// A morph's temporary-target knots, `SEGMENTS + 1` per member, knot by
     /// knot (see `start_morph`), made when the key starts (empty before, and
     /// for keys without a morph).
@@ -77,15 +81,18 @@ struct Steering {
 }
 
 /// Every steering key of a spec, checked: position keyframes in spec order,
-/// then density keyframes (their `index` continues the count).
+/// then density keyframes, then velocity keyframes (their `index` continues
+/// the count). A velocity keyframe may not share a particle and a moment
+/// with any other steering keyframe.
 pub(super) fn build(
     t: Timing,
     seed: u64,
     particles: &Particles,
     position: Vec<PositionKeyframe>,
     density: Vec<DensityKeyframe>,
+    velocity: Vec<VelocityKeyframe>,
 ) -> Result<Vec<Key>, SimError> {
-    let mut keys = Vec::with_capacity(position.len() + density.len());
+    let mut keys = Vec::with_capacity(position.len() + density.len() + velocity.len());
     for (index, kf) in position.into_iter().enumerate() {
         keys.push(Key::position(t, seed, particles, index as u32, kf)?);
     }
@@ -94,7 +101,60 @@ pub(super) fn build(
         let index = (first_density + di) as u32;
         keys.push(Key::density(t, particles.len(), index, kf)?);
     }
+    let first_velocity = keys.len();
+    for (vi, kf) in velocity.into_iter().enumerate() {
+        let index = (first_velocity + vi) as u32;
+        keys.push(Key::velocity(t, seed, particles, index, kf)?);
+    }
+    check_velocity_overlaps(
+        &keys[..first_velocity],
+        &keys[first_velocity..],
+        t.dt(),
+        particles.len(),
+    )?;
     Ok(keys)
+}
+
+/// A velocity key steers velocity only: it must not overlap, on a shared
+/// particle, a key that steers (or holds) positions.
+fn check_velocity_overlaps(
+    steering: &[Key],
+    velocity: &[Key],
+    dt: f32,
+    n: usize,
+) -> Result<(), SimError> {
+    for v in velocity {
+        let mut mine = vec![false; n];
+        for &i in &v.members {
+            mine[i as usize] = true;
+        }
+        for k in steering {
+            let (from, to) = (
+                v.start_step.max(k.start_step),
+                v.end_step.min(k.hold_end_step),
+            );
+            if from >= to {
+                continue;
+            }
+            let shared = match &k.density {
+                Some(d) => d.candidates.iter().any(|&i| mine[i as usize]),
+                None => k.members.iter().any(|&i| mine[i as usize]),
+            };
+            if shared {
+                return Err(SimError::keyframe(
+                    &v.label,
+                    format!(
+                        "overlaps {} on the same particles from {} s to {} s: a velocity keyframe \
+                         may only steer particles no position, boundary or density keyframe holds",
+                        k.label,
+                        from as f32 * dt,
+                        to as f32 * dt
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The steps at which the control table must be rebuilt, ascending: the
@@ -268,6 +328,7 @@ impl Key {
             planar: false,
             stagger: None,
             ends: Vec::new(),
+            velocity: None,
             knots: Vec::new(),
             density: None,
         })
@@ -327,6 +388,54 @@ impl Key {
             } else {
                 1.0
             },
+            ..key
+        })
+    }
+
+    /// The key of velocity keyframe `kf`, checked; `index` counts on.
+    fn velocity(
+        t: Timing,
+        seed: u64,
+        particles: &Particles,
+        index: u32,
+        kf: VelocityKeyframe,
+    ) -> Result<Key, SimError> {
+        let VelocityKeyframe {
+            label,
+            members,
+            to,
+            window,
+            scaling,
+            randomness,
+        } = kf;
+        let steering = Steering {
+            hold_mode: Hold::Pin,
+            scaling,
+            randomness,
+            priority: 0,
+            plausibility: None,
+        };
+        let window = Window {
+            hold: 0.0,
+            ..window
+        };
+        let key = Key::new(t, label, index, &window, steering)?;
+        check_members(&key.label, &members, particles.len())?;
+        if !to.is_finite() {
+            return Err(SimError::keyframe(
+                &key.label,
+                format!("velocity {to} is not finite"),
+            ));
+        }
+        let r = randomness_draws(seed, &particles.id, &members, index, randomness);
+        let mut stats = key.stats.clone();
+        stats.members = members.len() as u64;
+        Ok(Key {
+            targets: vec![Vec3::ZERO; members.len()],
+            members,
+            r,
+            velocity: Some(to),
+            stats,
             ..key
         })
     }

@@ -103,6 +103,7 @@ impl Simulation {
             particles,
             spec.position_keyframes,
             spec.density_keyframes,
+            spec.velocity_keyframes,
         )?;
         let attrs = attributes::build(seed, particles, spec.attribute_keyframes)?;
         let mut sim = Simulation {

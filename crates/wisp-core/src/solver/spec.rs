@@ -4,7 +4,7 @@
 use crate::colliders::Collider;
 use crate::density::DensityKeyframe;
 use crate::forces::Force;
-use crate::keyframe::{AttributeKeyframe, PositionKeyframe};
+use crate::keyframe::{AttributeKeyframe, PositionKeyframe, VelocityKeyframe};
 use crate::particles::Particles;
 use crate::sink::SinkError;
 use crate::time::Timing;
@@ -28,6 +28,8 @@ pub struct SimSpec {
     pub position_keyframes: Vec<PositionKeyframe>,
     /// Density keyframes.
     pub density_keyframes: Vec<DensityKeyframe>,
+    /// Velocity keyframes (paper §7).
+    pub velocity_keyframes: Vec<VelocityKeyframe>,
     /// Colour, alpha and radius keyframes.
     pub attribute_keyframes: Vec<AttributeKeyframe>,
 }
@@ -47,6 +49,7 @@ impl SimSpec {
             colliders: Vec::new(),
             position_keyframes: Vec::new(),
             density_keyframes: Vec::new(),
+            velocity_keyframes: Vec::new(),
             attribute_keyframes: Vec::new(),
         }
     }

@@ -73,3 +73,51 @@ fn soft_landings_form_progressively_and_slow_down_into_the_shape() {
         "free should keep the late, fast arrival: {left} {slow}"
     );
 }
+
+/// A velocity keyframe under gravity, drag and turbulence: every member's
+/// velocity within 1e-3 m/s of `to` at `end`; overlapping a boundary
+/// keyframe on the same particles is refused, naming it.
+#[test]
+fn velocity_keyframes_arrive_at_their_velocity() {
+    let scene = r#"{ "wisp": 1, "seed": 5, "fps": 24, "substeps": 3, "frames": 40,
+        "groups": [ { "name": "a", "count": 2000, "emit": { "sphere": { "center": [0, 1, 0], "radius": 0.5 } } } ],
+        "forces": [ { "gravity": { "acceleration": [0, -9.81, 0] } }, { "drag": { "linear": 0.5, "quadratic": 0.2 } },
+                    { "turbulence": { "amplitude": 4.0, "frequency": 1.5, "evolution": 0.5 } } ],
+        "keyframes": [ { "velocity": { "group": "a", "start": 0.25, "end": 1.0, "to": [1.5, 2.0, -0.5],
+            "scaling": "smooth", "randomness": 0.5 } } ] }"#;
+    let loaded = load_at(scene, Path::new("velocity.json"));
+    let mut sim = Simulation::new(build(&loaded)).expect("valid");
+    #[derive(Default)]
+    struct At24(Vec<Vec3>);
+    impl FrameSink for At24 {
+        fn write_frame(&mut self, f: &Frame<'_>) -> Result<(), SinkError> {
+            // Frame 25 (1-based) is t = 1.0 s, the keyframe's end.
+            if f.number == 25 {
+                self.0 = f.velocity.to_vec();
+            }
+            Ok(())
+        }
+    }
+    let mut at = At24::default();
+    sim.run(&mut at, &mut |_, _| {}).expect("runs");
+    let worst =
+        at.0.iter()
+            .map(|v| v.distance(Vec3::new(1.5, 2.0, -0.5)))
+            .fold(0.0, f32::max);
+    assert!(worst < 1e-3, "{worst} m/s off");
+
+    let overlapping = scene.replace(
+        r#""scaling": "smooth", "randomness": 0.5 } } ] }"#,
+        r#""scaling": "smooth", "randomness": 0.5 } },
+           { "boundary": { "group": "a", "start": 0.5, "end": 1.5, "shape": { "sphere": { "center": [0, 1, 0], "radius": 0.2 } } } } ] }"#,
+    );
+    let loaded = load_at(&overlapping, Path::new("velocity.json"));
+    let Err(e) = Simulation::new(build(&loaded)) else {
+        panic!("an overlap was accepted")
+    };
+    let e = e.to_string();
+    assert!(
+        e.contains("keyframes[0].velocity") && e.contains("keyframes[1].boundary"),
+        "{e}"
+    );
+}

@@ -5,14 +5,10 @@ use crate::support::{build, load_at, FORCE_KINDS};
 use glam::{Vec3, Vec4};
 use std::path::{Path, PathBuf};
 use wisp_core::{AttributeTarget, ColliderShape, Force, Hold, Targets};
-use wisp_scene::{ErrorKind, LoadedScene, SceneError};
+use wisp_scene::{ErrorKind, LoadedScene};
 
 fn load(text: &str) -> LoadedScene {
     load_at(text, Path::new("scenes/test.json"))
-}
-
-fn build_err(text: &str) -> SceneError {
-    wisp_scene::build(&load(text)).expect_err("build should fail")
 }
 
 const CONTRACT: &str = include_str!("../data/contract_example.json");
@@ -393,16 +389,15 @@ fn forces_and_colliders_map_to_core() {
 }
 
 #[test]
-fn not_yet_available_features_are_located() {
-    let e = build_err(&keyframed(
-        r#"{ "velocity": { "group": "ball", "start": 0, "end": 1, "to": [0, 1, 0] } }"#,
-    ));
-    assert_eq!(e.path(), Some("keyframes[0].velocity"));
-    assert!(
-        e.message()
-            .starts_with("velocity keyframes are not available yet"),
-        "{e}"
-    );
+fn velocity_keyframes_map_onto_the_solver() {
+    let spec = build(&load(&keyframed(
+        r#"{ "velocity": { "group": "ball", "start": 0.1, "end": 0.6, "to": [0, 1, 0], "scaling": "smooth" } }"#,
+    )));
+    let v = &spec.velocity_keyframes[0];
+    assert_eq!(v.label, "keyframes[0].velocity");
+    assert_eq!(v.to, wisp_core::Vec3::Y);
+    assert_eq!((v.window.start, v.window.end), (0.1, 0.6));
+    assert!(!v.members.is_empty());
 }
 
 #[test]
