@@ -67,6 +67,11 @@ fn merged_morph_with_plausibility_shards_equal_the_single_run() {
 }
 
 #[test]
+fn merged_staggered_shards_equal_the_single_run() {
+    check_sample("wipe", "glb", &[3]);
+}
+
+#[test]
 fn merged_text_morph_shards_equal_the_single_run() {
     check_sample("text_morph", "glb", &[2, 7]);
 }
