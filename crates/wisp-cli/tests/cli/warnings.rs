@@ -14,8 +14,8 @@ const SCENE: &str = r#"{ "wisp": 1, "seed": 1, "frames": 30,
         "shape": { "sphere": { "center": [0, 0, 0], "radius": 0.5 } } } },
     { "density": { "group": "a", "start": 0.6, "end": 1.0, "refine": "none",
         "source": { "box": { "min": [-5, -5, -5], "max": [5, 5, 5] } },
-        "targets": [ { "region": { "box": { "min": [2, 0, 0], "max": [3, 1, 1] } }, "count": 200 },
-                     { "region": { "box": { "min": [-3, 0, 0], "max": [-2, 1, 1] } }, "count": 200 } ] } } ] }"#;
+        "targets": [ { "region": { "box": { "min": [2, 0, 0], "max": [2.3, 0.3, 0.3] } }, "count": 200 },
+                     { "region": { "box": { "min": [-2.3, 0, 0], "max": [-2, 0.3, 0.3] } }, "count": 200 } ] } } ] }"#;
 
 fn warnings(err: &str) -> Vec<&str> {
     err.lines().filter(|l| l.starts_with("warning: ")).collect()
