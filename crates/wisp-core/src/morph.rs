@@ -125,15 +125,6 @@ pub fn knots(morph: &Morph, scaling: Scaling, start: Vec3, dest: Vec3, out: &mut
     out[SEGMENTS] = dest;
 }
 
-/// Where the temporary target of a member with `knots` is at progress `x`
-/// (clamped to [0, 1]).
-#[inline(always)]
-pub fn temporary_target(knots: &[Vec3], x: f32) -> Vec3 {
-    let (i, f) = knot_interval(x);
-    let (a, b) = (knots[i], knots[i + 1]);
-    a + (b - a) * f
-}
-
 /// The knot interval holding progress `x` (clamped to [0, 1]) and where in
 /// it `x` lies, 0 to 1.
 #[inline(always)]
@@ -225,9 +216,14 @@ mod tests {
             let w = Scaling::Smooth.ease(i as f32 / SEGMENTS as f32);
             assert!(m.blend(*p, w) <= 1e-6, "knot {i} {p} outside S({w})");
         }
-        assert_eq!(temporary_target(&k, 0.0), k[0]);
-        assert_eq!(temporary_target(&k, 2.0), k[SEGMENTS]);
-        let mid = temporary_target(&k, 0.5 / SEGMENTS as f32);
+        // The temporary target at x blends the knots of `knot_interval(x)`.
+        let at = |x: f32| {
+            let (i, f) = knot_interval(x);
+            k[i] + (k[i + 1] - k[i]) * f
+        };
+        assert_eq!(at(0.0), k[0]);
+        assert_eq!(at(2.0), k[SEGMENTS]);
+        let mid = at(0.5 / SEGMENTS as f32);
         assert!((mid - (k[0] + k[1]) * 0.5).length() < 1e-6);
     }
 

@@ -721,7 +721,6 @@ fn velocity_lanes(
 fn stagger_lanes(env: &Env<'_>, key: &Key, l: &mut Lanes, n: usize, step: u64, track: Track) {
     let dt = env.dt;
     let t = step as f32 * dt;
-    let early = key.arrival_velocity.is_some() as u64;
     for j in 0..n {
         let end = key.end_of(l.member[j] as usize);
         let (mut p, mut v, target) = (get(&l.p, j), get(&l.v, j), get(&l.target, j));
@@ -745,8 +744,7 @@ fn stagger_lanes(env: &Env<'_>, key: &Key, l: &mut Lanes, n: usize, step: u64, t
         let before = v;
         let left = end - step;
         let k = left as f32;
-        let x = (step + 1 + early - key.start_step) as f32 / (end - key.start_step) as f32;
-        let s = key.scaling.physics_weight(x);
+        let s = key.physics_weight_until(step, end);
         let steer = match key.arrival_velocity {
             Some(va) if left > 1 => {
                 (target - p - k * dt * v) * (6.0 / (dt * dt * k * (k + 1.0)))

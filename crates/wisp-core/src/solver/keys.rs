@@ -419,7 +419,7 @@ impl Key {
             hold: 0.0,
             ..window
         };
-        let key = Key::new(t, label, index, &window, steering)?;
+        let mut key = Key::new(t, label, index, &window, steering)?;
         check_members(&key.label, &members, particles.len())?;
         if !to.is_finite() {
             return Err(SimError::keyframe(
@@ -428,14 +428,12 @@ impl Key {
             ));
         }
         let r = randomness_draws(seed, &particles.id, &members, index, randomness);
-        let mut stats = key.stats.clone();
-        stats.members = members.len() as u64;
+        key.stats.members = members.len() as u64;
         Ok(Key {
             targets: vec![Vec3::ZERO; members.len()],
             members,
             r,
             velocity: Some(to),
-            stats,
             ..key
         })
     }
@@ -489,8 +487,16 @@ impl Key {
     /// its last two steps: its weight reaches 0 one step early.
     #[inline]
     pub(super) fn physics_weight(&self, step: u64) -> f32 {
+        self.physics_weight_until(step, self.end_step)
+    }
+
+    /// [`Key::physics_weight`] of a member whose own window ends at `end`
+    /// (a staggered arrival).
+    #[inline]
+    pub(super) fn physics_weight_until(&self, step: u64, end: u64) -> f32 {
         let early = self.arrival_velocity.is_some() as u64;
-        self.scaling.physics_weight(self.progress(step + early))
+        let x = (step + 1 + early - self.start_step) as f32 / (end - self.start_step) as f32;
+        self.scaling.physics_weight(x)
     }
 
     /// The constant steering of member `m` when a density leaf steers it.
