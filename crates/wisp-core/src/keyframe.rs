@@ -2,6 +2,7 @@
 
 use crate::plausibility::Plausibility;
 use crate::region::Morph;
+pub use crate::route::Avoid;
 use crate::time::Window;
 use glam::{Vec3, Vec4};
 
@@ -150,6 +151,9 @@ pub struct PositionKeyframe {
     /// 0 aims at the destination only (free swirl), 1 at the temporary
     /// target [`crate::morph::TRACK_HORIZON`] ahead. Default 1.
     pub confine: f32,
+    /// Route members whose straight path runs into a collider around it
+    /// ([`crate::route`]); `None`: straight paths (colliders only bounce).
+    pub avoid: Option<Avoid>,
 }
 
 impl Default for PositionKeyframe {
@@ -169,6 +173,7 @@ impl Default for PositionKeyframe {
             morph: None,
             stagger: None,
             confine: 1.0,
+            avoid: None,
         }
     }
 }

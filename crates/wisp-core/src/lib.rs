@@ -41,6 +41,7 @@ pub mod particles;
 pub mod plausibility;
 pub mod region;
 pub mod rng;
+pub mod route;
 pub mod sink;
 pub mod solver;
 pub mod time;
@@ -49,7 +50,7 @@ pub use colliders::{Collider, ColliderShape};
 pub use density::{DensityKeyframe, DensityStats, DensityTarget, Refine, RefineSchedule};
 pub use forces::Force;
 pub use keyframe::{
-    Assignment, AttributeKeyframe, AttributeTarget, Hold, PositionKeyframe, Scaling, Targets,
+    Assignment, AttributeKeyframe, AttributeTarget, Avoid, Hold, PositionKeyframe, Scaling, Targets,
 };
 pub use particles::Particles;
 pub use plausibility::{KeyframeStats, KeyframeSums, PathStats, Plausibility, PlausibilityStats};

@@ -188,6 +188,9 @@ pub struct KeyframeStats {
     pub finished: bool,
     /// Members steered.
     pub members: u64,
+    /// Members whose straight path ran into a collider and that followed a
+    /// route around it ([`crate::route`]).
+    pub routed: u64,
     /// The members' actual paths: measured for keyframes with plausibility
     /// testing or a morph, and for all with
     /// [`Simulation::measure_paths`](crate::Simulation::measure_paths).
@@ -251,6 +254,8 @@ pub struct KeyframeSums {
     pub region_counts: Vec<u64>,
     /// Density: members put on their destination on the last step.
     pub corrections: u64,
+    /// Members that followed a route around a collider.
+    pub routed: u64,
 }
 
 impl KeyframeSums {
@@ -275,6 +280,7 @@ impl KeyframeSums {
             *a += b;
         }
         self.corrections += other.corrections;
+        self.routed += other.routed;
     }
 }
 
@@ -283,6 +289,7 @@ impl KeyframeStats {
     /// exist (`path`, `plausibility`, `density`) is kept as it is.
     pub fn derive(&mut self) {
         let s = &self.sums;
+        self.routed = s.routed;
         if let Some(p) = &mut self.path {
             p.collider_entry_fraction = s.touched as f64 / s.steered.max(1) as f64;
             p.mean_velocity_change = from_fixed(s.velocity_change) / s.rated.max(1) as f64;

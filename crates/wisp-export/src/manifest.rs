@@ -222,6 +222,10 @@ pub struct Manifest {
 // order the manifest has always had them in (they used to be written as
 // untyped JSON objects, whose keys serde_json sorts).
 
+fn is_zero(x: &u64) -> bool {
+    *x == 0
+}
+
 /// One keyframe's statistics in the manifest's `keyframes` list: the
 /// figures of wisp-core's `KeyframeStats` without its raw sums.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -235,6 +239,10 @@ pub struct KeyframeEntry {
     pub keyframe: String,
     /// Members steered.
     pub members: u64,
+    /// Members whose straight path ran into a collider and that followed a
+    /// route around it (`avoid_colliders`); absent when none did.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub routed: u64,
     /// The members' actual paths, when measured.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub path: Option<PathEntry>,
@@ -293,6 +301,7 @@ impl From<&wisp_core::KeyframeStats> for KeyframeEntry {
             finished: s.finished,
             keyframe: s.label.clone(),
             members: s.members,
+            routed: s.routed,
             path: s.path.as_ref().map(|p| PathEntry {
                 collider_entry_fraction: p.collider_entry_fraction,
                 mean_velocity_change: p.mean_velocity_change,

@@ -191,6 +191,7 @@ pub(crate) fn position_keyframe(
         morph: None,
         stagger: None,
         confine: 1.0,
+        avoid: None,
     }
 }
 
@@ -237,6 +238,18 @@ pub(crate) fn velocity_keyframe(
         window,
         scaling: c.scaling.into(),
         randomness: c.randomness,
+    }
+}
+
+/// Collider avoidance for the solver: on with the default settings when
+/// the scene says nothing.
+pub(crate) fn avoid(a: Option<types::AvoidColliders>) -> Option<wisp_core::Avoid> {
+    match a.unwrap_or_default() {
+        types::AvoidColliders::Off => None,
+        types::AvoidColliders::On(s) => Some(wisp_core::Avoid {
+            clearance: s.clearance,
+            follow: s.follow,
+        }),
     }
 }
 

@@ -202,6 +202,51 @@ impl JsonSchema for Refine {
     }
 }
 
+impl<'de> Deserialize<'de> for AvoidColliders {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = AvoidColliders;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("true, false or { \"clearance\": m, \"follow\": 0..1 }")
+            }
+            fn visit_bool<E: de::Error>(self, v: bool) -> Result<AvoidColliders, E> {
+                Ok(if v {
+                    AvoidColliders::default()
+                } else {
+                    AvoidColliders::Off
+                })
+            }
+            fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<AvoidColliders, A::Error> {
+                AvoidSettings::deserialize(MapAccessDeserializer::new(map)).map(AvoidColliders::On)
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+impl Serialize for AvoidColliders {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            AvoidColliders::Off => s.serialize_bool(false),
+            AvoidColliders::On(a) => a.serialize(s),
+        }
+    }
+}
+
+impl JsonSchema for AvoidColliders {
+    fn schema_name() -> Cow<'static, str> {
+        "AvoidColliders".into()
+    }
+    fn json_schema(generator: &mut SchemaGenerator) -> Schema {
+        let settings = generator.subschema_for::<AvoidSettings>();
+        json_schema!({
+            "description": "Route paths around the scene's colliders: true (the default), false (straight paths; colliders only bounce particles), or { \"clearance\": m, \"follow\": 0..1 }.",
+            "oneOf": [ { "type": "boolean" }, settings ]
+        })
+    }
+}
+
 const COLLIDER_FIELDS: &[&str] = &["plane", "sphere", "box", "mesh", "bounce", "friction"];
 
 impl<'de> Deserialize<'de> for Collider {

@@ -433,6 +433,7 @@ fn position_keyframe(
         types::POSITION_PRIORITY,
     );
     kf.stagger = convert::stagger(pk.stagger);
+    kf.avoid = convert::avoid(pk.avoid_colliders);
     Ok(kf)
 }
 
@@ -512,6 +513,7 @@ fn boundary_keyframe(
     kf.morph = morph;
     kf.confine = b.confine.unwrap_or(1.0);
     kf.stagger = convert::stagger(b.stagger);
+    kf.avoid = convert::avoid(b.avoid_colliders);
     Ok(kf)
 }
 

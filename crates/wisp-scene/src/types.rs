@@ -698,6 +698,51 @@ pub struct Stagger {
     pub reverse: bool,
 }
 
+/// How a position or boundary keyframe's paths avoid the scene's colliders:
+/// `true` (the default: members whose straight path runs into a collider
+/// follow a route bent around it, then land exactly), `false` (straight
+/// paths; colliders only bounce particles), or `{ "clearance", "follow" }`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AvoidColliders {
+    /// `false`.
+    Off,
+    /// `true` (default settings) or the settings.
+    On(AvoidSettings),
+}
+
+impl Default for AvoidColliders {
+    fn default() -> Self {
+        AvoidColliders::On(AvoidSettings::default())
+    }
+}
+
+/// Settings of collider avoidance.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct AvoidSettings {
+    /// Distance routes keep from every collider's surface, m (> 0). Default 0.05.
+    #[serde(default = "default_clearance")]
+    pub clearance: f32,
+    /// How tightly routed particles follow their route, 0 (loosely: physics
+    /// may push them back toward the collider) to 1. Default 1.
+    #[serde(default = "one")]
+    #[schemars(range(min = 0.0, max = 1.0))]
+    pub follow: f32,
+}
+
+impl Default for AvoidSettings {
+    fn default() -> Self {
+        AvoidSettings {
+            clearance: default_clearance(),
+            follow: 1.0,
+        }
+    }
+}
+
+fn default_clearance() -> f32 {
+    0.05
+}
+
 /// What orders a staggered arrival.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
@@ -937,6 +982,10 @@ keyframe_struct! {
         /// Staggered arrival times. Default: every particle arrives at `end`.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         stagger: Option<Stagger>,
+        /// Route paths around the scene's colliders: `true`, `false` or
+        /// `{ "clearance": m, "follow": 0..1 }`. Default `true`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        avoid_colliders: Option<AvoidColliders>,
     }
 }
 
@@ -962,6 +1011,10 @@ keyframe_struct! {
         /// Staggered arrival times. Default: every particle arrives at `end`.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         stagger: Option<Stagger>,
+        /// Route paths around the scene's colliders: `true`, `false` or
+        /// `{ "clearance": m, "follow": 0..1 }`. Default `true`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        avoid_colliders: Option<AvoidColliders>,
         /// With `morph_from`: how tightly the particles follow the in-between shape,
         /// 0 (aim at the destination only: free swirl) to 1 (inside). Default 1.
         #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -524,6 +524,7 @@ fn keyframe(p: &str, k: &Keyframe, groups: &GroupCounts<'_>, timing: Timing) -> 
     match k {
         Keyframe::Position(pk) => {
             stagger(p, &pk.stagger, &c)?;
+            avoid(p, &pk.avoid_colliders)?;
             position(p, pk)
         }
         Keyframe::Boundary(b) => {
@@ -533,6 +534,7 @@ fn keyframe(p: &str, k: &Keyframe, groups: &GroupCounts<'_>, timing: Timing) -> 
             }
             arrival(p, &b.arrival_velocity)?;
             stagger(p, &b.stagger, &c)?;
+            avoid(p, &b.avoid_colliders)?;
             if b.stagger.is_some() && b.morph_from.is_some() {
                 return Err(SceneError::invalid(
                     format!("{p}.stagger"),
@@ -698,6 +700,15 @@ fn position(p: &str, pk: &PositionKeyframe) -> R {
         PositionTarget::Points(f) => non_empty_path(&format!("{p}.target.points"), f)?,
     }
     arrival(p, &pk.arrival_velocity)
+}
+
+/// Collider avoidance: a clearance > 0 m, a follow in [0, 1].
+fn avoid(p: &str, a: &Option<AvoidColliders>) -> R {
+    if let Some(AvoidColliders::On(a)) = a {
+        positive(&format!("{p}.avoid_colliders.clearance"), a.clearance)?;
+        unit_range(&format!("{p}.avoid_colliders.follow"), a.follow)?;
+    }
+    Ok(())
 }
 
 /// A stagger's spread: a number of seconds ≥ 0 that fits in the window.

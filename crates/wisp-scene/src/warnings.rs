@@ -2,12 +2,13 @@
 //! useful. One line each, naming the file and the field; the CLI prints
 //! them on stderr and carries on (they are never errors).
 
-use crate::types::{Keyframe, Refine};
+use crate::types::{AvoidColliders, Keyframe, Refine};
 use crate::LoadedScene;
 use wisp_core::KeyframeStats;
 
 /// What the scene itself shows, before running: plausibility that can only
-/// draw one path, `confine` without a morph.
+/// draw one path, `confine` without a morph, a stagger that cannot route
+/// around the scene's colliders.
 pub fn warnings(loaded: &LoadedScene) -> Vec<String> {
     let file = loaded.file.display();
     let mut out = Vec::new();
@@ -26,6 +27,18 @@ pub fn warnings(loaded: &LoadedScene) -> Vec<String> {
                     "{file}: {at}.confine: has no effect without morph_from"
                 ));
             }
+        }
+        let (stagger, avoid) = match k {
+            Keyframe::Position(p) => (p.stagger.is_some(), p.avoid_colliders),
+            Keyframe::Boundary(b) => (b.stagger.is_some(), b.avoid_colliders),
+            _ => (false, None),
+        };
+        let avoids = !matches!(avoid, Some(AvoidColliders::Off));
+        if stagger && avoids && !loaded.scene.colliders.is_empty() {
+            out.push(format!(
+                "{file}: {at}.stagger: staggered paths are not routed around colliders yet \
+                 (avoid_colliders has no effect on this keyframe)"
+            ));
         }
     }
     out

@@ -132,10 +132,16 @@ impl Simulation {
             }
         }
         self.put_to_sleep();
-        let (particles, control) = (&self.particles, &self.control);
+        let (particles, control, colliders) = (&self.particles, &self.control, &self.colliders);
         for key in &mut self.keys {
             if key.start_step == step {
-                key.start_morph(particles, |i| control[i as usize].key == DORMANT);
+                let routed =
+                    key.start_paths(particles, colliders, |i| control[i as usize].key == DORMANT);
+                let owned = &self.owned;
+                key.stats.sums.routed = (key.members.iter().zip(&routed))
+                    .filter(|&(&i, &r)| r && owned.contains(&(i as usize)))
+                    .count() as u64;
+                key.stats.derive();
                 key.start_stagger(self.seed, particles, self.dt);
             }
         }

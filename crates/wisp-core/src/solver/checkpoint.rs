@@ -18,7 +18,7 @@ use crate::plausibility::{KeyframeStats, PathAcc};
 use crate::SimError;
 
 /// Layout version: bump when the state below changes.
-const VERSION: u32 = 2;
+const VERSION: u32 = 3;
 
 #[derive(Serialize, Deserialize)]
 struct DensityState {
@@ -33,8 +33,10 @@ struct DensityState {
 struct KeyState {
     members: Vec<u32>,
     targets: Vec<Vec3>,
-    /// A morph's temporary-target knots (made when it starts).
+    /// A morph's temporary-target knots or the members' routes (made when
+    /// it starts), and which members follow a route.
     knots: Vec<Vec3>,
+    routed: Vec<bool>,
     /// A staggered key's end step per member (made when it starts).
     ends: Vec<u64>,
     colors: Option<(Vec<Vec4>, Vec<Vec4>)>,
@@ -88,6 +90,7 @@ impl Simulation {
                 members: k.members.clone(),
                 targets: k.targets.clone(),
                 knots: k.knots.clone(),
+                routed: k.routed.clone(),
                 ends: k.ends.clone(),
                 colors: k.colors.clone(),
                 r: k.r.clone(),
@@ -160,6 +163,7 @@ impl Simulation {
             key.members = k.members;
             key.targets = k.targets;
             key.knots = k.knots;
+            key.routed = k.routed;
             key.ends = k.ends;
             key.colors = k.colors;
             key.r = k.r;
@@ -269,7 +273,10 @@ impl Simulation {
                 && (k.targets.is_empty() || k.targets.len() == m)
                 && (k.ends.is_empty() || (key.stagger.is_some() && k.ends.len() == m))
                 && (k.knots.is_empty()
-                    || (key.morph.is_some() && k.knots.len() == m * (crate::morph::SEGMENTS + 1)))
+                    || ((key.morph.is_some() || key.avoid.is_some())
+                        && k.knots.len() == m * (crate::morph::SEGMENTS + 1)))
+                && (k.routed.is_empty()
+                    || (key.morph.is_none() && !k.knots.is_empty() && k.routed.len() == m))
                 && (k.r.is_empty() || k.r.len() == m)
                 && k.colors
                     .as_ref()

@@ -61,6 +61,10 @@ struct Plan {
     track_p: f32,
     /// See `track_p`.
     track_v: f32,
+    /// `kdt`, `gain`, `track_p`, `track_v` of the plan `k` steps ahead (the
+    /// destination): what a key's members that do not follow a route use
+    /// while the others track theirs, the same bits as when nobody tracks.
+    direct: [f32; 4],
     /// The physics weight `s_i` at the end of the step, per axis: a flat
     /// morph keeps `1 − confine` of it across its plane (z), so confined
     /// particles stay on the plane its shapes lie in.
@@ -76,18 +80,31 @@ impl Plan {
         } else {
             morph::horizon(key.confine, left, step - key.start_step, dt)
         };
-        let h = ahead as f32;
         let s = key.physics_weight(step);
         let across = if key.planar { 1.0 - key.confine } else { 1.0 };
+        let constants = |h: f32| {
+            [
+                h * dt,
+                2.0 / (dt * dt * h * (h + 1.0)),
+                6.0 / (dt * dt * h * (h + 1.0)),
+                2.0 / (h * dt),
+            ]
+        };
+        let [kdt, gain, track_p, track_v] = constants(ahead as f32);
         Plan {
             t: step as f32 * dt,
             dt,
             left,
             ahead,
-            kdt: h * dt,
-            gain: 2.0 / (dt * dt * h * (h + 1.0)),
-            track_p: 6.0 / (dt * dt * h * (h + 1.0)),
-            track_v: 2.0 / (h * dt),
+            kdt,
+            gain,
+            track_p,
+            track_v,
+            direct: if key.routed.is_empty() {
+                [0.0; 4]
+            } else {
+                constants(left as f32)
+            },
             s_axes: [s, s, s * across],
         }
     }
@@ -96,6 +113,19 @@ impl Plan {
     #[inline(always)]
     fn tracks(&self) -> bool {
         self.ahead < self.left
+    }
+
+    /// One axis of the plan to the destination `d` (soft landing at `va`,
+    /// or free) for a member that does not follow its route while the
+    /// others track: the expressions, and so the bits, of the untracked
+    /// loops.
+    #[inline(always)]
+    fn to_destination(&self, va: Option<f32>, d: f32, p: f32, v: f32) -> f32 {
+        let [kdt, gain, track_p, track_v] = self.direct;
+        match va {
+            Some(u) => (d - p - kdt * v) * track_p - (u - v) * track_v,
+            None => (d - p - kdt * v) * gain,
+        }
     }
 
     /// [`arrival_acceleration`](crate::keyframe::arrival_acceleration) with
@@ -144,6 +174,8 @@ struct Lanes {
     /// `knot_lo` (`usize::MAX`: none loaded for these lanes).
     knots: [Axes; 3],
     knot_lo: usize,
+    /// Whether each lane's member follows its route (keys that route).
+    routed: [bool; LANES],
     steer: Axes,
     /// Each lane's member index in its key.
     member: [u32; LANES],
@@ -183,6 +215,7 @@ impl Lanes {
             aim_now: z,
             knots: [z; 3],
             knot_lo: usize::MAX,
+            routed: [false; LANES],
             steer: z,
             member: [0; LANES],
             r: [0.0; LANES],
@@ -431,6 +464,7 @@ fn advance_block(
             let t = key.targets[m];
             (tx[j], ty[j], tz[j], r[j]) = (t.x, t.y, t.z, key.r[m]);
             l.member[j] = m as u32;
+            l.routed[j] = key.routed.get(m).copied().unwrap_or(false);
         }
     }
     l.knot_lo = usize::MAX;
@@ -498,8 +532,9 @@ fn steer_lanes(
         l.before = l.v;
     }
     let tracks = plan.tracks();
-    if !key.knots.is_empty() && (tracks || measure) {
-        morph_targets(key, l, n, step, &plan, measure);
+    let measure_morph = measure && key.morph.is_some();
+    if !key.knots.is_empty() && (tracks || measure_morph) {
+        morph_targets(key, l, n, step, &plan, measure_morph);
     }
     // Past the last step's position-only plan, a soft landing is the
     // tracking plan with the destination as its target, at rest or moving at
@@ -515,7 +550,21 @@ fn steer_lanes(
         for k in 0..3 {
             let (c, s) = (c[k], plan.s_axes[k]);
             let (p, v) = (&mut l.p[k][..n], &mut l.v[k][..n]);
-            if tracks {
+            if tracks && !key.routed.is_empty() {
+                let (t, u, d) = (&l.track[k][..n], &l.track_u[k][..n], &l.target[k][..n]);
+                let (routed, va) = (&l.routed[..n], key.arrival_velocity.map(|va| va[k]));
+                for j in 0..n {
+                    let a = c - lin * v[j];
+                    let f = if routed[j] {
+                        (t[j] - p[j] - plan.kdt * v[j]) * plan.track_p
+                            - (u[j] - v[j]) * plan.track_v
+                    } else {
+                        plan.to_destination(va, d[j], p[j], v[j])
+                    };
+                    v[j] += (r[j] * s * a + f) * dt;
+                    p[j] += v[j] * dt;
+                }
+            } else if tracks {
                 let (t, u) = (&l.track[k][..n], &l.track_u[k][..n]);
                 for j in 0..n {
                     let a = c - lin * v[j];
@@ -550,7 +599,18 @@ fn steer_lanes(
     if !leaf {
         for k in 0..3 {
             let (p, v, f) = (&l.p[k][..n], &l.v[k][..n], &mut l.steer[k][..n]);
-            if tracks {
+            if tracks && !key.routed.is_empty() {
+                let (t, u, d) = (&l.track[k][..n], &l.track_u[k][..n], &l.target[k][..n]);
+                let (routed, va) = (&l.routed[..n], key.arrival_velocity.map(|va| va[k]));
+                for j in 0..n {
+                    f[j] = if routed[j] {
+                        (t[j] - p[j] - plan.kdt * v[j]) * plan.track_p
+                            - (u[j] - v[j]) * plan.track_v
+                    } else {
+                        plan.to_destination(va, d[j], p[j], v[j])
+                    };
+                }
+            } else if tracks {
                 let (t, u) = (&l.track[k][..n], &l.track_u[k][..n]);
                 for j in 0..n {
                     f[j] = (t[j] - p[j] - plan.kdt * v[j]) * plan.track_p
@@ -804,7 +864,7 @@ fn rate_lanes(key: &Key, l: &mut Lanes, n: usize) {
             l.rdv[j] += x as f64;
         }
     }
-    if !key.knots.is_empty() {
+    if key.morph.is_some() {
         for j in 0..n {
             l.rsq[j] += get(&l.p, j).distance_squared(get(&l.aim_now, j)) as f64;
         }
@@ -848,6 +908,7 @@ pub(super) fn choose_block(
             }
             slot[n] = j as u16;
             l.member[n] = m as u32;
+            l.routed[n] = key.routed.get(m).copied().unwrap_or(false);
             set(&mut l.p0, n, particles.position[i]);
             set(&mut l.v0, n, particles.velocity[i]);
             set(&mut l.target, n, key.targets[m]);
@@ -943,7 +1004,7 @@ fn measure_lanes(key: &Key, l: &mut Lanes, n: usize) {
         l.dv[j] += if rated { x } else { 0.0 };
         l.rated[j] += rated as u32;
     }
-    if !key.knots.is_empty() {
+    if key.morph.is_some() {
         for k in 0..3 {
             let (p, q, sq) = (&l.p[k][..n], &l.aim_now[k][..n], &mut l.sq[..n]);
             for j in 0..n {

@@ -6,6 +6,7 @@
 use super::density::DensityKey;
 use super::{Control, SimError};
 use crate::assign;
+use crate::colliders::Collider;
 use crate::density::DensityKeyframe;
 use crate::keyframe::{
     Assignment, Hold, PositionKeyframe, Scaling, Stagger, StaggerBy, Targets, VelocityKeyframe,
@@ -15,6 +16,7 @@ use crate::particles::Particles;
 use crate::plausibility::{self, KeyframeStats, PathAcc, PathStats, Plausibility};
 use crate::region::Morph;
 use crate::rng::{self, Purpose};
+use crate::route::{self, Avoid};
 use crate::time::{Timing, Window, WindowSteps};
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
@@ -59,10 +61,16 @@ pub(super) struct Key {
     pub(super) ends: Vec<u64>,
     /// A velocity keyframe's velocity to arrive at (positions stay free).
     pub(super) velocity: Option<Vec3>,
-    /// A morph's temporary-target knots, `SEGMENTS + 1` per member, knot by
-    /// knot (see `start_morph`), made when the key starts (empty before, and
-    /// for keys without a morph).
+    /// A morph's temporary-target knots or members' routes around
+    /// colliders, `SEGMENTS + 1` per member, knot by knot (see
+    /// `start_paths`), made when the key starts (empty before, and for keys
+    /// that neither morph nor route).
     pub(super) knots: Vec<Vec3>,
+    /// How members avoid colliders (`None`: they don't).
+    pub(super) avoid: Option<Avoid>,
+    /// Which members follow their route (keys without a morph whose knots
+    /// are routes; the others take the ordinary plan). Empty otherwise.
+    pub(super) routed: Vec<bool>,
     /// Sum up the members' actual paths (see `Simulation::measure_paths`).
     pub(super) measure: bool,
     pub(super) density: Option<Box<DensityKey>>,
@@ -78,6 +86,15 @@ struct Steering {
     randomness: f32,
     priority: i32,
     plausibility: Option<Plausibility>,
+}
+
+/// `x` in [0, 1], or 1 when it is not a number.
+fn unit_or_one(x: f32) -> f32 {
+    if x.is_finite() {
+        x.clamp(0.0, 1.0)
+    } else {
+        1.0
+    }
 }
 
 /// Every steering key of a spec, checked: position keyframes in spec order,
@@ -330,6 +347,8 @@ impl Key {
             ends: Vec::new(),
             velocity: None,
             knots: Vec::new(),
+            avoid: None,
+            routed: Vec::new(),
             density: None,
         })
     }
@@ -356,6 +375,7 @@ impl Key {
             morph,
             confine,
             stagger,
+            avoid,
         } = kf;
         let steering = Steering {
             hold_mode,
@@ -382,12 +402,14 @@ impl Key {
             arrival_velocity,
             planar: morph.as_ref().is_some_and(|m| m.0.plane().is_some()),
             stagger,
+            // A route is followed as tightly as its `follow` says; a morph's
+            // knots (routed or not) by its `confine`.
+            confine: unit_or_one(match (&morph, &avoid) {
+                (None, Some(a)) => a.follow,
+                _ => confine,
+            }),
+            avoid: avoid.filter(|a| a.clearance > 0.0 && a.clearance.is_finite()),
             morph,
-            confine: if confine.is_finite() {
-                confine.clamp(0.0, 1.0)
-            } else {
-                1.0
-            },
             ..key
         })
     }
@@ -600,57 +622,81 @@ impl Key {
         &self.knots[at..at + len]
     }
 
-    /// Make a morph's temporary-target knots when the key starts, from where
-    /// the members are now, for every member not in `asleep` (a shard's
-    /// particles it will not step again; their knots stay zero). Stored knot
-    /// by knot (`knots[c·members + m]`), so a block of consecutive members
-    /// reads each knot as one contiguous run.
-    pub(super) fn start_morph(
+    /// Make a morph's temporary-target knots and members' routes around
+    /// `colliders` when the key starts, from where the members are now, for
+    /// every member not in `asleep` (a shard's particles it will not step
+    /// again; their knots stay zero). Stored knot by knot
+    /// (`knots[c·members + m]`), so a block of consecutive members reads
+    /// each knot as one contiguous run. A key without a morph keeps knots
+    /// only when some member's straight path is blocked ([`crate::route`]);
+    /// staggered, density and velocity keys do not route. Returns which
+    /// members follow a route (empty when none does).
+    pub(super) fn start_paths(
         &mut self,
         particles: &Particles,
+        colliders: &[Collider],
         asleep: impl Fn(u32) -> bool + Sync,
-    ) {
-        let Some(morph) = &self.morph else {
-            return;
-        };
+    ) -> Vec<bool> {
+        let routes = self.stagger.is_none() && self.density.is_none() && self.velocity.is_none();
+        let avoid = self.avoid.filter(|_| routes && !colliders.is_empty());
+        if self.morph.is_none() && avoid.is_none() {
+            return Vec::new();
+        }
         let per = morph::SEGMENTS + 1;
-        let (members, targets, scaling) = (&self.members, &self.targets, self.scaling);
+        let (morph, members, targets) = (&self.morph, &self.members, &self.targets);
+        let (scaling, soft) = (self.scaling, self.arrival_velocity.is_some());
         // Chunks of members in parallel, each knot by knot; then one copy
         // per chunk and knot into the key's layout.
         const CHUNK: usize = 2048;
-        let chunks: Vec<Vec<Vec3>> = members
+        let chunks: Vec<(Vec<Vec3>, Vec<bool>)> = members
             .par_chunks(CHUNK)
             .enumerate()
             .map(|(b, chunk)| {
                 let mut local = vec![Vec3::ZERO; chunk.len() * per];
+                let mut routed = vec![false; chunk.len()];
                 let mut k = [Vec3::ZERO; morph::SEGMENTS + 1];
                 for (j, &i) in chunk.iter().enumerate() {
                     if asleep(i) {
                         continue;
                     }
-                    let m = b * CHUNK + j;
-                    morph::knots(
-                        morph,
-                        scaling,
-                        particles.position[i as usize],
-                        targets[m],
-                        &mut k,
-                    );
+                    let (p, d) = (particles.position[i as usize], targets[b * CHUNK + j]);
+                    match morph {
+                        Some(morph) => morph::knots(morph, scaling, p, d, &mut k),
+                        None => route::straight(p, d, soft, &mut k),
+                    }
+                    if let Some(a) = avoid {
+                        routed[j] = route::blocked(colliders, &k, a.clearance);
+                        if routed[j] {
+                            route::bend(colliders, &mut k, a.clearance);
+                        }
+                    }
                     for (c, &q) in k.iter().enumerate() {
                         local[c * chunk.len() + j] = q;
                     }
                 }
-                local
+                (local, routed)
             })
             .collect();
+        let mut routed: Vec<bool> = chunks.iter().flat_map(|(_, r)| r.iter().copied()).collect();
+        if !routed.contains(&true) {
+            routed = Vec::new();
+            if morph.is_none() {
+                // Nobody routes: the ordinary plan, and no knots to carry.
+                return routed;
+            }
+        }
+        if morph.is_none() {
+            self.routed.clone_from(&routed);
+        }
         let mut knots = Vec::with_capacity(members.len() * per);
         for c in 0..per {
-            for local in &chunks {
+            for (local, _) in &chunks {
                 let len = local.len() / per;
                 knots.extend_from_slice(&local[c * len..(c + 1) * len]);
             }
         }
         self.knots = knots;
+        routed
     }
 
     /// Where plausibility's `g(d)` aims for member `m`.

@@ -6,10 +6,12 @@
 //!   morphs in shape, exactly and deterministically;
 //! - `shard_and_resume`: shards and resumed runs equal the whole run;
 //! - `numerical_safety`: extreme valid scenes stay finite;
-//! - `stagger`: staggered arrivals land in order over their spread.
+//! - `stagger`: staggered arrivals land in order over their spread;
+//! - `avoid`: routes around colliders keep particles off them, exactly.
 
 #![allow(clippy::unwrap_used)]
 
+mod avoid;
 mod common;
 mod density_counts;
 mod exact_arrival;

@@ -4,12 +4,14 @@
 //! that make it hard: a density keyframe (members chosen among all
 //! candidates, kd-tree leaves steering shared centres of mass), a later
 //! `nearest` assignment made from positions after the density keyframe,
-//! plausibility testing and turbulence. Checkpoints: a run restored from a
+//! plausibility testing and turbulence, routes around a collider, a
+//! staggered keyframe and a velocity keyframe. Checkpoints: a run restored from a
 //! checkpoint at any frame (also of a shard) continues with exactly the
 //! frames and statistics of the uninterrupted run.
 
 use crate::common::{self, cloud};
 use proptest::prelude::*;
+use wisp_core::keyframe::{Stagger, StaggerBy, VelocityKeyframe};
 use wisp_core::sink::{Frame, FrameSink, SinkError};
 use wisp_core::*;
 
@@ -67,18 +69,55 @@ fn spec(seed: u64, n: usize, refine: Refine, plausibility: bool) -> SimSpec {
                 seed: seed as u32,
             },
         ],
-        position_keyframes: vec![PositionKeyframe {
-            label: "later nearest".into(),
-            // Every other particle: members of both keyframes and of one only.
-            members: (0..n as u32).step_by(2).collect(),
-            targets: Targets::Points {
-                points,
-                colors: None,
-                assignment: Assignment::Nearest,
+        // A ball in the way of the later keyframes: routes around it.
+        colliders: vec![Collider {
+            shape: ColliderShape::Sphere {
+                center: Vec3::new(0.3, 1.2, 0.3),
+                radius: 0.4,
             },
-            window: Window::span(12.0 / FPS, 18.0 / FPS),
-            plausibility: pl,
-            ..PositionKeyframe::default()
+            bounce: 0.2,
+            friction: 0.3,
+        }],
+        position_keyframes: vec![
+            PositionKeyframe {
+                label: "later nearest".into(),
+                // Every other particle: members of both keyframes and of one only.
+                members: (0..n as u32).step_by(2).collect(),
+                targets: Targets::Points {
+                    points: points.clone(),
+                    colors: None,
+                    assignment: Assignment::Nearest,
+                },
+                window: Window::span(12.0 / FPS, 18.0 / FPS),
+                plausibility: pl,
+                arrival_velocity: Some(Vec3::ZERO),
+                avoid: Some(Avoid::default()),
+                ..PositionKeyframe::default()
+            },
+            PositionKeyframe {
+                label: "later staggered".into(),
+                members: (1..n as u32).step_by(2).collect(),
+                targets: Targets::Points {
+                    points,
+                    colors: None,
+                    assignment: Assignment::Random,
+                },
+                window: Window::span(12.0 / FPS, 18.0 / FPS),
+                stagger: Some(Stagger {
+                    by: StaggerBy::Distance,
+                    spread: 3.0 / FPS,
+                    reverse: false,
+                }),
+                ..PositionKeyframe::default()
+            },
+        ],
+        velocity_keyframes: vec![VelocityKeyframe {
+            label: "last push".into(),
+            members: (1..n as u32).step_by(2).collect(),
+            to: Vec3::new(1.0, 2.0, 0.0),
+            window: Window::span(19.0 / FPS, 21.0 / FPS),
+            scaling: Scaling::Linear,
+            randomness: 0.2,
         }],
         density_keyframes: vec![DensityKeyframe {
             label: "split".into(),
@@ -174,8 +213,10 @@ proptest! {
             let merged = KeyframeStats::merge(&of_k).expect("same keyframe");
             prop_assert_eq!(&merged, want);
         }
-        // The statistics are real: the density keyframe landed its counts.
-        let d = whole_stats[1].density.as_ref().expect("density stats");
+        // The statistics are real: some paths went around the ball, and the
+        // density keyframe landed its counts.
+        prop_assert!(whole_stats[0].routed > 0);
+        let d = whole_stats[2].density.as_ref().expect("density stats");
         prop_assert_eq!(d.region_counts.clone(), vec![(n / 3) as u64; 2]);
     }
 }
