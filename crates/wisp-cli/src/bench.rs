@@ -104,6 +104,7 @@ pub fn position_keyframe_spec(n: usize, seed: u64) -> SimSpec {
             morph: None,
             stagger: None,
             confine: 1.0,
+            avoid: None,
         }],
         density_keyframes: vec![],
         velocity_keyframes: vec![],

@@ -79,6 +79,7 @@ fn write_cache(dir: &Path, formats: &[&str], attributes: &[&str]) -> String {
             finished: true,
             keyframe: "keyframes[0].position".into(),
             members: 2,
+            routed: 1,
             path: Some(PathEntry {
                 collider_entry_fraction: 0.5,
                 mean_velocity_change: 0.25,
@@ -101,6 +102,7 @@ fn write_cache(dir: &Path, formats: &[&str], attributes: &[&str]) -> String {
             finished: false,
             keyframe: "keyframes[1].density".into(),
             members: 2,
+            routed: 0,
             path: Some(PathEntry {
                 collider_entry_fraction: 0.0,
                 mean_velocity_change: 0.0,

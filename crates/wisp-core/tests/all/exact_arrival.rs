@@ -1,6 +1,6 @@
 //! The central guarantee of position keyframes: whatever the forces, fps,
-//! substeps, window, scaling, randomness, soft landing and morph confinement,
-//! every member is on its target
+//! substeps, window, scaling, randomness, soft landing, morph confinement,
+//! stagger and routes around colliders, every member is on its target
 //! at the keyframe's end (to float rounding).
 
 use crate::common::{scaling, spec, timing, v3, Capture};
@@ -70,6 +70,7 @@ proptest! {
         randomness in 0.0f32..=1.0,
         soft in any::<bool>(),
         floor in any::<bool>(),
+        ball in prop::option::of((vecs_target(), 0.1f32..1.0, 0.0f32..=1.0)),
         morph in prop::option::of(0.0f32..=1.0),
         stagger in prop::option::of((0usize..4, 0.0f32..0.9, any::<bool>())),
         targets in prop::collection::vec(vecs_target(), 1..40),
@@ -83,9 +84,13 @@ proptest! {
         let end_frame = start_frame + length_frames;
         let spec = SimSpec {
             forces,
-            colliders: if floor {
-                vec![Collider { shape: ColliderShape::Plane { point: Vec3::new(0.0, -0.5, 0.0), normal: Vec3::Y }, bounce: 0.5, friction: 0.2 }]
-            } else { vec![] },
+            // A floor, and a ball that may stand in the paths' way: members
+            // routed around it (as tightly as drawn) still land exactly.
+            colliders: floor.then(|| Collider { shape: ColliderShape::Plane { point: Vec3::new(0.0, -0.5, 0.0), normal: Vec3::Y }, bounce: 0.5, friction: 0.2 })
+                .into_iter()
+                .chain(ball.map(|(c, radius, _)| Collider { shape: ColliderShape::Sphere { center: v3(c), radius }, bounce: 0.3, friction: 0.2 }))
+                .collect(),
+
             position_keyframes: vec![PositionKeyframe {
                 label: "keyframes[0]".into(),
                 members: (0..n).collect(),
@@ -108,6 +113,7 @@ proptest! {
                     (1.0 - w) * ((p - Vec3::new(0.0, 1.0, 0.3)).length() - 1.5) + w * (p.length() - 5.5)
                 })),
                 confine: morph.unwrap_or(1.0),
+                avoid: ball.map(|(_, _, follow)| Avoid { clearance: 0.05, follow }),
                 ..PositionKeyframe::default()
             }],
             ..spec(seed, Timing { fps, substeps, frames: end_frame + 3 }, particles)
@@ -124,7 +130,7 @@ proptest! {
         // (one step can only meet the position) and no collider (a contact
         // on the second-to-last step changes the velocity; only the last
         // step skips contacts).
-        if soft && !floor && stagger.is_none() && length_frames * substeps >= 2 {
+        if soft && !floor && ball.is_none() && stagger.is_none() && length_frames * substeps >= 2 {
             for (v, p) in cap.velocities.iter().zip(&cap.positions) {
                 let err = (*v - Vec3::new(0.0, -0.3, 0.0)).length();
                 prop_assert!(err < 1e-3 * (1.0 + p.length()), "arrived at {v} m/s, not (0, -0.3, 0)");

@@ -3,6 +3,7 @@
 //! particle has at most 0.45 of its distance left at 3/4 of the window — and
 //! slows down into its letter: its speed over the last frame is at most a
 //! quarter of its peak. `"free"` keeps the v0.1 plan (fastest at the end).
+//! Paths to a word behind a ball go around it (`avoid_colliders`), exactly.
 
 use crate::support::{build, load_at};
 use std::path::Path;
@@ -119,5 +120,63 @@ fn velocity_keyframes_arrive_at_their_velocity() {
     assert!(
         e.contains("keyframes[0].velocity") && e.contains("keyframes[1].boundary"),
         "{e}"
+    );
+}
+
+/// The fraction of particles within 2 cm of the ball's surface in some
+/// frame, and the largest distance from a destination at the end, for
+/// `avoid` (`""` = the default) on a text keyframe whose straight paths
+/// run through a ball.
+fn around_ball(avoid: &str) -> (f64, f32) {
+    let (center, radius) = (Vec3::new(-0.4, 1.2, 0.0), 0.35);
+    let scene = format!(
+        r#"{{ "wisp": 1, "seed": 7, "fps": 48, "substeps": 2, "frames": 120,
+        "groups": [ {{ "name": "smoke", "count": 3000,
+            "emit": {{ "sphere": {{ "center": [-2.2, 1.2, 0], "radius": 0.35 }} }}, "velocity_jitter": 0.15 }} ],
+        "forces": [ {{ "drag": {{ "linear": 0.6 }} }},
+                    {{ "turbulence": {{ "amplitude": 1.5, "frequency": 1.5, "evolution": 0.5 }} }} ],
+        "colliders": [ {{ "sphere": {{ "center": [-0.4, 1.2, 0], "radius": 0.35 }} }} ],
+        "keyframes": [ {{ "boundary": {{ "group": "smoke", "start": 0.25, "end": 2.0, "hold": 0.3,
+            "shape": {{ "text": {{ "text": "Howdy", "size": 0.5, "center": [1.5, 1.2, 0] }} }},
+            "sampling": "blue_noise", "assignment": "nearest", "scaling": "smooth",
+            "randomness": 0.4 {avoid} }} }} ] }}"#
+    );
+    let loaded = load_at(&scene, Path::new("around.json"));
+    let spec = build(&loaded);
+    let dest = match &spec.position_keyframes[0].targets {
+        wisp_core::Targets::Points { points, .. } => points.clone(),
+        _ => unreachable!("a text boundary has points"),
+    };
+    let mut sim = Simulation::new(spec).expect("valid");
+    let mut frames = Frames::default();
+    sim.run(&mut frames, &mut |_, _| {}).expect("runs");
+    let f = &frames.0;
+    let n = f[0].len();
+    let near = (0..n)
+        .filter(|&i| f.iter().any(|fr| fr[i].distance(center) - radius < 0.02))
+        .count();
+    // Frame k is time k/48: the end (2.0 s) is frame 96. Every particle is
+    // on some destination (nearest assignment matched one each).
+    let miss = f[96]
+        .iter()
+        .map(|p| {
+            dest.iter()
+                .map(|d| p.distance(*d))
+                .fold(f32::INFINITY, f32::min)
+        })
+        .fold(0.0, f32::max);
+    (near as f64 / n as f64, miss)
+}
+
+#[test]
+fn text_paths_go_around_a_ball_in_their_way_and_land_exactly() {
+    let (straight, miss_straight) = around_ball(r#", "avoid_colliders": false"#);
+    let (routed, miss) = around_ball("");
+    eprintln!("within 2 cm of the ball: {straight:.3} straight, {routed:.3} routed");
+    assert!(straight > 0.2, "the ball must be in the way: {straight}");
+    assert!(routed < 0.5 * straight, "{routed} vs {straight}");
+    assert!(
+        miss < 1e-4 && miss_straight < 1e-4,
+        "{miss} {miss_straight}"
     );
 }
