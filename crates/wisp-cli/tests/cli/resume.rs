@@ -120,7 +120,14 @@ fn a_killed_morph_run_resumes_into_the_same_cache() {
 
 #[test]
 fn a_killed_shard_resumes_into_the_same_shard_cache() {
+    // Routes around the ball (in the checkpoint) and a velocity keyframe.
     killed_then_resumed("obstacle", "glb", &["--shard", "1/2"]);
+}
+
+#[test]
+fn a_killed_staggered_run_resumes_into_the_same_cache() {
+    // The stagger starts at frame 7: the checkpoint holds each member's end.
+    killed_then_resumed("wipe", "glb", &[]);
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! `wisp run --shard I/N` and `wisp merge` end to end: merged shard caches
 //! equal the single-machine cache byte for byte, for samples with position,
-//! boundary (with a morph and plausibility) and density keyframes, for 1, 2,
+//! boundary (with a morph and plausibility, staggered, routed around a
+//! collider), velocity and density keyframes, for 1, 2,
 //! 3 and 7 shards; bad shard sets are refused with exit 2 and no output.
 #![allow(clippy::unwrap_used)]
 
@@ -69,6 +70,12 @@ fn merged_morph_with_plausibility_shards_equal_the_single_run() {
 #[test]
 fn merged_staggered_shards_equal_the_single_run() {
     check_sample("wipe", "glb", &[3]);
+}
+
+#[test]
+fn merged_routed_shards_with_a_velocity_keyframe_equal_the_single_run() {
+    // Routes around the ball, plausibility, then a velocity keyframe.
+    check_sample("obstacle", "glb", &[2, 3]);
 }
 
 #[test]

@@ -54,8 +54,33 @@ fn the_samples_draw_no_warning() {
         "ball_to_torus",
         "howdy",
         "density_split",
+        "obstacle",
+        "wipe",
     ] {
         let err = ok(&["validate", s(&common::sample(sample))]);
         assert!(warnings(&err).is_empty(), "{sample}: {err}");
     }
+}
+
+#[test]
+fn a_stagger_beside_colliders_is_warned_that_it_is_not_routed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("stagger.json");
+    let text = r#"{ "wisp": 1, "seed": 1, "frames": 20,
+      "groups": [ { "name": "a", "count": 100, "emit": { "sphere": { "center": [0, 1, 0], "radius": 0.3 } } } ],
+      "colliders": [ { "plane": { "point": [0, 0, 0], "normal": [0, 1, 0] } } ],
+      "keyframes": [
+        { "boundary": { "group": "a", "start": 0.1, "end": 0.6, "stagger": { "by": "x", "spread": 0.2 },
+            "shape": { "sphere": { "center": [1, 1, 0], "radius": 0.3 } } } },
+        { "boundary": { "group": "a", "start": 0.6, "end": 0.8, "stagger": { "by": "x", "spread": 0.1 },
+            "avoid_colliders": false,
+            "shape": { "sphere": { "center": [0, 1, 0], "radius": 0.3 } } } } ] }"#;
+    std::fs::write(&scene, text).unwrap();
+    let err = ok(&["validate", s(&scene)]);
+    let w = warnings(&err);
+    assert_eq!(w.len(), 1, "{err}");
+    assert!(
+        w[0].contains("stagger.json: keyframes[0].boundary.stagger") && w[0].contains("routed"),
+        "{err}"
+    );
 }
