@@ -74,13 +74,20 @@ struct Plan {
 impl Plan {
     #[inline(always)]
     fn new(key: &Key, step: u64, dt: f32) -> Plan {
-        let left = key.end_step.saturating_sub(step);
+        Plan::until(key, step, key.end_step, dt)
+    }
+
+    /// The plan of a member whose own window ends at step `end` (a
+    /// staggered arrival; `Plan::new` is the key's own end).
+    #[inline(always)]
+    fn until(key: &Key, step: u64, end: u64, dt: f32) -> Plan {
+        let left = end.saturating_sub(step);
         let ahead = if key.knots.is_empty() {
             left
         } else {
             morph::horizon(key.confine, left, step - key.start_step, dt)
         };
-        let s = key.physics_weight(step);
+        let s = key.physics_weight_until(step, end);
         let across = if key.planar { 1.0 - key.confine } else { 1.0 };
         let constants = |h: f32| {
             [
@@ -802,15 +809,13 @@ fn stagger_lanes(env: &Env<'_>, key: &Key, l: &mut Lanes, n: usize, step: u64, t
             continue;
         }
         let before = v;
-        let left = end - step;
-        let k = left as f32;
-        let s = key.physics_weight_until(step, end);
+        let plan = Plan::until(key, step, end, dt);
+        let (left, s) = (plan.left, plan.s_axes[0]);
         let steer = match key.arrival_velocity {
             Some(va) if left > 1 => {
-                (target - p - k * dt * v) * (6.0 / (dt * dt * k * (k + 1.0)))
-                    - (va - v) * (2.0 / (k * dt))
+                (target - p - plan.kdt * v) * plan.track_p - (va - v) * plan.track_v
             }
-            _ => (target - p - k * dt * v) * (2.0 / (dt * dt * k * (k + 1.0))),
+            _ => (target - p - plan.kdt * v) * plan.gain,
         };
         let mut touched = false;
         if left == 1 {

@@ -504,16 +504,11 @@ impl Key {
         (step + 1 - self.start_step) as f32 / (self.end_step - self.start_step) as f32
     }
 
-    /// The physics weight `s_i` of `step` (at its end). A soft landing meets
-    /// two end conditions, position and velocity, so physics must be off for
-    /// its last two steps: its weight reaches 0 one step early.
-    #[inline]
-    pub(super) fn physics_weight(&self, step: u64) -> f32 {
-        self.physics_weight_until(step, self.end_step)
-    }
-
-    /// [`Key::physics_weight`] of a member whose own window ends at `end`
-    /// (a staggered arrival).
+    /// The physics weight `s_i` of `step` (at its end) for a member whose
+    /// window ends at step `end` (the key's, or a staggered member's own). A
+    /// soft landing meets two end conditions, position and velocity, so
+    /// physics must be off for its last two steps: its weight reaches 0 one
+    /// step early.
     #[inline]
     pub(super) fn physics_weight_until(&self, step: u64, end: u64) -> f32 {
         let early = self.arrival_velocity.is_some() as u64;
