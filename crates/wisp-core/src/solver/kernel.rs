@@ -471,7 +471,11 @@ fn advance_block(
             let t = key.targets[m];
             (tx[j], ty[j], tz[j], r[j]) = (t.x, t.y, t.z, key.r[m]);
             l.member[j] = m as u32;
-            l.routed[j] = key.routed.get(m).copied().unwrap_or(false);
+        }
+        if !key.routed.is_empty() {
+            for j in 0..n {
+                l.routed[j] = key.routed[l.member[j] as usize];
+            }
         }
     }
     l.knot_lo = usize::MAX;
@@ -913,7 +917,9 @@ pub(super) fn choose_block(
             }
             slot[n] = j as u16;
             l.member[n] = m as u32;
-            l.routed[n] = key.routed.get(m).copied().unwrap_or(false);
+            if !key.routed.is_empty() {
+                l.routed[n] = key.routed[m];
+            }
             set(&mut l.p0, n, particles.position[i]);
             set(&mut l.v0, n, particles.velocity[i]);
             set(&mut l.target, n, key.targets[m]);
