@@ -109,6 +109,8 @@ pub fn position_keyframe_spec(n: usize, seed: u64) -> SimSpec {
         density_keyframes: vec![],
         velocity_keyframes: vec![],
         attribute_keyframes: vec![],
+        spin: wisp_core::rotation::Spin::default(),
+        orientation_keyframes: vec![],
     }
 }
 

@@ -41,6 +41,7 @@ pub mod particles;
 pub mod plausibility;
 pub mod region;
 pub mod rng;
+pub mod rotation;
 pub mod route;
 pub mod sink;
 pub mod solver;

@@ -1,7 +1,7 @@
 //! Particles as a structure of arrays: one `Vec` per attribute, so that the
 //! solver streams only what it touches and exporters borrow what they need.
 
-use glam::{Vec3, Vec4};
+use glam::{Quat, Vec3, Vec4};
 
 /// The particle state. Every array has the same length.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -22,6 +22,18 @@ pub struct Particles {
     pub group: Vec<u16>,
     /// Where the particle was emitted (target of `"initial"` keyframes).
     pub initial_position: Vec<Vec3>,
+    /// Orientation, a unit quaternion (x, y, z, w), world frame; empty in
+    /// scenes that do not use orientation ([`crate::rotation`]), else one
+    /// per particle like every array above.
+    #[serde(default)]
+    pub orientation: Vec<Quat>,
+    /// Angular velocity, rad/s, world frame (empty with `orientation`).
+    #[serde(default)]
+    pub spin: Vec<Vec3>,
+    /// Orientation at emission (target of `"initial"` orientation keyframes;
+    /// empty with `orientation`).
+    #[serde(default)]
+    pub initial_orientation: Vec<Quat>,
 }
 
 impl Particles {
@@ -48,7 +60,24 @@ impl Particles {
             age: Vec::with_capacity(n),
             group: Vec::with_capacity(n),
             initial_position: Vec::with_capacity(n),
+            orientation: Vec::new(),
+            spin: Vec::new(),
+            initial_orientation: Vec::new(),
         }
+    }
+
+    /// Give every particle an orientation and angular velocity (scenes that
+    /// use orientation): `f(i)` for particle `i`.
+    pub fn set_orientations(&mut self, f: impl Fn(usize) -> (Quat, Vec3)) {
+        let (q, w): (Vec<Quat>, Vec<Vec3>) = (0..self.len()).map(f).unzip();
+        self.orientation = q.iter().map(|q| q.normalize()).collect();
+        self.initial_orientation.clone_from(&self.orientation);
+        self.spin = w;
+    }
+
+    /// True when particles carry orientations.
+    pub fn has_orientation(&self) -> bool {
+        !self.orientation.is_empty()
     }
 
     /// Number of particles.

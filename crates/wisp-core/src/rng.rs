@@ -21,6 +21,7 @@ pub enum Purpose {
     HoldJitter = 10,
     Density = 11,
     Stagger = 12,
+    Spin = 13,
 }
 
 #[inline]

@@ -1,7 +1,7 @@
 //! The frame sink interface: the solver hands every finished frame to a sink;
 //! every cache format implements it. Adding a format never touches the solver.
 
-use glam::{Vec3, Vec4};
+use glam::{Quat, Vec3, Vec4};
 
 /// Error returned by a sink; the solver passes it through untouched.
 pub type SinkError = Box<dyn std::error::Error + Send + Sync + 'static>;
@@ -28,6 +28,9 @@ pub struct Frame<'a> {
     pub id: &'a [u32],
     /// Seconds since the particle was emitted.
     pub age: &'a [f32],
+    /// Orientation (unit quaternion x, y, z, w): empty in scenes without
+    /// orientations, else one per particle.
+    pub orientation: &'a [Quat],
 }
 
 impl Frame<'_> {

@@ -665,6 +665,7 @@ mod tests {
             radius: &[],
             id: &[],
             age: &[],
+            orientation: &[],
         }
     }
 

@@ -49,6 +49,7 @@
 //!         radius: &[0.01; 2],
 //!         id: &[0, 1],
 //!         age: &[0.0; 2],
+//!         orientation: &[],
 //!     })?;
 //! }
 //! sink.finish()?; // manifest.json last, then the folder is renamed into place

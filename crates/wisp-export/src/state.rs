@@ -116,6 +116,7 @@ impl StateFrame {
             radius: &self.radius,
             id: &self.id,
             age: &self.age,
+            orientation: &[],
         }
     }
 
@@ -240,6 +241,7 @@ mod tests {
             radius: &[0.01, 0.02],
             id: &[3, u32::MAX],
             age: &[0.5, 0.75],
+            orientation: &[],
         };
         let mut enc = StateEncoder::default();
         let files = enc.encode(&frame, dir.path()).unwrap();
@@ -271,6 +273,7 @@ mod tests {
             radius: &[0.0],
             id: &[0],
             age: &[0.0],
+            orientation: &[],
         };
         enc.encode(&frame, dir.path()).unwrap();
         let bytes = std::fs::read(&p).unwrap();

@@ -70,6 +70,7 @@ fn write_cache(dir: &Path, formats: &[&str], attributes: &[&str]) -> String {
             radius: &[0.01; 2],
             id: &[0, 1],
             age: &[0.0; 2],
+            orientation: &[],
         })
         .unwrap();
     }

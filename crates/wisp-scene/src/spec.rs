@@ -163,6 +163,8 @@ fn build_spec(loaded: &LoadedScene) -> Result<SimSpec, SceneError> {
         density_keyframes: keyframes.density,
         velocity_keyframes: keyframes.velocity,
         attribute_keyframes: keyframes.attribute,
+        spin: wisp_core::rotation::Spin::default(),
+        orientation_keyframes: Vec::new(),
     })
 }
 

@@ -18,7 +18,7 @@ use crate::plausibility::{KeyframeStats, PathAcc};
 use crate::SimError;
 
 /// Layout version: bump when the state below changes.
-const VERSION: u32 = 3;
+const VERSION: u32 = 4;
 
 #[derive(Serialize, Deserialize)]
 struct DensityState {
@@ -65,6 +65,8 @@ struct State {
     attrs: Vec<AttributeState>,
     owned: (u64, u64),
     needed_until: Vec<u64>,
+    /// Each particle's last orientation aim (scenes with orientations).
+    orient_aim: Vec<glam::Quat>,
 }
 
 fn bad(message: impl Into<String>) -> SimError {
@@ -124,6 +126,7 @@ impl Simulation {
                 .collect(),
             owned: (self.owned.start as u64, self.owned.end as u64),
             needed_until: self.needed_until.clone(),
+            orient_aim: self.orient_aim.clone(),
         };
         postcard::to_stdvec(&state).map_err(|e| bad(format!("encoding the checkpoint: {e}")))
     }
@@ -187,6 +190,8 @@ impl Simulation {
         }
         self.owned = s.owned.0 as usize..s.owned.1 as usize;
         self.needed_until = s.needed_until;
+        self.orient_aim = s.orient_aim;
+        self.orient_control = Vec::new();
         Ok(())
     }
 
@@ -253,6 +258,8 @@ impl Simulation {
         let (lo, hi) = s.owned;
         if (lo, hi) != (self.owned.start as u64, self.owned.end as u64)
             || !(s.needed_until.is_empty() || s.needed_until.len() == n)
+            || s.orient_aim.len() != self.orient_aim.len()
+            || s.particles.orientation.len() != self.particles.orientation.len()
         {
             return Err(bad(format!(
                 "the checkpoint is of particles {lo}..{hi}, this run computes {}..{} \

@@ -127,7 +127,7 @@ impl Plan {
     /// others track: the expressions, and so the bits, of the untracked
     /// loops.
     #[inline(always)]
-    fn to_destination(&self, va: Option<f32>, d: f32, p: f32, v: f32) -> f32 {
+    fn direct_plan(&self, va: Option<f32>, d: f32, p: f32, v: f32) -> f32 {
         let [kdt, gain, track_p, track_v] = self.direct;
         match va {
             Some(u) => (d - p - kdt * v) * track_p - (u - v) * track_v,
@@ -570,7 +570,7 @@ fn steer_lanes(
                         (t[j] - p[j] - plan.kdt * v[j]) * plan.track_p
                             - (u[j] - v[j]) * plan.track_v
                     } else {
-                        plan.to_destination(va, d[j], p[j], v[j])
+                        plan.direct_plan(va, d[j], p[j], v[j])
                     };
                     v[j] += (r[j] * s * a + f) * dt;
                     p[j] += v[j] * dt;
@@ -618,7 +618,7 @@ fn steer_lanes(
                         (t[j] - p[j] - plan.kdt * v[j]) * plan.track_p
                             - (u[j] - v[j]) * plan.track_v
                     } else {
-                        plan.to_destination(va, d[j], p[j], v[j])
+                        plan.direct_plan(va, d[j], p[j], v[j])
                     };
                 }
             } else if tracks {

@@ -31,6 +31,7 @@ mod checkpoint;
 mod density;
 mod kernel;
 mod keys;
+mod orientation;
 mod paths;
 mod spec;
 
@@ -87,6 +88,14 @@ pub struct Simulation {
     /// Per particle outside `owned`: the step from which no keyframe needs
     /// it any more, so it goes dormant. Empty when every particle is owned.
     needed_until: Vec<u64>,
+    /// Spin physics, orientation keys, which key turns each particle (empty
+    /// until the first orientation step), the steps where that changes, and
+    /// each particle's last aim (a velocity alignment at rest keeps it).
+    spin: crate::rotation::Spin,
+    orient: Vec<orientation::OrientKey>,
+    orient_control: Vec<(u32, u32)>,
+    orient_events: Vec<u64>,
+    orient_aim: Vec<glam::Quat>,
 }
 
 impl Simulation {
@@ -106,6 +115,8 @@ impl Simulation {
             spec.velocity_keyframes,
         )?;
         let attrs = attributes::build(seed, particles, spec.attribute_keyframes)?;
+        let orient = orientation::build(t, seed, particles, spec.orientation_keyframes)?;
+        let orient_aim = particles.orientation.clone();
         let mut sim = Simulation {
             seed,
             timing: t,
@@ -123,6 +134,11 @@ impl Simulation {
             frame: 0,
             owned: 0..n,
             needed_until: Vec::new(),
+            spin: spec.spin,
+            orient_events: orientation::events(&orient),
+            orient,
+            orient_control: Vec::new(),
+            orient_aim,
         };
         sim.allocate_path_sums();
         sim.rebuild_control()?;
@@ -168,7 +184,12 @@ impl Simulation {
             color: &p.color[r.clone()],
             radius: &p.radius[r.clone()],
             id: &p.id[r.clone()],
-            age: &p.age[r],
+            age: &p.age[r.clone()],
+            orientation: if p.has_orientation() {
+                &p.orientation[r]
+            } else {
+                &[]
+            },
         }
     }
 
@@ -243,10 +264,12 @@ impl Simulation {
                 .flatten()
                 .unwrap_or(u64::MAX);
             let mut stop = next_event.min(frame_end).min(next_window);
-            if grouped {
+            // Density leaves re-plan, and orientations turn, every step.
+            if grouped || self.particles.has_orientation() {
                 stop = step + 1;
             }
             self.integrate(step, stop);
+            self.turn(step);
             self.step = stop;
             if self.events.binary_search(&self.step).is_ok() {
                 self.finish_keys();

@@ -6,6 +6,7 @@ use crate::density::DensityKeyframe;
 use crate::forces::Force;
 use crate::keyframe::{AttributeKeyframe, PositionKeyframe, VelocityKeyframe};
 use crate::particles::Particles;
+use crate::rotation::{OrientationKeyframe, Spin};
 use crate::sink::SinkError;
 use crate::time::Timing;
 
@@ -32,6 +33,10 @@ pub struct SimSpec {
     pub velocity_keyframes: Vec<VelocityKeyframe>,
     /// Colour, alpha and radius keyframes.
     pub attribute_keyframes: Vec<AttributeKeyframe>,
+    /// What spins particles that carry orientations ([`crate::rotation`]).
+    pub spin: Spin,
+    /// Orientation keyframes (particles must carry orientations).
+    pub orientation_keyframes: Vec<OrientationKeyframe>,
 }
 
 impl SimSpec {
@@ -51,6 +56,8 @@ impl SimSpec {
             density_keyframes: Vec::new(),
             velocity_keyframes: Vec::new(),
             attribute_keyframes: Vec::new(),
+            spin: Spin::default(),
+            orientation_keyframes: Vec::new(),
         }
     }
 }

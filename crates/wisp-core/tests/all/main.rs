@@ -7,7 +7,8 @@
 //! - `shard_and_resume`: shards and resumed runs equal the whole run;
 //! - `numerical_safety`: extreme valid scenes stay finite;
 //! - `stagger`: staggered arrivals land in order over their spread;
-//! - `avoid`: routes around colliders keep particles off them, exactly.
+//! - `avoid`: routes around colliders keep particles off them, exactly;
+//! - `orientation`: particles tumble; orientation keyframes land exactly.
 
 #![allow(clippy::unwrap_used)]
 
@@ -16,6 +17,7 @@ mod common;
 mod density_counts;
 mod exact_arrival;
 mod numerical_safety;
+mod orientation;
 mod plausibility;
 mod shard_and_resume;
 mod stagger;
