@@ -33,14 +33,12 @@ pub struct Spin {
     /// Turbulence fields whose vorticity spins particles: `α += factor · ½ ∇×a`
     /// of the field `a = amplitude·curl(N(frequency·p, evolution·t))`.
     pub torques: Vec<Torque>,
-    /// Fraction of the angular velocity a collider contact takes away, 0 to 1.
-    pub contact_damping: f32,
 }
 
 impl Spin {
     /// True when nothing but keyframes acts on orientations.
     pub fn is_free(&self) -> bool {
-        self.angular_drag == 0.0 && self.torques.is_empty() && self.contact_damping == 0.0
+        self.angular_drag == 0.0 && self.torques.is_empty()
     }
 }
 
@@ -169,13 +167,15 @@ pub fn physics(spin: &Spin, p: Vec3, w: Vec3, t: f32) -> Vec3 {
     a
 }
 
-/// Whether `p` touches a collider (within a micrometre of its surface or
-/// inside): contacts damp spin.
+/// The largest `friction` of the colliders `p` touches (within a micrometre
+/// of the surface, or inside), 0 when it touches none: a contact takes that
+/// fraction of the spin.
 #[inline]
-pub fn touching(colliders: &[Collider], p: Vec3) -> bool {
+pub fn contact_friction(colliders: &[Collider], p: Vec3) -> f32 {
     colliders
         .iter()
-        .any(|c| c.shape.distance_and_normal(p).0 < 1e-6)
+        .filter(|c| c.shape.distance_and_normal(p).0 < 1e-6)
+        .fold(0.0, |f, c| f.max(c.friction.clamp(0.0, 1.0)))
 }
 
 /// The plan's angular acceleration with `k` steps left toward a remaining

@@ -78,7 +78,7 @@ impl From<types::Color> for AttributeTarget {
 }
 
 /// The keyframe's window (its hold as seconds) and the solver's hold mode.
-fn window(c: &KeyframeCommon<'_>) -> (wisp_core::Window, wisp_core::Hold) {
+pub(crate) fn window(c: &KeyframeCommon<'_>) -> (wisp_core::Window, wisp_core::Hold) {
     let (hold, mode) = match c.hold {
         types::Hold::Seconds(s) => (s, wisp_core::Hold::Pin),
         types::Hold::Spring(s) => (
@@ -98,9 +98,11 @@ fn window(c: &KeyframeCommon<'_>) -> (wisp_core::Window, wisp_core::Hold) {
 }
 
 /// Force `index` of the scene; a turbulence without its own `seed` gets a
-/// field of its own, drawn from the scene seed and the index.
-pub(crate) fn force(seed: u64, index: usize, f: &types::Force) -> wisp_core::Force {
-    match f {
+/// field of its own, drawn from the scene seed and the index. `None` for
+/// spin-only entries (`angular_drag`, see `orientation::spin`).
+pub(crate) fn force(seed: u64, index: usize, f: &types::Force) -> Option<wisp_core::Force> {
+    Some(match f {
+        types::Force::AngularDrag(_) => return None,
         types::Force::Gravity(g) => wisp_core::Force::Gravity {
             acceleration: v3(g.acceleration),
         },
@@ -135,7 +137,7 @@ pub(crate) fn force(seed: u64, index: usize, f: &types::Force) -> wisp_core::For
             strength: a.strength,
             falloff: a.falloff,
         },
-    }
+    })
 }
 
 /// A collider; `mesh` builds the solid of a mesh collider (it reads the file).

@@ -247,6 +247,107 @@ impl JsonSchema for AvoidColliders {
     }
 }
 
+/// Four numbers: a quaternion `[x, y, z, w]`.
+fn quat_from_seq<'de, A: SeqAccess<'de>>(seq: A) -> Result<[f32; 4], A::Error> {
+    <[f32; 4]>::deserialize(de::value::SeqAccessDeserializer::new(seq))
+}
+
+impl<'de> Deserialize<'de> for InitialOrientation {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = InitialOrientation;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a quaternion [x, y, z, w] or \"random\"")
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> Result<InitialOrientation, E> {
+                match v {
+                    "random" => Ok(InitialOrientation::Random),
+                    other => Err(E::unknown_variant(other, &["random"])),
+                }
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, seq: A) -> Result<InitialOrientation, A::Error> {
+                quat_from_seq(seq).map(InitialOrientation::Quat)
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+impl Serialize for InitialOrientation {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            InitialOrientation::Random => s.serialize_str("random"),
+            InitialOrientation::Quat(q) => q.serialize(s),
+        }
+    }
+}
+
+impl JsonSchema for InitialOrientation {
+    fn schema_name() -> Cow<'static, str> {
+        "InitialOrientation".into()
+    }
+    fn json_schema(_: &mut SchemaGenerator) -> Schema {
+        json_schema!({
+            "description": "Initial orientation: a unit quaternion [x, y, z, w] or \"random\".",
+            "oneOf": [ { "const": "random" },
+                       { "type": "array", "items": { "type": "number" }, "minItems": 4, "maxItems": 4 } ]
+        })
+    }
+}
+
+impl<'de> Deserialize<'de> for OrientationTo {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = OrientationTo;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str(
+                    "a quaternion [x, y, z, w], \"initial\" or { \"align\": \"normal\" | \"velocity\", \"up\": [x, y, z] }",
+                )
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> Result<OrientationTo, E> {
+                match v {
+                    "initial" => Ok(OrientationTo::Initial),
+                    other => Err(E::unknown_variant(other, &["initial"])),
+                }
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, seq: A) -> Result<OrientationTo, A::Error> {
+                quat_from_seq(seq).map(OrientationTo::Quat)
+            }
+            fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<OrientationTo, A::Error> {
+                Align::deserialize(MapAccessDeserializer::new(map)).map(OrientationTo::Align)
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+impl Serialize for OrientationTo {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            OrientationTo::Initial => s.serialize_str("initial"),
+            OrientationTo::Quat(q) => q.serialize(s),
+            OrientationTo::Align(a) => a.serialize(s),
+        }
+    }
+}
+
+impl JsonSchema for OrientationTo {
+    fn schema_name() -> Cow<'static, str> {
+        "OrientationTo".into()
+    }
+    fn json_schema(generator: &mut SchemaGenerator) -> Schema {
+        let align = generator.subschema_for::<Align>();
+        json_schema!({
+            "description": "Target orientation: a unit quaternion [x, y, z, w], \"initial\", or { \"align\": \"normal\" | \"velocity\", \"up\": [x, y, z] }.",
+            "oneOf": [ { "const": "initial" },
+                       { "type": "array", "items": { "type": "number" }, "minItems": 4, "maxItems": 4 },
+                       align ]
+        })
+    }
+}
+
 const COLLIDER_FIELDS: &[&str] = &["plane", "sphere", "box", "mesh", "bounce", "friction"];
 
 impl<'de> Deserialize<'de> for Collider {

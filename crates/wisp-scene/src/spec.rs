@@ -9,6 +9,7 @@ use crate::adapters::{ShapeMorph, ShapeRegion, SolidMesh};
 use crate::convert::{self, v3};
 use crate::error::{ErrorKind, SceneError};
 use crate::load::LoadedScene;
+use crate::orientation;
 use crate::shapes::{self, BuiltShape};
 use crate::types::{self, Keyframe, Paint, PositionTarget, Select};
 use glam::{Vec3, Vec4};
@@ -131,14 +132,19 @@ fn build_spec(loaded: &LoadedScene) -> Result<SimSpec, SceneError> {
     let scene = &loaded.scene;
     // `LoadedScene`'s fields are public; re-check what emission relies on.
     let timing = crate::validate::checked_timing(scene)?;
-    let (particles, spans) = emit(loaded)?;
+    let (mut particles, spans) = emit(loaded)?;
+    if orientation::used(scene) {
+        orientation::emit(scene, &mut particles);
+    }
     let keyframes = keyframes(loaded, &particles, &spans)?;
-    let forces = scene
+    let all_forces: Vec<Option<wisp_core::Force>> = scene
         .forces
         .iter()
         .enumerate()
         .map(|(i, f)| convert::force(scene.seed, i, f))
         .collect();
+    let spin = orientation::spin(scene, &all_forces);
+    let forces = all_forces.into_iter().flatten().collect();
     let colliders = scene
         .colliders
         .iter()
@@ -163,8 +169,8 @@ fn build_spec(loaded: &LoadedScene) -> Result<SimSpec, SceneError> {
         density_keyframes: keyframes.density,
         velocity_keyframes: keyframes.velocity,
         attribute_keyframes: keyframes.attribute,
-        spin: wisp_core::rotation::Spin::default(),
-        orientation_keyframes: Vec::new(),
+        spin,
+        orientation_keyframes: keyframes.orientation,
     })
 }
 
@@ -175,6 +181,7 @@ struct Keyframes {
     density: Vec<wisp_core::DensityKeyframe>,
     velocity: Vec<wisp_core::keyframe::VelocityKeyframe>,
     attribute: Vec<AttributeKeyframe>,
+    orientation: Vec<wisp_core::rotation::OrientationKeyframe>,
 }
 
 /// Every keyframe of the scene as the solver's: position and boundary
@@ -228,6 +235,18 @@ fn keyframes(
             Keyframe::Velocity(vk) => {
                 out.velocity
                     .push(convert::velocity_keyframe(&label, &c, members(), vk.to))
+            }
+            Keyframe::Orientation(o) => {
+                let (window, _) = convert::window(&c);
+                out.orientation
+                    .push(wisp_core::rotation::OrientationKeyframe {
+                        label: label.clone(),
+                        members: members(),
+                        to: orientation::target(loaded, &label, index, o)?,
+                        window,
+                        scaling: c.scaling.into(),
+                        randomness: c.randomness,
+                    })
             }
         }
     }

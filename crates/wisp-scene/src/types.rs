@@ -98,6 +98,34 @@ pub struct Group {
     /// Particle radius, m, > 0. Default 0.01.
     #[serde(default = "default_radius")]
     pub radius: f32,
+    /// Initial spin about a random axis per particle (seeded). Default: none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spin: Option<SpinSettings>,
+    /// Initial orientation: a unit quaternion `[x, y, z, w]` or `"random"`
+    /// (uniform over rotations, seeded). Default `[0, 0, 0, 1]` once the scene
+    /// uses orientation (a `spin`, an `orientation` keyframe or `orientation` here).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub orientation: Option<InitialOrientation>,
+}
+
+/// Initial spin of a group's particles.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SpinSettings {
+    /// Angular speed, rad/s, ≥ 0. Required.
+    pub speed: f32,
+    /// Random extra speed, uniform in ±jitter, rad/s, ≥ 0. Default 0.
+    #[serde(default)]
+    pub jitter: f32,
+}
+
+/// A group's initial orientation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum InitialOrientation {
+    /// `[x, y, z, w]` (normalised).
+    Quat([f32; 4]),
+    /// `"random"`: uniform over rotations, seeded per particle.
+    Random,
 }
 
 fn default_radius() -> f32 {
@@ -336,6 +364,16 @@ pub enum Force {
     Vortex(Vortex),
     /// Pull toward (negative strength: push away from) a point.
     Attractor(Attractor),
+    /// Spin drag on particles that carry orientations: `α = −linear·ω`.
+    AngularDrag(AngularDrag),
+}
+
+/// Spin drag.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct AngularDrag {
+    /// 1/s, ≥ 0. Required.
+    pub linear: f32,
 }
 
 impl Force {
@@ -349,6 +387,7 @@ impl Force {
             Force::Turbulence(_) => "turbulence",
             Force::Vortex(_) => "vortex",
             Force::Attractor(_) => "attractor",
+            Force::AngularDrag(_) => "angular_drag",
         }
     }
 }
@@ -413,6 +452,10 @@ pub struct Turbulence {
     /// force's index in `forces`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub seed: Option<u32>,
+    /// Spin particles that carry orientations with the field's local rotation:
+    /// angular acceleration `torque · ½ curl(a)`. Default 0 (none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub torque: Option<f32>,
 }
 
 /// Swirl around an axis: tangential acceleration `strength / (1 + d)^falloff`,
@@ -1042,6 +1085,53 @@ keyframe_struct! {
 }
 
 keyframe_struct! {
+    /// Orientation keyframe: each particle's orientation lands exactly on `to`
+    /// at `end` with zero spin, then holds until `end + hold`.
+    OrientationKeyframe {
+        /// `[x, y, z, w]`, `"initial"` or `{ "align": "normal" | "velocity", "up": [x, y, z] }`. Required.
+        to: OrientationTo,
+    }
+}
+
+/// Where an orientation keyframe turns its particles.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum OrientationTo {
+    /// A unit quaternion `[x, y, z, w]` (normalised).
+    Quat([f32; 4]),
+    /// `"initial"`: each particle's orientation at emission.
+    Initial,
+    /// `{ "align": ..., "up": ... }`.
+    Align(Align),
+}
+
+/// Alignment of each particle's +Z.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Align {
+    /// `"normal"`: along the surface normal of the boundary keyframe's shape
+    /// (on the same group, ending when this one ends) at the particle;
+    /// `"velocity"`: along its direction of motion. Required.
+    pub align: AlignTo,
+    /// The direction +Y leans toward (the twist about +Z). Default [0, 1, 0].
+    #[serde(default = "default_up")]
+    pub up: Vec3,
+}
+
+fn default_up() -> Vec3 {
+    [0.0, 1.0, 0.0]
+}
+
+/// What +Z aligns with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum AlignTo {
+    /// The boundary shape's surface normal.
+    Normal,
+    /// The velocity.
+    Velocity,
+}
+
+keyframe_struct! {
     /// Colour keyframe (paper §7): colours move to `to` over [start, end].
     ColorKeyframe {
         /// An RGB constant (alpha left alone), an RGBA constant, or `{ "image": ... }`. Required.
@@ -1098,6 +1188,8 @@ pub enum Keyframe {
     Radius(RadiusKeyframe),
     /// Velocity.
     Velocity(VelocityKeyframe),
+    /// Orientation.
+    Orientation(OrientationKeyframe),
 }
 
 impl Keyframe {
@@ -1111,6 +1203,7 @@ impl Keyframe {
             Keyframe::Alpha(_) => "alpha",
             Keyframe::Radius(_) => "radius",
             Keyframe::Velocity(_) => "velocity",
+            Keyframe::Orientation(_) => "orientation",
         }
     }
 
@@ -1124,6 +1217,7 @@ impl Keyframe {
             Keyframe::Alpha(k) => k.common(),
             Keyframe::Radius(k) => k.common(),
             Keyframe::Velocity(k) => k.common(),
+            Keyframe::Orientation(k) => k.common(),
         }
     }
 

@@ -75,6 +75,20 @@ fn finite_vec(path: &str, v: &[f32]) -> R {
     Ok(())
 }
 
+/// Four finite numbers, not all zero (normalised when used).
+fn quaternion(path: &str, q: &[f32; 4]) -> R {
+    for (i, x) in q.iter().enumerate() {
+        finite(&format!("{path}[{i}]"), *x)?;
+    }
+    if q.iter().all(|x| *x == 0.0) {
+        return Err(SceneError::invalid(
+            path,
+            "a quaternion must not be [0, 0, 0, 0]",
+        ));
+    }
+    Ok(())
+}
+
 fn nonzero_vec(path: &str, v: &Vec3) -> R {
     finite_vec(path, v)?;
     if v.iter().any(|x| *x != 0.0) {
@@ -453,6 +467,13 @@ fn groups(scene: &Scene) -> Result<GroupCounts<'_>, SceneError> {
         non_negative(&format!("{p}.velocity_jitter"), g.velocity_jitter)?;
         paint(&format!("{p}.color"), &g.color)?;
         positive(&format!("{p}.radius"), g.radius)?;
+        if let Some(sp) = &g.spin {
+            non_negative(&format!("{p}.spin.speed"), sp.speed)?;
+            non_negative(&format!("{p}.spin.jitter"), sp.jitter)?;
+        }
+        if let Some(InitialOrientation::Quat(q)) = &g.orientation {
+            quaternion(&format!("{p}.orientation"), q)?;
+        }
         by_name.insert(&g.name, (i, g.count));
     }
     Ok(by_name)
@@ -474,8 +495,12 @@ fn force(p: &str, f: &Force) -> R {
         Force::Turbulence(t) => {
             finite(&at("amplitude"), t.amplitude)?;
             positive(&at("frequency"), t.frequency)?;
+            if let Some(torque) = t.torque {
+                finite(&at("torque"), torque)?;
+            }
             non_negative(&at("evolution"), t.evolution)
         }
+        Force::AngularDrag(d) => non_negative(&at("linear"), d.linear),
         Force::Vortex(v) => {
             finite_vec(&at("center"), &v.center)?;
             nonzero_vec(&at("axis"), &v.axis)?;
@@ -554,6 +579,7 @@ fn keyframe(p: &str, k: &Keyframe, groups: &GroupCounts<'_>, timing: Timing) -> 
         Keyframe::Alpha(a) => unit_range(&format!("{p}.to"), a.to),
         Keyframe::Radius(r) => positive(&format!("{p}.to"), r.to),
         Keyframe::Velocity(v) => finite_vec(&format!("{p}.to"), &v.to),
+        Keyframe::Orientation(o) => orientation(p, o),
     }
 }
 
@@ -672,7 +698,8 @@ fn steering_fields(p: &str, k: &Keyframe, c: &KeyframeCommon<'_>) -> R {
         };
     }
     let kind = k.kind();
-    if c.hold != Hold::default() {
+    // An orientation keyframe holds its target (pinned, `orientation`).
+    if c.hold != Hold::default() && !matches!(k, Keyframe::Orientation(_)) {
         return Err(SceneError::invalid(
             format!("{p}.hold"),
             format!("`hold` does not apply to {kind} keyframes"),
@@ -700,6 +727,22 @@ fn position(p: &str, pk: &PositionKeyframe) -> R {
         PositionTarget::Points(f) => non_empty_path(&format!("{p}.target.points"), f)?,
     }
     arrival(p, &pk.arrival_velocity)
+}
+
+/// An orientation keyframe: a pinned hold (a spring has no meaning for a
+/// rotation here), a valid target.
+fn orientation(p: &str, o: &OrientationKeyframe) -> R {
+    if !matches!(o.hold, Hold::Seconds(_)) {
+        return Err(SceneError::invalid(
+            format!("{p}.hold"),
+            "an orientation keyframe holds its target: give `hold` in seconds",
+        ));
+    }
+    match &o.to {
+        OrientationTo::Quat(q) => quaternion(&format!("{p}.to"), q),
+        OrientationTo::Initial => Ok(()),
+        OrientationTo::Align(a) => nonzero_vec(&format!("{p}.to.up"), &a.up),
+    }
 }
 
 /// Collider avoidance: a clearance > 0 m, a follow in [0, 1].

@@ -153,10 +153,14 @@ impl Turn<'_> {
         self.damp(p, w, s);
     }
 
-    /// Collider contacts take `contact_damping` (times `weight`) of the spin.
+    /// A collider contact takes the collider's friction (times `weight`)
+    /// of the spin.
     fn damp(&self, p: Vec3, w: &mut Vec3, weight: f32) {
-        let d = self.spin.contact_damping * weight;
-        if d > 0.0 && rotation::touching(self.colliders, p) {
+        if self.colliders.is_empty() {
+            return;
+        }
+        let d = rotation::contact_friction(self.colliders, p) * weight;
+        if d > 0.0 {
             *w *= 1.0 - d.min(1.0);
         }
     }

@@ -65,7 +65,6 @@ fn torque(seed: u32) -> Spin {
             seed,
             factor: 2.0,
         }],
-        contact_damping: 0.2,
     }
 }
 
@@ -91,7 +90,7 @@ proptest! {
         let to = Quat::from_scaled_axis(v3(to));
         let spec = SimSpec {
             forces: vec![Force::Gravity { acceleration: Vec3::new(0.0, -9.8, 0.0) }],
-            spin: Spin { angular_drag: drag, torques: vec![Torque { amplitude: 4.0, frequency: 1.0, evolution: 0.7, seed: seed as u32, factor }], contact_damping: 0.0 },
+            spin: Spin { angular_drag: drag, torques: vec![Torque { amplitude: 4.0, frequency: 1.0, evolution: 0.7, seed: seed as u32, factor }] },
             orientation_keyframes: vec![OrientationKeyframe {
                 label: "keyframes[0].orientation".into(),
                 members: (0..n as u32).collect(),

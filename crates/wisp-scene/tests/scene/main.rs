@@ -8,6 +8,7 @@ mod build;
 mod errors;
 mod fuzz_regressions;
 mod morph;
+mod orientation;
 mod schema;
 mod shapes;
 mod support;

@@ -121,6 +121,12 @@ fn every_kind_of_the_contract_is_in_the_schema() {
         "pc2",
         "age",
         "id",
+        "angular_drag",
+        "orientation",
+        "torque",
+        "spin",
+        "align",
+        "avoid_colliders",
     ];
     for name in SHAPE_KINDS.iter().chain(&FORCE_KINDS).chain(&others) {
         assert!(
