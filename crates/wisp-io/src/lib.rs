@@ -13,6 +13,8 @@
 //!   accessor reads, and one node walk bounded by the node count
 //!   ([`gltf_read::walk_nodes`]), used by the cache reader and the mesh reader.
 //! - [`ply_read`]: a defensive PLY parser (ascii, binary either endian).
+//! - [`ply_mesh`]: PLY meshes ([`ply_mesh::read_ply_mesh`]: vertices and
+//!   faces, polygons fanned into triangles).
 //! - [`points`]: target point sets ([`read_points`]: PLY, glb, gltf).
 //!
 //! Nothing here panics on file content: every reader returns an [`IoError`]
@@ -24,6 +26,7 @@ pub mod atomic;
 mod error;
 pub mod glb;
 pub mod gltf_read;
+pub mod ply_mesh;
 pub mod ply_read;
 pub mod points;
 #[doc(hidden)]

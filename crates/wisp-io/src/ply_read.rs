@@ -355,22 +355,52 @@ pub fn read_rows(
     wanted: usize,
     mut row: impl FnMut(usize, &[f64]) -> Result<(), IoError>,
 ) -> Result<(), IoError> {
+    read_rows_with_list(path, bytes, header, wanted, None, |i, values, _| {
+        row(i, values)
+    })
+}
+
+/// [`read_rows`], also handing each row's items of the list property
+/// `list` (its index in the element's `props`, e.g. a face's
+/// `vertex_indices`) as the third argument: `row(i, scalars, items)`.
+/// Items are whatever numbers the file holds (a caller checks that indices
+/// are integers in range); their count was checked against the bytes left.
+pub fn read_rows_with_list(
+    path: &Path,
+    bytes: &[u8],
+    header: &Header,
+    wanted: usize,
+    list: Option<usize>,
+    mut row: impl FnMut(usize, &[f64], &[f64]) -> Result<(), IoError>,
+) -> Result<(), IoError> {
     let body = bytes.get(header.body..).unwrap_or(&[]);
+    let want = Wanted {
+        element: wanted,
+        list,
+    };
     match header.encoding {
-        Encoding::Ascii => read_ascii(path, body, header, wanted, &mut row),
+        Encoding::Ascii => read_ascii(path, body, header, want, &mut row),
         Encoding::BinaryLe | Encoding::BinaryBe => read_binary(
             path,
             body,
             header,
-            wanted,
+            want,
             header.encoding == Encoding::BinaryBe,
             &mut row,
         ),
     }
 }
 
-/// The per-row callback of [`read_rows`].
-type RowFn<'a> = dyn FnMut(usize, &[f64]) -> Result<(), IoError> + 'a;
+/// Which element's rows go to the callback, and which of its list
+/// properties (by index in `props`) is read rather than skipped.
+#[derive(Debug, Clone, Copy)]
+struct Wanted {
+    element: usize,
+    list: Option<usize>,
+}
+
+/// The per-row callback of [`read_rows_with_list`].
+type RowFn<'a> = dyn FnMut(usize, &[f64], &[f64]) -> Result<(), IoError> + 'a;
 
 fn truncated(path: &Path, el: &Element, i: usize) -> IoError {
     IoError::malformed(
@@ -388,10 +418,12 @@ fn read_binary(
     path: &Path,
     body: &[u8],
     header: &Header,
-    wanted: usize,
+    want: Wanted,
     big: bool,
     row: &mut RowFn<'_>,
 ) -> Result<(), IoError> {
+    let wanted = want.element;
+    let mut items: Vec<f64> = Vec::new();
     let mut pos = 0usize;
     for (ei, el) in header.elements.iter().enumerate() {
         let remaining = body.len() - pos;
@@ -412,7 +444,8 @@ fn read_binary(
         }
         for i in 0..el.count {
             let mut vi = 0;
-            for p in &el.props {
+            items.clear();
+            for (pi, p) in el.props.iter().enumerate() {
                 match p.kind {
                     Kind::Scalar(s) => {
                         let b = body
@@ -444,12 +477,20 @@ fn read_binary(
                         if skip > body.len() - pos {
                             return Err(truncated(path, el, i));
                         }
+                        if ei == wanted && want.list == Some(pi) {
+                            // Checked above: the items are all there.
+                            items.extend(
+                                body[pos..pos + skip]
+                                    .chunks_exact(item.size())
+                                    .map(|b| item.decode(b, big)),
+                            );
+                        }
                         pos += skip;
                     }
                 }
             }
             if ei == wanted {
-                row(i, &values)?;
+                row(i, &values, &items)?;
             }
         }
     }
@@ -460,9 +501,10 @@ fn read_ascii(
     path: &Path,
     body: &[u8],
     header: &Header,
-    wanted: usize,
+    want: Wanted,
     row: &mut RowFn<'_>,
 ) -> Result<(), IoError> {
+    let mut items: Vec<f64> = Vec::new();
     let mut tokens = body
         .split(|b| b.is_ascii_whitespace())
         .filter(|t| !t.is_empty());
@@ -477,10 +519,12 @@ fn read_ascii(
             ));
         }
         let mut values = vec![0f64; el.scalar_count()];
+        let list = if ei == want.element { want.list } else { None };
         for i in 0..el.count {
-            ascii_row(path, el, i, &mut tokens, &mut values)?;
-            if ei == wanted {
-                row(i, &values)?;
+            items.clear();
+            ascii_row(path, el, i, &mut tokens, &mut values, (list, &mut items))?;
+            if ei == want.element {
+                row(i, &values, &items)?;
             }
         }
     }
@@ -502,16 +546,19 @@ fn read_ascii(
 }
 
 /// Reads row `i` of `el` from `tokens`: its scalars into `values`, its lists
-/// checked and skipped.
+/// checked and skipped, except the list `keep.0` (an index in `props`) whose
+/// items go to `keep.1`.
 fn ascii_row<'t>(
     path: &Path,
     el: &Element,
     i: usize,
     tokens: &mut impl Iterator<Item = &'t [u8]>,
     values: &mut [f64],
+    keep: (Option<usize>, &mut Vec<f64>),
 ) -> Result<(), IoError> {
+    let (list, items) = keep;
     let mut vi = 0;
-    for p in &el.props {
+    for (pi, p) in el.props.iter().enumerate() {
         let t = tokens.next().ok_or_else(|| truncated(path, el, i))?;
         let v = parse_number(t).ok_or_else(|| not_a_number(path, el, i, t))?;
         match p.kind {
@@ -534,7 +581,10 @@ fn ascii_row<'t>(
                 }
                 for _ in 0..(v as u64) {
                     let t = tokens.next().ok_or_else(|| truncated(path, el, i))?;
-                    parse_number(t).ok_or_else(|| not_a_number(path, el, i, t))?;
+                    let x = parse_number(t).ok_or_else(|| not_a_number(path, el, i, t))?;
+                    if list == Some(pi) {
+                        items.push(x);
+                    }
                 }
             }
         }

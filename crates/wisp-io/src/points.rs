@@ -58,7 +58,9 @@ pub fn read_points(path: &Path) -> Result<Vec<Vec3>, IoError> {
     Ok(points)
 }
 
-fn ply_points(path: &Path, bytes: &[u8]) -> Result<Vec<Vec3>, IoError> {
+/// The `x`, `y`, `z` of every `vertex` row of a PLY file (also the mesh
+/// reader's vertices).
+pub(crate) fn ply_points(path: &Path, bytes: &[u8]) -> Result<Vec<Vec3>, IoError> {
     let header = ply_read::parse_header(path, bytes)?;
     let (vi, vertex) = header
         .element("vertex")

@@ -98,7 +98,8 @@ pub struct Target {
     pub fill: TargetFill,
 }
 
-/// Read a mesh file (`.obj`, `.gltf`, `.glb`, by extension, case-insensitive).
+/// Read a mesh file (`.obj`, `.gltf`, `.glb`, `.stl`, `.ply`, by extension,
+/// case-insensitive).
 /// Files it references (an OBJ's `.mtl`, a glTF's buffers) resolve against
 /// its folder; a missing `.mtl` is not an error.
 pub fn load_mesh(path: &Path) -> Result<TriMesh, TargetError> {
@@ -121,11 +122,13 @@ pub fn load_mesh(path: &Path) -> Result<TriMesh, TargetError> {
     let mesh = match ext.as_str() {
         "obj" => TriMesh::from_obj(&bytes, resolve),
         "gltf" | "glb" => TriMesh::from_gltf(&bytes, resolve),
+        "stl" => TriMesh::from_stl(&bytes),
+        "ply" => TriMesh::from_ply(&bytes),
         _ => {
             return Err(TargetError::Format {
                 path: path.to_path_buf(),
                 message: format!(
-                    "unknown mesh format {:?}: expected .obj, .gltf or .glb",
+                    "unknown mesh format {:?}: expected .obj, .gltf, .glb, .stl or .ply",
                     ext
                 ),
             })

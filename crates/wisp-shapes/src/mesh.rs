@@ -1,5 +1,5 @@
-//! Triangle meshes: loading (OBJ, glTF/GLB from bytes), closedness, inside
-//! tests, exact distances, and volume or surface fill.
+//! Triangle meshes: loading (OBJ, glTF/GLB, STL, PLY from bytes), closedness,
+//! inside tests, exact distances, and volume or surface fill.
 //!
 //! Vertices are welded by exact position first, so files that split vertices
 //! for normals or UVs still count as closed. A mesh is **closed** when every
@@ -19,6 +19,9 @@ use std::cell::RefCell;
 use std::collections::HashMap;
 use std::io::Cursor;
 use wisp_io::gltf_read::{check_gltf_bytes, walk_nodes, Order, WalkError};
+
+mod ply;
+mod stl;
 
 /// The deepest glTF node the mesh reader follows (roots are at depth 0).
 const MAX_NODE_DEPTH: usize = 256;
