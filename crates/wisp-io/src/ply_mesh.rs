@@ -54,9 +54,7 @@ pub fn read_ply_mesh(path: &Path, bytes: &[u8]) -> Result<PlyMesh, IoError> {
         .iter()
         .position(|p| INDEX_LISTS.contains(&p.name.as_str()))
         .filter(|&i| matches!(face.props[i].kind, ply_read::Kind::List { .. }))
-        .ok_or_else(|| {
-            IoError::malformed(path, "the face element has no `vertex_indices` list")
-        })?;
+        .ok_or_else(|| IoError::malformed(path, "the face element has no `vertex_indices` list"))?;
     let n = positions.len();
     let mut triangles: Vec<[u32; 3]> = Vec::new();
     let mut ids: Vec<u32> = Vec::new();
@@ -76,7 +74,10 @@ pub fn read_ply_mesh(path: &Path, bytes: &[u8]) -> Result<PlyMesh, IoError> {
             if v < 0.0 || v.fract() != 0.0 || v >= n as f64 {
                 return Err(IoError::malformed(
                     path,
-                    format!("face {}: vertex index {v} is not one of the {n} vertices", i + 1),
+                    format!(
+                        "face {}: vertex index {v} is not one of the {n} vertices",
+                        i + 1
+                    ),
                 ));
             }
             ids.push(v as u32);
@@ -145,7 +146,11 @@ mod tests {
             "m.ply: face 1 has 2 vertices (at least 3)"
         );
         assert_eq!(
-            e(&QUAD.replace("element face 1\nproperty list uchar int vertex_indices\n", "")
+            e(&QUAD
+                .replace(
+                    "element face 1\nproperty list uchar int vertex_indices\n",
+                    ""
+                )
                 .replace("4 0 1 2 3\n", "")),
             "m.ply: no `face` element: a point file, not a mesh (use it as `points` targets)"
         );

@@ -75,6 +75,14 @@ struct Node {
 
 const LEAF: usize = 4;
 
+/// A node as its users see it: an inner node's two children, or a leaf's
+/// primitive ids.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum NodeKind<'a> {
+    Inner([u32; 2]),
+    Leaf(&'a [u32]),
+}
+
 /// The hierarchy. Primitive ids are indices into the caller's arrays.
 #[derive(Debug, Clone)]
 pub(crate) struct Bvh {
@@ -145,6 +153,22 @@ impl Bvh {
             }
         }
         Bvh { nodes, order }
+    }
+
+    /// Number of nodes; node 0 is the root and every child has a larger
+    /// index than its parent (so a reverse sweep visits children first).
+    pub fn node_count(&self) -> usize {
+        self.nodes.len()
+    }
+
+    /// Node `i`: its children, or its primitives (none for an empty hierarchy).
+    pub fn node(&self, i: u32) -> NodeKind<'_> {
+        let n = self.nodes[i as usize];
+        if n.count > 0 || self.order.is_empty() {
+            NodeKind::Leaf(&self.order[n.start as usize..(n.start + n.count) as usize])
+        } else {
+            NodeKind::Inner([n.start, n.start + 1])
+        }
     }
 
     /// The primitive nearest `p` and its squared distance, where

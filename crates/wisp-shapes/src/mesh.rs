@@ -18,10 +18,15 @@ use glam::{DMat4, DVec3, Mat4, Vec3};
 use std::cell::RefCell;
 use std::collections::HashMap;
 use std::io::Cursor;
+use winding::Winding;
 use wisp_io::gltf_read::{check_gltf_bytes, walk_nodes, Order, WalkError};
 
+mod open;
 mod ply;
 mod stl;
+mod winding;
+
+use open::orient_open;
 
 /// The deepest glTF node the mesh reader follows (roots are at depth 0).
 const MAX_NODE_DEPTH: usize = 256;
@@ -476,14 +481,36 @@ pub struct MeshShape {
     draw: Vec<u32>,
     /// A point known to be inside (fallback for pathological sampling).
     interior: DVec3,
+    /// Volume fill of an open mesh: the generalized winding number decides
+    /// inside (`w ≥ ½`) instead of ray parity.
+    winding: Option<Winding>,
+    /// Edges not shared by exactly two triangles (volume fill).
+    open_edges: usize,
+    /// Open volume fill: the volume where `w` is within [`AMBIGUOUS`] of ½,
+    /// over the filled volume.
+    ambiguity: f64,
 }
+
+/// Winding numbers within this of ½ are ambiguous: neither side is clear.
+pub const AMBIGUOUS: f64 = 0.25;
+
+/// Proposals drawn to estimate an open mesh's volume and ambiguity (about
+/// 1 % error on the volume; deterministic).
+const VOLUME_PROBES: u64 = 16_384;
+
+/// Cells along the longest axis of an open mesh's volume grid: each corner
+/// costs a winding number, so coarser than [`CELLS_PER_AXIS`].
+const WINDING_CELLS_PER_AXIS: usize = 48;
 
 impl MeshShape {
     /// The shape of `mesh` filled as `fill`.
     ///
+    /// Volume fill of a closed mesh decides inside by ray parity (exact);
+    /// of an open one (holes, separate parts, open seams) by the
+    /// generalized winding number, `w ≥ ½` (see [`MeshShape::ambiguity`]).
+    ///
     /// Errors: no non-degenerate triangle, a zero-area surface, and for volume
-    /// fill a mesh that is not closed ([`ShapeError::NotClosed`] with the
-    /// number of open edges) or encloses no volume.
+    /// fill a mesh that encloses no volume.
     pub fn new(mesh: &TriMesh, fill: Fill) -> Result<MeshShape, ShapeError> {
         if let Some(i) = mesh.positions.iter().position(|p| !p.is_finite()) {
             return Err(ShapeError::NotFinite {
@@ -494,38 +521,20 @@ impl MeshShape {
         if idx.is_empty() {
             return Err(ShapeError::EmptyMesh);
         }
-        if fill == Fill::Volume {
-            let open = open_edges(&idx);
-            if open > 0 {
-                return Err(ShapeError::NotClosed { open_edges: open });
-            }
-        }
         let bounds = Aabb::from_points(&pos);
         crate::within_range("the mesh's vertices", bounds.min, bounds.max)?;
         let diag = (bounds.max - bounds.min).length();
-        let scale = diag
-            .max(bounds.min.abs().max_element())
-            .max(bounds.max.abs().max_element());
-        let tol = (scale * 1e-6).max(f64::MIN_POSITIVE);
-        let mut shape = MeshShape {
-            fill,
-            tris: Vec::new(),
-            bvh: Bvh::build(&[]),
-            pick: AliasTable::default(),
-            area: 0.0,
-            volume: 0.0,
-            bounds,
-            tol,
-            cells: Vec::new(),
-            dims: [1, 1, 1],
-            cell: DVec3::ONE,
-            draw: Vec::new(),
-            interior: (bounds.min + bounds.max) * 0.5,
-        };
+        let mut shape = MeshShape::empty(fill, bounds);
         if fill == Fill::Volume {
-            // Orienting casts rays through the triangles as they are.
+            shape.open_edges = open_edges(&idx);
+            // Orienting casts rays through (or sums winding over) the
+            // triangles as they are.
             shape.set_triangles(&idx, &pos);
-            shape.orient_outward(&mut idx, &pos);
+            if shape.open_edges == 0 {
+                shape.orient_outward(&mut idx, &pos);
+            } else {
+                orient_open(&mut idx, &pos);
+            }
         }
         shape.set_triangles(&idx, &pos);
         let areas: Vec<f64> = shape
@@ -540,25 +549,83 @@ impl MeshShape {
                 what: "the mesh surface".into(),
             });
         }
-        if fill == Fill::Surface {
-            shape.pick = AliasTable::new(&areas);
-        }
-        if fill == Fill::Volume {
-            shape.volume = shape
-                .tris
-                .iter()
-                .map(|t| t[0].dot(t[1].cross(t[2])))
-                .sum::<f64>()
-                / 6.0;
-            if shape.volume <= diag * diag * diag * 1e-12 {
-                return Err(ShapeError::ZeroArea {
-                    what: "the mesh (it encloses no volume)".into(),
-                });
-            }
-            shape.build_cells();
-            shape.find_interior()?;
+        match fill {
+            Fill::Surface => shape.pick = AliasTable::new(&areas),
+            Fill::Volume if shape.open_edges == 0 => shape.fill_closed(diag)?,
+            Fill::Volume => shape.fill_open(diag)?,
         }
         Ok(shape)
+    }
+
+    /// A shape of no triangles over `bounds`, to be filled in.
+    fn empty(fill: Fill, bounds: Aabb) -> MeshShape {
+        let diag = (bounds.max - bounds.min).length();
+        let scale = diag
+            .max(bounds.min.abs().max_element())
+            .max(bounds.max.abs().max_element());
+        MeshShape {
+            fill,
+            tris: Vec::new(),
+            bvh: Bvh::build(&[]),
+            pick: AliasTable::default(),
+            area: 0.0,
+            volume: 0.0,
+            bounds,
+            tol: (scale * 1e-6).max(f64::MIN_POSITIVE),
+            cells: Vec::new(),
+            dims: [1, 1, 1],
+            cell: DVec3::ONE,
+            draw: Vec::new(),
+            interior: (bounds.min + bounds.max) * 0.5,
+            winding: None,
+            open_edges: 0,
+            ambiguity: 0.0,
+        }
+    }
+
+    /// Volume fill of a closed, outward mesh: the divergence theorem's
+    /// volume, the parity-classified grid.
+    fn fill_closed(&mut self, diag: f64) -> Result<(), ShapeError> {
+        self.volume = self
+            .tris
+            .iter()
+            .map(|t| t[0].dot(t[1].cross(t[2])))
+            .sum::<f64>()
+            / 6.0;
+        if self.volume <= diag * diag * diag * 1e-12 {
+            return Err(ShapeError::ZeroArea {
+                what: "the mesh (it encloses no volume)".into(),
+            });
+        }
+        self.build_cells();
+        self.find_interior()
+    }
+
+    /// Volume fill of an open mesh: the winding number's far-field data, a
+    /// grid whose cells are skipped only where every corner is clearly
+    /// outside, and the volume and ambiguity estimated from proposals.
+    fn fill_open(&mut self, diag: f64) -> Result<(), ShapeError> {
+        self.winding = Some(Winding::new(&self.bvh, &self.tris));
+        self.build_winding_cells();
+        let cell_volume = self.cell.x * self.cell.y * self.cell.z;
+        let drawable = self.draw.len() as f64 * cell_volume;
+        let mut s = Stream::new(0x00F1_11ED, 0);
+        let (mut inside, mut ambiguous) = (0u64, 0u64);
+        for _ in 0..VOLUME_PROBES {
+            let (p, _) = self.volume_proposal(&mut s);
+            let w = self.winding_at(p.as_dvec3());
+            inside += u64::from(w >= 0.5);
+            ambiguous += u64::from((w - 0.5).abs() < AMBIGUOUS);
+        }
+        self.volume = drawable * inside as f64 / VOLUME_PROBES as f64;
+        if inside == 0 || self.volume <= diag * diag * diag * 1e-12 {
+            return Err(ShapeError::ZeroArea {
+                what: "the mesh (its winding number is below ½ everywhere: it encloses no volume)"
+                    .into(),
+            });
+        }
+        self.ambiguity = ambiguous as f64 / inside as f64;
+        self.find_interior()
     }
 
     /// The fill mode.
@@ -574,6 +641,34 @@ impl MeshShape {
     /// Enclosed volume, m³ (0 for surface fill).
     pub fn volume(&self) -> f64 {
         self.volume
+    }
+
+    /// Edges (after welding) not shared by exactly two triangles; 0 for a
+    /// closed mesh and for surface fill.
+    pub fn open_edges(&self) -> usize {
+        self.open_edges
+    }
+
+    /// Volume fill of an open mesh: the volume where the winding number is
+    /// within [`AMBIGUOUS`] of ½ (neither clearly inside nor outside), as a
+    /// fraction of the filled volume. 0 for closed meshes (parity is exact).
+    pub fn ambiguity(&self) -> f64 {
+        self.ambiguity
+    }
+
+    /// A one-line warning when the winding number is ambiguous over more
+    /// than a tenth of the filled volume (a bowl, a sheet, a mesh with big
+    /// holes): inside and outside are then guesses there.
+    pub fn ambiguity_warning(&self) -> Option<String> {
+        (self.ambiguity > 0.1).then(|| {
+            format!(
+                "the mesh is not closed ({} open edge(s)) and its winding number is \
+                 ambiguous (within {AMBIGUOUS} of 1/2) over {:.0} % of the filled volume: \
+                 inside and outside are guesses there (close the mesh, or fill its surface)",
+                self.open_edges,
+                100.0 * self.ambiguity
+            )
+        })
     }
 
     /// Number of (welded, non-degenerate) triangles.
@@ -635,6 +730,21 @@ impl MeshShape {
             a
         } else {
             self.parity(p, RAYS[2])
+        }
+    }
+
+    /// The winding number at `p` (open meshes; 0 without far-field data).
+    fn winding_at(&self, p: DVec3) -> f64 {
+        self.winding
+            .as_ref()
+            .map_or(0.0, |w| w.value(&self.bvh, &self.tris, p))
+    }
+
+    /// Inside the volume: ray parity for closed meshes, `w ≥ ½` for open ones.
+    fn inside(&self, p: DVec3) -> bool {
+        match &self.winding {
+            None => self.inside_parity(p),
+            Some(_) => self.bounds.contains(p) && self.winding_at(p) >= 0.5,
         }
     }
 
@@ -760,7 +870,7 @@ impl MeshShape {
 
     /// Classify a coarse grid for volume sampling (see the `cells` field).
     fn build_cells(&mut self) {
-        let grid = CellGrid::over(&self.bounds, self.tol);
+        let grid = CellGrid::over(&self.bounds, self.tol, CELLS_PER_AXIS);
         let mut cells = self.surface_cells(&grid);
         self.classify_free_cells(&grid, &mut cells);
         self.draw = (0..cells.len() as u32)
@@ -875,12 +985,12 @@ struct CellGrid {
 }
 
 impl CellGrid {
-    /// At most [`CELLS_PER_AXIS`] near-cubic cells along the longest side of
+    /// At most `per_axis` near-cubic cells along the longest side of
     /// `bounds` (each side at least `tol` long).
-    fn over(bounds: &Aabb, tol: f64) -> CellGrid {
+    fn over(bounds: &Aabb, tol: f64, per_axis: usize) -> CellGrid {
         let ext = (bounds.max - bounds.min).max(DVec3::splat(tol));
-        let side = ext.max_element() / CELLS_PER_AXIS as f64;
-        let dims = [0, 1, 2].map(|a| ((ext[a] / side).ceil() as usize).clamp(1, CELLS_PER_AXIS));
+        let side = ext.max_element() / per_axis as f64;
+        let dims = [0, 1, 2].map(|a| ((ext[a] / side).ceil() as usize).clamp(1, per_axis));
         let cell = DVec3::new(
             ext.x / dims[0] as f64,
             ext.y / dims[1] as f64,
@@ -947,7 +1057,7 @@ impl Shape for MeshShape {
         let q = p.as_dvec3();
         match self.fill {
             Fill::Volume => {
-                self.inside_parity(q)
+                self.inside(q)
                     || self
                         .nearest(q)
                         .is_some_and(|(_, c)| c.distance(q) <= self.tol)
@@ -963,7 +1073,7 @@ impl Shape for MeshShape {
         let d = self
             .nearest(q)
             .map_or(f64::INFINITY, |(_, c)| c.distance(q));
-        if self.fill == Fill::Volume && self.inside_parity(q) {
+        if self.fill == Fill::Volume && self.inside(q) {
             -d as f32
         } else {
             d as f32
@@ -1021,10 +1131,10 @@ impl Shape for MeshShape {
         }
     }
 
-    /// Ray parity on the returned f32 point, so rounding cannot put an accepted point outside.
+    /// The inside test on the returned f32 point, so rounding cannot put an accepted point outside.
     fn accepts_proposal(&self, p: Vec3) -> bool {
         match self.fill {
-            Fill::Volume => self.inside_parity(p.as_dvec3()),
+            Fill::Volume => self.inside(p.as_dvec3()),
             Fill::Surface => true,
         }
     }
@@ -1040,7 +1150,7 @@ impl MeshShape {
             return (f32::INFINITY, Vec3::Y);
         };
         let d = c.distance(q);
-        let inside = self.fill == Fill::Volume && self.inside_parity(q);
+        let inside = self.fill == Fill::Volume && self.inside(q);
         let [a, b, cc] = self.tris[id as usize];
         let face = (b - a).cross(cc - a).normalize_or(DVec3::Y);
         let n = if d > self.tol * 1e-3 {

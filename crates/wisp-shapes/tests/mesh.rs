@@ -4,6 +4,8 @@ use glam::Vec3;
 use std::f32::consts::TAU;
 use wisp_shapes::{Fill, MeshShape, Sampling, Shape, ShapeError, TriMesh};
 
+mod common;
+
 /// A unit cube centred at the origin, as OBJ quads. Two faces wind the wrong
 /// way: closedness and inside tests must not care.
 const CUBE_OBJ: &str = "mtllib cube.mtl
@@ -210,14 +212,27 @@ fn torus_inside_distance_and_samples() {
 }
 
 #[test]
-fn open_box_fails_volume_fill_but_fills_its_surface() {
-    // The cube without its top face (+Y).
+fn open_box_fills_by_winding_number_with_a_warning_and_fills_its_surface() {
+    // The cube without its top face (+Y): inside, the five faces left cover
+    // more than half the sphere of directions (w > ½), so the whole cube
+    // fills; its top half has w near ½, so the fill warns.
     let open = CUBE_OBJ.replace("f 4 8 7 3\n", "");
     let mesh = TriMesh::from_obj(open.as_bytes(), no_files).unwrap();
     assert_eq!(mesh.open_edge_count(), 4);
-    let err = MeshShape::new(&mesh, Fill::Volume).unwrap_err();
-    assert_eq!(err, ShapeError::NotClosed { open_edges: 4 });
-    assert!(err.to_string().contains("4 edge(s)"), "{err}");
+    let solid = MeshShape::new(&mesh, Fill::Volume).unwrap();
+    assert_eq!(solid.open_edges(), 4);
+    assert!(solid.contains(Vec3::ZERO) && solid.contains(Vec3::new(0.0, -0.4, 0.0)));
+    assert!(!solid.contains(Vec3::new(0.0, 0.6, 0.0)));
+    let v = solid.measure();
+    assert!((v - 1.0).abs() < 0.02, "volume {v}");
+    let warning = solid.ambiguity_warning().expect("an open box is ambiguous");
+    assert!(warning.contains("4 open edge(s)"), "{warning}");
+    for p in solid.sample(500, 3, Sampling::Uniform) {
+        assert!(
+            p.abs().max_element() <= 0.5 + 1e-6 && solid.contains(p),
+            "{p}"
+        );
+    }
     let surf = MeshShape::new(&mesh, Fill::Surface).unwrap();
     assert!((surf.measure() - 5.0).abs() < 1e-6);
     assert!(surf
@@ -405,4 +420,169 @@ fn base64(data: &[u8]) -> String {
         }
     }
     s
+}
+
+/// The torus (closed, 48 × 24 quads) with `holes` faces removed, as triangles.
+fn holed_torus(holes: usize) -> (TriMesh, Vec<[Vec3; 3]>) {
+    let mesh = TriMesh::from_obj(torus_obj(1.0, 0.3, 48, 24).as_bytes(), no_files).unwrap();
+    // Drop whole quads (two triangles each), spread around the ring.
+    let quads = mesh.triangles.len() / 2;
+    let step = quads / holes.max(1);
+    let triangles: Vec<[u32; 3]> = mesh
+        .triangles
+        .chunks(2)
+        .enumerate()
+        .filter(|(q, _)| holes == 0 || q % step != 0)
+        .flat_map(|(_, t)| t.to_vec())
+        .collect();
+    let tris = triangles
+        .iter()
+        .map(|t| t.map(|i| mesh.positions[i as usize]))
+        .collect();
+    (TriMesh::new(mesh.positions, triangles).unwrap(), tris)
+}
+
+#[test]
+fn a_torus_with_holes_fills_by_winding_number_like_the_closed_torus() {
+    let (closed, _) = holed_torus(0);
+    let closed = MeshShape::new(&closed, Fill::Volume).unwrap();
+    assert_eq!(closed.open_edges(), 0);
+    assert_eq!(closed.ambiguity(), 0.0);
+    let (mesh, tris) = holed_torus(12);
+    let shape = MeshShape::new(&mesh, Fill::Volume).unwrap();
+    assert_eq!(shape.open_edges(), 48);
+    // The holes are small: the Monte Carlo volume is the closed volume.
+    let (v, vc) = (shape.measure(), closed.measure());
+    assert!((v / vc - 1.0).abs() < 0.03, "volume {v} vs closed {vc}");
+    assert!(shape.ambiguity() < 0.05, "ambiguity {}", shape.ambiguity());
+    assert_eq!(shape.ambiguity_warning(), None);
+    // Every sample is inside by an independent, brute-force winding number
+    // (of either sign: the shape orients the file's triangles itself).
+    let pts = shape.sample(3_000, 9, Sampling::Uniform);
+    let inside = pts
+        .iter()
+        .filter(|p| common::winding_number(&tris, **p).abs() >= 0.5)
+        .count();
+    assert_eq!(inside, pts.len());
+    for p in [Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.0, 0.0, -1.05)] {
+        assert!(shape.contains(p) && shape.signed_distance(p) < 0.0, "{p}");
+    }
+    for p in [Vec3::ZERO, Vec3::new(1.0, 0.5, 0.0)] {
+        assert!(!shape.contains(p) && shape.signed_distance(p) > 0.0, "{p}");
+    }
+    // As a collider: the outward normal points away from the tube's core.
+    let (d, n) = shape.distance_and_normal(Vec3::new(1.0, 0.2, 0.0));
+    assert!(d < 0.0 && n.y > 0.9, "{d} {n}");
+}
+
+#[test]
+fn an_open_bowl_warns_and_a_flat_sheet_encloses_nothing() {
+    // A hemisphere open at its equator: the winding number is near ½ over
+    // much of what it fills.
+    let n = 24;
+    let p = |i: usize, j: usize| {
+        let th = std::f32::consts::FRAC_PI_2 * i as f32 / n as f32;
+        let ph = TAU * j as f32 / n as f32;
+        Vec3::new(th.sin() * ph.cos(), -th.cos(), th.sin() * ph.sin())
+    };
+    let mut positions = Vec::new();
+    let mut triangles = Vec::new();
+    for i in 0..n {
+        for j in 0..n {
+            let b = positions.len() as u32;
+            positions.extend([p(i, j), p(i + 1, j), p(i + 1, j + 1), p(i, j + 1)]);
+            triangles.extend([[b, b + 1, b + 2], [b, b + 2, b + 3]]);
+        }
+    }
+    let bowl = MeshShape::new(&TriMesh::new(positions, triangles).unwrap(), Fill::Volume).unwrap();
+    assert!(bowl.ambiguity() > 0.1, "ambiguity {}", bowl.ambiguity());
+    assert!(bowl.ambiguity_warning().is_some());
+    let sheet = TriMesh::new(
+        vec![Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::new(1.0, 1.0, 0.0)],
+        vec![[0, 1, 2], [1, 3, 2]],
+    )
+    .unwrap();
+    let e = MeshShape::new(&sheet, Fill::Volume).unwrap_err();
+    assert!(e.to_string().contains("encloses no volume"), "{e}");
+}
+
+/// The triangles of a mesh as positions, for comparing loaders.
+fn corners(m: &TriMesh) -> Vec<[Vec3; 3]> {
+    m.triangles
+        .iter()
+        .map(|t| t.map(|i| m.positions[i as usize]))
+        .collect()
+}
+
+/// `tris` as a binary STL, its 80-byte header starting with `head`.
+fn binary_stl(tris: &[[Vec3; 3]], head: &[u8]) -> Vec<u8> {
+    let mut b = vec![0u8; 80];
+    b[..head.len()].copy_from_slice(head);
+    b.extend_from_slice(&(tris.len() as u32).to_le_bytes());
+    for t in tris {
+        let n = (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero();
+        for v in std::iter::once(n).chain(t.iter().copied()) {
+            for x in v.to_array() {
+                b.extend_from_slice(&x.to_le_bytes());
+            }
+        }
+        b.extend_from_slice(&[0, 0]);
+    }
+    b
+}
+
+fn ascii_stl(tris: &[[Vec3; 3]], first_line: &str) -> String {
+    let mut s = format!("{first_line}\n");
+    for t in tris {
+        s += "facet normal 0 0 0\n outer loop\n";
+        for v in t {
+            s += &format!("  vertex {} {} {}\n", v.x, v.y, v.z);
+        }
+        s += " endloop\nendfacet\n";
+    }
+    s + "endsolid cube\n"
+}
+
+#[test]
+fn stl_binary_and_ascii_give_the_obj_triangles() {
+    let obj = TriMesh::from_obj(CUBE_OBJ.as_bytes(), no_files).unwrap();
+    let tris = corners(&obj);
+    for bytes in [
+        binary_stl(&tris, b"wisp test"),
+        // CAD exporters that start binary headers with "solid".
+        binary_stl(&tris, b"solid cube, binary"),
+        ascii_stl(&tris, "solid cube").into_bytes(),
+        ascii_stl(&tris, "solid").into_bytes(),
+    ] {
+        let stl = TriMesh::from_stl(&bytes).unwrap();
+        assert_eq!(corners(&stl), tris);
+        assert!((MeshShape::new(&stl, Fill::Volume).unwrap().measure() - 1.0).abs() < 1e-6);
+    }
+}
+
+#[test]
+fn bad_stl_and_ply_meshes_are_errors() {
+    let obj = TriMesh::from_obj(CUBE_OBJ.as_bytes(), no_files).unwrap();
+    let mut short = binary_stl(&corners(&obj), b"x");
+    short.truncate(short.len() - 10);
+    let e = TriMesh::from_stl(&short).unwrap_err().to_string();
+    assert!(
+        e.contains("declares 12 triangles (684 bytes) but the file has 674"),
+        "{e}"
+    );
+    let bad = ascii_stl(&corners(&obj), "solid x").replace("endloop", "endlop");
+    let e = TriMesh::from_stl(bad.as_bytes()).unwrap_err().to_string();
+    assert!(e.contains("STL: facet 1:"), "{e}");
+    assert!(TriMesh::from_stl(b"").is_err());
+    let nan = binary_stl(&[[Vec3::NAN, Vec3::X, Vec3::Y]], b"x");
+    assert!(matches!(
+        TriMesh::from_stl(&nan),
+        Err(ShapeError::NotFinite { .. })
+    ));
+    let e = TriMesh::from_ply(
+        b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nend_header\n1\n",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("PLY: vertex element has no `y` property"), "{e}");
 }

@@ -22,8 +22,8 @@ impl TriMesh {
     pub fn from_stl(bytes: &[u8]) -> Result<TriMesh, ShapeError> {
         let input = stl_input(bytes)?;
         let mut cursor = Cursor::new(input.as_ref());
-        let reader = stl_io::create_stl_reader(&mut cursor)
-            .map_err(|e| mesh_err(format!("STL: {e}")))?;
+        let reader =
+            stl_io::create_stl_reader(&mut cursor).map_err(|e| mesh_err(format!("STL: {e}")))?;
         let mut positions = Vec::new();
         for (i, t) in reader.enumerate() {
             let t = t.map_err(|e| mesh_err(format!("STL: facet {}: {e}", i + 1)))?;

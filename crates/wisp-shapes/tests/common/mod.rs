@@ -78,3 +78,20 @@ pub fn even_odd_area(rings: &[Vec<Vec2>]) -> f64 {
         })
         .sum()
 }
+
+/// The generalized winding number of a triangle soup at `p` by brute force:
+/// the sum of every triangle's signed solid angle (the l'Huilier-free
+/// arctangent form, f64), over 4π. No BVH, no far field.
+pub fn winding_number(tris: &[[glam::Vec3; 3]], p: glam::Vec3) -> f64 {
+    let q = p.as_dvec3();
+    tris.iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|v| v.as_dvec3() - q);
+            let (la, lb, lc) = (a.length(), b.length(), c.length());
+            let det = a.dot(b.cross(c));
+            let div = la * lb * lc + a.dot(b) * lc + b.dot(c) * la + c.dot(a) * lb;
+            2.0 * det.atan2(div)
+        })
+        .sum::<f64>()
+        / (4.0 * std::f64::consts::PI)
+}
