@@ -251,11 +251,11 @@ impl Source {
             Some("ply") => Ok(Source::Points {
                 points: wisp_export::read_points(input)?,
             }),
-            Some("glb" | "gltf" | "obj") => Ok(Source::Points {
+            Some("glb" | "gltf" | "obj" | "stl") => Ok(Source::Points {
                 points: mesh_or_points(input)?,
             }),
             _ => Err(CliError::user(format!(
-                "{shown}: expected a cache directory, a scene .json, or a .ply/.glb/.gltf/.obj point file or mesh"
+                "{shown}: expected a cache directory, a scene .json, or a .ply/.glb/.gltf/.obj/.stl point file or mesh"
             ))),
         }
     }
@@ -333,7 +333,7 @@ impl Source {
 /// Points drawn for a triangle mesh: enough that a surface reads as one.
 const MESH_SAMPLES: usize = 20_000;
 
-/// The points of a glTF or OBJ file: a wisp target (`wisp boundary`,
+/// The points of a glTF, OBJ or STL file: a wisp target (`wisp boundary`,
 /// `wisp text`) sampled as a scene fills it (volume, surface or area), any
 /// other triangle mesh sampled on its surface, and anything else (a point
 /// cloud, a cache frame) its vertices.
@@ -341,9 +341,10 @@ fn mesh_or_points(path: &Path) -> Result<Vec<Vec3>, CliError> {
     use wisp_scene::target::{load_mesh, Target, TargetError};
     use wisp_shapes::{Fill, MeshShape, Sampling, Shape};
     let user = |e: &dyn std::fmt::Display| CliError::user(format!("{}: {e}", path.display()));
+    // OBJ and STL hold no targets and no point clouds: their errors are final.
     let is_obj = path
         .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("obj"));
+        .is_some_and(|e| e.eq_ignore_ascii_case("obj") || e.eq_ignore_ascii_case("stl"));
     if !is_obj {
         match Target::read(path) {
             Ok(target) => {

@@ -319,6 +319,9 @@ fn simulate(args: &RunArgs) -> Result<(), CliError> {
         say!("warning: {w}");
     }
     let spec = job.loaded.build()?;
+    for w in wisp_scene::build_warnings(&job.loaded) {
+        say!("warning: {w}");
+    }
     let particles = spec.particles.len();
     let frames = spec.timing.frames;
     let groups = group_ranges(&spec);

@@ -11,7 +11,7 @@ use wisp_shapes::{Fill, Font, Shape, TextOptions, Vec3};
 /// How `wisp boundary` fills a mesh.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum FillArg {
-    /// The enclosed solid (the mesh must be closed).
+    /// The enclosed solid (an open mesh's by its winding number).
     Volume,
     /// The surface, area-weighted (open meshes are fine).
     Surface,
@@ -80,14 +80,15 @@ fn save(out: &Path, target: &Target) -> Result<(), CliError> {
 pub const BOUNDARY_EXAMPLES: &str = "Examples:
   wisp boundary logo.glb                        writes logo.target.glb beside it
   wisp boundary rock.obj --fill surface --scale 0.5 --out rock_coat.glb
+  wisp boundary scan.stl --scale 0.01          an open scan fills by its winding number
 Use it in a scene as { \"file\": \"logo.target.glb\" }.";
 
 /// Arguments of `wisp boundary`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct BoundaryArgs {
-    /// The mesh file.
+    /// The mesh file: .obj, .gltf, .glb, .stl (binary or ASCII) or .ply.
     pub mesh: PathBuf,
-    /// Fill the enclosed volume (closed meshes) or the surface.
+    /// Fill the enclosed volume (open meshes by their winding number) or the surface.
     #[arg(long, value_enum, default_value = "volume")]
     pub fill: FillArg,
     /// Uniform scale applied before --translate.
@@ -114,8 +115,11 @@ pub fn boundary(args: &BoundaryArgs) -> Result<(), CliError> {
         FillArg::Volume => Fill::Volume,
         FillArg::Surface => Fill::Surface,
     };
-    let target = Target::from_mesh(&tri, fill)
+    let (target, warning) = Target::from_mesh_warned(&tri, fill)
         .map_err(|e| CliError::user(format!("{}: {e}", mesh.display())))?;
+    if let Some(w) = warning {
+        say!("warning: {}: {w}", mesh.display());
+    }
     let out = args.out.clone().unwrap_or_else(|| {
         let stem = mesh.file_stem().unwrap_or_default().to_string_lossy();
         mesh.with_file_name(format!("{stem}.target.glb"))

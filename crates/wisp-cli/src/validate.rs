@@ -22,6 +22,9 @@ pub fn run(args: &ValidateArgs) -> Result<(), CliError> {
     // Building emits every particle: refuse what could not fit first.
     crate::limits::check_memory(&loaded)?;
     let spec = loaded.build()?;
+    for w in wisp_scene::build_warnings(&loaded) {
+        say!("warning: {w}");
+    }
     let n = spec.particles.len();
     let frames = spec.timing.frames;
     new_simulation(&loaded, spec)?;

@@ -58,7 +58,7 @@ pub use parse::parse;
 pub use shapes::{build_shape, BuiltShape};
 pub use spec::build;
 pub use validate::{validate, MAX_GROUPS, MAX_PARTICLES, MAX_SUBSTEPS};
-pub use warnings::{run_warnings, warnings};
+pub use warnings::{build_warnings, run_warnings, warnings};
 
 /// The JSON Schema (draft 2020-12) of scene files, generated from the types:
 /// every field's doc comment is its description, with its unit and default.

@@ -5,6 +5,7 @@ use crate::error::{ErrorKind, Location, SceneError};
 use crate::types::{Attribute, Format, Scene};
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 use wisp_core::SimError;
 
 /// A parsed and validated scene with what is needed to resolve its paths and
@@ -21,6 +22,10 @@ pub struct LoadedScene {
     pub text: String,
     /// `sha256:<hex>` of the file's bytes.
     pub scene_hash: String,
+    /// Warnings found while building shapes (an open mesh whose winding
+    /// number is ambiguous), one line each, in the order found, without
+    /// repeats: see [`crate::build_warnings`].
+    pub(crate) notes: Arc<Mutex<Vec<String>>>,
 }
 
 /// Where and what a run writes, with the folder resolved.
@@ -77,6 +82,7 @@ impl LoadedScene {
             folder,
             text,
             scene_hash,
+            notes: Arc::default(),
         })
     }
 
@@ -124,6 +130,15 @@ impl LoadedScene {
             SimError::Sink { .. } | SimError::Shard(_) | SimError::Checkpoint(_) => return None,
         };
         Some(self.locate(e))
+    }
+
+    /// Keep a one-line warning for [`crate::build_warnings`] (once).
+    pub(crate) fn note(&self, line: String) {
+        // A poisoned lock only means another thread panicked mid-push.
+        let mut notes = self.notes.lock().unwrap_or_else(|e| e.into_inner());
+        if !notes.contains(&line) {
+            notes.push(line);
+        }
     }
 
     /// Build the simulation: see [`crate::build`].

@@ -119,7 +119,30 @@ pub(crate) fn mesh(
     Ok(m.transformed(Vec3::splat(scale), v3(translate)))
 }
 
-/// A closed mesh as a solid (colliders): errors at `at`, naming the file.
+/// A mesh file's shape filled as `fill`: errors at `at`, naming the file;
+/// an ambiguous open volume becomes a warning ([`crate::build_warnings`]).
+fn mesh_shape(
+    loaded: &LoadedScene,
+    at: &str,
+    file: &Path,
+    (scale, translate): (f32, types::Vec3),
+    fill: Fill,
+) -> Result<MeshShape, SceneError> {
+    let m = mesh(loaded, at, file, scale, translate)?;
+    let path = loaded.resolve(file);
+    let shape = MeshShape::new(&m, fill)
+        .map_err(|e| SceneError::at(at, ErrorKind::Invalid, format!("{}: {e}", path.display())))?;
+    if let Some(w) = shape.ambiguity_warning() {
+        loaded.note(format!(
+            "{}: {at}: {}: {w}",
+            loaded.file.display(),
+            path.display()
+        ));
+    }
+    Ok(shape)
+}
+
+/// A mesh as a solid (colliders), closed or not: errors at `at`, naming the file.
 pub(crate) fn solid_mesh(
     loaded: &LoadedScene,
     at: &str,
@@ -127,14 +150,7 @@ pub(crate) fn solid_mesh(
     scale: f32,
     translate: types::Vec3,
 ) -> Result<MeshShape, SceneError> {
-    let m = mesh(loaded, at, file, scale, translate)?;
-    MeshShape::new(&m, Fill::Volume).map_err(|e| {
-        SceneError::at(
-            at,
-            ErrorKind::Invalid,
-            format!("{}: {e}", loaded.resolve(file).display()),
-        )
-    })
+    mesh_shape(loaded, at, file, (scale, translate), Fill::Volume)
 }
 
 /// Build the shape of a scene at JSON path `path` (the value holding
@@ -180,14 +196,8 @@ pub(crate) fn build_unlocated(
         }
         Shape::Mesh(m) => {
             let path_at = format!("{at}.path");
-            let tri = mesh(loaded, &path_at, &m.path, m.scale, m.translate)?;
-            let s = MeshShape::new(&tri, m.fill.into()).map_err(|e| {
-                SceneError::at(
-                    path_at,
-                    ErrorKind::Invalid,
-                    format!("{}: {e}", loaded.resolve(&m.path).display()),
-                )
-            })?;
+            let placed = (m.scale, m.translate);
+            let s = mesh_shape(loaded, &path_at, &m.path, placed, m.fill.into())?;
             plain(Arc::new(s))
         }
         Shape::File(f) => {

@@ -261,17 +261,28 @@ impl Target {
     }
 
     /// The target of a mesh filled as `fill`, checked to make a shape (a
-    /// volume needs a closed mesh). Degenerate triangles and unused vertices
-    /// are dropped.
+    /// volume of an open mesh is decided by its winding number).
+    /// Degenerate triangles and unused vertices are dropped.
     pub fn from_mesh(mesh: &TriMesh, fill: Fill) -> Result<Target, ShapeError> {
-        MeshShape::new(mesh, fill)?;
-        Ok(Target {
+        Self::from_mesh_warned(mesh, fill).map(|(t, _)| t)
+    }
+
+    /// [`Target::from_mesh`] and the shape's one-line warning, if any (an
+    /// open mesh whose winding number is ambiguous over much of its volume:
+    /// [`MeshShape::ambiguity_warning`]).
+    pub fn from_mesh_warned(
+        mesh: &TriMesh,
+        fill: Fill,
+    ) -> Result<(Target, Option<String>), ShapeError> {
+        let warning = MeshShape::new(mesh, fill)?.ambiguity_warning();
+        let target = Target {
             mesh: compact(&mesh.positions, &mesh.triangles),
             fill: match fill {
                 Fill::Volume => TargetFill::Volume,
                 Fill::Surface => TargetFill::Surface,
             },
-        })
+        };
+        Ok((target, warning))
     }
 
     /// The shape the target stands for.

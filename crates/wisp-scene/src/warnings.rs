@@ -31,6 +31,18 @@ pub fn warnings(loaded: &LoadedScene) -> Vec<String> {
     out
 }
 
+/// What building the scene's shapes showed (call after [`crate::build`] or
+/// [`crate::build_shape`]): volume-filled open meshes whose winding number
+/// is ambiguous over more than a tenth of what they fill, naming the scene,
+/// the field and the mesh file.
+pub fn build_warnings(loaded: &LoadedScene) -> Vec<String> {
+    loaded
+        .notes
+        .lock()
+        .map(|n| n.clone())
+        .unwrap_or_else(|e| e.into_inner().clone())
+}
+
 /// What a finished run shows: density keyframes with `refine: "none"` that
 /// had to put over half their members on their destinations on the last
 /// step. `stats` are the run's keyframe figures, labelled as the scene

@@ -66,11 +66,11 @@ const CASES: &[(&str, &[&str])] = &[
     ("negative_start", &["keyframes[0].position.start"]),
     ("no_groups", &["groups"]),
     (
-        "open_mesh_volume",
+        "flat_mesh_volume",
         &[
             "keyframes[0].boundary.shape.mesh.path",
-            "open_box.obj",
-            "not closed",
+            "sheet.obj",
+            "encloses no volume",
         ],
     ),
     (
@@ -119,8 +119,8 @@ const CASES: &[(&str, &[&str])] = &[
     ),
     ("missing_mesh", &["groups[0].emit.mesh.path", "nowhere.obj"]),
     (
-        "open_mesh_collider",
-        &["colliders[0].mesh.path", "open_box.obj", "not closed"],
+        "flat_mesh_collider",
+        &["colliders[0].mesh.path", "sheet.obj", "encloses no volume"],
     ),
     (
         "corrupt_target_file",
@@ -256,14 +256,6 @@ const CASES: &[(&str, &[&str])] = &[
         ],
     ),
     // Meshes.
-    (
-        "nonmanifold_mesh_volume",
-        &[
-            "keyframes[0].boundary.shape.mesh.path",
-            "fin.obj",
-            "not closed",
-        ],
-    ),
     (
         "empty_obj",
         &[

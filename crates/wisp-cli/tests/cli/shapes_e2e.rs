@@ -527,7 +527,7 @@ fn bad_target_arguments_exit_2_with_one_line() {
                 "--out",
                 out.to_str().unwrap(),
             ],
-            "not closed",
+            "encloses no volume",
         ),
         (
             vec!["boundary", "/nonexistent/rock.obj"],

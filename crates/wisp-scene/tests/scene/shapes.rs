@@ -45,7 +45,8 @@ const CUBE_OBJ: &str =
     "v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1\n\
 f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n";
 
-/// A folder with `img.png` (the pixels above), `cube.obj` and `open.obj`.
+/// A folder with `img.png` (the pixels above), `cube.obj`, `open.obj` (the
+/// cube less a face) and `sheet.obj` (a flat square: no volume).
 fn assets() -> tempfile::TempDir {
     let dir = tempfile::tempdir().expect("tempdir");
     let raw: Vec<u8> = PIXELS.iter().flatten().copied().collect();
@@ -57,6 +58,11 @@ fn assets() -> tempfile::TempDir {
     std::fs::write(
         dir.path().join("open.obj"),
         CUBE_OBJ.replace("f 4 1 5 8\n", ""),
+    )
+    .expect("obj");
+    std::fs::write(
+        dir.path().join("sheet.obj"),
+        "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n",
     )
     .expect("obj");
     dir
@@ -339,7 +345,7 @@ fn morph_and_density_shapes_are_checked_and_mapped() {
         dir.path(),
         &boundary(
             sphere,
-            r#", "morph_from": { "mesh": { "path": "open.obj" } }"#,
+            r#", "morph_from": { "mesh": { "path": "sheet.obj" } }"#,
         ),
     );
     assert_eq!(
@@ -347,7 +353,7 @@ fn morph_and_density_shapes_are_checked_and_mapped() {
         Some("keyframes[0].boundary.morph_from.mesh.path"),
         "{e}"
     );
-    assert!(e.message().contains("not closed"), "{e}");
+    assert!(e.message().contains("encloses no volume"), "{e}");
     // A valid morph and plausibility map onto the solver's keyframe.
     let spec = build(
         dir.path(),
@@ -378,15 +384,47 @@ fn morph_and_density_shapes_are_checked_and_mapped() {
 }
 
 #[test]
+fn an_open_mesh_fills_by_winding_number_and_warns_where_it_is_ambiguous() {
+    let dir = assets();
+    // The cube less its -x face: the winding number fills all of it, but is
+    // near ½ over its -x half, so the build warns, naming field and file.
+    let loaded = scene(
+        dir.path(),
+        &boundary(
+            r#"{ "sphere": { "radius": 0.5 } }"#,
+            r#", "morph_from": { "mesh": { "path": "open.obj" } }"#,
+        ),
+    );
+    let spec = support::build(&loaded);
+    assert!(spec.position_keyframes[0].morph.is_some());
+    let w = wisp_scene::build_warnings(&loaded);
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert!(
+        w[0].contains("scene.json: keyframes[0].boundary.morph_from.mesh.path: ")
+            && w[0].contains("open.obj: the mesh is not closed (4 open edge(s))")
+            && w[0].contains("ambiguous"),
+        "{}",
+        w[0]
+    );
+    // The closed cube draws no warning.
+    let loaded = scene(
+        dir.path(),
+        &boundary(r#"{ "mesh": { "path": "cube.obj" } }"#, ""),
+    );
+    support::build(&loaded);
+    assert!(wisp_scene::build_warnings(&loaded).is_empty());
+}
+
+#[test]
 fn shape_errors_name_the_field_and_the_file() {
     let dir = assets();
     std::fs::write(dir.path().join("bad.ttf"), b"not a font").expect("write");
     std::fs::write(dir.path().join("bad.glb"), b"glTF\x02\x00\x00\x00").expect("write");
     let cases = [
         (
-            r#"{ "mesh": { "path": "open.obj" } }"#,
+            r#"{ "mesh": { "path": "sheet.obj" } }"#,
             "keyframes[0].boundary.shape.mesh.path",
-            "open.obj",
+            "sheet.obj",
         ),
         (
             r#"{ "mesh": { "path": "bad.glb" } }"#,
