@@ -37,6 +37,8 @@ seed gltf_mesh tests/bad_scenes/*.glb samples/*.glb  crates/*/tests/data/*.glb s
 seed target_glb samples/*.glb  samples/assets/*.glb
 seed image tests/bad_scenes/*.png samples/*.png  crates/*/tests/data/*.png samples/assets/*.png
 seed font crates/wisp-shapes/assets/*.ttf tests/bad_scenes/*.ttf
+seed stl crates/*/tests/data/*.stl samples/*.stl samples/assets/*.stl
+seed ply_mesh crates/*/tests/data/*.ply samples/*.ply samples/assets/*.ply
 seed points crates/*/tests/data/*.ply samples/*.ply  samples/assets/*.ply samples/assets/*.glb
 
 summary=()

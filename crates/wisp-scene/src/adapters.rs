@@ -1,6 +1,6 @@
 //! `wisp-shapes` shapes behind wisp-core's traits: a shape as a density
-//! [`Region`], two shapes as a boundary morph's [`MorphField`], and a closed
-//! mesh as a collider's [`SolidSdf`]. Neither crate knows the other; this is
+//! [`Region`], two shapes as a boundary morph's [`MorphField`], and a mesh
+//! (closed or open) as a collider's [`SolidSdf`]. Neither crate knows the other; this is
 //! the one place they meet.
 
 use glam::Vec3;
@@ -65,8 +65,10 @@ impl MorphField for ShapeMorph {
     }
 }
 
-/// A closed mesh as a collider: its exact signed distance and the outward
-/// normal of the nearest surface point ([`MeshShape::distance_and_normal`]).
+/// A mesh as a collider: its exact distance, signed by the inside test
+/// (ray parity when closed, the generalized winding number when open), and
+/// the outward normal of the nearest surface point
+/// ([`MeshShape::distance_and_normal`]).
 pub(crate) struct SolidMesh(pub(crate) MeshShape);
 
 impl SolidSdf for SolidMesh {

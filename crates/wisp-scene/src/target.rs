@@ -29,7 +29,7 @@ pub const TARGET_VERSION: u64 = 1;
 /// How a target's triangles become a shape.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TargetFill {
-    /// The solid enclosed by a closed mesh.
+    /// The solid a mesh encloses (an open one's by its winding number).
     Volume,
     /// The triangles themselves.
     Surface,

@@ -286,13 +286,13 @@ fn default_threshold() -> f32 {
     0.5
 }
 
-/// A closed triangle mesh (OBJ, glTF or GLB).
+/// A triangle mesh (OBJ, glTF, GLB, STL or PLY), closed or not.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MeshShape {
-    /// `.obj`, `.gltf` or `.glb` file, relative to the scene file's folder. Required.
+    /// `.obj`, `.gltf`, `.glb`, `.stl` or `.ply` file, relative to the scene file's folder. Required.
     pub path: PathBuf,
-    /// Fill the inside (`volume`, needs a closed mesh) or the surface. Default `volume`.
+    /// Fill the inside (`volume`; an open mesh by its winding number) or the surface. Default `volume`.
     #[serde(default)]
     pub fill: MeshFill,
     /// Uniform scale applied before `translate`, > 0. Default 1.
@@ -311,7 +311,7 @@ fn one() -> f32 {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum MeshFill {
-    /// The enclosed volume (the mesh must be closed).
+    /// The enclosed volume (an open mesh's by its generalized winding number).
     #[default]
     Volume,
     /// The surface, area-weighted (open meshes are fine).
@@ -519,7 +519,7 @@ pub struct PlaneCollider {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MeshCollider {
-    /// `.obj`, `.gltf` or `.glb` file, relative to the scene file's folder. Required.
+    /// `.obj`, `.gltf`, `.glb`, `.stl` or `.ply` file, relative to the scene file's folder. Required.
     pub path: PathBuf,
     /// Uniform scale applied before `translate`, > 0. Default 1.
     #[serde(default = "one")]

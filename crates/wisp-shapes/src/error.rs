@@ -85,13 +85,4 @@ pub enum ShapeError {
     /// The mesh has no (non-degenerate) triangles.
     #[error("the mesh has no non-degenerate triangles")]
     EmptyMesh,
-    /// Volume fill needs a closed mesh.
-    #[error(
-        "the mesh is not closed: {open_edges} edge(s) are not shared by exactly two triangles; \
-         volume fill needs a closed mesh (use fill \"surface\" or repair the mesh)"
-    )]
-    NotClosed {
-        /// Edges bordered by one triangle or by more than two.
-        open_edges: usize,
-    },
 }

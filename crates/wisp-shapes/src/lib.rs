@@ -14,7 +14,7 @@
 //! | polygon with holes | [`PlanarShape::polygon`] | 2, or 3 with `depth` | exact |
 //! | text | [`PlanarShape::text`] with a [`Font`] | 2, or 3 with `depth` | exact; a lower bound where glyphs overlap |
 //! | image | [`ImageShape::from_bytes`] | 2, or 3 with `depth` | exact (to the union of pixel squares) |
-//! | triangle mesh, volume | [`MeshShape::new`] with [`Fill::Volume`] | 3 | exact |
+//! | triangle mesh (OBJ, glTF, STL, PLY), volume | [`MeshShape::new`] with [`Fill::Volume`] | 3 | exact distance; sign by parity (closed) or winding number (open) |
 //! | triangle mesh, surface | [`MeshShape::new`] with [`Fill::Surface`] | 2 | unsigned, exact |
 //!
 //! Guarantees:
@@ -28,7 +28,9 @@
 //!   every pair at least `0.6 ×` [`ideal_spacing`] apart.
 //! - **Bad input is an error, never a panic**: NaN or infinite coordinates,
 //!   fewer than three points, zero area, missing glyphs, corrupt fonts, images
-//!   or meshes, and open meshes for volume fill are [`ShapeError`]s.
+//!   or meshes, and volume fill of a mesh that encloses nothing are
+//!   [`ShapeError`]s. Open meshes fill their volume by the generalized
+//!   winding number (closed ones by exact ray parity).
 //!   Self-intersecting polygons are repaired: edges are split where they cross
 //!   and the region is filled by the even-odd rule.
 //! - **Fast queries**: inside tests and distances go through bounding-volume
@@ -37,7 +39,7 @@
 //! - **Colours**: [`ImageShape`] samples carry their pixel's linear RGBA
 //!   ([`Shape::sample_with_colors`]); [`ImageShape::pixel_points`] gives one
 //!   point per qualifying pixel for "one particle per pixel".
-//! - **Colliders**: a closed [`MeshShape`] gives its exact signed distance and
+//! - **Colliders**: a volume [`MeshShape`] (closed or open) gives its exact signed distance and
 //!   normal ([`MeshShape::distance_and_normal`]), which `wisp-scene` adapts to
 //!   wisp-core's `SolidSdf` collider trait.
 //!

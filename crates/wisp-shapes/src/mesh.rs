@@ -43,7 +43,8 @@ pub struct TriMesh {
 /// Whether a mesh shape is its enclosed volume or its surface.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Fill {
-    /// The solid the mesh encloses; the mesh must be closed.
+    /// The solid the mesh encloses: by ray parity when it is closed, by the
+    /// generalized winding number (`w ≥ ½`) when it is not.
     #[default]
     Volume,
     /// The triangles themselves (area-weighted); open meshes are fine.

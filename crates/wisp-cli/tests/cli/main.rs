@@ -8,6 +8,7 @@ mod common;
 mod bad_scenes;
 mod farm;
 mod limits;
+mod meshes;
 mod preview;
 mod render;
 mod resume;

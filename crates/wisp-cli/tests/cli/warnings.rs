@@ -59,3 +59,41 @@ fn the_samples_draw_no_warning() {
         assert!(warnings(&err).is_empty(), "{sample}: {err}");
     }
 }
+
+#[test]
+fn an_open_mesh_whose_winding_number_is_ambiguous_warns_once_and_still_fills() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mesh = tmp.path().join("open_box.obj");
+    std::fs::copy(common::root().join("tests/bad_scenes/open_box.obj"), &mesh).unwrap();
+    let scene = tmp.path().join("open.json");
+    std::fs::write(
+        &scene,
+        r#"{ "wisp": 1, "frames": 12, "groups": [ { "name": "a", "count": 300,
+  "emit": { "mesh": { "path": "open_box.obj" } } } ],
+  "colliders": [ { "mesh": { "path": "open_box.obj", "translate": [3, 0, 0] } } ] }"#,
+    )
+    .unwrap();
+    let err = ok(&["validate", s(&scene)]);
+    let w = warnings(&err);
+    assert_eq!(w.len(), 2, "{err}");
+    for (line, at) in w
+        .iter()
+        .zip(["groups[0].emit.mesh.path", "colliders[0].mesh.path"])
+    {
+        assert!(
+            line.contains(&format!("open.json: {at}: "))
+                && line.contains("open_box.obj: the mesh is not closed")
+                && line.contains("ambiguous"),
+            "{line}"
+        );
+    }
+    let out = tmp.path().join("cache");
+    assert_eq!(
+        warnings(&ok(&run_args(&scene, &out, &["--quiet"]))).len(),
+        2
+    );
+    let target = tmp.path().join("t.glb");
+    let err = ok(&["boundary", s(&mesh), "--out", s(&target)]);
+    assert_eq!(warnings(&err).len(), 1, "{err}");
+    assert!(target.is_file());
+}
