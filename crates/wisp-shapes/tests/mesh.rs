@@ -473,6 +473,25 @@ fn a_torus_with_holes_fills_by_winding_number_like_the_closed_torus() {
     // As a collider: the outward normal points away from the tube's core.
     let (d, n) = shape.distance_and_normal(Vec3::new(1.0, 0.2, 0.0));
     assert!(d < 0.0 && n.y > 0.9, "{d} {n}");
+    // Triangles wound every which way are made consistent first: the same solid.
+    let mut scrambled = mesh.clone();
+    for t in scrambled.triangles.iter_mut().step_by(3) {
+        t.swap(1, 2);
+    }
+    let again = MeshShape::new(&scrambled, Fill::Volume).unwrap();
+    assert_eq!(again.measure(), v);
+    // Built and sampled on 1 or 2 threads: the same bits.
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let s = MeshShape::new(&mesh, Fill::Volume).unwrap();
+            (s.measure(), s.ambiguity(), s.sample(2_000, 5, Sampling::Uniform))
+        })
+    };
+    assert_eq!(run(1), run(2));
 }
 
 #[test]
