@@ -741,12 +741,27 @@ impl MeshShape {
             .map_or(0.0, |w| w.value(&self.bvh, &self.tris, p))
     }
 
-    /// Inside the volume: ray parity for closed meshes, `w ≥ ½` for open ones.
+    /// Inside the volume: ray parity for closed meshes, `w ≥ ½` for open
+    /// ones outside the grid cells sampling skips (clearly outside: no
+    /// triangle, every corner's `w` below ¼), so the inside test, the
+    /// volume and the sampler agree on one solid, and most outside points
+    /// cost no winding number.
     fn inside(&self, p: DVec3) -> bool {
         match &self.winding {
             None => self.inside_parity(p),
-            Some(_) => self.bounds.contains(p) && self.winding_at(p) >= 0.5,
+            Some(_) => self.bounds.contains(p) && self.cell_drawn(p) && self.winding_at(p) >= 0.5,
         }
+    }
+
+    /// Whether the volume grid's cell holding `p` is drawn by sampling
+    /// (every cell is, before the grid is built).
+    fn cell_drawn(&self, p: DVec3) -> bool {
+        if self.cells.is_empty() {
+            return true;
+        }
+        let q = (p - self.bounds.min) / self.cell;
+        let [x, y, z] = [0, 1, 2].map(|a| (q[a].max(0.0) as usize).min(self.dims[a] - 1));
+        self.cells[(z * self.dims[1] + y) * self.dims[0] + x] != 0
     }
 
     /// Nearest triangle and the closest point on it.

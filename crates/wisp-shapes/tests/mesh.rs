@@ -488,7 +488,11 @@ fn a_torus_with_holes_fills_by_winding_number_like_the_closed_torus() {
             .unwrap();
         pool.install(|| {
             let s = MeshShape::new(&mesh, Fill::Volume).unwrap();
-            (s.measure(), s.ambiguity(), s.sample(2_000, 5, Sampling::Uniform))
+            (
+                s.measure(),
+                s.ambiguity(),
+                s.sample(2_000, 5, Sampling::Uniform),
+            )
         })
     };
     assert_eq!(run(1), run(2));
