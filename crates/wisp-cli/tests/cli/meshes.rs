@@ -1,5 +1,6 @@
 //! Meshes in: STL (binary and ASCII) and PLY (ascii and binary) give the
-//! same boundary target as the same mesh in OBJ, and Blender's own Suzanne
+//! same boundary target as the same mesh in OBJ (a test mesh written five
+//! ways; Blender's Suzanne exported three ways), and Blender's own Suzanne
 //! (open: separate eyes, eye holes), subdivided once and exported by
 //! Blender, fills by volume with at least 99 % of the particles inside by a
 //! winding number computed here by brute force from the exported OBJ.
@@ -301,6 +302,25 @@ fn blenders_suzanne_subdivided_fills_by_volume() {
     for v in &volumes[1..] {
         assert!((v / volumes[0] - 1.0).abs() < 0.02, "volumes {volumes:?}");
     }
+    // Blender's STL and PLY hold the same f32 triangles in the same order:
+    // the same target, byte for byte. Its OBJ rounds to 6 decimals: the
+    // same triangles, vertices within 1e-6 m.
+    let read = |ext: &str| std::fs::read(d.join(format!("{ext}.target.glb"))).unwrap();
+    assert!(read("stl") == read("ply"), "STL and PLY targets differ");
+    let target = |ext: &str| {
+        wisp_scene::target::Target::read(&d.join(format!("{ext}.target.glb")))
+            .unwrap()
+            .mesh
+    };
+    let (o, t) = (target("obj"), target("stl"));
+    assert_eq!(o.triangles, t.triangles);
+    let worst = o
+        .positions
+        .iter()
+        .zip(&t.positions)
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0f32, f32::max);
+    assert!(worst < 2e-6, "OBJ and STL vertices differ by {worst} m");
     // A scene filling Suzanne (the STL export) by volume.
     let scene = d.join("suzanne.json");
     std::fs::write(
