@@ -335,6 +335,23 @@ fn mesh_colliders_are_solid_signed_distances() {
     );
     let (d, _) = c.shape.distance_and_normal(Vec3::new(2.0, 1.0, 0.0));
     assert!((d - 1.5).abs() < 1e-5, "{d}");
+    // The cube less its -x face is a solid too, by its winding number:
+    // inside below its top, the same outward normal.
+    let spec = build(
+        dir.path(),
+        &one_group(
+            r#"{ "sphere": { "radius": 0.1, "center": [0, 3, 0] } }"#,
+            r#", "colliders": [ { "mesh": { "path": "open.obj", "scale": 0.5, "translate": [0, 1, 0] } } ]"#,
+        ),
+    );
+    let c = &spec.colliders[0];
+    let (d, n) = c.shape.distance_and_normal(Vec3::new(0.2, 1.4, 0.0));
+    assert!(
+        (d + 0.1).abs() < 1e-5 && (n - Vec3::Y).length() < 1e-5,
+        "{d} {n}"
+    );
+    let (d, _) = c.shape.distance_and_normal(Vec3::new(2.0, 1.0, 0.0));
+    assert!((d - 1.5).abs() < 1e-5, "{d}");
 }
 
 #[test]
