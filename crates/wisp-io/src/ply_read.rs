@@ -456,36 +456,12 @@ fn read_binary(
                         pos += s.size();
                     }
                     Kind::List { count, item } => {
-                        let b = body
-                            .get(pos..pos + count.size())
-                            .ok_or_else(|| truncated(path, el, i))?;
-                        let n = count.decode(b, big);
-                        pos += count.size();
-                        if n < 0.0 {
-                            return Err(IoError::malformed(
-                                path,
-                                format!(
-                                    "{} {}: list `{}` has a negative length",
-                                    el.name,
-                                    i + 1,
-                                    p.name
-                                ),
-                            ));
-                        }
-                        // n came from an integer of at most 32 bits: exact.
-                        let skip = (n as usize).saturating_mul(item.size());
-                        if skip > body.len() - pos {
-                            return Err(truncated(path, el, i));
-                        }
-                        if ei == wanted && want.list == Some(pi) {
-                            // Checked above: the items are all there.
-                            items.extend(
-                                body[pos..pos + skip]
-                                    .chunks_exact(item.size())
-                                    .map(|b| item.decode(b, big)),
-                            );
-                        }
-                        pos += skip;
+                        let (row_at, keep) = (
+                            (el, i, p.name.as_str()),
+                            ei == wanted && want.list == Some(pi),
+                        );
+                        let items = keep.then_some(&mut items);
+                        pos = binary_list(path, body, pos, (count, item, big), row_at, items)?;
                     }
                 }
             }
@@ -495,6 +471,43 @@ fn read_binary(
         }
     }
     Ok(())
+}
+
+/// Reads (into `items`, when given) or skips the binary list at `pos` of
+/// property `name` in row `i` of `el`; returns the position after it.
+fn binary_list(
+    path: &Path,
+    body: &[u8],
+    mut pos: usize,
+    (count, item, big): (Scalar, Scalar, bool),
+    (el, i, name): (&Element, usize, &str),
+    items: Option<&mut Vec<f64>>,
+) -> Result<usize, IoError> {
+    let b = body
+        .get(pos..pos + count.size())
+        .ok_or_else(|| truncated(path, el, i))?;
+    let n = count.decode(b, big);
+    pos += count.size();
+    if n < 0.0 {
+        return Err(IoError::malformed(
+            path,
+            format!("{} {}: list `{name}` has a negative length", el.name, i + 1),
+        ));
+    }
+    // n came from an integer of at most 32 bits: exact.
+    let skip = (n as usize).saturating_mul(item.size());
+    if skip > body.len() - pos {
+        return Err(truncated(path, el, i));
+    }
+    if let Some(items) = items {
+        // Checked above: the items are all there.
+        items.extend(
+            body[pos..pos + skip]
+                .chunks_exact(item.size())
+                .map(|b| item.decode(b, big)),
+        );
+    }
+    Ok(pos + skip)
 }
 
 fn read_ascii(
