@@ -29,7 +29,7 @@ pub const TARGET_VERSION: u64 = 1;
 /// How a target's triangles become a shape.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TargetFill {
-    /// The solid enclosed by a closed mesh.
+    /// The solid a mesh encloses (an open one's by its winding number).
     Volume,
     /// The triangles themselves.
     Surface,
@@ -98,7 +98,8 @@ pub struct Target {
     pub fill: TargetFill,
 }
 
-/// Read a mesh file (`.obj`, `.gltf`, `.glb`, by extension, case-insensitive).
+/// Read a mesh file (`.obj`, `.gltf`, `.glb`, `.stl`, `.ply`, by extension,
+/// case-insensitive).
 /// Files it references (an OBJ's `.mtl`, a glTF's buffers) resolve against
 /// its folder; a missing `.mtl` is not an error.
 pub fn load_mesh(path: &Path) -> Result<TriMesh, TargetError> {
@@ -121,11 +122,13 @@ pub fn load_mesh(path: &Path) -> Result<TriMesh, TargetError> {
     let mesh = match ext.as_str() {
         "obj" => TriMesh::from_obj(&bytes, resolve),
         "gltf" | "glb" => TriMesh::from_gltf(&bytes, resolve),
+        "stl" => TriMesh::from_stl(&bytes),
+        "ply" => TriMesh::from_ply(&bytes),
         _ => {
             return Err(TargetError::Format {
                 path: path.to_path_buf(),
                 message: format!(
-                    "unknown mesh format {:?}: expected .obj, .gltf or .glb",
+                    "unknown mesh format {:?}: expected .obj, .gltf, .glb, .stl or .ply",
                     ext
                 ),
             })
@@ -258,17 +261,28 @@ impl Target {
     }
 
     /// The target of a mesh filled as `fill`, checked to make a shape (a
-    /// volume needs a closed mesh). Degenerate triangles and unused vertices
-    /// are dropped.
+    /// volume of an open mesh is decided by its winding number).
+    /// Degenerate triangles and unused vertices are dropped.
     pub fn from_mesh(mesh: &TriMesh, fill: Fill) -> Result<Target, ShapeError> {
-        MeshShape::new(mesh, fill)?;
-        Ok(Target {
+        Self::from_mesh_warned(mesh, fill).map(|(t, _)| t)
+    }
+
+    /// [`Target::from_mesh`] and the shape's one-line warning, if any (an
+    /// open mesh whose winding number is ambiguous over much of its volume:
+    /// [`MeshShape::ambiguity_warning`]).
+    pub fn from_mesh_warned(
+        mesh: &TriMesh,
+        fill: Fill,
+    ) -> Result<(Target, Option<String>), ShapeError> {
+        let warning = MeshShape::new(mesh, fill)?.ambiguity_warning();
+        let target = Target {
             mesh: compact(&mesh.positions, &mesh.triangles),
             fill: match fill {
                 Fill::Volume => TargetFill::Volume,
                 Fill::Surface => TargetFill::Surface,
             },
-        })
+        };
+        Ok((target, warning))
     }
 
     /// The shape the target stands for.
