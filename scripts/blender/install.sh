@@ -2,7 +2,8 @@
 # Installs the three Blenders the wisp addon is tested on, skipping what is present:
 #   - Debian's `blender` package (3.4.1), via apt-get;
 #   - bpy 4.5.4 and bpy 5.0.1 (Blender as a Python module) in venvs under $WISP_TOOLS;
-#   - a small venv with numpy + pytest for the bpy-free unit tests.
+#   - a small venv with numpy + pytest for the bpy-free unit tests;
+#   - a venv with Pixar's USD (usd-core, `pxr`) for the usd format's end-to-end tests.
 # The bpy wheels are ~370 MB each: they are installed once and reused.
 #
 # Usage: scripts/blender/install.sh [--no-apt]
@@ -61,6 +62,7 @@ make_venv() {
 }
 
 make_venv "$TOOLS/py-tests" "numpy, pytest, jsonschema" numpy pytest jsonschema
+make_venv "$TOOLS/py-usd" "pxr, numpy, pytest" "usd-core==26.11" numpy pytest
 make_venv "$TOOLS/bpy-4.5" "bpy, numpy" "bpy==4.5.4" numpy
 make_venv "$TOOLS/bpy-5.0" "bpy, numpy" "bpy==5.0.1" numpy
 log "done (tools in $TOOLS)"

@@ -31,6 +31,7 @@ macro_rules! out {
 pub mod args;
 pub mod bench;
 mod cache;
+pub mod convert;
 pub mod error;
 pub mod farm;
 pub mod inspect;
@@ -61,6 +62,7 @@ pub use error::CliError;
   wisp run samples/drift_and_return.json        simulate and write the cache beside the scene
   wisp validate scene.json                      check a scene without simulating
   wisp inspect samples/drift_and_return         summarise a cache
+  wisp convert CACHE --format usd --out DIR     re-encode a cache (here: a USD stage)
   wisp schema > wisp-scene.schema.json          JSON Schema for editor autocompletion
   wisp preview CACHE --out sheet.png            contact sheet of a cache (no Blender)
   wisp bench --n 1000000                        measure solver throughput"
@@ -80,6 +82,9 @@ pub enum Command {
     /// Join the shard caches of one run into its cache, byte-identical to an unsharded run.
     #[command(after_help = merge::EXAMPLES)]
     Merge(merge::MergeArgs),
+    /// Re-encode an existing cache into other formats (glb, ply, usd, ...) without re-simulating.
+    #[command(after_help = convert::EXAMPLES)]
+    Convert(convert::ConvertArgs),
     /// Check a scene (syntax, fields, referenced files) without simulating.
     #[command(after_help = "Example:\n  wisp validate samples/drift_and_return.json")]
     Validate(validate::ValidateArgs),
@@ -116,6 +121,7 @@ pub fn execute(cli: &Cli) -> Result<(), CliError> {
     match &cli.command {
         Command::Run(a) => run::run(a),
         Command::Merge(a) => merge::run(a),
+        Command::Convert(a) => convert::run(a),
         Command::Validate(a) => validate::run(a),
         Command::Schema(a) => schema::run(a),
         Command::Inspect(a) => inspect::run(a),

@@ -54,6 +54,8 @@ fn format_bytes(format: &str, attributes: &[Attribute]) -> (u64, u64) {
         "glb" | "ply" => (12 + 16 + attrs, 4096),
         // positions only, one file for the run.
         "pc2" => (12, 0),
+        // USD clips: as glb, colour split into RGB and opacity, ids as int64.
+        "usd" => (12 + 16 + attrs + 4, 8192),
         // POV-Ray text: a sphere (or blob component) per particle (138 B
         // measured on samples/drift_and_return).
         "pov" | "pov-blob" => (160, 8192),

@@ -10,7 +10,7 @@ use crate::cache;
 use crate::error::CliError;
 
 /// Examples shown by `wisp merge --help`.
-pub const EXAMPLES: &str = "Example:\n  wisp run howdy.json --shard 0/2 && wisp run howdy.json --shard 1/2\n  wisp merge howdy.shard-0-of-2 howdy.shard-1-of-2 --out howdy";
+pub const EXAMPLES: &str = "Examples:\n  wisp run howdy.json --shard 0/2 && wisp run howdy.json --shard 1/2\n  wisp merge howdy.shard-0-of-2 howdy.shard-1-of-2 --out howdy\n  wisp merge --format usd howdy.shard-0-of-2 howdy.shard-1-of-2 --out howdy_usd";
 
 /// Arguments of `wisp merge`.
 #[derive(Debug, clap::Args)]
@@ -21,6 +21,11 @@ pub struct MergeArgs {
     /// The cache folder to write.
     #[arg(long)]
     pub out: PathBuf,
+    /// `usd`: write only a small USD stage in --out that references each
+    /// shard's own stage (no frame is copied). Without it, the merged cache
+    /// has the run's formats, byte-identical to an unsharded run.
+    #[arg(long, value_delimiter = ',')]
+    pub format: Option<Vec<String>>,
     /// No progress output.
     #[arg(long, short)]
     pub quiet: bool,
@@ -41,6 +46,9 @@ impl From<MergeError> for CliError {
 
 /// `wisp merge SHARD_DIR... --out DIR`.
 pub fn run(args: &MergeArgs) -> Result<(), CliError> {
+    if let Some(formats) = &args.format {
+        return reference(args, formats);
+    }
     cache::stop_cleanly_on_interrupt();
     let started = std::time::Instant::now();
     let first = wisp_export::merge_shards(&args.shards, &args.out, &cache::interrupted)?;
@@ -53,6 +61,27 @@ pub fn run(args: &MergeArgs) -> Result<(), CliError> {
             first.particles,
             first.formats.join(", "),
             started.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
+}
+
+/// `wisp merge --format usd SHARD_DIR... --out DIR`: the referencing stage.
+fn reference(args: &MergeArgs, formats: &[String]) -> Result<(), CliError> {
+    if formats != ["usd"] {
+        return Err(CliError::user(format!(
+            "--format {}: merge writes only usd (a stage referencing the shards' stages); \
+             leave --format out to merge into the run's formats",
+            formats.join(",")
+        )));
+    }
+    let done = wisp_export::reference_shards(&args.shards, &args.out)?;
+    if !args.quiet {
+        say!(
+            "wisp: wrote {} ({} bytes) referencing the USD stages of {} shards",
+            done.stage.display(),
+            done.bytes,
+            done.info.count
         );
     }
     Ok(())

@@ -197,11 +197,16 @@ fn prepare(args: &RunArgs) -> Result<Job, CliError> {
             .collect(),
     };
     // A shard cache holds lossless state frames; `wisp merge` writes the
-    // formats asked for here.
+    // formats asked for here. With usd asked for, a shard also writes its own
+    // stage, which `wisp merge --format usd` references instead of copying.
     let cache_formats = match args.shard {
         Some(_) => {
             cache::check_formats(&format_names)?;
-            vec!["state".to_string()]
+            let mut f = vec!["state".to_string()];
+            if format_names.iter().any(|n| n == "usd") {
+                f.push("usd".to_string());
+            }
+            f
         }
         None => format_names.clone(),
     };

@@ -267,7 +267,7 @@ impl EncoderRegistry {
     }
 
     /// The formats this crate implements: `glb`, `ply`, `pc2`, `pov`,
-    /// `pov-blob`, `pov-smoke` and `vdb` (an error without the `vdb` feature).
+    /// `pov-blob`, `pov-smoke`, `usd` and `vdb` (an error without the `vdb` feature).
     pub fn builtin() -> Self {
         let mut r = Self::empty();
         r.register("glb", |c| Ok(Box::new(crate::glb::GlbEncoder::new(c))));
@@ -276,6 +276,7 @@ impl EncoderRegistry {
         r.register("pov", crate::pov::factory);
         r.register("pov-blob", crate::pov::factory_blob);
         r.register("pov-smoke", crate::pov::factory_smoke);
+        r.register("usd", |c| Ok(Box::new(crate::usd::UsdEncoder::new(c))));
         r.register("state", |_| {
             Ok(Box::new(crate::state::StateEncoder::default()))
         });

@@ -8,11 +8,13 @@
 //! - defines the encoder interface: a [`FrameEncoder`] per format, made by
 //!   name from an [`EncoderRegistry`] (built in: [`GlbEncoder`] `glb`,
 //!   [`PlyEncoder`] `ply`, [`pc2::Pc2Encoder`] `pc2`, [`pov::PovEncoder`]
-//!   `pov` / `pov-blob` / `pov-smoke`, and `vdb` with the `vdb` cargo feature:
+//!   `pov` / `pov-blob` / `pov-smoke`, [`usd::UsdEncoder`] `usd` (a USD stage
+//!   with per-frame value clips), and `vdb` with the `vdb` cargo feature:
 //!   OpenVDB points and density through `wisp-vdb-sys`);
 //! - reads caches back: [`read_manifest`], [`read_glb_frame`], [`read_ply_frame`]
 //!   into [`FrameData`];
 //! - reads target point sets: [`read_points`] (PLY, glb, gltf);
+//! - re-encodes a cache into other formats ([`convert_cache`]);
 //! - merges the shard caches of one run ([`merge_shards`], `shard.json` in
 //!   [`shard`]) into the cache the whole run would have written.
 //!
@@ -65,6 +67,7 @@
 #![cfg_attr(test, allow(clippy::unwrap_used))]
 
 mod checkpoint;
+pub mod convert;
 mod encoder;
 mod error;
 mod files;
@@ -78,10 +81,12 @@ pub mod points;
 pub mod pov;
 pub mod shard;
 pub mod state;
+pub mod usd;
 pub mod vdb;
 mod writer;
 
 pub use checkpoint::CHECKPOINT_FILE;
+pub use convert::{convert_cache, ConvertError, ConvertSummary};
 pub use encoder::{
     Attributes, EncoderConfig, EncoderFactory, EncoderRegistry, FileInfo, FrameEncoder, IdEncoding,
     RunInfo, F32_EXACT_IDS,
@@ -90,7 +95,7 @@ pub use error::{ExportError, IoError};
 pub use frame_data::FrameData;
 pub use glb::{read_glb_frame, GlbEncoder};
 pub use manifest::{read_manifest, KeyframeEntry, Manifest};
-pub use merge::{merge_shards, MergeError, ShardSet};
+pub use merge::{merge_shards, reference_shards, MergeError, ReferenceSummary, ShardSet};
 pub use ply::{read_ply_frame, PlyEncoder};
 pub use points::read_points;
 pub use writer::{CacheSummary, CacheWriter, Resumed, WriterOptions};

@@ -239,3 +239,95 @@ pub fn merge_shards(
     set.write(out, stop)?;
     Ok(set.info().clone())
 }
+
+/// What [`reference_shards`] wrote.
+#[derive(Debug, Clone)]
+pub struct ReferenceSummary {
+    /// The shards' description (the run, its formats).
+    pub info: ShardInfo,
+    /// The referencing stage.
+    pub stage: PathBuf,
+    /// Its size in bytes.
+    pub bytes: u64,
+}
+
+/// `wisp merge --format usd`: checks the shard caches in `dirs` like
+/// [`merge_shards`], then writes into `out` only a small stage referencing
+/// each shard's own USD stage (which `wisp run --shard` writes when the run
+/// asks for usd), so no point is copied.
+pub fn reference_shards(dirs: &[PathBuf], out: &Path) -> Result<ReferenceSummary, MergeError> {
+    let set = ShardSet::open(dirs)?;
+    let run = set.info().run.clone();
+    let name = crate::usd::stage_name(&run);
+    std::fs::create_dir_all(out).map_err(|e| MergeError::Setup(ExportError::io(out, e)))?;
+    let base = out
+        .canonicalize()
+        .map_err(|e| MergeError::Setup(ExportError::io(out, e)))?;
+    let mut stages = Vec::with_capacity(set.shards.len());
+    for (s, d) in &set.shards {
+        let stage = d.join(&name);
+        let has_usd = crate::read_manifest(d)
+            .map(|m| m.formats.contains_key("usd"))
+            .unwrap_or(false);
+        if !has_usd || !stage.is_file() {
+            return Err(MergeError::Shards(format!(
+                "{}: no USD stage {name} (run the shards with --format usd, or usd in output.formats)",
+                d.display()
+            )));
+        }
+        let full = stage
+            .canonicalize()
+            .map_err(|e| MergeError::Shards(format!("{}: {e}", stage.display())))?;
+        stages.push(crate::usd::ShardStage {
+            index: s.index,
+            asset: relative_asset(&base, &full),
+        });
+    }
+    let path = out.join(&name);
+    let bytes =
+        crate::usd::write_reference_stage(&path, &run, &stages).map_err(MergeError::Write)?;
+    Ok(ReferenceSummary {
+        info: set.info().clone(),
+        stage: path,
+        bytes,
+    })
+}
+
+/// `target` relative to the folder `base` (both absolute), `/`-separated
+/// as USD asset paths are: `../howdy.shard-0-of-3/howdy.usd`.
+fn relative_asset(base: &Path, target: &Path) -> String {
+    let b: Vec<_> = base.components().collect();
+    let t: Vec<_> = target.components().collect();
+    let common = b.iter().zip(&t).take_while(|(x, y)| x == y).count();
+    let mut parts: Vec<String> = vec!["..".to_string(); b.len() - common];
+    parts.extend(
+        t[common..]
+            .iter()
+            .map(|c| c.as_os_str().to_string_lossy().into_owned()),
+    );
+    let joined = parts.join("/");
+    if joined.starts_with("..") {
+        joined
+    } else {
+        format!("./{joined}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::relative_asset;
+    use std::path::Path;
+
+    #[test]
+    fn asset_paths_are_relative_to_the_stage_folder() {
+        let base = Path::new("/shots/merged");
+        assert_eq!(
+            relative_asset(base, Path::new("/shots/s0/howdy.usd")),
+            "../s0/howdy.usd"
+        );
+        assert_eq!(
+            relative_asset(base, Path::new("/shots/merged/s1/howdy.usd")),
+            "./s1/howdy.usd"
+        );
+    }
+}

@@ -1145,6 +1145,8 @@ pub enum Format {
     Pov,
     /// Blender's Point Cache 2 (one file for all frames; fixed particle count).
     Pc2,
+    /// A USD stage of `UsdGeomPoints`, one per group, frames as value clips.
+    Usd,
 }
 
 impl Format {
@@ -1156,6 +1158,7 @@ impl Format {
             Format::Vdb => "vdb",
             Format::Pov => "pov",
             Format::Pc2 => "pc2",
+            Format::Usd => "usd",
         }
     }
 }

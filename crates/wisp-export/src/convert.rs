@@ -1,0 +1,262 @@
+//! `wisp convert`: an existing cache re-encoded into other formats through
+//! the same encoders `wisp run` uses, one frame at a time (memory is one
+//! frame plus the writer's queue, whatever the frame count).
+//!
+//! The source frames are the cache's glb frames when it has them (floats
+//! exactly as simulated, so `glb → usd` gives the bytes `wisp run --format
+//! usd` writes), else its ply frames (colours are 8-bit sRGB there). The
+//! manifest supplies the run (scene, seed, timing, groups, attributes,
+//! keyframe statistics), so the converted cache's manifest says the same.
+
+use std::fmt;
+use std::path::Path;
+
+use glam::Vec3;
+use wisp_core::{Frame, FrameSink};
+
+use crate::manifest::{expand_pattern, Manifest};
+use crate::{read_glb_frame, read_manifest, read_ply_frame, Attributes, CacheWriter};
+use crate::{ExportError, FrameData, RunInfo};
+
+/// Formats `wisp convert` reads frames from, in order of preference.
+pub const SOURCE_FORMATS: [&str; 2] = ["glb", "ply"];
+
+/// Formats that draw every particle at its radius: they need the cache to carry it.
+const NEED_RADIUS: [&str; 4] = ["pov", "pov-blob", "pov-smoke", "vdb"];
+
+/// Why a conversion failed.
+#[derive(Debug)]
+pub enum ConvertError {
+    /// The source is not a readable cache, lacks what a format needs, or a
+    /// frame file is missing or damaged (the message names the file).
+    Source(ExportError),
+    /// The output could not be set up (unknown format, unwritable folder,
+    /// a folder that is not a cache).
+    Setup(ExportError),
+    /// Encoding or writing a frame or the manifest failed.
+    Write(ExportError),
+    /// Any other failure of the cache writer.
+    Other(String),
+    /// The caller's `stop` asked to stop between frames; nothing was written.
+    Stopped,
+}
+
+impl fmt::Display for ConvertError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ConvertError::Source(e) | ConvertError::Setup(e) | ConvertError::Write(e) => e.fmt(f),
+            ConvertError::Other(m) => f.write_str(m),
+            ConvertError::Stopped => f.write_str("interrupted: no cache was written"),
+        }
+    }
+}
+
+impl std::error::Error for ConvertError {}
+
+/// What a conversion did.
+#[derive(Debug, Clone)]
+pub struct ConvertSummary {
+    /// The format frames were read from.
+    pub source_format: String,
+    /// Frames converted.
+    pub frames: u64,
+}
+
+fn source_error(path: &Path, message: String) -> ConvertError {
+    ConvertError::Source(ExportError::malformed(path, message))
+}
+
+/// The run a cache's manifest records.
+fn run_info(m: &Manifest) -> RunInfo {
+    RunInfo {
+        scene: m.scene.clone(),
+        scene_hash: m.scene_hash.clone(),
+        seed: m.seed,
+        fps: m.fps,
+        substeps: m.substeps,
+        frame_start: m.frame_start,
+        frame_end: m.frame_end,
+        groups: m.groups.clone(),
+        wisp_version: m.wisp_version.clone(),
+    }
+}
+
+/// The cache's optional attributes, checked against what `formats` need.
+fn attributes(m: &Manifest, manifest: &Path, formats: &[&str]) -> Result<Attributes, ConvertError> {
+    let names = m
+        .attributes
+        .iter()
+        .map(|a| a.name.as_str())
+        .filter(|n| *n != "position" && *n != "color");
+    let a = Attributes::from_names(names).map_err(ConvertError::Source)?;
+    if let Some(f) = formats.iter().find(|f| NEED_RADIUS.contains(f)) {
+        if !a.radius {
+            return Err(source_error(
+                manifest,
+                format!("attributes: no radius, which the {f} format draws particles with"),
+            ));
+        }
+    }
+    Ok(a)
+}
+
+/// Converts the cache `src` into `formats` in the new cache `out`.
+pub fn convert_cache(
+    src: &Path,
+    formats: &[&str],
+    out: &Path,
+    stop: &dyn Fn() -> bool,
+) -> Result<ConvertSummary, ConvertError> {
+    let manifest = read_manifest(src).map_err(ConvertError::Source)?;
+    let manifest_path = src.join("manifest.json");
+    if same_folder(src, out) {
+        return Err(ConvertError::Setup(ExportError::InvalidInput(format!(
+            "--out {}: is the cache being converted; write the new cache elsewhere",
+            out.display()
+        ))));
+    }
+    let (source, pattern) = SOURCE_FORMATS
+        .iter()
+        .find_map(|f| manifest.formats.get(*f).map(|e| (*f, e.pattern.clone())))
+        .ok_or_else(|| {
+            source_error(
+                &manifest_path,
+                format!(
+                    "formats: none that wisp convert reads ({}); the cache has {}",
+                    SOURCE_FORMATS.join(", "),
+                    manifest
+                        .formats
+                        .keys()
+                        .cloned()
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            )
+        })?;
+    let attrs = attributes(&manifest, &manifest_path, formats)?;
+    let mut writer =
+        CacheWriter::new(out, formats, attrs, run_info(&manifest)).map_err(ConvertError::Setup)?;
+    for entry in &manifest.frames {
+        let name = expand_pattern(&pattern, entry.frame).unwrap_or_default();
+        let path = src.join(name);
+        let data = match source {
+            "glb" => read_glb_frame(&path),
+            _ => read_ply_frame(&path),
+        }
+        .map_err(ConvertError::Source)?;
+        let frame = Filled::new(data, &manifest, entry.frame, entry.time, &path)?;
+        if stop() {
+            return Err(ConvertError::Stopped);
+        }
+        writer
+            .write_frame(&frame.frame())
+            .map_err(|e| match e.downcast::<ExportError>() {
+                Ok(x) => ConvertError::Write(*x),
+                Err(e) => ConvertError::Other(e.to_string()),
+            })?;
+    }
+    writer.set_keyframe_stats(manifest.keyframes.clone());
+    writer.commit().map_err(ConvertError::Write)?;
+    Ok(ConvertSummary {
+        source_format: source.to_string(),
+        frames: manifest.frames.len() as u64,
+    })
+}
+
+fn same_folder(a: &Path, b: &Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => false,
+    }
+}
+
+/// A frame read back, with the attributes the cache does not carry filled
+/// in (zeros; ids from the groups): encoders only write what the cache's
+/// attributes list, so the filler never reaches a file as data.
+struct Filled {
+    number: u32,
+    time: f32,
+    data: FrameData,
+    velocity: Vec<Vec3>,
+    ids: Vec<u32>,
+    radii: Vec<f32>,
+    ages: Vec<f32>,
+}
+
+impl Filled {
+    fn new(
+        data: FrameData,
+        m: &Manifest,
+        number: u32,
+        time: f32,
+        path: &Path,
+    ) -> Result<Self, ConvertError> {
+        let n = data.len();
+        if n != m
+            .frames
+            .iter()
+            .find(|f| f.frame == number)
+            .map_or(n, |f| f.count as usize)
+        {
+            return Err(source_error(
+                path,
+                format!("{n} particles, the manifest says otherwise"),
+            ));
+        }
+        let ids = match &data.ids {
+            Some(_) => Vec::new(),
+            None => ids_from_groups(m, n).ok_or_else(|| {
+                source_error(
+                    path,
+                    "no ids, and the groups do not say which particle is which".into(),
+                )
+            })?,
+        };
+        let zeros = |present: bool| if present { Vec::new() } else { vec![0.0; n] };
+        Ok(Self {
+            number,
+            time,
+            velocity: if data.velocities.is_some() {
+                Vec::new()
+            } else {
+                vec![Vec3::ZERO; n]
+            },
+            radii: zeros(data.radii.is_some()),
+            ages: zeros(data.ages.is_some()),
+            ids,
+            data,
+        })
+    }
+
+    fn frame(&self) -> Frame<'_> {
+        let d = &self.data;
+        Frame {
+            number: self.number,
+            time: self.time,
+            position: &d.positions,
+            velocity: d.velocities.as_deref().unwrap_or(&self.velocity),
+            color: &d.colors,
+            radius: d.radii.as_deref().unwrap_or(&self.radii),
+            id: d.ids.as_deref().unwrap_or(&self.ids),
+            age: d.ages.as_deref().unwrap_or(&self.ages),
+        }
+    }
+}
+
+/// Ids of a frame of `n` particles without stored ids: a fixed-count cache
+/// holds every group's ids in order; a one-group cache numbers from its first.
+fn ids_from_groups(m: &Manifest, n: usize) -> Option<Vec<u32>> {
+    let all: u64 = m.groups.iter().map(|g| u64::from(g.count)).sum();
+    if m.fixed_count && all == n as u64 {
+        return Some(
+            m.groups
+                .iter()
+                .flat_map(|g| g.first..g.first + g.count)
+                .collect(),
+        );
+    }
+    match m.groups.as_slice() {
+        [g] if n as u64 <= u64::from(g.count) => Some((g.first..g.first + n as u32).collect()),
+        _ => None,
+    }
+}
