@@ -6,6 +6,7 @@
 #      - a real cache made by `wisp run` from tests/blender/scenes/blender_small.json,
 #      - fixture caches (count changing halfway; both _ID encodings),
 #      - with VDB density grids when the system Python has pyopenvdb;
+#   2b. Blender's own USD importer (bpy 4.5 and 5.0) on wisp's usd format;
 #   3. installing the built zip (extension on 4.2+, legacy add-on on 3.4).
 # Fails if any of them fails.
 #
@@ -97,6 +98,26 @@ for version in 3.4 4.5 5.0; do
             blender_cmd "$version" "$here/test_in_blender.py" "$c" "${vdb_args[@]}"
     done
 done
+
+# --- 2b. Blender's own USD importer on wisp's usd format (bpy 4.5 and 5.0) -----------------
+# A real two-group run written as glb and usd, and the fixture whose count changes (down to an
+# empty frame) converted to usd: each imported stage must hold the glb frames' points.
+if [ -x "${wisp:-}" ]; then
+    usd_ok=1
+    "$wisp" run "$root/tests/usd/two_groups.json" --out "$work/usd_two_groups" -q || usd_ok=0
+    "$wisp" convert "$work/anim_f32" --format usd --out "$work/usd_anim" -q || usd_ok=0
+    if [ "$usd_ok" = 1 ]; then
+        for version in 4.5 5.0; do
+            step "Blender $version: USD import of a two-group run" \
+                blender_cmd "$version" "$here/test_usd_import.py" "$work/usd_two_groups"
+            step "Blender $version: USD import of a changing count (wisp convert)" \
+                blender_cmd "$version" "$here/test_usd_import.py" "$work/usd_anim" "$work/anim_f32"
+        done
+    else
+        failed=$((failed + 1))
+        failures+=("wisp run/convert of the USD caches")
+    fi
+fi
 
 # --- 3. the installable zip ---------------------------------------------------------------
 # install_check VERSION ZIP : install the zip into a scratch user folder, never the user's own.

@@ -259,11 +259,7 @@ pub fn reference_shards(dirs: &[PathBuf], out: &Path) -> Result<ReferenceSummary
     let set = ShardSet::open(dirs)?;
     let run = set.info().run.clone();
     let name = crate::usd::stage_name(&run);
-    std::fs::create_dir_all(out).map_err(|e| MergeError::Setup(ExportError::io(out, e)))?;
-    let base = out
-        .canonicalize()
-        .map_err(|e| MergeError::Setup(ExportError::io(out, e)))?;
-    let mut stages = Vec::with_capacity(set.shards.len());
+    let mut found = Vec::with_capacity(set.shards.len());
     for (s, d) in &set.shards {
         let stage = d.join(&name);
         let has_usd = crate::read_manifest(d)
@@ -278,11 +274,20 @@ pub fn reference_shards(dirs: &[PathBuf], out: &Path) -> Result<ReferenceSummary
         let full = stage
             .canonicalize()
             .map_err(|e| MergeError::Shards(format!("{}: {e}", stage.display())))?;
-        stages.push(crate::usd::ShardStage {
-            index: s.index,
-            asset: relative_asset(&base, &full),
-        });
+        found.push((s.index, full));
     }
+    // Only now, with every shard checked, is anything created.
+    std::fs::create_dir_all(out).map_err(|e| MergeError::Setup(ExportError::io(out, e)))?;
+    let base = out
+        .canonicalize()
+        .map_err(|e| MergeError::Setup(ExportError::io(out, e)))?;
+    let stages: Vec<crate::usd::ShardStage> = found
+        .iter()
+        .map(|(index, full)| crate::usd::ShardStage {
+            index: *index,
+            asset: relative_asset(&base, full),
+        })
+        .collect();
     let path = out.join(&name);
     let bytes =
         crate::usd::write_reference_stage(&path, &run, &stages).map_err(MergeError::Write)?;

@@ -14,5 +14,6 @@ mod resume;
 mod run_cache;
 mod shapes_e2e;
 mod shard;
+mod usd;
 mod vdb;
 mod warnings;
