@@ -283,14 +283,14 @@ pub struct BenchArgs {
     #[arg(long)]
     pub all: bool,
     /// Only these scenarios, comma separated: position_keyframe, plausibility,
-    /// density_refine, morph, thread_scaling, cost, letter_s, howdy_1m, big_10m, bandwidth.
+    /// density_refine, morph, thread_scaling, cost, letter_s, howdy_1m, big_10m, usd_write, bandwidth.
     #[arg(long, value_delimiter = ',', value_name = "NAME")]
     pub only: Vec<String>,
 }
 
 /// Every scenario `wisp bench --all` runs, in its order; `--only` takes
 /// these names.
-pub const SCENARIO_NAMES: [&str; 10] = [
+pub const SCENARIO_NAMES: [&str; 11] = [
     "position_keyframe",
     "plausibility",
     "density_refine",
@@ -300,6 +300,7 @@ pub const SCENARIO_NAMES: [&str; 10] = [
     "letter_s",
     "howdy_1m",
     "big_10m",
+    "usd_write",
     "bandwidth",
 ];
 
@@ -407,6 +408,10 @@ fn end_to_end_scenarios(opts: &BenchArgs, out: &mut Report) -> Result<(), CliErr
         out.row(&median_within(opts.runs, LONG_RUN, || {
             end_to_end("howdy_1m", HOWDY, Some((opts.n, 120)), dir.path())
         })?)?;
+    }
+    if opts.wanted("usd_write") {
+        // Once: the usd and glb encoders on the same 48 frames (the ratio is the figure).
+        out.row(&crate::write_bench::usd_write(BIG, opts.n, dir.path())?)?;
     }
     if opts.wanted("big_10m") {
         // Once: 10 M particles and about 7 GB of glb per run.
@@ -650,7 +655,7 @@ fn end_to_end(
 
 /// The embedded `scene`, with `(count, frames)` set on its first group and
 /// timing, written to `dir/NAME.json`.
-fn write_scene(
+pub(crate) fn write_scene(
     name: &str,
     scene: &str,
     size: Option<(usize, u32)>,

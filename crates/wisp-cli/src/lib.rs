@@ -45,6 +45,7 @@ pub mod schema;
 pub mod targets;
 mod tools;
 pub mod validate;
+mod write_bench;
 
 use std::ffi::OsString;
 use std::process::ExitCode;

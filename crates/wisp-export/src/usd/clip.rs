@@ -8,12 +8,14 @@
 //! `/wisp/GROUP.points`), so the specs serve without the lists; the stage
 //! and the clips' manifest (text layers) carry the hierarchy.
 
+use std::borrow::Cow;
+use std::cell::RefCell;
 use std::io::Cursor;
 use std::ops::Range;
 
 use glam::Vec3;
 use openusd::gf;
-use openusd::sdf::{self, FieldKey, SpecType, Specifier, Value};
+use openusd::sdf::{self, AbstractData, DataError, FieldKey, SpecType, Specifier, Value};
 use openusd::usdc::CrateWriter;
 use wisp_core::Frame;
 
@@ -31,10 +33,11 @@ enum Members {
 }
 
 impl Members {
-    fn take<T: Copy>(&self, src: &[T]) -> Vec<T> {
+    /// `f` of each member's element of `src`, in one pass (no intermediate copy).
+    fn map<T: Copy, U>(&self, src: &[T], f: impl Fn(T) -> U) -> Vec<U> {
         match self {
-            Members::Run(r) => src[r.clone()].to_vec(),
-            Members::Picked(ix) => ix.iter().map(|&i| src[i]).collect(),
+            Members::Run(r) => src[r.clone()].iter().map(|&x| f(x)).collect(),
+            Members::Picked(ix) => ix.iter().map(|&i| f(src[i])).collect(),
         }
     }
 }
@@ -84,53 +87,52 @@ fn split(frame: &Frame<'_>, groups: &[Group]) -> Result<Vec<Members>, ExportErro
     Ok(picked.into_iter().map(Members::Picked).collect())
 }
 
-fn vec3f(v: &[Vec3]) -> Vec<gf::Vec3f> {
-    v.iter()
-        .map(|p| gf::Vec3f {
-            x: p.x,
-            y: p.y,
-            z: p.z,
-        })
-        .collect()
+fn vec3f(p: Vec3) -> gf::Vec3f {
+    gf::Vec3f {
+        x: p.x,
+        y: p.y,
+        z: p.z,
+    }
 }
 
 /// The bounds of the points grown by their radii (`widths / 2`), or `None`
 /// for a group without points this frame (its extent is left unauthored).
-fn extent(points: &[Vec3], radii: Option<&[f32]>) -> Option<Vec<gf::Vec3f>> {
+fn extent(frame: &Frame<'_>, m: &Members, radius: bool) -> Option<Value> {
     let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
-    for (i, &p) in points.iter().enumerate() {
-        let r = radii.map_or(0.0, |r| r[i].max(0.0));
+    let mut grow = |i: usize| {
+        let r = if radius {
+            frame.radius[i].max(0.0)
+        } else {
+            0.0
+        };
+        let p = frame.position[i];
         lo = lo.min(p - Vec3::splat(r));
         hi = hi.max(p + Vec3::splat(r));
-    }
-    (!points.is_empty()).then(|| vec3f(&[lo, hi]))
+    };
+    let empty = match m {
+        Members::Run(r) => {
+            r.clone().for_each(&mut grow);
+            r.is_empty()
+        }
+        Members::Picked(ix) => {
+            ix.iter().for_each(|&i| grow(i));
+            ix.is_empty()
+        }
+    };
+    (!empty).then(|| Value::Vec3fVec(vec![vec3f(lo), vec3f(hi)]))
 }
 
 /// The value of `prop` for the members `m` of `frame` (`None`: not authored).
 fn value(prop: &Prop, frame: &Frame<'_>, m: &Members, a: Attributes) -> Option<Value> {
     Some(match prop.name {
-        "points" => Value::Vec3fVec(vec3f(&m.take(frame.position))),
-        "primvars:displayColor" => Value::Vec3fVec(
-            m.take(frame.color)
-                .iter()
-                .map(|c| gf::Vec3f {
-                    x: c.x,
-                    y: c.y,
-                    z: c.z,
-                })
-                .collect(),
-        ),
-        "primvars:displayOpacity" => {
-            Value::FloatVec(m.take(frame.color).iter().map(|c| c.w).collect())
-        }
-        "extent" => {
-            let radii = a.radius.then(|| m.take(frame.radius));
-            Value::Vec3fVec(extent(&m.take(frame.position), radii.as_deref())?)
-        }
-        "velocities" => Value::Vec3fVec(vec3f(&m.take(frame.velocity))),
-        "ids" => Value::Int64Vec(m.take(frame.id).iter().map(|&i| i64::from(i)).collect()),
-        "widths" => Value::FloatVec(m.take(frame.radius).iter().map(|r| 2.0 * r).collect()),
-        "primvars:age" => Value::FloatVec(m.take(frame.age)),
+        "points" => Value::Vec3fVec(m.map(frame.position, vec3f)),
+        "primvars:displayColor" => Value::Vec3fVec(m.map(frame.color, |c| vec3f(c.truncate()))),
+        "primvars:displayOpacity" => Value::FloatVec(m.map(frame.color, |c| c.w)),
+        "extent" => return extent(frame, m, a.radius),
+        "velocities" => Value::Vec3fVec(m.map(frame.velocity, vec3f)),
+        "ids" => Value::Int64Vec(m.map(frame.id, i64::from)),
+        "widths" => Value::FloatVec(m.map(frame.radius, |r| 2.0 * r)),
+        "primvars:age" => Value::FloatVec(m.map(frame.age, |x| x)),
         _ => return None,
     })
 }
@@ -182,11 +184,152 @@ pub(super) fn prim_path(parent: &sdf::Path, name: &str) -> Result<sdf::Path, Exp
     sdf::path(&text).map_err(|e| usd_error("prim path", e))
 }
 
-/// Encodes `layer` as a crate file into `out` (cleared first).
-pub(super) fn write_crate(layer: &sdf::Data, out: &mut Vec<u8>) -> Result<(), ExportError> {
+/// Encodes `layer` as a crate file into `out` (cleared first), consuming
+/// the layer's time samples (see [`MoveOut`]).
+pub(super) fn write_crate(layer: sdf::Data, out: &mut Vec<u8>) -> Result<(), ExportError> {
     out.clear();
     let mut cursor = Cursor::new(std::mem::take(out));
-    CrateWriter::write(layer, &mut cursor).map_err(|e| usd_error("writing a clip", e))?;
+    CrateWriter::write(&MoveOut(RefCell::new(layer)), &mut cursor)
+        .map_err(|e| usd_error("writing a clip", e))?;
     *out = cursor.into_inner();
     Ok(())
+}
+
+/// A layer whose time samples the crate writer takes rather than copies.
+/// The writer asks for each field once and keeps an owned copy
+/// (`get_field(..).into_owned()`); handing it the samples by value saves a
+/// copy of every frame's arrays (a third of the usd encoder's time at 1 M
+/// particles). Everything else is answered as the layer itself would; a
+/// test keeps the bytes equal to writing the layer directly.
+struct MoveOut(RefCell<sdf::Data>);
+
+impl AbstractData for MoveOut {
+    fn has_spec(&self, path: &sdf::Path) -> bool {
+        self.0.borrow().has_spec(path)
+    }
+
+    fn has_field(&self, path: &sdf::Path, field: &str) -> bool {
+        AbstractData::has_field(&*self.0.borrow(), path, field)
+    }
+
+    fn spec_type(&self, path: &sdf::Path) -> Option<SpecType> {
+        self.0.borrow().spec_type(path)
+    }
+
+    fn try_field(
+        &self,
+        path: &sdf::Path,
+        field: &str,
+    ) -> Result<Option<Cow<'_, Value>>, DataError> {
+        if field == FieldKey::TimeSamples.as_str() {
+            let mut data = self.0.borrow_mut();
+            let taken = data
+                .spec_mut(path)
+                .and_then(|s| s.get_mut(field))
+                .map(|v| std::mem::replace(v, Value::None));
+            return Ok(taken.map(Cow::Owned));
+        }
+        let data = self.0.borrow();
+        Ok(data
+            .try_field(path, field)?
+            .map(|v| Cow::Owned(v.into_owned())))
+    }
+
+    fn list_fields(&self, path: &sdf::Path) -> Option<Vec<String>> {
+        self.0.borrow().list_fields(path)
+    }
+
+    fn spec_paths(&self) -> Vec<sdf::Path> {
+        self.0.borrow().spec_paths()
+    }
+
+    fn create_spec(&mut self, path: sdf::Path, ty: SpecType) {
+        AbstractData::create_spec(self.0.get_mut(), path, ty);
+    }
+
+    fn erase_spec(&mut self, path: &sdf::Path) {
+        AbstractData::erase_spec(self.0.get_mut(), path);
+    }
+
+    fn set_field(&mut self, path: &sdf::Path, field: &str, value: Value) {
+        self.0.get_mut().set_field(path, field, value);
+    }
+
+    fn erase_field(&mut self, path: &sdf::Path, field: &str) {
+        self.0.get_mut().erase_field(path, field);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Vec4;
+
+    #[test]
+    fn moving_the_samples_out_writes_the_bytes_of_the_layer_itself() {
+        let position: Vec<Vec3> = (0..100).map(|i| Vec3::new(i as f32, 0.5, -1.0)).collect();
+        let frame = Frame {
+            number: 3,
+            time: 2.0 / 24.0,
+            position: &position,
+            velocity: &[Vec3::X; 100],
+            color: &[Vec4::new(1.0, 0.5, 0.25, 0.75); 100],
+            radius: &[0.01; 100],
+            id: &(0..100).collect::<Vec<u32>>(),
+            age: &[0.5; 100],
+        };
+        let groups = [
+            Group {
+                name: "a".into(),
+                first: 0,
+                count: 60,
+            },
+            Group {
+                name: "b".into(),
+                first: 60,
+                count: 40,
+            },
+        ];
+        let prims = ["a".to_string(), "b".to_string()];
+        let layer = clip_layer(&frame, &groups, &prims, Attributes::ALL).unwrap();
+        let mut direct = Cursor::new(Vec::new());
+        CrateWriter::write(&layer, &mut direct).unwrap();
+        let mut moved = Vec::new();
+        write_crate(layer, &mut moved).unwrap();
+        assert_eq!(moved, direct.into_inner());
+    }
+
+    #[test]
+    fn frames_out_of_id_order_are_split_by_group() {
+        let frame = Frame {
+            number: 1,
+            time: 0.0,
+            position: &[Vec3::ZERO, Vec3::X, Vec3::Y],
+            velocity: &[Vec3::ZERO; 3],
+            color: &[Vec4::ONE; 3],
+            radius: &[0.1; 3],
+            id: &[5, 0, 6],
+            age: &[0.0; 3],
+        };
+        let groups = [
+            Group {
+                name: "a".into(),
+                first: 0,
+                count: 5,
+            },
+            Group {
+                name: "b".into(),
+                first: 5,
+                count: 5,
+            },
+        ];
+        let m = split(&frame, &groups).unwrap();
+        assert_eq!(m[0].map(frame.id, |i| i), [0]);
+        assert_eq!(m[1].map(frame.id, |i| i), [5, 6]);
+        let bad = Frame {
+            id: &[5, 0, 99],
+            ..frame
+        };
+        assert!(split(&bad, &groups).is_err());
+    }
 }

@@ -16,6 +16,7 @@ mod reference;
 mod stage;
 
 use std::path::Path;
+use std::thread::JoinHandle;
 
 use wisp_core::Frame;
 
@@ -43,14 +44,25 @@ pub fn stage_name(run: &RunInfo) -> String {
     format!("{stem}.usd")
 }
 
+/// A clip being written on its own thread: its buffer comes back for reuse.
+type PendingWrite = JoinHandle<Result<Vec<u8>, ExportError>>;
+
 /// The `usd` format.
+///
+/// A frame's clip file is written on a thread of its own while the next
+/// frame's clip is encoded (the file write and the encoding take about as
+/// long each); at most one write is in flight, and it is waited for before
+/// the next one starts, before a checkpoint ([`FrameEncoder::save_state`])
+/// and in [`FrameEncoder::finish`], so its error fails the run as any other.
 #[derive(Debug)]
 pub struct UsdEncoder {
     attributes: Attributes,
     run: RunInfo,
     prims: Vec<String>,
-    /// The encoded clip, reused from frame to frame.
-    out: Vec<u8>,
+    /// The write in flight, if any.
+    pending: Option<PendingWrite>,
+    /// The encoded clip's buffer when no write holds it.
+    spare: Vec<u8>,
 }
 
 impl UsdEncoder {
@@ -60,7 +72,27 @@ impl UsdEncoder {
             attributes: config.attributes,
             run: config.run.clone(),
             prims: prim_names(&config.run.groups),
-            out: Vec::new(),
+            pending: None,
+            spare: Vec::new(),
+        }
+    }
+
+    /// Waits for the write in flight; returns its buffer (or the spare one).
+    fn wait(&mut self) -> Result<Vec<u8>, ExportError> {
+        match self.pending.take() {
+            None => Ok(std::mem::take(&mut self.spare)),
+            Some(h) => h
+                .join()
+                .map_err(|_| ExportError::WriterStopped("the usd clip writer panicked".into()))?,
+        }
+    }
+}
+
+impl Drop for UsdEncoder {
+    /// A failed run drops its encoders: the write in flight ends first.
+    fn drop(&mut self) {
+        if let Some(h) = self.pending.take() {
+            let _ = h.join();
         }
     }
 }
@@ -80,14 +112,31 @@ impl FrameEncoder for UsdEncoder {
     fn encode(&mut self, frame: &Frame<'_>, dir: &Path) -> Result<Vec<FileInfo>, ExportError> {
         crate::glb::check_lengths(frame)?;
         let layer = clip::clip_layer(frame, &self.run.groups, &self.prims, self.attributes)?;
-        clip::write_crate(&layer, &mut self.out)?;
+        let mut buf = self.wait()?;
+        clip::write_crate(layer, &mut buf)?;
         let name =
             crate::manifest::expand_pattern(USD_CLIP_PATTERN, frame.number).unwrap_or_default();
-        Ok(vec![write_file(dir, &name, &self.out)?])
+        let info = FileInfo {
+            path: dir.join(&name),
+            bytes: buf.len() as u64,
+        };
+        let dir = dir.to_path_buf();
+        self.pending = Some(std::thread::spawn(move || {
+            write_file(&dir, &name, &buf)?;
+            Ok(buf)
+        }));
+        Ok(vec![info])
+    }
+
+    /// No state crosses frames; the write in flight is finished first.
+    fn save_state(&mut self) -> Result<Vec<u8>, ExportError> {
+        self.spare = self.wait()?;
+        Ok(Vec::new())
     }
 
     /// The stage and the clips' manifest: both depend only on the run.
     fn finish(&mut self, dir: &Path) -> Result<Vec<FileInfo>, ExportError> {
+        self.spare = self.wait()?;
         let manifest = stage::manifest_layer(&self.prims, self.attributes)?;
         let stage = stage::stage_layer(&self.run, &self.prims, self.attributes)?;
         Ok(vec![
@@ -100,4 +149,69 @@ impl FrameEncoder for UsdEncoder {
 /// Maps the USD library's errors (anyhow) into ours.
 fn usd_error(what: &str, e: impl std::fmt::Display) -> ExportError {
     ExportError::InvalidInput(format!("usd: {what}: {e}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::manifest::Group;
+    use glam::{Vec3, Vec4};
+
+    fn config() -> EncoderConfig {
+        EncoderConfig {
+            attributes: Attributes::default(),
+            id_encoding: crate::IdEncoding::F32,
+            run: RunInfo {
+                scene: "shots/howdy.json".into(),
+                scene_hash: "sha256:0".into(),
+                seed: 1,
+                fps: 24.0,
+                substeps: 1,
+                frame_start: 1,
+                frame_end: 2,
+                groups: vec![Group {
+                    name: "smoke".into(),
+                    first: 0,
+                    count: 2,
+                }],
+                wisp_version: "0.1.0".into(),
+            },
+        }
+    }
+
+    fn frame(number: u32) -> Frame<'static> {
+        Frame {
+            number,
+            time: 0.0,
+            position: &[Vec3::ZERO, Vec3::Y],
+            velocity: &[Vec3::ZERO; 2],
+            color: &[Vec4::ONE; 2],
+            radius: &[0.1; 2],
+            id: &[0, 1],
+            age: &[0.0; 2],
+        }
+    }
+
+    #[test]
+    fn the_stage_is_named_after_the_scene() {
+        assert_eq!(stage_name(&config().run), "howdy.usd");
+    }
+
+    #[test]
+    fn a_failed_clip_write_fails_the_next_call() {
+        let tmp = tempfile::tempdir().unwrap();
+        let gone = tmp.path().join("gone");
+        let mut e = UsdEncoder::new(&config());
+        // The write happens on its own thread: its error comes with the next call.
+        let files = e.encode(&frame(1), &gone).unwrap();
+        assert_eq!(files[0].path, gone.join("usd_0001.usdc"));
+        assert!(e.finish(&gone).is_err());
+        let mut e = UsdEncoder::new(&config());
+        e.encode(&frame(1), tmp.path()).unwrap();
+        e.encode(&frame(2), tmp.path()).unwrap();
+        let written = e.finish(tmp.path()).unwrap();
+        assert!(tmp.path().join("usd_0002.usdc").is_file());
+        assert_eq!(written.len(), 2);
+        assert!(tmp.path().join("howdy.usd").is_file());
+    }
 }
