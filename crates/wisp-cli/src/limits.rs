@@ -68,6 +68,16 @@ fn format_bytes(format: &str, attributes: &[Attribute]) -> (u64, u64) {
     }
 }
 
+/// What the usd encoder holds beyond one encoded frame: the frame's arrays
+/// as USD values and the previous clip, whose write overlaps this one.
+fn usd_extra(formats: &[String], attributes: &[Attribute], particles: u64) -> u64 {
+    if !formats.iter().any(|f| f == "usd") {
+        return 0;
+    }
+    let (per_particle, _) = format_bytes("usd", attributes);
+    per_particle.saturating_mul(particles).saturating_mul(2)
+}
+
 /// Particles of a group: its count, or for an image emitter without one the
 /// image's pixel count (one particle per pixel at most), read from its header.
 fn group_particles(loaded: &LoadedScene, g: &Group) -> u64 {
@@ -116,8 +126,10 @@ pub(crate) fn estimate(
     let memory = particles
         .saturating_mul(STATE_BYTES + FRAME_COPY_BYTES * FRAME_COPIES)
         .saturating_add(members.saturating_mul(KEYFRAME_BYTES))
-        // Each encoder builds one frame's file in memory before writing it.
+        // Each encoder builds one frame's file in memory before writing it;
+        // usd also holds the frame's arrays and the clip still being written.
         .saturating_add(per_frame)
+        .saturating_add(usd_extra(formats, &output.attributes, particles))
         .saturating_add(FIXED_MEMORY);
     let disk = per_frame
         .saturating_add(per_file)

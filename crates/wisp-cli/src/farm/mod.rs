@@ -20,7 +20,8 @@
 //! | `farm.json` | the plan and the job ids of every submission |
 //! | `scripts/{shards,merge,render}.sbatch` | the batch scripts |
 //! | `shards/shard-I-of-N/` | shard caches |
-//! | `cache/` | the merged cache (as `wisp run` would write it) |
+//! | `cache/` | the merged cache (as `wisp run` would write it); for a usd-only run, the stage referencing the shards' stages |
+//! | `usd/` | with usd among other formats: the stage referencing the shards' stages |
 //! | `render/frame_NNNN.png` | rendered frames |
 //! | `logs/` | one log per task: `shard-I-job<id>.log`, `merge-job<id>.log`, `render-K-job<id>.log` |
 //! | `status/` | one exit code per finished task: `shard-I.exit`, `merge.exit`, `render-K.exit` |
@@ -283,6 +284,24 @@ mod tests {
             "/opt/wisp/bin/wisp merge /shared/shot.farm/shards/shard-0-of-3 /shared/shot.farm/shards/shard-1-of-3 /shared/shot.farm/shards/shard-2-of-3 --out /shared/shot.farm/cache\n"
         ));
         assert!(!merge.contains("--array"));
+    }
+
+    #[test]
+    fn a_usd_run_merges_into_a_referencing_stage() {
+        let shards = "/shared/shot.farm/shards/shard-0-of-3 /shared/shot.farm/shards/shard-1-of-3 /shared/shot.farm/shards/shard-2-of-3";
+        let mut p = plan(None);
+        p.formats = vec!["usd".into()];
+        let merge = &scripts(&p, &options())[1].1;
+        let want = format!(
+            "/opt/wisp/bin/wisp merge --format usd {shards} --out /shared/shot.farm/cache\n"
+        );
+        assert!(merge.contains(&want), "{merge}");
+        p.formats = vec!["glb".into(), "usd".into()];
+        let merge = &scripts(&p, &options())[1].1;
+        let want = format!(
+            "/opt/wisp/bin/wisp merge {shards} --out /shared/shot.farm/cache && /opt/wisp/bin/wisp merge --format usd {shards} --out /shared/shot.farm/usd\n"
+        );
+        assert!(merge.contains(&want), "{merge}");
     }
 
     #[test]

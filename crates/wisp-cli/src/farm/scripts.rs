@@ -159,6 +159,32 @@ fn shard_script(plan: &Plan, o: &JobOptions) -> String {
     shards
 }
 
+/// The merge job's command. With usd asked for, the shards have their own
+/// stages: a usd-only run gets just the referencing stage in `cache/` (no
+/// copy of the points); with other formats too, the full merge into `cache/`
+/// is followed by the referencing stage in `usd/`.
+fn merge_command(plan: &Plan) -> String {
+    let wisp = sh_path(&plan.wisp);
+    let inputs: Vec<String> = (0..plan.shards)
+        .map(|i| sh_path(&plan.shard_dir(i)))
+        .collect();
+    let inputs = inputs.join(" ");
+    let cache = sh_path(&plan.cache_dir());
+    let reference = |out: &str| format!("{wisp} merge --format usd {inputs} --out {out}");
+    if plan.formats.iter().all(|f| f == "usd") {
+        return reference(&cache);
+    }
+    let full = format!("{wisp} merge {inputs} --out {cache}");
+    if plan.formats.iter().any(|f| f == "usd") {
+        format!(
+            "{full} && {}",
+            reference(&sh_path(&plan.workdir.join("usd")))
+        )
+    } else {
+        full
+    }
+}
+
 /// The merge job: `wisp merge` of every shard into the cache.
 fn merge_script(plan: &Plan, o: &JobOptions) -> String {
     let w = &plan.workdir;
@@ -173,18 +199,7 @@ fn merge_script(plan: &Plan, o: &JobOptions) -> String {
         "# wisp farm: merge the {n} shards of {}\n",
         plan.scene.display()
     ));
-    let inputs: Vec<String> = (0..n).map(|i| sh_path(&plan.shard_dir(i))).collect();
-    merge.push_str(&body(
-        &w.join("status"),
-        "merge",
-        "",
-        &format!(
-            "{} merge {} --out {}",
-            sh_path(&plan.wisp),
-            inputs.join(" "),
-            sh_path(&plan.cache_dir())
-        ),
-    ));
+    merge.push_str(&body(&w.join("status"), "merge", "", &merge_command(plan)));
     merge
 }
 
