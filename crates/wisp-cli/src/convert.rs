@@ -10,12 +10,13 @@ use crate::cache;
 use crate::error::CliError;
 
 /// Examples shown by `wisp convert --help`.
-pub const EXAMPLES: &str = "Examples:\n  wisp convert samples/howdy --format usd --out howdy_usd\n  wisp convert shot --format ply,pc2 --out shot_ply";
+pub const EXAMPLES: &str = "Examples:\n  wisp convert samples/howdy --format usd --out howdy_usd\n  wisp convert shot --format ply,pc2 --out shot_ply\n  wisp convert houdini_points/ --fps 25 --format glb --out shot   (points_0001.vdb ...; --features vdb)";
 
 /// Arguments of `wisp convert`.
 #[derive(Debug, clap::Args)]
 pub struct ConvertArgs {
-    /// The cache folder to read (its glb frames, else its ply frames).
+    /// The cache folder to read (its glb frames, else its ply frames), or a
+    /// folder of OpenVDB points files NAME_0001.vdb ... (a build with --features vdb).
     pub cache: PathBuf,
     /// Comma-separated formats to write (glb, ply, usd, pc2, pov, ...).
     #[arg(long, value_delimiter = ',', required = true)]
@@ -23,6 +24,9 @@ pub struct ConvertArgs {
     /// The cache folder to write (replaced if it is a wisp cache).
     #[arg(long)]
     pub out: PathBuf,
+    /// Frames per second of a folder of .vdb files (default 24; a wisp cache has its own).
+    #[arg(long)]
+    pub fps: Option<f32>,
     /// No progress output.
     #[arg(long, short)]
     pub quiet: bool,
@@ -52,7 +56,13 @@ pub fn run(args: &ConvertArgs) -> Result<(), CliError> {
     cache::stop_cleanly_on_interrupt();
     let started = std::time::Instant::now();
     let names: Vec<&str> = formats.iter().map(String::as_str).collect();
-    let done = wisp_export::convert_cache(&args.cache, &names, &args.out, &cache::interrupted)?;
+    let done = wisp_export::convert_cache(
+        &args.cache,
+        &names,
+        &args.out,
+        args.fps,
+        &cache::interrupted,
+    )?;
     if !args.quiet {
         say!(
             "wisp: converted {} ({} frames, from {}) into {} ({}) in {:.2} s",

@@ -92,3 +92,144 @@ fn vdb_without_the_feature_says_how_to_enable_it() {
     assert!(err.contains("--features vdb"), "{err}");
     assert!(!out.exists(), "no cache may be written");
 }
+
+/// Three frames of points as another tool would write them (through the
+/// OpenVDB shim): frame numbers from 11, ids shuffled, the count changing.
+#[cfg(feature = "vdb")]
+fn write_foreign_vdb_folder(dir: &Path) -> Vec<Vec<([f32; 3], i32)>> {
+    std::fs::create_dir_all(dir).unwrap();
+    let mut frames = Vec::new();
+    for (k, n) in [40usize, 40, 25].into_iter().enumerate() {
+        let id: Vec<i32> = (0..n as i32).rev().collect();
+        let position: Vec<[f32; 3]> = id
+            .iter()
+            .map(|&i| [i as f32 * 0.01, k as f32 * 0.1, -(i as f32) * 0.02])
+            .collect();
+        let color = vec![[0.2f32, 0.4, 0.8]; n];
+        let pscale = vec![0.03f32; n];
+        let points = wisp_vdb_sys::PointAttributes {
+            position: &position,
+            velocity: None,
+            color: Some(&color),
+            alpha: None,
+            pscale: Some(&pscale),
+            id: Some(&id),
+            age: None,
+        };
+        let path = dir.join(format!("sim.{:04}.vdb", 11 + k));
+        wisp_vdb_sys::write_points(&path, &points, &wisp_vdb_sys::PointsOptions::default())
+            .unwrap();
+        frames.push(position.into_iter().zip(id).collect());
+    }
+    frames
+}
+
+#[cfg(feature = "vdb")]
+#[test]
+fn a_folder_of_foreign_vdb_points_converts_to_a_cache_the_addon_reads() {
+    let tmp = tempfile::tempdir().unwrap();
+    let folder = tmp.path().join("houdini");
+    let want = write_foreign_vdb_folder(&folder);
+    let out = tmp.path().join("cache");
+    common::ok(&[
+        "convert",
+        common::s(&folder),
+        "--fps",
+        "25",
+        "--format",
+        "glb",
+        "--out",
+        common::s(&out),
+        "-q",
+    ]);
+    let m = wisp_export::read_manifest(&out).unwrap();
+    assert_eq!((m.frame_start, m.frame_end, m.fps), (11, 13, 25.0));
+    for (k, frame) in want.iter().enumerate() {
+        let got =
+            wisp_export::read_glb_frame(&out.join(format!("frame_{:04}.glb", 11 + k))).unwrap();
+        let mut frame = frame.clone();
+        frame.sort_by_key(|(_, id)| *id);
+        let ids: Vec<u32> = frame.iter().map(|(_, i)| *i as u32).collect();
+        assert_eq!(
+            got.ids.as_deref(),
+            Some(&ids[..]),
+            "frame {}: in id order",
+            11 + k
+        );
+        // OpenVDB stores a point relative to its voxel: equal to rounding.
+        assert_eq!(got.positions.len(), frame.len());
+        for (g, (w, _)) in got.positions.iter().zip(&frame) {
+            assert!(
+                (*g - glam::Vec3::from(*w)).abs().max_element() < 1e-6,
+                "{g} vs {w:?}"
+            );
+        }
+        assert_eq!(got.radii.as_deref().unwrap()[0], 0.03);
+        assert_eq!(got.colors[0].to_array(), [0.2, 0.4, 0.8, 1.0]);
+    }
+    // The addon's own reader (bpy-free, as Blender runs it) loads every frame.
+    let tools = std::env::var_os("WISP_TOOLS")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| {
+            std::path::PathBuf::from(std::env::var_os("HOME").unwrap()).join(".cache/wisp-tools")
+        });
+    let script = "import sys; sys.path.insert(0, sys.argv[1]); from wisp_blender import cache\n\
+                  m = cache.load_manifest(sys.argv[2])\n\
+                  print(sum(cache.read_frame(m, f).count for f in range(m.frame_start, m.frame_end + 1)))";
+    let o = std::process::Command::new(tools.join("py-tests/bin/python"))
+        .args([
+            "-c",
+            script,
+            common::s(&common::root().join("blender_addon")),
+            common::s(&out),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(String::from_utf8_lossy(&o.stdout).trim(), "105");
+    // Frames must not skip; a wisp cache has its own fps.
+    std::fs::remove_file(folder.join("sim.0012.vdb")).unwrap();
+    let err = common::refused(&[
+        "convert",
+        common::s(&folder),
+        "--format",
+        "glb",
+        "--out",
+        common::s(&tmp.path().join("x")),
+    ]);
+    assert!(
+        err.contains("sim.0013.vdb") && err.contains("skip"),
+        "{err}"
+    );
+    let err = common::refused(&[
+        "convert",
+        common::s(&out),
+        "--fps",
+        "30",
+        "--format",
+        "ply",
+        "--out",
+        common::s(&tmp.path().join("y")),
+    ]);
+    assert!(err.contains("--fps"), "{err}");
+}
+
+#[cfg(not(feature = "vdb"))]
+#[test]
+fn a_vdb_folder_without_the_feature_is_a_clear_user_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let folder = tmp.path().join("houdini");
+    std::fs::create_dir_all(&folder).unwrap();
+    std::fs::write(folder.join("sim.0001.vdb"), b"not read").unwrap();
+    let out = tmp.path().join("out");
+    let err = common::refused(&[
+        "convert",
+        common::s(&folder),
+        "--format",
+        "glb",
+        "--out",
+        common::s(&out),
+    ]);
+    assert!(err.contains("--features vdb"), "{err}");
+    assert!(!out.exists());
+}

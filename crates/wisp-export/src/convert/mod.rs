@@ -14,6 +14,13 @@ use std::path::Path;
 use glam::Vec3;
 use wisp_core::{Frame, FrameSink};
 
+#[cfg(feature = "vdb")]
+mod vdb_folder;
+#[cfg(feature = "vdb")]
+use vdb_folder::DEFAULT_FPS;
+#[cfg(not(feature = "vdb"))]
+const DEFAULT_FPS: f32 = 24.0;
+
 use crate::manifest::{expand_pattern, Manifest};
 use crate::{read_glb_frame, read_manifest, read_ply_frame, Attributes, CacheWriter};
 use crate::{ExportError, FrameData, RunInfo};
@@ -100,21 +107,34 @@ fn attributes(m: &Manifest, manifest: &Path, formats: &[&str]) -> Result<Attribu
     Ok(a)
 }
 
-/// Converts the cache `src` into `formats` in the new cache `out`.
+/// Converts the cache `src` into `formats` in the new cache `out`. `src` may
+/// also be a folder of OpenVDB points files (`NAME_0001.vdb` …, needs the
+/// `vdb` feature), read at `fps` frames per second (default 24); `fps` is
+/// refused for a wisp cache, which has its own.
 pub fn convert_cache(
     src: &Path,
     formats: &[&str],
     out: &Path,
+    fps: Option<f32>,
     stop: &dyn Fn() -> bool,
 ) -> Result<ConvertSummary, ConvertError> {
-    let manifest = read_manifest(src).map_err(ConvertError::Source)?;
-    let manifest_path = src.join("manifest.json");
     if same_folder(src, out) {
         return Err(ConvertError::Setup(ExportError::InvalidInput(format!(
             "--out {}: is the cache being converted; write the new cache elsewhere",
             out.display()
         ))));
     }
+    if is_vdb_folder(src) {
+        return convert_vdb(src, formats, out, fps.unwrap_or(DEFAULT_FPS), stop);
+    }
+    if fps.is_some() {
+        return Err(ConvertError::Setup(ExportError::InvalidInput(format!(
+            "--fps: {} is a wisp cache, which has its own fps (--fps is for a folder of .vdb files)",
+            src.display()
+        ))));
+    }
+    let manifest = read_manifest(src).map_err(ConvertError::Source)?;
+    let manifest_path = src.join("manifest.json");
     let (source, pattern) = SOURCE_FORMATS
         .iter()
         .find_map(|f| manifest.formats.get(*f).map(|e| (*f, e.pattern.clone())))
@@ -134,33 +154,155 @@ pub fn convert_cache(
             )
         })?;
     let attrs = attributes(&manifest, &manifest_path, formats)?;
-    let mut writer =
-        CacheWriter::new(out, formats, attrs, run_info(&manifest)).map_err(ConvertError::Setup)?;
-    for entry in &manifest.frames {
-        let name = expand_pattern(&pattern, entry.frame).unwrap_or_default();
+    let frames: Vec<(u32, f32)> = manifest.frames.iter().map(|e| (e.frame, e.time)).collect();
+    let mut read = |number: u32, time: f32| {
+        let name = expand_pattern(&pattern, number).unwrap_or_default();
         let path = src.join(name);
         let data = match source {
             "glb" => read_glb_frame(&path),
             _ => read_ply_frame(&path),
         }
         .map_err(ConvertError::Source)?;
-        let frame = Filled::new(data, &manifest, entry.frame, entry.time, &path)?;
-        if stop() {
-            return Err(ConvertError::Stopped);
+        let count = manifest
+            .frames
+            .iter()
+            .find(|f| f.frame == number)
+            .map(|f| f.count);
+        if count != Some(data.len() as u32) {
+            return Err(source_error(
+                &path,
+                format!("{} particles, the manifest says {count:?}", data.len()),
+            ));
         }
-        writer
-            .write_frame(&frame.frame())
-            .map_err(|e| match e.downcast::<ExportError>() {
-                Ok(x) => ConvertError::Write(*x),
-                Err(e) => ConvertError::Other(e.to_string()),
-            })?;
-    }
-    writer.set_keyframe_stats(manifest.keyframes.clone());
-    writer.commit().map_err(ConvertError::Write)?;
+        Filled::new(data, number, time, &path, |n| ids_from_groups(&manifest, n))
+    };
+    let job = Job {
+        formats,
+        out,
+        attrs,
+        run: run_info(&manifest),
+        stop,
+    };
+    job.write(&frames, &mut read, manifest.keyframes.clone())?;
     Ok(ConvertSummary {
         source_format: source.to_string(),
-        frames: manifest.frames.len() as u64,
+        frames: frames.len() as u64,
     })
+}
+
+/// A folder of VDB points files into a cache.
+#[cfg(feature = "vdb")]
+fn convert_vdb(
+    src: &Path,
+    formats: &[&str],
+    out: &Path,
+    fps: f32,
+    stop: &dyn Fn() -> bool,
+) -> Result<ConvertSummary, ConvertError> {
+    if !(fps.is_finite() && fps > 0.0) {
+        return Err(ConvertError::Setup(ExportError::InvalidInput(format!(
+            "--fps {fps}: must be above 0"
+        ))));
+    }
+    let folder = vdb_folder::open(src, fps)?;
+    if let Some(f) = formats.iter().find(|f| NEED_RADIUS.contains(f)) {
+        if !folder.attributes.radius {
+            return Err(source_error(
+                &folder.frames[0].1,
+                format!("no pscale, which the {f} format draws particles with"),
+            ));
+        }
+    }
+    let frames: Vec<(u32, f32)> = folder
+        .frames
+        .iter()
+        .map(|(n, _)| (*n, (*n as f32 - 1.0) / fps))
+        .collect();
+    let a = folder.attributes;
+    let mut read = |number: u32, time: f32| {
+        let path = &folder.frames[(number - folder.run.frame_start) as usize].1;
+        let data = vdb_folder::read_frame(path, number, fps, a)?;
+        Filled::new(data, number, time, path, |n| Some((0..n as u32).collect()))
+    };
+    let job = Job {
+        formats,
+        out,
+        attrs: a,
+        run: folder.run.clone(),
+        stop,
+    };
+    job.write(&frames, &mut read, Vec::new())?;
+    Ok(ConvertSummary {
+        source_format: "vdb points".into(),
+        frames: frames.len() as u64,
+    })
+}
+
+#[cfg(not(feature = "vdb"))]
+fn convert_vdb(
+    src: &Path,
+    _: &[&str],
+    _: &Path,
+    _: f32,
+    _: &dyn Fn() -> bool,
+) -> Result<ConvertSummary, ConvertError> {
+    Err(ConvertError::Setup(ExportError::InvalidInput(format!(
+        "{}: a folder of .vdb files; reading VDB points needs wisp built with --features vdb",
+        src.display()
+    ))))
+}
+
+#[cfg(feature = "vdb")]
+fn is_vdb_folder(dir: &Path) -> bool {
+    vdb_folder::is_vdb_folder(dir)
+}
+
+#[cfg(not(feature = "vdb"))]
+fn is_vdb_folder(dir: &Path) -> bool {
+    !dir.join("manifest.json").exists()
+        && std::fs::read_dir(dir).is_ok_and(|mut d| {
+            d.any(|e| e.is_ok_and(|e| e.path().extension().is_some_and(|x| x == "vdb")))
+        })
+}
+
+/// Where and how the converted cache is written.
+struct Job<'a> {
+    formats: &'a [&'a str],
+    out: &'a Path,
+    attrs: Attributes,
+    run: RunInfo,
+    stop: &'a dyn Fn() -> bool,
+}
+
+/// Reads frame `(number, time)` of the source.
+type ReadFrame<'a> = dyn FnMut(u32, f32) -> Result<Filled, ConvertError> + 'a;
+
+impl Job<'_> {
+    /// Every frame through the cache writer, then the statistics and the manifest.
+    fn write(
+        &self,
+        frames: &[(u32, f32)],
+        read: &mut ReadFrame<'_>,
+        keyframes: Vec<crate::manifest::KeyframeEntry>,
+    ) -> Result<(), ConvertError> {
+        let mut writer = CacheWriter::new(self.out, self.formats, self.attrs, self.run.clone())
+            .map_err(ConvertError::Setup)?;
+        for &(number, time) in frames {
+            let frame = read(number, time)?;
+            if (self.stop)() {
+                return Err(ConvertError::Stopped);
+            }
+            writer
+                .write_frame(&frame.frame())
+                .map_err(|e| match e.downcast::<ExportError>() {
+                    Ok(x) => ConvertError::Write(*x),
+                    Err(e) => ConvertError::Other(e.to_string()),
+                })?;
+        }
+        writer.set_keyframe_stats(keyframes);
+        writer.commit().map_err(ConvertError::Write)?;
+        Ok(())
+    }
 }
 
 fn same_folder(a: &Path, b: &Path) -> bool {
@@ -186,26 +328,15 @@ struct Filled {
 impl Filled {
     fn new(
         data: FrameData,
-        m: &Manifest,
         number: u32,
         time: f32,
         path: &Path,
+        ids: impl Fn(usize) -> Option<Vec<u32>>,
     ) -> Result<Self, ConvertError> {
         let n = data.len();
-        if n != m
-            .frames
-            .iter()
-            .find(|f| f.frame == number)
-            .map_or(n, |f| f.count as usize)
-        {
-            return Err(source_error(
-                path,
-                format!("{n} particles, the manifest says otherwise"),
-            ));
-        }
         let ids = match &data.ids {
             Some(_) => Vec::new(),
-            None => ids_from_groups(m, n).ok_or_else(|| {
+            None => ids(n).ok_or_else(|| {
                 source_error(
                     path,
                     "no ids, and the groups do not say which particle is which".into(),
