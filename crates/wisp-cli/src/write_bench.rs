@@ -9,7 +9,9 @@ use std::path::Path;
 use std::time::Instant;
 
 use wisp_core::Frame;
-use wisp_export::{Attributes, EncoderConfig, EncoderRegistry, IdEncoding, RunInfo};
+use wisp_export::{
+    Attributes, EncoderConfig, EncoderRegistry, FrameData, FrameEncoder, IdEncoding, RunInfo,
+};
 
 use crate::bench::BenchResult;
 use crate::error::CliError;
@@ -27,26 +29,15 @@ pub fn usd_write(scene: &str, n: usize, dir: &Path) -> Result<BenchResult, CliEr
     let src = dir.join("usd_write_glb");
     crate::run::run(&crate::run::RunArgs::quiet_run(&file, &src, &["glb"]))?;
     let m = wisp_export::read_manifest(&src).map_err(internal)?;
+    let id_limit = m
+        .groups
+        .iter()
+        .map(|g| u64::from(g.first) + u64::from(g.count))
+        .max();
     let config = EncoderConfig {
         attributes: Attributes::default(),
-        id_encoding: IdEncoding::for_id_limit(
-            m.groups
-                .iter()
-                .map(|g| u64::from(g.first + g.count))
-                .max()
-                .unwrap_or(0),
-        ),
-        run: RunInfo {
-            scene: m.scene.clone(),
-            scene_hash: m.scene_hash.clone(),
-            seed: m.seed,
-            fps: m.fps,
-            substeps: m.substeps,
-            frame_start: m.frame_start,
-            frame_end: m.frame_end,
-            groups: m.groups.clone(),
-            wisp_version: m.wisp_version.clone(),
-        },
+        id_encoding: IdEncoding::for_id_limit(id_limit.unwrap_or(0)),
+        run: RunInfo::from_manifest(&m),
     };
     let registry = EncoderRegistry::builtin();
     let mut glb = registry.create("glb", &config).map_err(internal)?;
@@ -55,43 +46,15 @@ pub fn usd_write(scene: &str, n: usize, dir: &Path) -> Result<BenchResult, CliEr
     for d in [&out_glb, &out_usd] {
         std::fs::create_dir_all(d).map_err(internal)?;
     }
-    let (mut t_glb, mut t_usd, mut b_glb, mut b_usd) = (0.0, 0.0, 0u64, 0u64);
+    let mut totals = Totals::default();
     for e in &m.frames {
-        let data = wisp_export::read_glb_frame(&src.join(format!("frame_{:04}.glb", e.frame)))
-            .map_err(internal)?;
-        let zeros = vec![0.0f32; data.len()];
-        let (v, ids, r) = (
-            data.velocities.as_deref(),
-            data.ids.as_deref(),
-            data.radii.as_deref(),
-        );
-        let frame = Frame {
-            number: e.frame,
-            time: e.time,
-            position: &data.positions,
-            velocity: v.ok_or_else(|| internal("no velocities"))?,
-            color: &data.colors,
-            radius: r.ok_or_else(|| internal("no radii"))?,
-            id: ids.ok_or_else(|| internal("no ids"))?,
-            age: &zeros,
-        };
-        let t = Instant::now();
-        b_glb += glb
-            .encode(&frame, &out_glb)
-            .map_err(internal)?
-            .iter()
-            .map(|f| f.bytes)
-            .sum::<u64>();
-        t_glb += t.elapsed().as_secs_f64();
-        let t = Instant::now();
-        b_usd += usd
-            .encode(&frame, &out_usd)
-            .map_err(internal)?
-            .iter()
-            .map(|f| f.bytes)
-            .sum::<u64>();
-        t_usd += t.elapsed().as_secs_f64();
+        let path = src.join(format!("frame_{:04}.glb", e.frame));
+        let data = wisp_export::read_glb_frame(&path).map_err(internal)?;
+        let encoders: [&mut dyn FrameEncoder; 2] = [&mut *glb, &mut *usd];
+        totals.encode(&data, (e.frame, e.time), encoders, [&out_glb, &out_usd])?;
     }
+    let [t_glb, mut t_usd] = totals.seconds;
+    let [b_glb, mut b_usd] = totals.bytes;
     let t = Instant::now();
     b_usd += usd
         .finish(&out_usd)
@@ -122,4 +85,44 @@ pub fn usd_write(scene: &str, n: usize, dir: &Path) -> Result<BenchResult, CliEr
     d.insert("glb_bytes".into(), b_glb.into());
     d.insert("usd_bytes".into(), b_usd.into());
     Ok(r)
+}
+
+/// Seconds and bytes of the glb and the usd encoder, in that order.
+#[derive(Default)]
+struct Totals {
+    seconds: [f64; 2],
+    bytes: [u64; 2],
+}
+
+impl Totals {
+    /// Hands frame `(number, time)`, read as `data`, to each encoder in turn, timing each.
+    fn encode(
+        &mut self,
+        data: &FrameData,
+        (number, time): (u32, f32),
+        encoders: [&mut dyn FrameEncoder; 2],
+        dirs: [&Path; 2],
+    ) -> Result<(), CliError> {
+        let zeros = vec![0.0f32; data.len()];
+        let frame = Frame {
+            number,
+            time,
+            position: &data.positions,
+            velocity: data
+                .velocities
+                .as_deref()
+                .ok_or_else(|| internal("no velocities"))?,
+            color: &data.colors,
+            radius: data.radii.as_deref().ok_or_else(|| internal("no radii"))?,
+            id: data.ids.as_deref().ok_or_else(|| internal("no ids"))?,
+            age: &zeros,
+        };
+        for (k, (e, d)) in encoders.into_iter().zip(dirs).enumerate() {
+            let t = Instant::now();
+            let files = e.encode(&frame, d).map_err(internal)?;
+            self.seconds[k] += t.elapsed().as_secs_f64();
+            self.bytes[k] += files.iter().map(|f| f.bytes).sum::<u64>();
+        }
+        Ok(())
+    }
 }

@@ -141,6 +141,21 @@ impl RunInfo {
             .unwrap_or(0)
     }
 
+    /// The run a cache's manifest records.
+    pub fn from_manifest(m: &crate::Manifest) -> Self {
+        Self {
+            scene: m.scene.clone(),
+            scene_hash: m.scene_hash.clone(),
+            seed: m.seed,
+            fps: m.fps,
+            substeps: m.substeps,
+            frame_start: m.frame_start,
+            frame_end: m.frame_end,
+            groups: m.groups.clone(),
+            wisp_version: m.wisp_version.clone(),
+        }
+    }
+
     /// Number of frames in `frame_start ..= frame_end`.
     pub fn frame_count(&self) -> u64 {
         u64::from(self.frame_end).saturating_sub(u64::from(self.frame_start)) + 1

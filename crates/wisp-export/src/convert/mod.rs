@@ -73,21 +73,6 @@ fn source_error(path: &Path, message: String) -> ConvertError {
     ConvertError::Source(ExportError::malformed(path, message))
 }
 
-/// The run a cache's manifest records.
-fn run_info(m: &Manifest) -> RunInfo {
-    RunInfo {
-        scene: m.scene.clone(),
-        scene_hash: m.scene_hash.clone(),
-        seed: m.seed,
-        fps: m.fps,
-        substeps: m.substeps,
-        frame_start: m.frame_start,
-        frame_end: m.frame_end,
-        groups: m.groups.clone(),
-        wisp_version: m.wisp_version.clone(),
-    }
-}
-
 /// The cache's optional attributes, checked against what `formats` need.
 fn attributes(m: &Manifest, manifest: &Path, formats: &[&str]) -> Result<Attributes, ConvertError> {
     let names = m
@@ -180,7 +165,7 @@ pub fn convert_cache(
         formats,
         out,
         attrs,
-        run: run_info(&manifest),
+        run: RunInfo::from_manifest(&manifest),
         stop,
     };
     job.write(&frames, &mut read, manifest.keyframes.clone())?;
