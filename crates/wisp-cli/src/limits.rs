@@ -54,6 +54,8 @@ fn format_bytes(format: &str, attributes: &[Attribute]) -> (u64, u64) {
         "glb" | "ply" => (12 + 16 + attrs, 4096),
         // positions only, one file for the run.
         "pc2" => (12, 0),
+        // USD clips: as glb, colour split into RGB and opacity, ids as int64.
+        "usd" => (12 + 16 + attrs + 4, 8192),
         // POV-Ray text: a sphere (or blob component) per particle (138 B
         // measured on samples/drift_and_return).
         "pov" | "pov-blob" => (160, 8192),
@@ -64,6 +66,16 @@ fn format_bytes(format: &str, attributes: &[Attribute]) -> (u64, u64) {
         // Unknown formats are refused later by the writer, with its message.
         _ => (0, 0),
     }
+}
+
+/// What the usd encoder holds beyond one encoded frame: the frame's arrays
+/// as USD values and the previous clip, whose write overlaps this one.
+fn usd_extra(formats: &[String], attributes: &[Attribute], particles: u64) -> u64 {
+    if !formats.iter().any(|f| f == "usd") {
+        return 0;
+    }
+    let (per_particle, _) = format_bytes("usd", attributes);
+    per_particle.saturating_mul(particles).saturating_mul(2)
 }
 
 /// Particles of a group: its count, or for an image emitter without one the
@@ -114,8 +126,10 @@ pub(crate) fn estimate(
     let memory = particles
         .saturating_mul(STATE_BYTES + FRAME_COPY_BYTES * FRAME_COPIES)
         .saturating_add(members.saturating_mul(KEYFRAME_BYTES))
-        // Each encoder builds one frame's file in memory before writing it.
+        // Each encoder builds one frame's file in memory before writing it;
+        // usd also holds the frame's arrays and the clip still being written.
         .saturating_add(per_frame)
+        .saturating_add(usd_extra(formats, &output.attributes, particles))
         .saturating_add(FIXED_MEMORY);
     let disk = per_frame
         .saturating_add(per_file)

@@ -141,6 +141,21 @@ impl RunInfo {
             .unwrap_or(0)
     }
 
+    /// The run a cache's manifest records.
+    pub fn from_manifest(m: &crate::Manifest) -> Self {
+        Self {
+            scene: m.scene.clone(),
+            scene_hash: m.scene_hash.clone(),
+            seed: m.seed,
+            fps: m.fps,
+            substeps: m.substeps,
+            frame_start: m.frame_start,
+            frame_end: m.frame_end,
+            groups: m.groups.clone(),
+            wisp_version: m.wisp_version.clone(),
+        }
+    }
+
     /// Number of frames in `frame_start ..= frame_end`.
     pub fn frame_count(&self) -> u64 {
         u64::from(self.frame_end).saturating_sub(u64::from(self.frame_start)) + 1
@@ -267,7 +282,7 @@ impl EncoderRegistry {
     }
 
     /// The formats this crate implements: `glb`, `ply`, `pc2`, `pov`,
-    /// `pov-blob`, `pov-smoke` and `vdb` (an error without the `vdb` feature).
+    /// `pov-blob`, `pov-smoke`, `usd` and `vdb` (an error without the `vdb` feature).
     pub fn builtin() -> Self {
         let mut r = Self::empty();
         r.register("glb", |c| Ok(Box::new(crate::glb::GlbEncoder::new(c))));
@@ -276,6 +291,7 @@ impl EncoderRegistry {
         r.register("pov", crate::pov::factory);
         r.register("pov-blob", crate::pov::factory_blob);
         r.register("pov-smoke", crate::pov::factory_smoke);
+        r.register("usd", |c| Ok(Box::new(crate::usd::UsdEncoder::new(c))));
         r.register("state", |_| {
             Ok(Box::new(crate::state::StateEncoder::default()))
         });
