@@ -116,6 +116,7 @@ impl Totals {
             radius: data.radii.as_deref().ok_or_else(|| internal("no radii"))?,
             id: data.ids.as_deref().ok_or_else(|| internal("no ids"))?,
             age: &zeros,
+            orientation: &[],
         };
         for (k, (e, d)) in encoders.into_iter().zip(dirs).enumerate() {
             let t = Instant::now();

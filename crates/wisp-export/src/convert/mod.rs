@@ -355,6 +355,7 @@ impl Filled {
             radius: d.radii.as_deref().unwrap_or(&self.radii),
             id: d.ids.as_deref().unwrap_or(&self.ids),
             age: d.ages.as_deref().unwrap_or(&self.ages),
+            orientation: &[],
         }
     }
 }

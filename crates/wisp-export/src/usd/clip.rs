@@ -277,6 +277,7 @@ mod tests {
             radius: &[0.01; 100],
             id: &(0..100).collect::<Vec<u32>>(),
             age: &[0.5; 100],
+            orientation: &[],
         };
         let groups = [
             Group {
@@ -310,6 +311,7 @@ mod tests {
             radius: &[0.1; 3],
             id: &[5, 0, 6],
             age: &[0.0; 3],
+            orientation: &[],
         };
         let groups = [
             Group {

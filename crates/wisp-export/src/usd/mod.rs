@@ -189,6 +189,7 @@ mod tests {
             radius: &[0.1; 2],
             id: &[0, 1],
             age: &[0.0; 2],
+            orientation: &[],
         }
     }
 
