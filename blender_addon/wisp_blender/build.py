@@ -14,6 +14,41 @@ SMOKE_MODIFIER = "wisp smoke"
 _BSDF = "wisp_bsdf"
 _ATTR = "wisp_cd"
 _VOLUME = "wisp_volume"
+_DENSITY_SCALE = "wisp_density_scale"
+
+SMOKE_DEPTH = 0.8
+"""Optical depth of a line of sight through all particles spread over the framed box's largest
+face (VDB density, particles/m3): the same as wisp render's POV-Ray smoke (pov/shot.rs)."""
+
+PUFF_DEPTH = 1.5
+"""Optical depth across one puff (Points to Volume fills each particle's sphere, so overlapping
+puffs do not add up: a formed sheet of smoke is one puff thick)."""
+
+
+def _sorted_extents(bounds):
+    if bounds is None:
+        return [1.0, 1.0, 1.0]
+    return sorted(max(hi - lo, 1e-3) for lo, hi in zip(bounds.min, bounds.max))
+
+
+def framed_bounds(manifest):
+    """What renders frame and smoke is scaled by: the keyframes' targets, else every frame."""
+    return manifest.target_bounds if manifest.target_bounds is not None else manifest.bounds
+
+
+def smoke_radius_for(manifest):
+    """Puff radius: 1.5 x the particles' spacing over 40 % of the framed box's largest face, at
+    least 1/200 of its longest side (as wisp render's shot::smoke_radius)."""
+    e = _sorted_extents(framed_bounds(manifest))
+    spacing = math.sqrt(0.4 * e[1] * e[2] / max(manifest.particle_count, 1))
+    return max(1.5 * spacing, e[2] / 200.0)
+
+
+def vdb_density_scale(manifest, radius):
+    """Extinction per particle/m3 of a VDB density grid (as shot::smoke_extinction)."""
+    e = _sorted_extents(framed_bounds(manifest))
+    face = max(e[1], 2.0 * radius) * max(e[2], 2.0 * radius)
+    return SMOKE_DEPTH * face / max(manifest.particle_count, 1)
 
 
 # ---------------------------------------------------------------------------------------
@@ -97,7 +132,7 @@ def _points_tree(name, material):
     return tree
 
 
-def _smoke_tree(name, material, smoke_radius):
+def _smoke_tree(name, material, smoke_radius, voxels=96.0):
     """Mesh to Points -> Points to Volume (radius = Smoke Radius x Radius Scale) -> Set Material."""
     tree = bpy.data.node_groups.new(name, "GeometryNodeTree")
     _new_socket(tree, "Geometry", "INPUT", "NodeSocketGeometry")
@@ -119,7 +154,8 @@ def _smoke_tree(name, material, smoke_radius):
     to_volume.inputs["Density"].default_value = 1.0
     # Voxel Amount is the default resolution mode in 3.4-5.0 (a node property before 5.0,
     # a menu socket since); 96 voxels across the points' bounds.
-    to_volume.inputs["Voxel Amount"].default_value = 96.0
+    # About two voxels per puff radius across the framed box.
+    to_volume.inputs["Voxel Amount"].default_value = voxels
     set_mat = nodes.new("GeometryNodeSetMaterial")
     set_mat.inputs["Material"].default_value = material
     links.new(gin.outputs["Geometry"], to_points.inputs["Mesh"])
@@ -167,14 +203,16 @@ def _points_material(name):
     return mat
 
 
-def _volume_material(name, density):
+def _volume_material(name, density, scale=1.0):
+    """Principled Volume; its Density is Smoke Density x ``scale`` (the normalisation)."""
     mat = _new_material(name)
+    mat[_DENSITY_SCALE] = float(scale)
     nodes, links = mat.node_tree.nodes, mat.node_tree.links
     out = nodes.new("ShaderNodeOutputMaterial")
     vol = nodes.new("ShaderNodeVolumePrincipled")
     vol.name = _VOLUME
     vol.inputs["Color"].default_value = (0.8, 0.8, 0.8, 1.0)
-    vol.inputs["Density"].default_value = density
+    vol.inputs["Density"].default_value = density * scale
     links.new(vol.outputs["Volume"], out.inputs["Volume"])
     vol.location, out.location = (-150, 0), (200, 0)
     return mat
@@ -226,11 +264,7 @@ def apply_radius_scale(obj):
         _set_modifier_input(smoke, SMOKE_MODIFIER, "Smoke Radius", settings.smoke_radius)
 
 
-def apply_smoke_density(obj):
-    """Set the smoke material's density (VDB volume slot or Points to Volume material)."""
-    smoke = obj.wisp.smoke_object
-    if smoke is None:
-        return
+def _smoke_materials(smoke):
     materials = [slot.material for slot in smoke.material_slots]
     mod = smoke.modifiers.get(SMOKE_MODIFIER)
     if mod is not None and mod.node_group is not None:
@@ -242,7 +276,37 @@ def apply_smoke_density(obj):
     for mat in materials:
         node = None if mat is None or mat.node_tree is None else mat.node_tree.nodes.get(_VOLUME)
         if node is not None:
-            node.inputs["Density"].default_value = obj.wisp.smoke_density
+            yield mat, node
+
+
+def apply_smoke_density(obj):
+    """Set the smoke material's density (VDB volume slot or Points to Volume material):
+    Smoke Density x the material's normalisation."""
+    smoke = obj.wisp.smoke_object
+    if smoke is None:
+        return
+    for mat, node in _smoke_materials(smoke):
+        node.inputs["Density"].default_value = obj.wisp.smoke_density * mat.get(_DENSITY_SCALE, 1.0)
+
+
+def set_density_scale(obj, scale):
+    """Replace the smoke's normalisation (wisp render passes its own)."""
+    smoke = obj.wisp.smoke_object
+    if smoke is None:
+        return
+    for mat, _node in _smoke_materials(smoke):
+        mat[_DENSITY_SCALE] = float(scale)
+    apply_smoke_density(obj)
+
+
+def apply_smoke_color(obj, colors):
+    """The smoke takes the particles' mean colour (``colors``: N x 3 or 4, linear)."""
+    smoke = obj.wisp.smoke_object
+    if smoke is None or colors is None or len(colors) == 0:
+        return
+    rgb = np.clip(np.asarray(colors, np.float64)[:, :3].mean(axis=0), 0.0, 1.0)
+    for _mat, node in _smoke_materials(smoke):
+        node.inputs["Color"].default_value = (float(rgb[0]), float(rgb[1]), float(rgb[2]), 1.0)
 
 
 def apply_frame_offset(obj):
@@ -321,14 +385,19 @@ def import_cache(context, path, smoke=False, link_to=None):
         settings.smoke_object = smoke_obj
         apply_radius_scale(obj)
         apply_smoke_density(obj)
+        apply_smoke_color(obj, first.colors)
     return obj
 
 
 def _import_smoke(context, manifest, points_obj, collection):
     """A VDB sequence when the manifest lists density grids, else Points to Volume."""
     density = manifest.density_path(manifest.frame_start)
-    material = _volume_material(manifest.name + "_smoke", points_obj.wisp.smoke_density)
-    if density is not None and os.path.isfile(density):
+    radius = max(smoke_radius_for(manifest), 3.0 * points_obj.wisp.default_radius)
+    points_obj.wisp.smoke_radius = radius
+    vdb = density is not None and os.path.isfile(density)
+    scale = vdb_density_scale(manifest, radius) if vdb else PUFF_DEPTH / (2.0 * radius)
+    material = _volume_material(manifest.name + "_smoke", points_obj.wisp.smoke_density, scale)
+    if vdb:
         smoke = _import_vdb(context, manifest, collection)
         volume_node = material.node_tree.nodes[_VOLUME]
         volume_node.inputs["Density Attribute"].default_value = cache.vdb_density_grid(manifest)
@@ -340,11 +409,10 @@ def _import_smoke(context, manifest, points_obj, collection):
         # Share the points mesh: the frame handler fills one mesh for both objects.
         smoke = bpy.data.objects.new(manifest.name + "_smoke", points_obj.data)
         collection.objects.link(smoke)
-        size = manifest.bounds.size if manifest.bounds is not None else (1.0, 1.0, 1.0)
-        extent = max(max(size), 1e-3)
-        points_obj.wisp.smoke_radius = max(extent / 40.0, 3.0 * points_obj.wisp.default_radius)
+        diagonal = math.sqrt(sum(x * x for x in _sorted_extents(framed_bounds(manifest))))
+        voxels = min(max(diagonal / (radius / 2.0), 64.0), 600.0)
         mod = smoke.modifiers.new(SMOKE_MODIFIER, "NODES")
-        mod.node_group = _smoke_tree(manifest.name + "_smoke", material, points_obj.wisp.smoke_radius)
+        mod.node_group = _smoke_tree(manifest.name + "_smoke", material, radius, voxels)
     smoke.wisp.role = "SMOKE"
     smoke.wisp.cache_path = manifest.path
     smoke.wisp.source_object = points_obj

@@ -61,6 +61,10 @@ def refresh_object(obj, scene, force=False):
         _report(obj, str(err))
         return False
     fill_mesh(obj.data, data, settings.default_radius)
+    if settings.smoke_object is not None:
+        from . import build
+
+        build.apply_smoke_color(obj, data.colors)
     settings.loaded_frame = frame
     if settings.last_error:
         settings.last_error = ""

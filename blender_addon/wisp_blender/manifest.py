@@ -101,6 +101,10 @@ class Manifest:
     formats: Dict[str, Dict[str, Any]]
     bounds: Optional[Bounds]
     raw: Dict[str, Any] = field(repr=False)
+    target_bounds: Optional[Bounds] = None
+    """Box around the keyframes' destinations (what renders frame); None without keyframes."""
+    floor: Optional[float] = None
+    """Height (+Y up) of the scene's floor collider, when it has one."""
 
     @property
     def id_encoding(self) -> Optional[str]:
@@ -207,6 +211,12 @@ def parse_manifest(raw: Any, path: str = "manifest.json") -> Manifest:
     bounds = None
     if raw.get("bounds") is not None:
         bounds = ctx.bounds(raw["bounds"], "bounds")
+    target_bounds = None
+    if raw.get("target_bounds") is not None:
+        target_bounds = ctx.bounds(raw["target_bounds"], "target_bounds")
+    floor = None
+    if raw.get("floor") is not None:
+        floor = ctx.number(raw, "floor")
 
     return Manifest(
         path=path,
@@ -222,6 +232,8 @@ def parse_manifest(raw: Any, path: str = "manifest.json") -> Manifest:
         formats=formats,
         bounds=bounds,
         raw=raw,
+        target_bounds=target_bounds,
+        floor=floor,
     )
 
 

@@ -275,7 +275,14 @@ def test_smoke_points_to_volume(ctx):
     obj.wisp.smoke_density = 7.0
     mat = next(n for n in smoke.modifiers["wisp smoke"].node_group.nodes
                if n.bl_idname == "GeometryNodeSetMaterial").inputs["Material"].default_value
-    assert abs(mat.node_tree.nodes["wisp_volume"].inputs["Density"].default_value - 7.0) < 1e-6
+    # Smoke Density multiplies the normalisation: one puff of the default radius is
+    # PUFF_DEPTH thick optically, whatever the particle count.
+    from wisp_blender import build
+
+    scale = mat["wisp_density_scale"]
+    assert abs(scale - build.PUFF_DEPTH / (2.0 * obj.wisp.smoke_radius)) < 1e-6 * scale, scale
+    density = mat.node_tree.nodes["wisp_volume"].inputs["Density"].default_value
+    assert abs(density - 7.0 * scale) < 1e-5 * density, (density, scale)
     scene.frame_set(2)
     assert obj.wisp.loaded_frame == 2
 

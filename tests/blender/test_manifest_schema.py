@@ -36,6 +36,7 @@ VALIDATOR = jsonschema.validators.validator_for(SCHEMA)(SCHEMA)
 READER_FIELDS = {
     "format", "format_version", "wisp_version", "up_axis", "units", "fps", "frame_start",
     "frame_end", "particle_count", "fixed_count", "attributes", "formats", "frames", "bounds",
+    "target_bounds", "floor",
 }
 READER_REQUIRED = {"format", "format_version", "fps", "frame_start", "frame_end",
                    "particle_count", "formats", "frames"}

@@ -2,6 +2,7 @@
 //! user's (bad format name, unwritable folder) and ours.
 
 use crate::error::CliError;
+use crate::framing::Framing;
 use std::sync::atomic::{AtomicBool, Ordering};
 use wisp_core::sink::{Frame, FrameSink, SinkError};
 use wisp_core::{SimError, Timing};
@@ -15,13 +16,14 @@ pub fn open(
     formats: &[String],
     groups: &[(String, u32, u32)],
     timing: Timing,
+    framing: Framing,
 ) -> Result<CacheWriter, CliError> {
     let attributes: Vec<&str> = output.attributes.iter().map(|a| a.as_str()).collect();
     open_run(
         &output.dir,
         formats,
         &attributes,
-        run_info(loaded, groups, timing),
+        run_info(loaded, groups, timing, framing),
     )
 }
 
@@ -33,6 +35,7 @@ pub fn resume(
     formats: &[String],
     groups: &[(String, u32, u32)],
     timing: Timing,
+    framing: Framing,
 ) -> Result<wisp_export::Resumed, CliError> {
     let attributes = Attributes::from_names(output.attributes.iter().map(|a| a.as_str()))?;
     let names: Vec<&str> = formats.iter().map(String::as_str).collect();
@@ -40,7 +43,7 @@ pub fn resume(
         &output.dir,
         &names,
         attributes,
-        run_info(loaded, groups, timing),
+        run_info(loaded, groups, timing, framing),
         &wisp_export::EncoderRegistry::builtin(),
         wisp_export::WriterOptions::default(),
     )
@@ -48,7 +51,12 @@ pub fn resume(
 }
 
 /// What the manifest records about the run of `loaded`.
-pub fn run_info(loaded: &LoadedScene, groups: &[(String, u32, u32)], timing: Timing) -> RunInfo {
+pub fn run_info(
+    loaded: &LoadedScene,
+    groups: &[(String, u32, u32)],
+    timing: Timing,
+    framing: Framing,
+) -> RunInfo {
     RunInfo {
         scene: loaded
             .file
@@ -70,6 +78,8 @@ pub fn run_info(loaded: &LoadedScene, groups: &[(String, u32, u32)], timing: Tim
             })
             .collect(),
         wisp_version: env!("CARGO_PKG_VERSION").to_string(),
+        target_bounds: framing.target_bounds,
+        floor: framing.floor,
     }
 }
 

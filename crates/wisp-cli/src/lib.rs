@@ -33,6 +33,7 @@ pub mod bench;
 mod cache;
 pub mod error;
 pub mod farm;
+mod framing;
 pub mod inspect;
 mod limits;
 pub mod merge;

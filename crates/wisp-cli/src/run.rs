@@ -175,6 +175,8 @@ struct Job {
     format_names: Vec<String>,
     /// The formats this run writes: `state` for a shard.
     cache_formats: Vec<String>,
+    /// What renders frame (set once the scene is built).
+    framing: crate::framing::Framing,
 }
 
 /// The scene loaded, its output settings with the arguments applied, and
@@ -211,6 +213,7 @@ fn prepare(args: &RunArgs) -> Result<Job, CliError> {
         output,
         format_names,
         cache_formats,
+        framing: Default::default(),
     })
 }
 
@@ -225,9 +228,23 @@ fn open_writer(
 ) -> Result<CacheWriter, CliError> {
     let (loaded, output) = (&job.loaded, &job.output);
     if !args.resume {
-        return cache::open(loaded, output, &job.cache_formats, groups, timing);
+        return cache::open(
+            loaded,
+            output,
+            &job.cache_formats,
+            groups,
+            timing,
+            job.framing,
+        );
     }
-    match cache::resume(loaded, output, &job.cache_formats, groups, timing)? {
+    match cache::resume(
+        loaded,
+        output,
+        &job.cache_formats,
+        groups,
+        timing,
+        job.framing,
+    )? {
         Resumed::Fresh(w) => {
             if !args.quiet {
                 say!(
@@ -314,11 +331,12 @@ fn simulate(args: &RunArgs) -> Result<(), CliError> {
     // Before anything is written, so a signal can never skip the clean-up.
     cache::stop_cleanly_on_interrupt();
     let started = Instant::now();
-    let job = prepare(args)?;
+    let mut job = prepare(args)?;
     for w in wisp_scene::warnings(&job.loaded) {
         say!("warning: {w}");
     }
     let spec = job.loaded.build()?;
+    job.framing = crate::framing::Framing::of(&spec);
     let particles = spec.particles.len();
     let frames = spec.timing.frames;
     let groups = group_ranges(&spec);
@@ -394,7 +412,7 @@ fn shard_info(
             .iter()
             .map(|a| a.as_str().to_string())
             .collect(),
-        run: cache::run_info(&job.loaded, groups, timing),
+        run: cache::run_info(&job.loaded, groups, timing, job.framing),
         keyframes: sim.stats(),
     }
 }

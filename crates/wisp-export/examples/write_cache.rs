@@ -121,6 +121,8 @@ fn run_info(n: usize, frames: u32) -> RunInfo {
             count: n as u32,
         }],
         wisp_version: env!("CARGO_PKG_VERSION").into(),
+        target_bounds: None,
+        floor: None,
     }
 }
 

@@ -129,6 +129,14 @@ pub struct RunInfo {
     pub groups: Vec<Group>,
     /// Version of wisp writing the cache (`env!("CARGO_PKG_VERSION")` of the CLI).
     pub wisp_version: String,
+    /// Box around the destinations of every position, boundary and density
+    /// keyframe (what `wisp render` frames by default); `None` without any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_bounds: Option<crate::manifest::Bounds>,
+    /// Height (y, m) of the scene's floor: its highest plane collider whose
+    /// normal points up; `None` without one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub floor: Option<f32>,
 }
 
 impl RunInfo {

@@ -36,6 +36,8 @@
 //!     frame_end: 2,
 //!     groups: vec![Group { name: "smoke".into(), first: 0, count: 2 }],
 //!     wisp_version: "0.1.0".into(),
+//!     target_bounds: None,
+//!     floor: None,
 //! };
 //! let mut sink = CacheWriter::new(&dir, &["glb", "ply"], Attributes::default(), run)?;
 //! let position = [Vec3::ZERO, Vec3::Y];

@@ -211,6 +211,15 @@ pub struct Manifest {
     /// Box around all frames; absent when every frame is empty.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bounds: Option<Bounds>,
+    /// Box around the destinations of every position, boundary and density
+    /// keyframe: what `wisp render` frames by default (docs/render.md);
+    /// absent without keyframes (and in caches of wisp before 0.2).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_bounds: Option<Bounds>,
+    /// Height (y, m) of the scene's floor, its highest upward plane collider:
+    /// renders put a shadow-catching ground there; absent without one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub floor: Option<f32>,
     /// Per-keyframe statistics of the run (plausibility ratings and
     /// acceptance, collider rejections, density counts), as the solver
     /// reports them; absent when the run recorded none.

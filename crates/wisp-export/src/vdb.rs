@@ -860,6 +860,8 @@ pub(crate) mod test_support {
                     count,
                 }],
                 wisp_version: "0.1.0".into(),
+                target_bounds: None,
+                floor: None,
             },
         }
     }

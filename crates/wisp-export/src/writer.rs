@@ -532,6 +532,8 @@ impl CacheWriter {
             formats: self.formats.clone(),
             frames,
             bounds,
+            target_bounds: run.target_bounds,
+            floor: run.floor,
             keyframes: std::mem::take(&mut self.keyframe_stats),
         };
         for (name, content) in std::mem::take(&mut self.extra_files) {

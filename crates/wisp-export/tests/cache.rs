@@ -61,6 +61,8 @@ fn run_info(frames: u32, particles: u32) -> RunInfo {
             count: particles,
         }],
         wisp_version: "0.1.0".into(),
+        target_bounds: None,
+        floor: None,
     }
 }
 

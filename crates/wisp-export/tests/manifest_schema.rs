@@ -56,6 +56,8 @@ fn write_cache(dir: &Path, formats: &[&str], attributes: &[&str]) -> String {
             count: 2,
         }],
         wisp_version: "0.1.0".into(),
+        target_bounds: None,
+        floor: None,
     };
     let attributes = Attributes::from_names(attributes.iter().copied()).unwrap();
     let mut sink = CacheWriter::new(dir, formats, attributes, run).unwrap();

@@ -10,8 +10,12 @@
 //! | `pov-blob`  | `pov_blob_0001.pov`, `.inc`             | one `blob`, components merge smoothly |
 //! | `pov-smoke` | `pov_smoke_0001.pov`, `.inc`, `.df3`    | `media` in a box, 16-bit density file |
 //!
-//! and once: `<prefix>_sequence.pov` (camera framing every frame) and
-//! `<prefix>_sequence.ini`. POV-Ray (Debian's `povray.conf`) reads files only
+//! and once, at the end: `<prefix>_view.inc` (the one camera and the lights
+//! every frame's `.pov` includes: framing the run's keyframe targets, else
+//! everything drawn), `<prefix>_sequence.pov` and `<prefix>_sequence.ini`.
+//! The camera's `right` follows `image_width / image_height`, so any
+//! picture size renders unstretched. [`shot`] writes the scenes
+//! `wisp render` renders (any cache, a chosen camera and look). POV-Ray (Debian's `povray.conf`) reads files only
 //! from the current folder and a few others, so render from inside the cache
 //! folder: `cd CACHE && povray pov_sequence.ini`.
 //!
@@ -27,6 +31,11 @@ use wisp_core::Frame;
 
 use crate::encoder::{write_file, EncoderConfig, FileInfo, FrameEncoder};
 use crate::manifest::FormatEntry;
+pub mod camera;
+pub mod shot;
+
+pub use camera::Camera;
+
 use crate::vdb::{rasterize_density, DensityOptions, SequenceVoxelSize, SparseDensity};
 use crate::ExportError;
 
@@ -111,26 +120,17 @@ type Aabb = (Vec3, Vec3);
 const MAX_DF3_VOXELS: u64 = 512 * 512 * 512;
 
 /// A right-handed wisp point in POV-Ray's left-handed frame.
-fn pov(p: Vec3) -> String {
+pub(crate) fn pov(p: Vec3) -> String {
     format!("<{}, {}, {}>", p.x, p.y, -p.z)
 }
 
-/// Camera, lights and background framing the box `lo..hi` (wisp space).
-fn scene_header(lo: Vec3, hi: Vec3, o: &PovOptions, comment: &str) -> String {
-    let c = (lo + hi) * 0.5;
-    let r = ((hi - lo).length() * 0.5).max(1e-3);
-    let aspect = f64::from(o.width.max(1)) / f64::from(o.height.max(1));
-    let tan_h = (o.fov_degrees.to_radians() * 0.5).tan();
-    let half = tan_h.atan().min((tan_h / aspect).atan());
-    let dist = (f64::from(r) / half.sin() * 1.05) as f32;
-    let dir = Vec3::new(0.0, 0.25, 1.0).normalize();
-    let eye = c + dir * dist;
-    let key = c + Vec3::new(-3.0, 5.0, 4.0) * r * 2.0;
-    let fill = c + Vec3::new(4.0, 1.5, 3.0) * r * 2.0;
+/// Version, gamma, background and the particles' finish: the part of a
+/// scene that does not depend on the view. The camera and lights come from
+/// the `<prefix>_view.inc` written at the end ([`view_text`]), so every
+/// frame of a sequence is seen by one camera.
+fn scene_header(o: &PovOptions, comment: &str) -> String {
     let [br, bg, bb] = o.background;
-    let mut s = String::new();
-    let _ = write!(
-        s,
+    format!(
         "// {comment}\n\
          // Written by wisp. Render from inside the cache folder (POV-Ray reads\n\
          // files only from the current folder), e.g.\n\
@@ -138,25 +138,44 @@ fn scene_header(lo: Vec3, hi: Vec3, o: &PovOptions, comment: &str) -> String {
          #version 3.7;\n\
          global_settings {{ assumed_gamma 1.0 }}\n\
          background {{ rgb <{br}, {bg}, {bb}> }}\n\
-         camera {{\n  perspective\n  location {eye}\n  look_at {at}\n  right x * {aspect:.6}\n  up y\n  angle {fov}\n}}\n\
-         light_source {{ {key} color rgb <1, 0.97, 0.92> }}\n\
-         light_source {{ {fill} color rgb <0.3, 0.32, 0.38> shadowless }}\n\
          #declare Wisp_Finish = finish {{ ambient 0.12 diffuse 0.8 specular 0.2 }};\n",
         w = o.width,
         h = o.height,
-        eye = pov(eye),
-        at = pov(c),
-        fov = o.fov_degrees,
+    )
+}
+
+/// A POV-Ray camera block for `cam`. `right` follows the picture's aspect
+/// (`image_width / image_height`), so any `+W`/`+H` renders unstretched.
+pub fn camera_block(cam: &Camera) -> String {
+    format!(
+        "camera {{\n  perspective\n  location {eye}\n  look_at {at}\n  \
+         right x * image_width / image_height\n  up y\n  angle {fov}\n}}\n",
+        eye = pov(cam.eye),
+        at = pov(cam.look_at),
+        fov = cam.fov_degrees,
+    )
+}
+
+/// Camera and lights: a key light from above left and a shadowless fill,
+/// placed around the box `lo..hi` (wisp space).
+fn view_text(cam: &Camera, lo: Vec3, hi: Vec3) -> String {
+    let c = (lo + hi) * 0.5;
+    let r = ((hi - lo).length() * 0.5).max(1e-3);
+    let key = c + Vec3::new(-3.0, 5.0, 4.0) * r * 2.0;
+    let fill = c + Vec3::new(4.0, 1.5, 3.0) * r * 2.0;
+    format!(
+        "{camera}light_source {{ {key} color rgb <1, 0.97, 0.92> }}\n\
+         light_source {{ {fill} color rgb <0.3, 0.32, 0.38> shadowless }}\n",
+        camera = camera_block(cam),
         key = pov(key),
         fill = pov(fill),
-    );
-    s
+    )
 }
 
 /// What the `.pov` files append after the header to show the frame.
-const PLACE_OBJECT: &str = "#if (Wisp_Count > 0)\n  object { Wisp_Particles }\n#end\n";
+pub(crate) const PLACE_OBJECT: &str = "#if (Wisp_Count > 0)\n  object { Wisp_Particles }\n#end\n";
 
-fn rgbt(c: Vec4) -> String {
+pub(crate) fn rgbt(c: Vec4) -> String {
     let t = (1.0 - c.w).clamp(0.0, 1.0);
     format!(
         "<{}, {}, {}, {}>",
@@ -182,10 +201,10 @@ fn sphere_bounds(frame: &Frame<'_>) -> Option<Aabb> {
 
 /// Voxels along the longest side of a frame's smoke box at most (a .df3 of
 /// 256³ u16 voxels is 32 MiB).
-const DF3_MAX_RESOLUTION: f64 = 256.0;
+pub(crate) const DF3_MAX_RESOLUTION: f64 = 256.0;
 
 /// The smoke box of a grid (wisp space, voxel faces), `None` when empty.
-fn grid_box(g: &SparseDensity) -> Option<(Vec3, Vec3, [i32; 3], [i32; 3])> {
+pub(crate) fn grid_box(g: &SparseDensity) -> Option<(Vec3, Vec3, [i32; 3], [i32; 3])> {
     let (lo, hi) = g.index_bounds()?;
     let vs = g.voxel_size;
     let corner = |c: [i32; 3], off: f64| {
@@ -201,7 +220,7 @@ fn grid_box(g: &SparseDensity) -> Option<(Vec3, Vec3, [i32; 3], [i32; 3])> {
 /// The `.df3` bytes of `g` over index box `lo..=hi`: big-endian u16 sizes,
 /// then big-endian u16 voxels scaled so `max` is 65535, x fastest, then y,
 /// then z. The z layers are reversed: POV-Ray's z is wisp's −z.
-fn df3_bytes(
+pub(crate) fn df3_bytes(
     g: &SparseDensity,
     lo: [i32; 3],
     hi: [i32; 3],
@@ -250,6 +269,8 @@ pub struct PovEncoder {
     first_frame: Option<u32>,
     last_frame: Option<u32>,
     fallback_frames: (u32, u32),
+    /// The run's keyframe targets (what the camera frames), if it has any.
+    targets: Option<Aabb>,
 }
 
 impl PovEncoder {
@@ -298,6 +319,10 @@ impl PovEncoder {
             first_frame: None,
             last_frame: None,
             fallback_frames: (config.run.frame_start, config.run.frame_end),
+            targets: config
+                .run
+                .target_bounds
+                .map(|b| (Vec3::from(b.min), Vec3::from(b.max))),
         })
     }
 
@@ -440,6 +465,8 @@ impl FrameEncoder for PovEncoder {
         e.extra
             .insert("sequence".into(), format!("{p}_sequence.pov").into());
         e.extra
+            .insert("view".into(), format!("{p}_view.inc").into());
+        e.extra
             .insert("ini".into(), format!("{p}_sequence.ini").into());
         e
     }
@@ -478,14 +505,9 @@ impl FrameEncoder for PovEncoder {
                 None => (lo, hi),
             });
         }
-        let (lo, hi) = bounds.unwrap_or((Vec3::splat(-1.0), Vec3::ONE));
-        let mut scene = scene_header(
-            lo,
-            hi,
-            &self.options,
-            &format!("wisp frame {}", frame.number),
-        );
-        let _ = writeln!(scene, "#include \"{inc_name}\"");
+        let mut scene = scene_header(&self.options, &format!("wisp frame {}", frame.number));
+        let view = format!("{}_view.inc", self.options.style.prefix());
+        let _ = writeln!(scene, "#include \"{view}\"\n#include \"{inc_name}\"");
         scene.push_str(PLACE_OBJECT);
         files.insert(
             0,
@@ -542,16 +564,27 @@ impl FrameEncoder for PovEncoder {
         let p = self.options.style.prefix();
         let first = self.first_frame.unwrap_or(self.fallback_frames.0);
         let last = self.last_frame.unwrap_or(self.fallback_frames.1);
-        let (lo, hi) = self.bounds.unwrap_or((Vec3::splat(-1.0), Vec3::ONE));
+        // One camera for every frame: framing the keyframes' targets when
+        // the run has any, else everything drawn.
+        let (lo, hi) = self
+            .targets
+            .or(self.bounds)
+            .unwrap_or((Vec3::splat(-1.0), Vec3::ONE));
+        let aspect = f64::from(self.options.width) / f64::from(self.options.height);
+        let cam = Camera::framing(lo, hi, self.options.fov_degrees, aspect);
+        let (all_lo, all_hi) = self.bounds.unwrap_or((lo, hi));
+        let view = write_file(
+            dir,
+            &format!("{p}_view.inc"),
+            view_text(&cam, all_lo.min(lo), all_hi.max(hi)).as_bytes(),
+        )?;
         let mut scene = scene_header(
-            lo,
-            hi,
             &self.options,
             &format!("wisp sequence, frames {first}-{last}: povray {p}_sequence.ini"),
         );
         let _ = writeln!(
             scene,
-            "#include concat(\"{p}_\", str(frame_number, -4, 0), \".inc\")"
+            "#include \"{p}_view.inc\"\n#include concat(\"{p}_\", str(frame_number, -4, 0), \".inc\")"
         );
         scene.push_str(PLACE_OBJECT);
         let ini = format!(
@@ -568,6 +601,7 @@ impl FrameEncoder for PovEncoder {
             h = self.options.height,
         );
         Ok(vec![
+            view,
             write_file(dir, &format!("{p}_sequence.pov"), scene.as_bytes())?,
             write_file(dir, &format!("{p}_sequence.ini"), ini.as_bytes())?,
         ])
@@ -680,26 +714,12 @@ mod tests {
         read_ppm(&dir.join("out.ppm"))
     }
 
-    /// Pixel of wisp-space point `p` seen by the camera `scene_header` sets
-    /// up for box `lo..hi`, replicating POV-Ray's perspective camera.
+    /// Pixel of wisp-space point `p` seen by the sequence camera framing
+    /// box `lo..hi` (what `finish` writes into the view).
     fn project(p: Vec3, lo: Vec3, hi: Vec3, o: &PovOptions, w: usize, h: usize) -> (f32, f32) {
-        let c = (lo + hi) * 0.5;
-        let r = ((hi - lo).length() * 0.5).max(1e-3);
-        let aspect = w as f64 / h as f64;
-        let tan_h = (o.fov_degrees.to_radians() * 0.5).tan();
-        let half = tan_h.atan().min((tan_h / aspect).atan());
-        let dist = (f64::from(r) / half.sin() * 1.05) as f32;
-        let eye = c + Vec3::new(0.0, 0.25, 1.0).normalize() * dist;
-        let to_pov = |v: Vec3| Vec3::new(v.x, v.y, -v.z);
-        let (eye, target, q) = (to_pov(eye), to_pov(c), to_pov(p));
-        let f = (target - eye).normalize();
-        let right = Vec3::Y.cross(f).normalize();
-        let up = f.cross(right);
-        let d = q - eye;
-        let dlen = 0.5 * aspect as f32 / tan_h as f32;
-        let a = d.dot(right) / d.dot(f) * dlen;
-        let b = d.dot(up) / d.dot(f) * dlen;
-        ((a / aspect as f32 + 0.5) * w as f32, (0.5 - b) * h as f32)
+        Camera::framing(lo, hi, o.fov_degrees, w as f64 / h as f64)
+            .project(p, w as u32, h as u32)
+            .unwrap()
     }
 
     fn differs(a: [u8; 3], b: [u8; 3], by: i32) -> bool {
@@ -839,7 +859,7 @@ mod tests {
         enc.encode(&a.numbered(1), dir.path()).unwrap();
         enc.encode(&b.numbered(2), dir.path()).unwrap();
         let files = enc.finish(dir.path()).unwrap();
-        assert_eq!(files.len(), 2);
+        assert_eq!(files.len(), 3, "view, sequence and ini");
         let ini = std::fs::read_to_string(dir.path().join("pov_sequence.ini")).unwrap();
         assert!(ini.contains("Initial_Frame=1\nFinal_Frame=2\n"), "{ini}");
         let out = Command::new("povray")
