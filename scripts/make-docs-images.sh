@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Regenerates the pictures in docs/images from the samples:
 #   - a `wisp preview` contact sheet of every sample (no Blender needed);
-#   - a Cycles render of "Howdy" through the Blender addon (needs Blender:
-#     scripts/blender/install.sh), skipped with a note when none is found.
+#   - "Howdy" rendered as smoke with Cycles through the Blender addon (needs Blender:
+#     scripts/blender/install.sh; skipped with a note when none is found);
+#   - the letter S as sand with POV-Ray, and the formed S in each --look
+#     (docs/render.md), POV-Ray.
 # Usage: bash scripts/make-docs-images.sh [path/to/wisp]
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
@@ -28,9 +30,22 @@ for scene in samples/*.json; do
 done
 
 "$wisp" run samples/howdy.json --out "$work/howdy" -q
-if "$wisp" render "$work/howdy" --engine blender --frames 61 --size 640x320 --samples 32 --out "$work/render"; then
+if "$wisp" render "$work/howdy" --engine blender --look smoke --frames 61 --size 640x320 --samples 64 \
+  --out "$work/render"; then
   cp "$work/render/frame_0061.png" "$out/howdy_blender.png"
   echo "docs/images/howdy_blender.png"
 else
   echo "no Blender render (install one with scripts/blender/install.sh)" >&2
 fi
+
+# The S is held from 2.5 s to 3.5 s: frame 73 is t = 3 s.
+"$wisp" run samples/letter_s.json --out "$work/letter_s" -q
+"$wisp" render "$work/letter_s" --engine povray --look sand --frames 73 --size 640x360 --out "$work/sand"
+cp "$work/sand/frame_0073.png" "$out/letter_s_povray.png"
+echo "docs/images/letter_s_povray.png"
+for look in points sand smoke glow; do
+  "$wisp" render "$work/letter_s" --engine povray --look "$look" --frames 73 --size 320x180 \
+    --out "$work/look_$look"
+  cp "$work/look_$look/frame_0073.png" "$out/look_$look.png"
+  echo "docs/images/look_$look.png"
+done

@@ -394,12 +394,51 @@ def test_render_smoke(ctx):
         assert diff[y, x] < 2 / 255, (y, x, diff[y, x])
 
 
+def test_render_looks_and_cameras(ctx):
+    """Every look renders something; --eye/--look-at place the camera (wisp space, +Y up);
+    --camera-from appends a camera saved in a .blend; --motion-blur turns Cycles' blur on."""
+    from wisp_blender import render
+
+    blend = os.path.join(ctx.tmp, "cams.blend")
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    data = bpy.data.cameras.new("Placed")
+    placed = bpy.data.objects.new("Placed", data)
+    placed.location = (0.3, -4.0, 0.6)
+    bpy.context.scene.collection.objects.link(placed)
+    bpy.ops.wm.save_as_mainfile(filepath=blend)
+    background = srgb(render.BACKGROUND[0])
+    for look, extra in (
+        ("sand", []),
+        ("glow", ["--motion-blur", "0.5"]),
+        ("points", ["--eye=0.1,0.5,3", "--look-at=0,0.5,0", "--fov", "30"]),
+        ("points", ["--camera-from", blend + ":Placed"]),
+    ):
+        out = os.path.join(ctx.tmp, "look_" + look + str(len(extra)))
+        code = render.main(["--cache", ctx.shape, "--out", out, "--frames", "1..1", "--size", "48x36",
+                            "--samples", "2", "--look", look] + extra)
+        assert code == 0, (look, extra, code)
+        img = load_png(os.path.join(out, "frame_0001.png"))
+        drawn = (np.abs(img - background).max(axis=2) > 0.1).mean()
+        assert drawn > 0.01, (look, extra, drawn)
+        scene = bpy.context.scene
+        if "--eye=0.1,0.5,3" in extra:
+            assert np.allclose(tuple(scene.camera.location), (0.1, -3.0, 0.5), atol=1e-5)
+        if "--camera-from" in extra:
+            assert scene.camera.name.startswith("Placed"), scene.camera.name
+            assert np.allclose(tuple(scene.camera.location), (0.3, -4.0, 0.6), atol=1e-5)
+        if "--motion-blur" in extra:
+            assert scene.render.use_motion_blur and abs(scene.render.motion_blur_shutter - 0.5) < 1e-6
+
+
 def test_render_rejects_bad_arguments(ctx):
     from wisp_blender import render
 
     code = render.main(["--cache", ctx.shape, "--out", os.path.join(ctx.tmp, "r"), "--frames", "5..9"])
     assert code == 2, code
     code = render.main(["--cache", os.path.join(ctx.tmp, "nope"), "--out", os.path.join(ctx.tmp, "r")])
+    assert code == 2, code
+    code = render.main(["--cache", ctx.shape, "--out", os.path.join(ctx.tmp, "r"),
+                        "--camera-from", os.path.join(ctx.tmp, "none.blend")])
     assert code == 2, code
 
 
@@ -426,6 +465,7 @@ TESTS = [
     test_smoke_vdb_sequence,
     test_render_shows_particles_and_colours,
     test_render_smoke,
+    test_render_looks_and_cameras,
     test_render_rejects_bad_arguments,
     test_unregister_removes_handler_and_classes,
 ]

@@ -96,6 +96,9 @@ pub(super) fn render(
     let out = std::fs::canonicalize(out)
         .map_err(|e| CliError::user(format!("{}: {e}", out.display())))?;
     let scratch = ScratchDir::new("povray")?;
+    // POV-Ray runs inside the folder it reads from; the picture's path must hold there.
+    let dir = &std::fs::canonicalize(dir)
+        .map_err(|e| CliError::user(format!("{}: {e}", dir.display())))?;
     let bar = progress(u64::from(last - first + 1), "povray");
     for frame in first..=last {
         let (workdir, scene) = match source {

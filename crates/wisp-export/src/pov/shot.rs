@@ -103,6 +103,7 @@ impl Shot {
         let c = (lo + hi) * 0.5;
         let r = ((hi - lo).length() * 0.5).max(0.05);
         let sun = c + Vec3::new(-0.45, 1.0, 0.55).normalize() * r * 50.0;
+        // Both lights parallel: a ground is evenly lit, its shadows the only shading.
         let fill = self.camera.eye + Vec3::new(0.0, r, 0.0);
         let [br, bg, bb] = self.background;
         let mut s = format!(
@@ -110,7 +111,7 @@ impl Shot {
              global_settings {{ assumed_gamma 1.0 ambient_light rgb <0.55, 0.6, 0.7> }}\n\
              background {{ rgb <{br}, {bg}, {bb}> }}\n{camera}\
              light_source {{ {sun} color rgb <1, 0.96, 0.9> parallel point_at {at} }}\n\
-             light_source {{ {fill} color rgb <0.25, 0.27, 0.32> shadowless }}\n",
+             light_source {{ {fill} color rgb <0.25, 0.27, 0.32> parallel point_at {at} shadowless }}\n",
             camera = super::camera_block(&self.camera),
             sun = pov(sun),
             at = pov(c),
@@ -126,8 +127,8 @@ impl Shot {
         if let Some(y) = self.floor {
             let _ = writeln!(
                 s,
-                "plane {{ y, {y} texture {{ pigment {{ rgb <0.42, 0.42, 0.44> }} \
-                 finish {{ ambient 0.2 diffuse 0.7 }} }} }}"
+                "plane {{ y, {y} texture {{ pigment {{ rgb <0.16, 0.16, 0.17> }} \
+                 finish {{ ambient 0.15 diffuse 0.8 }} }} }}"
             );
         }
         s
