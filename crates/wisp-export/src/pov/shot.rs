@@ -349,7 +349,7 @@ mod tests {
             framed: (Vec3::splat(-1.0), Vec3::ONE),
             floor: None,
             shutter: Some(0.5),
-            fps: 25.0,
+            fps: 16.0,
             default_radius: 0.01,
             smoke_extinction: 1.0,
             smoke_radius: 0.01,
@@ -358,15 +358,17 @@ mod tests {
         let frame = FrameData {
             positions: vec![Vec3::ZERO, Vec3::X],
             colors: vec![Vec4::ONE; 2],
-            velocities: Some(vec![Vec3::new(5.0, 0.0, 0.0), Vec3::ZERO]),
+            velocities: Some(vec![Vec3::new(8.0, 0.0, 0.0), Vec3::ZERO]),
             ..FrameData::default()
         };
         let text = shot.scene(&frame, "f").unwrap().scene;
-        // 5 m/s over half of a 1/25 s frame: 0.1 m, centred on the particle.
+        // 8 m/s over half of a 1/16 s frame: 0.25 m, centred on the particle;
+        // transparent by the streak's length over the sphere's diameter.
         assert!(
-            text.contains("cylinder { <-0.05, 0, -0>, <0.05, 0, -0>, 0.01 }"),
+            text.contains("cylinder { <-0.125, 0, -0>, <0.125, 0, -0>, 0.01 }"),
             "{text}"
         );
+        assert!(text.contains("rgbt <1, 1, 1, 0.9259259>"), "{text}");
         assert!(text.contains("sphere { <1, 0, -0>, 0.01 texture"), "{text}");
         let still = Shot {
             shutter: None,
