@@ -399,11 +399,16 @@ def test_render_looks_and_cameras(ctx):
     --camera-from appends a camera saved in a .blend; --motion-blur turns Cycles' blur on."""
     from wisp_blender import render
 
+    from mathutils import Vector
+
     blend = os.path.join(ctx.tmp, "cams.blend")
     bpy.ops.wm.read_factory_settings(use_empty=True)
     data = bpy.data.cameras.new("Placed")
     placed = bpy.data.objects.new("Placed", data)
-    placed.location = (0.3, -4.0, 0.6)
+    center = Vector(cache.load_manifest(ctx.shape).bounds.to_z_up().center)
+    where = center + Vector((0.3, -4.0, 0.6))
+    placed.location = where
+    placed.rotation_euler = (center - where).to_track_quat("-Z", "Y").to_euler()
     bpy.context.scene.collection.objects.link(placed)
     bpy.ops.wm.save_as_mainfile(filepath=blend)
     background = srgb(render.BACKGROUND[0])
@@ -425,7 +430,7 @@ def test_render_looks_and_cameras(ctx):
             assert np.allclose(tuple(scene.camera.location), (0.1, -3.0, 0.5), atol=1e-5)
         if "--camera-from" in extra:
             assert scene.camera.name.startswith("Placed"), scene.camera.name
-            assert np.allclose(tuple(scene.camera.location), (0.3, -4.0, 0.6), atol=1e-5)
+            assert np.allclose(tuple(scene.camera.location), tuple(where), atol=1e-5)
         if "--motion-blur" in extra:
             assert scene.render.use_motion_blur and abs(scene.render.motion_blur_shutter - 0.5) < 1e-6
 

@@ -239,15 +239,15 @@ fn run_with_progress(
 /// last line printed.
 fn failure_line<'a>(stderr: &'a str, stdout: &'a str, user: bool) -> &'a str {
     let lines = || stderr.lines().chain(stdout.lines()).map(str::trim);
-    let ours = || lines().filter(|l| l.starts_with("render.py:")).last();
-    let python = || lines().filter(|l| is_python_error(l)).last();
+    let ours = || lines().rev().find(|l| l.starts_with("render.py:"));
+    let python = || lines().rev().find(|l| is_python_error(l));
     let found = if user {
         ours().or_else(python)
     } else {
         python().or_else(ours)
     };
     found
-        .or_else(|| lines().filter(|l| !l.is_empty()).last())
+        .or_else(|| lines().rev().find(|l| !l.is_empty()))
         .unwrap_or("no message")
 }
 

@@ -187,7 +187,7 @@ impl Shot {
                 .as_ref()
                 .and_then(|r| r.get(i).copied())
                 .unwrap_or(self.default_radius);
-            if !(r > 0.0) {
+            if r.is_nan() || r <= 0.0 {
                 continue;
             }
             drawn += 1;
