@@ -15,6 +15,7 @@ _BSDF = "wisp_bsdf"
 _ATTR = "wisp_cd"
 _VOLUME = "wisp_volume"
 _DENSITY_SCALE = "wisp_density_scale"
+_DENSITY = "wisp_density"
 
 SMOKE_DEPTH = 0.8
 """Optical depth of a line of sight through all particles spread over the framed box's largest
@@ -204,7 +205,8 @@ def _points_material(name):
 
 
 def _volume_material(name, density, scale=1.0):
-    """Principled Volume; its Density is Smoke Density x ``scale`` (the normalisation)."""
+    """Principled Volume whose Density is Smoke Density x ``scale`` (the normalisation) x a
+    noise over the volume in 0..1, so smoke thins into wisps instead of reading as a solid."""
     mat = _new_material(name)
     mat[_DENSITY_SCALE] = float(scale)
     nodes, links = mat.node_tree.nodes, mat.node_tree.links
@@ -212,9 +214,24 @@ def _volume_material(name, density, scale=1.0):
     vol = nodes.new("ShaderNodeVolumePrincipled")
     vol.name = _VOLUME
     vol.inputs["Color"].default_value = (0.8, 0.8, 0.8, 1.0)
-    vol.inputs["Density"].default_value = density * scale
+    coord = nodes.new("ShaderNodeTexCoord")
+    noise = nodes.new("ShaderNodeTexNoise")
+    noise.inputs["Scale"].default_value = 9.0  # features of about 10 cm, metres being units
+    noise.inputs["Detail"].default_value = 4.0
+    wisps = nodes.new("ShaderNodeMapRange")
+    wisps.inputs["From Min"].default_value = 0.3
+    wisps.inputs["From Max"].default_value = 0.65
+    amount = nodes.new("ShaderNodeMath")
+    amount.operation = "MULTIPLY"
+    amount.name = _DENSITY
+    amount.inputs[1].default_value = density * scale
+    links.new(coord.outputs["Object"], noise.inputs["Vector"])
+    links.new(noise.outputs["Fac"], wisps.inputs["Value"])
+    links.new(wisps.outputs["Result"], amount.inputs[0])
+    links.new(amount.outputs["Value"], vol.inputs["Density"])
     links.new(vol.outputs["Volume"], out.inputs["Volume"])
-    vol.location, out.location = (-150, 0), (200, 0)
+    coord.location, noise.location, wisps.location = (-900, 0), (-700, 0), (-500, 0)
+    amount.location, vol.location, out.location = (-300, 0), (-100, 0), (200, 0)
     return mat
 
 
@@ -286,7 +303,12 @@ def apply_smoke_density(obj):
     if smoke is None:
         return
     for mat, node in _smoke_materials(smoke):
-        node.inputs["Density"].default_value = obj.wisp.smoke_density * mat.get(_DENSITY_SCALE, 1.0)
+        value = obj.wisp.smoke_density * mat.get(_DENSITY_SCALE, 1.0)
+        amount = mat.node_tree.nodes.get(_DENSITY)
+        if amount is not None:
+            amount.inputs[1].default_value = value
+        else:  # a material made by an earlier addon
+            node.inputs["Density"].default_value = value
 
 
 def set_density_scale(obj, scale):

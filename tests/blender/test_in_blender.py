@@ -281,7 +281,7 @@ def test_smoke_points_to_volume(ctx):
 
     scale = mat["wisp_density_scale"]
     assert abs(scale - build.PUFF_DEPTH / (2.0 * obj.wisp.smoke_radius)) < 1e-6 * scale, scale
-    density = mat.node_tree.nodes["wisp_volume"].inputs["Density"].default_value
+    density = mat.node_tree.nodes["wisp_density"].inputs[1].default_value
     assert abs(density - 7.0 * scale) < 1e-5 * density, (density, scale)
     scene.frame_set(2)
     assert obj.wisp.loaded_frame == 2
