@@ -465,22 +465,38 @@ fn povray_renders_a_glb_cache_a_pov_cache_and_a_floor() {
         .starts_with(".wisp_render")));
 }
 
+/// `--motion-blur` smears moving particles along their velocity: POV-Ray
+/// draws streaks, Cycles blurs by the points' velocity attribute.
 #[test]
-fn povray_motion_blur_streaks_moving_particles() {
+fn motion_blur_streaks_moving_particles() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = ball_to_word(tmp.path(), 3000);
     // Frame 5 is mid-flight: the particles move about 3 m/s.
-    let still = render_frame(&dir, &tmp.path().join("still"), "povray", 5, "320x180", &[]);
-    let blurred = render_frame(
-        &dir,
-        &tmp.path().join("blur"),
-        "povray",
-        5,
-        "320x180",
-        &["--motion-blur", "1"],
-    );
-    let (a, b) = (coverage(&still).0, coverage(&blurred).0);
-    assert!(b > a * 1.15, "streaks cover {b}, still particles {a}");
+    for (engine, gain) in [("povray", 1.15), ("blender", 1.08)] {
+        let extra = ["--samples", "4"];
+        let still = render_frame(
+            &dir,
+            &tmp.path().join(format!("still_{engine}")),
+            engine,
+            5,
+            "320x180",
+            &extra,
+        );
+        let blur = [&extra[..], &["--motion-blur", "1"]].concat();
+        let blurred = render_frame(
+            &dir,
+            &tmp.path().join(format!("blur_{engine}")),
+            engine,
+            5,
+            "320x180",
+            &blur,
+        );
+        let (a, b) = (coverage(&still).0, coverage(&blurred).0);
+        assert!(
+            b > a * gain,
+            "{engine}: blurred particles cover {b}, still ones {a}"
+        );
+    }
 }
 
 #[test]
