@@ -251,12 +251,13 @@ fn failure_line<'a>(stderr: &'a str, stdout: &'a str, user: bool) -> &'a str {
         .unwrap_or("no message")
 }
 
-/// `SomethingError: ...` or `package.SomeException: ...`.
+/// `SomethingError: ...` or `package.SomeException: ...` (not Blender's
+/// own `Error: script failed, ...`).
 fn is_python_error(line: &str) -> bool {
     let Some((head, _)) = line.split_once(": ") else {
         return false;
     };
-    !head.is_empty()
+    head != "Error"
         && head
             .chars()
             .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '.')

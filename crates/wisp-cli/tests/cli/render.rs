@@ -408,6 +408,24 @@ fn blender_renders_with_a_foreign_python_first_on_path() {
     .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(coverage(&picture(&out, 1)).0 > 0.01);
+    // A failed render says Python's own error line, not only Blender's last.
+    let python = venv.join("bin/python3");
+    let o = wisp(&[
+        "render",
+        s(&dir),
+        "--engine",
+        "blender",
+        "--frames",
+        "1",
+        "--blender",
+        s(&python),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("ModuleNotFoundError: No module named 'bpy'"),
+        "{err}"
+    );
 }
 
 #[test]
