@@ -17,11 +17,11 @@ _VOLUME = "wisp_volume"
 _DENSITY_SCALE = "wisp_density_scale"
 _DENSITY = "wisp_density"
 
-SMOKE_DEPTH = 0.8
+SMOKE_DEPTH = 0.5
 """Optical depth of a line of sight through all particles spread over the framed box's largest
 face (VDB density, particles/m3): the same as wisp render's POV-Ray smoke (pov/shot.rs)."""
 
-PUFF_DEPTH = 1.5
+PUFF_DEPTH = 1.0
 """Optical depth across one puff (Points to Volume fills each particle's sphere, so overlapping
 puffs do not add up: a formed sheet of smoke is one puff thick)."""
 

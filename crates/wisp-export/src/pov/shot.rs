@@ -33,7 +33,7 @@ pub enum Look {
 /// Optical depth of a line of sight through all of a cache's particles
 /// spread evenly over its framed box's largest face: smoke as dense for
 /// 6 000 as for 1 000 000 particles.
-pub const SMOKE_DEPTH: f64 = 0.8;
+pub const SMOKE_DEPTH: f64 = 0.5;
 
 /// Smoke voxels along the longest side of a frame, at most.
 const SMOKE_MAX_RESOLUTION: f64 = 400.0;
@@ -256,6 +256,11 @@ impl Shot {
             out.push_str("#declare Wisp_Count = 0;\n");
             return Ok(vec![0, 1, 0, 1, 0, 1, 0, 0]);
         };
+        // One empty voxel around the grid: the media fades to nothing
+        // inside its box instead of ending at a face.
+        let (ilo, ihi) = (ilo.map(|i| i - 1), ihi.map(|i| i + 1));
+        let pad = Vec3::splat(voxel as f32);
+        let (blo, bhi) = (blo - pad, bhi + pad);
         let max = grid.max_value();
         let df3 = df3_bytes(&grid, ilo, ihi, max)?;
         let n = frame.len().max(1) as f32;
