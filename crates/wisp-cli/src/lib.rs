@@ -34,6 +34,7 @@ mod cache;
 pub mod convert;
 pub mod error;
 pub mod farm;
+mod framing;
 pub mod inspect;
 mod limits;
 pub mod merge;

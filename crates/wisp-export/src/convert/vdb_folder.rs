@@ -116,6 +116,8 @@ pub(super) fn open(dir: &Path, fps: f32) -> Result<VdbFolder, ConvertError> {
             count,
         }],
         wisp_version: env!("CARGO_PKG_VERSION").into(),
+        target_bounds: None,
+        floor: None,
     };
     Ok(VdbFolder {
         frames,

@@ -175,6 +175,8 @@ mod tests {
                     count: 2,
                 }],
                 wisp_version: "0.1.0".into(),
+                target_bounds: None,
+                floor: None,
             },
         }
     }
