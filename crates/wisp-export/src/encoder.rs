@@ -161,7 +161,7 @@ impl RunInfo {
             frame_end: m.frame_end,
             groups: m.groups.clone(),
             wisp_version: m.wisp_version.clone(),
-            target_bounds: m.target_bounds.clone(),
+            target_bounds: m.target_bounds,
             floor: m.floor,
         }
     }
