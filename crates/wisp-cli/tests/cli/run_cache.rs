@@ -4,7 +4,7 @@
 
 use crate::common;
 
-use common::{files, root, run_args, sample, wisp, SmallTmpfs};
+use common::{files, ok, root, run_args, sample, wisp, SmallTmpfs};
 use std::path::Path;
 use std::process::Command;
 
@@ -177,8 +177,27 @@ fn manifest_records_keyframe_statistics() {
         let text = std::fs::read_to_string(out.join("manifest.json")).unwrap();
         serde_json::from_str::<serde_json::Value>(&text).unwrap()
     };
+    // The sample routes every path around its ball: nothing enters it.
     let obstacle = run("obstacle");
     let k = &obstacle["keyframes"][0];
+    assert_eq!(k["routed"], 6000, "{k}");
+    assert_eq!(k["plausibility"]["collider_rejections"], 0, "{k}");
+    assert_eq!(k["path"]["collider_entry_fraction"], 0.0, "{k}");
+    // With straight paths, plausibility rejects candidates that enter it.
+    let text = std::fs::read_to_string(root().join("samples/obstacle.json")).unwrap();
+    let straight = text.replace(
+        "\"randomness\": 1.0,",
+        "\"randomness\": 1.0, \"avoid_colliders\": false,",
+    );
+    assert_ne!(straight, text);
+    let scene = tmp.path().join("straight.json");
+    std::fs::write(&scene, straight).unwrap();
+    let out = tmp.path().join("straight");
+    ok(&run_args(&scene, &out, &["-q"]));
+    let text = std::fs::read_to_string(out.join("manifest.json")).unwrap();
+    let obstacle: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let k = &obstacle["keyframes"][0];
+    assert!(k.get("routed").is_none(), "{k}");
     assert_eq!(k["keyframe"], "keyframes[0].boundary");
     assert_eq!(k["finished"], true);
     let p = &k["plausibility"];
