@@ -188,7 +188,7 @@ pub(super) fn events(keys: &[Key]) -> Vec<u64> {
 
 /// A steering keyframe's window on the step grid, and its plausibility
 /// parameters, checked.
-fn check_window(
+pub(super) fn check_window(
     t: Timing,
     label: &str,
     window: &Window,
@@ -284,7 +284,8 @@ fn position_targets(
     }
 }
 
-/// `r_i` of each member: `1 - randomness·u`, `u` keyed by (seed, id, key).
+/// `r_i` of each member of steering key `index`: `1 - randomness·u`, `u`
+/// keyed by (seed, id, key).
 pub(super) fn randomness_draws(
     seed: u64,
     ids: &[u32],
@@ -292,16 +293,28 @@ pub(super) fn randomness_draws(
     index: u32,
     randomness: f32,
 ) -> Vec<f32> {
+    weight_draws(
+        seed,
+        ids,
+        members,
+        rng::key(Purpose::Randomness, index),
+        randomness,
+    )
+}
+
+/// `1 - randomness·u` for each member, `u` drawn from (seed, id, `purpose`):
+/// the physics weights of any keyframe kind (its own purpose key).
+pub(super) fn weight_draws(
+    seed: u64,
+    ids: &[u32],
+    members: &[u32],
+    purpose: u64,
+    randomness: f32,
+) -> Vec<f32> {
     members
         .iter()
         .map(|&m| {
-            let u = rng::Stream::new(
-                seed,
-                ids[m as usize] as u64,
-                0,
-                rng::key(Purpose::Randomness, index),
-            )
-            .uniform();
+            let u = rng::Stream::new(seed, ids[m as usize] as u64, 0, purpose).uniform();
             1.0 - randomness.clamp(0.0, 1.0) * u
         })
         .collect()

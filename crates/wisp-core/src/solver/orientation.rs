@@ -2,7 +2,7 @@
 //! run once per step after the position kernel, particle by particle, so
 //! that aligned targets (normals, velocity) see the step's new positions.
 
-use super::{SimError, Simulation, DORMANT};
+use super::{keys, SimError, Simulation, DORMANT};
 use crate::particles::Particles;
 use crate::rng::{self, Purpose};
 use crate::rotation::{self, OrientationKeyframe, OrientationTarget, Spin};
@@ -40,26 +40,10 @@ pub(super) fn build(
     }
     let mut keys = Vec::with_capacity(keyframes.len());
     for (index, kf) in keyframes.into_iter().enumerate() {
-        let steps = kf.window.steps(t).map_err(|e| SimError::Keyframe {
-            label: kf.label.clone(),
-            message: e.to_string(),
-        })?;
-        if let Some(&bad) = kf.members.iter().find(|&&i| i as usize >= particles.len()) {
-            return Err(SimError::Keyframe {
-                label: kf.label,
-                message: format!("member {bad} is not a particle"),
-            });
-        }
-        let randomness = kf.randomness.clamp(0.0, 1.0);
-        let r = kf
-            .members
-            .iter()
-            .map(|&i| {
-                let id = particles.id[i as usize] as u64;
-                let mut s = rng::Stream::new(seed, id, 0, rng::key(Purpose::Spin, index as u32));
-                1.0 - randomness * s.uniform()
-            })
-            .collect();
+        let steps = keys::check_window(t, &kf.label, &kf.window, None)?;
+        keys::check_members(&kf.label, &kf.members, particles.len())?;
+        let purpose = rng::key(Purpose::Spin, index as u32);
+        let r = keys::weight_draws(seed, &particles.id, &kf.members, purpose, kf.randomness);
         keys.push(OrientKey {
             members: kf.members,
             to: kf.to,
