@@ -779,25 +779,9 @@ impl MeshShape {
 
     /// Make every triangle of every shell face outward (volume fill; the mesh is closed).
     fn orient_outward(&mut self, idx: &mut [[u32; 3]], pos: &[DVec3]) {
-        let edges = edge_list(idx);
-        let n = idx.len();
-        let mut flip = vec![false; n];
-        let mut seen = vec![false; n];
-        for start in 0..n {
-            if seen[start] {
-                continue;
-            }
-            let component = consistent_shell(idx, &edges, start, &mut flip, &mut seen);
-            for &t in &component {
-                if flip[t as usize] {
-                    let v = &mut idx[t as usize];
-                    v.swap(1, 2);
-                }
-            }
-            if !self.shell_faces_outward(idx, pos, &component) {
-                for &t in &component {
-                    idx[t as usize].swap(1, 2);
-                }
+        for shell in consistent_shells(idx) {
+            if !self.shell_faces_outward(idx, pos, &shell) {
+                flip_shell(idx, &shell);
             }
         }
     }
@@ -946,6 +930,37 @@ impl MeshShape {
                 *c = *r;
             }
         }
+    }
+}
+
+/// Make each edge-connected shell's triangles agree with its first one, in
+/// place; returns the shells (triangle indices). Shells share no edge, so
+/// what a caller then does to one shell cannot change another's.
+pub(super) fn consistent_shells(idx: &mut [[u32; 3]]) -> Vec<Vec<u32>> {
+    let edges = edge_list(idx);
+    let n = idx.len();
+    let mut flip = vec![false; n];
+    let mut seen = vec![false; n];
+    let mut shells = Vec::new();
+    for start in 0..n {
+        if seen[start] {
+            continue;
+        }
+        let shell = consistent_shell(idx, &edges, start, &mut flip, &mut seen);
+        for &t in &shell {
+            if flip[t as usize] {
+                idx[t as usize].swap(1, 2);
+            }
+        }
+        shells.push(shell);
+    }
+    shells
+}
+
+/// Turn every triangle of `shell` the other way round.
+pub(super) fn flip_shell(idx: &mut [[u32; 3]], shell: &[u32]) {
+    for &t in shell {
+        idx[t as usize].swap(1, 2);
     }
 }
 

@@ -1,7 +1,7 @@
 //! Volume fill of open meshes: consistent orientation without a closed
 //! shell to probe, and the sampling grid classified by winding numbers.
 
-use super::{consistent_shell, edge_list, CellGrid, MeshShape, WINDING_CELLS_PER_AXIS};
+use super::{consistent_shells, flip_shell, CellGrid, MeshShape, WINDING_CELLS_PER_AXIS};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -17,20 +17,7 @@ const SKIP_BELOW: f64 = 0.25;
 /// winding number needs. A file's own consistent orientation is kept when
 /// its shells enclose positive volume.
 pub(super) fn orient_open(idx: &mut [[u32; 3]], pos: &[DVec3]) {
-    let edges = edge_list(idx);
-    let n = idx.len();
-    let mut flip = vec![false; n];
-    let mut seen = vec![false; n];
-    for start in 0..n {
-        if seen[start] {
-            continue;
-        }
-        let component = consistent_shell(idx, &edges, start, &mut flip, &mut seen);
-        for &t in &component {
-            if flip[t as usize] {
-                idx[t as usize].swap(1, 2);
-            }
-        }
+    for component in consistent_shells(idx) {
         let corners = || {
             component
                 .iter()
@@ -42,9 +29,7 @@ pub(super) fn orient_open(idx: &mut [[u32; 3]], pos: &[DVec3]) {
             .map(|[a, b, c]| (a - centroid).dot((b - centroid).cross(c - centroid)))
             .sum();
         if volume < 0.0 {
-            for &t in &component {
-                idx[t as usize].swap(1, 2);
-            }
+            flip_shell(idx, &component);
         }
     }
 }
