@@ -122,32 +122,45 @@ impl Plan {
         self.ahead < self.left
     }
 
-    /// One axis of the plan to the destination `d` (soft landing at `va`,
-    /// or free) for a member that does not follow its route while the
-    /// others track: the expressions, and so the bits, of the untracked
-    /// loops.
+    /// The soft-landing (tracking) acceleration toward `t` moving at `u`
+    /// (see `track_p`), on one axis (`f32`) or all three (`Vec3`).
     #[inline(always)]
-    fn direct_plan(&self, va: Option<f32>, d: f32, p: f32, v: f32) -> f32 {
-        let [kdt, gain, track_p, track_v] = self.direct;
-        match va {
-            Some(u) => (d - p - kdt * v) * track_p - (u - v) * track_v,
-            None => (d - p - kdt * v) * gain,
-        }
+    fn soft<T: Axis>(&self, t: T, p: T, v: T, u: T) -> T {
+        soft(self.kdt, self.track_p, self.track_v, t, p, v, u)
     }
 
     /// [`arrival_acceleration`](crate::keyframe::arrival_acceleration) with
     /// its divisions hoisted: `(p_h - p - h v dt) · 2 / (dt² h (h+1))`.
-    #[cfg(test)]
-    fn arrive(&self, p: Vec3, v: Vec3, target: Vec3) -> Vec3 {
-        (target - p - self.kdt * v) * self.gain
+    #[inline(always)]
+    fn firm<T: Axis>(&self, t: T, p: T, v: T) -> T {
+        (t - p - v * self.kdt) * self.gain
     }
 
-    /// The tracking acceleration toward a temporary target at `target`
-    /// moving at `u` (see `track_p`).
-    #[cfg(test)]
-    fn follow(&self, p: Vec3, v: Vec3, target: Vec3, u: Vec3) -> Vec3 {
-        (target - p - self.kdt * v) * self.track_p - (u - v) * self.track_v
+    /// One axis of the plan to the destination `d` (soft landing at `va`,
+    /// or free) for a member that does not follow its route while the
+    /// others track: the expressions of the untracked loops on the direct
+    /// constants, so the same bits.
+    #[inline(always)]
+    fn direct_plan(&self, va: Option<f32>, d: f32, p: f32, v: f32) -> f32 {
+        let [kdt, gain, track_p, track_v] = self.direct;
+        match va {
+            Some(u) => soft(kdt, track_p, track_v, d, p, v, u),
+            None => (d - p - v * kdt) * gain,
+        }
     }
+}
+
+/// What the plan's formulas take: a number or a vector.
+trait Axis: Copy + std::ops::Sub<Output = Self> + std::ops::Mul<f32, Output = Self> {}
+impl Axis for f32 {}
+impl Axis for Vec3 {}
+
+/// `(t − p − kdt·v)·track_p − (u − v)·track_v`: the soft-landing plan's first
+/// acceleration ([`soft_landing_acceleration`](crate::keyframe::soft_landing_acceleration))
+/// with its divisions hoisted.
+#[inline(always)]
+fn soft<T: Axis>(kdt: f32, track_p: f32, track_v: f32, t: T, p: T, v: T, u: T) -> T {
+    (t - p - v * kdt) * track_p - (u - v) * track_v
 }
 
 type Axes = [[f32; LANES]; 3];
@@ -567,8 +580,7 @@ fn steer_lanes(
                 for j in 0..n {
                     let a = c - lin * v[j];
                     let f = if routed[j] {
-                        (t[j] - p[j] - plan.kdt * v[j]) * plan.track_p
-                            - (u[j] - v[j]) * plan.track_v
+                        plan.soft(t[j], p[j], v[j], u[j])
                     } else {
                         plan.direct_plan(va, d[j], p[j], v[j])
                     };
@@ -579,8 +591,7 @@ fn steer_lanes(
                 let (t, u) = (&l.track[k][..n], &l.track_u[k][..n]);
                 for j in 0..n {
                     let a = c - lin * v[j];
-                    let f = (t[j] - p[j] - plan.kdt * v[j]) * plan.track_p
-                        - (u[j] - v[j]) * plan.track_v;
+                    let f = plan.soft(t[j], p[j], v[j], u[j]);
                     v[j] += (r[j] * s * a + f) * dt;
                     p[j] += v[j] * dt;
                 }
@@ -588,8 +599,7 @@ fn steer_lanes(
                 let (t, u) = (&l.target[k][..n], va[k]);
                 for j in 0..n {
                     let a = c - lin * v[j];
-                    let f =
-                        (t[j] - p[j] - plan.kdt * v[j]) * plan.track_p - (u - v[j]) * plan.track_v;
+                    let f = plan.soft(t[j], p[j], v[j], u);
                     v[j] += (r[j] * s * a + f) * dt;
                     p[j] += v[j] * dt;
                 }
@@ -597,7 +607,7 @@ fn steer_lanes(
                 let t = &l.target[k][..n];
                 for j in 0..n {
                     let a = c - lin * v[j];
-                    let f = (t[j] - p[j] - plan.kdt * v[j]) * plan.gain;
+                    let f = plan.firm(t[j], p[j], v[j]);
                     v[j] += (r[j] * s * a + f) * dt;
                     p[j] += v[j] * dt;
                 }
@@ -615,8 +625,7 @@ fn steer_lanes(
                 let (routed, va) = (&l.routed[..n], key.arrival_velocity.map(|va| va[k]));
                 for j in 0..n {
                     f[j] = if routed[j] {
-                        (t[j] - p[j] - plan.kdt * v[j]) * plan.track_p
-                            - (u[j] - v[j]) * plan.track_v
+                        plan.soft(t[j], p[j], v[j], u[j])
                     } else {
                         plan.direct_plan(va, d[j], p[j], v[j])
                     };
@@ -624,19 +633,17 @@ fn steer_lanes(
             } else if tracks {
                 let (t, u) = (&l.track[k][..n], &l.track_u[k][..n]);
                 for j in 0..n {
-                    f[j] = (t[j] - p[j] - plan.kdt * v[j]) * plan.track_p
-                        - (u[j] - v[j]) * plan.track_v;
+                    f[j] = plan.soft(t[j], p[j], v[j], u[j]);
                 }
             } else if let Some(va) = soft {
                 let (t, u) = (&l.target[k][..n], va[k]);
                 for j in 0..n {
-                    f[j] =
-                        (t[j] - p[j] - plan.kdt * v[j]) * plan.track_p - (u - v[j]) * plan.track_v;
+                    f[j] = plan.soft(t[j], p[j], v[j], u);
                 }
             } else {
                 let t = &l.target[k][..n];
                 for j in 0..n {
-                    f[j] = (t[j] - p[j] - plan.kdt * v[j]) * plan.gain;
+                    f[j] = plan.firm(t[j], p[j], v[j]);
                 }
             }
         }
@@ -816,10 +823,8 @@ fn stagger_lanes(env: &Env<'_>, key: &Key, l: &mut Lanes, n: usize, step: u64, t
         let plan = Plan::until(key, step, end, dt);
         let (left, s) = (plan.left, plan.s_axes[0]);
         let steer = match key.arrival_velocity {
-            Some(va) if left > 1 => {
-                (target - p - plan.kdt * v) * plan.track_p - (va - v) * plan.track_v
-            }
-            _ => (target - p - plan.kdt * v) * plan.gain,
+            Some(va) if left > 1 => plan.soft(target, p, v, va),
+            _ => plan.firm(target, p, v),
         };
         let mut touched = false;
         if left == 1 {
@@ -1083,11 +1088,11 @@ fn steered_step(
         (None, _) if plan.tracks() => {
             let x = key.progress(step + plan.ahead - 1);
             let (t, u) = (key.temporary_target(m, x), key.temporary_velocity(m, x, dt));
-            plan.follow(*p, *v, t, u)
+            plan.soft(t, *p, *v, u)
         }
         // `soft_landing_acceleration` with its divisions hoisted.
-        (None, Some(va)) if plan.left > 1 => plan.follow(*p, *v, target, va),
-        (None, _) => plan.arrive(*p, *v, target),
+        (None, Some(va)) if plan.left > 1 => plan.soft(target, *p, *v, va),
+        (None, _) => plan.firm(target, *p, *v),
     };
     if plan.left == 1 {
         *v += steer * dt;
