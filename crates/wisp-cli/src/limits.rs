@@ -46,6 +46,7 @@ fn format_bytes(format: &str, attributes: &[Attribute]) -> (u64, u64) {
         .iter()
         .map(|a| match a {
             Attribute::Velocity => 12,
+            Attribute::Orientation => 16,
             _ => 4,
         })
         .sum();

@@ -155,5 +155,6 @@ fn synthetic(n: usize) -> StateFrame {
         radius,
         id,
         age: vec![0f32; n],
+        orientation: Vec::new(),
     }
 }

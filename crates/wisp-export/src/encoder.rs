@@ -24,6 +24,8 @@ pub struct Attributes {
     pub radius: bool,
     /// `age`, seconds since emission. Default: off.
     pub age: bool,
+    /// `orientation`, unit quaternion x y z w. Default: off.
+    pub orientation: bool,
 }
 
 impl Default for Attributes {
@@ -33,6 +35,7 @@ impl Default for Attributes {
             id: true,
             radius: false,
             age: false,
+            orientation: false,
         }
     }
 }
@@ -44,6 +47,7 @@ impl Attributes {
         id: false,
         radius: false,
         age: false,
+        orientation: false,
     };
     /// Every optional attribute.
     pub const ALL: Self = Self {
@@ -51,10 +55,11 @@ impl Attributes {
         id: true,
         radius: true,
         age: true,
+        orientation: true,
     };
 
     /// The set named by a scene's `output.attributes` (`velocity`, `id`,
-    /// `radius`, `age`). `density` is accepted and ignored: it is a grid the
+    /// `radius`, `age`, `orientation`). `density` is accepted and ignored: it is a grid the
     /// vdb encoder makes, not a per-point attribute.
     ///
     /// # Errors
@@ -67,10 +72,12 @@ impl Attributes {
                 "id" => a.id = true,
                 "radius" => a.radius = true,
                 "age" => a.age = true,
+                "orientation" => a.orientation = true,
                 "density" => {}
                 other => {
                     return Err(ExportError::InvalidInput(format!(
-                        "unknown attribute \"{other}\" (known: velocity, id, radius, age, density)"
+                        "unknown attribute \"{other}\" (known: velocity, id, radius, age, \
+                         orientation, density)"
                     )))
                 }
             }
@@ -208,7 +215,21 @@ impl EncoderConfig {
         if a.age {
             v.push(entry("age", "f32"));
         }
+        if a.orientation {
+            v.push(entry("orientation", "f32x4"));
+        }
         v
+    }
+}
+
+/// The orientations of `frame` as floats x y z w: its own, or identity
+/// quaternions when the frame carries none (a scene without orientation
+/// whose output still asks for it).
+pub(crate) fn orientation_floats<'f>(frame: &Frame<'f>) -> std::borrow::Cow<'f, [f32]> {
+    if frame.orientation.len() == frame.len() {
+        std::borrow::Cow::Borrowed(bytemuck::cast_slice(frame.orientation))
+    } else {
+        std::borrow::Cow::Owned([0.0, 0.0, 0.0, 1.0].repeat(frame.len()))
     }
 }
 

@@ -1,6 +1,6 @@
 //! [`FrameData`]: one frame read back from a cache file, owned.
 
-use glam::{Vec3, Vec4};
+use glam::{Quat, Vec3, Vec4};
 use wisp_core::Frame;
 
 use crate::encoder::Attributes;
@@ -28,6 +28,8 @@ pub struct FrameData {
     pub radii: Option<Vec<f32>>,
     /// Ages, seconds.
     pub ages: Option<Vec<f32>>,
+    /// Orientations, unit quaternions (x, y, z, w).
+    pub orientations: Option<Vec<Quat>>,
 }
 
 impl FrameData {
@@ -53,6 +55,10 @@ impl FrameData {
             ids: attributes.id.then(|| frame.id.to_vec()),
             radii: attributes.radius.then(|| frame.radius.to_vec()),
             ages: attributes.age.then(|| frame.age.to_vec()),
+            orientations: attributes.orientation.then(|| {
+                let q = crate::encoder::orientation_floats(frame);
+                q.chunks_exact(4).map(Quat::from_slice).collect()
+            }),
         }
     }
 }

@@ -2,17 +2,18 @@
 //! POINTS primitive; written by hand so that every byte is fixed by the frame
 //! (serde structs fix the JSON key order whatever serde_json's features).
 
+use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use glam::{Vec3, Vec4};
+use glam::{Quat, Vec3, Vec4};
 use gltf::accessor::{DataType, Dimensions};
 use serde::Serialize;
 use wisp_core::Frame;
 use wisp_io::glb;
 
 use crate::encoder::{
-    extend_f32_le, write_file_parts, EncoderConfig, FileInfo, FrameEncoder, IdEncoding,
+    extend_f32_le, orientation_floats, write_file_parts, EncoderConfig, FileInfo, FrameEncoder, IdEncoding,
     F32_EXACT_IDS,
 };
 use crate::manifest::FormatEntry;
@@ -172,7 +173,11 @@ pub(crate) fn check_lengths(frame: &Frame<'_>) -> Result<(), ExportError> {
         ("id", frame.id.len()),
         ("age", frame.age.len()),
     ];
-    for (name, len) in lens {
+    let orientation = match frame.orientation.len() {
+        0 => n,
+        len => len,
+    };
+    for (name, len) in lens.into_iter().chain([("orientation", orientation)]) {
         if len != n {
             return Err(ExportError::InvalidInput(format!(
                 "frame {}: {name} has {len} values for {n} positions",
@@ -352,6 +357,15 @@ fn lay_out<'f>(
     }
     if a.age {
         l.add(bin, "_AGE", "SCALAR", FLOAT, Data::Floats(frame.age), None);
+    }
+    if a.orientation {
+        match orientation_floats(frame) {
+            Cow::Borrowed(q) => l.add(bin, "_ORIENTATION", "VEC4", FLOAT, Data::Floats(q), None),
+            Cow::Owned(q) => {
+                let write = |b: &mut Vec<u8>| extend_f32_le(b, &q);
+                l.add(bin, "_ORIENTATION", "VEC4", FLOAT, Data::Encoded(&write), None);
+            }
+        }
     }
     Ok(l)
 }
@@ -573,6 +587,12 @@ fn parse_glb_frame(path: &Path, bytes: &[u8]) -> Result<FrameData, ExportError> 
             same(v.len(), name)?;
             *slot = Some(v);
         }
+    }
+    if let Some(acc) = get("_ORIENTATION") {
+        let q = loaded.read_f32(path, &acc, Dimensions::Vec4, "_ORIENTATION")?;
+        let q: Vec<Quat> = q.chunks_exact(4).map(Quat::from_slice).collect();
+        same(q.len(), "_ORIENTATION")?;
+        data.orientations = Some(q);
     }
     Ok(data)
 }

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use glam::{Vec3, Vec4};
+use glam::{Quat, Vec3, Vec4};
 use rayon::prelude::*;
 use wisp_core::Frame;
 
@@ -67,6 +67,11 @@ impl PlyEncoder {
         if a.age {
             header.push_str("property float age\n");
         }
+        if a.orientation {
+            for c in ORIENT {
+                header.push_str(&format!("property float {c}\n"));
+            }
+        }
         header.push_str("end_header\n");
         let row = row_size(a);
         out.clear();
@@ -87,11 +92,16 @@ impl PlyEncoder {
     }
 }
 
+/// Houdini's `orient` (x y z w) as four scalar properties: PLY has no
+/// vector properties, and every reader knows scalars.
+const ORIENT: [&str; 4] = ["orient_x", "orient_y", "orient_z", "orient_w"];
+
 fn row_size(a: Attributes) -> usize {
     16 + 12 * usize::from(a.velocity)
         + 4 * usize::from(a.id)
         + 4 * usize::from(a.radius)
         + 4 * usize::from(a.age)
+        + 16 * usize::from(a.orientation)
 }
 
 fn write_row(frame: &Frame<'_>, a: Attributes, i: usize, dst: &mut [u8]) {
@@ -124,6 +134,12 @@ fn write_row(frame: &Frame<'_>, a: Attributes, i: usize, dst: &mut [u8]) {
     }
     if a.age {
         put(&frame.age[i].to_le_bytes());
+    }
+    if a.orientation {
+        let q = frame.orientation.get(i).copied().unwrap_or(Quat::IDENTITY);
+        for v in q.to_array() {
+            put(&v.to_le_bytes());
+        }
     }
 }
 
@@ -192,7 +208,8 @@ impl FrameEncoder for PlyEncoder {
 
 /// Reads one ply frame written by wisp, or any PLY with a `vertex` element
 /// holding `x y z` (colours `red green blue [alpha]` as 8-bit sRGB are read
-/// when present, else white; `vx vy vz`, `id`, `radius`, `age` when present).
+/// when present, else white; `vx vy vz`, `id`, `radius`, `age`,
+/// `orient_x orient_y orient_z orient_w` when present).
 ///
 /// # Errors
 /// [`ExportError::File`] (`Io`) or [`ExportError::File`] (`Malformed`) naming the file and the
@@ -209,6 +226,7 @@ pub fn read_ply_frame(path: &Path) -> Result<FrameData, ExportError> {
         ids: cols.id.map(|_| Vec::new()),
         radii: cols.radius.map(|_| Vec::new()),
         ages: cols.age.map(|_| Vec::new()),
+        orientations: cols.orient.map(|_| Vec::new()),
         ..FrameData::default()
     };
     read_frame_comments(&header, &mut d);
@@ -248,6 +266,7 @@ struct Columns {
     id: Option<usize>,
     radius: Option<usize>,
     age: Option<usize>,
+    orient: Option<[usize; 4]>,
 }
 
 impl Columns {
@@ -274,7 +293,12 @@ impl Columns {
             _ => None,
         };
         let (id, radius, age) = (col("id"), col("radius"), col("age"));
+        let orient = match ORIENT.map(col) {
+            [Some(x), Some(y), Some(z), Some(w)] => Some([x, y, z, w]),
+            _ => None,
+        };
         Ok(Columns {
+            orient,
             xyz,
             rgb,
             alpha,
@@ -328,6 +352,9 @@ impl Columns {
         }
         if let (Some(v), Some(k)) = (d.ages.as_mut(), self.age) {
             v.push(r[k] as f32);
+        }
+        if let (Some(v), Some(k)) = (d.orientations.as_mut(), self.orient) {
+            v.push(Quat::from_array(k.map(|k| r[k] as f32)));
         }
         Ok(())
     }

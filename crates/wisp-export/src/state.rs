@@ -3,14 +3,15 @@
 //! the merged frames with the real encoders, byte for byte as a whole run
 //! would; it also suits tools that want the solver's exact numbers.
 //!
-//! Layout (little-endian): the 8-byte magic `WISPSTAT`, `u32` version (1),
+//! Layout (little-endian): the 8-byte magic `WISPSTAT`, `u32` version,
 //! `u32` frame number, `f32` time, `u32` particle count `n`, then `n`
 //! positions (3 × f32), velocities (3 × f32), colours (4 × f32), radii (f32),
-//! ids (u32) and ages (f32): 24 + 52 n bytes.
+//! ids (u32) and ages (f32): 24 + 52 n bytes in version 1. Version 2 (frames
+//! with orientations) adds `n` orientations (4 × f32, x y z w): 24 + 68 n.
 
 use std::path::Path;
 
-use glam::{Vec3, Vec4};
+use glam::{Quat, Vec3, Vec4};
 use wisp_core::Frame;
 
 use crate::encoder::{write_file_parts, FileInfo, FrameEncoder};
@@ -20,9 +21,13 @@ use crate::ExportError;
 /// The state file pattern.
 pub const STATE_PATTERN: &str = "state_%04d.bin";
 const MAGIC: &[u8; 8] = b"WISPSTAT";
+/// Without orientations.
 const VERSION: u32 = 1;
+/// With orientations.
+const VERSION_ORIENTED: u32 = 2;
 const HEADER: usize = 24;
 const PER_PARTICLE: usize = wisp_core::Particles::FRAME_BYTES;
+const PER_ORIENTATION: usize = std::mem::size_of::<Quat>();
 
 /// The `state` format.
 #[derive(Debug, Default)]
@@ -41,14 +46,16 @@ impl StateEncoder {
             ))
         })?;
         self.head.clear();
+        let oriented = !frame.orientation.is_empty();
+        let version = if oriented { VERSION_ORIENTED } else { VERSION };
         self.head.extend_from_slice(MAGIC);
-        self.head.extend_from_slice(&VERSION.to_le_bytes());
+        self.head.extend_from_slice(&version.to_le_bytes());
         self.head.extend_from_slice(&frame.number.to_le_bytes());
         self.head.extend_from_slice(&frame.time.to_le_bytes());
         self.head.extend_from_slice(&n.to_le_bytes());
         let b = &mut self.body;
         b.clear();
-        b.reserve(PER_PARTICLE * frame.len());
+        b.reserve((PER_PARTICLE + PER_ORIENTATION) * frame.len());
         let f32s = |b: &mut Vec<u8>, v: &[f32]| crate::encoder::extend_f32_le(b, v);
         f32s(b, bytemuck::cast_slice(frame.position));
         f32s(b, bytemuck::cast_slice(frame.velocity));
@@ -58,6 +65,7 @@ impl StateEncoder {
             b.extend_from_slice(&id.to_le_bytes());
         }
         f32s(b, frame.age);
+        f32s(b, bytemuck::cast_slice(frame.orientation));
         Ok(())
     }
 }
@@ -102,6 +110,8 @@ pub struct StateFrame {
     pub id: Vec<u32>,
     /// Ages, seconds.
     pub age: Vec<f32>,
+    /// Orientations: empty for frames without, else one per particle.
+    pub orientation: Vec<Quat>,
 }
 
 impl StateFrame {
@@ -116,7 +126,7 @@ impl StateFrame {
             radius: &self.radius,
             id: &self.id,
             age: &self.age,
-            orientation: &[],
+            orientation: &self.orientation,
         }
     }
 
@@ -146,6 +156,7 @@ impl StateFrame {
         copy(&mut self.radius, f.radius);
         copy(&mut self.id, f.id);
         copy(&mut self.age, f.age);
+        copy(&mut self.orientation, f.orientation);
     }
 
     /// Empties the arrays, keeping their memory.
@@ -156,6 +167,7 @@ impl StateFrame {
         self.radius.clear();
         self.id.clear();
         self.age.clear();
+        self.orientation.clear();
     }
 }
 
@@ -165,7 +177,8 @@ impl StateFrame {
 ///
 /// # Errors
 /// [`ExportError::File`] (`Io`), or [`ExportError::File`] (`Malformed`) naming the file when the
-/// magic, version or size is wrong.
+/// magic, version or size is wrong, or when the file's orientations (or
+/// their absence) differ from those of the files already in `out`.
 pub fn append_state_frame(path: &Path, out: &mut StateFrame) -> Result<(), ExportError> {
     let bytes = std::fs::read(path).map_err(|e| ExportError::io(path, e))?;
     let bad = |m: String| ExportError::malformed(path, m);
@@ -175,15 +188,24 @@ pub fn append_state_frame(path: &Path, out: &mut StateFrame) -> Result<(), Expor
     let u32_at =
         |o: usize| u32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]);
     let version = u32_at(8);
-    if version != VERSION {
-        return Err(bad(format!(
-            "state format version {version}; this wisp reads version {VERSION}"
-        )));
+    let oriented = match version {
+        VERSION => false,
+        VERSION_ORIENTED => true,
+        _ => {
+            return Err(bad(format!(
+                "state format version {version}; this wisp reads versions \
+                 {VERSION} and {VERSION_ORIENTED}"
+            )))
+        }
+    };
+    if !out.position.is_empty() && oriented != !out.orientation.is_empty() {
+        return Err(bad(
+            "orientations in some shards' frames and not in others'".into(),
+        ));
     }
     let n = u32_at(20) as usize;
-    let want = n
-        .checked_mul(PER_PARTICLE)
-        .and_then(|b| b.checked_add(HEADER));
+    let per = PER_PARTICLE + if oriented { PER_ORIENTATION } else { 0 };
+    let want = n.checked_mul(per).and_then(|b| b.checked_add(HEADER));
     if want != Some(bytes.len()) {
         return Err(bad(format!(
             "{} bytes, but a state file of {n} particles has {}",
@@ -219,6 +241,11 @@ pub fn append_state_frame(path: &Path, out: &mut StateFrame) -> Result<(), Expor
     out.radius.extend_from_slice(&rad);
     out.id.extend(ids.iter().map(|x| x.to_bits()));
     out.age.extend_from_slice(&age);
+    if oriented {
+        let q = f32s(4 * n);
+        out.orientation
+            .extend(q.chunks_exact(4).map(Quat::from_slice));
+    }
     Ok(())
 }
 

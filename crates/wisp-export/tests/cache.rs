@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use glam::{Vec3, Vec4};
+use glam::{Quat, Vec3, Vec4};
 use wisp_core::{Frame, FrameSink};
 use wisp_export::manifest::{parse_manifest, Group};
 use wisp_export::ply::{linear_to_srgb8, srgb8_to_linear};
@@ -43,6 +43,9 @@ fn make_frame(number: u32, n: usize, first_id: u32) -> StateFrame {
         radius: (0..n).map(|i| 0.01 + (i % 7) as f32 * 1e-3).collect(),
         id: (0..n as u32).map(|i| first_id + i).collect(),
         age: (0..n).map(|i| t + i as f32 * 1e-4).collect(),
+        orientation: (0..n)
+            .map(|i| Quat::from_xyzw(f(i, 10), f(i, 11), f(i, 12), f(i, 13) + 0.1).normalize())
+            .collect(),
     }
 }
 
@@ -163,6 +166,7 @@ fn ply_round_trip_every_attribute() {
         assert_eq!(back.ids.as_deref(), Some(&f.id[..]));
         assert_eq!(back.radii.as_deref(), Some(&f.radius[..]));
         assert_eq!(back.ages.as_deref(), Some(&f.age[..]));
+        assert_eq!(back.orientations.as_deref(), Some(&f.orientation[..]));
         // Colours are 8-bit sRGB on disk: equal after quantisation.
         for (a, b) in back.colors.iter().zip(&f.color) {
             for k in 0..3 {
@@ -184,9 +188,10 @@ fn ply_round_trip_every_attribute() {
         "element vertex 777\nproperty float x\nproperty float y\nproperty float z\n\
          property uchar red\nproperty uchar green\nproperty uchar blue\nproperty uchar alpha\n\
          property float vx\nproperty float vy\nproperty float vz\nproperty uint id\n\
-         property float radius\nproperty float age\n"
+         property float radius\nproperty float age\nproperty float orient_x\n\
+         property float orient_y\nproperty float orient_z\nproperty float orient_w\n"
     ));
-    assert_eq!(bytes.len() - end - 11, 777 * (12 + 4 + 12 + 4 + 4 + 4));
+    assert_eq!(bytes.len() - end - 11, 777 * (12 + 4 + 12 + 4 + 4 + 4 + 16));
 }
 
 #[test]
@@ -628,7 +633,8 @@ fn attributes_from_scene_names() {
             velocity: true,
             id: false,
             radius: false,
-            age: true
+            age: true,
+            orientation: false,
         }
     );
     let msg = Attributes::from_names(["colour"])

@@ -13,9 +13,11 @@ use wisp_core::rotation::{DirectionField, OrientationTarget, Spin, Torque};
 use wisp_core::Particles;
 
 /// Whether the scene uses orientation: a group's `spin` or `orientation`,
-/// or an orientation keyframe.
+/// an orientation keyframe, or `orientation` among the output's attributes
+/// (identity orientations, so that the cache has the attribute it asks for).
 pub(crate) fn used(scene: &types::Scene) -> bool {
-    scene
+    scene.output.attributes.contains(&types::Attribute::Orientation)
+        || scene
         .groups
         .iter()
         .any(|g| g.spin.is_some() || g.orientation.is_some())

@@ -1326,6 +1326,9 @@ pub enum Attribute {
     Radius,
     /// Local particle density (vdb grid).
     Density,
+    /// Unit quaternion `[x, y, z, w]` (glb `_ORIENTATION`, PLY/VDB `orient`,
+    /// USD `orientations`); identity for particles of scenes without spin.
+    Orientation,
 }
 
 impl Attribute {
@@ -1337,6 +1340,7 @@ impl Attribute {
             Attribute::Age => "age",
             Attribute::Radius => "radius",
             Attribute::Density => "density",
+            Attribute::Orientation => "orientation",
         }
     }
 }

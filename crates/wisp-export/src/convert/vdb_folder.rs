@@ -80,6 +80,7 @@ pub(super) fn open(dir: &Path, fps: f32) -> Result<VdbFolder, ConvertError> {
         id: first.id.is_some(),
         radius: first.pscale.is_some(),
         age: first.age.is_some(),
+        orientation: false,
     };
     // Ids bound the group; without ids, the largest frame does.
     let mut limit = 0u64;
