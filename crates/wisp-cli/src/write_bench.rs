@@ -38,6 +38,7 @@ pub fn usd_write(scene: &str, n: usize, dir: &Path) -> Result<BenchResult, CliEr
         attributes: Attributes::default(),
         id_encoding: IdEncoding::for_id_limit(id_limit.unwrap_or(0)),
         run: RunInfo::from_manifest(&m),
+        instance: None,
     };
     let registry = EncoderRegistry::builtin();
     let mut glb = registry.create("glb", &config).map_err(internal)?;

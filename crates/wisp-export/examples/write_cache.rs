@@ -39,6 +39,7 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
             attributes: Attributes::ALL,
             id_encoding: IdEncoding::for_id_limit(n as u64),
             run: run.clone(),
+            instance: None,
         };
         let frame = state.frame();
         let mut buf = Vec::new();

@@ -188,6 +188,9 @@ pub struct EncoderConfig {
     pub id_encoding: IdEncoding,
     /// The run's metadata.
     pub run: RunInfo,
+    /// The mesh instanced on every particle (`output.instance`): glb frames
+    /// are then `EXT_mesh_gpu_instancing` nodes over it.
+    pub instance: Option<std::sync::Arc<crate::InstanceMesh>>,
 }
 
 impl EncoderConfig {

@@ -13,8 +13,8 @@ use wisp_core::Frame;
 use wisp_io::glb;
 
 use crate::encoder::{
-    extend_f32_le, orientation_floats, write_file_parts, EncoderConfig, FileInfo, FrameEncoder, IdEncoding,
-    F32_EXACT_IDS,
+    extend_f32_le, orientation_floats, write_file_parts, EncoderConfig, FileInfo, FrameEncoder,
+    IdEncoding, F32_EXACT_IDS,
 };
 use crate::manifest::FormatEntry;
 use crate::{ExportError, FrameData};
@@ -363,7 +363,14 @@ fn lay_out<'f>(
             Cow::Borrowed(q) => l.add(bin, "_ORIENTATION", "VEC4", FLOAT, Data::Floats(q), None),
             Cow::Owned(q) => {
                 let write = |b: &mut Vec<u8>| extend_f32_le(b, &q);
-                l.add(bin, "_ORIENTATION", "VEC4", FLOAT, Data::Encoded(&write), None);
+                l.add(
+                    bin,
+                    "_ORIENTATION",
+                    "VEC4",
+                    FLOAT,
+                    Data::Encoded(&write),
+                    None,
+                );
             }
         }
     }

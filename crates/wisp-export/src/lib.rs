@@ -76,6 +76,7 @@ mod error;
 mod files;
 mod frame_data;
 pub mod glb;
+mod instance;
 pub mod manifest;
 pub mod merge;
 pub mod pc2;
@@ -97,6 +98,7 @@ pub use encoder::{
 pub use error::{ExportError, IoError};
 pub use frame_data::FrameData;
 pub use glb::{read_glb_frame, GlbEncoder};
+pub use instance::InstanceMesh;
 pub use manifest::{read_manifest, KeyframeEntry, Manifest};
 pub use merge::{merge_shards, reference_shards, MergeError, ReferenceSummary, ShardSet};
 pub use ply::{read_ply_frame, PlyEncoder};

@@ -846,6 +846,7 @@ pub(crate) mod test_support {
         EncoderConfig {
             attributes: Attributes::ALL,
             id_encoding: IdEncoding::F32,
+            instance: None,
             run: RunInfo {
                 scene: "test.json".into(),
                 scene_hash: "sha256:00".into(),

@@ -30,7 +30,7 @@ use crate::manifest::{
 use crate::ExportError;
 
 /// Tuning of a [`CacheWriter`]; `Default` is right for `wisp run`.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct WriterOptions {
     /// Frames that may wait between the solver and the writer thread.
     /// Larger smooths out slow disks at `48 bytes × particles` per frame.
@@ -39,6 +39,9 @@ pub struct WriterOptions {
     /// Force an id encoding; `None` (the default) picks `f32` when the run's
     /// groups hold at most 2²⁴ ids, else `u16x2`.
     pub id_encoding: Option<IdEncoding>,
+    /// The mesh instanced on every particle: glb frames become
+    /// `EXT_mesh_gpu_instancing` nodes over it. Default: none (points).
+    pub instance: Option<std::sync::Arc<crate::InstanceMesh>>,
 }
 
 impl Default for WriterOptions {
@@ -46,6 +49,7 @@ impl Default for WriterOptions {
         Self {
             queue_depth: 2,
             id_encoding: None,
+            instance: None,
         }
     }
 }
@@ -606,6 +610,7 @@ fn prepare(
         attributes,
         id_encoding,
         run,
+        instance: options.instance.clone(),
     };
     let mut encoders = Vec::with_capacity(formats.len());
     let mut entries = BTreeMap::new();

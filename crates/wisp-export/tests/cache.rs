@@ -300,7 +300,7 @@ fn a_failing_sink_leaves_no_folder_and_no_temp_folder() {
         &failing_registry(),
         WriterOptions {
             queue_depth: 0,
-            id_encoding: None,
+            ..WriterOptions::default()
         },
     )
     .expect("writer");

@@ -16,11 +16,14 @@ use wisp_core::Particles;
 /// an orientation keyframe, or `orientation` among the output's attributes
 /// (identity orientations, so that the cache has the attribute it asks for).
 pub(crate) fn used(scene: &types::Scene) -> bool {
-    scene.output.attributes.contains(&types::Attribute::Orientation)
+    scene
+        .output
+        .attributes
+        .contains(&types::Attribute::Orientation)
         || scene
-        .groups
-        .iter()
-        .any(|g| g.spin.is_some() || g.orientation.is_some())
+            .groups
+            .iter()
+            .any(|g| g.spin.is_some() || g.orientation.is_some())
         || scene
             .keyframes
             .iter()

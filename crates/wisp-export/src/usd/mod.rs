@@ -161,6 +161,7 @@ mod tests {
         EncoderConfig {
             attributes: Attributes::default(),
             id_encoding: crate::IdEncoding::F32,
+            instance: None,
             run: RunInfo {
                 scene: "shots/howdy.json".into(),
                 scene_hash: "sha256:0".into(),
