@@ -183,6 +183,7 @@ pub(super) fn read_frame(
             .map(|ids| order.iter().map(|&i| ids[i] as u32).collect()),
         radii: p.pscale.as_deref().map(f1),
         ages: p.age.as_deref().map(f1),
+        orientations: None,
     })
 }
 
