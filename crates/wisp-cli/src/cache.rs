@@ -4,10 +4,24 @@
 use crate::error::CliError;
 use crate::framing::Framing;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use wisp_core::sink::{Frame, FrameSink, SinkError};
 use wisp_core::{SimError, Timing};
-use wisp_export::{manifest::Group, Attributes, CacheWriter, ExportError, RunInfo};
+use wisp_export::{manifest::Group, Attributes, CacheWriter, ExportError, InstanceMesh, RunInfo};
+use wisp_export::{EncoderRegistry, WriterOptions};
 use wisp_scene::{LoadedScene, OutputSettings};
+
+/// The mesh the scene's `output.instance` names, read (errors located).
+pub fn instance(loaded: &LoadedScene) -> Result<Option<Arc<InstanceMesh>>, CliError> {
+    let Some(g) = loaded.instance().map_err(|e| loaded.locate(e))? else {
+        return Ok(None);
+    };
+    let mesh = match &g.triangles {
+        None => InstanceMesh::quad(g.scale),
+        Some(t) => InstanceMesh::from_triangles(&g.name, t, g.scale),
+    };
+    Ok(Some(Arc::new(mesh)))
+}
 
 /// The cache writer for this run.
 pub fn open(
@@ -17,6 +31,7 @@ pub fn open(
     groups: &[(String, u32, u32)],
     timing: Timing,
     framing: Framing,
+    instance: Option<Arc<InstanceMesh>>,
 ) -> Result<CacheWriter, CliError> {
     let attributes: Vec<&str> = output.attributes.iter().map(|a| a.as_str()).collect();
     open_run(
@@ -24,6 +39,7 @@ pub fn open(
         formats,
         &attributes,
         run_info(loaded, groups, timing, framing),
+        instance,
     )
 }
 
@@ -36,6 +52,7 @@ pub fn resume(
     groups: &[(String, u32, u32)],
     timing: Timing,
     framing: Framing,
+    instance: Option<Arc<InstanceMesh>>,
 ) -> Result<wisp_export::Resumed, CliError> {
     let attributes = Attributes::from_names(output.attributes.iter().map(|a| a.as_str()))?;
     let names: Vec<&str> = formats.iter().map(String::as_str).collect();
@@ -44,8 +61,11 @@ pub fn resume(
         &names,
         attributes,
         run_info(loaded, groups, timing, framing),
-        &wisp_export::EncoderRegistry::builtin(),
-        wisp_export::WriterOptions::default(),
+        &EncoderRegistry::builtin(),
+        WriterOptions {
+            instance,
+            ..WriterOptions::default()
+        },
     )
     .map_err(setup_error)
 }
@@ -89,10 +109,23 @@ pub fn open_run(
     formats: &[String],
     attributes: &[impl AsRef<str>],
     run: RunInfo,
+    instance: Option<Arc<InstanceMesh>>,
 ) -> Result<CacheWriter, CliError> {
     let attributes = Attributes::from_names(attributes.iter().map(|a| a.as_ref()))?;
     let names: Vec<&str> = formats.iter().map(String::as_str).collect();
-    CacheWriter::new(dir, &names, attributes, run).map_err(setup_error)
+    let options = WriterOptions {
+        instance,
+        ..WriterOptions::default()
+    };
+    CacheWriter::with_registry(
+        dir,
+        &names,
+        attributes,
+        run,
+        &EncoderRegistry::builtin(),
+        options,
+    )
+    .map_err(setup_error)
 }
 
 /// Every failure to set the cache up is about the request: an unknown or

@@ -177,6 +177,8 @@ struct Job {
     cache_formats: Vec<String>,
     /// What renders frame (set once the scene is built).
     framing: crate::framing::Framing,
+    /// The mesh of instanced glb frames (`output.instance`).
+    instance: Option<std::sync::Arc<wisp_export::InstanceMesh>>,
 }
 
 /// The scene loaded, its output settings with the arguments applied, and
@@ -213,12 +215,14 @@ fn prepare(args: &RunArgs) -> Result<Job, CliError> {
         None => format_names.clone(),
     };
     crate::limits::check(&loaded, &output, &cache_formats, args.force)?;
+    let instance = cache::instance(&loaded)?;
     Ok(Job {
         loaded,
         output,
         format_names,
         cache_formats,
         framing: Default::default(),
+        instance,
     })
 }
 
@@ -240,6 +244,7 @@ fn open_writer(
             groups,
             timing,
             job.framing,
+            job.instance.clone(),
         );
     }
     match cache::resume(
@@ -249,6 +254,7 @@ fn open_writer(
         groups,
         timing,
         job.framing,
+        job.instance.clone(),
     )? {
         Resumed::Fresh(w) => {
             if !args.quiet {
@@ -422,6 +428,7 @@ fn shard_info(
             .collect(),
         run: cache::run_info(&job.loaded, groups, timing, job.framing),
         keyframes: sim.stats(),
+        instance: job.instance.as_deref().cloned(),
     }
 }
 

@@ -7,7 +7,8 @@ use glam::Vec3;
 /// A triangle mesh drawn at every particle, rotated by its orientation and
 /// scaled by `radius × scale`: modelled around the origin, in units of the
 /// particle's radius (a mesh that fits the unit sphere has the particle's size).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct InstanceMesh {
     /// What the scene named (`quad` or the mesh file's name), for manifests
     /// and messages.

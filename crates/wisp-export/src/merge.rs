@@ -206,8 +206,14 @@ impl ShardSet {
         let attributes = Attributes::from_names(first.attributes.iter().map(String::as_str))
             .map_err(MergeError::Attributes)?;
         let names: Vec<&str> = first.formats.iter().map(String::as_str).collect();
+        let options = crate::WriterOptions {
+            instance: first.instance.clone().map(std::sync::Arc::new),
+            ..crate::WriterOptions::default()
+        };
+        let registry = crate::EncoderRegistry::builtin();
         let mut writer =
-            CacheWriter::new(out, &names, attributes, run).map_err(MergeError::Setup)?;
+            CacheWriter::with_registry(out, &names, attributes, run, &registry, options)
+                .map_err(MergeError::Setup)?;
         let mut merged = StateFrame::default();
         for number in frame_start..=frame_end {
             self.read_frame(number, &mut merged)?;

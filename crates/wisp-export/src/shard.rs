@@ -42,6 +42,10 @@ pub struct ShardInfo {
     pub run: RunInfo,
     /// Per keyframe statistics with their sums over this shard's particles.
     pub keyframes: Vec<KeyframeStats>,
+    /// The mesh of the run's instanced glb frames (`output.instance`), so
+    /// that the merged cache draws the same instances.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub instance: Option<crate::InstanceMesh>,
 }
 
 impl ShardInfo {

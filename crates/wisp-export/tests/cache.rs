@@ -125,6 +125,70 @@ fn glb_round_trip_every_attribute() {
     assert_no_hidden_siblings(&dir);
 }
 
+/// Instanced frames (EXT_mesh_gpu_instancing over the quad) read back as the
+/// same frame as point frames: TRANSLATION, ROTATION and `_COLOR_0` are the
+/// positions, orientations and colours; SCALE is radius × the instance scale.
+#[test]
+fn instanced_glb_round_trips_and_scales_by_radius() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let dir = tmp.path().join("cache");
+    let frames: Vec<StateFrame> = (1..=2).map(|k| make_frame(k, 300, 0)).collect();
+    let options = WriterOptions {
+        instance: Some(std::sync::Arc::new(wisp_export::InstanceMesh::quad(1.5))),
+        ..WriterOptions::default()
+    };
+    let registry = EncoderRegistry::builtin();
+    let mut w = CacheWriter::with_registry(
+        &dir,
+        &["glb"],
+        Attributes::ALL,
+        run_info(2, 300),
+        &registry,
+        options,
+    )
+    .expect("writer");
+    for f in &frames {
+        w.push(&f.frame()).expect("push");
+    }
+    w.commit().expect("commit");
+    for f in &frames {
+        let path = dir.join(format!("frame_{:04}.glb", f.number));
+        let back = read_glb_frame(&path).expect("read glb");
+        assert_eq!(back, FrameData::from_frame(&f.frame(), Attributes::ALL));
+        let bytes = std::fs::read(&path).unwrap();
+        let doc = gltf::Gltf::from_slice(&bytes).expect("gltf");
+        assert_eq!(
+            doc.extensions_used().collect::<Vec<_>>(),
+            ["EXT_mesh_gpu_instancing"]
+        );
+        let node = doc.nodes().next().unwrap();
+        let ext = node
+            .extension_value("EXT_mesh_gpu_instancing")
+            .expect("extension");
+        let scale = ext["attributes"]["SCALE"].as_u64().unwrap() as usize;
+        let a = doc.accessors().nth(scale).unwrap();
+        assert_eq!(
+            (a.count(), a.dimensions()),
+            (300, gltf::accessor::Dimensions::Vec3)
+        );
+        let view = a.view().unwrap();
+        let bin = doc.blob.as_deref().unwrap();
+        let at = view.offset() + a.offset();
+        for (i, r) in f.radius.iter().enumerate() {
+            for k in 0..3 {
+                let o = at + 12 * i + 4 * k;
+                let s = f32::from_le_bytes(bin[o..o + 4].try_into().unwrap());
+                assert_eq!(s, r * 1.5, "particle {i}");
+            }
+        }
+        let prim = node.mesh().unwrap().primitives().next().unwrap();
+        assert_eq!(prim.mode(), gltf::mesh::Mode::Triangles);
+    }
+    let m = read_manifest(&dir).expect("manifest");
+    assert_eq!(m.formats["glb"].extra["instance"], "quad");
+    assert_eq!(m.formats["glb"].extra["instance_scale"], 1.5);
+}
+
 #[test]
 fn glb_without_optional_attributes_has_none_of_them() {
     let tmp = tempfile::tempdir().expect("tempdir");

@@ -458,3 +458,33 @@ impl JsonSchema for Collider {
         })
     }
 }
+
+/// `output.instance`: a mesh name (`"quad"` or a file) or `{ "mesh", "scale" }`.
+pub(crate) fn instance<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Instance>, D::Error> {
+    struct V;
+    impl<'de> Visitor<'de> for V {
+        type Value = Option<Instance>;
+        fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+            f.write_str("\"quad\", a mesh file, or { \"mesh\": \"quad\" | file, \"scale\": s }")
+        }
+        fn visit_str<E: de::Error>(self, v: &str) -> Result<Self::Value, E> {
+            Ok(Some(Instance {
+                mesh: v.into(),
+                scale: 1.0,
+            }))
+        }
+        fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<Self::Value, A::Error> {
+            Instance::deserialize(MapAccessDeserializer::new(map)).map(Some)
+        }
+    }
+    d.deserialize_any(V)
+}
+
+/// The schema of `output.instance`.
+pub(crate) fn instance_schema(generator: &mut SchemaGenerator) -> Schema {
+    let settings = generator.subschema_for::<Instance>();
+    json_schema!({
+        "description": "A mesh drawn at every particle in glb frames (EXT_mesh_gpu_instancing): \"quad\", a mesh file (OBJ, glTF, STL, PLY), or { \"mesh\": \"quad\" | file, \"scale\": s }.",
+        "oneOf": [ { "type": "string" }, settings ]
+    })
+}

@@ -54,7 +54,7 @@ mod validate;
 mod warnings;
 
 pub use error::{ErrorKind, Location, SceneError};
-pub use load::{load, LoadedScene, OutputSettings};
+pub use load::{load, InstanceGeometry, LoadedScene, OutputSettings};
 pub use parse::parse;
 pub use shapes::{build_shape, BuiltShape};
 pub use spec::build;

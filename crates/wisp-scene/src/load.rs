@@ -28,6 +28,17 @@ pub struct LoadedScene {
     pub(crate) notes: Arc<Mutex<Vec<String>>>,
 }
 
+/// The mesh of instanced glb frames, read from the scene's `output.instance`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InstanceGeometry {
+    /// `quad`, or the mesh file's name.
+    pub name: String,
+    /// The mesh's triangles (corners), `None` for the built-in quad.
+    pub triangles: Option<Vec<[glam::Vec3; 3]>>,
+    /// Instance size per metre of radius.
+    pub scale: f32,
+}
+
 /// Where and what a run writes, with the folder resolved.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct OutputSettings {
@@ -36,7 +47,8 @@ pub struct OutputSettings {
     /// Cache folder: `output.dir` against the scene's folder, or the scene
     /// file's name without extension beside it.
     pub dir: PathBuf,
-    /// Attributes written beside position and colour, in the scene's order.
+    /// Attributes written beside position and colour, in the scene's order
+    /// (`orientation` added last when the scene instances a mesh).
     pub attributes: Vec<Attribute>,
 }
 
@@ -106,11 +118,40 @@ impl LoadedScene {
                 self.folder.join(stem)
             }
         };
+        let mut attributes = o.attributes.clone();
+        if o.instance.is_some() && !attributes.contains(&Attribute::Orientation) {
+            attributes.push(Attribute::Orientation);
+        }
         OutputSettings {
             formats: o.formats.clone(),
             dir,
-            attributes: o.attributes.clone(),
+            attributes,
         }
+    }
+
+    /// The mesh `output.instance` names, read: `None` without one. Errors are
+    /// located at `output.instance` and name the file.
+    pub fn instance(&self) -> Result<Option<InstanceGeometry>, SceneError> {
+        let Some(i) = &self.scene.output.instance else {
+            return Ok(None);
+        };
+        let (name, triangles) = if i.is_quad() {
+            ("quad".to_string(), None)
+        } else {
+            let at = "output.instance.mesh";
+            let m = crate::shapes::mesh(self, at, &i.mesh, 1.0, [0.0; 3])?;
+            let corners = |t: &[u32; 3]| t.map(|k| m.positions[k as usize]);
+            let name = i.mesh.file_name().unwrap_or_default().to_string_lossy();
+            (
+                name.into_owned(),
+                Some(m.triangles.iter().map(corners).collect()),
+            )
+        };
+        Ok(Some(InstanceGeometry {
+            name,
+            triangles,
+            scale: i.scale,
+        }))
     }
 
     /// Give an error found at a JSON path this scene's file name, line and column.

@@ -1257,6 +1257,37 @@ pub struct Output {
     /// Attributes written beside position and colour. Default `["velocity", "id", "radius"]`.
     #[serde(default = "default_attributes")]
     pub attributes: Vec<Attribute>,
+    /// A mesh drawn at every particle: glb frames become GPU instances of it
+    /// (`EXT_mesh_gpu_instancing`), rotated by the particle's orientation and
+    /// scaled by its radius. `"quad"` or `{ "mesh": "quad" | file, "scale": s }`.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "crate::de::instance"
+    )]
+    #[schemars(schema_with = "crate::de::instance_schema")]
+    pub instance: Option<Instance>,
+}
+
+/// The mesh of instanced glb frames (`output.instance`): `"quad"` (the
+/// square [-1, 1]² facing +Z) or a mesh file (OBJ, glTF, STL, PLY, relative
+/// to the scene's folder), modelled in units of the particle radius and
+/// drawn at `radius × scale`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Instance {
+    /// `"quad"` or a mesh file.
+    pub mesh: PathBuf,
+    /// Size of the instance per metre of radius (> 0). Default 1.
+    #[serde(default = "one")]
+    pub scale: f32,
+}
+
+impl Instance {
+    /// Whether this is the built-in quad.
+    pub fn is_quad(&self) -> bool {
+        self.mesh.as_os_str() == "quad"
+    }
 }
 
 fn default_formats() -> Vec<Format> {
@@ -1272,6 +1303,7 @@ impl Default for Output {
             formats: default_formats(),
             dir: None,
             attributes: default_attributes(),
+            instance: None,
         }
     }
 }

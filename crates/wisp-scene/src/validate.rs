@@ -869,5 +869,15 @@ fn output(o: &Output) -> R {
     if let Some(d) = &o.dir {
         non_empty_path("output.dir", d)?;
     }
+    if let Some(i) = &o.instance {
+        non_empty_path("output.instance.mesh", &i.mesh)?;
+        positive("output.instance.scale", i.scale)?;
+        if !o.formats.contains(&Format::Glb) && !o.formats.contains(&Format::Usd) {
+            return Err(SceneError::invalid(
+                "output.instance",
+                "instances are drawn in glb and usd caches: add \"glb\" or \"usd\" to output.formats",
+            ));
+        }
+    }
     Ok(())
 }

@@ -1,6 +1,9 @@
 //! glb frames (docs/cache-format.md): one scene, one node, one mesh, one
-//! POINTS primitive; written by hand so that every byte is fixed by the frame
+//! POINTS primitive — or, with an instance mesh, the node instancing it
+//! ([`instanced`]); written by hand so that every byte is fixed by the frame
 //! (serde structs fix the JSON key order whatever serde_json's features).
+
+mod instanced;
 
 use std::borrow::Cow;
 use std::collections::BTreeMap;
@@ -27,6 +30,7 @@ const FLOAT: u32 = 5126;
 const UNSIGNED_SHORT: u32 = 5123;
 const ARRAY_BUFFER: u32 = 34962;
 const POINTS: u32 = 0;
+const INSTANCING: &str = "EXT_mesh_gpu_instancing";
 
 /// The `glb` format.
 #[derive(Debug)]
@@ -67,7 +71,12 @@ impl FrameEncoder for GlbEncoder {
     }
 
     fn manifest_entry(&self) -> FormatEntry {
-        FormatEntry::new(GLB_PATTERN)
+        let mut entry = FormatEntry::new(GLB_PATTERN);
+        if let Some(m) = &self.config.instance {
+            entry.extra.insert("instance".into(), m.name.clone().into());
+            entry.extra.insert("instance_scale".into(), m.scale.into());
+        }
+        entry
     }
 
     fn encode(&mut self, frame: &Frame<'_>, dir: &Path) -> Result<Vec<FileInfo>, ExportError> {
@@ -83,6 +92,8 @@ impl FrameEncoder for GlbEncoder {
 #[derive(Serialize)]
 struct Root<'a> {
     asset: Asset<'a>,
+    #[serde(rename = "extensionsUsed", skip_serializing_if = "Vec::is_empty")]
+    extensions_used: Vec<&'static str>,
     scene: u32,
     scenes: [SceneJ; 1],
     nodes: [NodeJ; 1],
@@ -112,7 +123,20 @@ struct NodeJ {
     name: String,
     #[serde(skip_serializing_if = "Option::is_none")]
     mesh: Option<u32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    extensions: Option<NodeExtensions>,
     extras: NodeExtras,
+}
+
+#[derive(Serialize)]
+struct NodeExtensions {
+    #[serde(rename = "EXT_mesh_gpu_instancing")]
+    instancing: Instancing,
+}
+
+#[derive(Serialize)]
+struct Instancing {
+    attributes: BTreeMap<&'static str, u32>,
 }
 
 #[derive(Serialize, serde::Deserialize)]
@@ -129,6 +153,8 @@ struct MeshJ {
 #[derive(Serialize)]
 struct PrimJ {
     attributes: BTreeMap<&'static str, u32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    indices: Option<u32>,
     mode: u32,
 }
 
@@ -154,7 +180,8 @@ struct ViewJ {
     byte_offset: usize,
     #[serde(rename = "byteLength")]
     byte_length: usize,
-    target: u32,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    target: Option<u32>,
 }
 
 #[derive(Serialize)]
@@ -260,6 +287,9 @@ struct Layout<'f> {
     accessors: Vec<AccessorJ>,
     views: Vec<ViewJ>,
     attributes: BTreeMap<&'static str, u32>,
+    /// The instance mesh's primitive, for instanced frames (`attributes`
+    /// are then the instances').
+    mesh: Option<instanced::MeshPrim>,
     parts: Vec<Part<'f>>,
     /// The chunk's content length so far, bytes.
     length: usize,
@@ -280,6 +310,19 @@ impl<'f> Layout<'f> {
         data: Data<'f, '_>,
         minmax: Option<(Vec3, Vec3)>,
     ) {
+        let accessor = Accessor {
+            ty,
+            component_type,
+            count: self.count,
+            minmax,
+            target: Some(ARRAY_BUFFER),
+        };
+        let index = self.push(bin, accessor, data);
+        self.attributes.insert(name, index);
+    }
+
+    /// Appends an accessor of `data` (and its bufferView); returns its index.
+    fn push(&mut self, bin: &mut Vec<u8>, a: Accessor, data: Data<'f, '_>) -> u32 {
         let part = match data {
             Data::Floats(f) if cfg!(target_endian = "little") => {
                 Part::Frame(bytemuck::cast_slice(f))
@@ -304,20 +347,31 @@ impl<'f> Layout<'f> {
             buffer: 0,
             byte_offset: self.length,
             byte_length: bytes,
-            target: ARRAY_BUFFER,
+            target: a.target,
         });
         self.length += bytes;
         self.parts.push(part);
         self.accessors.push(AccessorJ {
             buffer_view: index,
-            component_type,
-            count: self.count,
-            ty,
-            min: minmax.map(|m| m.0.to_array()),
-            max: minmax.map(|m| m.1.to_array()),
+            component_type: a.component_type,
+            count: a.count,
+            ty: a.ty,
+            min: a.minmax.map(|m| m.0.to_array()),
+            max: a.minmax.map(|m| m.1.to_array()),
         });
-        self.attributes.insert(name, index);
+        index
     }
+}
+
+/// What an accessor is, beside its data.
+struct Accessor {
+    ty: &'static str,
+    component_type: u32,
+    count: usize,
+    minmax: Option<(Vec3, Vec3)>,
+    /// The bufferView's target: `None` for data that is no vertex
+    /// attribute (instance attributes).
+    target: Option<u32>,
 }
 
 /// Lays out the attributes of a non-empty `frame` that `config` asks for.
@@ -335,10 +389,13 @@ fn lay_out<'f>(
         count: n,
         ..Layout::default()
     };
-    let vec3 = |v: &'f [Vec3]| Data::Floats(bytemuck::cast_slice::<Vec3, f32>(v));
-    l.add(bin, "POSITION", "VEC3", FLOAT, vec3(frame.position), bounds);
-    let color = Data::Floats(bytemuck::cast_slice::<Vec4, f32>(frame.color));
-    l.add(bin, "COLOR_0", "VEC4", FLOAT, color, None);
+    if let Some(mesh) = &config.instance {
+        instanced::lay_out(&mut l, frame, mesh, bin);
+    } else {
+        l.add(bin, "POSITION", "VEC3", FLOAT, vec3(frame.position), bounds);
+        let color = Data::Floats(bytemuck::cast_slice::<Vec4, f32>(frame.color));
+        l.add(bin, "COLOR_0", "VEC4", FLOAT, color, None);
+    }
     if a.velocity {
         l.add(bin, "_VELOCITY", "VEC3", FLOAT, vec3(frame.velocity), None);
     }
@@ -358,7 +415,8 @@ fn lay_out<'f>(
     if a.age {
         l.add(bin, "_AGE", "SCALAR", FLOAT, Data::Floats(frame.age), None);
     }
-    if a.orientation {
+    // Instanced frames carry the orientation as the instances' ROTATION.
+    if a.orientation && config.instance.is_none() {
         match orientation_floats(frame) {
             Cow::Borrowed(q) => l.add(bin, "_ORIENTATION", "VEC4", FLOAT, Data::Floats(q), None),
             Cow::Owned(q) => {
@@ -375,6 +433,10 @@ fn lay_out<'f>(
         }
     }
     Ok(l)
+}
+
+fn vec3<'f>(v: &'f [Vec3]) -> Data<'f, 'static> {
+    Data::Floats(bytemuck::cast_slice::<Vec3, f32>(v))
 }
 
 /// Appends `_ID` in `encoding`: f32 (exact below 2^24, else an error) or
@@ -429,28 +491,51 @@ fn add_ids<'f>(
 /// may not have count 0: an empty frame is a node without a mesh.
 fn root<'a>(frame: &Frame<'_>, generator: &'a str, layout: Layout<'_>) -> Root<'a> {
     let has_mesh = !frame.is_empty();
+    let (prim, extensions) = match layout.mesh {
+        Some(m) => (
+            PrimJ {
+                attributes: m.attributes,
+                indices: Some(m.indices),
+                mode: instanced::TRIANGLES,
+            },
+            Some(NodeExtensions {
+                instancing: Instancing {
+                    attributes: layout.attributes,
+                },
+            }),
+        ),
+        None => (
+            PrimJ {
+                attributes: layout.attributes,
+                indices: None,
+                mode: POINTS,
+            },
+            None,
+        ),
+    };
     Root {
         asset: Asset {
             version: "2.0",
             generator,
         },
+        extensions_used: extensions
+            .as_ref()
+            .map(|_| INSTANCING)
+            .into_iter()
+            .collect(),
         scene: 0,
         scenes: [SceneJ { nodes: [0] }],
         nodes: [NodeJ {
             name: format!("wisp_frame_{:04}", frame.number),
             mesh: has_mesh.then_some(0),
+            extensions,
             extras: NodeExtras {
                 wisp_frame: frame.number,
                 time: frame.time,
             },
         }],
         meshes: if has_mesh {
-            vec![MeshJ {
-                primitives: [PrimJ {
-                    attributes: layout.attributes,
-                    mode: POINTS,
-                }],
-            }]
+            vec![MeshJ { primitives: [prim] }]
         } else {
             Vec::new()
         },
@@ -515,7 +600,8 @@ fn resolve<'a>(parts: &'a [Part<'a>], bin: &'a [u8]) -> impl Iterator<Item = &'a
 
 /// Reads one glb frame written by wisp (or any glTF whose first mesh node's
 /// first primitive has a float `POSITION` and `COLOR_0`, and wisp's
-/// underscore attributes).
+/// underscore attributes), points or instanced: the instances' TRANSLATION,
+/// ROTATION and `_COLOR_0` read as positions, orientations and colours.
 ///
 /// `_ID` may be SCALAR float (integral, `0 ≤ id < 2²⁴`) or VEC2 unsigned short.
 /// A scene whose node has no mesh reads as an empty frame.
@@ -552,11 +638,13 @@ fn parse_glb_frame(path: &Path, bytes: &[u8]) -> Result<FrameData, ExportError> 
         .primitives()
         .next()
         .ok_or_else(|| bad("the mesh has no primitive".into()))?;
-    let get = |name: &str| {
-        prim.attributes()
-            .find(|(s, _)| s.to_string() == name)
-            .map(|(_, a)| a)
+    let node = mesh_node.and_then(|i| loaded.doc.nodes().nth(i));
+    let ext = node.as_ref().and_then(|n| n.extension_value(INSTANCING));
+    let attributes = match ext {
+        Some(ext) => instanced::attributes(path, &loaded.doc, ext)?,
+        None => prim.attributes().map(|(s, a)| (s.to_string(), a)).collect(),
     };
+    let get = |name: &str| attributes.get(name).cloned();
     let pos = get("POSITION").ok_or_else(|| bad("the primitive has no POSITION".into()))?;
     let p = loaded.read_f32(path, &pos, Dimensions::Vec3, "POSITION")?;
     data.positions = p
