@@ -130,16 +130,34 @@ impl ShardArg {
     }
 }
 
-/// `--threads N`: sizes rayon's global pool (all cores when absent).
+/// Threads per core `--threads` may ask for: results are the same for any
+/// count, and beyond a few per core threads only cost (5 000 threads on 2
+/// cores took 110 s for a 0.06 s run).
+pub const THREADS_PER_CORE: usize = 8;
+
+/// `--threads N`: sizes rayon's global pool (all cores when absent); 0 and
+/// more than [`THREADS_PER_CORE`] per core are refused.
 pub fn set_threads(threads: Option<usize>) -> Result<(), CliError> {
     if let Some(n) = threads {
-        if n == 0 {
-            return Err(CliError::user("--threads must be at least 1"));
-        }
+        check_threads(n)?;
         rayon::ThreadPoolBuilder::new()
             .num_threads(n)
             .build_global()
             .map_err(|e| CliError::internal(format!("cannot start {n} threads: {e}")))?;
+    }
+    Ok(())
+}
+
+/// `--threads N` must be 1 to [`THREADS_PER_CORE`] × the cores this
+/// process may use.
+pub fn check_threads(n: usize) -> Result<(), CliError> {
+    let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+    let most = THREADS_PER_CORE * cores;
+    if n == 0 || n > most {
+        return Err(CliError::user(format!(
+            "--threads {n}: expected 1 to {most} ({THREADS_PER_CORE} per core, {cores} cores \
+             here); the cache is the same for any thread count"
+        )));
     }
     Ok(())
 }

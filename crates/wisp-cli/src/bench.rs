@@ -596,7 +596,7 @@ fn end_to_end(
 
     reset_peak_memory();
     let t = Instant::now();
-    let (loaded, spec) = crate::scene::load_and_build(&file)?;
+    let (loaded, spec) = crate::scene::load_and_build(&file, false)?;
     let load = t.elapsed().as_secs_f64();
     let (n, steps, frames) = (
         spec.particles.len(),

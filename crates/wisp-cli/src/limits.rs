@@ -15,11 +15,20 @@ use std::path::Path;
 use wisp_scene::types::{Attribute, Group, Keyframe, Shape};
 use wisp_scene::{LoadedScene, OutputSettings};
 
+mod work;
+
 /// Solver state per particle (as wisp-scene's count limit assumes), plus the
 /// emitted copy the scene builder hands over.
 const STATE_BYTES: u64 = 2 * wisp_core::Particles::STATE_BYTES as u64;
-/// Per member of a particle-moving keyframe: destination, plan and index.
+/// Per member of a particle-moving (or velocity, orientation) keyframe:
+/// destination, plan and index.
 const KEYFRAME_BYTES: u64 = 32;
+/// Per member of an attribute keyframe (colour, alpha, radius): its index,
+/// its own start and the value captured when it begins (23.5 B measured:
+/// 1000 alpha keyframes on 20 000 particles peak 470 MB above none).
+const ATTRIBUTE_BYTES: u64 = 24;
+/// A colour keyframe may also hold a target colour per member (from an image).
+const COLOR_TARGET_BYTES: u64 = 16;
 /// One frame as the writer copies it (position, velocity, colour, radius,
 /// id, age); at most `queue_depth + 2` = 4 of them exist (bounded queue).
 pub(crate) const FRAME_COPY_BYTES: u64 = wisp_core::Particles::FRAME_BYTES as u64;
@@ -32,6 +41,8 @@ const FIXED_MEMORY: u64 = 64 << 20;
 pub(crate) struct Estimate {
     /// Particles emitted at t = 0.
     pub particles: u64,
+    /// Keyframe members (a particle counts once per keyframe acting on it).
+    pub members: u64,
     /// Peak memory.
     pub memory: u64,
     /// Size of the finished cache.
@@ -94,6 +105,25 @@ fn group_particles(loaded: &LoadedScene, g: &Group) -> u64 {
     }
 }
 
+/// Bytes a keyframe holds per member.
+fn member_bytes(k: &Keyframe) -> u64 {
+    match k {
+        Keyframe::Color(_) => ATTRIBUTE_BYTES + COLOR_TARGET_BYTES,
+        Keyframe::Alpha(_) | Keyframe::Radius(_) => ATTRIBUTE_BYTES,
+        _ => KEYFRAME_BYTES,
+    }
+}
+
+/// Each group's name and particle count.
+fn by_group(loaded: &LoadedScene) -> Vec<(&str, u64)> {
+    loaded
+        .scene
+        .groups
+        .iter()
+        .map(|g| (g.name.as_str(), group_particles(loaded, g)))
+        .collect()
+}
+
 /// The estimate for running `loaded` into `output` with `formats`.
 pub(crate) fn estimate(
     loaded: &LoadedScene,
@@ -101,19 +131,16 @@ pub(crate) fn estimate(
     formats: &[String],
 ) -> Estimate {
     let scene = &loaded.scene;
-    let by_group: Vec<(&str, u64)> = scene
-        .groups
-        .iter()
-        .map(|g| (g.name.as_str(), group_particles(loaded, g)))
-        .collect();
+    let by_group = by_group(loaded);
     let particles: u64 = by_group.iter().map(|g| g.1).fold(0, u64::saturating_add);
-    let members: u64 = scene
-        .keyframes
-        .iter()
-        .filter(|k| k.moves_particles() || matches!(k, Keyframe::Color(_)))
-        .filter_map(|k| by_group.iter().find(|g| g.0 == k.common().group))
-        .map(|g| g.1)
-        .fold(0, u64::saturating_add);
+    // Every keyframe holds state per member (the group's count bounds them).
+    let (mut members, mut keyframe_bytes) = (0u64, 0u64);
+    for k in &scene.keyframes {
+        if let Some(g) = by_group.iter().find(|g| g.0 == k.common().group) {
+            members = members.saturating_add(g.1);
+            keyframe_bytes = keyframe_bytes.saturating_add(g.1.saturating_mul(member_bytes(k)));
+        }
+    }
     let frames = scene.frames as u64;
     let per_frame = formats.iter().fold(0u64, |acc, f| {
         let (per_particle, _) = format_bytes(f, &output.attributes);
@@ -125,7 +152,7 @@ pub(crate) fn estimate(
         .sum();
     let memory = particles
         .saturating_mul(STATE_BYTES + FRAME_COPY_BYTES * FRAME_COPIES)
-        .saturating_add(members.saturating_mul(KEYFRAME_BYTES))
+        .saturating_add(keyframe_bytes)
         // Each encoder builds one frame's file in memory before writing it;
         // usd also holds the frame's arrays and the clip still being written.
         .saturating_add(per_frame)
@@ -137,6 +164,7 @@ pub(crate) fn estimate(
         .saturating_add(1 << 20);
     Estimate {
         particles,
+        members,
         memory,
         disk,
     }
@@ -214,6 +242,7 @@ pub(crate) fn check(
     }
     let e = estimate(loaded, output, formats);
     memory_fits(loaded, &e)?;
+    work::check(loaded, &by_group(loaded))?;
     let scene = loaded.file.display();
     if let Some(free) = disk_available(&output.dir) {
         if e.disk > free {
@@ -235,9 +264,13 @@ pub(crate) fn check(
 fn memory_fits(loaded: &LoadedScene, e: &Estimate) -> Result<(), CliError> {
     if let Some(limit) = memory_limit() {
         if e.memory > limit {
+            let members = match e.members {
+                0 => String::new(),
+                n => format!(" and {n} keyframe members"),
+            };
             return Err(CliError::user(format!(
-                "{}: the run would need about {} of memory for {} particles, more than the \
-                 {} available; reduce the counts, or pass --force to run anyway",
+                "{}: the run would need about {} of memory for {} particles{members}, more \
+                 than the {} available; reduce the counts, or pass --force to run anyway",
                 loaded.file.display(),
                 human(e.memory),
                 e.particles,
@@ -248,16 +281,22 @@ fn memory_fits(loaded: &LoadedScene, e: &Estimate) -> Result<(), CliError> {
     Ok(())
 }
 
-/// `wisp validate` builds the scene, emission included: refuse (exit 2) a
-/// scene whose particles could not even be held in memory, with the estimate.
-pub(crate) fn check_memory(loaded: &LoadedScene) -> Result<(), CliError> {
+/// `wisp validate` and `wisp preview` build the scene, emission included:
+/// refuse (exit 2) a scene whose particles could not even be held in
+/// memory, or whose run would take more work than `wisp run` takes without
+/// `--force`, with the estimate; `force` skips both checks.
+pub(crate) fn check_scene(loaded: &LoadedScene, force: bool) -> Result<(), CliError> {
+    if force {
+        return Ok(());
+    }
     let output = loaded.output();
     let formats: Vec<String> = output
         .formats
         .iter()
         .map(|f| f.as_str().to_string())
         .collect();
-    memory_fits(loaded, &estimate(loaded, &output, &formats))
+    memory_fits(loaded, &estimate(loaded, &output, &formats))?;
+    work::check(loaded, &by_group(loaded))
 }
 
 #[cfg(test)]

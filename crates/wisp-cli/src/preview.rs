@@ -101,6 +101,10 @@ pub struct PreviewArgs {
     /// Print nothing on success.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Preview a scene even when its estimated memory or work is past the
+    /// limits `wisp run` applies without `--force`.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `N` or `COLSxROWS`.
@@ -203,7 +207,7 @@ enum Source {
 }
 
 impl Source {
-    fn open(input: &Path) -> Result<Self, CliError> {
+    fn open(input: &Path, force: bool) -> Result<Self, CliError> {
         let shown = input.display();
         let meta = std::fs::metadata(input)
             .map_err(|e| CliError::user(format!("{shown}: {}", io_reason(&e))))?;
@@ -242,7 +246,7 @@ impl Source {
         }
         match ext.as_deref() {
             Some("json") => {
-                let (loaded, spec) = crate::scene::load_and_build(input)?;
+                let (loaded, spec) = crate::scene::load_and_build(input, force)?;
                 Ok(Source::Scene {
                     loaded: Box::new(loaded),
                     spec: Box::new(spec),
@@ -608,7 +612,7 @@ fn commit(file: AtomicFile) -> Result<(), CliError> {
 pub fn run(args: &PreviewArgs) -> Result<(), CliError> {
     let started = Instant::now();
     let is_gif = is_gif(&args.out)?;
-    let source = Source::open(&args.input)?;
+    let source = Source::open(&args.input, args.force)?;
     let (frames, output) = plan(args, &source, is_gif)?;
     let (w, h) = args.size.unwrap_or(match output {
         Output::Single => (800, 600),

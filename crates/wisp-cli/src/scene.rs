@@ -7,9 +7,15 @@ use wisp_scene::LoadedScene;
 
 use crate::error::CliError;
 
-/// Load, validate and build a scene; errors are the user's.
-pub(crate) fn load_and_build(path: &Path) -> Result<(LoadedScene, wisp_core::SimSpec), CliError> {
+/// Load, validate and build a scene; errors are the user's. Building emits
+/// every particle, so the limits `wisp run` applies (memory, work) are
+/// checked first unless `force`.
+pub(crate) fn load_and_build(
+    path: &Path,
+    force: bool,
+) -> Result<(LoadedScene, wisp_core::SimSpec), CliError> {
     let loaded = wisp_scene::load(path)?;
+    crate::limits::check_scene(&loaded, force)?;
     let spec = loaded.build()?;
     Ok((loaded, spec))
 }

@@ -10,6 +10,10 @@ use crate::scene::new_simulation;
 pub struct ValidateArgs {
     /// The scene file (JSON).
     pub scene: PathBuf,
+    /// Build the scene even when its estimated memory or work is past the
+    /// limits `wisp run` applies without `--force`.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `wisp validate SCENE`.
@@ -20,7 +24,7 @@ pub fn run(args: &ValidateArgs) -> Result<(), CliError> {
         say!("warning: {w}");
     }
     // Building emits every particle: refuse what could not fit first.
-    crate::limits::check_memory(&loaded)?;
+    crate::limits::check_scene(&loaded, args.force)?;
     let spec = loaded.build()?;
     for w in wisp_scene::build_warnings(&loaded) {
         say!("warning: {w}");

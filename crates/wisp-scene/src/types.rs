@@ -654,13 +654,13 @@ pub enum Scaling {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Plausibility {
-    /// Candidate paths per particle, ≥ 1. Default 4.
+    /// Candidate paths per particle, 1 to 1000. Default 4.
     #[serde(default = "default_attempts")]
-    #[schemars(range(min = 1))]
+    #[schemars(range(min = 1, max = 1000))]
     pub attempts: u32,
-    /// Steps simulated ahead, ≥ 1; longer than the keyframe means whole-path testing. Default 8.
+    /// Steps simulated ahead, 1 to 1 000 000; longer than the keyframe means whole-path testing. Default 8.
     #[serde(default = "default_lookahead")]
-    #[schemars(range(min = 1))]
+    #[schemars(range(min = 1, max = 1000000))]
     pub lookahead: u32,
     /// Acceptance ratio `g(cand)/g(curr)` above which a candidate wins, > 0. Default 0.5.
     #[serde(default = "default_accept")]

@@ -20,6 +20,14 @@ pub const MAX_GROUPS: usize = u16::MAX as usize + 1;
 /// Largest `substeps`.
 pub const MAX_SUBSTEPS: u32 = 1000;
 
+/// Largest `plausibility.attempts`: each attempt simulates every member's
+/// path once more (the paper uses a handful; 1e9 was accepted and ran for hours).
+pub const MAX_ATTEMPTS: u32 = 1000;
+
+/// Largest `plausibility.lookahead`, steps: past the keyframe's length it
+/// means the whole path, so larger values change nothing.
+pub const MAX_LOOKAHEAD: u32 = 1_000_000;
+
 type R = Result<(), SceneError>;
 
 fn last_key(path: &str) -> &str {
@@ -819,18 +827,8 @@ fn density(p: &str, d: &DensityKeyframe, members: Option<u64>) -> R {
 }
 
 fn plausibility(p: &str, pl: &Plausibility) -> R {
-    if pl.attempts == 0 {
-        return Err(SceneError::invalid(
-            format!("{p}.attempts"),
-            "`attempts` must be at least 1",
-        ));
-    }
-    if pl.lookahead == 0 {
-        return Err(SceneError::invalid(
-            format!("{p}.lookahead"),
-            "`lookahead` must be at least 1",
-        ));
-    }
+    count_in(&format!("{p}.attempts"), pl.attempts, MAX_ATTEMPTS)?;
+    count_in(&format!("{p}.lookahead"), pl.lookahead, MAX_LOOKAHEAD)?;
     positive(&format!("{p}.accept"), pl.accept)?;
     positive(&format!("{p}.sigma_d"), pl.sigma_d)?;
     // k = 0 or c = 0 switch a criterion off, which is meaningful; negative
@@ -841,6 +839,17 @@ fn plausibility(p: &str, pl: &Plausibility) -> R {
         Some(t) => positive(&format!("{p}.target"), t),
         None => Ok(()),
     }
+}
+
+/// A count-like field must be 1 to `most`.
+fn count_in(path: &str, n: u32, most: u32) -> R {
+    if (1..=most).contains(&n) {
+        return Ok(());
+    }
+    Err(SceneError::invalid(
+        path,
+        format!("`{}` must be 1 to {most}, got {n}", last_key(path)),
+    ))
 }
 
 fn output(o: &Output) -> R {

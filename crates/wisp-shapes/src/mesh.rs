@@ -31,6 +31,12 @@ use open::orient_open;
 /// The deepest glTF node the mesh reader follows (roots are at depth 0).
 const MAX_NODE_DEPTH: usize = 256;
 
+/// The most vertices, and the most indices, a glTF file's mesh instances
+/// may hold together (2^25, about 33 M: 0.4 GB of positions and indices
+/// before the BVH). Every node can instance the same mesh, so a small file
+/// could otherwise ask for far more than it stores.
+pub const MAX_GLTF_ELEMENTS: u64 = 1 << 25;
+
 /// A triangle soup: positions (m) and vertex-index triples.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct TriMesh {
@@ -166,6 +172,7 @@ impl TriMesh {
         let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| mesh_err(format!("glTF: {e}")))?;
         let buffers = gltf_buffers(&gltf, resolve)?;
         let instances = gltf_instances(&gltf)?;
+        check_instanced_size(&instances)?;
         let mut positions = Vec::new();
         let mut triangles = Vec::new();
         let read = crate::contain::contain(|| -> Result<(), ShapeError> {
@@ -295,6 +302,30 @@ fn gltf_instances(gltf: &gltf::Gltf) -> Result<Vec<(gltf::Mesh<'_>, DMat4)>, Sha
         instances.extend(gltf.meshes().map(|m| (m, DMat4::IDENTITY)));
     }
     Ok(instances)
+}
+
+/// Refuses instances that together hold more than [`MAX_GLTF_ELEMENTS`]
+/// vertices or indices, from the accessors' declared counts, before any is read.
+fn check_instanced_size(instances: &[(gltf::Mesh<'_>, DMat4)]) -> Result<(), ShapeError> {
+    let (mut vertices, mut indices) = (0u64, 0u64);
+    for (mesh, _) in instances {
+        for prim in mesh.primitives() {
+            let v = prim
+                .get(&gltf::Semantic::Positions)
+                .map_or(0, |a| a.count());
+            let i = prim.indices().map_or(v, |a| a.count());
+            vertices = vertices.saturating_add(v as u64);
+            indices = indices.saturating_add(i as u64);
+        }
+    }
+    if vertices.max(indices) > MAX_GLTF_ELEMENTS {
+        return Err(mesh_err(format!(
+            "glTF: its {} mesh instances hold {vertices} vertices and {indices} indices, more \
+             than the {MAX_GLTF_ELEMENTS} wisp reads (one mesh instanced by many nodes?)",
+            instances.len()
+        )));
+    }
+    Ok(())
 }
 
 /// Appends the triangles of `prim` (triangles, strips, fans; other modes

@@ -609,3 +609,37 @@ fn bad_stl_and_ply_meshes_are_errors() {
     .to_string();
     assert!(e.contains("PLY: vertex element has no `y` property"), "{e}");
 }
+
+/// One mesh of 65 536 vertices instanced by 600 nodes (a 1 MB file that
+/// would expand to 39 M vertices): refused from the declared counts before
+/// any instance is read.
+#[test]
+fn a_mesh_instanced_by_many_nodes_is_refused_before_it_is_read() {
+    let (vertices, nodes) = (1usize << 16, 600);
+    let bytes = vertices * 12;
+    let doc = serde_json::json!({
+        "asset": { "version": "2.0" }, "scene": 0,
+        "scenes": [{ "nodes": (0..nodes).collect::<Vec<_>>() }],
+        "nodes": vec![serde_json::json!({ "mesh": 0 }); nodes],
+        "meshes": [{ "primitives": [{ "attributes": { "POSITION": 0 } }] }],
+        "accessors": [{ "bufferView": 0, "componentType": 5126, "count": vertices,
+                        "type": "VEC3", "min": [0, 0, 0], "max": [0, 0, 0] }],
+        "bufferViews": [{ "buffer": 0, "byteLength": bytes }],
+        "buffers": [{ "byteLength": bytes, "uri": format!(
+            "data:application/octet-stream;base64,{}", "AAAA".repeat(bytes / 3)) }],
+    });
+    let json = serde_json::to_vec(&doc).unwrap();
+    let started = std::time::Instant::now();
+    let e = TriMesh::from_gltf(&json, no_files).unwrap_err().to_string();
+    assert_eq!(
+        e,
+        "invalid mesh: glTF: its 600 mesh instances hold 39321600 vertices and 39321600 \
+         indices, more than the 33554432 wisp reads (one mesh instanced by many nodes?)"
+    );
+    assert!(started.elapsed().as_secs() < 5);
+    // The same mesh once is read.
+    let mut once = doc.clone();
+    once["scenes"][0]["nodes"] = serde_json::json!([0]);
+    let once = TriMesh::from_gltf(&serde_json::to_vec(&once).unwrap(), no_files);
+    assert!(!format!("{once:?}").contains("mesh instances"), "{once:?}");
+}

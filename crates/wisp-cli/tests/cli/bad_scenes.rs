@@ -178,6 +178,29 @@ const CASES: &[(&str, &[&str])] = &[
         "zero_plausibility_attempts",
         &["keyframes[0].position.plausibility.attempts"],
     ),
+    // Counts with a cost: ranges, and the work budget (issue 22).
+    (
+        "plausibility_attempts_1e9",
+        &[
+            "keyframes[0].position.plausibility.attempts",
+            "must be 1 to 1000, got 1000000000",
+        ],
+    ),
+    (
+        "plausibility_lookahead_past_range",
+        &[
+            "keyframes[0].position.plausibility.lookahead",
+            "must be 1 to 1000000, got 4000000000",
+        ],
+    ),
+    (
+        "plausibility_work_past_budget",
+        &[
+            "keyframes[0].position.plausibility.attempts",
+            "2.4e13 particle-steps",
+            "--force",
+        ],
+    ),
     (
         "zero_turbulence_frequency",
         &["forces[0].turbulence.frequency"],

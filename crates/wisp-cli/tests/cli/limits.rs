@@ -5,7 +5,7 @@
 
 use crate::common;
 
-use common::{run_args, sample, stderr, SmallTmpfs};
+use common::{run_args, s, sample, stderr, SmallTmpfs};
 use std::process::{Command, Output};
 
 /// `wisp ARGS` with its address space capped at 4 GiB, so that a check that
@@ -100,4 +100,149 @@ fn a_cache_larger_than_the_free_disk_is_refused_up_front() {
     );
     assert!(err.contains("No space left on device"), "{err}");
     assert!(left_forced.is_empty(), "forced run left files behind");
+}
+
+/// `wisp ARGS` under a 2 GiB address-space cap must refuse (exit 2, one
+/// line) within 5 s; returns the line.
+fn refused_quickly(args: &[&str]) -> String {
+    let mut cmd = Command::new("sh");
+    cmd.arg("-c")
+        .arg("ulimit -v 2097152; exec \"$0\" \"$@\"")
+        .arg(env!("CARGO_BIN_EXE_wisp"))
+        .args(args);
+    let started = std::time::Instant::now();
+    let o = cmd.output().expect("run wisp");
+    let secs = started.elapsed().as_secs_f64();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "wisp {args:?}: {err}");
+    assert_eq!(err.trim().lines().count(), 1, "wisp {args:?}: {err}");
+    assert!(secs < 5.0, "wisp {args:?} took {secs:.1} s");
+    err.trim().to_string()
+}
+
+/// Files left in `dir` besides `keep`.
+fn others(dir: &std::path::Path, keep: &[&str]) -> Vec<String> {
+    std::fs::read_dir(dir)
+        .expect("read")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .filter(|n| !keep.contains(&n.as_str()))
+        .collect()
+}
+
+/// 100 000 alpha keyframes on 200 000 particles: 2e10 keyframe members of
+/// 24 B each (447 GiB) in an 8 MB scene. The estimate used to count no
+/// attribute keyframe but colour ones (20 000 particles passed 3 GB in 1.7 s).
+#[test]
+fn attribute_keyframe_members_count_in_the_memory_estimate() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let scene = tmp.path().join("alphas.json");
+    let key = r#"{ "alpha": { "group": "a", "start": 0, "end": 0.05, "to": 0.5 } }"#;
+    let text = format!(
+        r#"{{ "wisp": 1, "frames": 3, "groups": [ {{ "name": "a", "count": 200000,
+             "emit": {{ "sphere": {{ "radius": 1 }} }} }} ], "keyframes": [{}] }}"#,
+        vec![key; 100_000].join(",")
+    );
+    std::fs::write(&scene, text).expect("write");
+    let out = tmp.path().join("out");
+    for sub in ["run", "validate"] {
+        let mut args = vec![sub, scene.to_str().expect("utf-8")];
+        if sub == "run" {
+            args.extend(["--out", out.to_str().expect("utf-8")]);
+        }
+        let err = refused_quickly(&args);
+        assert!(
+            err.contains("447.")
+                && err.contains(
+                    "GiB of memory for 200000 particles and 20000000000 keyframe members"
+                ),
+            "{err}"
+        );
+    }
+    assert!(others(tmp.path(), &["alphas.json"]).is_empty());
+}
+
+/// `wisp preview` builds and simulates the scene, so it applies the limits
+/// `run` and `validate` apply (4e8 particles used to climb to 8 GB).
+#[test]
+fn preview_refuses_what_run_refuses() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let scene = tmp.path().join("big.json");
+    std::fs::write(
+        &scene,
+        r#"{ "wisp": 1, "frames": 3, "groups": [ { "name": "a", "count": 400000000,
+             "emit": { "sphere": { "radius": 1 } } } ] }"#,
+    )
+    .expect("write");
+    let png = tmp.path().join("big.png");
+    let err = refused_quickly(&["preview", s(&scene), "--out", s(&png)]);
+    assert!(
+        err.starts_with(&format!(
+            "wisp: {}: the run would need about 144.",
+            s(&scene)
+        )),
+        "{err}"
+    );
+    assert!(
+        err.contains("GiB of memory for 400000000 particles"),
+        "{err}"
+    );
+    assert!(others(tmp.path(), &["big.json"]).is_empty());
+}
+
+/// Plausibility's candidates are work too: 1e6 members × 24 000 steps ×
+/// 1000 candidates (2.4e13 particle-steps) is refused by run, validate and
+/// preview at the `attempts` field, before a particle is emitted.
+#[test]
+fn a_run_past_the_work_budget_is_refused_at_the_field() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let scene = tmp.path().join("work.json");
+    std::fs::write(
+        &scene,
+        r#"{ "wisp": 1, "fps": 24, "substeps": 10, "frames": 2401,
+  "groups": [ { "name": "a", "count": 1000000, "emit": { "sphere": { "radius": 1 } } } ],
+  "keyframes": [ { "position": { "group": "a", "start": 0, "end": 100, "target": "initial",
+    "randomness": 0.5, "plausibility": { "attempts": 1000 } } } ] }"#,
+    )
+    .expect("write");
+    let out = tmp.path().join("out");
+    let png = tmp.path().join("w.png");
+    for args in [
+        vec!["run", s(&scene), "--out", s(&out)],
+        vec!["validate", s(&scene)],
+        vec!["preview", s(&scene), "--out", s(&png)],
+    ] {
+        let err = refused_quickly(&args);
+        assert!(
+            err.contains("work.json: keyframes[0].position.plausibility.attempts (line 4, col"),
+            "{err}"
+        );
+        assert!(
+            err.contains("2.4e13 particle-steps (1000000 members × 24000 steps × 1000 candidates"),
+            "{err}"
+        );
+        assert!(err.contains("--force"), "{err}");
+    }
+    assert!(others(tmp.path(), &["work.json"]).is_empty());
+}
+
+/// `--threads` beyond 8 per core is refused (5 000 threads made a 0.06 s
+/// run take 110 s); the cache does not depend on it.
+#[test]
+fn threads_past_eight_per_core_are_refused() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("out");
+    let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+    let scene = sample("letter_s");
+    for n in ["0", "100000", &(8 * cores + 1).to_string()] {
+        let err = refused_quickly(&run_args(&scene, &out, &["--threads", n]));
+        assert_eq!(
+            err,
+            format!(
+                "wisp: --threads {n}: expected 1 to {} (8 per core, {cores} cores here); \
+                 the cache is the same for any thread count",
+                8 * cores
+            )
+        );
+    }
+    assert!(!out.exists());
 }

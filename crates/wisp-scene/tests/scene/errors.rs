@@ -519,7 +519,19 @@ fn keyframe_field_checks() {
             position_with(", \"plausibility\": { \"attempts\": 0 }"),
             "keyframes[0].position.plausibility.attempts",
             "0 }",
-            &["at least 1"],
+            &["must be 1 to 1000, got 0"],
+        ),
+        (
+            position_with(", \"plausibility\": { \"attempts\": 1000000000 }"),
+            "keyframes[0].position.plausibility.attempts",
+            "1000000000 }",
+            &["must be 1 to 1000, got 1000000000"],
+        ),
+        (
+            position_with(", \"plausibility\": { \"lookahead\": 2000000 }"),
+            "keyframes[0].position.plausibility.lookahead",
+            "2000000 }",
+            &["must be 1 to 1000000, got 2000000"],
         ),
         (
             attribute("color", r#""to": [1, 0, 0], "hold": 2"#),
