@@ -110,6 +110,7 @@ pub fn sim_error(loaded: &LoadedScene, e: SimError) -> CliError {
         return CliError::user(located.to_string());
     }
     match &e {
+        SimError::Stopped => CliError::interrupted(Interrupted.to_string()),
         SimError::Sink { source, .. } if source.is::<Interrupted>() => {
             CliError::interrupted(source.to_string())
         }
@@ -121,16 +122,42 @@ pub fn sim_error(loaded: &LoadedScene, e: SimError) -> CliError {
     }
 }
 
-/// Set by Ctrl-C (SIGINT) or SIGTERM: the run stops at the next frame.
+/// Set by Ctrl-C (SIGINT) or SIGTERM once [`arm`]ed: the simulation
+/// stops between blocks of particles (well within 0.5 s), merge and convert
+/// between frames.
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
-/// Turn Ctrl-C and SIGTERM into a clean stop: the frame sink fails with
-/// [`Interrupted`], the writer removes its partial folder, and the CLI exits
-/// 130. Without it the process would die leaving the hidden partial folder.
+/// Whether something is on disk that a signal must let the run remove
+/// (see [`arm`]); until then a signal ends the process at once.
+static ARMED: AtomicBool = AtomicBool::new(false);
+
+/// Turn Ctrl-C and SIGTERM into a clean stop: before [`arm`] (loading,
+/// sampling, building: nothing written yet) the process exits 130 at once;
+/// after it, the simulation and the frame sink fail with [`Interrupted`],
+/// the writer removes its partial folder, and the CLI exits 130. Without it
+/// the process would die leaving the hidden partial folder.
 pub fn stop_cleanly_on_interrupt() {
     // A second handler cannot be installed (tests call this repeatedly); the
     // first one stays in force.
-    let _ = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst));
+    let _ = ctrlc::set_handler(|| {
+        if ARMED.load(Ordering::SeqCst) {
+            INTERRUPTED.store(true, Ordering::SeqCst);
+        } else {
+            eprintln!("wisp: interrupted: nothing was written");
+            std::process::exit(130);
+        }
+    });
+}
+
+/// From now on a signal only sets the flag, so that what is being written
+/// can be removed (or kept for `--resume`) by the code that wrote it.
+pub fn arm() {
+    ARMED.store(true, Ordering::SeqCst);
+}
+
+/// The flag a signal sets, for `Simulation::stop_when`.
+pub fn stop_flag() -> &'static AtomicBool {
+    &INTERRUPTED
 }
 
 /// Whether Ctrl-C or SIGTERM has arrived (after

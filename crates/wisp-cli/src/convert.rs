@@ -54,6 +54,7 @@ pub fn run(args: &ConvertArgs) -> Result<(), CliError> {
         ));
     }
     cache::stop_cleanly_on_interrupt();
+    cache::arm();
     let started = std::time::Instant::now();
     let names: Vec<&str> = formats.iter().map(String::as_str).collect();
     let done = wisp_export::convert_cache(

@@ -50,6 +50,7 @@ pub fn run(args: &MergeArgs) -> Result<(), CliError> {
         return reference(args, formats);
     }
     cache::stop_cleanly_on_interrupt();
+    cache::arm();
     let started = std::time::Instant::now();
     let first = wisp_export::merge_shards(&args.shards, &args.out, &cache::interrupted)?;
     if !args.quiet {

@@ -354,6 +354,10 @@ fn simulate(args: &RunArgs) -> Result<(), CliError> {
         sim.shard(s.index, s.count)
             .map_err(|e| CliError::user(format!("--shard: {e}")))?;
     }
+    // The writer's hidden folder is about to exist: signals now stop the
+    // run (between blocks of particles) so that it is removed or kept.
+    cache::arm();
+    sim.stop_when(cache::stop_flag());
     let mut writer = open_writer(args, &job, &mut sim, &groups, timing)?;
     let mut progress = Progress::new(frames, particles, args.quiet);
     let every = CheckpointEvery::from_arg(args.checkpoint_every);

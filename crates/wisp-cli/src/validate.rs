@@ -19,6 +19,8 @@ pub struct ValidateArgs {
 /// `wisp validate SCENE`.
 pub fn run(args: &ValidateArgs) -> Result<(), CliError> {
     let scene = &args.scene;
+    // Building can take seconds; nothing is written, so a signal ends it at once.
+    crate::cache::stop_cleanly_on_interrupt();
     let loaded = wisp_scene::load(scene)?;
     for w in wisp_scene::warnings(&loaded) {
         say!("warning: {w}");

@@ -127,7 +127,10 @@ impl LoadedScene {
                 SceneError::invalid(label.clone(), message.clone())
             }
             SimError::Timing(message) => SceneError::invalid("", message.clone()),
-            SimError::Sink { .. } | SimError::Shard(_) | SimError::Checkpoint(_) => return None,
+            SimError::Sink { .. }
+            | SimError::Shard(_)
+            | SimError::Checkpoint(_)
+            | SimError::Stopped => return None,
         };
         Some(self.locate(e))
     }

@@ -364,6 +364,7 @@ impl Simulation {
             colliders: &self.colliders,
             keys: &self.keys,
         };
+        let stop = self.stop;
         let n = self.control.len();
         // About eight tasks per thread, in whole blocks, so that small runs
         // spread over every thread too.
@@ -394,6 +395,9 @@ impl Simulation {
                     let uniform = ctl.iter().fold(0, |x, c| x | (c.key ^ first)) == 0;
                     let mut a = 0;
                     while a < ctl.len() {
+                        if super::stopped(stop) {
+                            return; // the frame fails; the state is not used
+                        }
                         // A block: consecutive particles under one key.
                         let key = ctl[a].key;
                         let end = (a + LANES).min(ctl.len());

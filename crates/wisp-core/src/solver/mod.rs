@@ -45,6 +45,7 @@ use crate::sink::{Frame, FrameSink};
 use crate::time::Timing;
 use attributes::AttributeKey;
 use keys::Key;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 const NONE: u32 = u32::MAX;
 /// Control key of a particle a shard no longer needs: it is not stepped at
@@ -62,6 +63,12 @@ const FREE: Control = Control {
     key: NONE,
     member: 0,
 };
+
+/// Whether an optional stop flag is set (relaxed: only a signal sets it,
+/// and a block more or less does not matter).
+pub(super) fn stopped(flag: Option<&AtomicBool>) -> bool {
+    flag.is_some_and(|f| f.load(Ordering::Relaxed))
+}
 
 /// A running simulation.
 pub struct Simulation {
@@ -96,6 +103,9 @@ pub struct Simulation {
     orient_control: Vec<(u32, u32)>,
     orient_events: Vec<u64>,
     orient_aim: Vec<glam::Quat>,
+    /// Set from outside (a signal handler) to stop the run; read between
+    /// blocks of particles, so a heavy frame stops within a block's time.
+    stop: Option<&'static AtomicBool>,
 }
 
 impl Simulation {
@@ -139,6 +149,7 @@ impl Simulation {
             orient,
             orient_control: Vec::new(),
             orient_aim,
+            stop: None,
         };
         sim.allocate_path_sums();
         sim.rebuild_control()?;
@@ -238,12 +249,29 @@ impl Simulation {
         Ok(number)
     }
 
+    /// Stop the run soon after `flag` becomes true: the step loops and
+    /// plausibility's candidates skip their remaining blocks, and the frame
+    /// in progress fails with [`SimError::Stopped`]. The state is then
+    /// between steps and must not be written or checkpointed.
+    pub fn stop_when(&mut self, flag: &'static AtomicBool) {
+        self.stop = Some(flag);
+    }
+
+    /// Whether the flag of [`Simulation::stop_when`] is set.
+    pub(super) fn stopped(&self) -> bool {
+        stopped(self.stop)
+    }
+
     /// Advance one frame (`substeps` steps), rebuilding keyframe control at
     /// every keyframe boundary inside it. Fails when a density keyframe that
-    /// starts in this frame finds too few particles in its source.
+    /// starts in this frame finds too few particles in its source, or with
+    /// [`SimError::Stopped`] once the flag of [`Simulation::stop_when`] is set.
     pub fn advance_frame(&mut self) -> Result<(), SimError> {
         let frame_end = self.step + self.timing.substeps as u64;
         while self.step < frame_end {
+            if self.stopped() {
+                return Err(SimError::Stopped);
+            }
             let step = self.step;
             // Density leaves follow the particles: re-plan them every step.
             let grouped = self.plan_density_leaves();
@@ -269,6 +297,9 @@ impl Simulation {
                 stop = step + 1;
             }
             self.integrate(step, stop);
+            if self.stopped() {
+                return Err(SimError::Stopped);
+            }
             self.turn(step);
             self.step = stop;
             if self.events.binary_search(&self.step).is_ok() {

@@ -74,11 +74,15 @@ impl Simulation {
             };
             let p = &self.particles;
             let control = &self.control;
+            let stop = self.stop;
             let mut choices: Vec<Option<Choice>> = vec![None; key.members.len()];
             choices
                 .par_chunks_mut(kernel::LANES)
                 .enumerate()
                 .for_each(|(b, out)| {
+                    if super::stopped(stop) {
+                        return; // the frame fails before these are used
+                    }
                     let m0 = b * kernel::LANES;
                     kernel::choose_block(
                         &ctx, key, k as u32, &params, m0, control, p, step, len, out,

@@ -82,6 +82,9 @@ pub enum SimError {
     /// A shard that does not exist, or sharding too late.
     #[error("{0}")]
     Shard(String),
+    /// The flag of `Simulation::stop_when` was set during a frame.
+    #[error("stopped")]
+    Stopped,
     /// A frame sink failed.
     #[error("writing frame {frame}: {source}")]
     Sink {
