@@ -96,6 +96,9 @@ fn group_particles(loaded: &LoadedScene, g: &Group) -> u64 {
         return n;
     }
     match &g.emit {
+        // Not a regular file (a FIFO would block the header read): the
+        // builder refuses it, naming the field.
+        Shape::Image(img) if !wisp_io::input::is_regular(&loaded.resolve(&img.path)) => 0,
         Shape::Image(img) => image::ImageReader::open(loaded.resolve(&img.path))
             .ok()
             .and_then(|r| r.with_guessed_format().ok())

@@ -166,7 +166,7 @@ pub fn text(args: &TextArgs) -> Result<(), CliError> {
     let font = match &args.font {
         None => Font::embedded(),
         Some(path) => {
-            let bytes = std::fs::read(path)
+            let bytes = wisp_io::input::read_regular(path, wisp_io::input::MAX_INPUT_BYTES)
                 .map_err(|e| CliError::user(format!("cannot read {}: {e}", path.display())))?;
             Font::from_bytes(bytes)
                 .map_err(|e| CliError::user(format!("{}: {e}", path.display())))?

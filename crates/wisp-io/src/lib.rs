@@ -26,6 +26,7 @@ pub mod atomic;
 mod error;
 pub mod glb;
 pub mod gltf_read;
+pub mod input;
 pub mod ply_mesh;
 pub mod ply_read;
 pub mod points;

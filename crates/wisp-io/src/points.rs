@@ -27,7 +27,8 @@ use crate::{gltf_read, ply_read, IoError};
 /// property, count mismatch, non-finite coordinate, no `POSITION`, ...).
 /// Never panics, whatever the bytes.
 pub fn read_points(path: &Path) -> Result<Vec<Vec3>, IoError> {
-    let bytes = std::fs::read(path).map_err(|e| IoError::io(path, e))?;
+    let bytes = crate::input::read_regular(path, crate::input::MAX_INPUT_BYTES)
+        .map_err(|e| IoError::io(path, e))?;
     let ext = path
         .extension()
         .and_then(|e| e.to_str())

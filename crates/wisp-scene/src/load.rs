@@ -43,10 +43,13 @@ pub struct OutputSettings {
 /// Read, parse and validate a scene file. A missing or unreadable file is a
 /// [`SceneError::Read`] naming it.
 pub fn load(path: &Path) -> Result<LoadedScene, SceneError> {
-    let bytes = std::fs::read(path).map_err(|source| SceneError::Read {
-        file: path.to_path_buf(),
-        source,
-    })?;
+    let bytes =
+        wisp_io::input::read_regular(path, wisp_io::input::MAX_SCENE_BYTES).map_err(|source| {
+            SceneError::Read {
+                file: path.to_path_buf(),
+                source,
+            }
+        })?;
     LoadedScene::from_bytes(bytes, path)
 }
 

@@ -45,7 +45,7 @@ fn file_error(at: String, file: &Path, e: impl std::fmt::Display) -> SceneError 
 
 fn read(loaded: &LoadedScene, at: &str, file: &Path) -> Result<Vec<u8>, SceneError> {
     let path = loaded.resolve(file);
-    std::fs::read(&path).map_err(|e| {
+    wisp_io::input::read_regular(&path, wisp_io::input::MAX_INPUT_BYTES).map_err(|e| {
         SceneError::at(
             at,
             ErrorKind::Reference,

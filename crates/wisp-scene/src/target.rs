@@ -103,16 +103,22 @@ pub struct Target {
 /// Files it references (an OBJ's `.mtl`, a glTF's buffers) resolve against
 /// its folder; a missing `.mtl` is not an error.
 pub fn load_mesh(path: &Path) -> Result<TriMesh, TargetError> {
-    let bytes = std::fs::read(path).map_err(|source| TargetError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let bytes =
+        wisp_io::input::read_regular(path, wisp_io::input::MAX_INPUT_BYTES).map_err(|source| {
+            TargetError::Io {
+                path: path.to_path_buf(),
+                source,
+            }
+        })?;
     let folder = path.parent().map(Path::to_path_buf).unwrap_or_default();
     // References stay beside the file: a downloaded asset cannot make wisp
     // read `/dev/zero` or `../../private` (see `paths::inner_reference_ok`).
     let resolve = |name: &str| {
         crate::paths::inner_reference_ok(name)
-            .then(|| std::fs::read(folder.join(name)).ok())
+            .then(|| {
+                wisp_io::input::read_regular(&folder.join(name), wisp_io::input::MAX_INPUT_BYTES)
+                    .ok()
+            })
             .flatten()
     };
     let ext = path
@@ -382,14 +388,19 @@ impl Target {
     /// Read a target file (`.glb`, or `.gltf` with its buffers beside it).
     /// `wisp_target` extras must be on the default scene or on a node.
     pub fn read(path: &Path) -> Result<Target, TargetError> {
-        let bytes = std::fs::read(path).map_err(|source| TargetError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let bytes = wisp_io::input::read_regular(path, wisp_io::input::MAX_INPUT_BYTES).map_err(
+            |source| TargetError::Io {
+                path: path.to_path_buf(),
+                source,
+            },
+        )?;
         let folder = path.parent().map(Path::to_path_buf).unwrap_or_default();
         Self::from_glb(&bytes, path, |uri| {
             crate::paths::inner_reference_ok(uri)
-                .then(|| std::fs::read(folder.join(uri)).ok())
+                .then(|| {
+                    wisp_io::input::read_regular(&folder.join(uri), wisp_io::input::MAX_INPUT_BYTES)
+                        .ok()
+                })
                 .flatten()
         })
     }

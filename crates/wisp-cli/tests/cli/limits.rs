@@ -246,3 +246,78 @@ fn threads_past_eight_per_core_are_refused() {
     }
     assert!(!out.exists());
 }
+
+/// A FIFO given as the scene, a mesh or an image, and a link inside the
+/// scene's folder to /dev/zero, are refused from their metadata (they used
+/// to block until SIGKILL, or read without end), naming the field.
+#[test]
+fn special_files_are_refused_without_blocking() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let dir = tmp.path();
+    for name in ["pipe.json", "pipe.obj", "pipe.png"] {
+        let st = Command::new("mkfifo")
+            .arg(dir.join(name))
+            .status()
+            .expect("mkfifo");
+        assert!(st.success());
+    }
+    std::os::unix::fs::symlink("/dev/zero", dir.join("zero.obj")).expect("symlink");
+    let group = |emit: &str| {
+        format!(
+            r#"{{ "wisp": 1, "frames": 2, "groups": [ {{ "name": "a", "count": 10,
+                 "emit": {emit} }} ] }}"#
+        )
+    };
+    let scenes = [
+        (
+            "mesh.json",
+            group(r#"{ "mesh": { "path": "pipe.obj" } }"#),
+            "groups[0].emit.mesh.path",
+        ),
+        (
+            "zero.json",
+            group(r#"{ "mesh": { "path": "zero.obj" } }"#),
+            "groups[0].emit.mesh.path",
+        ),
+        (
+            "image.json",
+            group(r#"{ "image": { "path": "pipe.png", "width": 1 } }"#),
+            "groups[0].emit.image.path",
+        ),
+    ];
+    for (name, text, _) in &scenes {
+        std::fs::write(dir.join(name), text).expect("write");
+    }
+    let err = refused_quickly(&["validate", s(&dir.join("pipe.json"))]);
+    assert!(
+        err.contains("pipe.json") && err.contains("a FIFO (named pipe), not a regular file"),
+        "{err}"
+    );
+    for (name, _, field) in &scenes {
+        let scene = dir.join(name);
+        for sub in ["run", "validate"] {
+            let err = refused_quickly(&[sub, s(&scene)]);
+            assert!(err.contains(field), "{err}");
+            let what = if *name == "zero.json" {
+                "a device"
+            } else {
+                "a FIFO (named pipe)"
+            };
+            assert!(
+                err.contains(&format!("{what}, not a regular file")),
+                "{err}"
+            );
+        }
+    }
+    let err = refused_quickly(&[
+        "boundary",
+        s(&dir.join("pipe.obj")),
+        "--out",
+        s(&dir.join("t.glb")),
+    ]);
+    assert!(
+        err.contains("a FIFO (named pipe), not a regular file"),
+        "{err}"
+    );
+    assert!(!dir.join("t.glb").exists());
+}
