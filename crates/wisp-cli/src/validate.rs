@@ -10,17 +10,23 @@ use crate::scene::new_simulation;
 pub struct ValidateArgs {
     /// The scene file (JSON).
     pub scene: PathBuf,
+    /// Build the scene even when its estimated memory or work is past the
+    /// limits `wisp run` applies without `--force`.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `wisp validate SCENE`.
 pub fn run(args: &ValidateArgs) -> Result<(), CliError> {
     let scene = &args.scene;
+    // Building can take seconds; nothing is written, so a signal ends it at once.
+    crate::cache::stop_cleanly_on_interrupt();
     let loaded = wisp_scene::load(scene)?;
     for w in wisp_scene::warnings(&loaded) {
         say!("warning: {w}");
     }
     // Building emits every particle: refuse what could not fit first.
-    crate::limits::check_memory(&loaded)?;
+    crate::limits::check_scene(&loaded, args.force)?;
     let spec = loaded.build()?;
     for w in wisp_scene::build_warnings(&loaded) {
         say!("warning: {w}");
