@@ -125,7 +125,8 @@ impl Simulation {
             spec.velocity_keyframes,
         )?;
         let attrs = attributes::build(seed, particles, spec.attribute_keyframes)?;
-        let orient = orientation::build(t, seed, particles, spec.orientation_keyframes)?;
+        let mut orient = orientation::build(t, seed, particles, spec.orientation_keyframes)?;
+        orientation::pair(&mut orient, &keys);
         let orient_aim = particles.orientation.clone();
         let mut sim = Simulation {
             seed,

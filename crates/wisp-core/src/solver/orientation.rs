@@ -21,6 +21,43 @@ pub(super) struct OrientKey {
     scaling: crate::keyframe::Scaling,
     /// Per member physics weight `r_i`.
     r: Vec<f32>,
+    /// The staggered position (or boundary) key this one lands with, and
+    /// each member's index in it: members land at their own arrival there.
+    paired: Option<Paired>,
+}
+
+#[derive(Debug)]
+struct Paired {
+    key: usize,
+    member: Vec<u32>,
+}
+
+impl OrientKey {
+    /// Member `m`'s end step: its arrival in the paired staggered key once
+    /// that key has started (and spread its ends), else the key's end.
+    fn end_of(&self, m: usize, keys: &[keys::Key]) -> u64 {
+        match &self.paired {
+            Some(p) => keys[p.key].end_of(p.member[m] as usize),
+            None => self.end_step,
+        }
+    }
+}
+
+/// Pair each orientation key with the last staggered position or boundary
+/// key that ends at the same step and whose members include all of its
+/// own: its members then land their orientation when they land.
+pub(super) fn pair(orient: &mut [OrientKey], keys: &[keys::Key]) {
+    for o in orient {
+        o.paired = keys.iter().enumerate().rev().find_map(|(k, key)| {
+            if key.stagger.is_none() || key.end_step != o.end_step || key.density.is_some() {
+                return None;
+            }
+            let index: std::collections::HashMap<u32, u32> =
+                key.members.iter().enumerate().map(|(m, &i)| (i, m as u32)).collect();
+            let member: Option<Vec<u32>> = o.members.iter().map(|i| index.get(i).copied()).collect();
+            member.map(|member| Paired { key: k, member })
+        });
+    }
 }
 
 /// Build and check the orientation keys of a spec.
@@ -52,6 +89,7 @@ pub(super) fn build(
             hold_end_step: steps.hold_end,
             scaling: kf.scaling,
             r,
+            paired: None,
         });
     }
     Ok(keys)
@@ -92,6 +130,8 @@ fn aim(key: &OrientKey, i: usize, p: Vec3, v: Vec3, last: Quat, initial: &[Quat]
 struct Turn<'a> {
     spin: &'a Spin,
     keys: &'a [OrientKey],
+    /// The position keys, for the arrival steps of paired keys.
+    position_keys: &'a [keys::Key],
     colliders: &'a [crate::colliders::Collider],
     initial: &'a [Quat],
     step: u64,
@@ -120,7 +160,8 @@ impl Turn<'_> {
         };
         let target = aim(key, i, p, v, *last, self.initial);
         *last = target;
-        let left = key.end_step.saturating_sub(self.step);
+        let end = key.end_of(c.1 as usize, self.position_keys);
+        let left = end.saturating_sub(self.step);
         if left <= 1 {
             // The last step (or the hold): on the target, at rest.
             *q = target;
@@ -128,7 +169,7 @@ impl Turn<'_> {
             return;
         }
         // Physics off for the last two steps, as a soft landing's.
-        let x = (self.step + 2 - key.start_step) as f32 / (key.end_step - key.start_step) as f32;
+        let x = (self.step + 2 - key.start_step) as f32 / (end - key.start_step) as f32;
         let s = key.r[c.1 as usize] * key.scaling.physics_weight(x);
         let theta = rotation::remaining(*q, target);
         let alpha = s * rotation::physics(self.spin, p, *w, t)
@@ -165,6 +206,7 @@ impl Simulation {
         let turn = Turn {
             spin: &self.spin,
             keys: &self.orient,
+            position_keys: &self.keys,
             colliders: &self.colliders,
             initial: &p.initial_orientation,
             step,

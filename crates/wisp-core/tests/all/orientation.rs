@@ -8,6 +8,7 @@ use crate::common::{scaling, spec, timing, v3};
 use glam::Quat;
 use proptest::prelude::*;
 use std::sync::Arc;
+use wisp_core::keyframe::{Stagger, StaggerBy};
 use wisp_core::rotation::{OrientationKeyframe, OrientationTarget, Spin, Torque};
 use wisp_core::sink::{Frame, FrameSink, SinkError};
 use wisp_core::*;
@@ -312,4 +313,70 @@ fn orientations_resume_from_a_checkpoint_and_shard_exactly() {
         }
     }
     assert!(whole.frames == joined, "sharded orientations differ");
+}
+
+/// Beside a staggered position keyframe (same members, same end), each
+/// particle's orientation lands on the frame its position lands, at rest,
+/// and holds: confetti lie flat as each one arrives, not all at the end.
+#[test]
+fn orientation_lands_with_a_staggered_arrival() {
+    let n = 120;
+    let to = Quat::from_rotation_x(1.1);
+    let targets: Vec<Vec3> = (0..n)
+        .map(|i| Vec3::new(i as f32 * 0.03 - 1.8, 1.2, 0.0))
+        .collect();
+    let window = Window {
+        start: 0.25,
+        end: 2.0,
+        hold: 0.5,
+    };
+    let members: Vec<u32> = (0..n as u32).collect();
+    let spec = SimSpec {
+        spin: torque(5),
+        position_keyframes: vec![PositionKeyframe {
+            label: "keyframes[0]".into(),
+            members: members.clone(),
+            targets: Targets::Points {
+                points: targets.clone(),
+                colors: None,
+                assignment: Assignment::InOrder,
+            },
+            window,
+            scaling: Scaling::Smooth,
+            randomness: 0.5,
+            arrival_velocity: Some(Vec3::ZERO),
+            stagger: Some(Stagger {
+                by: StaggerBy::Axis(0),
+                spread: 1.0,
+                reverse: false,
+            }),
+            ..PositionKeyframe::default()
+        }],
+        orientation_keyframes: vec![OrientationKeyframe {
+            label: "keyframes[1]".into(),
+            members,
+            to: OrientationTarget::Fixed(to),
+            window,
+            scaling: Scaling::Smooth,
+            randomness: 0.5,
+        }],
+        ..spec(2, timing(24.0, 1, 64), spinning(n, 8.0, 4))
+    };
+    let mut sim = Simulation::new(spec).unwrap();
+    let mut turns = Turns::default();
+    sim.run(&mut turns, &mut |_, _| {}).unwrap();
+    // The first frame from which a value stays on its target up to the key's end (frame 48).
+    let settled = |on: &dyn Fn(usize) -> bool| (0..=48).rev().take_while(|&f| on(f)).last();
+    let mut spread = (usize::MAX, 0);
+    for i in 0..n {
+        let p = settled(&|f| turns.positions[f][i].distance(targets[i]) < 1e-4).expect("lands");
+        let q = settled(&|f| angle(turns.frames[f][i], to) < 1e-4).expect("turns");
+        assert_eq!(p, q, "particle {i}: position lands on frame {p}, orientation on {q}");
+        spread = (spread.0.min(p), spread.1.max(p));
+        for f in p..=60 {
+            assert!(angle(turns.frames[f][i], to) < 1e-4, "particle {i} frame {f}");
+        }
+    }
+    // Left to right over the spread (1 s = 24 frames).
+    assert!(spread.1 - spread.0 >= 22, "arrivals span frames {spread:?}");
 }
