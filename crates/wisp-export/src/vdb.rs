@@ -527,7 +527,8 @@ mod encoder {
 
     impl VdbEncoder {
         /// An encoder writing the attributes `config` selects (`pscale`,
-        /// `Cd` and `Alpha` always: point renderers need them).
+        /// `Cd` and `Alpha` always: point renderers need them; `orient`
+        /// with `orientation`).
         ///
         /// # Errors
         /// [`ExportError::InvalidInput`] when ids may reach 2³¹ (Houdini's
@@ -576,6 +577,12 @@ mod encoder {
             } else {
                 None
             };
+            // Houdini's `orient`: x y z w, identity when the scene has no
+            // orientations but the attribute was asked for.
+            let orient = self
+                .attributes
+                .orientation
+                .then(|| crate::encoder::orientation_floats(frame));
             let attrs = vdb::PointAttributes {
                 position,
                 velocity: self.attributes.velocity.then_some(velocity),
@@ -584,6 +591,7 @@ mod encoder {
                 pscale: Some(frame.radius),
                 id: id.as_deref(),
                 age: self.attributes.age.then_some(frame.age),
+                orient: orient.as_deref().map(bytemuck::cast_slice),
             };
             let options = vdb::PointsOptions {
                 voxel_size: self.options.points_voxel_size,
@@ -941,6 +949,60 @@ mod encoder_tests {
         sorted.sort_unstable();
         assert_eq!(sorted, (0..2000).collect::<Vec<i32>>());
         assert!(max_err < 1e-6, "position error {max_err}");
+    }
+
+    /// Unit quaternions of every sign and axis (real part anywhere), one per particle.
+    fn spun(n: usize) -> Vec<glam::Quat> {
+        (0..n)
+            .map(|i| {
+                let axis = Vec3::new(i as f32 - 7.0, (i % 5) as f32 - 2.0, 1.5).normalize();
+                glam::Quat::from_axis_angle(axis, i as f32 * 0.37 - 3.0)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn orient_reads_back_as_the_frames_quaternions() {
+        let dir = tempfile::tempdir().unwrap();
+        let n = 1500;
+        let mut p = StateFrame::test_particles(ball(n, Vec3::new(-1.0, 0.5, 2.0), 0.4), 0.03);
+        p.orientation = spun(n);
+        let mut enc = EncoderRegistry::builtin()
+            .create("vdb", &config(n as u32, 2))
+            .unwrap();
+        enc.encode(&p.numbered(1), dir.path()).unwrap();
+        // A frame without orientations (a scene without spin) gets identities.
+        let still = StateFrame::test_particles(p.position.clone(), 0.03);
+        enc.encode(&still.numbered(2), dir.path()).unwrap();
+
+        let path = dir.path().join("points_0001.vdb");
+        let back = wisp_vdb_sys::read_points(&path, Some("points")).unwrap();
+        let (ids, orient) = (back.id.unwrap(), back.orient.unwrap());
+        assert_eq!(orient.len(), n);
+        for (k, &id) in ids.iter().enumerate() {
+            // Bit for bit, in Houdini's x y z w order.
+            assert_eq!(orient[k], p.orientation[id as usize].to_array(), "id {id}");
+        }
+        // The attribute is OpenVDB's Quat<float> ("quats", no codec): what
+        // Houdini's VDB conversion turns into its quaternion `orient`.
+        let bytes = std::fs::read(&path).unwrap();
+        let has = |s: &[u8]| bytes.windows(s.len()).any(|w| w == s);
+        assert!(has(b"orient") && has(b"quats"));
+        let back = wisp_vdb_sys::read_points(&dir.path().join("points_0002.vdb"), None).unwrap();
+        assert!(back.orient.unwrap().iter().all(|q| *q == [0.0, 0.0, 0.0, 1.0]));
+    }
+
+    #[test]
+    fn no_orient_without_the_attribute() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut p = StateFrame::test_particles(ball(50, Vec3::ZERO, 0.3), 0.02);
+        p.orientation = spun(50);
+        let mut c = config(50, 1);
+        c.attributes.orientation = false;
+        let mut enc = EncoderRegistry::builtin().create("vdb", &c).unwrap();
+        enc.encode(&p.numbered(1), dir.path()).unwrap();
+        let back = wisp_vdb_sys::read_points(&dir.path().join("points_0001.vdb"), None).unwrap();
+        assert!(back.orient.is_none() && back.age.is_some());
     }
 
     /// Prints a line per density file: grid names, grid type and class,

@@ -80,6 +80,17 @@ std::vector<openvdb::Vec3f> to_vec3(const float *xyz, size_t n) {
     return out;
 }
 
+// Houdini's `orient`: math::Quat<float> ("quats"), whose four components are
+// x y z w (the real part last), exactly the order wisp hands over.
+std::vector<openvdb::math::Quats> to_quats(const float *xyzw, size_t n) {
+    std::vector<openvdb::math::Quats> out(n);
+    for (size_t i = 0; i < n; ++i) {
+        out[i] = openvdb::math::Quats(xyzw[4 * i], xyzw[4 * i + 1], xyzw[4 * i + 2],
+                                      xyzw[4 * i + 3]);
+    }
+    return out;
+}
+
 // Appends an uncompressed attribute and fills it in point-index order.
 template <typename T>
 void add_attribute(openvdb::points::PointDataGrid &grid,
@@ -142,10 +153,10 @@ double uniform_voxel_size(const openvdb::math::Transform &xform) {
 
 struct WispVdbPoints {
     double voxel_size = 0.0;
-    std::vector<float> position, velocity, color, alpha, pscale, age;
+    std::vector<float> position, velocity, color, alpha, pscale, age, orient;
     std::vector<int32_t> id;
     bool has_velocity = false, has_color = false, has_alpha = false, has_pscale = false,
-         has_id = false, has_age = false;
+         has_id = false, has_age = false, has_orient = false;
 };
 
 struct WispVdbDensity {
@@ -157,32 +168,64 @@ struct WispVdbDensity {
 
 namespace {
 
+// The value type of attribute `name` ("vec3s", "quats"...), or "" when the
+// grid has no points or no such attribute. Attributes of any stride but 1
+// are refused: one value per point is all wisp reads.
+std::string attribute_type(const openvdb::points::PointDataGrid &grid, const char *name) {
+    auto leaf = grid.tree().cbeginLeaf();
+    if (!leaf) {
+        return "";
+    }
+    const size_t pos = leaf->attributeSet().find(name);
+    if (pos == openvdb::points::AttributeSet::INVALID_POS) {
+        return "";
+    }
+    const openvdb::points::AttributeArray &array = leaf->constAttributeArray(pos);
+    if (array.stride() != 1) {
+        throw openvdb::TypeError(std::string("attribute ") + name + " has " +
+                                 std::to_string(array.stride()) + " values per point, not 1");
+    }
+    return array.type().first;
+}
+
 // Reads one attribute of every point of `grid` in leaf/voxel order, or
-// returns false when the grid does not carry it.
+// returns false when the grid does not carry it. An attribute of another
+// value type than T is an error naming both (rather than OpenVDB's "cannot
+// bind handle").
 template <typename T, typename Store>
 bool read_attribute(const openvdb::points::PointDataGrid &grid, const char *name,
                     std::vector<Store> &out) {
-    auto leaf = grid.tree().cbeginLeaf();
-    if (!leaf) {
+    const std::string type = attribute_type(grid, name);
+    if (type.empty()) {
         return false;
     }
-    if (leaf->attributeSet().find(name) == openvdb::points::AttributeSet::INVALID_POS) {
-        return false;
+    if (type != openvdb::typeNameAsString<T>()) {
+        throw openvdb::TypeError(std::string("attribute ") + name + " is " + type + ", not " +
+                                 openvdb::typeNameAsString<T>());
     }
-    for (; leaf; ++leaf) {
+    for (auto leaf = grid.tree().cbeginLeaf(); leaf; ++leaf) {
         openvdb::points::AttributeHandle<T> handle(leaf->constAttributeArray(name));
         for (auto idx = leaf->beginIndexAll(); idx; ++idx) {
             const T value = handle.get(*idx);
-            if constexpr (std::is_same_v<T, openvdb::Vec3f>) {
-                out.push_back(value[0]);
-                out.push_back(value[1]);
-                out.push_back(value[2]);
+            if constexpr (openvdb::VecTraits<T>::IsVec || openvdb::QuatTraits<T>::IsQuat) {
+                for (int k = 0; k < T::size; ++k) {
+                    out.push_back(static_cast<Store>(value[k]));
+                }
             } else {
                 out.push_back(static_cast<Store>(value));
             }
         }
     }
     return true;
+}
+
+// `orient` as x y z w floats, from Houdini's 32-bit ("quats") or 64-bit
+// ("quatd") quaternions; false when absent.
+bool read_orient(const openvdb::points::PointDataGrid &grid, std::vector<float> &out) {
+    if (attribute_type(grid, "orient") == openvdb::typeNameAsString<openvdb::math::Quatd>()) {
+        return read_attribute<openvdb::math::Quatd>(grid, "orient", out);
+    }
+    return read_attribute<openvdb::math::Quats>(grid, "orient", out);
 }
 
 }  // namespace
@@ -236,6 +279,8 @@ extern "C" int wisp_vdb_write_points(const char *path, const char *grid_name,
             if (points->age)
                 add_attribute(*grid, *index, "age",
                               std::vector<float>(points->age, points->age + n));
+            if (points->orient)
+                add_attribute(*grid, *index, "orient", to_quats(points->orient, n));
         }
         grid->setName(name);
         write_grid(path, grid);
@@ -273,6 +318,7 @@ extern "C" int wisp_vdb_read_points(const char *path, const char *grid_name,
         result->has_pscale = read_attribute<float>(*grid, "pscale", result->pscale);
         result->has_id = read_attribute<int32_t>(*grid, "id", result->id);
         result->has_age = read_attribute<float>(*grid, "age", result->age);
+        result->has_orient = read_orient(*grid, result->orient);
         *out = result.release();
     });
 }
@@ -290,6 +336,7 @@ extern "C" void wisp_vdb_points_view(const WispVdbPoints *p, WispVdbPointsView *
     view->pscale = p->has_pscale ? p->pscale.data() : nullptr;
     view->id = p->has_id ? p->id.data() : nullptr;
     view->age = p->has_age ? p->age.data() : nullptr;
+    view->orient = p->has_orient ? p->orient.data() : nullptr;
 }
 
 extern "C" void wisp_vdb_points_free(WispVdbPoints *points) { delete points; }

@@ -32,7 +32,9 @@ extern "C" {
 /*
  * Particle attributes of one frame, structure of arrays, `count` entries each.
  * `position` is required; every other pointer may be null to leave the
- * attribute out. Vectors are packed xyz floats (3 * count values).
+ * attribute out. Vectors are packed xyz floats (3 * count values);
+ * `orient` is packed x y z w quaternions (4 * count values, the real part
+ * last, as Houdini's `orient`).
  */
 typedef struct WispVdbPointsIn {
     size_t count;
@@ -43,6 +45,7 @@ typedef struct WispVdbPointsIn {
     const float *pscale;   /* pscale (radius) */
     const int32_t *id;     /* id */
     const float *age;      /* age */
+    const float *orient;   /* orient (quats: TypedAttributeArray<Quat<float>>) */
 } WispVdbPointsIn;
 
 /*
@@ -71,11 +74,13 @@ typedef struct WispVdbPointsView {
     const float *pscale;
     const int32_t *id;
     const float *age;
+    const float *orient; /* x y z w per point */
 } WispVdbPointsView;
 
 /*
  * Read the PointDataGrid named `grid_name` (or the first PointDataGrid when
  * `grid_name` is null or empty) from `path`. Points come in the file's order.
+ * `orient` is read from a quats or quatd attribute (a vec4 one is refused).
  * On success *out owns the result.
  */
 int wisp_vdb_read_points(const char *path, const char *grid_name,

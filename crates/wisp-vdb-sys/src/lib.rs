@@ -7,7 +7,8 @@
 //!
 //! - [`write_points`] / [`read_points`]: a `PointDataGrid` (default name
 //!   `points`) with Houdini's attribute names `P`, `v`, `Cd`, `Alpha`,
-//!   `pscale`, `id`, `age`, stored without lossy codecs so everything written
+//!   `pscale`, `id`, `age` and `orient` (a `quats` attribute, x y z w, as
+//!   Houdini's quaternion `orient` converts to and from VDB), stored without lossy codecs so everything written
 //!   reads back equal (positions to float rounding of the voxel-relative
 //!   storage).
 //! - [`write_density`] / [`read_density`]: a fog-volume `FloatGrid` (default
@@ -127,6 +128,10 @@ pub struct PointAttributes<'a> {
     pub id: Option<&'a [i32]>,
     /// `age`: seconds since emission.
     pub age: Option<&'a [f32]>,
+    /// `orient`: unit quaternions x y z w (real part last), stored as
+    /// OpenVDB's `Quat<float>` ("quats"), which Houdini reads as its
+    /// quaternion `orient`.
+    pub orient: Option<&'a [[f32; 4]]>,
 }
 
 /// Options of [`write_points`].
@@ -169,6 +174,8 @@ pub struct Points {
     pub id: Option<Vec<i32>>,
     /// `age`, when present.
     pub age: Option<Vec<f32>>,
+    /// `orient` (x y z w), when present: from a `quats` or `quatd` attribute.
+    pub orient: Option<Vec<[f32; 4]>>,
 }
 
 impl Points {
@@ -222,6 +229,7 @@ pub fn write_points(
         ("pscale", points.pscale.map(<[_]>::len)),
         ("id", points.id.map(<[_]>::len)),
         ("age", points.age.map(<[_]>::len)),
+        ("orient", points.orient.map(<[_]>::len)),
     ];
     for (name, len) in lens {
         if let Some(len) = len.filter(|&l| l != n) {
@@ -263,6 +271,7 @@ pub fn write_points(
         pscale: points.pscale,
         id: points.id,
         age: points.age,
+        orient: points.orient.map(<[[f32; 4]]>::as_flattened),
     };
     let cpath = c_path(path)?;
     let cname = c_name(path, &options.grid_name)?;
@@ -288,6 +297,9 @@ pub fn read_points(path: &Path, grid_name: Option<&str>) -> Result<Points, VdbEr
         pscale: raw.pscale,
         id: raw.id,
         age: raw.age,
+        orient: raw
+            .orient
+            .map(|v| v.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect()),
     })
 }
 

@@ -48,7 +48,8 @@ fn check(rc: i32, err: &[c_char; ERR_LEN]) -> Result<(), ShimError> {
 }
 
 /// Borrowed point attributes in the shim's layout. All present slices have
-/// `count` (scalars) or `3 * count` (vectors) entries; callers check that.
+/// `count` (scalars), `3 * count` (vectors) or `4 * count` (`orient`)
+/// entries; callers check that.
 pub(crate) struct RawPoints<'a> {
     pub count: usize,
     pub position: &'a [f32],
@@ -58,6 +59,7 @@ pub(crate) struct RawPoints<'a> {
     pub pscale: Option<&'a [f32]>,
     pub id: Option<&'a [i32]>,
     pub age: Option<&'a [f32]>,
+    pub orient: Option<&'a [f32]>,
 }
 
 fn opt_ptr<T>(s: Option<&[T]>) -> *const T {
@@ -77,7 +79,8 @@ pub(crate) fn write_points(
         && [p.alpha, p.pscale, p.age]
             .iter()
             .all(|s| s.is_none_or(|s| check_len(s.len(), 1)))
-        && p.id.is_none_or(|s| check_len(s.len(), 1));
+        && p.id.is_none_or(|s| check_len(s.len(), 1))
+        && p.orient.is_none_or(|s| check_len(s.len(), 4));
     if !lengths_ok {
         return Err(ShimError {
             code: code::INVALID,
@@ -93,6 +96,7 @@ pub(crate) fn write_points(
         pscale: opt_ptr(p.pscale),
         id: opt_ptr(p.id),
         age: opt_ptr(p.age),
+        orient: opt_ptr(p.orient),
     };
     let mut err = [0 as c_char; ERR_LEN];
     // SAFETY: every pointer in `input` is null or points at a live slice of
@@ -121,6 +125,7 @@ pub(crate) struct OwnedPoints {
     pub pscale: Option<Vec<f32>>,
     pub id: Option<Vec<i32>>,
     pub age: Option<Vec<f32>>,
+    pub orient: Option<Vec<f32>>,
 }
 
 /// Copies `len` values from a shim-owned array (null = absent attribute).
@@ -179,7 +184,7 @@ pub(crate) fn read_points(path: &CStr, grid: Option<&CStr>) -> Result<OwnedPoint
     let handle = read_handle("points", bindings::wisp_vdb_read_points, path, grid)?;
     // SAFETY: `handle` is a live result of wisp_vdb_read_points; zeroed
     // view is a valid all-null POD; the view's arrays have the lengths the
-    // shim documents (count or 3 * count) and live until the free below.
+    // shim documents (count, 3 * count or 4 * count) and live until the free below.
     unsafe {
         let mut view: bindings::WispVdbPointsView = std::mem::zeroed();
         bindings::wisp_vdb_points_view(handle, &mut view);
@@ -193,6 +198,7 @@ pub(crate) fn read_points(path: &CStr, grid: Option<&CStr>) -> Result<OwnedPoint
             pscale: copy_out(view.pscale, n),
             id: copy_out(view.id, n),
             age: copy_out(view.age, n),
+            orient: copy_out(view.orient, 4 * n),
         };
         bindings::wisp_vdb_points_free(handle);
         Ok(out)

@@ -28,6 +28,14 @@ struct Cloud {
     pscale: Vec<f32>,
     id: Vec<i32>,
     age: Vec<f32>,
+    orient: Vec<[f32; 4]>,
+}
+
+/// A unit quaternion x y z w from four draws (every sign, real part anywhere).
+fn quat(r: impl Fn(u64) -> f32) -> [f32; 4] {
+    let q = [r(12) - 0.5, r(13) - 0.5, r(14) - 0.5, r(15) - 0.5];
+    let n = q.iter().map(|c| c * c).sum::<f32>().sqrt().max(1e-6);
+    q.map(|c| c / n)
 }
 
 fn cloud(n: usize) -> Cloud {
@@ -46,6 +54,7 @@ fn cloud(n: usize) -> Cloud {
         // Ids not in index order, to prove the attributes travel together.
         id: (0..n).map(|i| ((i * 7919) % n) as i32).collect(),
         age: (0..n).map(|i| r(i, 11) * 10.0).collect(),
+        orient: (0..n).map(|i| quat(|k| r(i, k))).collect(),
     }
 }
 
@@ -58,6 +67,7 @@ fn attrs(c: &Cloud) -> PointAttributes<'_> {
         pscale: Some(&c.pscale),
         id: Some(&c.id),
         age: Some(&c.age),
+        orient: Some(&c.orient),
     }
 }
 
@@ -92,6 +102,8 @@ fn points_round_trip_count_and_every_attribute() {
         assert_eq!(back.alpha.as_ref().unwrap()[k], c.alpha[i]);
         assert_eq!(back.pscale.as_ref().unwrap()[k], c.pscale[i]);
         assert_eq!(back.age.as_ref().unwrap()[k], c.age[i]);
+        // Houdini's order, x y z w, bit for bit (no codec).
+        assert_eq!(back.orient.as_ref().unwrap()[k], c.orient[i]);
     }
     assert!(seen.iter().all(|&s| s));
     // P is stored relative to its voxel centre in float: the round trip is
@@ -122,6 +134,7 @@ fn absent_attributes_read_back_as_none() {
     assert_eq!(back.len(), 100);
     assert_eq!(back.voxel_size, 0.5);
     assert!(back.velocity.is_none() && back.color.is_none() && back.id.is_none());
+    assert!(back.orient.is_none());
     let mut got = back.pscale.unwrap();
     let mut want = c.pscale.clone();
     got.sort_by(f32::total_cmp);
@@ -171,6 +184,13 @@ fn bad_input_is_an_error_not_a_panic() {
     let e = write_points(&path, &short, &PointsOptions::default()).unwrap_err();
     assert!(matches!(e, VdbError::InvalidInput { .. }), "{e}");
     assert!(e.to_string().contains("age"), "{e}");
+    let short = PointAttributes {
+        position: &c.position,
+        orient: Some(&c.orient[..9]),
+        ..Default::default()
+    };
+    let e = write_points(&path, &short, &PointsOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("orient"), "{e}");
 
     let mut nan = c.position.clone();
     nan[3][1] = f32::NAN;
