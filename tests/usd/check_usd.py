@@ -2,6 +2,7 @@
 
     python check_usd.py stage USD_CACHE [GLB_CACHE]   the stage against the glb frames
     python check_usd.py same STAGE WANT_STAGE          same points and ids at every frame
+    python check_usd.py instancer USD_CACHE|STAGE WANT.json  the point instancers hold WANT's frames
 
 `stage`: the stage of USD_CACHE opens; its metadata (up axis, units, time codes per second,
 start and end) is the manifest's; every group is one UsdGeomPoints prim; every frame's time
@@ -12,6 +13,13 @@ releases before it) reports no error.
 
 `same`: the two stages (say a referencing stage over shards and the single run's stage) hold,
 at every time code of WANT_STAGE, the same set of (id, point) over all Points prims under /wisp.
+
+`instancer`: the stage of USD_CACHE (or STAGE) has one UsdGeomPointInstancer per Points prim, each
+instancing one Mesh prototype beneath it; at every frame of WANT.json (`{"frames": {"N": {"ids":
+[...], "positions": [[x, y, z]...], "orientations": [[x, y, z, w]...], "scales": [...]}}}`, from
+the glb frames) its protoIndices are 0, its ids, positions and scales (radius x instance scale on
+every axis) are WANT's exactly and its orientations (quath: real part GetReal(), imaginary part
+GetImaginary()) are WANT's x y z w to half precision; USD's validation reports no error.
 
 Prints one line per check and exits 1 at the first failure. Run it with the py-usd venv that
 scripts/blender/install.sh makes.
@@ -144,11 +152,68 @@ def check_same(path: str, want_path: str) -> None:
     validate(stage)
 
 
+def gather_instances(stage: Usd.Stage, t: float) -> dict:
+    """ids, positions, orientations (x y z w), scales and protoIndices of every instancer at `t`, by id."""
+    parts = {k: [] for k in ("ids", "positions", "orientations", "scales", "proto")}
+    for p in stage.Traverse():
+        if not p.IsA(UsdGeom.PointInstancer):
+            continue
+        inst = UsdGeom.PointInstancer(p)
+        quats = inst.GetOrientationsAttr().Get(t) or []
+        parts["orientations"].append(np.array([[*q.GetImaginary(), q.GetReal()] for q in quats], np.float64).reshape(-1, 4))
+        parts["ids"].append(np.asarray(inst.GetIdsAttr().Get(t) or [], np.int64))
+        parts["positions"].append(np.asarray(inst.GetPositionsAttr().Get(t) or [], np.float64).reshape(-1, 3))
+        parts["scales"].append(np.asarray(inst.GetScalesAttr().Get(t) or [], np.float64).reshape(-1, 3))
+        parts["proto"].append(np.asarray(inst.GetProtoIndicesAttr().Get(t) or [], np.int64))
+    out = {k: np.concatenate(v) for k, v in parts.items()}
+    order = np.argsort(out["ids"], kind="stable")
+    return {k: v[order] for k, v in out.items()}
+
+
+def check_instancer(usd_cache: str, want_file: str) -> None:
+    stage_file = usd_cache
+    if os.path.isdir(usd_cache):
+        with open(os.path.join(usd_cache, "manifest.json"), encoding="utf-8") as fh:
+            stage_file = os.path.join(usd_cache, json.load(fh)["formats"]["usd"]["stage"])
+    stage = Usd.Stage.Open(stage_file)
+    check(stage is not None, f"{stage_file}: USD cannot open it")
+    instancers = [UsdGeom.PointInstancer(p) for p in stage.Traverse() if p.IsA(UsdGeom.PointInstancer)]
+    check(len(instancers) == len(points_prims(stage)), f"{len(instancers)} instancers for {len(points_prims(stage))} Points prims")
+    for inst in instancers:
+        targets = inst.GetPrototypesRel().GetTargets()
+        check(len(targets) == 1, f"{inst.GetPath()}: {len(targets)} prototypes")
+        proto = stage.GetPrimAtPath(targets[0])
+        check(proto.IsA(UsdGeom.Mesh) and targets[0].HasPrefix(inst.GetPath()), f"{targets[0]} is not a Mesh beneath {inst.GetPath()}")
+        check(len(UsdGeom.Mesh(proto).GetPointsAttr().Get()) >= 3, f"{targets[0]}: no points")
+    with open(want_file, encoding="utf-8") as fh:
+        want = json.load(fh)["frames"]
+    worst = 0.0
+    for f, w in sorted(want.items(), key=lambda kv: int(kv[0])):
+        got = gather_instances(stage, float(f))
+        ids = np.asarray(w["ids"], np.int64)
+        order = np.argsort(ids, kind="stable")
+        check(np.array_equal(got["ids"], ids[order]), f"frame {f}: ids differ")
+        check(np.all(got["proto"] == 0) and len(got["proto"]) == len(ids), f"frame {f}: protoIndices")
+        pos = np.asarray(w["positions"], np.float32)[order].astype(np.float64)
+        check(np.array_equal(got["positions"], pos), f"frame {f}: positions differ")
+        scales = np.repeat(np.asarray(w["scales"], np.float32)[order].astype(np.float64)[:, None], 3, axis=1)
+        check(np.array_equal(got["scales"], scales), f"frame {f}: scales differ")
+        q = np.asarray(w["orientations"], np.float64)[order]
+        err = float(np.abs(got["orientations"] - q).max()) if len(q) else 0.0
+        worst = max(worst, err)
+        # Half floats keep 11 significant bits: |q| <= 1 rounds by at most 2^-12.
+        check(err <= 2.0 ** -12 + 1e-9, f"frame {f}: orientations differ by {err}")
+    print(f"ok   {stage_file}: {len(instancers)} instancer(s), frames {sorted(int(k) for k in want)} equal the glb frames (orientations to {worst:.2e})")
+    validate(stage)
+
+
 def main(argv: list) -> int:
     if len(argv) >= 2 and argv[0] == "stage":
         check_stage(argv[1], argv[2] if len(argv) > 2 else argv[1])
     elif len(argv) == 3 and argv[0] == "same":
         check_same(argv[1], argv[2])
+    elif len(argv) == 3 and argv[0] == "instancer":
+        check_instancer(argv[1], argv[2])
     else:
         print(__doc__)
         return 2

@@ -989,7 +989,11 @@ mod encoder_tests {
         let has = |s: &[u8]| bytes.windows(s.len()).any(|w| w == s);
         assert!(has(b"orient") && has(b"quats"));
         let back = wisp_vdb_sys::read_points(&dir.path().join("points_0002.vdb"), None).unwrap();
-        assert!(back.orient.unwrap().iter().all(|q| *q == [0.0, 0.0, 0.0, 1.0]));
+        assert!(back
+            .orient
+            .unwrap()
+            .iter()
+            .all(|q| *q == [0.0, 0.0, 0.0, 1.0]));
     }
 
     #[test]

@@ -297,9 +297,11 @@ pub fn read_points(path: &Path, grid_name: Option<&str>) -> Result<Points, VdbEr
         pscale: raw.pscale,
         id: raw.id,
         age: raw.age,
-        orient: raw
-            .orient
-            .map(|v| v.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect()),
+        orient: raw.orient.map(|v| {
+            v.chunks_exact(4)
+                .map(|c| [c[0], c[1], c[2], c[3]])
+                .collect()
+        }),
     })
 }
 

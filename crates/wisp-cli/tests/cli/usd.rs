@@ -277,3 +277,96 @@ fn bad_usd_merges_and_converts_are_refused_without_output() {
     assert!(err.contains("unknown output format"), "{err}");
     assert!(!out.exists(), "nothing is written for a refused convert");
 }
+
+fn spin() -> PathBuf {
+    root().join("tests/usd/spin.json")
+}
+
+/// What `check_usd.py instancer` expects at `frames` of the glb cache
+/// `glb`: ids, positions, orientations (x y z w) and radii (the instance
+/// scale is 1), read by wisp's own glb reader.
+fn want_instances(glb: &Path, frames: &[u32], out: &Path) {
+    let mut all = serde_json::Map::new();
+    for &f in frames {
+        let d = wisp_export::read_glb_frame(&glb.join(format!("frame_{f:04}.glb"))).unwrap();
+        let q: Vec<[f32; 4]> = d
+            .orientations
+            .unwrap()
+            .iter()
+            .map(|q| q.to_array())
+            .collect();
+        let p: Vec<[f32; 3]> = d.positions.iter().map(|p| p.to_array()).collect();
+        all.insert(
+            f.to_string(),
+            serde_json::json!({ "ids": d.ids.unwrap(), "positions": p,
+                "orientations": q, "scales": d.radii.unwrap() }),
+        );
+    }
+    let text = serde_json::json!({ "frames": all }).to_string();
+    std::fs::write(out, text).unwrap();
+}
+
+#[test]
+fn oriented_usd_has_point_instancers_with_the_glb_quaternions() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cache = tmp.path().join("spin");
+    ok(&run_args(&spin(), &cache, &["--format", "glb,usd", "-q"]));
+    let want = tmp.path().join("want.json");
+    want_instances(&cache, &[1, 4, 8], &want);
+    check_usd(&["instancer", s(&cache), s(&want)]);
+    // The Points prims are as without orientation.
+    check_usd(&["stage", s(&cache)]);
+    // convert glb -> usd writes the same stage, clips and manifest.
+    let glb = tmp.path().join("glb");
+    ok(&run_args(&spin(), &glb, &["--format", "glb", "-q"]));
+    let converted = tmp.path().join("conv");
+    let args = [
+        "convert",
+        s(&glb),
+        "--format",
+        "usd",
+        "--out",
+        s(&converted),
+        "-q",
+    ];
+    ok(&args);
+    let direct = tmp.path().join("direct");
+    ok(&run_args(&spin(), &direct, &["--format", "usd", "-q"]));
+    assert_same_files(
+        &converted,
+        &direct,
+        "convert glb -> usd of an oriented cache",
+    );
+    // Two shards referenced by one stage hold the same instances.
+    let scene = spin();
+    let mut shards = Vec::new();
+    for i in 0..2 {
+        let d = tmp.path().join(format!("shard-{i}"));
+        let shard = format!("{i}/2");
+        let args = [
+            "run",
+            s(&scene),
+            "--shard",
+            &shard,
+            "--out",
+            s(&d),
+            "--format",
+            "usd",
+            "-q",
+        ];
+        ok(&args);
+        shards.push(d);
+    }
+    let merged = tmp.path().join("merged");
+    ok(&[
+        "merge",
+        "--format",
+        "usd",
+        s(&shards[0]),
+        s(&shards[1]),
+        "--out",
+        s(&merged),
+        "-q",
+    ]);
+    check_usd(&["instancer", s(&merged.join("spin.usd")), s(&want)]);
+}

@@ -115,6 +115,7 @@ fn write_foreign_vdb_folder(dir: &Path) -> Vec<Vec<([f32; 3], i32)>> {
             pscale: Some(&pscale),
             id: Some(&id),
             age: None,
+            orient: None,
         };
         let path = dir.join(format!("sim.{:04}.vdb", 11 + k));
         wisp_vdb_sys::write_points(&path, &points, &wisp_vdb_sys::PointsOptions::default())
@@ -232,4 +233,54 @@ fn a_vdb_folder_without_the_feature_is_a_clear_user_error() {
     ]);
     assert!(err.contains("--features vdb"), "{err}");
     assert!(!out.exists());
+}
+
+#[cfg(feature = "vdb")]
+#[test]
+fn an_oriented_cache_converts_to_vdb_orient_and_back() {
+    let tmp = tempfile::tempdir().unwrap();
+    // Two spinning groups whose cache carries `orientation` (glb frames).
+    let cache = tmp.path().join("spin");
+    let scene = common::root().join("tests/usd/spin.json");
+    common::ok(&run_args(&scene, &cache, &["-q"]));
+    let vdb = tmp.path().join("vdb");
+    common::ok(&[
+        "convert",
+        common::s(&cache),
+        "--format",
+        "vdb",
+        "--out",
+        common::s(&vdb),
+        "-q",
+    ]);
+    // The points files alone are a folder as Houdini writes them: back to glb.
+    let folder = tmp.path().join("houdini");
+    std::fs::create_dir_all(&folder).unwrap();
+    for f in 1..=8 {
+        let name = format!("points_{f:04}.vdb");
+        std::fs::copy(vdb.join(&name), folder.join(&name)).unwrap();
+    }
+    let back = tmp.path().join("back");
+    common::ok(&[
+        "convert",
+        common::s(&folder),
+        "--format",
+        "glb",
+        "--out",
+        common::s(&back),
+        "-q",
+    ]);
+    let m = wisp_export::read_manifest(&back).unwrap();
+    assert!(m.attributes.iter().any(|a| a.name == "orientation"));
+    let mut spun = 0;
+    for f in [1u32, 4, 8] {
+        let want = wisp_export::read_glb_frame(&cache.join(format!("frame_{f:04}.glb"))).unwrap();
+        let got = wisp_export::read_glb_frame(&back.join(format!("frame_{f:04}.glb"))).unwrap();
+        // Both in id order: the quaternions are the simulated ones, bit for bit.
+        assert_eq!(got.ids, want.ids, "frame {f}");
+        let (w, g) = (want.orientations.unwrap(), got.orientations.unwrap());
+        assert_eq!(g, w, "frame {f}");
+        spun += w.iter().filter(|q| q.w.abs() < 0.999).count();
+    }
+    assert!(spun > 900, "the scene really spins: {spun}");
 }

@@ -355,7 +355,8 @@ impl Filled {
             radius: d.radii.as_deref().unwrap_or(&self.radii),
             id: d.ids.as_deref().unwrap_or(&self.ids),
             age: d.ages.as_deref().unwrap_or(&self.ages),
-            orientation: &[],
+            // None reads as identities in the encoders that write it.
+            orientation: d.orientations.as_deref().unwrap_or(&[]),
         }
     }
 }

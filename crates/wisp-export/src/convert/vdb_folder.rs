@@ -6,13 +6,15 @@
 //! that end the file's stem (`points_0001.vdb`, `sim.1001.vdb`); the numbers
 //! must run without gaps. Each file's first `PointDataGrid` gives `P` and,
 //! when the first frame has them (then every frame must), `v`, `Cd` with
-//! `Alpha`, `pscale` (the radius) and `id`; without `Cd` the points are white.
+//! `Alpha`, `pscale` (the radius), `id`, `age` and `orient` (Houdini's
+//! quaternion, x y z w: the cache's `orientation`); without `Cd` the points
+//! are white.
 //! OpenVDB stores points by voxel: they are put in id order when ids are
 //! there. The run is one group, `points`, at the fps asked for (default 24).
 
 use std::path::{Path, PathBuf};
 
-use glam::{Vec3, Vec4};
+use glam::{Quat, Vec3, Vec4};
 use sha2::{Digest, Sha256};
 
 use super::ConvertError;
@@ -80,7 +82,7 @@ pub(super) fn open(dir: &Path, fps: f32) -> Result<VdbFolder, ConvertError> {
         id: first.id.is_some(),
         radius: first.pscale.is_some(),
         age: first.age.is_some(),
-        orientation: false,
+        orientation: first.orient.is_some(),
     };
     // Ids bound the group; without ids, the largest frame does.
     let mut limit = 0u64;
@@ -151,11 +153,12 @@ pub(super) fn read_frame(
         p.id.is_some(),
         p.pscale.is_some(),
         p.age.is_some(),
+        p.orient.is_some(),
     ];
-    if has != [a.velocity, a.id, a.radius, a.age] {
+    if has != [a.velocity, a.id, a.radius, a.age, a.orientation] {
         return Err(bad(
             path,
-            "carries other attributes (v, id, pscale, age) than the first frame",
+            "carries other attributes (v, id, pscale, age, orient) than the first frame",
         ));
     }
     let mut order: Vec<usize> = (0..n).collect();
@@ -183,7 +186,10 @@ pub(super) fn read_frame(
             .map(|ids| order.iter().map(|&i| ids[i] as u32).collect()),
         radii: p.pscale.as_deref().map(f1),
         ages: p.age.as_deref().map(f1),
-        orientations: None,
+        orientations: p
+            .orient
+            .as_ref()
+            .map(|q| order.iter().map(|&i| Quat::from_array(q[i])).collect()),
     })
 }
 

@@ -19,13 +19,14 @@ use openusd::sdf::{self, AbstractData, DataError, FieldKey, SpecType, Specifier,
 use openusd::usdc::CrateWriter;
 use wisp_core::Frame;
 
+use super::instancer::{self, Instancers};
 use super::props::{props, Prop};
 use super::{usd_error, USD_ROOT_PRIM};
 use crate::manifest::Group;
 use crate::{Attributes, ExportError};
 
 /// Which of a frame's particles belong to one group.
-enum Members {
+pub(super) enum Members {
     /// A run of consecutive particles (frames in id order: the usual case).
     Run(Range<usize>),
     /// Particle indices, in frame order.
@@ -34,10 +35,18 @@ enum Members {
 
 impl Members {
     /// `f` of each member's element of `src`, in one pass (no intermediate copy).
-    fn map<T: Copy, U>(&self, src: &[T], f: impl Fn(T) -> U) -> Vec<U> {
+    pub(super) fn map<T: Copy, U>(&self, src: &[T], f: impl Fn(T) -> U) -> Vec<U> {
         match self {
             Members::Run(r) => src[r.clone()].iter().map(|&x| f(x)).collect(),
             Members::Picked(ix) => ix.iter().map(|&i| f(src[i])).collect(),
+        }
+    }
+
+    /// `f` of each member's index, in order.
+    pub(super) fn each(&self, f: impl FnMut(usize)) {
+        match self {
+            Members::Run(r) => r.clone().for_each(f),
+            Members::Picked(ix) => ix.iter().copied().for_each(f),
         }
     }
 }
@@ -87,7 +96,7 @@ fn split(frame: &Frame<'_>, groups: &[Group]) -> Result<Vec<Members>, ExportErro
     Ok(picked.into_iter().map(Members::Picked).collect())
 }
 
-fn vec3f(p: Vec3) -> gf::Vec3f {
+pub(super) fn vec3f(p: Vec3) -> gf::Vec3f {
     gf::Vec3f {
         x: p.x,
         y: p.y,
@@ -138,16 +147,17 @@ fn value(prop: &Prop, frame: &Frame<'_>, m: &Members, a: Attributes) -> Option<V
 }
 
 /// The clip layer of `frame`: `/wisp/NAME` per group (`over`), each listed
-/// attribute with the frame's sample at time code `frame.number`.
+/// attribute with the frame's sample at time code `frame.number`, and the
+/// groups' point instancers when there are any.
 pub(super) fn clip_layer(
     frame: &Frame<'_>,
     groups: &[Group],
     prims: &[String],
+    instancers: Option<&Instancers>,
     a: Attributes,
 ) -> Result<sdf::Data, ExportError> {
     let members = split(frame, groups)?;
     let props = props(a);
-    let time = f64::from(frame.number);
     let mut data = sdf::Data::new();
     let root = sdf::Path::abs_root();
     data.create_spec(root.clone(), SpecType::PseudoRoot);
@@ -155,23 +165,42 @@ pub(super) fn clip_layer(
     let spec = data.create_spec(top.clone(), SpecType::Prim);
     spec.add(FieldKey::Specifier, Value::Specifier(Specifier::Over));
     for (name, m) in prims.iter().zip(&members) {
-        let path = prim_path(&top, name)?;
-        let values: Vec<(&Prop, Value)> = props
+        let values = props
             .iter()
-            .filter_map(|p| value(p, frame, m, a).map(|v| (p, v)))
-            .collect();
-        let spec = data.create_spec(path.clone(), SpecType::Prim);
-        spec.add(FieldKey::Specifier, Value::Specifier(Specifier::Over));
-        for (p, v) in values {
-            let attr = path
-                .append_property(p.name)
-                .map_err(|e| usd_error("attribute path", e))?;
-            let spec = data.create_spec(attr, SpecType::Attribute);
-            spec.add(FieldKey::TypeName, Value::Token(p.type_name.into()));
-            spec.add(FieldKey::TimeSamples, Value::TimeSamples(vec![(time, v)]));
+            .filter_map(|p| value(p, frame, m, a).map(|v| (p, v)));
+        add_samples(&mut data, &prim_path(&top, name)?, frame.number, values)?;
+    }
+    if let Some(inst) = instancers {
+        let props = instancer::props(a);
+        for (name, m) in inst.names.iter().zip(&members) {
+            let values = props
+                .iter()
+                .filter_map(|p| instancer::value(inst, p, frame, m, a).map(|v| (p, v)));
+            add_samples(&mut data, &prim_path(&top, name)?, frame.number, values)?;
         }
     }
     Ok(data)
+}
+
+/// The prim `path` (`over`) with one time sample, at `number`, per value.
+fn add_samples<'p>(
+    data: &mut sdf::Data,
+    path: &sdf::Path,
+    number: u32,
+    values: impl Iterator<Item = (&'p Prop, Value)>,
+) -> Result<(), ExportError> {
+    let time = f64::from(number);
+    let spec = data.create_spec(path.clone(), SpecType::Prim);
+    spec.add(FieldKey::Specifier, Value::Specifier(Specifier::Over));
+    for (p, v) in values {
+        let attr = path
+            .append_property(p.name)
+            .map_err(|e| usd_error("attribute path", e))?;
+        let spec = data.create_spec(attr, SpecType::Attribute);
+        spec.add(FieldKey::TypeName, Value::Token(p.type_name.into()));
+        spec.add(FieldKey::TimeSamples, Value::TimeSamples(vec![(time, v)]));
+    }
+    Ok(())
 }
 
 /// `parent/name` as a prim path.
@@ -292,7 +321,7 @@ mod tests {
             },
         ];
         let prims = ["a".to_string(), "b".to_string()];
-        let layer = clip_layer(&frame, &groups, &prims, Attributes::ALL).unwrap();
+        let layer = clip_layer(&frame, &groups, &prims, None, Attributes::ALL).unwrap();
         let mut direct = Cursor::new(Vec::new());
         CrateWriter::write(&layer, &mut direct).unwrap();
         let mut moved = Vec::new();

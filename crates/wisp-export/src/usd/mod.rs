@@ -1,7 +1,9 @@
 //! `usd` output (docs/cache-format.md, "usd"): one stage per cache,
 //! `NAME.usd` (text), whose `/wisp` prim holds one `UsdGeomPoints` per
-//! particle group and takes its time samples from per-frame value clips,
-//! `usd_NNNN.usdc` (USD's binary crate format).
+//! particle group (and, with orientations or an instance mesh, one
+//! `UsdGeomPointInstancer` per group, `instancer.rs`) and takes its time
+//! samples from per-frame value clips, `usd_NNNN.usdc` (USD's binary crate
+//! format).
 //!
 //! Why clips: a frame's clip is written as soon as the frame arrives, so
 //! memory stays one frame whatever the frame count, a frame costs a copy of
@@ -11,6 +13,7 @@
 //! `openusd` crate (pure Rust): no C++ USD build is needed.
 
 mod clip;
+mod instancer;
 mod props;
 mod reference;
 mod stage;
@@ -59,6 +62,9 @@ pub struct UsdEncoder {
     attributes: Attributes,
     run: RunInfo,
     prims: Vec<String>,
+    /// The groups' point instancers, when the cache has orientations or an
+    /// instance mesh.
+    instancers: Option<instancer::Instancers>,
     /// The write in flight, if any.
     pending: Option<PendingWrite>,
     /// The encoded clip's buffer when no write holds it.
@@ -66,12 +72,23 @@ pub struct UsdEncoder {
 }
 
 impl UsdEncoder {
-    /// An encoder writing the attributes of `config`.
+    /// An encoder writing the attributes of `config`; with `orientation`
+    /// among them or an instance mesh, point instancers too (of the quad
+    /// without a mesh).
     pub fn new(config: &EncoderConfig) -> Self {
+        let prims = prim_names(&config.run.groups);
+        let instancers = (config.attributes.orientation || config.instance.is_some()).then(|| {
+            let mesh = config
+                .instance
+                .clone()
+                .unwrap_or_else(|| std::sync::Arc::new(crate::InstanceMesh::quad(1.0)));
+            instancer::Instancers::new(&prims, mesh)
+        });
         Self {
             attributes: config.attributes,
             run: config.run.clone(),
-            prims: prim_names(&config.run.groups),
+            instancers,
+            prims,
             pending: None,
             spare: Vec::new(),
         }
@@ -111,7 +128,13 @@ impl FrameEncoder for UsdEncoder {
 
     fn encode(&mut self, frame: &Frame<'_>, dir: &Path) -> Result<Vec<FileInfo>, ExportError> {
         crate::glb::check_lengths(frame)?;
-        let layer = clip::clip_layer(frame, &self.run.groups, &self.prims, self.attributes)?;
+        let layer = clip::clip_layer(
+            frame,
+            &self.run.groups,
+            &self.prims,
+            self.instancers.as_ref(),
+            self.attributes,
+        )?;
         let mut buf = self.wait()?;
         clip::write_crate(layer, &mut buf)?;
         let name =
@@ -137,8 +160,9 @@ impl FrameEncoder for UsdEncoder {
     /// The stage and the clips' manifest: both depend only on the run.
     fn finish(&mut self, dir: &Path) -> Result<Vec<FileInfo>, ExportError> {
         self.spare = self.wait()?;
-        let manifest = stage::manifest_layer(&self.prims, self.attributes)?;
-        let stage = stage::stage_layer(&self.run, &self.prims, self.attributes)?;
+        let inst = self.instancers.as_ref();
+        let manifest = stage::manifest_layer(&self.prims, inst, self.attributes)?;
+        let stage = stage::stage_layer(&self.run, &self.prims, inst, self.attributes)?;
         Ok(vec![
             write_file(dir, USD_MANIFEST, manifest.as_bytes())?,
             write_file(dir, &stage_name(&self.run), stage.as_bytes())?,

@@ -7,6 +7,7 @@ use openusd::sdf::{self, AssetPath, ChildrenKey, FieldKey, SpecType, Specifier, 
 use openusd::usda::TextWriter;
 
 use super::clip::prim_path;
+use super::instancer::{self, Instancers};
 use super::props::props;
 use super::{usd_error, USD_CLIP_PATTERN, USD_MANIFEST, USD_ROOT_PRIM};
 use crate::manifest::expand_pattern;
@@ -128,10 +129,23 @@ fn text(data: &sdf::Data) -> Result<String, ExportError> {
     TextWriter::write_to_string(data).map_err(|e| usd_error("writing a text layer", e))
 }
 
+/// The prims under `/wisp`: the groups' `Points`, then their instancers.
+fn children(prims: &[String], instancers: Option<&Instancers>) -> Value {
+    let inst = instancers.map_or(&[][..], |i| &i.names[..]);
+    Value::TokenVec(
+        prims
+            .iter()
+            .chain(inst)
+            .map(|p| p.as_str().into())
+            .collect(),
+    )
+}
+
 /// `NAME.usd`: the stage DCCs open.
 pub(super) fn stage_layer(
     run: &RunInfo,
     prims: &[String],
+    instancers: Option<&Instancers>,
     a: Attributes,
 ) -> Result<String, ExportError> {
     let mut data = sdf::Data::new();
@@ -145,15 +159,22 @@ pub(super) fn stage_layer(
     spec.add(FieldKey::Specifier, Value::Specifier(Specifier::Def));
     spec.add(FieldKey::TypeName, Value::Token("Xform".into()));
     spec.add(FieldKey::Clips, clips(run));
-    let children = prims.iter().map(|p| p.as_str().into()).collect();
-    spec.add(ChildrenKey::PrimChildren, Value::TokenVec(children));
+    spec.add(ChildrenKey::PrimChildren, children(prims, instancers));
     add_points_prims(&mut data, prims, a, Specifier::Def, Some("Points"))?;
+    if let Some(inst) = instancers {
+        let top = prim_path(&sdf::Path::abs_root(), USD_ROOT_PRIM)?;
+        instancer::add_prims(&mut data, &top, inst, a, true)?;
+    }
     text(&data)
 }
 
 /// `usd_manifest.usda`: the attributes the clips hold (USD reads it instead
 /// of opening every clip to find out).
-pub(super) fn manifest_layer(prims: &[String], a: Attributes) -> Result<String, ExportError> {
+pub(super) fn manifest_layer(
+    prims: &[String],
+    instancers: Option<&Instancers>,
+    a: Attributes,
+) -> Result<String, ExportError> {
     let mut data = sdf::Data::new();
     let root = sdf::Path::abs_root();
     data.create_spec(root.clone(), SpecType::PseudoRoot).add(
@@ -161,10 +182,12 @@ pub(super) fn manifest_layer(prims: &[String], a: Attributes) -> Result<String, 
         Value::TokenVec(vec![USD_ROOT_PRIM.into()]),
     );
     let top = prim_path(&root, USD_ROOT_PRIM)?;
-    let spec = data.create_spec(top, SpecType::Prim);
+    let spec = data.create_spec(top.clone(), SpecType::Prim);
     spec.add(FieldKey::Specifier, Value::Specifier(Specifier::Over));
-    let children = prims.iter().map(|p| p.as_str().into()).collect();
-    spec.add(ChildrenKey::PrimChildren, Value::TokenVec(children));
+    spec.add(ChildrenKey::PrimChildren, children(prims, instancers));
     add_points_prims(&mut data, prims, a, Specifier::Over, None)?;
+    if let Some(inst) = instancers {
+        instancer::add_prims(&mut data, &top, inst, a, false)?;
+    }
     text(&data)
 }
