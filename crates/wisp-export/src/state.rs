@@ -198,7 +198,7 @@ pub fn append_state_frame(path: &Path, out: &mut StateFrame) -> Result<(), Expor
             )))
         }
     };
-    if !out.position.is_empty() && oriented != !out.orientation.is_empty() {
+    if !out.position.is_empty() && oriented == out.orientation.is_empty() {
         return Err(bad(
             "orientations in some shards' frames and not in others'".into(),
         ));
