@@ -369,4 +369,15 @@ fn oriented_usd_has_point_instancers_with_the_glb_quaternions() {
         "-q",
     ]);
     check_usd(&["instancer", s(&merged.join("spin.usd")), s(&want)]);
+    // An ordinary merge of the shards is the single run, instancers and all, byte for byte.
+    let full = tmp.path().join("full");
+    ok(&[
+        "merge",
+        s(&shards[0]),
+        s(&shards[1]),
+        "--out",
+        s(&full),
+        "-q",
+    ]);
+    assert_same_files(&full, &direct, "merge of oriented usd shards");
 }
