@@ -11,13 +11,23 @@ Public API::
     frame = read_frame(manifest, 12)        # FrameData, +Y up as stored
     frame = read_glb(path)                  # one glb, unchecked against a manifest
     blender = frame.to_z_up()               # (x, y, z) -> (x, -z, y)
+
+Both glb layouts (points, and instances over ``output.instance``) read into the same FrameData.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .glb import GLB_NAMES, MAX_ID_F32, FrameData, parse_glb, read_glb
+from .glb import (
+    GLB_NAMES,
+    MAX_ID_F32,
+    FrameData,
+    parse_glb,
+    quat_to_euler_xyz,
+    quat_y_up_to_z_up,
+    read_glb,
+)
 from .manifest import (
     FORMAT,
     SUPPORTED_FORMAT_VERSION,
@@ -45,6 +55,8 @@ __all__ = [
     "load_manifest",
     "parse_glb",
     "parse_manifest",
+    "quat_to_euler_xyz",
+    "quat_y_up_to_z_up",
     "read_frame",
     "read_glb",
     "vdb_density_grid",
@@ -57,11 +69,12 @@ def read_frame(manifest: Manifest, frame: int) -> FrameData:
     """Read ``frame`` of the cache and check it against the manifest. +Y up, as stored."""
     info = manifest.frame_info(frame)
     path = manifest.frame_path(frame, "glb")
-    required = [
-        GLB_NAMES[name] for name in ("velocity", "id", "radius", "age") if name in manifest.attributes
-    ]
+    required = [GLB_NAMES[name] for name in GLB_NAMES if name in manifest.attributes]
     data = read_glb(path, expected_count=info.count, required=required, id_encoding=manifest.id_encoding)
     _check_against_manifest(manifest, info, data, path)
+    if data.radius is None and data.scale is not None:
+        # An instanced frame's SCALE is radius x instance_scale on every axis.
+        data.radius = (data.scale[:, 0] / manifest.instance_scale).astype(np.float32)
     if manifest.fixed_count and data.ids is not None and data.count > 0:
         # Fixed-count caches store particles in id order (docs/cache-format.md).
         if np.any(np.diff(data.ids) <= 0):
@@ -78,12 +91,19 @@ def _check_against_manifest(manifest: Manifest, info: FrameInfo, data: FrameData
         "id": data.ids is not None,
         "radius": data.radius is not None,
         "age": data.age is not None,
+        "orientation": data.orientations is not None,
     }
     extra = [name for name, present in carried.items() if present and name not in manifest.attributes]
     if extra:
         raise CacheError(
             f"{path}: carries {', '.join(GLB_NAMES[n] for n in extra)}, which the manifest's "
             f"attributes do not list (a frame from another run?)"
+        )
+    instanced = manifest.instance is not None
+    if data.count > 0 and (data.scale is not None) != instanced:
+        found, said = ("instances", "points") if data.scale is not None else ("points", "instances")
+        raise CacheError(
+            f"{path}: holds {found}, the manifest's formats.glb says {said} (a frame from another run?)"
         )
     if info.bounds is not None and data.count > 0:
         lo = data.positions.min(axis=0).astype(np.float64)

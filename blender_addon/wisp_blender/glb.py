@@ -1,5 +1,7 @@
-"""One glb frame of a wisp cache (docs/cache-format.md): a single POINTS primitive whose
-accessors are read with numpy, every offset and size checked. Plain Python + numpy, no bpy.
+"""One glb frame of a wisp cache (docs/cache-format.md): a single POINTS primitive, or the
+instanced layout (one node whose EXT_mesh_gpu_instancing attributes hold one element per
+particle), whose accessors are read with numpy, every offset and size checked. Plain Python +
+numpy, no bpy.
 
 Nothing read from a file is ever evaluated: JSON goes through ``json.loads`` and binary data
 through ``struct`` and ``numpy.frombuffer``.
@@ -34,8 +36,21 @@ _COMPONENT_DTYPES = {
 }
 _TYPE_WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}
 
-# Manifest attribute name -> glb attribute name.
-GLB_NAMES = {"velocity": "_VELOCITY", "id": "_ID", "radius": "_RADIUS", "age": "_AGE"}
+# Manifest attribute name -> glb attribute name (of a points primitive).
+GLB_NAMES = {
+    "velocity": "_VELOCITY",
+    "id": "_ID",
+    "radius": "_RADIUS",
+    "age": "_AGE",
+    "orientation": "_ORIENTATION",
+}
+
+INSTANCING = "EXT_mesh_gpu_instancing"
+# A points primitive's attribute name -> the instanced layout's name for the same data.
+INSTANCED_NAMES = {"POSITION": "TRANSLATION", "COLOR_0": "_COLOR_0", "_ORIENTATION": "ROTATION"}
+
+UNIT_TOLERANCE = 1e-3
+"""How far from 1 a stored quaternion's length may be (the solver keeps it to 1e-6)."""
 
 
 @dataclass
@@ -54,8 +69,14 @@ class FrameData:
     """(N,) float32, metres, or None when the frame has no ``_RADIUS``."""
     age: Optional[np.ndarray] = None
     """(N,) float32, seconds, or None when the frame has no ``_AGE``."""
+    orientations: Optional[np.ndarray] = None
+    """(N, 4) float32 unit quaternions x, y, z, w (rest frame -> world), or None when the
+    frame has no ``_ORIENTATION`` (``ROTATION`` in the instanced layout)."""
+    scale: Optional[np.ndarray] = None
+    """(N, 3) float32 instance scale (radius x instance_scale) of an instanced frame, else None."""
     up: str = "+Y"
-    """Up axis of ``positions`` and ``velocities``: ``"+Y"`` as stored, ``"+Z"`` after to_z_up."""
+    """Up axis of positions, velocities and orientations: ``"+Y"`` as stored, ``"+Z"`` after
+    to_z_up."""
 
     @property
     def count(self) -> int:
@@ -63,13 +84,16 @@ class FrameData:
         return int(self.positions.shape[0])
 
     def to_z_up(self) -> "FrameData":
-        """A copy in Blender's +Z-up axes: (x, y, z) -> (x, -z, y). Idempotent."""
+        """A copy in Blender's +Z-up axes: (x, y, z) -> (x, -z, y) for points and vectors, the
+        same for a quaternion's vector part (w kept), and scale's y and z swapped. Idempotent."""
         if self.up == "+Z":
             return self
         return replace(
             self,
             positions=y_up_to_z_up(self.positions),
             velocities=None if self.velocities is None else y_up_to_z_up(self.velocities),
+            orientations=None if self.orientations is None else quat_y_up_to_z_up(self.orientations),
+            scale=None if self.scale is None else self.scale[:, [0, 2, 1]],
             up="+Z",
         )
 
@@ -79,6 +103,45 @@ class FrameData:
         return FrameData(
             positions=np.zeros((0, 3), np.float32), colors=np.zeros((0, 4), np.float32)
         )
+
+
+def quat_y_up_to_z_up(quats: np.ndarray) -> np.ndarray:
+    """(N, 4) quaternions x, y, z, w of rotations in +Y-up axes -> the same rotations in
+    Blender's +Z-up axes. The axis change is the rotation r of +90 degrees about X, so a
+    rotation q becomes r q r^-1: its vector part turns like a point, (x, y, z) -> (x, -z, y),
+    and w stays."""
+    q = np.asarray(quats)
+    out = np.empty_like(q)
+    out[:, 0] = q[:, 0]
+    out[:, 1] = -q[:, 2]
+    out[:, 2] = q[:, 1]
+    out[:, 3] = q[:, 3]
+    return out
+
+
+def quat_to_euler_xyz(quats: np.ndarray) -> np.ndarray:
+    """(N, 4) unit quaternions x, y, z, w -> (N, 3) float32 Euler angles in radians, Blender's
+    XYZ order (R = Rz(c) Ry(b) Rx(a)): the Rotation Blender 3.x's Instance on Points takes."""
+    q = np.asarray(quats, np.float64)
+    q = q / np.linalg.norm(q, axis=1, keepdims=True) if q.shape[0] else q
+    x, y, z, w = q.T
+    r00 = 1.0 - 2.0 * (y * y + z * z)
+    r10 = 2.0 * (x * y + w * z)
+    r20 = 2.0 * (x * z - w * y)
+    r21 = 2.0 * (y * z + w * x)
+    r22 = 1.0 - 2.0 * (x * x + y * y)
+    cos_b = np.hypot(r00, r10)
+    a = np.arctan2(r21, r22)
+    b = np.arctan2(-r20, cos_b)
+    c = np.arctan2(r10, r00)
+    # At b = +-90 degrees only a - c (or a + c) is defined: put it all in a.
+    lock = cos_b < 1e-9
+    if np.any(lock):
+        r11 = 1.0 - 2.0 * (x * x + z * z)
+        r12 = 2.0 * (y * z - w * x)
+        a = np.where(lock, np.arctan2(-r12, r11), a)
+        c = np.where(lock, 0.0, c)
+    return np.stack([a, b, c], axis=1).astype(np.float32)
 
 
 def read_glb(
@@ -110,58 +173,82 @@ def parse_glb(
     required: Tuple[str, ...] | List[str] = (),
     id_encoding: Optional[str] = None,
 ) -> FrameData:
-    """Like read_glb, from bytes already in memory; ``path`` names them in errors."""
+    """Like read_glb, from bytes already in memory; ``path`` names them in errors.
+
+    Reads both layouts; ``required`` names a points primitive's attributes (``_ORIENTATION``
+    is ``ROTATION`` in an instanced frame)."""
     doc, bin_chunk = _split_glb(blob, path)
     reader = _Accessors(doc, bin_chunk, path)
 
-    prim = _points_primitive(doc, path, expected_count)
-    if prim is None:
+    layout = _frame_layout(doc, path, expected_count)
+    if layout is None:
         return FrameData.empty()
-    attrs = prim.get("attributes")
-    if not isinstance(attrs, dict) or "POSITION" not in attrs:
-        raise CacheError(f"{path}: the primitive has no POSITION attribute")
+    attrs = layout.attributes
+    if "POSITION" not in attrs:
+        raise CacheError(f"{path}: the {layout.what} has no {layout.stored('POSITION')} attribute")
     for name in required:
         if name not in attrs:
-            raise CacheError(f"{path}: attribute {name} is missing though the manifest lists it")
+            raise CacheError(
+                f"{path}: attribute {layout.stored(name)} is missing though the manifest lists it"
+            )
 
-    positions = reader.read(attrs["POSITION"], "POSITION", ("VEC3",), (5126,))
+    positions = reader.read(attrs["POSITION"], layout.stored("POSITION"), ("VEC3",), (5126,))
     count = positions.shape[0]
     if expected_count is not None and count != expected_count:
         raise CacheError(f"{path}: holds {count} particles, the manifest says {expected_count}")
     if not np.isfinite(positions).all():
-        raise CacheError(f"{path}: POSITION holds non-finite values")
+        raise CacheError(f"{path}: {layout.stored('POSITION')} holds non-finite values")
 
     def same_count(arr: np.ndarray, name: str) -> np.ndarray:
         if arr.shape[0] != count:
-            raise CacheError(f"{path}: {name} has {arr.shape[0]} elements, POSITION has {count}")
+            raise CacheError(
+                f"{path}: {layout.stored(name)} has {arr.shape[0]} elements, "
+                f"{layout.stored('POSITION')} has {count}"
+            )
         return arr
 
-    if "COLOR_0" in attrs:
-        colors = same_count(_read_color(reader, attrs["COLOR_0"]), "COLOR_0")
-    else:
-        raise CacheError(f"{path}: the primitive has no COLOR_0 attribute")
+    def floats(name: str, acc_type: str) -> Optional[np.ndarray]:
+        if name not in attrs:
+            return None
+        return same_count(reader.read(attrs[name], layout.stored(name), (acc_type,), (5126,)), name)
 
-    velocities = None
-    if "_VELOCITY" in attrs:
-        velocities = same_count(reader.read(attrs["_VELOCITY"], "_VELOCITY", ("VEC3",), (5126,)), "_VELOCITY")
+    if "COLOR_0" not in attrs:
+        raise CacheError(f"{path}: the {layout.what} has no {layout.stored('COLOR_0')} attribute")
+    colors = same_count(_read_color(reader, attrs["COLOR_0"], layout.stored("COLOR_0")), "COLOR_0")
     ids = None
     if "_ID" in attrs:
         ids = same_count(_read_ids(reader, attrs["_ID"], path, id_encoding), "_ID")
-    radius = None
-    if "_RADIUS" in attrs:
-        radius = same_count(reader.read(attrs["_RADIUS"], "_RADIUS", ("SCALAR",), (5126,)), "_RADIUS")
-    age = None
-    if "_AGE" in attrs:
-        age = same_count(reader.read(attrs["_AGE"], "_AGE", ("SCALAR",), (5126,)), "_AGE")
+    orientations = floats("_ORIENTATION", "VEC4")
+    if orientations is not None:
+        _check_unit(orientations, path, layout.stored("_ORIENTATION"))
+    scale = None
+    if layout.instanced:
+        scale = floats("SCALE", "VEC3")
+        if scale is None or not np.isfinite(scale).all():
+            raise CacheError(f"{path}: the instanced node's SCALE is missing or non-finite")
 
     return FrameData(
         positions=positions.astype(np.float32, copy=False),
         colors=colors,
-        velocities=velocities,
+        velocities=floats("_VELOCITY", "VEC3"),
         ids=ids,
-        radius=radius,
-        age=age,
+        radius=floats("_RADIUS", "SCALAR"),
+        age=floats("_AGE", "SCALAR"),
+        orientations=orientations,
+        scale=scale,
     )
+
+
+def _check_unit(quats: np.ndarray, path: str, name: str) -> None:
+    """Orientations must be finite unit quaternions: anything else would shear the instances."""
+    if not np.isfinite(quats).all():
+        raise CacheError(f"{path}: {name} holds non-finite values")
+    norms = np.linalg.norm(quats.astype(np.float64), axis=1)
+    bad = np.flatnonzero(np.abs(norms - 1.0) > UNIT_TOLERANCE)
+    if bad.size:
+        raise CacheError(
+            f"{path}: {name}[{bad[0]}] has length {norms[bad[0]]:.6g}, not a unit quaternion"
+        )
 
 
 def _split_glb(blob: bytes, path: str) -> Tuple[Dict[str, Any], bytes]:
@@ -207,8 +294,25 @@ def _split_glb(blob: bytes, path: str) -> Tuple[Dict[str, Any], bytes]:
     return doc, bin_chunk
 
 
-def _points_primitive(doc: Dict[str, Any], path: str, expected_count: Optional[int]) -> Optional[Dict[str, Any]]:
-    """The frame's single POINTS primitive; None for an empty frame with no mesh at all."""
+@dataclass
+class _Layout:
+    """Where a frame's per-particle attributes are, under a points primitive's names."""
+
+    attributes: Dict[str, Any]
+    """Points-primitive name (``POSITION``, ``_ORIENTATION``, ...; ``SCALE``) -> accessor index."""
+    instanced: bool
+
+    @property
+    def what(self) -> str:
+        return "instanced node" if self.instanced else "primitive"
+
+    def stored(self, name: str) -> str:
+        """The name the file uses for ``name``."""
+        return INSTANCED_NAMES.get(name, name) if self.instanced else name
+
+
+def _frame_layout(doc: Dict[str, Any], path: str, expected_count: Optional[int]) -> Optional[_Layout]:
+    """The frame's attributes; None for an empty frame with no mesh at all."""
     meshes = doc.get("meshes")
     if not meshes:
         # glTF accessors cannot have count 0, so an empty frame may carry no mesh.
@@ -220,13 +324,35 @@ def _points_primitive(doc: Dict[str, Any], path: str, expected_count: Optional[i
     prims = meshes[0].get("primitives")
     if not isinstance(prims, list) or not prims or not isinstance(prims[0], dict):
         raise CacheError(f"{path}: meshes[0] has no primitive")
+    instancing = _instancing(doc, path)
+    if instancing is not None:
+        renamed = {v: k for k, v in INSTANCED_NAMES.items()}
+        return _Layout({renamed.get(k, k): v for k, v in instancing.items()}, instanced=True)
     prim = prims[0]
     mode = prim.get("mode", 4)  # glTF's default mode is TRIANGLES
     if mode != 0:
         raise CacheError(f"{path}: the primitive has mode {mode!r}, expected 0 (POINTS)")
     if "indices" in prim:
         raise CacheError(f"{path}: the POINTS primitive has indices; wisp frames have none")
-    return prim
+    attrs = prim.get("attributes")
+    if not isinstance(attrs, dict):
+        raise CacheError(f"{path}: the primitive has no POSITION attribute")
+    return _Layout(attrs, instanced=False)
+
+
+def _instancing(doc: Dict[str, Any], path: str) -> Optional[Dict[str, Any]]:
+    """The attributes of the frame node's EXT_mesh_gpu_instancing, or None for a points frame.
+    The instance mesh itself (meshes[0]) is not read: Blender instances an object of its own."""
+    nodes = doc.get("nodes")
+    if not isinstance(nodes, list) or not nodes or not isinstance(nodes[0], dict):
+        return None
+    ext = nodes[0].get("extensions")
+    if not isinstance(ext, dict) or INSTANCING not in ext:
+        return None
+    attrs = ext[INSTANCING].get("attributes") if isinstance(ext[INSTANCING], dict) else None
+    if not isinstance(attrs, dict):
+        raise CacheError(f"{path}: nodes[0].extensions.{INSTANCING}.attributes: expected an object")
+    return attrs
 
 
 class _Accessors:
@@ -323,18 +449,19 @@ class _Accessors:
         return arr.copy()
 
 
-def _read_color(reader: _Accessors, index: Any) -> np.ndarray:
-    """COLOR_0 as (N, 4) float32: VEC3/VEC4 float, or normalised u8/u16 (glTF allows all)."""
-    acc = reader._item("accessors", index, "COLOR_0")
-    arr = reader.read(index, "COLOR_0", ("VEC3", "VEC4"), (5126, 5121, 5123))
+def _read_color(reader: _Accessors, index: Any, name: str = "COLOR_0") -> np.ndarray:
+    """COLOR_0 (``_COLOR_0`` of instances) as (N, 4) float32: VEC3/VEC4 float, or normalised
+    u8/u16 (glTF allows all)."""
+    acc = reader._item("accessors", index, name)
+    arr = reader.read(index, name, ("VEC3", "VEC4"), (5126, 5121, 5123))
     if arr.dtype != np.float32:
         if not acc.get("normalized", False):
-            raise CacheError(f"{reader.path}: COLOR_0: integer colours must be normalized")
+            raise CacheError(f"{reader.path}: {name}: integer colours must be normalized")
         arr = arr.astype(np.float32) / float(np.iinfo(arr.dtype).max)
     if arr.shape[1] == 3:
         arr = np.concatenate([arr, np.ones((arr.shape[0], 1), np.float32)], axis=1)
     if not np.isfinite(arr).all():
-        raise CacheError(f"{reader.path}: COLOR_0 holds non-finite values")
+        raise CacheError(f"{reader.path}: {name} holds non-finite values")
     return arr.astype(np.float32, copy=False)
 
 

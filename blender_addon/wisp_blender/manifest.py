@@ -105,6 +105,11 @@ class Manifest:
     """Box around the keyframes' destinations (what renders frame); None without keyframes."""
     floor: Optional[float] = None
     """Height (+Y up) of the scene's floor collider, when it has one."""
+    instance: Optional[str] = None
+    """``formats.glb.instance`` of an instanced cache (``"quad"`` or a mesh file's name): its
+    glb frames are EXT_mesh_gpu_instancing nodes. None for point frames."""
+    instance_scale: float = 1.0
+    """``formats.glb.instance_scale``: an instanced frame's SCALE is radius x this."""
 
     @property
     def id_encoding(self) -> Optional[str]:
@@ -207,6 +212,7 @@ def parse_manifest(raw: Any, path: str = "manifest.json") -> Manifest:
 
     attributes = _parse_attributes(ctx, raw.get("attributes", []))
     formats = _parse_formats(ctx, raw.get("formats"))
+    instance, instance_scale = _parse_instance(ctx, formats["glb"], attributes)
     frames = _parse_frames(ctx, raw.get("frames"), frame_start, frame_end, particle_count, fixed_count)
     bounds = None
     if raw.get("bounds") is not None:
@@ -234,6 +240,8 @@ def parse_manifest(raw: Any, path: str = "manifest.json") -> Manifest:
         raw=raw,
         target_bounds=target_bounds,
         floor=floor,
+        instance=instance,
+        instance_scale=instance_scale,
     )
 
 
@@ -352,6 +360,24 @@ def _parse_formats(ctx: _Ctx, value: Any) -> Dict[str, Dict[str, Any]]:
     if glb is None or "pattern" not in glb:
         raise ctx.fail("formats.glb", "missing: the Blender addon reads the glb frames")
     return value
+
+
+def _parse_instance(
+    ctx: _Ctx, glb: Dict[str, Any], attributes: Dict[str, Dict[str, Any]]
+) -> Tuple[Optional[str], float]:
+    """formats.glb.instance and instance_scale (both or neither); instanced caches always
+    carry orientation (docs/cache-format.md, *Instanced glb frames*)."""
+    if "instance" not in glb:
+        return None, 1.0
+    instance = glb["instance"]
+    if not isinstance(instance, str) or not instance:
+        raise ctx.fail("formats.glb.instance", f"expected a mesh name, got {instance!r}")
+    scale = ctx.number(glb, "instance_scale", "formats.glb")
+    if not scale > 0:
+        raise ctx.fail("formats.glb.instance_scale", f"must be positive, got {scale}")
+    if "orientation" not in attributes:
+        raise ctx.fail("attributes", "an instanced cache (formats.glb.instance) must list orientation")
+    return instance, scale
 
 
 def _check_pattern(ctx: _Ctx, pattern: Any, where: str) -> None:

@@ -6,7 +6,8 @@ plain Python, in Blender's Python and in a bpy venv.
 
 Command line (makes the caches the in-Blender tests use):
 
-    python wisp_fixture.py OUT_DIR --kind anim|shape [--id-encoding f32|u16x2] [--vdb]
+    python wisp_fixture.py OUT_DIR --kind anim|shape|spin [--id-encoding f32|u16x2] [--vdb]
+        [--instanced SCALE]
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import numpy as np
 
 FLOAT = 5126
 USHORT = 5123
+UINT = 5125
 
 
 def glb_bytes(
@@ -33,9 +35,14 @@ def glb_bytes(
     id_encoding: str = "f32",
     frame: int = 1,
     time: float = 0.0,
+    orientations: Optional[np.ndarray] = None,
+    instance_scale: Optional[float] = None,
 ) -> bytes:
-    """One glb frame: one scene, node, mesh and POINTS primitive; one bufferView per attribute."""
-    n = int(positions.shape[0])
+    """One glb frame: one scene, node, mesh and POINTS primitive; one bufferView per attribute.
+
+    With ``instance_scale`` the instanced layout instead: the quad as meshes[0] and the
+    particles as the node's EXT_mesh_gpu_instancing attributes (TRANSLATION, ROTATION, SCALE =
+    radius x instance_scale, _COLOR_0, then the optional ones)."""
     bin_parts: List[bytes] = []
     views: List[dict] = []
     accessors: List[dict] = []
@@ -45,7 +52,8 @@ def glb_bytes(
         nonlocal offset
         data = np.ascontiguousarray(arr).tobytes()
         views.append({"buffer": 0, "byteOffset": offset, "byteLength": len(data)})
-        acc = {"bufferView": len(views) - 1, "componentType": comp, "count": n, "type": acc_type}
+        acc = {"bufferView": len(views) - 1, "componentType": comp, "count": int(arr.shape[0]),
+               "type": acc_type}
         if minmax:
             acc["min"] = [float(v) for v in arr.min(axis=0)]
             acc["max"] = [float(v) for v in arr.max(axis=0)]
@@ -55,9 +63,30 @@ def glb_bytes(
         offset += len(data) + pad
         return len(accessors) - 1
 
-    attributes: Dict[str, int] = {}
-    attributes["POSITION"] = add(positions.astype("<f4"), "VEC3", FLOAT, minmax=True)
-    attributes["COLOR_0"] = add(colors.astype("<f4"), "VEC4", FLOAT)
+    instanced = instance_scale is not None
+    node: dict = {"mesh": 0, "extras": {"wisp_frame": frame, "time": time}}
+    extra: dict = {}
+    if instanced:
+        quad = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], "<f4")
+        normals = np.tile(np.array([0, 0, 1], "<f4"), (4, 1))
+        prim = {"attributes": {"POSITION": add(quad, "VEC3", FLOAT, minmax=True),
+                               "NORMAL": add(normals, "VEC3", FLOAT)},
+                "indices": add(np.array([0, 1, 2, 0, 2, 3], "<u4"), "SCALAR", UINT), "mode": 4}
+        attributes: Dict[str, int] = {
+            "TRANSLATION": add(positions.astype("<f4"), "VEC3", FLOAT),
+            "ROTATION": add(np.asarray(orientations).astype("<f4"), "VEC4", FLOAT),
+            "SCALE": add(np.repeat(radius[:, None] * instance_scale, 3, axis=1).astype("<f4"),
+                         "VEC3", FLOAT),
+            "_COLOR_0": add(colors.astype("<f4"), "VEC4", FLOAT),
+        }
+        node["extensions"] = {"EXT_mesh_gpu_instancing": {"attributes": attributes}}
+        extra["extensionsUsed"] = ["EXT_mesh_gpu_instancing"]
+    else:
+        attributes = {
+            "POSITION": add(positions.astype("<f4"), "VEC3", FLOAT, minmax=True),
+            "COLOR_0": add(colors.astype("<f4"), "VEC4", FLOAT),
+        }
+        prim = {"attributes": attributes, "mode": 0}
     if velocities is not None:
         attributes["_VELOCITY"] = add(velocities.astype("<f4"), "VEC3", FLOAT)
     if ids is not None:
@@ -71,14 +100,17 @@ def glb_bytes(
         attributes["_RADIUS"] = add(radius.astype("<f4"), "SCALAR", FLOAT)
     if age is not None:
         attributes["_AGE"] = add(age.astype("<f4"), "SCALAR", FLOAT)
+    if orientations is not None and not instanced:
+        attributes["_ORIENTATION"] = add(np.asarray(orientations).astype("<f4"), "VEC4", FLOAT)
 
     binary = b"".join(bin_parts)
     doc = {
         "asset": {"version": "2.0", "generator": "wisp test fixture"},
+        **extra,
         "scene": 0,
         "scenes": [{"nodes": [0]}],
-        "nodes": [{"mesh": 0, "extras": {"wisp_frame": frame, "time": time}}],
-        "meshes": [{"primitives": [{"attributes": attributes, "mode": 0}]}],
+        "nodes": [node],
+        "meshes": [{"primitives": [prim]}],
         "accessors": accessors,
         "bufferViews": views,
         "buffers": [{"byteLength": len(binary)}],
@@ -103,8 +135,11 @@ def manifest_dict(
     id_encoding: str = "f32",
     fixed_count: bool = True,
     extra_formats: Optional[dict] = None,
+    instance_scale: Optional[float] = None,
 ) -> dict:
-    """A manifest for ``frames`` (each a dict with positions/colors/... arrays)."""
+    """A manifest for ``frames`` (each a dict with positions/colors/... arrays); it lists
+    orientation when the first frame has orientations, and ``instance_scale`` makes it an
+    instanced cache of the quad."""
     counts = [int(f["positions"].shape[0]) for f in frames]
     entries = []
     all_lo, all_hi = [], []
@@ -117,7 +152,9 @@ def manifest_dict(
             all_lo.append(lo)
             all_hi.append(hi)
         entries.append(entry)
-    formats = {"glb": {"pattern": "frame_%04d.glb"}}
+    formats: dict = {"glb": {"pattern": "frame_%04d.glb"}}
+    if instance_scale is not None:
+        formats["glb"].update(instance="quad", instance_scale=instance_scale)
     formats.update(extra_formats or {})
     manifest = {
         "format": "wisp-cache",
@@ -142,7 +179,7 @@ def manifest_dict(
             {"name": "id", "type": "u32", "encoding": id_encoding},
             {"name": "radius", "type": "f32"},
             {"name": "age", "type": "f32"},
-        ],
+        ] + ([{"name": "orientation", "type": "f32x4"}] if frames[0].get("orientations") is not None else []),
         "formats": formats,
         "frames": entries,
     }
@@ -161,13 +198,16 @@ def write_cache(
     frame_start: int = 1,
     id_encoding: str = "f32",
     fixed_count: Optional[bool] = None,
+    instance_scale: Optional[float] = None,
 ) -> dict:
-    """Write a complete cache directory; returns the manifest written."""
+    """Write a complete cache directory; returns the manifest written. ``instance_scale``
+    writes the instanced glb layout (frames need orientations and radius)."""
     os.makedirs(out_dir, exist_ok=True)
     counts = {int(f["positions"].shape[0]) for f in frames}
     if fixed_count is None:
         fixed_count = len(counts) == 1
-    manifest = manifest_dict(frames, fps, frame_start, id_encoding, fixed_count)
+    manifest = manifest_dict(frames, fps, frame_start, id_encoding, fixed_count,
+                             instance_scale=instance_scale)
     for i, f in enumerate(frames):
         number = frame_start + i
         if f["positions"].shape[0] == 0:
@@ -176,6 +216,7 @@ def write_cache(
             blob = glb_bytes(
                 f["positions"], f["colors"], f.get("velocities"), f.get("ids"), f.get("radius"),
                 f.get("age"), id_encoding=id_encoding, frame=number, time=i / fps,
+                orientations=f.get("orientations"), instance_scale=instance_scale,
             )
         with open(os.path.join(out_dir, "frame_%04d.glb" % number), "wb") as fh:
             fh.write(blob)
@@ -213,6 +254,22 @@ def anim_frames(
         })
     if empty_last:
         frames.append({"positions": np.zeros((0, 3), np.float32), "colors": np.zeros((0, 4), np.float32)})
+    return frames
+
+
+def spin_frames(n_frames: int = 5, count: int = 30, seed: int = 3) -> List[dict]:
+    """anim_frames of a fixed count whose particles also turn: particle i at frame k has the
+    orientation of angle 0.4 k + 0.3 i about its own random axis (x, y, z, w), and radius
+    0.01 + 0.001 i, so a wrong rotation or scale shows."""
+    rng = np.random.default_rng(seed)
+    axes = rng.normal(size=(count, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    frames = anim_frames(n_frames=n_frames, first_count=count, later_count=count)
+    for k, f in enumerate(frames):
+        half = 0.5 * (0.4 * k + 0.3 * np.arange(count))
+        quats = np.concatenate([axes * np.sin(half)[:, None], np.cos(half)[:, None]], axis=1)
+        f["orientations"] = quats.astype(np.float32)
+        f["radius"] = (0.01 + 0.001 * np.arange(count)).astype(np.float32)
     return frames
 
 
@@ -297,7 +354,9 @@ def add_density_vdbs(cache_dir: str, voxel: float = 0.05) -> None:
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out")
-    parser.add_argument("--kind", choices=("anim", "shape"), default="anim")
+    parser.add_argument("--kind", choices=("anim", "shape", "spin"), default="anim")
+    parser.add_argument("--instanced", type=float, metavar="SCALE",
+                        help="write the instanced glb layout (EXT_mesh_gpu_instancing), this instance_scale")
     parser.add_argument("--id-encoding", choices=("f32", "u16x2"), default="f32")
     parser.add_argument("--vdb", action="store_true", help="add VDB density grids (needs pyopenvdb)")
     args = parser.parse_args(argv)
@@ -305,9 +364,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         # u16x2 caches are the > 2^24 particle case: offset the ids so both halves are used.
         offset = (1 << 24) + 5 if args.id_encoding == "u16x2" else 0
         frames = anim_frames(id_offset=offset, empty_last=True)
+    elif args.kind == "spin":
+        frames = spin_frames()
     else:
         frames = shape_frames()
-    write_cache(args.out, frames, id_encoding=args.id_encoding)
+    write_cache(args.out, frames, id_encoding=args.id_encoding, instance_scale=args.instanced)
     if args.vdb:
         add_density_vdbs(args.out)
     print(args.out)
