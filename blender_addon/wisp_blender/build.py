@@ -10,6 +10,7 @@ import numpy as np
 from . import cache
 
 POINTS_MODIFIER = "wisp points"
+INSTANCES_MODIFIER = "wisp instances"
 SMOKE_MODIFIER = "wisp smoke"
 _BSDF = "wisp_bsdf"
 _ATTR = "wisp_cd"
@@ -170,6 +171,45 @@ def _smoke_tree(name, material, smoke_radius, voxels=96.0):
     return tree
 
 
+def _instances_tree(name, rotation):
+    """Instance on Points: the Instance Object's geometry (its own space: its location,
+    rotation and scale in the scene do not matter) on every point, rotated by the point's
+    orientation when ``rotation`` (the cache has one) and scaled by pscale x Instance Scale
+    (the object is modelled in units of the particle radius, as the glb SCALE). The points'
+    attributes (Cd, pscale, velocity, id, ...) become instance attributes."""
+    tree = bpy.data.node_groups.new(name, "GeometryNodeTree")
+    _new_socket(tree, "Geometry", "INPUT", "NodeSocketGeometry")
+    _new_socket(tree, "Instance Object", "INPUT", "NodeSocketObject")
+    scale = _new_socket(tree, "Instance Scale", "INPUT", "NodeSocketFloat")
+    scale.default_value = 1.0
+    scale.min_value = 0.0
+    _new_socket(tree, "Geometry", "OUTPUT", "NodeSocketGeometry")
+
+    nodes, links = tree.nodes, tree.links
+    gin = nodes.new("NodeGroupInput")
+    gout = nodes.new("NodeGroupOutput")
+    info = nodes.new("GeometryNodeObjectInfo")
+    info.transform_space = "ORIGINAL"
+    instance = nodes.new("GeometryNodeInstanceOnPoints")
+    links.new(gin.outputs["Instance Object"], info.inputs["Object"])
+    links.new(gin.outputs["Geometry"], instance.inputs["Points"])
+    links.new(info.outputs["Geometry"], instance.inputs["Instance"])
+    links.new(_pscale_times(tree, gin, "Instance Scale"), instance.inputs["Scale"])
+    if rotation:
+        from .handlers import orientation_attribute
+
+        attr_name, data_type = orientation_attribute()
+        attr = nodes.new("GeometryNodeInputNamedAttribute")
+        attr.data_type = data_type
+        attr.inputs["Name"].default_value = attr_name
+        socket = "ROTATION" if data_type == "QUATERNION" else "VECTOR"
+        links.new(_output(attr, socket), instance.inputs["Rotation"])
+        attr.location = (0, -450)
+    links.new(instance.outputs["Instances"], gout.inputs["Geometry"])
+    _layout(gin, info, instance, gout)
+    return tree
+
+
 def _pscale_times(tree, gin, input_name):
     """Field output pscale x the group input ``input_name``."""
     attr = tree.nodes.new("GeometryNodeInputNamedAttribute")
@@ -272,6 +312,25 @@ def apply_color_source(obj):
         alpha.default_value = colour[3]
 
 
+def apply_instance(obj):
+    """Point the *wisp instances* modifier at ``obj.wisp.instance_object`` with its Instance
+    Scale (made on first use); without an object the modifier is off and the points show."""
+    settings = obj.wisp
+    mod = obj.modifiers.get(INSTANCES_MODIFIER)
+    target = settings.instance_object
+    if mod is None:
+        if target is None:
+            return
+        from . import handlers
+
+        manifest = handlers.manifest_for(settings.cache_path)
+        mod = obj.modifiers.new(INSTANCES_MODIFIER, "NODES")
+        mod.node_group = _instances_tree(manifest.name + "_instances", "orientation" in manifest.attributes)
+    mod.show_viewport = mod.show_render = target is not None
+    _set_modifier_input(obj, INSTANCES_MODIFIER, "Instance Object", target)
+    _set_modifier_input(obj, INSTANCES_MODIFIER, "Instance Scale", settings.instance_scale)
+
+
 def apply_radius_scale(obj):
     settings = obj.wisp
     _set_modifier_input(obj, POINTS_MODIFIER, "Radius Scale", settings.radius_scale)
@@ -369,8 +428,9 @@ def apply_scene_settings(scene, manifest):
     scene.render.use_lock_interface = True
 
 
-def import_cache(context, path, smoke=False, link_to=None):
+def import_cache(context, path, smoke=False, link_to=None, instance_object=None, instance_scale=1.0):
     """Import the cache at ``path`` (directory or manifest.json); returns the points object.
+    With ``instance_object`` (any object) the points become instances of it (apply_instance).
 
     Raises cache.CacheError when the manifest or the first frame cannot be read.
     """
@@ -398,6 +458,8 @@ def import_cache(context, path, smoke=False, link_to=None):
     mod = obj.modifiers.new(POINTS_MODIFIER, "NODES")
     mod.node_group = tree
     apply_color_source(obj)
+    settings.instance_scale = instance_scale
+    settings.instance_object = instance_object  # its update callback calls apply_instance
 
     apply_scene_settings(scene, manifest)
     handlers.refresh_object(obj, scene, force=True)

@@ -72,9 +72,17 @@ def refresh_object(obj, scene, force=False):
     return True
 
 
+def orientation_attribute():
+    """(name, data type) of the per-point orientation, as this Blender's Instance on Points
+    takes it: a QUATERNION ``orientation`` where attributes have that type (4.0+), else an
+    Euler XYZ ``rotation`` (FLOAT_VECTOR, radians; Blender 3.x)."""
+    types = bpy.types.Attribute.bl_rna.properties["data_type"].enum_items.keys()
+    return ("orientation", "QUATERNION") if "QUATERNION" in types else ("rotation", "FLOAT_VECTOR")
+
+
 def fill_mesh(mesh, data, default_radius):
     """Make ``mesh`` hold exactly the particles of ``data`` (+Z up) as loose vertices with
-    POINT attributes Cd, pscale, velocity and id."""
+    POINT attributes Cd, pscale, velocity and id, and the orientation when the cache has it."""
     n = data.count
     if len(mesh.vertices) != n or len(mesh.edges) or len(mesh.polygons):
         mesh.clear_geometry()
@@ -91,6 +99,12 @@ def fill_mesh(mesh, data, default_radius):
     _set_attribute(mesh, "pscale", "FLOAT", "value", radius)
     _set_attribute(mesh, "velocity", "FLOAT_VECTOR", "vector", velocity)
     _set_attribute(mesh, "id", "INT", "value", ids)
+    if data.orientations is not None:
+        name, data_type = orientation_attribute()
+        if data_type == "QUATERNION":  # Blender stores w, x, y, z
+            _set_attribute(mesh, name, data_type, "value", data.orientations[:, [3, 0, 1, 2]])
+        else:
+            _set_attribute(mesh, name, data_type, "vector", cache.quat_to_euler_xyz(data.orientations))
     mesh.update()
 
 

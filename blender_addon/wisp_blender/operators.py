@@ -3,7 +3,7 @@
 import os
 
 import bpy
-from bpy.props import BoolProperty, StringProperty
+from bpy.props import BoolProperty, FloatProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
 from . import cache
@@ -24,6 +24,27 @@ class WISP_OT_import_cache(bpy.types.Operator, ImportHelper):
         "them, else Geometry Nodes Points to Volume",
         default=False,
     )
+    # Operators cannot hold object pointers: the object is named (picked from bpy.data.objects).
+    instance_object: StringProperty(
+        name="Instance Object",
+        description="Instance this object on every point, rotated by the cache's orientation "
+        "and scaled by radius x Instance Scale (Geometry Nodes Instance on Points); empty: points",
+        default="",
+    )
+    instance_scale: FloatProperty(
+        name="Instance Scale",
+        description="Each instance is the object scaled by its particle's radius x this",
+        default=1.0,
+        min=0.0,
+        soft_max=10.0,
+    )
+
+    def draw(self, _context):
+        layout = self.layout
+        layout.prop(self, "smoke")
+        layout.prop_search(self, "instance_object", bpy.data, "objects")
+        if self.instance_object:
+            layout.prop(self, "instance_scale")
 
     def execute(self, context):
         from . import build
@@ -32,8 +53,16 @@ class WISP_OT_import_cache(bpy.types.Operator, ImportHelper):
         if not path:
             self.report({"ERROR"}, "wisp: no manifest.json chosen")
             return {"CANCELLED"}
+        instance = None
+        if self.instance_object:
+            instance = bpy.data.objects.get(self.instance_object)
+            if instance is None:
+                self.report({"ERROR"}, f"wisp: instance_object: no object named {self.instance_object!r}")
+                return {"CANCELLED"}
         try:
-            obj = build.import_cache(context, path, smoke=self.smoke)
+            obj = build.import_cache(
+                context, path, smoke=self.smoke, instance_object=instance, instance_scale=self.instance_scale
+            )
         except cache.CacheError as err:
             self.report({"ERROR"}, f"wisp: {err}")
             return {"CANCELLED"}

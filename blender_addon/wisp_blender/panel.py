@@ -41,6 +41,9 @@ class WISP_PT_cache(bpy.types.Panel):
         if settings.color_source == "SINGLE":
             layout.prop(settings, "single_color")
         layout.prop(settings, "frame_offset")
+        layout.prop(settings, "instance_object")
+        if settings.instance_object is not None:
+            layout.prop(settings, "instance_scale")
         if settings.smoke_object is not None:
             layout.prop(settings, "smoke_density")
             if settings.smoke_object.type != "VOLUME":

@@ -42,6 +42,18 @@ def _update_offset(settings, context):
     handlers.refresh_object(obj, context.scene, force=True)
 
 
+def _update_instance(settings, _context):
+    from . import build
+
+    build.apply_instance(_points_object(settings))
+
+
+def _not_own_object(settings, obj):
+    # An object instancing itself would be a dependency cycle; smoke objects share its mesh.
+    own = _points_object(settings)
+    return obj != own and getattr(obj, "data", None) is not getattr(own, "data", 0)
+
+
 def _update_default_radius(settings, context):
     from . import handlers
 
@@ -111,6 +123,23 @@ class WispObjectSettings(bpy.types.PropertyGroup):
         description="Scene frame F shows cache frame F - offset",
         default=0,
         update=_update_offset,
+    )
+    instance_object: PointerProperty(
+        name="Instance Object",
+        description="Instance this object on every point (Geometry Nodes Instance on Points), "
+        "rotated by the cache's orientation and scaled by radius x Instance Scale; model it in "
+        "units of the particle radius. Empty: plain points",
+        type=bpy.types.Object,
+        poll=_not_own_object,
+        update=_update_instance,
+    )
+    instance_scale: FloatProperty(
+        name="Instance Scale",
+        description="Each instance is the object scaled by its particle's radius x this",
+        default=1.0,
+        min=0.0,
+        soft_max=10.0,
+        update=_update_instance,
     )
     smoke_object: PointerProperty(name="Smoke Object", type=bpy.types.Object)
     source_object: PointerProperty(
