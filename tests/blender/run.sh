@@ -6,6 +6,9 @@
 #      - a real cache made by `wisp run` from tests/blender/scenes/blender_small.json,
 #      - fixture caches (count changing halfway; both _ID encodings),
 #      - with VDB density grids when the system Python has pyopenvdb;
+#   2a. the Instance Object option (tests/blender/test_instances.py) on 3.4, 4.5 and 5.0, on a
+#       real `wisp run` of tests/blender/scenes/blender_spin.json (spin, an orientation
+#       keyframe; point frames and the instanced glb layout) and fixture spin caches (both layouts);
 #   2b. Blender's own USD importer (bpy 4.5 and 5.0) on wisp's usd format;
 #   3. installing the built zip (extension on 4.2+, legacy add-on on 3.4).
 # Fails if any of them fails.
@@ -55,6 +58,9 @@ fixture_py="$tools/py-tests/bin/python"
 "$fixture_py" "$here/wisp_fixture.py" "$work/anim_f32" --kind anim >/dev/null
 "$fixture_py" "$here/wisp_fixture.py" "$work/anim_u16x2" --kind anim --id-encoding u16x2 >/dev/null
 caches=("$work/anim_f32" "$work/anim_u16x2")
+"$fixture_py" "$here/wisp_fixture.py" "$work/spin_points" --kind spin >/dev/null
+"$fixture_py" "$here/wisp_fixture.py" "$work/spin_instanced" --kind spin --instanced 1.5 >/dev/null
+spin_caches=("$work/spin_points" "$work/spin_instanced")
 
 vdb_args=()
 if /usr/bin/python3 -c "import pyopenvdb, numpy" >/dev/null 2>&1; then
@@ -78,6 +84,13 @@ if [ "${WISP_BLENDER_NO_REAL:-0}" != 1 ]; then
             failed=$((failed + 1))
             failures+=("wisp run tests/blender/scenes/blender_small.json")
         fi
+        if "$wisp" run "$here/scenes/blender_spin.json" --out "$work/real_spin" >"$work/wisp-run.log" 2>&1; then
+            spin_caches=("$work/real_spin" "${spin_caches[@]}")
+        else
+            cat "$work/wisp-run.log" >&2
+            failed=$((failed + 1))
+            failures+=("wisp run tests/blender/scenes/blender_spin.json")
+        fi
     fi
 fi
 
@@ -97,6 +110,12 @@ for version in 3.4 4.5 5.0; do
         step "Blender $version: $(basename "$c")" \
             blender_cmd "$version" "$here/test_in_blender.py" "$c" "${vdb_args[@]}"
     done
+done
+
+# --- 2a. the Instance Object option --------------------------------------------------------
+for version in 3.4 4.5 5.0; do
+    step "Blender $version: Instance Object on $(for c in "${spin_caches[@]}"; do basename "$c"; done | paste -sd,)" \
+        blender_cmd "$version" "$here/test_instances.py" "${spin_caches[@]}"
 done
 
 # --- 2b. Blender's own USD importer on wisp's usd format (bpy 4.5 and 5.0) -----------------

@@ -378,3 +378,132 @@ def test_frames_within_bounds_read(anim_cache):
     manifest = cache.load_manifest(str(d))
     for i in range(len(frames)):
         assert cache.read_frame(manifest, manifest.frame_start + i).count == frames[i]["positions"].shape[0]
+
+
+# --- orientation and the instanced layout ------------------------------------------------
+
+AXES = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # +Y up -> +Z up
+
+
+def quat_matrices(q):
+    """(N, 4) x, y, z, w -> (N, 3, 3), written out independently of the addon."""
+    q = np.asarray(q, np.float64)
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    x, y, z, w = q.T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=1),
+    ], axis=1)
+
+
+@pytest.fixture
+def spin_caches(tmp_path):
+    """The same spinning frames as a points cache and as an instanced one (instance_scale 1.5)."""
+    frames = fx.spin_frames()
+    fx.write_cache(str(tmp_path / "points"), frames)
+    fx.write_cache(str(tmp_path / "inst"), frames, instance_scale=1.5)
+    return tmp_path / "points", tmp_path / "inst", frames
+
+
+def test_orientation_read_and_turned_to_z_up(spin_caches):
+    points, _, frames = spin_caches
+    m = cache.load_manifest(str(points))
+    assert m.instance is None and "orientation" in m.attributes
+    for k, want in enumerate(frames):
+        data = cache.read_frame(m, k + 1)
+        np.testing.assert_array_equal(data.orientations, want["orientations"])
+        z = data.to_z_up()
+        # The Z-up quaternion is the same rotation seen in Blender's axes: C R C^T.
+        np.testing.assert_allclose(quat_matrices(z.orientations),
+                                   AXES @ quat_matrices(data.orientations) @ AXES.T, atol=1e-6)
+        assert z.to_z_up() is z
+
+
+def test_instanced_layout_reads_as_the_points(spin_caches):
+    points, inst, _ = spin_caches
+    mp, mi = cache.load_manifest(str(points)), cache.load_manifest(str(inst))
+    assert (mi.instance, mi.instance_scale) == ("quad", 1.5)
+    for frame in range(mp.frame_start, mp.frame_end + 1):
+        a, b = cache.read_frame(mp, frame), cache.read_frame(mi, frame)
+        for name in ("positions", "colors", "velocities", "ids", "radius", "age", "orientations"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+        assert a.scale is None
+        np.testing.assert_allclose(b.scale, np.repeat(a.radius[:, None] * 1.5, 3, axis=1), rtol=1e-6)
+
+
+def test_instanced_radius_comes_from_scale(spin_caches, tmp_path):
+    _, inst, frames = spin_caches
+    raw = json.loads((inst / "manifest.json").read_text())
+    raw["attributes"] = [a for a in raw["attributes"] if a["name"] != "radius"]
+    for k, f in enumerate(frames):  # frames whose only size is SCALE
+        blob = rewrite_json(fx.glb_bytes(f["positions"], f["colors"], f["velocities"], f["ids"],
+                                         f["radius"], f["age"], orientations=f["orientations"],
+                                         instance_scale=1.5),
+                            lambda d: d["nodes"][0]["extensions"]["EXT_mesh_gpu_instancing"]
+                            ["attributes"].pop("_RADIUS"))
+        (inst / ("frame_%04d.glb" % (k + 1))).write_bytes(blob)
+    (inst / "manifest.json").write_text(json.dumps(raw))
+    data = cache.read_frame(cache.load_manifest(str(inst)), 2)
+    np.testing.assert_allclose(data.radius, frames[1]["radius"], rtol=1e-6)
+
+
+def test_frame_of_the_other_layout_refused(spin_caches):
+    points, inst, _ = spin_caches
+    (points / "frame_0002.glb").write_bytes((inst / "frame_0002.glb").read_bytes())
+    with pytest.raises(CacheError, match=r"holds instances, the manifest's formats.glb says points"):
+        cache.read_frame(cache.load_manifest(str(points)), 2)
+
+
+def test_missing_rotation_is_named():
+    f = fx.spin_frames(n_frames=1, count=4)[0]
+    blob = rewrite_json(
+        fx.glb_bytes(f["positions"], f["colors"], radius=f["radius"], orientations=f["orientations"],
+                     instance_scale=1.0),
+        lambda d: d["nodes"][0]["extensions"]["EXT_mesh_gpu_instancing"]["attributes"].pop("ROTATION"))
+    with pytest.raises(CacheError, match="ROTATION is missing"):
+        cache.parse_glb(blob, "f.glb", required=["_ORIENTATION"])
+
+
+def test_non_unit_orientation_refused():
+    f = fx.spin_frames(n_frames=1, count=4)[0]
+    f["orientations"][2] *= 1.01
+    with pytest.raises(CacheError, match=r"_ORIENTATION\[2\] has length 1.01, not a unit quaternion"):
+        cache.parse_glb(fx.glb_bytes(f["positions"], f["colors"], orientations=f["orientations"]), "f.glb")
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda m: m["formats"]["glb"].update(instance=3), r"formats.glb.instance: expected a mesh name"),
+        (lambda m: m["formats"]["glb"].update(instance_scale=0), r"instance_scale: must be positive"),
+        (lambda m: m["formats"]["glb"].pop("instance_scale"), r"formats.glb.instance_scale: missing"),
+        (lambda m: m["attributes"].pop(), r"must list orientation"),
+    ],
+)
+def test_bad_instanced_manifest(spin_caches, edit, message):
+    _, inst, _ = spin_caches
+    raw = json.loads((inst / "manifest.json").read_text())
+    edit(raw)
+    (inst / "manifest.json").write_text(json.dumps(raw))
+    with pytest.raises(CacheError, match=message):
+        cache.load_manifest(str(inst))
+
+
+def test_euler_xyz_is_the_same_rotation():
+    rng = np.random.default_rng(1)
+    q = rng.normal(size=(500, 4))
+    half = np.sqrt(0.5)
+    # Gimbal lock (b = +-90 degrees) and the identity, where atan2 takes edge branches.
+    q = np.concatenate([q, [[0, half, 0, half], [0, -half, 0, half], [0.5, 0.5, 0.5, 0.5],
+                            [0, 0, 0, 1], [1, 0, 0, 0]]])
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    a, b, c = cache.quat_to_euler_xyz(q).astype(np.float64).T
+    one, zero = np.ones_like(a), np.zeros_like(a)
+    rx = np.stack([np.stack([one, zero, zero], 1), np.stack([zero, np.cos(a), -np.sin(a)], 1),
+                   np.stack([zero, np.sin(a), np.cos(a)], 1)], 1)
+    ry = np.stack([np.stack([np.cos(b), zero, np.sin(b)], 1), np.stack([zero, one, zero], 1),
+                   np.stack([-np.sin(b), zero, np.cos(b)], 1)], 1)
+    rz = np.stack([np.stack([np.cos(c), -np.sin(c), zero], 1), np.stack([np.sin(c), np.cos(c), zero], 1),
+                   np.stack([zero, zero, one], 1)], 1)
+    np.testing.assert_allclose(rz @ ry @ rx, quat_matrices(q), atol=2e-6)
