@@ -122,9 +122,11 @@ def quat_y_up_to_z_up(quats: np.ndarray) -> np.ndarray:
 def quat_to_euler_xyz(quats: np.ndarray) -> np.ndarray:
     """(N, 4) unit quaternions x, y, z, w -> (N, 3) float32 Euler angles in radians, Blender's
     XYZ order (R = Rz(c) Ry(b) Rx(a)): the Rotation Blender 3.x's Instance on Points takes."""
+    # float64: near b = +-90 degrees a and c come from entries of size cos(b), which float32
+    # would leave too coarse. Contiguous columns: strided ones took about 3x the time here.
     q = np.asarray(quats, np.float64)
     q = q / np.linalg.norm(q, axis=1, keepdims=True) if q.shape[0] else q
-    x, y, z, w = q.T
+    x, y, z, w = (np.ascontiguousarray(c) for c in q.T)
     r00 = 1.0 - 2.0 * (y * y + z * z)
     r10 = 2.0 * (x * y + w * z)
     r20 = 2.0 * (x * z - w * y)

@@ -495,8 +495,10 @@ def test_euler_xyz_is_the_same_rotation():
     q = rng.normal(size=(500, 4))
     half = np.sqrt(0.5)
     # Gimbal lock (b = +-90 degrees) and the identity, where atan2 takes edge branches.
+    # and just off it, where a and c come from tiny matrix entries.
     q = np.concatenate([q, [[0, half, 0, half], [0, -half, 0, half], [0.5, 0.5, 0.5, 0.5],
-                            [0, 0, 0, 1], [1, 0, 0, 0]]])
+                            [0, 0, 0, 1], [1, 0, 0, 0], [1e-6, half, 0, half],
+                            [3e-7, half, -2e-7, half], [0.5, 0.5 + 1e-6, 0.5, 0.5]]])
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     a, b, c = cache.quat_to_euler_xyz(q).astype(np.float64).T
     one, zero = np.ones_like(a), np.zeros_like(a)
