@@ -17,6 +17,7 @@ _ATTR = "wisp_cd"
 _VOLUME = "wisp_volume"
 _DENSITY_SCALE = "wisp_density_scale"
 _DENSITY = "wisp_density"
+_ROTATION = "wisp_rotation"  # on an instances node tree: whether it reads the orientation
 
 SMOKE_DEPTH = 0.5
 """Optical depth of a line of sight through all particles spread over the framed box's largest
@@ -315,17 +316,28 @@ def apply_color_source(obj):
 def apply_instance(obj):
     """Point the *wisp instances* modifier at ``obj.wisp.instance_object`` with its Instance
     Scale (made on first use); without an object the modifier is off and the points show."""
+    from . import handlers
+
     settings = obj.wisp
     mod = obj.modifiers.get(INSTANCES_MODIFIER)
     target = settings.instance_object
-    if mod is None:
-        if target is None:
-            return
-        from . import handlers
-
+    if mod is None and target is None:
+        return
+    try:
         manifest = handlers.manifest_for(settings.cache_path)
+    except cache.CacheError:
+        manifest = None  # the frame handler reports it; keep the modifier as it is
+    if mod is None:
         mod = obj.modifiers.new(INSTANCES_MODIFIER, "NODES")
-        mod.node_group = _instances_tree(manifest.name + "_instances", "orientation" in manifest.attributes)
+    # (Re)build when the cache gained or lost orientation since (Reload after a new run).
+    rotation = manifest is not None and "orientation" in manifest.attributes
+    if mod.node_group is None or (manifest is not None and mod.node_group.get(_ROTATION) != rotation):
+        old = mod.node_group
+        name = (manifest.name if manifest is not None else obj.name) + "_instances"
+        mod.node_group = _instances_tree(name, rotation)
+        mod.node_group[_ROTATION] = rotation
+        if old is not None and old.users == 0:
+            bpy.data.node_groups.remove(old)
     mod.show_viewport = mod.show_render = target is not None
     _set_modifier_input(obj, INSTANCES_MODIFIER, "Instance Object", target)
     _set_modifier_input(obj, INSTANCES_MODIFIER, "Instance Scale", settings.instance_scale)

@@ -110,6 +110,7 @@ class WISP_OT_reload(bpy.types.Operator):
             self.report({"ERROR"}, f"wisp: {err}")
             return {"CANCELLED"}
         build.apply_scene_settings(context.scene, manifest)
+        build.apply_instance(obj)
         if not handlers.refresh_object(obj, context.scene, force=True):
             self.report({"ERROR"}, f"wisp: {obj.wisp.last_error}")
             return {"CANCELLED"}

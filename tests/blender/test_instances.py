@@ -20,9 +20,12 @@ import bpy
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.normpath(os.path.join(HERE, "..", "..", "blender_addon")))
+for _p in (HERE, os.path.normpath(os.path.join(HERE, "..", "..", "blender_addon"))):
+    if _p not in sys.path:
+        sys.path.insert(0, _p)
 
 import wisp_blender  # noqa: E402
+import wisp_fixture as fx  # noqa: E402
 from wisp_blender import cache  # noqa: E402
 
 SCALE = 1.7
@@ -180,6 +183,32 @@ def test_settings_change_instances(path):
     return "panel: set, rescaled, cleared"
 
 
+def test_cache_gaining_orientation_on_reload(path):
+    """Without orientation the copies are unturned; after the cache is rewritten with it,
+    Reload rebuilds the node tree and the copies turn. (Uses its own fixture, not ``path``.)"""
+    scene, cube = fresh_scene_with_cube()
+    import shutil
+    import tempfile
+
+    tmp = tempfile.mkdtemp(prefix="wisp-instances-")
+    work = os.path.join(tmp, "reload")
+    frames = fx.spin_frames()
+    fx.write_cache(work, [{k: v for k, v in f.items() if k != "orientations"} for f in frames])
+    obj = import_with(work, instance_object=cube.name, instance_scale=2.0)
+    scene.frame_set(2)
+    mats = instances_of(obj)
+    assert mats.shape[0] == len(frames[1]["ids"]), mats.shape
+    eye = np.broadcast_to(np.eye(3), (mats.shape[0], 3, 3))
+    sizes = np.linalg.norm(mats[:, :3, :3], axis=1)
+    np.testing.assert_allclose(mats[:, :3, :3] / sizes[:, None, :], eye, atol=1e-6)
+    fx.write_cache(work, frames)
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.wisp.reload() == {"FINISHED"}
+    err = check_frame(obj, cache.load_manifest(work), 2, 2.0)
+    shutil.rmtree(tmp, ignore_errors=True)
+    return f"unturned, then turned after Reload (error {err:.1e})"
+
+
 def test_unknown_instance_object_refused(path):
     fresh_scene_with_cube()
     before = len(bpy.data.objects)
@@ -195,7 +224,7 @@ def test_unknown_instance_object_refused(path):
 
 
 TESTS = [test_instances_follow_the_cache, test_settings_change_instances,
-         test_unknown_instance_object_refused]
+         test_cache_gaining_orientation_on_reload, test_unknown_instance_object_refused]
 
 
 def main(argv):
