@@ -84,12 +84,16 @@ if [ "${WISP_BLENDER_NO_REAL:-0}" != 1 ]; then
             failed=$((failed + 1))
             failures+=("wisp run tests/blender/scenes/blender_small.json")
         fi
-        if "$wisp" run "$here/scenes/blender_spin.json" --out "$work/real_spin" >"$work/wisp-run.log" 2>&1; then
-            spin_caches=("$work/real_spin" "${spin_caches[@]}")
+        # The same scene with "output.instance": "quad": the instanced glb layout.
+        "$fixture_py" -c 'import json, sys; s = json.load(open(sys.argv[1])); s["output"]["instance"] = "quad"; json.dump(s, open(sys.argv[2], "w"))' \
+            "$here/scenes/blender_spin.json" "$work/blender_spin_quads.json"
+        if "$wisp" run "$here/scenes/blender_spin.json" --out "$work/real_spin" >"$work/wisp-run.log" 2>&1 \
+            && "$wisp" run "$work/blender_spin_quads.json" --out "$work/real_spin_quads" >>"$work/wisp-run.log" 2>&1; then
+            spin_caches=("$work/real_spin" "$work/real_spin_quads" "${spin_caches[@]}")
         else
             cat "$work/wisp-run.log" >&2
             failed=$((failed + 1))
-            failures+=("wisp run tests/blender/scenes/blender_spin.json")
+            failures+=("wisp run tests/blender/scenes/blender_spin.json (points and quads)")
         fi
     fi
 fi

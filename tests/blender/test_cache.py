@@ -509,3 +509,27 @@ def test_euler_xyz_is_the_same_rotation():
     rz = np.stack([np.stack([np.cos(c), -np.sin(c), zero], 1), np.stack([np.sin(c), np.cos(c), zero], 1),
                    np.stack([zero, zero, one], 1)], 1)
     np.testing.assert_allclose(rz @ ry @ rx, quat_matrices(q), atol=2e-6)
+
+
+def test_real_instanced_run_reads_as_its_points_run(tmp_path):
+    """wisp's own encoder: tests/blender/scenes/blender_spin.json written as points and, with
+    "output.instance": "quad", as instances reads into the same frames."""
+    wisp = os.environ.get("WISP_BIN") or os.path.join(HERE, "..", "..", "target", "release", "wisp")
+    if not os.access(wisp, os.X_OK):
+        pytest.skip(f"no wisp binary at {wisp} (set WISP_BIN)")
+    import subprocess
+
+    scene = json.loads(open(os.path.join(HERE, "scenes", "blender_spin.json"), encoding="utf-8").read())
+    (tmp_path / "points.json").write_text(json.dumps(scene))
+    scene["output"]["instance"] = {"mesh": "quad", "scale": 1.25}
+    (tmp_path / "quads.json").write_text(json.dumps(scene))
+    for name in ("points", "quads"):
+        subprocess.run([wisp, "run", str(tmp_path / (name + ".json")), "--out", str(tmp_path / name),
+                        "--quiet"], check=True)
+    mp, mq = cache.load_manifest(str(tmp_path / "points")), cache.load_manifest(str(tmp_path / "quads"))
+    assert (mp.instance, mq.instance, mq.instance_scale) == (None, "quad", 1.25)
+    for frame in range(mp.frame_start, mp.frame_end + 1):
+        a, b = cache.read_frame(mp, frame), cache.read_frame(mq, frame)
+        for name in ("positions", "colors", "ids", "radius", "orientations"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=f"{name} {frame}")
+        np.testing.assert_allclose(b.scale, np.repeat(a.radius[:, None] * 1.25, 3, axis=1), rtol=1e-6)
