@@ -10,6 +10,8 @@
 #       real `wisp run` of tests/blender/scenes/blender_spin.json (spin, an orientation
 #       keyframe; point frames and the instanced glb layout) and fixture spin caches (both layouts);
 #   2b. Blender's own USD importer (bpy 4.5 and 5.0) on wisp's usd format;
+#   2c. Blender's own glTF importer (bpy 4.5 and 5.0) on the instanced glb frames of
+#       samples/confetti.json (one object per particle, placed, turned and scaled);
 #   3. installing the built zip (extension on 4.2+, legacy add-on on 3.4).
 # Fails if any of them fails.
 #
@@ -139,6 +141,21 @@ if [ -x "${wisp:-}" ]; then
     else
         failed=$((failed + 1))
         failures+=("wisp run/convert of the USD caches")
+    fi
+fi
+
+# --- 2c. Blender's own glTF importer on instanced glb frames (bpy 4.5 and 5.0) ------------
+# samples/confetti.json writes EXT_mesh_gpu_instancing frames over a quad: the importer must
+# place, turn and scale one object per particle as the frames say (tumbling, then landed flat).
+if [ -x "${wisp:-}" ]; then
+    if "$wisp" run "$root/samples/confetti.json" --out "$work/confetti" -q; then
+        for version in 4.5 5.0; do
+            step "Blender $version: glTF import of instanced frames (samples/confetti.json)" \
+                blender_cmd "$version" "$here/test_gltf_instancing.py" "$work/confetti" 1 20 80
+        done
+    else
+        failed=$((failed + 1))
+        failures+=("wisp run samples/confetti.json")
     fi
 fi
 

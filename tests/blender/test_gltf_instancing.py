@@ -11,6 +11,7 @@ mismatch.
 """
 
 import json
+import math
 import struct
 import sys
 from pathlib import Path
@@ -64,6 +65,7 @@ def check_frame(path):
         want = mathutils.Quaternion((q[3], v.x, v.y, v.z))
         got = m.to_quaternion()
         angle = got.rotation_difference(want).angle
+        angle = min(angle, 2 * math.pi - angle)  # q and -q are one rotation
         assert angle < 1e-3, f"{path.name}: {o.name} turned {angle} rad off"
         for a, b in zip(m.to_scale(), (s[0], s[2], s[1])):
             assert abs(a - b) < 1e-5 * max(1.0, abs(b)), f"{o.name}: scale {a} vs {b}"
