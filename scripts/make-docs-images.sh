@@ -2,7 +2,8 @@
 # Regenerates the pictures in docs/images from the samples:
 #   - a `wisp preview` contact sheet of every sample (no Blender needed);
 #   - "Howdy" rendered as smoke with Cycles through the Blender addon (needs Blender:
-#     scripts/blender/install.sh; skipped with a note when none is found);
+#     scripts/blender/install.sh; skipped with a note when none is found), and the confetti
+#     sample's instanced cards, forming and landed;
 #   - the letter S as sand with POV-Ray, and the formed S in each --look
 #     (docs/render.md), POV-Ray.
 # Usage: bash scripts/make-docs-images.sh [path/to/wisp]
@@ -36,6 +37,15 @@ if "$wisp" render "$work/howdy" --engine blender --look smoke --frames 61 --size
   echo "docs/images/howdy_blender.png"
 else
   echo "no Blender render (install one with scripts/blender/install.sh)" >&2
+fi
+
+# Confetti: instanced quads tumbling (frame 56, landing left to right) and landed flat (80).
+"$wisp" run samples/confetti.json --out "$work/confetti" -q
+if "$wisp" render "$work/confetti" --engine blender --frames 56..80 --size 640x360 --samples 32 \
+  --out "$work/confetti_render"; then
+  cp "$work/confetti_render/frame_0056.png" "$out/confetti_forming.png"
+  cp "$work/confetti_render/frame_0080.png" "$out/confetti_landed.png"
+  echo "docs/images/confetti_forming.png docs/images/confetti_landed.png"
 fi
 
 # The S is held from 2.5 s to 3.5 s: frame 73 is t = 3 s.

@@ -241,6 +241,33 @@ def parse_glb(
     )
 
 
+def read_instance_mesh(path: str) -> Tuple[np.ndarray, np.ndarray]:
+    """The instance mesh of an instanced glb frame: (positions (N, 3) float32, triangles
+    (M, 3) uint32), +Y up as stored. A frame without a mesh (no particles) is an error."""
+    try:
+        with open(path, "rb") as fh:
+            blob = fh.read()
+    except OSError as err:
+        raise CacheError(f"{path}: cannot read: {err.strerror or err}") from None
+    doc, bin_chunk = _split_glb(blob, path)
+    if _instancing(doc, path) is None:
+        raise CacheError(f"{path}: not an instanced frame (no EXT_mesh_gpu_instancing)")
+    meshes = doc.get("meshes")
+    prims = meshes[0].get("primitives") if isinstance(meshes, list) and meshes else None
+    if not isinstance(prims, list) or not prims or not isinstance(prims[0], dict):
+        raise CacheError(f"{path}: the instanced node has no mesh primitive")
+    prim = prims[0]
+    attrs = prim.get("attributes") if isinstance(prim.get("attributes"), dict) else {}
+    if "POSITION" not in attrs or "indices" not in prim:
+        raise CacheError(f"{path}: the instance mesh needs POSITION and indices")
+    reader = _Accessors(doc, bin_chunk, path)
+    positions = reader.read(attrs["POSITION"], "POSITION", ("VEC3",), (5126,))
+    indices = reader.read(prim["indices"], "indices", ("SCALAR",), (5121, 5123, 5125))
+    if len(indices) % 3 or (len(indices) and int(indices.max()) >= len(positions)):
+        raise CacheError(f"{path}: the instance mesh's indices are not triangles of its vertices")
+    return positions.astype(np.float32), indices.astype(np.uint32).reshape(-1, 3)
+
+
 def _check_unit(quats: np.ndarray, path: str, name: str) -> None:
     """Orientations must be finite unit quaternions: anything else would shear the instances."""
     if not np.isfinite(quats).all():

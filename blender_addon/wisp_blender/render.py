@@ -16,6 +16,7 @@ unreadable cache.
 """
 
 import argparse
+import importlib
 import math
 import os
 import sys
@@ -294,6 +295,8 @@ def _render(addon, args):
     except ValueError as err:
         print(f"render.py: {err}", file=sys.stderr)
         return 2
+    if manifest.instance is not None:
+        instance_cache_mesh(addon, obj, manifest)
     apply_look(build, obj, args)
     add_lights(scene, manifest, framed)
     setup_render(scene, args.width, args.height, args.samples, args.denoise)
@@ -324,6 +327,34 @@ def _camera(scene, args, framed):
     else:
         eye, at = framing(framed.min, framed.max, args.fov, args.width / args.height)
     return place_camera(scene, _z_up(eye), _z_up(at), args.fov)
+
+
+def instance_cache_mesh(addon, obj, manifest):
+    """An instanced cache renders as copies of its own instance mesh (read from its first
+    frame with particles), coloured by each particle's ``Cd`` and hidden itself."""
+    glb = importlib.import_module(addon.__name__ + ".glb")
+    frame = next((f.frame for f in manifest.frames if f.count), None)
+    if frame is None:
+        return
+    positions, triangles = glb.read_instance_mesh(manifest.frame_path(frame))
+    mesh = bpy.data.meshes.new(obj.name + "_instance")
+    mesh.from_pydata([_z_up(p) for p in positions.tolist()], [], triangles.tolist())
+    mesh.update()
+    mat = bpy.data.materials.new(obj.name + "_instance")
+    mat.use_nodes = True
+    nodes, links = mat.node_tree.nodes, mat.node_tree.links
+    bsdf = next(n for n in nodes if n.bl_idname == "ShaderNodeBsdfPrincipled")
+    bsdf.inputs["Roughness"].default_value = 0.45
+    cd = nodes.new("ShaderNodeAttribute")
+    cd.attribute_type = "INSTANCER"
+    cd.attribute_name = "Cd"
+    links.new(cd.outputs["Color"], bsdf.inputs["Base Color"])
+    mesh.materials.append(mat)
+    proto = bpy.data.objects.new(obj.name + "_instance", mesh)
+    obj.users_collection[0].objects.link(proto)
+    proto.hide_render = True
+    proto.hide_viewport = True
+    obj.wisp.instance_object = proto  # its update callback builds the instancing modifier
 
 
 def apply_look(build, obj, args):

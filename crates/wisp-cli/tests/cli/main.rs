@@ -7,6 +7,7 @@ mod common;
 
 mod bad_scenes;
 mod farm;
+mod instances;
 mod interrupt;
 mod limits;
 mod meshes;

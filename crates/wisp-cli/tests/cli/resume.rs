@@ -131,6 +131,13 @@ fn a_killed_staggered_run_resumes_into_the_same_cache() {
 }
 
 #[test]
+fn a_killed_instanced_run_resumes_into_the_same_cache() {
+    // Spinning cards written as instanced glb: the checkpoint holds the
+    // orientations, spins and aims.
+    killed_then_resumed("confetti", "glb", &[]);
+}
+
+#[test]
 fn ctrl_c_keeps_a_hidden_resumable_folder_and_refuses_other_settings() {
     let tmp = tempfile::tempdir().unwrap();
     let scene = root().join("samples/drift_and_return.json");

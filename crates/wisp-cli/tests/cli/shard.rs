@@ -1,7 +1,7 @@
 //! `wisp run --shard I/N` and `wisp merge` end to end: merged shard caches
 //! equal the single-machine cache byte for byte, for samples with position,
 //! boundary (with a morph and plausibility, staggered, routed around a
-//! collider), velocity and density keyframes, for 1, 2,
+//! collider), velocity, density and orientation keyframes (instanced), for 1, 2,
 //! 3 and 7 shards; bad shard sets are refused with exit 2 and no output.
 #![allow(clippy::unwrap_used)]
 
@@ -50,6 +50,14 @@ fn check_sample(sample: &str, formats: &str, counts: &[u32]) {
         ok(&args);
         assert_same_files(&merged, &whole, &format!("{sample}, {n} shards"));
     }
+}
+
+/// Orientations (spin, a staggered orientation landing) in instanced glb
+/// frames and PLY `orient_*`: the shards' state frames carry them and
+/// shard.json the instance mesh.
+#[test]
+fn merged_confetti_shards_equal_the_single_run() {
+    check_sample("confetti", "glb,ply", &[2, 3]);
 }
 
 #[test]

@@ -52,9 +52,14 @@ pub(super) fn pair(orient: &mut [OrientKey], keys: &[keys::Key]) {
             if key.stagger.is_none() || key.end_step != o.end_step || key.density.is_some() {
                 return None;
             }
-            let index: std::collections::HashMap<u32, u32> =
-                key.members.iter().enumerate().map(|(m, &i)| (i, m as u32)).collect();
-            let member: Option<Vec<u32>> = o.members.iter().map(|i| index.get(i).copied()).collect();
+            let index: std::collections::HashMap<u32, u32> = key
+                .members
+                .iter()
+                .enumerate()
+                .map(|(m, &i)| (i, m as u32))
+                .collect();
+            let member: Option<Vec<u32>> =
+                o.members.iter().map(|i| index.get(i).copied()).collect();
             member.map(|member| Paired { key: k, member })
         });
     }

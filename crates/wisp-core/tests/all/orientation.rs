@@ -371,10 +371,16 @@ fn orientation_lands_with_a_staggered_arrival() {
     for i in 0..n {
         let p = settled(&|f| turns.positions[f][i].distance(targets[i]) < 1e-4).expect("lands");
         let q = settled(&|f| angle(turns.frames[f][i], to) < 1e-4).expect("turns");
-        assert_eq!(p, q, "particle {i}: position lands on frame {p}, orientation on {q}");
+        assert_eq!(
+            p, q,
+            "particle {i}: position lands on frame {p}, orientation on {q}"
+        );
         spread = (spread.0.min(p), spread.1.max(p));
         for f in p..=60 {
-            assert!(angle(turns.frames[f][i], to) < 1e-4, "particle {i} frame {f}");
+            assert!(
+                angle(turns.frames[f][i], to) < 1e-4,
+                "particle {i} frame {f}"
+            );
         }
     }
     // Left to right over the spread (1 s = 24 frames).
