@@ -157,7 +157,14 @@ fn print_text(dir: &Path, manifest: &Manifest) {
         .collect();
     out!("attributes  {}", attrs.join(", "));
     for (name, f) in &manifest.formats {
-        out!("format      {name}: {}", f.pattern);
+        match (f.extra.get("instance"), f.extra.get("instance_scale")) {
+            (Some(m), Some(s)) => out!(
+                "format      {name}: {} (instances of {}, scale {s})",
+                f.pattern,
+                m.as_str().unwrap_or("?")
+            ),
+            _ => out!("format      {name}: {}", f.pattern),
+        }
     }
     out!("bounds      {}", fmt_bounds(&manifest.bounds));
 }

@@ -80,4 +80,7 @@ fn confetti_tumbles_lands_flat_and_passes_the_validator() {
     let m = wisp_export::read_manifest(&out).unwrap();
     assert_eq!(m.formats["glb"].extra["instance"], "quad");
     assert!(m.attributes.iter().any(|a| a.name == "orientation"));
+    let o = crate::common::wisp(&["inspect", out.to_str().unwrap()]);
+    let shown = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success() && shown.contains("instances of quad, scale 1"), "{shown}");
 }
