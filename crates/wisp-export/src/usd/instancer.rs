@@ -15,7 +15,7 @@ use openusd::sdf::{
 };
 
 use super::clip::{prim_path, vec3f, Members};
-use super::props::Prop;
+use super::props::{prop, Prop};
 use super::usd_error;
 use crate::{Attributes, ExportError, InstanceMesh};
 
@@ -53,14 +53,6 @@ impl Instancers {
             .map(|p| p.length())
             .fold(0.0, f32::max);
         Self { names, mesh, reach }
-    }
-}
-
-const fn prop(name: &'static str, type_name: &'static str, vertex: bool) -> Prop {
-    Prop {
-        name,
-        type_name,
-        vertex,
     }
 }
 

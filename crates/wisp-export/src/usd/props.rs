@@ -17,7 +17,7 @@ pub(crate) struct Prop {
     pub vertex: bool,
 }
 
-const fn prop(name: &'static str, type_name: &'static str, vertex: bool) -> Prop {
+pub(crate) const fn prop(name: &'static str, type_name: &'static str, vertex: bool) -> Prop {
     Prop {
         name,
         type_name,
