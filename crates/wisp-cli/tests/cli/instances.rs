@@ -82,5 +82,8 @@ fn confetti_tumbles_lands_flat_and_passes_the_validator() {
     assert!(m.attributes.iter().any(|a| a.name == "orientation"));
     let o = crate::common::wisp(&["inspect", out.to_str().unwrap()]);
     let shown = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success() && shown.contains("instances of quad, scale 1"), "{shown}");
+    assert!(
+        o.status.success() && shown.contains("instances of quad, scale 1"),
+        "{shown}"
+    );
 }

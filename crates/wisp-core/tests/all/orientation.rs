@@ -368,8 +368,8 @@ fn orientation_lands_with_a_staggered_arrival() {
     // The first frame from which a value stays on its target up to the key's end (frame 48).
     let settled = |on: &dyn Fn(usize) -> bool| (0..=48).rev().take_while(|&f| on(f)).last();
     let mut spread = (usize::MAX, 0);
-    for i in 0..n {
-        let p = settled(&|f| turns.positions[f][i].distance(targets[i]) < 1e-4).expect("lands");
+    for (i, &target) in targets.iter().enumerate() {
+        let p = settled(&|f| turns.positions[f][i].distance(target) < 1e-4).expect("lands");
         let q = settled(&|f| angle(turns.frames[f][i], to) < 1e-4).expect("turns");
         assert_eq!(
             p, q,
