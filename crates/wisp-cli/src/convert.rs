@@ -21,7 +21,7 @@ pub struct ConvertArgs {
     /// Comma-separated formats to write (glb, ply, usd, pc2, pov, ...).
     #[arg(long, value_delimiter = ',', required = true)]
     pub format: Vec<String>,
-    /// The cache folder to write (replaced if it is a wisp cache).
+    /// The cache folder to write (replaced if it is a wisp cache holding only what wisp wrote; never the input).
     #[arg(long)]
     pub out: PathBuf,
     /// Frames per second of a folder of .vdb files (default 24; a wisp cache has its own).

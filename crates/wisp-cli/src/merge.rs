@@ -18,7 +18,7 @@ pub struct MergeArgs {
     /// The shard cache folders (all N of them, any order).
     #[arg(required = true)]
     pub shards: Vec<PathBuf>,
-    /// The cache folder to write.
+    /// The cache folder to write (replaced if it is a wisp cache holding only what wisp wrote; never a shard).
     #[arg(long)]
     pub out: PathBuf,
     /// `usd`: write only a small USD stage in --out that references each

@@ -27,7 +27,7 @@ pub const EXAMPLES: &str = "Examples:
 pub struct RunArgs {
     /// The scene file (JSON).
     pub scene: PathBuf,
-    /// Cache directory; default: output.dir of the scene, else the scene's name beside it.
+    /// Cache directory; default: output.dir of the scene, else the scene's name beside it. An existing one is replaced only if it is a wisp cache holding only what wisp wrote.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Comma-separated formats (glb, ply, ...); default: output.formats of the scene.

@@ -103,4 +103,4 @@ pub use manifest::{read_manifest, KeyframeEntry, Manifest};
 pub use merge::{merge_shards, reference_shards, MergeError, ReferenceSummary, ShardSet};
 pub use ply::{read_ply_frame, PlyEncoder};
 pub use points::read_points;
-pub use writer::{CacheSummary, CacheWriter, Resumed, WriterOptions};
+pub use writer::{check_not_input, CacheSummary, CacheWriter, Resumed, WriterOptions};

@@ -225,6 +225,11 @@ pub struct Manifest {
     /// reports them; absent when the run recorded none.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub keyframes: Vec<KeyframeEntry>,
+    /// Every entry of the cache folder but `manifest.json`, sorted: what
+    /// wisp wrote, so a later run replaces the folder only while it holds
+    /// nothing else (absent in caches of wisp before 0.2).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub files: Vec<String>,
 }
 
 // The keyframe entries' fields are declared in alphabetical order: the

@@ -241,6 +241,7 @@ pub fn merge_shards(
     out: &Path,
     stop: &dyn Fn() -> bool,
 ) -> Result<ShardInfo, MergeError> {
+    crate::check_not_input(out, dirs, true).map_err(MergeError::Setup)?;
     let set = ShardSet::open(dirs)?;
     set.write(out, stop)?;
     Ok(set.info().clone())
@@ -262,6 +263,8 @@ pub struct ReferenceSummary {
 /// each shard's own USD stage (which `wisp run --shard` writes when the run
 /// asks for usd), so no point is copied.
 pub fn reference_shards(dirs: &[PathBuf], out: &Path) -> Result<ReferenceSummary, MergeError> {
+    // The stage is one file written into `out`, which may hold the shards.
+    crate::check_not_input(out, dirs, false).map_err(MergeError::Setup)?;
     let set = ShardSet::open(dirs)?;
     let run = set.info().run.clone();
     let name = crate::usd::stage_name(&run);

@@ -106,7 +106,7 @@ pub struct RenderArgs {
     /// Motion blur from the cache's velocities; the shutter is open SHUTTER frames (e.g. 0.5).
     #[arg(long = "motion-blur", value_name = "SHUTTER")]
     pub motion_blur: Option<f32>,
-    /// Output folder for frame_NNNN.png (default: DIR/render).
+    /// Output folder for frame_NNNN.png (default: DIR.render beside the cache).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Blender executable or a Python with bpy (default: WISP_BLENDER, PATH, then the bpy venvs of scripts/blender/install.sh).
@@ -146,7 +146,10 @@ pub fn run(opts: &RenderArgs) -> Result<(), CliError> {
         )));
     }
     let view = camera::choose(opts, &manifest)?;
-    let out = opts.out.clone().unwrap_or_else(|| dir.join("render"));
+    let out = match &opts.out {
+        Some(out) => out.clone(),
+        None => default_out(dir)?,
+    };
     std::fs::create_dir_all(&out).map_err(|e| CliError::user(format!("{}: {e}", out.display())))?;
     match opts.engine {
         Engine::Povray => povray::render(dir, &manifest, &view, (first, last), &out, opts),
@@ -154,6 +157,27 @@ pub fn run(opts: &RenderArgs) -> Result<(), CliError> {
     }?;
     say!("wisp: rendered frames {first}..{last} to {}", out.display());
     Ok(())
+}
+
+/// `DIR.render` beside the cache: inside it, the pictures would be files the
+/// next `wisp run` into the cache refuses to delete.
+fn default_out(dir: &Path) -> Result<PathBuf, CliError> {
+    let real = dir
+        .canonicalize()
+        .map_err(|e| CliError::user(format!("{}: {e}", dir.display())))?;
+    let Some(name) = real.file_name() else {
+        return Err(CliError::user(format!(
+            "{}: the cache is the root folder; give --out for the pictures",
+            dir.display()
+        )));
+    };
+    let mut name = name.to_os_string();
+    name.push(".render");
+    // Beside the path as given (a relative cache keeps a relative output).
+    Ok(match dir.file_name() {
+        Some(_) => dir.with_file_name(&name),
+        None => real.with_file_name(&name),
+    })
 }
 
 /// A progress bar with an ETA over `frames` frames; drawn only on a terminal.

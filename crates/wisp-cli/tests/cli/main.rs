@@ -12,6 +12,7 @@ mod limits;
 mod meshes;
 mod preview;
 mod render;
+mod replace;
 mod resume;
 mod run_cache;
 mod shapes_e2e;

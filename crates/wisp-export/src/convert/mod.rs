@@ -103,12 +103,7 @@ pub fn convert_cache(
     fps: Option<f32>,
     stop: &dyn Fn() -> bool,
 ) -> Result<ConvertSummary, ConvertError> {
-    if same_folder(src, out) {
-        return Err(ConvertError::Setup(ExportError::InvalidInput(format!(
-            "--out {}: is the cache being converted; write the new cache elsewhere",
-            out.display()
-        ))));
-    }
+    crate::check_not_input(out, &[src.to_path_buf()], true).map_err(ConvertError::Setup)?;
     if is_vdb_folder(src) {
         return convert_vdb(src, formats, out, fps.unwrap_or(DEFAULT_FPS), stop);
     }
@@ -287,13 +282,6 @@ impl Job<'_> {
         writer.set_keyframe_stats(keyframes);
         writer.commit().map_err(ConvertError::Write)?;
         Ok(())
-    }
-}
-
-fn same_folder(a: &Path, b: &Path) -> bool {
-    match (a.canonicalize(), b.canonicalize()) {
-        (Ok(x), Ok(y)) => x == y,
-        _ => false,
     }
 }
 
