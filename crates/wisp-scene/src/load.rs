@@ -107,6 +107,33 @@ impl LoadedScene {
         self.folder.join(path)
     }
 
+    /// The path of a file the scene names at `at`, resolved like
+    /// [`LoadedScene::resolve`], for reading: unless the scene sets
+    /// `allow_outside_paths`, a symbolic link must lead to a file inside the
+    /// scene's folder, as the path itself must.
+    ///
+    /// # Errors
+    /// A [`SceneError`] at `at` naming where the link leads.
+    pub fn readable(&self, at: &str, path: &Path) -> Result<PathBuf, SceneError> {
+        let resolved = self.resolve(path);
+        if self.scene.allow_outside_paths {
+            return Ok(resolved);
+        }
+        match crate::paths::link_escape(&self.folder, &resolved) {
+            None => Ok(resolved),
+            Some(real) => Err(SceneError::at(
+                at,
+                ErrorKind::Reference,
+                format!(
+                    "{}: is a link to {}, outside the scene's folder; scenes read only inside \
+                     their folder unless they set \"allow_outside_paths\": true",
+                    resolved.display(),
+                    real.display()
+                ),
+            )),
+        }
+    }
+
     /// The output settings with the cache folder resolved.
     pub fn output(&self) -> OutputSettings {
         let o = &self.scene.output;

@@ -3,14 +3,15 @@
 //! `/etc/…` or `../../secrets`, and a scene folder stays self-contained and
 //! portable. `"allow_outside_paths": true` lifts the rule for one scene.
 //!
-//! The check is lexical (no file system access): absolute paths and `..` that
-//! climbs above the folder are refused; symbolic links inside the folder are
-//! the folder owner's choice and are followed.
+//! The check of the scene's fields is lexical: absolute paths and `..` that
+//! climbs above the folder are refused. When a file is read, where it really
+//! leads is checked too ([`link_escape`]): a symbolic link inside the folder
+//! may point elsewhere inside it, not to `/dev/zero` or `~/.ssh`.
 
 use crate::error::SceneError;
 use crate::types::Scene;
 use serde_json::Value;
-use std::path::{Component, Path};
+use std::path::{Component, Path, PathBuf};
 
 /// The scene's fields that hold file paths (as their last JSON key).
 const PATH_KEYS: [&str; 5] = ["path", "font", "file", "points", "dir"];
@@ -32,6 +33,15 @@ pub(crate) fn escapes(path: &Path) -> Option<&'static str> {
         }
     }
     None
+}
+
+/// Where `path` really leads (links resolved) when that is outside `folder`
+/// (links resolved too); `None` when it stays inside, or when either cannot
+/// be resolved (a missing file is the reader's error to report).
+pub(crate) fn link_escape(folder: &Path, path: &Path) -> Option<PathBuf> {
+    let root = folder.canonicalize().ok()?;
+    let real = path.canonicalize().ok()?;
+    (!real.starts_with(&root)).then_some(real)
 }
 
 /// Whether a URI found inside a referenced file (an OBJ's `mtllib`, a glTF
@@ -113,5 +123,25 @@ mod tests {
         assert!(!inner_reference_ok("../buffer.bin"));
         assert!(!inner_reference_ok("/dev/zero"));
         assert!(!inner_reference_ok("file:///dev/zero"));
+    }
+
+    #[test]
+    fn links_are_followed_only_inside_the_folder() {
+        let tmp = tempfile::tempdir().unwrap();
+        let folder = tmp.path().join("scene");
+        std::fs::create_dir_all(folder.join("assets")).unwrap();
+        std::fs::write(folder.join("assets/a.obj"), b"v 0 0 0").unwrap();
+        std::fs::write(tmp.path().join("secret"), b"x").unwrap();
+        let inside = folder.join("b.obj");
+        std::os::unix::fs::symlink(folder.join("assets/a.obj"), &inside).unwrap();
+        let outside = folder.join("c.obj");
+        std::os::unix::fs::symlink(tmp.path().join("secret"), &outside).unwrap();
+        let dev = folder.join("d.obj");
+        std::os::unix::fs::symlink("/dev/zero", &dev).unwrap();
+        assert_eq!(link_escape(&folder, &inside), None);
+        assert_eq!(link_escape(&folder, &folder.join("missing.obj")), None);
+        let real = tmp.path().join("secret").canonicalize().unwrap();
+        assert_eq!(link_escape(&folder, &outside), Some(real));
+        assert_eq!(link_escape(&folder, &dev), Some(PathBuf::from("/dev/zero")));
     }
 }

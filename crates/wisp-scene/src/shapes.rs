@@ -44,7 +44,7 @@ fn file_error(at: String, file: &Path, e: impl std::fmt::Display) -> SceneError 
 }
 
 fn read(loaded: &LoadedScene, at: &str, file: &Path) -> Result<Vec<u8>, SceneError> {
-    let path = loaded.resolve(file);
+    let path = loaded.readable(at, file)?;
     wisp_io::input::read_regular(&path, wisp_io::input::MAX_INPUT_BYTES).map_err(|e| {
         SceneError::at(
             at,
@@ -115,7 +115,7 @@ pub(crate) fn mesh(
     scale: f32,
     translate: types::Vec3,
 ) -> Result<TriMesh, SceneError> {
-    let m = load_mesh(&loaded.resolve(file)).map_err(|e| target_error(at.to_string(), e))?;
+    let m = load_mesh(&loaded.readable(at, file)?).map_err(|e| target_error(at.to_string(), e))?;
     Ok(m.transformed(Vec3::splat(scale), v3(translate)))
 }
 
@@ -201,7 +201,7 @@ pub(crate) fn build_unlocated(
             plain(Arc::new(s))
         }
         Shape::File(f) => {
-            let resolved = loaded.resolve(f);
+            let resolved = loaded.readable(&at, f)?;
             let target = Target::read(&resolved).map_err(|e| target_error(at.clone(), e))?;
             let s = target
                 .shape()

@@ -464,7 +464,7 @@ fn read_points(
     label: &str,
     file: &std::path::Path,
 ) -> Result<Vec<Vec3>, SceneError> {
-    let path = loaded.resolve(file);
+    let path = loaded.readable(&format!("{label}.target.points"), file)?;
     let points = wisp_io::read_points(&path).map_err(|e| {
         SceneError::at(
             format!("{label}.target.points"),

@@ -98,6 +98,25 @@ pub struct Target {
     pub fill: TargetFill,
 }
 
+/// The bytes of `name`, a file a mesh or target in `folder` references (an
+/// OBJ's `.mtl`, a glTF buffer): `None` unless it stays in `folder`, by its
+/// name (`paths::inner_reference_ok`) and, through links, by where it leads.
+fn read_beside(folder: &Path, name: &str) -> Option<Vec<u8>> {
+    if !crate::paths::inner_reference_ok(name) {
+        return None;
+    }
+    let folder = if folder.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        folder
+    };
+    let path = folder.join(name);
+    if crate::paths::link_escape(folder, &path).is_some() {
+        return None;
+    }
+    wisp_io::input::read_regular(&path, wisp_io::input::MAX_INPUT_BYTES).ok()
+}
+
 /// Read a mesh file (`.obj`, `.gltf`, `.glb`, `.stl`, `.ply`, by extension,
 /// case-insensitive).
 /// Files it references (an OBJ's `.mtl`, a glTF's buffers) resolve against
@@ -113,14 +132,7 @@ pub fn load_mesh(path: &Path) -> Result<TriMesh, TargetError> {
     let folder = path.parent().map(Path::to_path_buf).unwrap_or_default();
     // References stay beside the file: a downloaded asset cannot make wisp
     // read `/dev/zero` or `../../private` (see `paths::inner_reference_ok`).
-    let resolve = |name: &str| {
-        crate::paths::inner_reference_ok(name)
-            .then(|| {
-                wisp_io::input::read_regular(&folder.join(name), wisp_io::input::MAX_INPUT_BYTES)
-                    .ok()
-            })
-            .flatten()
-    };
+    let resolve = |name: &str| read_beside(&folder, name);
     let ext = path
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase())
@@ -395,14 +407,7 @@ impl Target {
             },
         )?;
         let folder = path.parent().map(Path::to_path_buf).unwrap_or_default();
-        Self::from_glb(&bytes, path, |uri| {
-            crate::paths::inner_reference_ok(uri)
-                .then(|| {
-                    wisp_io::input::read_regular(&folder.join(uri), wisp_io::input::MAX_INPUT_BYTES)
-                        .ok()
-                })
-                .flatten()
-        })
+        Self::from_glb(&bytes, path, |uri| read_beside(&folder, uri))
     }
 
     /// A target from a glTF file's bytes; `path` names it in errors and

@@ -379,6 +379,15 @@ const CASES: &[(&str, &[&str])] = &[
         "color_shorter_than_a_step",
         &["keyframes[0].color.end", "integration step"],
     ),
+    // A link in the folder that leads out of it (to samples/assets/torus.obj).
+    (
+        "mesh_link_outside_folder",
+        &[
+            "groups[0].emit.mesh.path",
+            "link_to_outside.obj: is a link to",
+            "outside the scene's folder",
+        ],
+    ),
 ];
 
 fn run_case(dir: &Path, file: &str, subcommand: &str) -> (i32, String) {
@@ -411,7 +420,13 @@ fn every_bad_scene_exits_2_with_a_located_one_line_message_and_no_output() {
         let tmp = tempfile::tempdir().unwrap();
         for entry in std::fs::read_dir(corpus()).unwrap() {
             let entry = entry.unwrap();
-            std::fs::copy(entry.path(), tmp.path().join(entry.file_name())).unwrap();
+            let to = tmp.path().join(entry.file_name());
+            if entry.file_type().unwrap().is_symlink() {
+                // A link stays a link, to the same file.
+                std::os::unix::fs::symlink(entry.path().canonicalize().unwrap(), &to).unwrap();
+            } else {
+                std::fs::copy(entry.path(), &to).unwrap();
+            }
         }
         let before: Vec<_> = std::fs::read_dir(tmp.path())
             .unwrap()

@@ -247,6 +247,56 @@ fn threads_past_eight_per_core_are_refused() {
     assert!(!out.exists());
 }
 
+/// A unit cube as OBJ text.
+const CUBE_OBJ: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n\
+f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 3 4 8 7\nf 2 3 7 6\nf 1 5 8 4\n";
+
+/// A link inside the scene's folder is followed only to a file inside it
+/// (issue 22): a link to a file elsewhere is refused at the field, naming
+/// where it leads, unless the scene sets `allow_outside_paths`.
+#[test]
+fn a_link_must_lead_inside_the_scene_folder() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let dir = tmp.path().join("shot");
+    std::fs::create_dir_all(dir.join("assets")).unwrap();
+    std::fs::write(dir.join("assets/cube.obj"), CUBE_OBJ).unwrap();
+    std::fs::write(tmp.path().join("private.obj"), CUBE_OBJ).unwrap();
+    std::os::unix::fs::symlink(dir.join("assets/cube.obj"), dir.join("inside.obj")).unwrap();
+    std::os::unix::fs::symlink(tmp.path().join("private.obj"), dir.join("outside.obj")).unwrap();
+    let scene = |name: &str, mesh: &str, allow: bool| {
+        let path = dir.join(name);
+        std::fs::write(
+            &path,
+            format!(
+                r#"{{ "wisp": 1, "frames": 2, "allow_outside_paths": {allow},
+  "groups": [ {{ "name": "a", "count": 10, "emit": {{ "mesh": {{ "path": "{mesh}" }} }} }} ] }}"#
+            ),
+        )
+        .unwrap();
+        path
+    };
+    let ok = scene("inside.json", "inside.obj", false);
+    let o = common::wisp(&["validate", s(&ok)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let bad = scene("outside.json", "outside.obj", false);
+    let real = tmp.path().join("private.obj").canonicalize().unwrap();
+    for sub in ["validate", "run"] {
+        let err = refused_quickly(&[sub, s(&bad)]);
+        assert!(err.contains("groups[0].emit.mesh.path"), "{err}");
+        assert!(
+            err.contains(&format!(
+                "is a link to {}, outside the scene's folder",
+                real.display()
+            )),
+            "{err}"
+        );
+    }
+    assert!(!dir.join("outside").exists());
+    let allowed = scene("allowed.json", "outside.obj", true);
+    let o = common::wisp(&["validate", s(&allowed)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
 /// A FIFO given as the scene, a mesh or an image, and a link inside the
 /// scene's folder to /dev/zero, are refused from their metadata (they used
 /// to block until SIGKILL, or read without end), naming the field.
@@ -299,14 +349,11 @@ fn special_files_are_refused_without_blocking() {
             let err = refused_quickly(&[sub, s(&scene)]);
             assert!(err.contains(field), "{err}");
             let what = if *name == "zero.json" {
-                "a device"
+                "is a link to /dev/zero, outside the scene's folder"
             } else {
-                "a FIFO (named pipe)"
+                "a FIFO (named pipe), not a regular file"
             };
-            assert!(
-                err.contains(&format!("{what}, not a regular file")),
-                "{err}"
-            );
+            assert!(err.contains(what), "{err}");
         }
     }
     let err = refused_quickly(&[

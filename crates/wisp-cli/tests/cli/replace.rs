@@ -105,7 +105,7 @@ fn merge_and_convert_never_replace_their_inputs() {
         "--out",
         s(&d("s0")),
     ]);
-    assert!(err.contains("is "), "{err}");
+    assert!(err.contains("an input of this command"), "{err}");
     ok(&["merge", s(&d("s0")), s(&d("s1")), "--out", s(&d("m")), "-q"]);
     let m = d("m");
     let err = refused(&["convert", s(&m), "--format", "ply", "--out", s(&m)]);
