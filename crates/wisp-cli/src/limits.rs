@@ -217,6 +217,21 @@ pub(crate) fn disk_available(dir: &Path) -> Option<u64> {
     Some(st.f_bavail.saturating_mul(st.f_frsize))
 }
 
+/// Why the cache cannot be written at `dir` (the nearest existing ancestor,
+/// as for [`disk_available`]): a read-only file system reports no free
+/// space, and "no space left" would not be the reason.
+fn unwritable(dir: &Path) -> Option<String> {
+    let absolute = std::path::absolute(dir).ok()?;
+    let existing = absolute.ancestors().find(|p| p.exists())?;
+    let e = rustix::fs::access(existing, rustix::fs::Access::WRITE_OK).err()?;
+    let why = std::io::Error::from(e);
+    Some(format!(
+        "{} cannot be written ({})",
+        existing.display(),
+        why
+    ))
+}
+
 /// Human size: `1.5 GiB`.
 pub(crate) fn human(bytes: u64) -> String {
     const UNITS: [&str; 6] = ["B", "KiB", "MiB", "GiB", "TiB", "PiB"];
@@ -248,6 +263,12 @@ pub(crate) fn check(
     memory_fits(loaded, &e)?;
     work::check(loaded, &by_group(loaded))?;
     let scene = loaded.file.display();
+    if let Some(why) = unwritable(&output.dir) {
+        return Err(CliError::user(format!(
+            "{scene}: the cache {}: {why}",
+            output.dir.display()
+        )));
+    }
     if let Some(free) = disk_available(&output.dir) {
         if e.disk > free {
             return Err(CliError::user(format!(

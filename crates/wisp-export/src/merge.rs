@@ -162,6 +162,12 @@ impl ShardSet {
             append_state_frame(&d.join(&name), merged)
                 .map_err(|e| MergeError::Shards(e.to_string()))?;
             let got = merged.position.len() as u64 - before;
+            if let Some(why) = damage(merged, before as usize, s.particles) {
+                return Err(MergeError::Shards(format!(
+                    "{}: {why}: the shard frame is damaged",
+                    d.join(&name).display()
+                )));
+            }
             if merged.number != number || got != s.end - s.first {
                 return Err(MergeError::Shards(format!(
                     "{}: frame {} with {got} particles, expected frame {number} with {}",
@@ -231,6 +237,35 @@ impl ShardSet {
         writer.commit().map_err(MergeError::Write)?;
         Ok(())
     }
+}
+
+/// What no run writes in the particles `from..` of `f` (a run of
+/// `particles` particles): a non-finite position or velocity, an id past the
+/// run's. A flipped bit shows as one of these more often than not, and the
+/// cache writer's own error would not name the shard's file.
+fn damage(f: &StateFrame, from: usize, particles: u64) -> Option<String> {
+    let finite = |v: &glam::Vec3| v.is_finite();
+    if let Some(i) = f.position[from..].iter().position(|p| !finite(p)) {
+        return Some(format!(
+            "particle {i} has the position {}",
+            f.position[from + i]
+        ));
+    }
+    if let Some(i) = f.velocity[from..].iter().position(|v| !finite(v)) {
+        return Some(format!(
+            "particle {i} has the velocity {}",
+            f.velocity[from + i]
+        ));
+    }
+    let bad_id = f.id[from..]
+        .iter()
+        .position(|&id| u64::from(id) >= particles);
+    bad_id.map(|i| {
+        format!(
+            "particle {i} has the id {}, past the run's {particles} particles",
+            f.id[from + i]
+        )
+    })
 }
 
 /// `wisp merge`: checks the shard caches in `dirs` ([`ShardSet::open`]) and

@@ -83,7 +83,7 @@ impl fmt::Display for AtDisplay<'_> {
             if !head.is_empty() {
                 head.push_str(": ");
             }
-            head.push_str(&self.at.path);
+            head.push_str(&shorten(&self.at.path, MAX_PATH_CHARS));
         }
         if let (Some(l), Some(c)) = (self.at.line, self.at.column) {
             if !head.is_empty() {
@@ -92,13 +92,31 @@ impl fmt::Display for AtDisplay<'_> {
             head.push_str(&format!("(line {l}, col {c})"));
         }
         // One line, whatever a nested error (a points file's, say) put in it.
-        let message = self.message.replace(['\r', '\n'], " ");
+        let message = shorten(self.message, MAX_MESSAGE_CHARS).replace(['\r', '\n'], " ");
         if head.is_empty() {
             f.write_str(&message)
         } else {
             write!(f, "{head}: {message}")
         }
     }
+}
+
+/// The longest JSON path and message an error line shows: a 50 MB key
+/// must not make a 100 MB error line.
+const MAX_PATH_CHARS: usize = 240;
+const MAX_MESSAGE_CHARS: usize = 1000;
+
+/// `s`, or when longer than `max` characters its start and end around
+/// `…(N characters)…`.
+fn shorten(s: &str, max: usize) -> std::borrow::Cow<'_, str> {
+    let count = s.chars().count();
+    if count <= max {
+        return s.into();
+    }
+    let head: String = s.chars().take(max * 3 / 4).collect();
+    let tail: String = s.chars().skip(count - max / 8).collect();
+    let cut = count - head.chars().count() - tail.chars().count();
+    format!("{head}…({cut} characters)…{tail}").into()
 }
 
 impl SceneError {
@@ -181,5 +199,25 @@ impl SceneError {
             SceneError::At { message, .. } => message.clone(),
             SceneError::Read { source, .. } => format!("cannot read the scene file: {source}"),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn long_keys_and_messages_are_shortened() {
+        let key = "k".repeat(1_000_000);
+        let e = SceneError::invalid(key.clone(), format!("unknown field `{key}`"));
+        let line = e.to_string();
+        assert!(line.len() < 2000, "{}", line.len());
+        assert!(line.contains("…(999790 characters)…"), "{line}");
+        assert!(line.contains("…(999141 characters)…"), "{line}");
+        let short = SceneError::invalid("fps", "`fps` must be greater than 0, got 0.0");
+        assert_eq!(
+            short.to_string(),
+            "fps: `fps` must be greater than 0, got 0.0"
+        );
     }
 }

@@ -42,6 +42,7 @@ mod convert;
 mod de;
 mod error;
 mod load;
+mod numbers;
 mod orientation;
 mod parse;
 mod paths;

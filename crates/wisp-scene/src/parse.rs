@@ -38,7 +38,7 @@ pub fn parse(text: &str, file: &Path) -> Result<Scene, SceneError> {
         .map_err(|e| (e.path().to_string(), e.into_inner()))
         // Trailing characters after the document.
         .and_then(|scene| de.end().map(|()| scene).map_err(|e| (String::new(), e)));
-    result.map_err(|(path, inner)| {
+    let scene = result.map_err(|(path, inner)| {
         let kind = match inner.classify() {
             serde_json::error::Category::Data => ErrorKind::Schema,
             _ => ErrorKind::Syntax,
@@ -77,7 +77,9 @@ pub fn parse(text: &str, file: &Path) -> Result<Scene, SceneError> {
             kind,
             message,
         }
-    })
+    })?;
+    crate::numbers::check(text).map_err(|e| e.locate(file, text))?;
+    Ok(scene)
 }
 
 /// Byte offset of serde_json's (line, column): columns there count bytes and

@@ -1322,6 +1322,12 @@ pub enum Format {
     Vdb,
     /// POV-Ray include files (+ df3 density).
     Pov,
+    /// POV-Ray scenes drawing the particles as one blob object.
+    #[serde(rename = "pov-blob")]
+    PovBlob,
+    /// POV-Ray scenes drawing the particles as smoke (df3 media).
+    #[serde(rename = "pov-smoke")]
+    PovSmoke,
     /// Blender's Point Cache 2 (one file for all frames; fixed particle count).
     Pc2,
     /// A USD stage of `UsdGeomPoints`, one per group, frames as value clips.
@@ -1336,6 +1342,8 @@ impl Format {
             Format::Ply => "ply",
             Format::Vdb => "vdb",
             Format::Pov => "pov",
+            Format::PovBlob => "pov-blob",
+            Format::PovSmoke => "pov-smoke",
             Format::Pc2 => "pc2",
             Format::Usd => "usd",
         }

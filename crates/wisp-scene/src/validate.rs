@@ -616,27 +616,54 @@ fn keyframe_group(
 
 /// The keyframe's `start` and `end`, checked by the solver's own rule
 /// ([`Window::steps`]: `start` finite and not negative, `end` finite and at
-/// least one integration step after `start`); an `end` not after `start` at
-/// all is said as such.
+/// least one integration step after `start`); an `end` before `start` is
+/// said as such. A keyframe that starts at or after the run's last frame
+/// would never act: an error, not silently nothing.
 fn window(p: &str, c: &KeyframeCommon<'_>, timing: Timing) -> R {
     let (start, end) = (c.start, c.end);
     match Window::span(start, end).steps(timing) {
-        Ok(_) => Ok(()),
+        Ok(_) => after_the_end(p, start, timing),
         Err(WindowError::Start(v)) => Err(bad_number(&format!("{p}.start"), v, NOT_NEGATIVE)),
         // Only a non-finite `end` is refused before the steps are compared.
         Err(WindowError::End(v)) => Err(bad_number(&format!("{p}.end"), v, "be finite")),
-        Err(_) if end <= start => Err(SceneError::invalid(
+        Err(_) if end < start => Err(SceneError::invalid(
             format!("{p}.end"),
             format!("end ({end:?} s) must be after start ({start:?} s)"),
+        )),
+        // Times are f32: `0.5` and `0.500000001` are the same number.
+        Err(_) if end == start => Err(SceneError::invalid(
+            format!("{p}.end"),
+            format!(
+                "end must be after start: both are {end:?} s as wisp reads times (single \
+                 precision, about 7 significant digits)"
+            ),
         )),
         Err(_) => Err(SceneError::invalid(
             format!("{p}.end"),
             format!(
-                "end ({end:?} s) must be at least one integration step ({:.4} s = 1/(fps·substeps)) after start ({start:?} s)",
+                "end ({end:?} s) must be at least one integration step ({:.4} s = \
+                 1/(fps·substeps)) after start ({start:?} s)",
                 1.0 / steps_per_second(timing),
             ),
         )),
     }
+}
+
+/// A keyframe starting at or after the run's last frame is an error at its
+/// `start`.
+fn after_the_end(p: &str, start: f32, timing: Timing) -> R {
+    if timing.step_at(start) < timing.total_steps() {
+        return Ok(());
+    }
+    let last = f64::from(timing.frames - 1) / f64::from(timing.fps);
+    Err(SceneError::invalid(
+        format!("{p}.start"),
+        format!(
+            "the keyframe starts at {start:?} s, not before the run's last frame ({last:.4} s: \
+             frame {} at {} fps), so it would never act; raise `frames` or start it earlier",
+            timing.frames, timing.fps
+        ),
+    ))
 }
 
 /// A hold: seconds not negative, or a spring with a positive stiffness.

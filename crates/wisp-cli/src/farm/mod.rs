@@ -35,7 +35,7 @@ mod status;
 use std::path::{Path, PathBuf};
 
 pub use args::{FarmAction, FarmArgs, FarmEngine, SubmitArgs};
-use plan::{resolve_formats, write_plan, Plan, RenderPlan, PLAN_FILE, PLAN_VERSION};
+use plan::{read_plan, resolve_formats, write_plan, Plan, RenderPlan, PLAN_FILE, PLAN_VERSION};
 use scripts::{check_directive_path, check_job_options, scripts, JobOptions};
 use slurm::{need_tool, print_submission, submit_work, Work};
 
@@ -104,6 +104,9 @@ fn submit(a: &SubmitArgs) -> Result<(), CliError> {
     if sbatch.is_none() {
         out!("# ---- submit: each job id feeds the next job's --dependency");
         submit_work(&plan, &work, true)?;
+        // No job ids: `status` reads the exit codes the scripts record, and
+        // `retry` resubmits what did not finish.
+        write_plan(&plan)?;
         return Ok(());
     }
     let sub = submit_work(&plan, &work, false)?;
@@ -154,7 +157,8 @@ fn new_plan(a: &SubmitArgs, scene: &Path, shards: u32) -> Result<Plan, CliError>
             .and_then(std::fs::canonicalize)
             .map_err(|e| CliError::internal(format!("locating the wisp binary: {e}")))?,
     };
-    if workdir.join(PLAN_FILE).exists() {
+    // A dry run's plan (nothing submitted) may be replaced.
+    if workdir.join(PLAN_FILE).exists() && !read_plan(&workdir)?.submissions.is_empty() {
         return Err(CliError::user(format!(
             "{}: already holds a farm submission; see wisp farm status / retry, or pass another --workdir",
             workdir.display()

@@ -160,6 +160,11 @@ pub(super) fn report(workdir: &Path, need_queue: bool) -> Result<(Plan, Report),
         "complete"
     } else if all().any(|r| matches!(r.state, TaskState::Queued { .. })) {
         "running"
+    } else if plan.submissions.is_empty()
+        && !all().any(|r| matches!(r.state, TaskState::Failed { .. }))
+    {
+        // A dry run's jobs, submitted by hand: no ids to ask the queue about.
+        "waiting"
     } else {
         "failed"
     };
@@ -355,6 +360,9 @@ pub(super) fn status(workdir: &Path, json: bool) -> Result<(), CliError> {
         }
     }
     out!("state   {}", r.state);
+    if plan.submissions.is_empty() {
+        out!("note    written by --dry-run: no job ids to ask the queue about; tasks show the exit codes their scripts recorded");
+    }
     if let Some(cmd) = &r.retry {
         out!("retry   {cmd}");
     }

@@ -163,11 +163,14 @@ const CASES: &[(&str, &[&str])] = &[
     ("substeps_too_many", &["substeps", "1001"]),
     (
         "gravity_overflows_f32",
-        &["forces[0].gravity.acceleration[1]", "finite"],
+        &[
+            "forces[0].gravity.acceleration[1]",
+            "too large for wisp's single-precision numbers",
+        ],
     ),
     (
         "radius_underflows_to_zero",
-        &["groups[0].emit.sphere.radius"],
+        &["groups[0].emit.sphere.radius", "1e-50 is too close to 0"],
     ),
     ("negative_jitter", &["groups[0].velocity_jitter"]),
     (
@@ -378,6 +381,25 @@ const CASES: &[(&str, &[&str])] = &[
     (
         "color_shorter_than_a_step",
         &["keyframes[0].color.end", "integration step"],
+    ),
+    // Messages that used to mislead (issue 22, item 6).
+    (
+        "fps_rounds_to_zero",
+        &["fps (line 1, col", "1e-300 is too close to 0"],
+    ),
+    (
+        "end_equals_start_in_single_precision",
+        &[
+            "keyframes[0].boundary.end",
+            "both are 0.5 s as wisp reads times",
+        ],
+    ),
+    (
+        "keyframe_after_the_end",
+        &[
+            "keyframes[0].boundary.start",
+            "not before the run's last frame (1.2083 s: frame 30 at 24 fps)",
+        ],
     ),
     // A link in the folder that leads out of it (to samples/assets/torus.obj).
     (

@@ -99,7 +99,7 @@ fn dry_run_writes_the_three_scripts_and_submits_nothing() {
         "MERGE=$(sbatch --parsable --dependency=afterok:$SHARDS --kill-on-invalid-dep=yes {w}/scripts/merge.sbatch)"
     )), "{out}");
     assert!(out.contains("--dependency=afterok:$MERGE"));
-    assert!(!work.join("farm.json").exists(), "nothing submitted");
+    dry_run_plan_serves_status_and_retry(&work, &[("PATH", p(tmp.path()))]);
 
     // The render task arithmetic, run by bash as Slurm would.
     for (task, want) in [(0, "10 17"), (2, "26 30")] {
@@ -120,6 +120,57 @@ fn dry_run_writes_the_three_scripts_and_submits_nothing() {
             .unwrap();
         assert_eq!(stdout(&o).trim(), want);
     }
+}
+
+/// A dry run writes `farm.json` without job ids (issue 22): `status` shows
+/// the exit codes of jobs submitted by hand without asking a queue, `retry
+/// --dry-run` lists what did not finish, and a new dry run may replace it.
+fn dry_run_plan_serves_status_and_retry(work: &Path, no_slurm: &[(&str, &str)]) {
+    let plan: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(work.join("farm.json")).unwrap()).unwrap();
+    assert_eq!(plan["shards"], 4);
+    assert_eq!(
+        plan["submissions"],
+        serde_json::json!([]),
+        "nothing submitted"
+    );
+    for i in 0..4 {
+        std::fs::write(work.join(format!("status/shard-{i}.exit")), "0\n").unwrap();
+    }
+    let o = wisp_env(&["farm", "status", p(work)], no_slurm);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(out.contains("shards  4 done"), "{out}");
+    assert!(out.contains("merge      not submitted"), "{out}");
+    assert!(out.contains("state   waiting"), "{out}");
+    std::fs::write(work.join("status/shard-2.exit"), "2\n").unwrap();
+    let o = wisp_env(&["farm", "status", p(work), "--json"], no_slurm);
+    let st: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(st["state"], "failed", "{st:#}");
+    assert_eq!(st["shards"][2]["exit"], 2, "{st:#}");
+    let o = wisp_env(&["farm", "retry", p(work), "--dry-run"], no_slurm);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stdout(&o).contains("SHARDS=$(sbatch --parsable --array=2 "),
+        "{}",
+        stdout(&o)
+    );
+    let scene = scene();
+    let again = [
+        "farm",
+        p(&scene),
+        "--shards",
+        "2",
+        "--workdir",
+        p(work),
+        "--dry-run",
+    ];
+    let o = wisp_env(&again, no_slurm);
+    assert!(
+        o.status.success(),
+        "a dry run's plan is replaced: {}",
+        stderr(&o)
+    );
 }
 
 #[test]

@@ -10,6 +10,7 @@ mod farm;
 mod interrupt;
 mod limits;
 mod meshes;
+mod messages;
 mod preview;
 mod render;
 mod replace;

@@ -216,7 +216,7 @@ fn wrong_types_and_unknown_names() {
         (
             scene(",\n  \"output\": { \"formats\": [\"glb\", \"obj\"] }"),
             "output.formats[1]",
-            "unknown variant `obj`, expected one of `glb`, `ply`, `vdb`, `pov`, `pc2`",
+            "unknown variant `obj`, expected one of `glb`, `ply`, `vdb`, `pov`, `pov-blob`, `pov-smoke`, `pc2`",
         ),
         (
             scene(",\n  \"forces\": [ { \"gravty\": {} } ]"),
@@ -333,7 +333,18 @@ fn version_and_timing() {
             &["version 1, the file says 2"],
         ),
         (scene(",\n  \"fps\": 0"), "fps", "0\n", &["greater than 0"]),
-        (scene(",\n  \"fps\": 1e39"), "fps", "1e39", &["finite"]),
+        (
+            scene(",\n  \"fps\": 1e39"),
+            "fps",
+            "1e39",
+            &["1e39 is too large for wisp's single-precision numbers"],
+        ),
+        (
+            scene(",\n  \"fps\": 1e-300"),
+            "fps",
+            "1e-300",
+            &["1e-300 is too close to 0", "would read it as 0"],
+        ),
         (
             scene(",\n  \"substeps\": 0"),
             "substeps",
@@ -403,7 +414,7 @@ fn group_checks() {
             group_with(", \"velocity\": [0, 1e40, 0]"),
             "groups[0].velocity[1]",
             "1e40",
-            &["finite"],
+            &["1e40 is too large"],
         ),
         (
             group_with(", \"color\": [1, 1, 1, 1.5]"),
@@ -466,6 +477,32 @@ fn keyframe_timing_checks() {
             "keyframes[0].position.end",
             "1, \"target\"",
             &["must be after start"],
+        ),
+        // Different as written, the same as f32.
+        (
+            position("0.5", "0.500000001"),
+            "keyframes[0].position.end",
+            "0.500000001",
+            &["must be after start: both are 0.5 s", "single precision"],
+        ),
+        // The run's last frame (48) is at 47/24 s.
+        (
+            position("2", "3"),
+            "keyframes[0].position.start",
+            "2, \"end\"",
+            &[
+                "starts at 2.0 s, not before the run's last frame (1.9583 s: frame 48 at 24 fps)",
+                "never act",
+            ],
+        ),
+        (
+            with_keyframe(
+                "alpha",
+                r#""group": "smoke", "start": 1.9583333, "end": 3, "to": 0"#,
+            ),
+            "keyframes[0].alpha.start",
+            "1.9583333",
+            &["not before the run's last frame"],
         ),
     ]);
 }

@@ -118,6 +118,8 @@ fn every_kind_of_the_contract_is_in_the_schema() {
         "ply",
         "vdb",
         "pov",
+        "pov-blob",
+        "pov-smoke",
         "pc2",
         "age",
         "id",
