@@ -46,6 +46,7 @@ mod numbers;
 mod orientation;
 mod parse;
 mod paths;
+mod reach;
 mod shapes;
 mod span;
 mod spec;

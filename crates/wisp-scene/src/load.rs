@@ -198,6 +198,18 @@ impl LoadedScene {
                 SceneError::invalid(label.clone(), message.clone())
             }
             SimError::Timing(message) => SceneError::invalid("", message.clone()),
+            // The writers refuse infinite and NaN positions: the scene
+            // overflowed, most likely through the field that carries
+            // particles farthest (a user error, not an internal one).
+            SimError::Sink { source, .. } if source.to_string().contains("non-finite") => {
+                let s = &self.scene;
+                let timing = wisp_core::Timing {
+                    fps: s.fps,
+                    substeps: s.substeps,
+                    frames: s.frames,
+                };
+                crate::reach::overflow_error(s, timing, &source.to_string())
+            }
             SimError::Sink { .. }
             | SimError::Shard(_)
             | SimError::Checkpoint(_)

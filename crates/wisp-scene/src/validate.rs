@@ -248,6 +248,7 @@ pub(crate) fn checked_timing(scene: &Scene) -> Result<Timing, SceneError> {
         collider(&format!("colliders[{i}]"), c)?;
     }
     step_stability(scene, timing)?;
+    crate::reach::check(scene, timing)?;
     for (i, k) in scene.keyframes.iter().enumerate() {
         keyframe(&format!("keyframes[{i}].{}", k.kind()), k, &counts, timing)?;
     }

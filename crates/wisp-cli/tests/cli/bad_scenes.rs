@@ -401,6 +401,25 @@ const CASES: &[(&str, &[&str])] = &[
             "not before the run's last frame (1.2083 s: frame 30 at 24 fps)",
         ],
     ),
+    // Fields that carry particles past the largest f32 (issue 22, item 5).
+    (
+        "gravity_carries_past_f32",
+        &[
+            "forces[0].gravity.acceleration",
+            "an acceleration of 2e38 m/s² carries particles about 3.8e38 m",
+        ],
+    ),
+    (
+        "velocity_carries_past_f32",
+        &["groups[0].velocity", "a speed of 3.4e38 m/s", "infinite"],
+    ),
+    (
+        "turbulence_carries_past_f32",
+        &[
+            "forces[0].turbulence.amplitude",
+            "an amplitude of 3e38 m/s²",
+        ],
+    ),
     // A link in the folder that leads out of it (to samples/assets/torus.obj).
     (
         "mesh_link_outside_folder",

@@ -159,3 +159,37 @@ fn the_readme_lists_the_formats_scenes_accept() {
     write(&all.join(", "));
     ok(&["validate", s(&scene)]);
 }
+
+/// A run that overflows although validation let it through (a steering
+/// keyframe catching particles at 1e38 m/s) exits 2 naming the field that
+/// carries them farthest, never 1 naming a particle.
+#[test]
+fn a_run_that_overflows_names_the_field() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("fast.json");
+    std::fs::write(
+        &scene,
+        r#"{ "wisp": 1, "fps": 24, "frames": 48,
+  "groups": [ { "name": "a", "count": 100, "emit": { "sphere": { "radius": 1 } },
+                "velocity": [1e38, 0, 0] } ],
+  "keyframes": [ { "boundary": { "group": "a", "start": 1, "end": 1.5,
+                   "shape": { "sphere": { "radius": 1 } } } } ] }"#,
+    )
+    .unwrap();
+    ok(&["validate", s(&scene)]);
+    let out = tmp.path().join("fast");
+    let err = refused(&["run", s(&scene), "--out", s(&out), "-q"]);
+    assert!(
+        err.contains("fast.json: groups[0].velocity (line 3, col"),
+        "{err}"
+    );
+    assert!(
+        err.contains("the run overflowed single precision (frame "),
+        "{err}"
+    );
+    assert!(
+        err.contains("a speed of 1e38 m/s carries particles farthest"),
+        "{err}"
+    );
+    assert!(!out.exists());
+}

@@ -334,6 +334,15 @@ fn version_and_timing() {
         ),
         (scene(",\n  \"fps\": 0"), "fps", "0\n", &["greater than 0"]),
         (
+            scene(",\n  \"forces\": [ { \"gravity\": { \"acceleration\": [0, -3e38, 0] } } ]"),
+            "forces[0].gravity.acceleration",
+            "[0, -3e38",
+            &[
+                "an acceleration of 3e38 m/s² carries particles about 5.8e38 m",
+                "past the largest single-precision number",
+            ],
+        ),
+        (
             scene(",\n  \"fps\": 1e39"),
             "fps",
             "1e39",
