@@ -3,10 +3,13 @@
 //! written, each encoder's cross-frame state) and the caller's payload (the
 //! solver's [`wisp_core::Simulation::checkpoint`]).
 //!
-//! The writer thread writes it after the frames before it are on disk,
-//! through a temporary name and a rename, so the file is always whole and
-//! never ahead of the frames. Layout: `WISPCKPT`, `u32` version, then a
-//! postcard body, then the SHA-256 of everything before it.
+//! The writer thread writes it after the frames before it are on disk
+//! (`fsync`ed, with their folder), through a temporary name, an `fsync` and
+//! a rename, so the file is always whole and never ahead of the frames; it
+//! records the length of every file no encoder changes later, and `--resume`
+//! refuses a folder where one of them is missing or another length
+//! ([`verify`]). Layout: `WISPCKPT`, `u32` version, then a postcard body,
+//! then the SHA-256 of everything before it.
 
 use std::path::Path;
 
@@ -20,7 +23,7 @@ use crate::ExportError;
 /// The checkpoint's file name inside the (hidden) cache folder.
 pub const CHECKPOINT_FILE: &str = "checkpoint.wisp";
 const MAGIC: &[u8; 8] = b"WISPCKPT";
-const VERSION: u32 = 1;
+const VERSION: u32 = 2;
 
 /// A manifest frame entry, floats as bits (postcard and exactness).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -70,6 +73,9 @@ pub(crate) struct Checkpoint {
     pub fixed_ids: Option<Vec<u32>>,
     /// Names of the files the encoders reported so far.
     pub written: Vec<String>,
+    /// Name and length of each of those no encoder changes after writing it
+    /// (the frames of formats without cross-frame state), synced.
+    pub sizes: Vec<(String, u64)>,
     pub files: u64,
     pub bytes: u64,
     /// Per encoder, in format order: its cross-frame state.
@@ -78,8 +84,66 @@ pub(crate) struct Checkpoint {
     pub payload: Vec<u8>,
 }
 
-/// Writes `c` into `dir` atomically (a hidden temporary sibling, then a
-/// rename; no `fsync`: the frames before it are not synced either).
+/// Makes the files `pending` names in `dir` (each with the index of the
+/// encoder that wrote it) durable before a checkpoint relies on them, then
+/// the folder's entries; the length of each written by an encoder without
+/// cross-frame state (an empty entry in `states`) goes into `sizes`.
+///
+/// # Errors
+/// [`ExportError::File`] naming the file that cannot be synced.
+pub(crate) fn sync_files(
+    dir: &Path,
+    pending: &[(String, usize)],
+    states: &[Vec<u8>],
+    sizes: &mut Vec<(String, u64)>,
+) -> Result<(), ExportError> {
+    for (name, encoder) in pending {
+        let path = dir.join(name);
+        let file = std::fs::File::open(&path).map_err(|e| ExportError::io(&path, e))?;
+        file.sync_all().map_err(|e| ExportError::io(&path, e))?;
+        if states.get(*encoder).is_some_and(Vec::is_empty) {
+            let len = file
+                .metadata()
+                .map_err(|e| ExportError::io(&path, e))?
+                .len();
+            sizes.push((name.clone(), len));
+        }
+    }
+    let folder = std::fs::File::open(dir).map_err(|e| ExportError::io(dir, e))?;
+    folder.sync_all().map_err(|e| ExportError::io(dir, e))
+}
+
+/// Checks that every file the checkpoint in `dir` recorded is there with
+/// its length: a frame lost or cut after the checkpoint would otherwise be
+/// committed as if whole.
+///
+/// # Errors
+/// [`ExportError::File`] (`Malformed`) naming the first file that is not.
+pub(crate) fn verify(dir: &Path, sizes: &[(String, u64)]) -> Result<(), ExportError> {
+    for (name, want) in sizes {
+        let path = dir.join(name);
+        let why = match std::fs::symlink_metadata(&path) {
+            Ok(m) if m.is_file() && m.len() == *want => continue,
+            Ok(m) => format!(
+                "holds {} bytes, {want} when the checkpoint was written",
+                m.len()
+            ),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                "is missing, though written before the checkpoint".to_string()
+            }
+            Err(e) => e.to_string(),
+        };
+        return Err(ExportError::malformed(
+            &path,
+            format!("{why}: the interrupted run cannot be continued; run without --resume"),
+        ));
+    }
+    Ok(())
+}
+
+/// Writes `c` into `dir` atomically and durably (a hidden temporary
+/// sibling, an `fsync`, then a rename; the frames before it are synced
+/// first, by [`sync_files`]).
 pub(crate) fn write(dir: &Path, c: &Checkpoint) -> Result<(), ExportError> {
     let body = postcard::to_stdvec(c).map_err(|e| {
         ExportError::WriterStopped(format!("the checkpoint could not be encoded: {e}"))
@@ -90,7 +154,7 @@ pub(crate) fn write(dir: &Path, c: &Checkpoint) -> Result<(), ExportError> {
     bytes.extend_from_slice(&body);
     let digest = Sha256::digest(&bytes);
     bytes.extend_from_slice(&digest);
-    wisp_io::write_atomic(&dir.join(CHECKPOINT_FILE), &bytes, Durability::Rename)?;
+    wisp_io::write_atomic(&dir.join(CHECKPOINT_FILE), &bytes, Durability::Fsync)?;
     Ok(())
 }
 
@@ -141,6 +205,7 @@ mod tests {
             ],
             fixed_ids: Some(vec![0, 1]),
             written: vec!["frame_0001.glb".into()],
+            sizes: vec![("frame_0001.glb".into(), 1234)],
             files: 1,
             bytes: 10,
             encoder_states: vec![vec![], vec![1, 2, 3]],

@@ -8,6 +8,9 @@
 //! positions (3 × f32), velocities (3 × f32), colours (4 × f32), radii (f32),
 //! ids (u32) and ages (f32): 24 + 52 n bytes in version 1. Version 2 (frames
 //! with orientations) adds `n` orientations (4 × f32, x y z w): 24 + 68 n.
+//! Versions 3 and 4 (what this wisp writes) are 1 and 2 closed by the CRC-32
+//! (IEEE) of every byte before it, so a flipped bit in a shard frame is
+//! found by `wisp merge`, not merged; 1 and 2 are still read, unchecked.
 
 use std::path::Path;
 
@@ -21,10 +24,15 @@ use crate::ExportError;
 /// The state file pattern.
 pub const STATE_PATTERN: &str = "state_%04d.bin";
 const MAGIC: &[u8; 8] = b"WISPSTAT";
-/// Without orientations.
+/// Without orientations, no checksum (read only).
 const VERSION: u32 = 1;
-/// With orientations.
+/// With orientations, no checksum (read only).
 const VERSION_ORIENTED: u32 = 2;
+/// Without orientations, with the CRC-32 trailer.
+const VERSION_SUMMED: u32 = 3;
+/// With orientations and the CRC-32 trailer.
+const VERSION_ORIENTED_SUMMED: u32 = 4;
+const TRAILER: usize = 4;
 const HEADER: usize = 24;
 const PER_PARTICLE: usize = wisp_core::Particles::FRAME_BYTES;
 const PER_ORIENTATION: usize = std::mem::size_of::<Quat>();
@@ -34,6 +42,7 @@ const PER_ORIENTATION: usize = std::mem::size_of::<Quat>();
 pub struct StateEncoder {
     head: Vec<u8>,
     body: Vec<u8>,
+    sum: [u8; TRAILER],
 }
 
 impl StateEncoder {
@@ -47,7 +56,11 @@ impl StateEncoder {
         })?;
         self.head.clear();
         let oriented = !frame.orientation.is_empty();
-        let version = if oriented { VERSION_ORIENTED } else { VERSION };
+        let version = if oriented {
+            VERSION_ORIENTED_SUMMED
+        } else {
+            VERSION_SUMMED
+        };
         self.head.extend_from_slice(MAGIC);
         self.head.extend_from_slice(&version.to_le_bytes());
         self.head.extend_from_slice(&frame.number.to_le_bytes());
@@ -66,6 +79,10 @@ impl StateEncoder {
         }
         f32s(b, frame.age);
         f32s(b, bytemuck::cast_slice(frame.orientation));
+        let mut crc = crc32fast::Hasher::new();
+        crc.update(&self.head);
+        crc.update(&self.body);
+        self.sum = crc.finalize().to_le_bytes();
         Ok(())
     }
 }
@@ -86,7 +103,7 @@ impl FrameEncoder for StateEncoder {
         Ok(vec![write_file_parts(
             dir,
             &name,
-            &[&self.head, &self.body],
+            &[&self.head, &self.body, &self.sum],
         )?])
     }
 }
@@ -188,13 +205,15 @@ pub fn append_state_frame(path: &Path, out: &mut StateFrame) -> Result<(), Expor
     let u32_at =
         |o: usize| u32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]);
     let version = u32_at(8);
-    let oriented = match version {
-        VERSION => false,
-        VERSION_ORIENTED => true,
+    let (oriented, trailer) = match version {
+        VERSION => (false, 0),
+        VERSION_ORIENTED => (true, 0),
+        VERSION_SUMMED => (false, TRAILER),
+        VERSION_ORIENTED_SUMMED => (true, TRAILER),
         _ => {
             return Err(bad(format!(
                 "state format version {version}; this wisp reads versions \
-                 {VERSION} and {VERSION_ORIENTED}"
+                 {VERSION} to {VERSION_ORIENTED_SUMMED}"
             )))
         }
     };
@@ -205,13 +224,23 @@ pub fn append_state_frame(path: &Path, out: &mut StateFrame) -> Result<(), Expor
     }
     let n = u32_at(20) as usize;
     let per = PER_PARTICLE + if oriented { PER_ORIENTATION } else { 0 };
-    let want = n.checked_mul(per).and_then(|b| b.checked_add(HEADER));
+    let want = n
+        .checked_mul(per)
+        .and_then(|b| b.checked_add(HEADER + trailer));
     if want != Some(bytes.len()) {
         return Err(bad(format!(
             "{} bytes, but a state file of {n} particles has {}",
             bytes.len(),
             want.map_or_else(|| "more".to_string(), |w| w.to_string())
         )));
+    }
+    if trailer > 0 {
+        let (content, sum) = bytes.split_at(bytes.len() - TRAILER);
+        if crc32fast::hash(content).to_le_bytes() != sum {
+            return Err(bad(
+                "damaged: its CRC-32 does not match its bytes (a flipped bit?)".into(),
+            ));
+        }
     }
     out.number = u32_at(12);
     out.time = f32::from_bits(u32_at(16));
@@ -272,7 +301,7 @@ mod tests {
         };
         let mut enc = StateEncoder::default();
         let files = enc.encode(&frame, dir.path()).unwrap();
-        assert_eq!(files[0].bytes, (HEADER + 2 * PER_PARTICLE) as u64);
+        assert_eq!(files[0].bytes, (HEADER + 2 * PER_PARTICLE + TRAILER) as u64);
         let mut back = StateFrame::default();
         append_state_frame(&files[0].path, &mut back).unwrap();
         assert_eq!((back.number, back.time), (7, 0.25));
@@ -313,5 +342,21 @@ mod tests {
         big[20..24].copy_from_slice(&u32::MAX.to_le_bytes());
         std::fs::write(&p, &big).unwrap();
         assert!(append_state_frame(&p, &mut StateFrame::default()).is_err());
+        // One flipped bit anywhere, header or body, is found by the CRC.
+        for at in [12, HEADER + 5, bytes.len() - TRAILER - 1] {
+            let mut flipped = bytes.clone();
+            flipped[at] ^= 0x10;
+            std::fs::write(&p, &flipped).unwrap();
+            let e = append_state_frame(&p, &mut StateFrame::default()).unwrap_err();
+            assert!(e.to_string().contains("state_0001.bin"), "{e}");
+            assert!(e.to_string().contains("CRC-32 does not match"), "{e}");
+        }
+        // A frame of version 1 (no trailer) is still read.
+        let mut old = bytes[..bytes.len() - TRAILER].to_vec();
+        old[8..12].copy_from_slice(&VERSION.to_le_bytes());
+        std::fs::write(&p, &old).unwrap();
+        let mut back = StateFrame::default();
+        append_state_frame(&p, &mut back).unwrap();
+        assert_eq!(back.position, [Vec3::ZERO]);
     }
 }

@@ -84,6 +84,11 @@ struct WorkerStart {
     frames: Vec<FrameEntry>,
     fixed_ids: Option<Vec<u32>>,
     written: Vec<String>,
+    /// Lengths of the written files no encoder changes later, as of the
+    /// last checkpoint.
+    sizes: Vec<(String, u64)>,
+    /// Files written since the last checkpoint, with their encoder's index.
+    pending: Vec<(String, usize)>,
     files: u64,
     bytes: u64,
 }
@@ -271,6 +276,7 @@ impl CacheWriter {
             return Ok(Resumed::Fresh(Self::fresh(p, &options)?));
         };
         let c = crate::checkpoint::read(&found)?;
+        crate::checkpoint::verify(&found, &c.sizes)?;
         if c.fingerprint != p.fingerprint {
             return Err(ExportError::InvalidInput(format!(
                 "{}: the interrupted run was written with other formats, attributes or \
@@ -324,6 +330,8 @@ impl CacheWriter {
             frames,
             fixed_ids: c.fixed_ids,
             written: c.written,
+            sizes: c.sizes,
+            pending: Vec::new(),
             files: c.files,
             bytes: c.bytes,
         };
@@ -961,7 +969,7 @@ fn run_worker(
         let buf = match job {
             Job::Frame(buf) => buf,
             Job::Checkpoint(payload) => {
-                save_checkpoint(&mut encoders, dir, fingerprint, &s, payload)?;
+                save_checkpoint(&mut encoders, dir, fingerprint, &mut s, payload)?;
                 checkpoint = s.frames.last().map(|f| f.frame);
                 continue;
             }
@@ -997,13 +1005,15 @@ fn save_checkpoint(
     encoders: &mut [Box<dyn FrameEncoder>],
     dir: &Path,
     fingerprint: &str,
-    s: &WorkerStart,
+    s: &mut WorkerStart,
     payload: Vec<u8>,
 ) -> Result<(), ExportError> {
     let encoder_states = encoders
         .iter_mut()
         .map(|e| e.save_state())
         .collect::<Result<Vec<_>, _>>()?;
+    let pending = std::mem::take(&mut s.pending);
+    crate::checkpoint::sync_files(dir, &pending, &encoder_states, &mut s.sizes)?;
     crate::checkpoint::write(
         dir,
         &crate::checkpoint::Checkpoint {
@@ -1011,6 +1021,7 @@ fn save_checkpoint(
             frames: s.frames.iter().map(Into::into).collect(),
             fixed_ids: s.fixed_ids.clone(),
             written: s.written.clone(),
+            sizes: s.sizes.clone(),
             files: s.files,
             bytes: s.bytes,
             encoder_states,
@@ -1054,12 +1065,14 @@ fn encode_frame(
         .par_iter_mut()
         .map(|e| e.encode(frame, dir))
         .collect();
-    for r in results {
+    for (encoder, r) in results.into_iter().enumerate() {
         for f in r? {
             s.files += 1;
             s.bytes += f.bytes;
             if let Some(name) = f.path.file_name() {
-                s.written.push(name.to_string_lossy().into_owned());
+                let name = name.to_string_lossy().into_owned();
+                s.pending.push((name.clone(), encoder));
+                s.written.push(name);
             }
         }
     }

@@ -52,7 +52,7 @@ fn a_huge_key_gives_a_short_line() {
 }
 
 /// A shard frame with a damaged position is refused naming its file (the
-/// cache writer's error named only a particle).
+/// cache writer's error named only a particle): its CRC-32 no longer matches.
 #[test]
 fn a_damaged_shard_frame_is_named() {
     let tmp = tempfile::tempdir().unwrap();
@@ -73,10 +73,9 @@ fn a_damaged_shard_frame_is_named() {
     std::fs::write(&frame, bytes).unwrap();
     let err = refused(&["merge", s(&d("s0")), s(&d("s1")), "--out", s(&d("m"))]);
     assert!(
-        err.contains("s1/state_0005.bin: particle 0 has the position"),
+        err.contains("s1/state_0005.bin: damaged: its CRC-32 does not match"),
         "{err}"
     );
-    assert!(err.contains("the shard frame is damaged"), "{err}");
     assert!(!d("m").exists());
 }
 

@@ -196,3 +196,43 @@ fn ctrl_c_keeps_a_hidden_resumable_folder_and_refuses_other_settings() {
     assert!(e.contains("no interrupted run"), "{e}");
     assert_same_files(&out2, &out, "resumed cache");
 }
+
+/// A frame written before the checkpoint and then cut short or lost (the
+/// checkpoint records every frame's length, after syncing them): `--resume`
+/// refuses, naming the frame, where it used to commit a damaged cache.
+#[test]
+fn a_frame_cut_or_lost_before_the_checkpoint_is_refused_on_resume() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = root().join("samples/drift_and_return.json");
+    let out = tmp.path().join("res");
+    let args = run_args(
+        &scene,
+        &out,
+        &[
+            "--format",
+            "glb",
+            "--checkpoint-every",
+            "3",
+            "--threads",
+            "1",
+        ],
+    );
+    let mut child = start_and_wait(&args, tmp.path(), 8);
+    assert!(!signal(&mut child, "-KILL").success());
+    let hidden = partials(tmp.path())[0].clone();
+    let resume = run_args(&scene, &out, &["--format", "glb", "--resume"]);
+    let first = hidden.join("frame_0001.glb");
+    let bytes = std::fs::read(&first).unwrap();
+    std::fs::write(&first, &bytes[..bytes.len() - 100]).unwrap();
+    let e = refused(&resume);
+    assert!(
+        e.contains("frame_0001.glb: holds") && e.contains("when the checkpoint was written"),
+        "{e}"
+    );
+    assert!(e.contains("run without --resume"), "{e}");
+    std::fs::write(&first, &bytes).unwrap();
+    std::fs::remove_file(hidden.join("frame_0002.glb")).unwrap();
+    let e = refused(&resume);
+    assert!(e.contains("frame_0002.glb: is missing"), "{e}");
+    assert!(!out.exists());
+}
