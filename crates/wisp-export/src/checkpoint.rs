@@ -76,6 +76,8 @@ pub(crate) struct Checkpoint {
     /// Name and length of each of those no encoder changes after writing it
     /// (the frames of formats without cross-frame state), synced.
     pub sizes: Vec<(String, u64)>,
+    /// CRC-32 of the files written whole so far (the manifest's `crc32`).
+    pub crc32: Vec<(String, u32)>,
     pub files: u64,
     pub bytes: u64,
     /// Per encoder, in format order: its cross-frame state.
@@ -206,6 +208,7 @@ mod tests {
             fixed_ids: Some(vec![0, 1]),
             written: vec!["frame_0001.glb".into()],
             sizes: vec![("frame_0001.glb".into(), 1234)],
+            crc32: vec![("frame_0001.glb".into(), 0xdead_beef)],
             files: 1,
             bytes: 10,
             encoder_states: vec![vec![], vec![1, 2, 3]],

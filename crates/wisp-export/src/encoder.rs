@@ -243,6 +243,9 @@ pub struct FileInfo {
     pub path: PathBuf,
     /// Its size in bytes.
     pub bytes: u64,
+    /// The CRC-32 (IEEE) of its bytes, when they were written whole at once
+    /// (the manifest's `crc32` lists it); `None` for files that grow (pc2).
+    pub crc32: Option<u32>,
 }
 
 /// Writes frames in one output format.

@@ -38,9 +38,16 @@ pub(crate) fn write_file_parts(
         write_buffered(&path, parts)
     };
     written.map_err(|e| ExportError::io(&path, e))?;
+    // Readers (convert, the addon) check frames against it: a cut or
+    // flipped frame is found, not read as data.
+    let mut crc = crc32fast::Hasher::new();
+    for p in parts {
+        crc.update(p);
+    }
     Ok(FileInfo {
         path,
         bytes: bytes as u64,
+        crc32: Some(crc.finalize()),
     })
 }
 

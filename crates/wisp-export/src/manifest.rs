@@ -230,6 +230,12 @@ pub struct Manifest {
     /// nothing else (absent in caches of wisp before 0.2).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub files: Vec<String>,
+    /// The CRC-32 (IEEE, as Python's `zlib.crc32`) of each of those files
+    /// written whole at once (every frame but pc2's and vdb's), by name:
+    /// readers check a frame against it before trusting it. Absent in
+    /// caches of wisp before 0.2.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub crc32: BTreeMap<String, u32>,
 }
 
 // The keyframe entries' fields are declared in alphabetical order: the

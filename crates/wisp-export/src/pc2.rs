@@ -181,7 +181,10 @@ impl FrameEncoder for Pc2Encoder {
         let Some((path, w)) = self.out.as_mut() else {
             return Ok(Vec::new());
         };
-        w.flush().map_err(|e| ExportError::io(&*path, e))?;
+        // On disk before the checkpoint that relies on it.
+        w.flush()
+            .and_then(|()| w.get_ref().sync_data())
+            .map_err(|e| ExportError::io(&*path, e))?;
         let name = path
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
@@ -255,7 +258,11 @@ impl FrameEncoder for Pc2Encoder {
             .metadata()
             .map_err(|e| ExportError::io(&path, e))?
             .len();
-        Ok(vec![FileInfo { path, bytes }])
+        Ok(vec![FileInfo {
+            path,
+            bytes,
+            crc32: None,
+        }])
     }
 }
 

@@ -509,7 +509,11 @@ mod encoder {
         let bytes = std::fs::metadata(&path)
             .map_err(|e| ExportError::io(&path, e))?
             .len();
-        Ok(FileInfo { path, bytes })
+        Ok(FileInfo {
+            path,
+            bytes,
+            crc32: None,
+        })
     }
 
     fn name_of(pattern: &str, frame: u32) -> Result<String, ExportError> {

@@ -89,6 +89,8 @@ struct WorkerStart {
     sizes: Vec<(String, u64)>,
     /// Files written since the last checkpoint, with their encoder's index.
     pending: Vec<(String, usize)>,
+    /// CRC-32 of the files written whole, by name.
+    crc32: BTreeMap<String, u32>,
     files: u64,
     bytes: u64,
 }
@@ -99,6 +101,7 @@ struct WorkerOutput {
     frames: Vec<FrameEntry>,
     /// Ids of the first frame, while every frame so far has had exactly them.
     fixed_ids: Option<Vec<u32>>,
+    crc32: BTreeMap<String, u32>,
     files: u64,
     bytes: u64,
     /// The frame the checkpoint in the folder continues after, if any.
@@ -332,6 +335,7 @@ impl CacheWriter {
             written: c.written,
             sizes: c.sizes,
             pending: Vec::new(),
+            crc32: c.crc32.into_iter().collect(),
             files: c.files,
             bytes: c.bytes,
         };
@@ -512,53 +516,35 @@ impl CacheWriter {
             mut encoders,
             frames,
             fixed_ids,
+            mut crc32,
             mut files,
             mut bytes,
             ..
         } = out;
+        let mut written = |f: &FileInfo, crc32: &mut BTreeMap<String, u32>| {
+            files += 1;
+            bytes += f.bytes;
+            if let Some(name) = f.path.file_name() {
+                note_crc(crc32, &name.to_string_lossy(), f.crc32);
+            }
+        };
         for enc in &mut encoders {
             for f in enc.finish(&self.temp)? {
-                files += 1;
-                bytes += f.bytes;
+                written(&f, &mut crc32);
             }
         }
-        let particle_count = frames.iter().map(|f| f.count).max().unwrap_or(0);
-        let bounds = frames.iter().filter_map(|f| f.bounds).reduce(Bounds::union);
-        let mut manifest = Manifest {
-            format: FORMAT_NAME.into(),
-            format_version: FORMAT_VERSION,
-            wisp_version: run.wisp_version.clone(),
-            scene: run.scene.clone(),
-            scene_hash: run.scene_hash.clone(),
-            seed: run.seed,
-            fps: run.fps,
-            substeps: run.substeps,
-            frame_start: run.frame_start,
-            frame_end: run.frame_end,
-            particle_count,
-            fixed_count: fixed_ids.is_some(),
-            up_axis: "+Y".into(),
-            units: "m".into(),
-            groups: run.groups.clone(),
-            attributes: self.config.attribute_entries(),
-            formats: self.formats.clone(),
-            frames,
-            bounds,
-            target_bounds: run.target_bounds,
-            floor: run.floor,
-            keyframes: std::mem::take(&mut self.keyframe_stats),
-            files: Vec::new(),
-        };
         for (name, content) in std::mem::take(&mut self.extra_files) {
             let info = crate::encoder::write_file(&self.temp, &name, &content)?;
-            files += 1;
-            bytes += info.bytes;
+            written(&info, &mut crc32);
         }
+        let mut manifest = self.manifest(frames, fixed_ids.is_some());
         let checkpoint = self.temp.join(crate::checkpoint::CHECKPOINT_FILE);
         if checkpoint.exists() {
             std::fs::remove_file(&checkpoint).map_err(|e| ExportError::io(&checkpoint, e))?;
         }
         manifest.files = entry_names(&self.temp)?;
+        crc32.retain(|name, _| manifest.files.binary_search(name).is_ok());
+        manifest.crc32 = crc32;
         let text = manifest.to_json()?;
         let info = crate::encoder::write_file(&self.temp, MANIFEST_FILE, text.as_bytes())?;
         files += 1;
@@ -571,6 +557,54 @@ impl CacheWriter {
             files,
             bytes,
         })
+    }
+}
+
+impl CacheWriter {
+    /// The manifest of the frames written, without its `files` and `crc32`.
+    fn manifest(&mut self, frames: Vec<FrameEntry>, fixed_count: bool) -> Manifest {
+        let run = &self.config.run;
+        let particle_count = frames.iter().map(|f| f.count).max().unwrap_or(0);
+        let bounds = frames.iter().filter_map(|f| f.bounds).reduce(Bounds::union);
+        Manifest {
+            format: FORMAT_NAME.into(),
+            format_version: FORMAT_VERSION,
+            wisp_version: run.wisp_version.clone(),
+            scene: run.scene.clone(),
+            scene_hash: run.scene_hash.clone(),
+            seed: run.seed,
+            fps: run.fps,
+            substeps: run.substeps,
+            frame_start: run.frame_start,
+            frame_end: run.frame_end,
+            particle_count,
+            fixed_count,
+            up_axis: "+Y".into(),
+            units: "m".into(),
+            groups: run.groups.clone(),
+            attributes: self.config.attribute_entries(),
+            formats: self.formats.clone(),
+            frames,
+            bounds,
+            target_bounds: run.target_bounds,
+            floor: run.floor,
+            keyframes: std::mem::take(&mut self.keyframe_stats),
+            files: Vec::new(),
+            crc32: BTreeMap::new(),
+        }
+    }
+}
+
+/// Records the CRC of file `name` (rewritten files keep their last); a file
+/// rewritten without one has none.
+fn note_crc(map: &mut BTreeMap<String, u32>, name: &str, crc: Option<u32>) {
+    match crc {
+        Some(c) => {
+            map.insert(name.to_string(), c);
+        }
+        None => {
+            map.remove(name);
+        }
     }
 }
 
@@ -993,6 +1027,7 @@ fn run_worker(
         encoders,
         frames: s.frames,
         fixed_ids: s.fixed_ids,
+        crc32: s.crc32,
         files: s.files,
         bytes: s.bytes,
         checkpoint,
@@ -1022,6 +1057,7 @@ fn save_checkpoint(
             fixed_ids: s.fixed_ids.clone(),
             written: s.written.clone(),
             sizes: s.sizes.clone(),
+            crc32: s.crc32.iter().map(|(n, c)| (n.clone(), *c)).collect(),
             files: s.files,
             bytes: s.bytes,
             encoder_states,
@@ -1071,6 +1107,7 @@ fn encode_frame(
             s.bytes += f.bytes;
             if let Some(name) = f.path.file_name() {
                 let name = name.to_string_lossy().into_owned();
+                note_crc(&mut s.crc32, &name, f.crc32);
                 s.pending.push((name.clone(), encoder));
                 s.written.push(name);
             }

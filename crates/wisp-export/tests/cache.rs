@@ -337,7 +337,11 @@ impl FrameEncoder for Failing {
         }
         let path = dir.join(format!("fail_{:04}.bin", frame.number));
         std::fs::write(&path, b"x").map_err(|e| ExportError::io(&path, e))?;
-        Ok(vec![FileInfo { path, bytes: 1 }])
+        Ok(vec![FileInfo {
+            path,
+            bytes: 1,
+            crc32: None,
+        }])
     }
 }
 
@@ -450,6 +454,33 @@ fn a_non_finite_position_is_an_error_naming_the_particle() {
         .to_string();
     assert!(msg.contains("particle 7"), "{msg}");
     assert!(!dir.exists());
+}
+
+/// The manifest lists every file but itself, and the CRC-32 of each written
+/// whole (pc2's file grows: none), equal to the bytes on disk.
+#[test]
+fn the_manifest_lists_the_files_with_their_crc() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let dir = tmp.path().join("cache");
+    let a: Vec<StateFrame> = (1..=3).map(|k| make_frame(k, 30, 0)).collect();
+    write_cache(
+        &dir,
+        &["glb", "ply", "pc2"],
+        Attributes::ALL,
+        &a,
+        run_info(3, 30),
+    )
+    .expect("cache");
+    let m = read_manifest(&dir).expect("manifest");
+    let mut names = file_names(&dir);
+    names.retain(|n| n != "manifest.json");
+    assert_eq!(m.files, names);
+    assert_eq!(m.crc32.len(), 6, "{:?}", m.crc32);
+    assert!(!m.crc32.contains_key("particles_from_0001.pc2"));
+    for (name, crc) in &m.crc32 {
+        let bytes = std::fs::read(dir.join(name)).expect("read");
+        assert_eq!(crc32fast::hash(&bytes), *crc, "{name}");
+    }
 }
 
 #[test]

@@ -192,3 +192,28 @@ fn a_run_that_overflows_names_the_field() {
     );
     assert!(!out.exists());
 }
+
+/// A cache frame cut or flipped after the run no longer has the CRC-32 its
+/// manifest records: `wisp convert` refuses it, naming the frame.
+#[test]
+fn a_damaged_frame_is_not_converted() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cache = tmp.path().join("c");
+    ok(&run_args(
+        &sample("letter_s"),
+        &cache,
+        &["--format", "glb", "-q"],
+    ));
+    let frame = cache.join("frame_0040.glb");
+    let mut bytes = std::fs::read(&frame).unwrap();
+    let last = bytes.len() - 7;
+    bytes[last] ^= 0x01;
+    std::fs::write(&frame, &bytes).unwrap();
+    let out = tmp.path().join("p");
+    let err = refused(&["convert", s(&cache), "--format", "ply", "--out", s(&out)]);
+    assert!(
+        err.contains("frame_0040.glb: damaged: its CRC-32 is"),
+        "{err}"
+    );
+    assert!(!out.exists());
+}

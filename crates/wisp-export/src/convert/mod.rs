@@ -137,7 +137,8 @@ pub fn convert_cache(
     let frames: Vec<(u32, f32)> = manifest.frames.iter().map(|e| (e.frame, e.time)).collect();
     let mut read = |number: u32, time: f32| {
         let name = expand_pattern(&pattern, number).unwrap_or_default();
-        let path = src.join(name);
+        let path = src.join(&name);
+        check_crc(&path, manifest.crc32.get(&name).copied())?;
         let data = match source {
             "glb" => read_glb_frame(&path),
             _ => read_ply_frame(&path),
@@ -283,6 +284,24 @@ impl Job<'_> {
         writer.commit().map_err(ConvertError::Write)?;
         Ok(())
     }
+}
+
+/// Refuses the frame at `path` when the manifest gives its CRC-32 (`want`)
+/// and its bytes no longer have it (a cut or flipped frame is not converted).
+fn check_crc(path: &Path, want: Option<u32>) -> Result<(), ConvertError> {
+    let Some(want) = want else {
+        return Ok(());
+    };
+    let bytes = wisp_io::input::read_regular(path, wisp_io::input::MAX_INPUT_BYTES << 4)
+        .map_err(|e| ConvertError::Source(ExportError::io(path, e)))?;
+    let got = crc32fast::hash(&bytes);
+    if got == want {
+        return Ok(());
+    }
+    Err(source_error(
+        path,
+        format!("damaged: its CRC-32 is {got:08x}, the manifest's {want:08x}"),
+    ))
 }
 
 /// A frame read back, with the attributes the cache does not carry filled

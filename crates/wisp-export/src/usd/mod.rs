@@ -119,6 +119,7 @@ impl FrameEncoder for UsdEncoder {
         let info = FileInfo {
             path: dir.join(&name),
             bytes: buf.len() as u64,
+            crc32: Some(crc32fast::hash(&buf)),
         };
         let dir = dir.to_path_buf();
         self.pending = Some(std::thread::spawn(move || {
