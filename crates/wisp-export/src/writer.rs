@@ -542,7 +542,7 @@ impl CacheWriter {
         if checkpoint.exists() {
             std::fs::remove_file(&checkpoint).map_err(|e| ExportError::io(&checkpoint, e))?;
         }
-        manifest.files = entry_names(&self.temp)?;
+        manifest.files = crate::replace::entry_names(&self.temp)?;
         crc32.retain(|name, _| manifest.files.binary_search(name).is_ok());
         manifest.crc32 = crc32;
         let text = manifest.to_json()?;
@@ -695,7 +695,7 @@ fn prepare(
         })?
         .to_string_lossy()
         .into_owned();
-    check_replaceable(&dir)?;
+    crate::replace::check_replaceable(&dir)?;
     let parent = match dir.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
@@ -776,133 +776,6 @@ fn check_run(run: &RunInfo) -> Result<(), ExportError> {
     Ok(())
 }
 
-/// Refuses to replace anything but nothing, an empty folder or a wisp cache
-/// that holds only what wisp wrote into it (its manifest's `files`):
-/// `--out ~/Documents` must not delete someone's documents, nor a re-run
-/// the renders someone put into the cache.
-fn check_replaceable(dir: &Path) -> Result<(), ExportError> {
-    let meta = match std::fs::symlink_metadata(dir) {
-        Ok(m) => m,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
-        Err(e) => return Err(ExportError::io(dir, e)),
-    };
-    let refuse = |why: String| {
-        Err(ExportError::InvalidInput(format!(
-            "{}: {why}",
-            dir.display()
-        )))
-    };
-    if meta.file_type().is_symlink() {
-        // Renaming onto the link would replace the link, not the folder.
-        let to = std::fs::read_link(dir).map_err(|e| ExportError::io(dir, e))?;
-        return refuse(format!(
-            "is a symbolic link (to {}); give the folder it points to as the output",
-            to.display()
-        ));
-    }
-    if !meta.is_dir() {
-        return refuse("exists and is not a folder; refusing to replace it with a cache".into());
-    }
-    let names = entry_names(dir)?;
-    if names.is_empty() {
-        return Ok(());
-    }
-    let Some(listed) = cache_files(dir) else {
-        return refuse(
-            "exists and is not a wisp cache (no wisp manifest.json); refusing to replace it".into(),
-        );
-    };
-    let Some(listed) = listed else {
-        return refuse(
-            "a wisp cache from before 0.2, whose manifest does not list its files; \
-             refusing to replace it: delete it yourself or choose another output folder"
-                .into(),
-        );
-    };
-    let foreign: Vec<&String> = names
-        .iter()
-        .filter(|n| n.as_str() != MANIFEST_FILE && !listed.contains(n.as_str()))
-        .collect();
-    match foreign.first() {
-        None => Ok(()),
-        Some(first) => refuse(format!(
-            "a wisp cache that also holds {} it did not write (\"{}\"{}); refusing to replace \
-             it: move them out or choose another output folder",
-            if foreign.len() == 1 {
-                "a file"
-            } else {
-                "files"
-            },
-            first,
-            if foreign.len() > 1 {
-                format!(" and {} more", foreign.len() - 1)
-            } else {
-                String::new()
-            }
-        )),
-    }
-}
-
-/// Refuses an output folder `out` that is one of the command's `inputs`
-/// or, when the command replaces `out` whole (`replaces`), holds one:
-/// replacing it would delete what is being read (`wisp merge s0 s1 --out
-/// s1`, `wisp convert A --out A`). Paths are compared after resolving
-/// links; an `out` that does not exist yet is no input.
-///
-/// # Errors
-/// [`ExportError::InvalidInput`] naming `out` and the input.
-pub fn check_not_input(out: &Path, inputs: &[PathBuf], replaces: bool) -> Result<(), ExportError> {
-    let Ok(real_out) = out.canonicalize() else {
-        return Ok(());
-    };
-    for input in inputs {
-        let Ok(real) = input.canonicalize() else {
-            continue;
-        };
-        if real == real_out || (replaces && real.starts_with(&real_out)) {
-            let what = if real == real_out { "is" } else { "holds" };
-            return Err(ExportError::InvalidInput(format!(
-                "--out {}: {what} {}, an input of this command; refusing to replace it: \
-                 write the new cache elsewhere",
-                out.display(),
-                input.display()
-            )));
-        }
-    }
-    Ok(())
-}
-
-/// The names in folder `dir`, sorted.
-fn entry_names(dir: &Path) -> Result<Vec<String>, ExportError> {
-    let mut names = Vec::new();
-    for entry in std::fs::read_dir(dir).map_err(|e| ExportError::io(dir, e))? {
-        let entry = entry.map_err(|e| ExportError::io(dir, e))?;
-        names.push(entry.file_name().to_string_lossy().into_owned());
-    }
-    names.sort();
-    Ok(names)
-}
-
-/// The `files` a wisp cache's manifest lists: `None` when `dir` holds no
-/// wisp manifest, `Some(None)` when the manifest lists none (written
-/// before wisp 0.2).
-fn cache_files(dir: &Path) -> Option<Option<std::collections::BTreeSet<String>>> {
-    // A manifest is JSON like a scene: the same cap.
-    let path = dir.join(MANIFEST_FILE);
-    let bytes = wisp_io::input::read_regular(&path, wisp_io::input::MAX_SCENE_BYTES).ok()?;
-    let v: serde_json::Value = serde_json::from_slice(&bytes).ok()?;
-    if v.get("format").and_then(|f| f.as_str()) != Some(FORMAT_NAME) {
-        return None;
-    }
-    let listed = v.get("files").and_then(|f| f.as_array()).map(|files| {
-        files
-            .iter()
-            .filter_map(|f| f.as_str().map(String::from))
-            .collect()
-    });
-    Some(listed)
-}
-
 /// Removes `.NAME.partial-PID` and `.NAME.old-PID` folders left by wisp
 /// processes that no longer run (killed before they could clean up). Only
 /// where liveness can be checked (`/proc`); best effort.
@@ -934,7 +807,7 @@ fn remove_stale_siblings(parent: &Path, name: &str) {
 /// Moves `temp` to `dir`; an existing `dir` is moved aside first and deleted
 /// after, and put back if the move fails.
 fn install(temp: &Path, dir: &Path) -> Result<(), ExportError> {
-    check_replaceable(dir)?;
+    crate::replace::check_replaceable(dir)?;
     if std::fs::symlink_metadata(dir).is_err() {
         return std::fs::rename(temp, dir).map_err(|e| ExportError::io(dir, e));
     }

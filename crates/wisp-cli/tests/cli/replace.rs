@@ -59,19 +59,34 @@ fn a_rerun_keeps_the_files_wisp_did_not_write() {
     assert_eq!(std::fs::read(docs.join("thesis.tex")).unwrap(), b"precious");
 }
 
-#[test]
-fn a_cache_without_a_file_list_or_behind_a_link_is_refused_truthfully() {
-    let tmp = tempfile::tempdir().unwrap();
-    let cache = tmp.path().join("old");
-    letter_s(&cache, &[]);
-    // A manifest of wisp before 0.2: no "files".
+/// A cache of wisp before 0.2 has no `files`: what its formats' patterns
+/// name is its own, anything else (a render folder) is not.
+fn drop_file_list(cache: &Path) {
     let path = cache.join("manifest.json");
     let mut m: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
     m.as_object_mut().unwrap().remove("files");
+    m.as_object_mut().unwrap().remove("crc32");
     std::fs::write(&path, serde_json::to_vec(&m).unwrap()).unwrap();
+}
+
+#[test]
+fn an_older_cache_or_one_behind_a_link_is_judged_truthfully() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cache = tmp.path().join("old");
     let scene = sample("letter_s");
+    ok(&run_args(
+        &scene,
+        &cache,
+        &["--format", "glb,ply,pov", "-q"],
+    ));
+    drop_file_list(&cache);
+    // Only its own frames and scenes: replaced.
+    letter_s(&cache, &[]);
+    assert_eq!(manifest_files(&cache).len(), 97);
+    drop_file_list(&cache);
+    std::fs::create_dir(cache.join("render")).unwrap();
     let err = refused(&run_args(&scene, &cache, &["-q"]));
-    assert!(err.contains("does not list its files"), "{err}");
+    assert!(err.contains("it did not write (\"render\")"), "{err}");
     assert!(cache.join("frame_0001.glb").exists());
     // A link to a cache folder: named as a link, not "not a folder".
     let link = tmp.path().join("link");
