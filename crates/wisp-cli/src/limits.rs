@@ -217,12 +217,13 @@ pub(crate) fn disk_available(dir: &Path) -> Option<u64> {
     Some(st.f_bavail.saturating_mul(st.f_frsize))
 }
 
-/// Why the cache cannot be written at `dir` (the nearest existing ancestor,
-/// as for [`disk_available`]): a read-only file system reports no free
-/// space, and "no space left" would not be the reason.
+/// Why the cache cannot be written at `dir`: its folder (the nearest
+/// existing ancestor), where the hidden folder is made and renamed, must be
+/// writable. A read-only file system reports no free space, and "no space
+/// left" would not be the reason.
 fn unwritable(dir: &Path) -> Option<String> {
     let absolute = std::path::absolute(dir).ok()?;
-    let existing = absolute.ancestors().find(|p| p.exists())?;
+    let existing = absolute.ancestors().skip(1).find(|p| p.exists())?;
     let e = rustix::fs::access(existing, rustix::fs::Access::WRITE_OK).err()?;
     let why = std::io::Error::from(e);
     Some(format!(
