@@ -162,6 +162,12 @@ impl ShardSet {
             append_state_frame(&d.join(&name), merged)
                 .map_err(|e| MergeError::Shards(e.to_string()))?;
             let got = merged.position.len() as u64 - before;
+            if let Some(why) = damage(merged, before as usize, s.particles) {
+                return Err(MergeError::Shards(format!(
+                    "{}: {why}: the shard frame is damaged",
+                    d.join(&name).display()
+                )));
+            }
             if merged.number != number || got != s.end - s.first {
                 return Err(MergeError::Shards(format!(
                     "{}: frame {} with {got} particles, expected frame {number} with {}",
@@ -233,6 +239,35 @@ impl ShardSet {
     }
 }
 
+/// What no run writes in the particles `from..` of `f` (a run of
+/// `particles` particles): a non-finite position or velocity, an id past the
+/// run's. A flipped bit shows as one of these more often than not, and the
+/// cache writer's own error would not name the shard's file.
+fn damage(f: &StateFrame, from: usize, particles: u64) -> Option<String> {
+    let finite = |v: &glam::Vec3| v.is_finite();
+    if let Some(i) = f.position[from..].iter().position(|p| !finite(p)) {
+        return Some(format!(
+            "particle {i} has the position {}",
+            f.position[from + i]
+        ));
+    }
+    if let Some(i) = f.velocity[from..].iter().position(|v| !finite(v)) {
+        return Some(format!(
+            "particle {i} has the velocity {}",
+            f.velocity[from + i]
+        ));
+    }
+    let bad_id = f.id[from..]
+        .iter()
+        .position(|&id| u64::from(id) >= particles);
+    bad_id.map(|i| {
+        format!(
+            "particle {i} has the id {}, past the run's {particles} particles",
+            f.id[from + i]
+        )
+    })
+}
+
 /// `wisp merge`: checks the shard caches in `dirs` ([`ShardSet::open`]) and
 /// writes their merged cache into `out` ([`ShardSet::write`]); returns the
 /// first shard's description (the run, its formats) for the caller's report.
@@ -241,6 +276,7 @@ pub fn merge_shards(
     out: &Path,
     stop: &dyn Fn() -> bool,
 ) -> Result<ShardInfo, MergeError> {
+    crate::check_not_input(out, dirs, true).map_err(MergeError::Setup)?;
     let set = ShardSet::open(dirs)?;
     set.write(out, stop)?;
     Ok(set.info().clone())
@@ -262,6 +298,8 @@ pub struct ReferenceSummary {
 /// each shard's own USD stage (which `wisp run --shard` writes when the run
 /// asks for usd), so no point is copied.
 pub fn reference_shards(dirs: &[PathBuf], out: &Path) -> Result<ReferenceSummary, MergeError> {
+    // The stage is one file written into `out`, which may hold the shards.
+    crate::check_not_input(out, dirs, false).map_err(MergeError::Setup)?;
     let set = ShardSet::open(dirs)?;
     let run = set.info().run.clone();
     let name = crate::usd::stage_name(&run);

@@ -84,6 +84,13 @@ struct WorkerStart {
     frames: Vec<FrameEntry>,
     fixed_ids: Option<Vec<u32>>,
     written: Vec<String>,
+    /// Lengths of the written files no encoder changes later, as of the
+    /// last checkpoint.
+    sizes: Vec<(String, u64)>,
+    /// Files written since the last checkpoint, with their encoder's index.
+    pending: Vec<(String, usize)>,
+    /// CRC-32 of the files written whole, by name.
+    crc32: BTreeMap<String, u32>,
     files: u64,
     bytes: u64,
 }
@@ -94,6 +101,7 @@ struct WorkerOutput {
     frames: Vec<FrameEntry>,
     /// Ids of the first frame, while every frame so far has had exactly them.
     fixed_ids: Option<Vec<u32>>,
+    crc32: BTreeMap<String, u32>,
     files: u64,
     bytes: u64,
     /// The frame the checkpoint in the folder continues after, if any.
@@ -271,6 +279,7 @@ impl CacheWriter {
             return Ok(Resumed::Fresh(Self::fresh(p, &options)?));
         };
         let c = crate::checkpoint::read(&found)?;
+        crate::checkpoint::verify(&found, &c.sizes)?;
         if c.fingerprint != p.fingerprint {
             return Err(ExportError::InvalidInput(format!(
                 "{}: the interrupted run was written with other formats, attributes or \
@@ -324,6 +333,9 @@ impl CacheWriter {
             frames,
             fixed_ids: c.fixed_ids,
             written: c.written,
+            sizes: c.sizes,
+            pending: Vec::new(),
+            crc32: c.crc32.into_iter().collect(),
             files: c.files,
             bytes: c.bytes,
         };
@@ -504,51 +516,35 @@ impl CacheWriter {
             mut encoders,
             frames,
             fixed_ids,
+            mut crc32,
             mut files,
             mut bytes,
             ..
         } = out;
+        let mut written = |f: &FileInfo, crc32: &mut BTreeMap<String, u32>| {
+            files += 1;
+            bytes += f.bytes;
+            if let Some(name) = f.path.file_name() {
+                note_crc(crc32, &name.to_string_lossy(), f.crc32);
+            }
+        };
         for enc in &mut encoders {
             for f in enc.finish(&self.temp)? {
-                files += 1;
-                bytes += f.bytes;
+                written(&f, &mut crc32);
             }
         }
-        let particle_count = frames.iter().map(|f| f.count).max().unwrap_or(0);
-        let bounds = frames.iter().filter_map(|f| f.bounds).reduce(Bounds::union);
-        let manifest = Manifest {
-            format: FORMAT_NAME.into(),
-            format_version: FORMAT_VERSION,
-            wisp_version: run.wisp_version.clone(),
-            scene: run.scene.clone(),
-            scene_hash: run.scene_hash.clone(),
-            seed: run.seed,
-            fps: run.fps,
-            substeps: run.substeps,
-            frame_start: run.frame_start,
-            frame_end: run.frame_end,
-            particle_count,
-            fixed_count: fixed_ids.is_some(),
-            up_axis: "+Y".into(),
-            units: "m".into(),
-            groups: run.groups.clone(),
-            attributes: self.config.attribute_entries(),
-            formats: self.formats.clone(),
-            frames,
-            bounds,
-            target_bounds: run.target_bounds,
-            floor: run.floor,
-            keyframes: std::mem::take(&mut self.keyframe_stats),
-        };
         for (name, content) in std::mem::take(&mut self.extra_files) {
             let info = crate::encoder::write_file(&self.temp, &name, &content)?;
-            files += 1;
-            bytes += info.bytes;
+            written(&info, &mut crc32);
         }
+        let mut manifest = self.manifest(frames, fixed_ids.is_some());
         let checkpoint = self.temp.join(crate::checkpoint::CHECKPOINT_FILE);
         if checkpoint.exists() {
             std::fs::remove_file(&checkpoint).map_err(|e| ExportError::io(&checkpoint, e))?;
         }
+        manifest.files = crate::replace::entry_names(&self.temp)?;
+        crc32.retain(|name, _| manifest.files.binary_search(name).is_ok());
+        manifest.crc32 = crc32;
         let text = manifest.to_json()?;
         let info = crate::encoder::write_file(&self.temp, MANIFEST_FILE, text.as_bytes())?;
         files += 1;
@@ -561,6 +557,54 @@ impl CacheWriter {
             files,
             bytes,
         })
+    }
+}
+
+impl CacheWriter {
+    /// The manifest of the frames written, without its `files` and `crc32`.
+    fn manifest(&mut self, frames: Vec<FrameEntry>, fixed_count: bool) -> Manifest {
+        let run = &self.config.run;
+        let particle_count = frames.iter().map(|f| f.count).max().unwrap_or(0);
+        let bounds = frames.iter().filter_map(|f| f.bounds).reduce(Bounds::union);
+        Manifest {
+            format: FORMAT_NAME.into(),
+            format_version: FORMAT_VERSION,
+            wisp_version: run.wisp_version.clone(),
+            scene: run.scene.clone(),
+            scene_hash: run.scene_hash.clone(),
+            seed: run.seed,
+            fps: run.fps,
+            substeps: run.substeps,
+            frame_start: run.frame_start,
+            frame_end: run.frame_end,
+            particle_count,
+            fixed_count,
+            up_axis: "+Y".into(),
+            units: "m".into(),
+            groups: run.groups.clone(),
+            attributes: self.config.attribute_entries(),
+            formats: self.formats.clone(),
+            frames,
+            bounds,
+            target_bounds: run.target_bounds,
+            floor: run.floor,
+            keyframes: std::mem::take(&mut self.keyframe_stats),
+            files: Vec::new(),
+            crc32: BTreeMap::new(),
+        }
+    }
+}
+
+/// Records the CRC of file `name` (rewritten files keep their last); a file
+/// rewritten without one has none.
+fn note_crc(map: &mut BTreeMap<String, u32>, name: &str, crc: Option<u32>) {
+    match crc {
+        Some(c) => {
+            map.insert(name.to_string(), c);
+        }
+        None => {
+            map.remove(name);
+        }
     }
 }
 
@@ -651,7 +695,7 @@ fn prepare(
         })?
         .to_string_lossy()
         .into_owned();
-    check_replaceable(&dir)?;
+    crate::replace::check_replaceable(&dir)?;
     let parent = match dir.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
@@ -732,42 +776,6 @@ fn check_run(run: &RunInfo) -> Result<(), ExportError> {
     Ok(())
 }
 
-/// Is `path` a directory holding a wisp manifest?
-fn is_cache(path: &Path) -> bool {
-    std::fs::read(path.join(MANIFEST_FILE))
-        .ok()
-        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
-        .is_some_and(|v| v.get("format").and_then(|f| f.as_str()) == Some(FORMAT_NAME))
-}
-
-/// Refuses to replace anything but nothing, an empty folder or a wisp cache:
-/// `--out ~/Documents` must not delete someone's documents.
-fn check_replaceable(dir: &Path) -> Result<(), ExportError> {
-    let meta = match std::fs::symlink_metadata(dir) {
-        Ok(m) => m,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
-        Err(e) => return Err(ExportError::io(dir, e)),
-    };
-    if !meta.is_dir() {
-        return Err(ExportError::InvalidInput(format!(
-            "{}: exists and is not a folder; refusing to replace it with a cache",
-            dir.display()
-        )));
-    }
-    let empty = std::fs::read_dir(dir)
-        .map_err(|e| ExportError::io(dir, e))?
-        .next()
-        .is_none();
-    if empty || is_cache(dir) {
-        Ok(())
-    } else {
-        Err(ExportError::InvalidInput(format!(
-            "{}: exists and is not a wisp cache (no wisp manifest.json); refusing to replace it",
-            dir.display()
-        )))
-    }
-}
-
 /// Removes `.NAME.partial-PID` and `.NAME.old-PID` folders left by wisp
 /// processes that no longer run (killed before they could clean up). Only
 /// where liveness can be checked (`/proc`); best effort.
@@ -799,7 +807,7 @@ fn remove_stale_siblings(parent: &Path, name: &str) {
 /// Moves `temp` to `dir`; an existing `dir` is moved aside first and deleted
 /// after, and put back if the move fails.
 fn install(temp: &Path, dir: &Path) -> Result<(), ExportError> {
-    check_replaceable(dir)?;
+    crate::replace::check_replaceable(dir)?;
     if std::fs::symlink_metadata(dir).is_err() {
         return std::fs::rename(temp, dir).map_err(|e| ExportError::io(dir, e));
     }
@@ -868,7 +876,7 @@ fn run_worker(
         let buf = match job {
             Job::Frame(buf) => buf,
             Job::Checkpoint(payload) => {
-                save_checkpoint(&mut encoders, dir, fingerprint, &s, payload)?;
+                save_checkpoint(&mut encoders, dir, fingerprint, &mut s, payload)?;
                 checkpoint = s.frames.last().map(|f| f.frame);
                 continue;
             }
@@ -892,6 +900,7 @@ fn run_worker(
         encoders,
         frames: s.frames,
         fixed_ids: s.fixed_ids,
+        crc32: s.crc32,
         files: s.files,
         bytes: s.bytes,
         checkpoint,
@@ -904,13 +913,15 @@ fn save_checkpoint(
     encoders: &mut [Box<dyn FrameEncoder>],
     dir: &Path,
     fingerprint: &str,
-    s: &WorkerStart,
+    s: &mut WorkerStart,
     payload: Vec<u8>,
 ) -> Result<(), ExportError> {
     let encoder_states = encoders
         .iter_mut()
         .map(|e| e.save_state())
         .collect::<Result<Vec<_>, _>>()?;
+    let pending = std::mem::take(&mut s.pending);
+    crate::checkpoint::sync_files(dir, &pending, &encoder_states, &mut s.sizes)?;
     crate::checkpoint::write(
         dir,
         &crate::checkpoint::Checkpoint {
@@ -918,6 +929,8 @@ fn save_checkpoint(
             frames: s.frames.iter().map(Into::into).collect(),
             fixed_ids: s.fixed_ids.clone(),
             written: s.written.clone(),
+            sizes: s.sizes.clone(),
+            crc32: s.crc32.iter().map(|(n, c)| (n.clone(), *c)).collect(),
             files: s.files,
             bytes: s.bytes,
             encoder_states,
@@ -961,12 +974,15 @@ fn encode_frame(
         .par_iter_mut()
         .map(|e| e.encode(frame, dir))
         .collect();
-    for r in results {
+    for (encoder, r) in results.into_iter().enumerate() {
         for f in r? {
             s.files += 1;
             s.bytes += f.bytes;
             if let Some(name) = f.path.file_name() {
-                s.written.push(name.to_string_lossy().into_owned());
+                let name = name.to_string_lossy().into_owned();
+                note_crc(&mut s.crc32, &name, f.crc32);
+                s.pending.push((name.clone(), encoder));
+                s.written.push(name);
             }
         }
     }

@@ -107,6 +107,33 @@ impl LoadedScene {
         self.folder.join(path)
     }
 
+    /// The path of a file the scene names at `at`, resolved like
+    /// [`LoadedScene::resolve`], for reading: unless the scene sets
+    /// `allow_outside_paths`, a symbolic link must lead to a file inside the
+    /// scene's folder, as the path itself must.
+    ///
+    /// # Errors
+    /// A [`SceneError`] at `at` naming where the link leads.
+    pub fn readable(&self, at: &str, path: &Path) -> Result<PathBuf, SceneError> {
+        let resolved = self.resolve(path);
+        if self.scene.allow_outside_paths {
+            return Ok(resolved);
+        }
+        match crate::paths::link_escape(&self.folder, &resolved) {
+            None => Ok(resolved),
+            Some(real) => Err(SceneError::at(
+                at,
+                ErrorKind::Reference,
+                format!(
+                    "{}: is a link to {}, outside the scene's folder; scenes read only inside \
+                     their folder unless they set \"allow_outside_paths\": true",
+                    resolved.display(),
+                    real.display()
+                ),
+            )),
+        }
+    }
+
     /// The output settings with the cache folder resolved.
     pub fn output(&self) -> OutputSettings {
         let o = &self.scene.output;
@@ -171,6 +198,18 @@ impl LoadedScene {
                 SceneError::invalid(label.clone(), message.clone())
             }
             SimError::Timing(message) => SceneError::invalid("", message.clone()),
+            // The writers refuse infinite and NaN positions: the scene
+            // overflowed, most likely through the field that carries
+            // particles farthest (a user error, not an internal one).
+            SimError::Sink { source, .. } if source.to_string().contains("non-finite") => {
+                let s = &self.scene;
+                let timing = wisp_core::Timing {
+                    fps: s.fps,
+                    substeps: s.substeps,
+                    frames: s.frames,
+                };
+                crate::reach::overflow_error(s, timing, &source.to_string())
+            }
             SimError::Sink { .. }
             | SimError::Shard(_)
             | SimError::Checkpoint(_)

@@ -163,11 +163,14 @@ const CASES: &[(&str, &[&str])] = &[
     ("substeps_too_many", &["substeps", "1001"]),
     (
         "gravity_overflows_f32",
-        &["forces[0].gravity.acceleration[1]", "finite"],
+        &[
+            "forces[0].gravity.acceleration[1]",
+            "too large for wisp's single-precision numbers",
+        ],
     ),
     (
         "radius_underflows_to_zero",
-        &["groups[0].emit.sphere.radius"],
+        &["groups[0].emit.sphere.radius", "1e-50 is too close to 0"],
     ),
     ("negative_jitter", &["groups[0].velocity_jitter"]),
     (
@@ -379,6 +382,53 @@ const CASES: &[(&str, &[&str])] = &[
         "color_shorter_than_a_step",
         &["keyframes[0].color.end", "integration step"],
     ),
+    // Messages that used to mislead (issue 22, item 6).
+    (
+        "fps_rounds_to_zero",
+        &["fps (line 1, col", "1e-300 is too close to 0"],
+    ),
+    (
+        "end_equals_start_in_single_precision",
+        &[
+            "keyframes[0].boundary.end",
+            "both are 0.5 s as wisp reads times",
+        ],
+    ),
+    (
+        "keyframe_after_the_end",
+        &[
+            "keyframes[0].boundary.start",
+            "not before the run's last frame (1.2083 s: frame 30 at 24 fps)",
+        ],
+    ),
+    // Fields that carry particles past the largest f32 (issue 22, item 5).
+    (
+        "gravity_carries_past_f32",
+        &[
+            "forces[0].gravity.acceleration",
+            "an acceleration of 2e38 m/s² carries particles about 3.8e38 m",
+        ],
+    ),
+    (
+        "velocity_carries_past_f32",
+        &["groups[0].velocity", "a speed of 3.4e38 m/s", "infinite"],
+    ),
+    (
+        "turbulence_carries_past_f32",
+        &[
+            "forces[0].turbulence.amplitude",
+            "an amplitude of 3e38 m/s²",
+        ],
+    ),
+    // A link in the folder that leads out of it (to samples/assets/torus.obj).
+    (
+        "mesh_link_outside_folder",
+        &[
+            "groups[0].emit.mesh.path",
+            "link_to_outside.obj: is a link to",
+            "outside the scene's folder",
+        ],
+    ),
 ];
 
 fn run_case(dir: &Path, file: &str, subcommand: &str) -> (i32, String) {
@@ -411,7 +461,13 @@ fn every_bad_scene_exits_2_with_a_located_one_line_message_and_no_output() {
         let tmp = tempfile::tempdir().unwrap();
         for entry in std::fs::read_dir(corpus()).unwrap() {
             let entry = entry.unwrap();
-            std::fs::copy(entry.path(), tmp.path().join(entry.file_name())).unwrap();
+            let to = tmp.path().join(entry.file_name());
+            if entry.file_type().unwrap().is_symlink() {
+                // A link stays a link, to the same file.
+                std::os::unix::fs::symlink(entry.path().canonicalize().unwrap(), &to).unwrap();
+            } else {
+                std::fs::copy(entry.path(), &to).unwrap();
+            }
         }
         let before: Vec<_> = std::fs::read_dir(tmp.path())
             .unwrap()
