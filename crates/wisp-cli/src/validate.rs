@@ -28,6 +28,8 @@ pub fn run(args: &ValidateArgs) -> Result<(), CliError> {
     // Building emits every particle: refuse what could not fit first.
     crate::limits::check_scene(&loaded, args.force)?;
     let spec = loaded.build()?;
+    // The instance mesh is read as a run reads it.
+    crate::cache::instance(&loaded)?;
     for w in wisp_scene::build_warnings(&loaded) {
         say!("warning: {w}");
     }

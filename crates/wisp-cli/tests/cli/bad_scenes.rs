@@ -420,6 +420,22 @@ const CASES: &[(&str, &[&str])] = &[
             "an amplitude of 3e38 m/s²",
         ],
     ),
+    (
+        "instance_mesh_missing",
+        &["output.instance.mesh", "no_such_card.obj", "No such file"],
+    ),
+    (
+        "instance_mesh_corrupt",
+        &["output.instance.mesh", "corrupt.obj", "invalid mesh"],
+    ),
+    (
+        "instance_scale_zero",
+        &["output.instance.scale", "must be greater than 0"],
+    ),
+    (
+        "instance_without_glb",
+        &["output.instance", "add \"glb\" or \"usd\""],
+    ),
     // A link in the folder that leads out of it (to samples/assets/torus.obj).
     (
         "mesh_link_outside_folder",

@@ -87,3 +87,51 @@ fn confetti_tumbles_lands_flat_and_passes_the_validator() {
         "{shown}"
     );
 }
+
+/// A mesh file as the instance: its triangles become the instanced mesh
+/// (vertices shared), drawn at radius × scale, and the frames still validate.
+#[test]
+fn a_mesh_file_instance_is_the_frames_mesh() {
+    let tmp = tempfile::tempdir().unwrap();
+    std::fs::write(
+        tmp.path().join("leaf.obj"),
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n",
+    )
+    .unwrap();
+    let scene = tmp.path().join("leaves.json");
+    std::fs::write(
+        &scene,
+        r#"{ "wisp": 1, "frames": 3, "groups": [ { "name": "l", "count": 50, "radius": 0.02,
+             "emit": { "sphere": { "center": [0, 1, 0], "radius": 0.5 } }, "spin": { "speed": 3 } } ],
+             "output": { "formats": ["glb"], "instance": { "mesh": "leaf.obj", "scale": 2 } } }"#,
+    )
+    .unwrap();
+    let out = tmp.path().join("leaves");
+    ok(&run_args(&scene, &out, &["-q"]));
+    let path = out.join("frame_0002.glb");
+    let bytes = std::fs::read(&path).unwrap();
+    let len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+    let doc: serde_json::Value = serde_json::from_slice(&bytes[20..20 + len]).unwrap();
+    let prim = &doc["meshes"][0]["primitives"][0];
+    let count =
+        |i: &serde_json::Value| doc["accessors"][i.as_u64().unwrap() as usize]["count"].clone();
+    assert_eq!(count(&prim["indices"]), 12);
+    assert_eq!(count(&prim["attributes"]["POSITION"]), 4);
+    assert_eq!(prim["mode"], 4);
+    let frame = wisp_export::read_glb_frame(&path).unwrap();
+    assert_eq!(frame.len(), 50);
+    let m = wisp_export::read_manifest(&out).unwrap();
+    assert_eq!(m.formats["glb"].extra["instance"], "leaf.obj");
+    assert_eq!(m.formats["glb"].extra["instance_scale"], 2.0);
+    let o = Command::new("node")
+        .arg(root().join("tools/validate-gltf.js"))
+        .arg(&path)
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        (v["errors"].as_u64(), v["warnings"].as_u64()),
+        (Some(0), Some(0)),
+        "{v}"
+    );
+}
