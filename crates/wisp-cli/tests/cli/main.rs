@@ -4,6 +4,7 @@
 #![allow(clippy::unwrap_used)]
 
 mod common;
+mod docs_commands;
 
 mod bad_scenes;
 mod farm;
