@@ -17,6 +17,9 @@ Both glb layouts (points, and instances over ``output.instance``) read into the 
 
 from __future__ import annotations
 
+import os
+import zlib
+
 import numpy as np
 
 from .glb import (
@@ -70,7 +73,15 @@ def read_frame(manifest: Manifest, frame: int) -> FrameData:
     info = manifest.frame_info(frame)
     path = manifest.frame_path(frame, "glb")
     required = [GLB_NAMES[name] for name in GLB_NAMES if name in manifest.attributes]
-    data = read_glb(path, expected_count=info.count, required=required, id_encoding=manifest.id_encoding)
+    try:
+        with open(path, "rb") as fh:
+            blob = fh.read()
+    except FileNotFoundError:
+        raise CacheError(f"{path}: frame file missing") from None
+    except OSError as err:
+        raise CacheError(f"{path}: cannot read: {err.strerror or err}") from None
+    _check_crc(manifest, path, blob)
+    data = parse_glb(blob, path, info.count, required, manifest.id_encoding)
     _check_against_manifest(manifest, info, data, path)
     if data.radius is None and data.scale is not None:
         # An instanced frame's SCALE is radius x instance_scale on every axis.
@@ -80,6 +91,26 @@ def read_frame(manifest: Manifest, frame: int) -> FrameData:
         if np.any(np.diff(data.ids) <= 0):
             raise CacheError(f"{path}: _ID is not increasing although the cache is fixed_count")
     return data
+
+
+def _check_crc(manifest: Manifest, path: str, blob: bytes) -> None:
+    """A frame the manifest gives a CRC-32 for (``crc32``, wisp 0.2 on) must still have it: a
+    cut or flipped file is refused, naming it, rather than shown wrong."""
+    table = manifest.raw.get("crc32")
+    if table is None:
+        return
+    name = os.path.basename(path)
+    want = table.get(name) if isinstance(table, dict) else None
+    if want is None:
+        return
+    if isinstance(want, bool) or not isinstance(want, int):
+        raise CacheError(f"{manifest.path}: crc32.{name}: expected an integer, got {want!r}")
+    got = zlib.crc32(blob)
+    if got != want:
+        raise CacheError(
+            f"{path}: damaged: its CRC-32 is {got}, the manifest records {want} "
+            f"(the file changed after wisp wrote it)"
+        )
 
 
 def _check_against_manifest(manifest: Manifest, info: FrameInfo, data: FrameData, path: str) -> None:

@@ -222,6 +222,29 @@ def test_truncated_file_on_disk_names_it(anim_cache):
         cache.read_frame(m, 2)
 
 
+def test_frames_are_checked_against_the_manifest_crc32(anim_cache):
+    """wisp records each frame's CRC-32 (``crc32``): a frame that still parses but whose bytes
+    changed (a flipped bit in a position) is refused, naming it; an intact one reads."""
+    import zlib
+
+    path, _ = anim_cache
+    target = path / "frame_0002.glb"
+    blob = bytearray(target.read_bytes())
+    manifest = json.loads((path / "manifest.json").read_text())
+    manifest["crc32"] = {"frame_0002.glb": zlib.crc32(bytes(blob))}
+    (path / "manifest.json").write_text(json.dumps(manifest))
+    m = cache.load_manifest(str(path))
+    assert cache.read_frame(m, 2).count > 0
+    blob[-5] ^= 0x01  # the BIN chunk's last float: still a valid glb
+    target.write_bytes(bytes(blob))
+    with pytest.raises(CacheError, match=r"frame_0002\.glb: damaged: its CRC-32 is \d+, the manifest records"):
+        cache.read_frame(m, 2)
+    manifest["crc32"] = {"frame_0002.glb": "abc"}
+    (path / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(CacheError, match=r"crc32\.frame_0002\.glb: expected an integer"):
+        cache.read_frame(cache.load_manifest(str(path)), 2)
+
+
 def test_missing_frame_file(anim_cache):
     path, _ = anim_cache
     os.remove(path / "frame_0005.glb")
