@@ -7,7 +7,7 @@
 //! interrupted. One file per subcommand, each with its clap `Args` struct:
 //! [`run`](mod@run), [`merge`], [`validate`], [`schema`], [`inspect`],
 //! [`render`], [`targets`] (`boundary`, `text`), [`preview`], [`farm`],
-//! [`bench`](mod@bench); shared argument parsers in [`args`], errors in [`error`].
+//! [`bench`](mod@bench), [`view`]; shared argument parsers in [`args`], errors in [`error`].
 #![cfg_attr(test, allow(clippy::unwrap_used))]
 
 /// `eprintln!` that survives a closed stderr (`wisp run … 2>&1 | head -1`):
@@ -46,6 +46,7 @@ pub mod schema;
 pub mod targets;
 mod tools;
 pub mod validate;
+pub mod view;
 mod write_bench;
 
 use std::ffi::OsString;
@@ -67,6 +68,7 @@ pub use error::CliError;
   wisp convert CACHE --format usd --out DIR     re-encode a cache (here: a USD stage)
   wisp schema > wisp-scene.schema.json          JSON Schema for editor autocompletion
   wisp preview CACHE --out sheet.png            contact sheet of a cache (no Blender)
+  wisp view CACHE                               scrub and orbit a cache in the browser
   wisp bench --n 1000000                        measure solver throughput"
 )]
 pub struct Cli {
@@ -116,6 +118,9 @@ pub enum Command {
     /// Measure solver throughput on fixed scenarios.
     #[command(after_help = bench::EXAMPLES)]
     Bench(bench::BenchArgs),
+    /// Look at a cache in the browser: scrub, play, orbit (served on 127.0.0.1 only).
+    #[command(after_help = view::EXAMPLES)]
+    View(view::ViewArgs),
 }
 
 /// Runs the parsed command line.
@@ -133,6 +138,7 @@ pub fn execute(cli: &Cli) -> Result<(), CliError> {
         Command::Preview(a) => preview::run(a),
         Command::Farm(a) => farm::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::View(a) => view::run(a),
     }
 }
 

@@ -1,0 +1,200 @@
+// The wisp viewer: frames of the current generation from /api/frame/<n>
+// (glb, read by three.js's GLTFLoader), a timeline with the scene's keyframe
+// windows, orbit controls, a grid and the Y-up axes. The page's state is
+// written on <body> (data-state, data-frame) for people and tests alike.
+import * as THREE from 'three';
+import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
+
+const $ = (id) => document.getElementById(id);
+const params = new URLSearchParams(location.search);
+const KEPT_FRAMES = 96; // parsed frames kept for scrubbing back and forth
+const KIND_COLOURS = { position: '#e0a030', boundary: '#40b0e0', density: '#60c060', velocity: '#c070d0' };
+
+const view = $('view');
+const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+renderer.setPixelRatio(window.devicePixelRatio);
+view.appendChild(renderer.domElement);
+const scene = new THREE.Scene();
+scene.background = new THREE.Color(0x202428);
+scene.add(new THREE.HemisphereLight(0xffffff, 0x404040, 2.0));
+const sun = new THREE.DirectionalLight(0xffffff, 1.5);
+sun.position.set(1, 2, 1.5);
+scene.add(sun);
+const camera = new THREE.PerspectiveCamera(40, 1, 0.01, 1000);
+const controls = new OrbitControls(camera, renderer.domElement);
+controls.enableDamping = true;
+const helpers = new THREE.Group();
+scene.add(helpers);
+const material = new THREE.PointsMaterial({ vertexColors: true, sizeAttenuation: true });
+const loader = new GLTFLoader();
+
+let info = null;        // /api/cache
+let generation = null;  // of the frames in `frames`
+let frames = new Map(); // frame number -> Promise<Object3D>
+let shown = null;       // the Object3D in the scene
+let wanted = 1;         // the frame the scrubber asks for
+let playing = false;
+let playClock = 0;      // seconds into the animation while playing
+let baseSize = 0.01;
+
+function resize() {
+  const w = view.clientWidth, h = view.clientHeight;
+  renderer.setSize(w, h);
+  camera.aspect = w / Math.max(h, 1);
+  camera.updateProjectionMatrix();
+}
+
+// Camera, grid, axes and point size from the cache's bounds.
+function frameBounds() {
+  const b = info.target_bounds || info.bounds || { min: [-1, 0, -1], max: [1, 2, 1] };
+  const min = new THREE.Vector3(...b.min), max = new THREE.Vector3(...b.max);
+  const centre = min.clone().add(max).multiplyScalar(0.5);
+  const radius = Math.max(max.distanceTo(min) / 2, 0.1);
+  camera.position.copy(centre).add(new THREE.Vector3(0, 0.35, 1).multiplyScalar(radius * 2.6));
+  camera.near = radius / 100;
+  camera.far = radius * 100;
+  camera.updateProjectionMatrix();
+  controls.target.copy(centre);
+  helpers.clear();
+  const size = Math.pow(10, Math.ceil(Math.log10(radius * 4)));
+  const grid = new THREE.GridHelper(size, 20, 0x5a5f66, 0x383c42);
+  grid.position.y = info.floor ?? 0;
+  helpers.add(grid);
+  helpers.add(new THREE.AxesHelper(radius * 0.5));
+  helpers.visible = $('grid').checked;
+  baseSize = radius / 150;
+  material.size = baseSize * Number($('size').value);
+}
+
+function drawWindows() {
+  const bar = $('windows');
+  bar.replaceChildren();
+  const span = Math.max(info.frame_end - info.frame_start, 1);
+  for (const k of info.keyframes) {
+    const d = document.createElement('div');
+    const a = (Math.max(k.start, info.frame_start) - info.frame_start) / span;
+    const z = (Math.min(k.end, info.frame_end) - info.frame_start) / span;
+    d.style.left = (a * 100) + '%';
+    d.style.width = (Math.max(z - a, 0.004) * 100) + '%';
+    d.style.background = KIND_COLOURS[k.kind] || '#a0a0a0';
+    d.title = `${k.label} (${k.group}): frames ${k.start}–${k.end}`;
+    bar.appendChild(d);
+  }
+}
+
+// Our own point material on the loader's points (size from the slider);
+// instanced meshes keep their own material.
+function prepare(root) {
+  root.traverse((o) => {
+    if (o.isPoints) {
+      const colour = o.geometry.getAttribute('color');
+      if (colour && colour.itemSize === 4) material.transparent = true;
+      o.material = material;
+    }
+  });
+  return root;
+}
+
+function loadFrame(n) {
+  if (!frames.has(n)) {
+    const p = fetch(`/api/frame/${n}`)
+      .then((r) => { if (!r.ok) throw new Error(`frame ${n}: HTTP ${r.status}`); return r.arrayBuffer(); })
+      .then((bytes) => loader.parseAsync(bytes, ''))
+      .then((gltf) => prepare(gltf.scene));
+    frames.set(n, p);
+    p.catch(() => frames.delete(n));
+    while (frames.size > KEPT_FRAMES) {
+      const oldest = frames.keys().next().value;
+      frames.get(oldest).then((o) => { if (o !== shown) dispose(o); }, () => {});
+      frames.delete(oldest);
+    }
+  }
+  return frames.get(n);
+}
+
+function dispose(root) {
+  root.traverse((o) => { if (o.geometry) o.geometry.dispose(); });
+}
+
+// Shows frame n once loaded, unless another frame was asked for meanwhile.
+async function show(n) {
+  wanted = n;
+  $('scrubber').value = n;
+  $('frame').textContent = `frame ${n} / ${info.frame_end}`;
+  const object = await loadFrame(n);
+  if (wanted !== n) return;
+  if (shown) scene.remove(shown);
+  shown = object;
+  scene.add(object);
+  renderer.render(scene, camera);
+  document.body.dataset.frame = String(n);
+  document.body.dataset.state = 'ready';
+  for (let k = 1; k <= 3 && n + k <= info.frame_end; k++) loadFrame(n + k);
+}
+
+function tick(dt) {
+  if (!playing || !info) return;
+  const count = info.frame_end - info.frame_start + 1;
+  const next = info.frame_start + (Math.floor(playClock * info.fps) % count);
+  if (next === wanted) { playClock += dt; return; }
+  // Hold the clock on a frame still loading rather than skip it.
+  if (Number(document.body.dataset.frame) === wanted) { playClock += dt; show(next); }
+}
+
+function setPlaying(on) {
+  playing = on;
+  playClock = (wanted - info.frame_start) / info.fps;
+  $('play').textContent = on ? 'pause' : 'play';
+}
+
+async function loadGeneration(status) {
+  info = await (await fetch('/api/cache')).json();
+  const first = generation === null;
+  generation = status.generation;
+  for (const p of frames.values()) p.then(dispose, () => {});
+  frames = new Map();
+  const s = $('scrubber');
+  s.min = info.frame_start;
+  s.max = info.frame_end;
+  $('title').textContent = `${info.scene}  ·  ${info.particle_count} particles  ·  ${info.fps} fps`;
+  if (first) frameBounds();
+  drawWindows();
+  const start = first ? Number(params.get('frame') || info.frame_start) : wanted;
+  await show(Math.min(Math.max(start, info.frame_start), info.frame_end));
+}
+
+// The status says which generation is current and whether the last edit failed.
+async function poll() {
+  try {
+    const status = await (await fetch('/api/status')).json();
+    const banner = $('error');
+    banner.textContent = status.error || '';
+    banner.style.display = status.error ? 'block' : 'none';
+    if (status.generation !== generation && status.frames > 0) await loadGeneration(status);
+  } catch (e) {
+    $('error').textContent = `wisp view is not answering (${e.message})`;
+    $('error').style.display = 'block';
+  }
+  setTimeout(poll, 1000);
+}
+
+$('scrubber').addEventListener('input', (e) => show(Number(e.target.value)));
+$('play').addEventListener('click', () => setPlaying(!playing));
+$('size').addEventListener('input', (e) => { material.size = baseSize * Number(e.target.value); });
+$('grid').addEventListener('change', (e) => { helpers.visible = e.target.checked; });
+window.addEventListener('keydown', (e) => {
+  if (e.code === 'Space' && info) { e.preventDefault(); setPlaying(!playing); }
+});
+window.addEventListener('resize', resize);
+if (params.get('grid') === '0') $('grid').checked = false;
+resize();
+
+let last = performance.now();
+renderer.setAnimationLoop((now) => {
+  tick((now - last) / 1000);
+  last = now;
+  controls.update();
+  renderer.render(scene, camera);
+});
+poll();
