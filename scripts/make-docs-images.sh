@@ -59,3 +59,17 @@ for look in points sand smoke glow; do
   cp "$work/look_$look/frame_0073.png" "$out/look_$look.png"
   echo "docs/images/look_$look.png"
 done
+
+# `wisp view` in headless chromium (docs/watch.md), through the end-to-end test's own harness
+# (tools/view-check.js; needs scripts/install-test-tools.sh). The cache is written beside its
+# scene, so the page marks the scene's keyframe windows on the timeline; frame 73 is the S held.
+"$wisp" run samples/letter_s.json -q
+"$wisp" view samples/letter_s --port 0 > "$work/view.out" &
+view_pid=$!
+for _ in $(seq 50); do [ -s "$work/view.out" ] && break; sleep 0.1; done
+url="$(sed -n 's/^serving //p' "$work/view.out")"
+node tools/view-check.js "$url" "$work/view_" 73 > /dev/null
+kill -INT "$view_pid"
+wait "$view_pid"
+cp "$work/view_73.png" "$out/view.png"
+echo "docs/images/view.png"

@@ -63,7 +63,7 @@ function frameBounds() {
   helpers.add(grid);
   helpers.add(new THREE.AxesHelper(radius * 0.5));
   helpers.visible = $('grid').checked;
-  baseSize = radius / 150;
+  baseSize = radius / 70;
   material.size = baseSize * Number($('size').value);
 }
 
