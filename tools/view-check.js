@@ -5,7 +5,8 @@
 // failed load is collected.
 // Usage: node view-check.js URL OUT_PREFIX FRAME...   (the first FRAME is
 // the one the page opens on). Writes OUT_PREFIX<frame>.png per frame and
-// prints {"errors": [...], "frames": [...]}. Exit 1 on a timeout.
+// prints {"errors": [...], "frames": [...], "ms": [...]} (ms: until each frame
+// was on screen, polled every 100 ms). Exit 1 on a timeout.
 'use strict';
 const { spawn } = require('child_process');
 const fs = require('fs');
@@ -87,18 +88,22 @@ async function main() {
   const { sessionId: s } = await send('Target.attachToTarget', { targetId, flatten: true });
   await Promise.all([send('Runtime.enable', {}, s), send('Log.enable', {}, s), send('Page.enable', {}, s)]);
   const sep = url.includes('?') ? '&' : '?';
+  const started = Date.now();
   await send('Page.navigate', { url: `${url}${sep}frame=${frames[0]}` }, s);
   const shown = [];
+  const ms = []; // from navigating or moving the scrubber to the frame on screen
   for (const [i, f] of frames.entries()) {
+    const asked = Date.now();
     if (i > 0) {
       await evaluate(s, `(() => { const e = document.getElementById('scrubber');
         e.value = ${f}; e.dispatchEvent(new Event('input', { bubbles: true })); })()`);
     }
     await waitFor(s, `document.body.dataset.state === 'ready' && document.body.dataset.frame === '${f}'`, `frame ${f}`);
+    ms.push(Date.now() - (i === 0 ? started : asked));
     await shoot(s, `${prefix}${f}.png`);
     shown.push(Number(await evaluate(s, 'document.body.dataset.frame')));
   }
-  console.log(JSON.stringify({ errors, frames: shown }));
+  console.log(JSON.stringify({ errors, frames: shown, ms }));
 }
 
 main().then(() => { browser.kill(); process.exit(0); }, (e) => {

@@ -45,8 +45,9 @@ impl Reply {
 impl Server {
     /// Binds 127.0.0.1:`port` (0: a free port); only loopback is ever bound.
     pub fn bind(port: u16) -> Result<Self, CliError> {
-        let http = tiny_http::Server::http(("127.0.0.1", port))
-            .map_err(|e| CliError::user(format!("--port {port}: cannot listen on 127.0.0.1: {e}")))?;
+        let http = tiny_http::Server::http(("127.0.0.1", port)).map_err(|e| {
+            CliError::user(format!("--port {port}: cannot listen on 127.0.0.1: {e}"))
+        })?;
         let port = http
             .server_addr()
             .to_ip()
@@ -82,7 +83,10 @@ impl Server {
             let path = request.url().split(['?', '#']).next().unwrap_or("");
             route(path, source)
         };
-        let mut response = Response::from_data(reply.body).with_status_code(reply.status);
+        // Whole bodies with a Content-Length: they are in memory anyway.
+        let mut response = Response::from_data(reply.body)
+            .with_status_code(reply.status)
+            .with_chunked_threshold(usize::MAX);
         for (name, value) in [
             ("Content-Type", reply.mime),
             ("Cache-Control", "no-store"),

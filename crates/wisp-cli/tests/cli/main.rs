@@ -18,6 +18,6 @@ mod run_cache;
 mod shapes_e2e;
 mod shard;
 mod usd;
-mod view;
 mod vdb;
+mod view;
 mod warnings;

@@ -63,7 +63,11 @@ impl Viewer {
     /// GET `target` sent as is (no normalisation), with `host` as `Host`.
     fn get_as(&self, target: &str, host: &str) -> (u16, Vec<u8>) {
         let mut c = TcpStream::connect(("127.0.0.1", self.port)).unwrap();
-        write!(c, "GET {target} HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\n\r\n").unwrap();
+        write!(
+            c,
+            "GET {target} HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\n\r\n"
+        )
+        .unwrap();
         let mut raw = Vec::new();
         c.read_to_end(&mut raw).unwrap();
         let split = raw.windows(4).position(|w| w == b"\r\n\r\n").unwrap();
@@ -80,11 +84,20 @@ impl Viewer {
     fn stop(mut self, sig: &str) -> (Option<i32>, String, f64) {
         let sent = Instant::now();
         let pid = self.child.id().to_string();
-        assert!(Command::new("kill").args([sig, &pid]).status().unwrap().success());
+        assert!(Command::new("kill")
+            .args([sig, &pid])
+            .status()
+            .unwrap()
+            .success());
         let status = self.child.wait().unwrap();
         let secs = sent.elapsed().as_secs_f64();
         let mut err = String::new();
-        self.child.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+        self.child
+            .stderr
+            .take()
+            .unwrap()
+            .read_to_string(&mut err)
+            .unwrap();
         (status.code(), err, secs)
     }
 }
@@ -116,11 +129,20 @@ fn view_serves_the_status_the_summary_and_each_frame_as_its_glb() {
     assert_eq!(summary["frame_end"], 24);
     // The position keyframe's window, 0.25 s to 0.75 s at 24 fps (frame 1 is t = 0).
     let k = &summary["keyframes"][0];
-    assert_eq!((k["kind"].as_str(), k["start"].as_i64(), k["end"].as_i64()), (Some("position"), Some(7), Some(19)));
+    assert_eq!(
+        (k["kind"].as_str(), k["start"].as_i64(), k["end"].as_i64()),
+        (Some("position"), Some(7), Some(19))
+    );
     for n in [1, 13, 24] {
         let (code, body) = v.get(&format!("/api/frame/{n}"));
         assert_eq!(code, 200);
-        assert_eq!(body, std::fs::read(dir.join(format!("frame_{n:04}.glb"))).unwrap(), "frame {n}");
+        let file = std::fs::read(dir.join(format!("frame_{n:04}.glb"))).unwrap();
+        assert!(
+            body == file,
+            "frame {n}: {} bytes served, {} in the file",
+            body.len(),
+            file.len()
+        );
     }
     for n in ["0", "25", "01x", "-1", "4294967296"] {
         assert_eq!(v.get(&format!("/api/frame/{n}")).0, 404, "frame {n}");
@@ -156,28 +178,49 @@ fn paths_outside_the_cache_and_foreign_hosts_are_refused() {
     ] {
         let (code, body) = v.get(target);
         assert_eq!(code, 404, "{target}");
-        assert!(!String::from_utf8_lossy(&body).contains("SECRET"), "{target}");
+        assert!(
+            !String::from_utf8_lossy(&body).contains("SECRET"),
+            "{target}"
+        );
     }
     // A page of another origin reaching 127.0.0.1 through a rebound DNS name.
     assert_eq!(v.get_as("/api/status", "evil.example:80").0, 403);
-    assert_eq!(v.get_as("/api/status", &format!("evil.example:{}", v.port)).0, 403);
-    assert_eq!(v.get_as("/api/status", &format!("localhost:{}", v.port)).0, 200);
+    assert_eq!(
+        v.get_as("/api/status", &format!("evil.example:{}", v.port))
+            .0,
+        403
+    );
+    assert_eq!(
+        v.get_as("/api/status", &format!("localhost:{}", v.port)).0,
+        200
+    );
 }
 
 /// A manifest is data: a frame pattern leading out of the cache folder is
-/// not followed.
+/// refused with the manifest (exit 2), and a frame file that is a symbolic
+/// link to a file outside the folder is not served.
 #[test]
-fn a_frame_pattern_leading_out_of_the_cache_is_not_followed() {
+fn frames_outside_the_cache_folder_are_not_served() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = cache(tmp.path());
-    std::fs::copy(dir.join("frame_0001.glb"), tmp.path().join("outside_0001.glb")).unwrap();
+    let outside = tmp.path().join("outside_0001.glb");
+    std::fs::copy(dir.join("frame_0001.glb"), &outside).unwrap();
+    std::fs::remove_file(dir.join("frame_0001.glb")).unwrap();
+    std::os::unix::fs::symlink(&outside, dir.join("frame_0001.glb")).unwrap();
+    let v = Viewer::start(&dir);
+    assert_eq!(v.get("/api/frame/1").0, 404);
+    assert_eq!(v.get("/api/frame/2").0, 200);
+    drop(v);
+
     let manifest = dir.join("manifest.json");
     let text = std::fs::read_to_string(&manifest).unwrap();
     let bent = text.replace("\"frame_%04d.glb\"", "\"../outside_%04d.glb\"");
     assert_ne!(bent, text, "the manifest names its glb pattern so");
     std::fs::write(&manifest, bent).unwrap();
-    let v = Viewer::start(&dir);
-    assert_eq!(v.get("/api/frame/1").0, 404);
+    let o = wisp(&["view", s(&dir), "--port", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("formats.glb.pattern"));
+    assert!(o.stdout.is_empty(), "nothing was served");
 }
 
 /// The address of this machine's default route, when it has one.
@@ -224,7 +267,10 @@ fn view_refuses_what_it_cannot_show() {
     let o = wisp(&["view", s(&ply), "--port", "0"]);
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("manifest.json: formats: the cache has no glb frames (it has ply)"), "{err}");
+    assert!(
+        err.contains("manifest.json: formats: the cache has no glb frames (it has ply)"),
+        "{err}"
+    );
     let o = wisp(&["view", s(&tmp.path().join("missing")), "--port", "0"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("missing"));
@@ -256,7 +302,10 @@ fn the_vendored_three_js_is_the_pinned_npm_package() {
         "examples/jsm/utils/BufferGeometryUtils.js",
         "examples/jsm/utils/SkeletonUtils.js",
     ] {
-        assert!(std::fs::read(vendor.join(f)).unwrap() == std::fs::read(npm.join(f)).unwrap(), "{f}");
+        assert!(
+            std::fs::read(vendor.join(f)).unwrap() == std::fs::read(npm.join(f)).unwrap(),
+            "{f}"
+        );
     }
 }
 
@@ -279,7 +328,10 @@ fn lit_pixels(png: &Path) -> (usize, image::RgbImage) {
 fn a_real_browser_shows_the_cache_and_the_scrubber_changes_the_picture() {
     assert!(
         crate::common::root().join("tools/view-check.js").exists()
-            && Command::new("chromium").arg("--version").output().is_ok_and(|o| o.status.success()),
+            && Command::new("chromium")
+                .arg("--version")
+                .output()
+                .is_ok_and(|o| o.status.success()),
         "chromium is not installed: run scripts/install-test-tools.sh (scripts/test.sh does)"
     );
     let tmp = tempfile::tempdir().unwrap();
@@ -292,7 +344,11 @@ fn a_real_browser_shows_the_cache_and_the_scrubber_changes_the_picture() {
         .output()
         .unwrap();
     let report = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{report} {}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "{report} {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let report: serde_json::Value = serde_json::from_str(report.trim()).unwrap();
     assert_eq!(report["errors"], serde_json::json!([]), "console errors");
     assert_eq!(report["frames"], serde_json::json!([1, 12, 24]));
@@ -309,5 +365,10 @@ fn a_real_browser_shows_the_cache_and_the_scrubber_changes_the_picture() {
         .zip(shots[1].1.pixels())
         .filter(|(a, b)| a.0.iter().zip(b.0).any(|(x, y)| x.abs_diff(y) > 24))
         .count();
-    assert!(changed > 1000, "scrubbing from 1 to 12 changed {changed} pixels");
+    let lit: Vec<usize> = shots.iter().map(|(n, _)| *n).collect();
+    eprintln!("lit pixels of frames 1, 12, 24: {lit:?}; changed by scrubbing 1 -> 12: {changed}");
+    assert!(
+        changed > 1000,
+        "scrubbing from 1 to 12 changed {changed} pixels"
+    );
 }

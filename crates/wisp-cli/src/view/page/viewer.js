@@ -57,8 +57,8 @@ function frameBounds() {
   camera.updateProjectionMatrix();
   controls.target.copy(centre);
   helpers.clear();
-  const size = Math.pow(10, Math.ceil(Math.log10(radius * 4)));
-  const grid = new THREE.GridHelper(size, 20, 0x5a5f66, 0x383c42);
+  const size = Math.pow(2, Math.ceil(Math.log2(radius * 4)));
+  const grid = new THREE.GridHelper(size, 20, 0x80868f, 0x4a4f57);
   grid.position.y = info.floor ?? 0;
   helpers.add(grid);
   helpers.add(new THREE.AxesHelper(radius * 0.5));
