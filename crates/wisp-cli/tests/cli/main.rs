@@ -22,4 +22,5 @@ mod shapes_e2e;
 mod shard;
 mod usd;
 mod vdb;
+mod view;
 mod warnings;
