@@ -80,8 +80,9 @@ def read_frame(manifest: Manifest, frame: int) -> FrameData:
         raise CacheError(f"{path}: frame file missing") from None
     except OSError as err:
         raise CacheError(f"{path}: cannot read: {err.strerror or err}") from None
-    _check_crc(manifest, path, blob)
+    # Parsed first: a cut file is named as truncated; the CRC then catches what still parses.
     data = parse_glb(blob, path, info.count, required, manifest.id_encoding)
+    _check_crc(manifest, path, blob)
     _check_against_manifest(manifest, info, data, path)
     if data.radius is None and data.scale is not None:
         # An instanced frame's SCALE is radius x instance_scale on every axis.
