@@ -372,3 +372,37 @@ fn a_real_browser_shows_the_cache_and_the_scrubber_changes_the_picture() {
         "scrubbing from 1 to 12 changed {changed} pixels"
     );
 }
+
+/// An instanced cache (samples/confetti.json: EXT_mesh_gpu_instancing over a
+/// quad) shows in the browser as its cards, with no console error.
+#[test]
+fn a_real_browser_shows_an_instanced_cache() {
+    assert!(
+        Command::new("chromium")
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success()),
+        "chromium is not installed: run scripts/install-test-tools.sh (scripts/test.sh does)"
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("confetti");
+    let scene = root().join("samples/confetti.json");
+    ok(&["run", s(&scene), "--out", s(&dir), "-q"]);
+    let v = Viewer::start(&dir);
+    let prefix = tmp.path().join("cards_");
+    let o = Command::new("node")
+        .arg(root().join("tools/view-check.js"))
+        .args([&format!("{}?grid=0", v.url()), s(&prefix), "80"])
+        .output()
+        .unwrap();
+    let report = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{report} {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_str(report.trim()).unwrap();
+    assert_eq!(report["errors"], serde_json::json!([]), "console errors");
+    let (lit, _) = lit_pixels(&tmp.path().join("cards_80.png"));
+    assert!(lit > 5000, "only {lit} pixels show the cards");
+}
