@@ -136,12 +136,15 @@ const BLOCK: usize = 48;
 /// Improve a matching by 2-exchanges inside blocks of sources that are close
 /// along a Hilbert curve; the blocks shift between passes so improvements
 /// travel. Each swap strictly lowers the total distance.
-fn refine(sources: &[Vec3], destinations: &[Vec3], m: &mut [u32]) {
+fn refine(sources: &[Vec3], destinations: &[Vec3], m: &mut [u32], stop: &dyn Fn() -> bool) {
     let (lo, hi) = bounds(sources);
     let order = hilbert_order(sources, lo, hi);
     let src: Vec<Vec3> = order.iter().map(|&i| sources[i as usize]).collect();
     let mut dst: Vec<u32> = order.iter().map(|&i| m[i as usize]).collect();
     for pass in 0..4 {
+        if stop() {
+            return;
+        }
         let offset = (pass * BLOCK / 3) % BLOCK;
         let split = offset.min(dst.len());
         let (head, tail) = dst.split_at_mut(split);
@@ -339,8 +342,14 @@ impl<'a> KdTree<'a> {
 /// their structure) or its destination in `init`, which keeps a perfect
 /// matching in the graph. Costs are true distances; the result is within
 /// n·ε of the sparse graph's optimum. Sequential, hence deterministic.
-/// Returns `None` when the bid budget runs out (a pathological price war).
-fn auction(sources: &[Vec3], destinations: &[Vec3], init: &[u32]) -> Option<Vec<u32>> {
+/// Returns `None` when the bid budget runs out (a pathological price war)
+/// or `stop` says so (asked every 65 536 bids).
+fn auction(
+    sources: &[Vec3],
+    destinations: &[Vec3],
+    init: &[u32],
+    stop: &dyn Fn() -> bool,
+) -> Option<Vec<u32>> {
     let n = sources.len();
     let centroid = |pts: &[Vec3]| {
         pts.iter().fold(glam::DVec3::ZERO, |a, p| a + p.as_dvec3()) / pts.len() as f64
@@ -348,18 +357,25 @@ fn auction(sources: &[Vec3], destinations: &[Vec3], init: &[u32]) -> Option<Vec<
     let shift = (centroid(sources) - centroid(destinations)).as_vec3();
     let moved: Vec<Vec3> = destinations.iter().map(|d| *d + shift).collect();
     let tree = KdTree::new(&moved);
-    let candidates: Vec<Vec<u32>> = sources
-        .par_iter()
-        .zip(init.par_iter())
-        .map_init(Vec::new, |buf, (s, &j0)| {
-            tree.nearest(*s, CANDIDATES, buf);
-            let mut c: Vec<u32> = buf.iter().map(|b| b.1).collect();
-            if !c.contains(&j0) {
-                c.push(j0);
-            }
-            c
-        })
-        .collect();
+    // In chunks, asking `stop` between them: the search is most of the time.
+    const CHUNK: usize = 1 << 14;
+    let mut candidates: Vec<Vec<u32>> = Vec::with_capacity(n);
+    for (s, i) in sources.chunks(CHUNK).zip(init.chunks(CHUNK)) {
+        if stop() {
+            return None;
+        }
+        candidates.par_extend(s.par_iter().zip(i.par_iter()).map_init(
+            Vec::new,
+            |buf, (s, &j0)| {
+                tree.nearest(*s, CANDIDATES, buf);
+                let mut c: Vec<u32> = buf.iter().map(|b| b.1).collect();
+                if !c.contains(&j0) {
+                    c.push(j0);
+                }
+                c
+            },
+        ));
+    }
     let cost = |i: usize, j: u32| sources[i].distance(destinations[j as usize]) as f64;
     let mean = init
         .iter()
@@ -384,6 +400,9 @@ fn auction(sources: &[Vec3], destinations: &[Vec3], init: &[u32]) -> Option<Vec<
         let mut queue: std::collections::VecDeque<u32> = (0..n as u32).collect();
         while let Some(i) = queue.pop_front() {
             budget = budget.checked_sub(1)?;
+            if budget % 65_536 == 0 && stop() {
+                return None;
+            }
             let (mut best, mut v1, mut v2) = (NONE, f64::MIN, f64::MIN);
             for &j in &candidates[i as usize] {
                 let v = -cost(i as usize, j) - price[j as usize];
@@ -427,9 +446,20 @@ const AUCTION_LIMIT: usize = 250_000;
 /// and keeps whichever is cheaper. Deterministic for any thread count.
 /// `sources` and `destinations` have equal length.
 pub fn nearest(sources: &[Vec3], destinations: &[Vec3]) -> Vec<u32> {
+    nearest_until(sources, destinations, &|| false).unwrap_or_default()
+}
+
+/// [`nearest`], given up (`None`) once `stop` says so: it is asked between
+/// the phases and every 65 536 bids of the auction, so an interrupt is
+/// honoured within milliseconds whatever the size.
+pub fn nearest_until(
+    sources: &[Vec3],
+    destinations: &[Vec3],
+    stop: &dyn Fn() -> bool,
+) -> Option<Vec<u32>> {
     assert_eq!(sources.len(), destinations.len());
     if sources.is_empty() {
-        return Vec::new();
+        return Some(Vec::new());
     }
     let own = curve_matching(sources, destinations, false);
     let shared = curve_matching(sources, destinations, true);
@@ -439,15 +469,18 @@ pub fn nearest(sources: &[Vec3], destinations: &[Vec3]) -> Vec<u32> {
         } else {
             own
         };
-    refine(sources, destinations, &mut m);
-    if sources.len() <= AUCTION_LIMIT {
-        if let Some(a) = auction(sources, destinations, &m) {
+    if stop() {
+        return None;
+    }
+    refine(sources, destinations, &mut m, stop);
+    if sources.len() <= AUCTION_LIMIT && !stop() {
+        if let Some(a) = auction(sources, destinations, &m, stop) {
             if total_cost(sources, destinations, &a) < total_cost(sources, destinations, &m) {
                 m = a;
             }
         }
     }
-    m
+    (!stop()).then_some(m)
 }
 
 #[cfg(test)]

@@ -1,6 +1,6 @@
 //! Ctrl-C and SIGTERM are honoured within 0.5 s anywhere in a run: inside a
 //! frame's plausibility candidates and substeps (the solver reads the flag
-//! between blocks of particles) and while the scene is being built (nothing
+//! between blocks of particles), inside a keyframe's nearest assignment and while the scene is being built (nothing
 //! is written yet, so the process ends at once). Either way exit 130 and no
 //! cache, complete or hidden, is left (issue 22).
 #![allow(clippy::unwrap_used)]
@@ -78,6 +78,30 @@ fn a_signal_inside_a_heavy_frame_stops_the_run_within_half_a_second() {
         let left: Vec<_> = std::fs::read_dir(tmp.path()).unwrap().collect();
         assert_eq!(left.len(), 1, "left behind: {left:?}");
     }
+}
+
+/// 250 000 particles matched to "Howdy" by nearest assignment when the
+/// keyframe starts (frame 2): the auction takes seconds inside the run (it
+/// took 3.4 s to honour Ctrl-C); it asks the flag every 65 536 bids.
+const MATCHING: &str = r#"{ "wisp": 1, "frames": 3, "substeps": 1,
+  "groups": [ { "name": "a", "count": 250000, "emit": { "sphere": { "center": [0, 1, 0], "radius": 0.5 } } } ],
+  "keyframes": [ { "boundary": { "group": "a", "start": 0.04, "end": 0.1,
+    "shape": { "text": { "text": "Howdy", "size": 0.5, "center": [0, 1, 0] } }, "assignment": "nearest" } } ] }"#;
+
+#[test]
+fn a_signal_inside_a_keyframes_matching_stops_the_run_within_half_a_second() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("matching.json");
+    std::fs::write(&scene, MATCHING).unwrap();
+    let out = tmp.path().join("matching");
+    let mut child = start(&["run", s(&scene), "--out", s(&out), "--format", "glb"]);
+    wait_for_first_frame(tmp.path(), &mut child);
+    std::thread::sleep(Duration::from_millis(400));
+    let (code, err, secs) = stop(child, "-INT");
+    assert_eq!(code, Some(130), "{err}");
+    assert!(secs < 0.5, "{secs:.2} s to stop inside the matching");
+    let left: Vec<_> = std::fs::read_dir(tmp.path()).unwrap().collect();
+    assert_eq!(left.len(), 1, "left behind: {left:?}");
 }
 
 /// Building 2 million blue-noise destinations and their nearest assignment

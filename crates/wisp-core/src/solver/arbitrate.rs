@@ -106,9 +106,11 @@ impl Simulation {
     /// which keyframe (if any) controls it.
     pub(super) fn rebuild_control(&mut self) -> Result<(), SimError> {
         let step = self.step;
+        let flag = self.stop;
+        let stop = move || super::stopped(flag);
         for key in &mut self.keys {
             if key.start_step == step {
-                key.resolve_pending(self.seed, &self.particles);
+                key.resolve_pending(self.seed, &self.particles, &stop)?;
             }
         }
         self.arbitrate();

@@ -728,10 +728,16 @@ impl Key {
     }
 
     /// Match deferred destinations (and their colours) to the members, from
-    /// where the particles are now: done when the keyframe starts.
-    pub(super) fn resolve_pending(&mut self, seed: u64, particles: &Particles) {
+    /// where the particles are now: done when the keyframe starts. `Err`
+    /// when `stop` ended the matching (the run is being interrupted).
+    pub(super) fn resolve_pending(
+        &mut self,
+        seed: u64,
+        particles: &Particles,
+        stop: &dyn Fn() -> bool,
+    ) -> Result<(), SimError> {
         let Some((points, colors, assignment)) = self.pending.take() else {
-            return;
+            return Ok(());
         };
         let chosen = resolve_targets(
             seed,
@@ -740,7 +746,9 @@ impl Key {
             &points,
             assignment,
             &particles.position,
-        );
+            stop,
+        )
+        .ok_or(SimError::Stopped)?;
         self.targets = chosen.iter().map(|&j| points[j as usize]).collect();
         self.colors = colors.map(|c| {
             let to = chosen.iter().map(|&j| c[j as usize]).collect();
@@ -751,6 +759,7 @@ impl Key {
                 .collect();
             (to, from)
         });
+        Ok(())
     }
 
     /// Sum the key up when its steering ends (key number `k`, with the
@@ -809,9 +818,10 @@ fn resolve_targets(
     points: &[Vec3],
     assignment: Assignment,
     positions: &[Vec3],
-) -> Vec<u32> {
+    stop: &dyn Fn() -> bool,
+) -> Option<Vec<u32>> {
     let purpose = rng::key(Purpose::Assign, index);
-    match assignment {
+    Some(match assignment {
         Assignment::InOrder if points.len() >= members.len() => (0..members.len() as u32).collect(),
         Assignment::InOrder | Assignment::Random => {
             assign::fit_indices(points.len(), members.len(), seed, purpose)
@@ -820,10 +830,10 @@ fn resolve_targets(
             let chosen = assign::fit_indices(points.len(), members.len(), seed, purpose);
             let dest: Vec<Vec3> = chosen.iter().map(|&j| points[j as usize]).collect();
             let src: Vec<Vec3> = members.iter().map(|&i| positions[i as usize]).collect();
-            assign::nearest(&src, &dest)
+            assign::nearest_until(&src, &dest, stop)?
                 .iter()
                 .map(|&k| chosen[k as usize])
                 .collect()
         }
-    }
+    })
 }
