@@ -324,23 +324,24 @@ fn lit_pixels(png: &Path) -> (usize, image::RgbImage) {
     (lit, img)
 }
 
-#[test]
-fn a_real_browser_shows_the_cache_and_the_scrubber_changes_the_picture() {
+/// Drives headless chromium over the page of `v` (grid off) through
+/// tools/view-check.js, opening on the first of `frames` and scrubbing to the
+/// rest, a screenshot each as `prefix<frame>.png`; asserts it ran and saw no
+/// console error, and returns its report.
+fn browse(v: &Viewer, prefix: &Path, frames: &[&str]) -> serde_json::Value {
     assert!(
-        crate::common::root().join("tools/view-check.js").exists()
+        root().join("tools/view-check.js").exists()
             && Command::new("chromium")
                 .arg("--version")
                 .output()
                 .is_ok_and(|o| o.status.success()),
         "chromium is not installed: run scripts/install-test-tools.sh (scripts/test.sh does)"
     );
-    let tmp = tempfile::tempdir().unwrap();
-    let dir = cache(tmp.path());
-    let v = Viewer::start(&dir);
-    let prefix = tmp.path().join("shot_");
     let o = Command::new("node")
         .arg(root().join("tools/view-check.js"))
-        .args([&format!("{}?grid=0", v.url()), s(&prefix), "1", "12", "24"])
+        .arg(format!("{}?grid=0", v.url()))
+        .arg(prefix)
+        .args(frames)
         .output()
         .unwrap();
     let report = String::from_utf8_lossy(&o.stdout);
@@ -351,6 +352,15 @@ fn a_real_browser_shows_the_cache_and_the_scrubber_changes_the_picture() {
     );
     let report: serde_json::Value = serde_json::from_str(report.trim()).unwrap();
     assert_eq!(report["errors"], serde_json::json!([]), "console errors");
+    report
+}
+
+#[test]
+fn a_real_browser_shows_the_cache_and_the_scrubber_changes_the_picture() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = cache(tmp.path());
+    let v = Viewer::start(&dir);
+    let report = browse(&v, &tmp.path().join("shot_"), &["1", "12", "24"]);
     assert_eq!(report["frames"], serde_json::json!([1, 12, 24]));
     let shots: Vec<_> = [1, 12, 24]
         .iter()
@@ -377,32 +387,12 @@ fn a_real_browser_shows_the_cache_and_the_scrubber_changes_the_picture() {
 /// quad) shows in the browser as its cards, with no console error.
 #[test]
 fn a_real_browser_shows_an_instanced_cache() {
-    assert!(
-        Command::new("chromium")
-            .arg("--version")
-            .output()
-            .is_ok_and(|o| o.status.success()),
-        "chromium is not installed: run scripts/install-test-tools.sh (scripts/test.sh does)"
-    );
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("confetti");
     let scene = root().join("samples/confetti.json");
     ok(&["run", s(&scene), "--out", s(&dir), "-q"]);
     let v = Viewer::start(&dir);
-    let prefix = tmp.path().join("cards_");
-    let o = Command::new("node")
-        .arg(root().join("tools/view-check.js"))
-        .args([&format!("{}?grid=0", v.url()), s(&prefix), "80"])
-        .output()
-        .unwrap();
-    let report = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        o.status.success(),
-        "{report} {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let report: serde_json::Value = serde_json::from_str(report.trim()).unwrap();
-    assert_eq!(report["errors"], serde_json::json!([]), "console errors");
+    browse(&v, &tmp.path().join("cards_"), &["80"]);
     let (lit, _) = lit_pixels(&tmp.path().join("cards_80.png"));
     assert!(lit > 5000, "only {lit} pixels show the cards");
 }
