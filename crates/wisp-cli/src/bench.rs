@@ -111,6 +111,7 @@ pub fn position_keyframe_spec(n: usize, seed: u64) -> SimSpec {
         attribute_keyframes: vec![],
         spin: wisp_core::rotation::Spin::default(),
         orientation_keyframes: vec![],
+        lifespans: None,
     }
 }
 

@@ -33,6 +33,18 @@ pub fn run(args: &InspectArgs) -> Result<(), CliError> {
         return print_json(dir, &manifest, frame_report);
     }
     print_text(dir, &manifest);
+    if let Some(e) = args
+        .frame
+        .and_then(|n| manifest.frames.iter().find(|e| e.frame == n))
+    {
+        out!(
+            "frame {}    {} particles: {} born and {} died since the frame before",
+            e.frame,
+            e.count,
+            e.births,
+            e.deaths
+        );
+    }
     for r in frame_report {
         out!(
             "frame {}    {}: {} particles, bounds {}, attributes {}",
@@ -44,6 +56,29 @@ pub fn run(args: &InspectArgs) -> Result<(), CliError> {
         );
     }
     Ok(())
+}
+
+/// Births and deaths over the run (caches whose count changes): totals,
+/// the busiest frames and the peak.
+fn print_population(manifest: &Manifest) {
+    let f = &manifest.frames;
+    let born: u64 = f.iter().map(|e| u64::from(e.births)).sum();
+    let died: u64 = f.iter().map(|e| u64::from(e.deaths)).sum();
+    let peak = f
+        .iter()
+        .max_by_key(|e| (e.count, std::cmp::Reverse(e.frame)));
+    let (first, last) = (f.first(), f.last());
+    if let (Some(peak), Some(first), Some(last)) = (peak, first, last) {
+        out!(
+            "population  {born} born, {died} died; {} at frame {}, {} at frame {}, peak {} at frame {}",
+            first.count,
+            first.frame,
+            last.count,
+            last.frame,
+            peak.count,
+            peak.frame
+        );
+    }
 }
 
 /// One entry per glb or ply file of frame `n`: count, bounds, attributes.
@@ -139,6 +174,9 @@ fn print_text(dir: &Path, manifest: &Manifest) {
             " (varying)"
         }
     );
+    if !manifest.fixed_count {
+        print_population(manifest);
+    }
     for g in &manifest.groups {
         out!(
             "  group     {} (ids {}..{})",

@@ -35,6 +35,7 @@ pub mod colliders;
 pub mod density;
 pub mod forces;
 pub mod keyframe;
+pub mod life;
 pub mod morph;
 pub mod noise;
 pub mod particles;
@@ -53,6 +54,7 @@ pub use forces::Force;
 pub use keyframe::{
     Assignment, AttributeKeyframe, AttributeTarget, Avoid, Hold, PositionKeyframe, Scaling, Targets,
 };
+pub use life::{LifeSteps, Lifespans};
 pub use particles::Particles;
 pub use plausibility::{KeyframeStats, KeyframeSums, PathStats, Plausibility, PlausibilityStats};
 pub use region::{Aabb, Ball, Morph, MorphField, Region, RegionRef};

@@ -22,6 +22,7 @@ pub enum Purpose {
     Density = 11,
     Stagger = 12,
     Spin = 13,
+    Lifetime = 14,
 }
 
 #[inline]

@@ -23,7 +23,7 @@ use crate::ExportError;
 /// The checkpoint's file name inside the (hidden) cache folder.
 pub const CHECKPOINT_FILE: &str = "checkpoint.wisp";
 const MAGIC: &[u8; 8] = b"WISPCKPT";
-const VERSION: u32 = 2;
+const VERSION: u32 = 3;
 
 /// A manifest frame entry, floats as bits (postcard and exactness).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -31,6 +31,8 @@ pub(crate) struct EntryBits {
     frame: u32,
     time: u32,
     count: u32,
+    births: u32,
+    deaths: u32,
     bounds: Option<[u32; 6]>,
 }
 
@@ -40,6 +42,8 @@ impl From<&FrameEntry> for EntryBits {
             frame: e.frame,
             time: e.time.to_bits(),
             count: e.count,
+            births: e.births,
+            deaths: e.deaths,
             bounds: e.bounds.map(|b| {
                 let [a, c, d] = b.min.map(f32::to_bits);
                 let [x, y, z] = b.max.map(f32::to_bits);
@@ -55,6 +59,8 @@ impl From<&EntryBits> for FrameEntry {
             frame: e.frame,
             time: f32::from_bits(e.time),
             count: e.count,
+            births: e.births,
+            deaths: e.deaths,
             bounds: e.bounds.map(|b| Bounds {
                 min: [b[0], b[1], b[2]].map(f32::from_bits),
                 max: [b[3], b[4], b[5]].map(f32::from_bits),
@@ -71,6 +77,9 @@ pub(crate) struct Checkpoint {
     pub fingerprint: String,
     pub frames: Vec<EntryBits>,
     pub fixed_ids: Option<Vec<u32>>,
+    /// Ids of the last frame when they are not `fixed_ids` (births and
+    /// deaths of the next frame are counted against them).
+    pub last_ids: Vec<u32>,
     /// Names of the files the encoders reported so far.
     pub written: Vec<String>,
     /// Name and length of each of those no encoder changes after writing it
@@ -193,6 +202,8 @@ mod tests {
                     frame: 1,
                     time: 0.1,
                     count: 2,
+                    births: 2,
+                    deaths: 0,
                     bounds: Some(Bounds {
                         min: [-1.0, 0.3, f32::MIN_POSITIVE],
                         max: [1.0, 2.0, 3.0],
@@ -202,10 +213,13 @@ mod tests {
                     frame: 2,
                     time: 0.2,
                     count: 0,
+                    births: 0,
+                    deaths: 2,
                     bounds: None,
                 }),
             ],
             fixed_ids: Some(vec![0, 1]),
+            last_ids: vec![],
             written: vec!["frame_0001.glb".into()],
             sizes: vec![("frame_0001.glb".into(), 1234)],
             crc32: vec![("frame_0001.glb".into(), 0xdead_beef)],

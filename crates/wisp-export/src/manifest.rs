@@ -160,6 +160,13 @@ pub struct FrameEntry {
     pub time: f32,
     /// Particles in the frame.
     pub count: u32,
+    /// Particles in this frame that were not in the previous one (frame 1:
+    /// all of them).
+    #[serde(default)]
+    pub births: u32,
+    /// Particles of the previous frame that are not in this one.
+    #[serde(default)]
+    pub deaths: u32,
     /// Box around the frame's positions; absent for an empty frame.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bounds: Option<Bounds>,

@@ -83,6 +83,8 @@ enum Job {
 struct WorkerStart {
     frames: Vec<FrameEntry>,
     fixed_ids: Option<Vec<u32>>,
+    /// The last frame's ids when they are not `fixed_ids`.
+    last_ids: Vec<u32>,
     written: Vec<String>,
     /// Lengths of the written files no encoder changes later, as of the
     /// last checkpoint.
@@ -332,6 +334,7 @@ impl CacheWriter {
         let start = WorkerStart {
             frames,
             fixed_ids: c.fixed_ids,
+            last_ids: c.last_ids,
             written: c.written,
             sizes: c.sizes,
             pending: Vec::new(),
@@ -882,7 +885,9 @@ fn run_worker(
             }
         };
         let frame = buf.frame();
-        let entry = frame_entry(&frame)?;
+        let mut entry = frame_entry(&frame)?;
+        let last = s.fixed_ids.as_deref().unwrap_or(&s.last_ids);
+        (entry.births, entry.deaths) = births_and_deaths(last, frame.id);
         if first {
             first = false;
             // Fixed-count caches store particles in increasing id order.
@@ -891,6 +896,10 @@ fn run_worker(
             }
         } else if s.fixed_ids.as_deref().is_some_and(|ids| ids != frame.id) {
             s.fixed_ids = None;
+        }
+        if s.fixed_ids.is_none() {
+            s.last_ids.clear();
+            s.last_ids.extend_from_slice(frame.id);
         }
         s.frames.push(entry);
         encode_frame(&mut encoders, &frame, dir, &mut s)?;
@@ -928,6 +937,7 @@ fn save_checkpoint(
             fingerprint: fingerprint.to_string(),
             frames: s.frames.iter().map(Into::into).collect(),
             fixed_ids: s.fixed_ids.clone(),
+            last_ids: s.last_ids.clone(),
             written: s.written.clone(),
             sizes: s.sizes.clone(),
             crc32: s.crc32.iter().map(|(n, c)| (n.clone(), *c)).collect(),
@@ -957,8 +967,32 @@ fn frame_entry(frame: &Frame<'_>) -> Result<FrameEntry, ExportError> {
         frame: frame.number,
         time: frame.time,
         count,
+        births: 0,
+        deaths: 0,
         bounds,
     })
+}
+
+/// How many of `now`'s ids are not in `last` (births) and of `last`'s are
+/// not in `now` (deaths): a merge walk when both ascend (wisp's frames do),
+/// else a hash set.
+fn births_and_deaths(last: &[u32], now: &[u32]) -> (u32, u32) {
+    let ascending = |ids: &[u32]| ids.windows(2).all(|w| w[0] < w[1]);
+    let common = if ascending(last) && ascending(now) {
+        let (mut i, mut j, mut common) = (0, 0, 0usize);
+        while i < last.len() && j < now.len() {
+            match last[i].cmp(&now[j]) {
+                std::cmp::Ordering::Less => i += 1,
+                std::cmp::Ordering::Greater => j += 1,
+                std::cmp::Ordering::Equal => (i, j, common) = (i + 1, j + 1, common + 1),
+            }
+        }
+        common
+    } else {
+        let set: std::collections::HashSet<u32> = last.iter().copied().collect();
+        now.iter().filter(|id| set.contains(id)).count()
+    };
+    ((now.len() - common) as u32, (last.len() - common) as u32)
 }
 
 /// Encodes `frame` with every encoder and records the files in `s`. Each

@@ -107,6 +107,31 @@ impl<'de> Deserialize<'de> for Hold {
     }
 }
 
+impl<'de> Deserialize<'de> for Lifetime {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = Lifetime;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("seconds (a number) or { \"mean\": s, \"jitter\": j }")
+            }
+            fn visit_f64<E: de::Error>(self, v: f64) -> Result<Lifetime, E> {
+                Ok(Lifetime::Seconds(v as f32))
+            }
+            fn visit_u64<E: de::Error>(self, v: u64) -> Result<Lifetime, E> {
+                Ok(Lifetime::Seconds(v as f32))
+            }
+            fn visit_i64<E: de::Error>(self, v: i64) -> Result<Lifetime, E> {
+                Ok(Lifetime::Seconds(v as f32))
+            }
+            fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<Lifetime, A::Error> {
+                RandomLifetime::deserialize(MapAccessDeserializer::new(map)).map(Lifetime::Random)
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
 impl<'de> Deserialize<'de> for ArrivalVelocity {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         struct V;

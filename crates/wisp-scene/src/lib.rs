@@ -41,6 +41,7 @@ mod adapters;
 mod convert;
 mod de;
 mod error;
+mod life;
 mod load;
 mod numbers;
 mod orientation;

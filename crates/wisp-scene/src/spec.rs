@@ -136,7 +136,10 @@ fn build_spec(loaded: &LoadedScene) -> Result<SimSpec, SceneError> {
     if orientation::used(scene) {
         orientation::emit(scene, &mut particles);
     }
-    let keyframes = keyframes(loaded, &particles, &spans)?;
+    let counts: Vec<u64> = spans.iter().map(|s| u64::from(s.count)).collect();
+    let lifespans = crate::life::lifespans(scene, &counts);
+    let life = lifespans.as_ref().map(|l| l.steps(timing));
+    let keyframes = keyframes(loaded, &particles, &spans, life.as_ref(), timing)?;
     let all_forces: Vec<Option<wisp_core::Force>> = scene
         .forces
         .iter()
@@ -171,6 +174,7 @@ fn build_spec(loaded: &LoadedScene) -> Result<SimSpec, SceneError> {
         attribute_keyframes: keyframes.attribute,
         spin,
         orientation_keyframes: keyframes.orientation,
+        lifespans,
     })
 }
 
@@ -190,6 +194,8 @@ fn keyframes(
     loaded: &LoadedScene,
     particles: &Particles,
     spans: &[Span],
+    life: Option<&wisp_core::LifeSteps>,
+    timing: wisp_core::Timing,
 ) -> Result<Keyframes, SceneError> {
     let scene = &loaded.scene;
     let by_name: BTreeMap<&str, Span> = scene
@@ -209,39 +215,47 @@ fn keyframes(
                 format!("unknown group \"{}\"", c.group),
             )
         })?;
-        let members = || members(scene.seed, index, c.select, span);
-        let attribute = |target| convert::attribute_keyframe(&label, &c, members(), target);
+        let pool = match life {
+            Some(steps) => {
+                let alive = crate::life::alive_in_group(
+                    steps,
+                    span.first,
+                    span.count,
+                    timing.step_at(c.start),
+                );
+                crate::life::check_alive(&label, c.group, c.select, alive.len() as u64, c.start)?;
+                alive
+            }
+            None => (span.first..span.first + span.count).collect(),
+        };
+        let m = members(scene.seed, index, c.select, pool);
+        let attribute = |m, target| convert::attribute_keyframe(&label, &c, m, target);
         match kf {
-            Keyframe::Position(pk) => {
-                out.position
-                    .push(position_keyframe(loaded, &label, pk, members())?)
-            }
-            Keyframe::Boundary(b) => {
-                out.position
-                    .push(boundary_keyframe(loaded, &label, index, b, members())?)
-            }
-            Keyframe::Density(d) => {
-                out.density
-                    .push(density_keyframe(loaded, &label, d, members())?)
-            }
+            Keyframe::Position(pk) => out.position.push(position_keyframe(loaded, &label, pk, m)?),
+            Keyframe::Boundary(b) => out
+                .position
+                .push(boundary_keyframe(loaded, &label, index, b, m)?),
+            Keyframe::Density(d) => out.density.push(density_keyframe(loaded, &label, d, m)?),
             Keyframe::Color(ck) => {
-                let m = members();
                 let target = color_target(loaded, &label, &ck.to, particles, &m)?;
                 out.attribute
                     .push(convert::attribute_keyframe(&label, &c, m, target));
             }
-            Keyframe::Alpha(a) => out.attribute.push(attribute(AttributeTarget::Alpha(a.to))),
-            Keyframe::Radius(r) => out.attribute.push(attribute(AttributeTarget::Radius(r.to))),
-            Keyframe::Velocity(vk) => {
-                out.velocity
-                    .push(convert::velocity_keyframe(&label, &c, members(), vk.to))
-            }
+            Keyframe::Alpha(a) => out
+                .attribute
+                .push(attribute(m, AttributeTarget::Alpha(a.to))),
+            Keyframe::Radius(r) => out
+                .attribute
+                .push(attribute(m, AttributeTarget::Radius(r.to))),
+            Keyframe::Velocity(vk) => out
+                .velocity
+                .push(convert::velocity_keyframe(&label, &c, m, vk.to)),
             Keyframe::Orientation(o) => {
                 let (window, _) = convert::window(&c);
                 out.orientation
                     .push(wisp_core::rotation::OrientationKeyframe {
                         label: label.clone(),
-                        members: members(),
+                        members: m,
                         to: orientation::target(loaded, &label, index, o)?,
                         window,
                         scaling: c.scaling.into(),
@@ -312,7 +326,8 @@ fn plan_groups(loaded: &LoadedScene) -> Result<Vec<GroupPlan>, SceneError> {
     let mut total: u64 = 0;
     for (i, g) in scene.groups.iter().enumerate() {
         let path = format!("groups[{i}]");
-        let (emitter, count) = emitter(loaded, i, &format!("{path}.emit"), &g.emit, g.count)?;
+        let count = crate::life::group_count(g);
+        let (emitter, count) = emitter(loaded, i, &format!("{path}.emit"), &g.emit, count)?;
         let color = match &g.color {
             Paint::Constant(c) => GroupColor::Constant(Vec4::from_array(c.rgba())),
             Paint::Image { image } => GroupColor::Image(shapes::image(
@@ -395,21 +410,22 @@ enum GroupColor {
     Image(Arc<ImageShape>),
 }
 
-/// The particles a keyframe acts on: the group, or a deterministic random
-/// subset of it (keyed by seed and keyframe index), in ascending order.
-fn members(seed: u64, index: usize, select: Option<Select>, span: Span) -> Vec<u32> {
-    let n = span.count as usize;
+/// The particles a keyframe acts on: `pool` (its group's particles alive at
+/// its start, ascending), or a deterministic random subset of it (keyed by
+/// seed and keyframe index), in ascending order.
+fn members(seed: u64, index: usize, select: Option<Select>, pool: Vec<u32>) -> Vec<u32> {
+    let n = pool.len();
     let k = match select {
         None => n,
         Some(Select::Fraction(f)) => ((n as f64 * f as f64).round() as usize).clamp(1, n.max(1)),
         Some(Select::Count(c)) => (c as usize).min(n),
     };
     if k >= n {
-        return (span.first..span.first + span.count).collect();
+        return pool;
     }
     let perm =
         wisp_core::assign::random_permutation(n, seed, rng::key(Purpose::Select, index as u32));
-    let mut m: Vec<u32> = perm[..k].iter().map(|&j| span.first + j).collect();
+    let mut m: Vec<u32> = perm[..k].iter().map(|&j| pool[j as usize]).collect();
     m.sort_unstable();
     m
 }

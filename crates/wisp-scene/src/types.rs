@@ -106,6 +106,52 @@ pub struct Group {
     /// uses orientation (a `spin`, an `orientation` keyframe or `orientation` here).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub orientation: Option<InitialOrientation>,
+    /// Births over time instead of all at t = 0: `{ "start": a, "end": b }`
+    /// with `count` (born evenly over [a, b)), or `{ "rate": r, "start": a,
+    /// "end": b }` (r per second; `count` is then round(r·(b − a)) and may be
+    /// left out). Default: every particle exists from the first frame.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub emission: Option<Emission>,
+    /// How long each particle lives after its birth: seconds, or
+    /// `{ "mean": s, "jitter": j }` (uniform in [s − j, s + j], seeded per
+    /// particle). A keyframe's members live at least through its end and
+    /// hold. Default: particles never die.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lifetime: Option<Lifetime>,
+}
+
+/// When a group's particles are born.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Emission {
+    /// Particles per second, > 0. Default: the group's `count` over [start, end).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate: Option<f32>,
+    /// First birth, seconds, ≥ 0. Required.
+    pub start: f32,
+    /// Births stop, seconds, ≥ `start` (> `start` with `rate`). Required.
+    pub end: f32,
+}
+
+/// How long a group's particles live.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, JsonSchema)]
+#[serde(untagged)]
+pub enum Lifetime {
+    /// Seconds, > 0, the same for every particle.
+    Seconds(f32),
+    /// Uniform in [mean − jitter, mean + jitter] per particle.
+    Random(RandomLifetime),
+}
+
+/// A random lifetime.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RandomLifetime {
+    /// Mean lifetime, seconds, > 0. Required.
+    pub mean: f32,
+    /// Half the spread, seconds, ≥ 0 and below `mean`. Default 0.
+    #[serde(default)]
+    pub jitter: f32,
 }
 
 /// Initial spin of a group's particles.

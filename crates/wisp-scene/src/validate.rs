@@ -252,6 +252,7 @@ pub(crate) fn checked_timing(scene: &Scene) -> Result<Timing, SceneError> {
     for (i, k) in scene.keyframes.iter().enumerate() {
         keyframe(&format!("keyframes[{i}].{}", k.kind()), k, &counts, timing)?;
     }
+    crate::life::check(scene, timing)?;
     arrivals_possible(scene, timing)?;
     output(&scene.output)?;
     crate::paths::check(scene)?;
@@ -448,7 +449,8 @@ fn groups(scene: &Scene) -> Result<GroupCounts<'_>, SceneError> {
                 format!("duplicate group name \"{}\" (also groups[{first}])", g.name),
             ));
         }
-        match g.count {
+        emission_and_lifetime(&p, g)?;
+        match crate::life::group_count(g) {
             Some(0) => return Err(SceneError::invalid(format!("{p}.count"), "`count` must be at least 1")),
             Some(n) => {
                 total = total.saturating_add(n);
@@ -466,7 +468,7 @@ fn groups(scene: &Scene) -> Result<GroupCounts<'_>, SceneError> {
             None if !matches!(g.emit, Shape::Image(_)) => {
                 return Err(SceneError::invalid(
                     format!("{p}.count"),
-                    "`count` is required (only an image emitter may leave it out: one particle per pixel)",
+                    "`count` is required (or an `emission.rate`; only an image emitter may leave it out: one particle per pixel)",
                 ))
             }
             None => {}
@@ -483,9 +485,65 @@ fn groups(scene: &Scene) -> Result<GroupCounts<'_>, SceneError> {
         if let Some(InitialOrientation::Quat(q)) = &g.orientation {
             quaternion(&format!("{p}.orientation"), q)?;
         }
-        by_name.insert(&g.name, (i, g.count));
+        by_name.insert(&g.name, (i, crate::life::group_count(g)));
     }
     Ok(by_name)
+}
+
+/// A group's `emission` and `lifetime`: times in order, positive rates and
+/// lifetimes, and a `count` that agrees with the rate when both are given.
+fn emission_and_lifetime(p: &str, g: &Group) -> R {
+    if let Some(e) = &g.emission {
+        non_negative(&format!("{p}.emission.start"), e.start)?;
+        non_negative(&format!("{p}.emission.end"), e.end)?;
+        if e.end < e.start {
+            return Err(SceneError::invalid(
+                format!("{p}.emission.end"),
+                format!("`end` ({}) is before `start` ({})", e.end, e.start),
+            ));
+        }
+        if let Some(rate) = e.rate {
+            positive(&format!("{p}.emission.rate"), rate)?;
+            let n = crate::life::rate_count(e).unwrap_or(0);
+            if n == 0 {
+                return Err(SceneError::invalid(
+                    format!("{p}.emission.rate"),
+                    format!(
+                        "{rate} per second over [{}, {}] s gives no particle",
+                        e.start, e.end
+                    ),
+                ));
+            }
+            if let Some(count) = g.count.filter(|&c| c != n) {
+                return Err(SceneError::invalid(
+                    format!("{p}.count"),
+                    format!(
+                        "`count` {count} disagrees with `emission.rate` ({rate} per second over \
+                         {} s is {n}); leave one out",
+                        e.end - e.start
+                    ),
+                ));
+            }
+        }
+    }
+    match &g.lifetime {
+        None => Ok(()),
+        Some(Lifetime::Seconds(s)) => positive(&format!("{p}.lifetime"), *s),
+        Some(Lifetime::Random(r)) => {
+            positive(&format!("{p}.lifetime.mean"), r.mean)?;
+            non_negative(&format!("{p}.lifetime.jitter"), r.jitter)?;
+            if r.jitter >= r.mean {
+                return Err(SceneError::invalid(
+                    format!("{p}.lifetime.jitter"),
+                    format!(
+                        "`jitter` ({}) must be below `mean` ({}): lifetimes would reach 0",
+                        r.jitter, r.mean
+                    ),
+                ));
+            }
+            Ok(())
+        }
+    }
 }
 
 fn force(p: &str, f: &Force) -> R {

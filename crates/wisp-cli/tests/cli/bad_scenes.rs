@@ -61,6 +61,42 @@ const CASES: &[(&str, &[&str])] = &[
     ("duplicate_group", &["groups[1].name"]),
     ("unknown_format", &["output.formats", "fbx"]),
     ("select_too_many", &["keyframes[0].position.select"]),
+    (
+        "select_more_than_alive",
+        &["keyframes[0].position.select.count", "only 52", "alive"],
+    ),
+    (
+        "keyframe_before_births",
+        &["keyframes[0].position.start", "no particle", "alive"],
+    ),
+    (
+        "pc2_with_emission",
+        &["output.formats", "pc2", "groups[0].emission"],
+    ),
+    (
+        "lifetime_jitter_reaches_zero",
+        &["groups[0].lifetime.jitter", "below `mean`"],
+    ),
+    (
+        "negative_lifetime",
+        &["groups[0].lifetime", "greater than 0"],
+    ),
+    (
+        "emission_end_before_start",
+        &["groups[0].emission.end", "before"],
+    ),
+    (
+        "count_disagrees_with_rate",
+        &["groups[0].count", "emission.rate"],
+    ),
+    (
+        "unknown_emission_field",
+        &["groups[0].emission.every", "unknown field"],
+    ),
+    (
+        "emission_without_count_or_rate",
+        &["groups[0].count", "emission.rate"],
+    ),
     ("negative_radius", &["groups[0].radius"]),
     ("huge_number", &["fps"]),
     ("negative_start", &["keyframes[0].position.start"]),

@@ -99,6 +99,7 @@ impl Simulation {
                 }
             }
         }
+        self.mask_unborn_and_dead();
     }
 
     /// Resolve deferred targets of keyframes starting now, pick the members

@@ -18,7 +18,7 @@ use crate::plausibility::{KeyframeStats, PathAcc};
 use crate::SimError;
 
 /// Layout version: bump when the state below changes.
-const VERSION: u32 = 4;
+const VERSION: u32 = 5;
 
 #[derive(Serialize, Deserialize)]
 struct DensityState {
@@ -67,6 +67,9 @@ struct State {
     needed_until: Vec<u64>,
     /// Each particle's last orientation aim (scenes with orientations).
     orient_aim: Vec<glam::Quat>,
+    /// Each particle's death step (runs with births and deaths: keyframes
+    /// postpone deaths as they start).
+    death: Vec<u64>,
 }
 
 fn bad(message: impl Into<String>) -> SimError {
@@ -127,6 +130,7 @@ impl Simulation {
             owned: (self.owned.start as u64, self.owned.end as u64),
             needed_until: self.needed_until.clone(),
             orient_aim: self.orient_aim.clone(),
+            death: self.death_steps(),
         };
         postcard::to_stdvec(&state).map_err(|e| bad(format!("encoding the checkpoint: {e}")))
     }
@@ -192,6 +196,7 @@ impl Simulation {
         self.needed_until = s.needed_until;
         self.orient_aim = s.orient_aim;
         self.orient_control = Vec::new();
+        self.restore_life(s.death);
         Ok(())
     }
 
@@ -236,6 +241,11 @@ impl Simulation {
         }
         if s.keys.len() != self.keys.len() || s.attrs.len() != self.attrs.len() {
             return Err(bad("the checkpoint is of a run with other keyframes"));
+        }
+        if s.death.len() != self.death_steps().len() {
+            return Err(bad(
+                "the checkpoint is of a run with other births and deaths",
+            ));
         }
         Ok(())
     }

@@ -209,7 +209,7 @@ impl Simulation {
         d.candidates
             .par_iter()
             .copied()
-            .filter(|&i| free(i) && d.source.contains(pos[i as usize]))
+            .filter(|&i| free(i) && self.alive(i as usize) && d.source.contains(pos[i as usize]))
             .collect()
     }
 
@@ -259,6 +259,7 @@ impl Simulation {
             d.single = vec![!d.grouped(); m];
             d.stats.in_source = in_source;
         }
+        self.keep_members_alive(k);
         Ok(())
     }
 

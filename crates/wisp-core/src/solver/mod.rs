@@ -31,6 +31,7 @@ mod checkpoint;
 mod density;
 mod kernel;
 mod keys;
+mod life;
 mod orientation;
 mod paths;
 mod spec;
@@ -106,6 +107,8 @@ pub struct Simulation {
     /// Set from outside (a signal handler) to stop the run; read between
     /// blocks of particles, so a heavy frame stops within a block's time.
     stop: Option<&'static AtomicBool>,
+    /// Births and deaths, in runs whose population changes.
+    life: Option<life::Life>,
 }
 
 impl Simulation {
@@ -128,6 +131,17 @@ impl Simulation {
         let mut orient = orientation::build(t, seed, particles, spec.orientation_keyframes)?;
         orientation::pair(&mut orient, &keys);
         let orient_aim = particles.orientation.clone();
+        let life = match &spec.lifespans {
+            Some(l) if l.birth.len() != n || l.death.len() != n => {
+                return Err(SimError::Timing(format!(
+                    "{} births and {} deaths for {n} particles",
+                    l.birth.len(),
+                    l.death.len()
+                )))
+            }
+            Some(l) => Some(life::Life::new(l.steps(t), 0)),
+            None => None,
+        };
         let mut sim = Simulation {
             seed,
             timing: t,
@@ -151,7 +165,9 @@ impl Simulation {
             orient_control: Vec::new(),
             orient_aim,
             stop: None,
+            life,
         };
+        sim.keep_keys_alive()?;
         sim.allocate_path_sums();
         sim.rebuild_control()?;
         Ok(sim)
@@ -186,6 +202,20 @@ impl Simulation {
 
     /// The current state as a frame numbered `number`.
     fn frame_view(&self, number: u32) -> Frame<'_> {
+        if let Some(life) = &self.life {
+            let g = &life.frame;
+            return Frame {
+                number,
+                time: self.step as f32 * self.dt,
+                position: &g.position,
+                velocity: &g.velocity,
+                color: &g.color,
+                radius: &g.radius,
+                id: &g.id,
+                age: &g.age,
+                orientation: &g.orientation,
+            };
+        }
         let p = &self.particles;
         let r = self.owned.clone();
         Frame {
@@ -241,6 +271,7 @@ impl Simulation {
         }
         self.frame += 1;
         self.apply_attributes();
+        self.gather_living();
         let number = self.frame;
         sink.write_frame(&self.frame_view(number))
             .map_err(|source| SimError::Sink {
@@ -282,7 +313,8 @@ impl Simulation {
                 .iter()
                 .copied()
                 .find(|&e| e > step)
-                .unwrap_or(u64::MAX);
+                .unwrap_or(u64::MAX)
+                .min(self.life.as_ref().map_or(u64::MAX, |l| l.next_event(step)));
             let next_window = window
                 .then(|| {
                     self.keys
@@ -303,6 +335,7 @@ impl Simulation {
             }
             self.turn(step);
             self.step = stop;
+            self.apply_life();
             if self.events.binary_search(&self.step).is_ok() {
                 self.finish_keys();
                 self.rebuild_control()?;

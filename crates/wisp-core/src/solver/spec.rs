@@ -5,6 +5,7 @@ use crate::colliders::Collider;
 use crate::density::DensityKeyframe;
 use crate::forces::Force;
 use crate::keyframe::{AttributeKeyframe, PositionKeyframe, VelocityKeyframe};
+use crate::life::Lifespans;
 use crate::particles::Particles;
 use crate::rotation::{OrientationKeyframe, Spin};
 use crate::sink::SinkError;
@@ -37,6 +38,9 @@ pub struct SimSpec {
     pub spin: Spin,
     /// Orientation keyframes (particles must carry orientations).
     pub orientation_keyframes: Vec<OrientationKeyframe>,
+    /// When each particle is born and dies; `None`: all exist from the
+    /// first frame to the last ([`crate::life`]).
+    pub lifespans: Option<Lifespans>,
 }
 
 impl SimSpec {
@@ -58,6 +62,7 @@ impl SimSpec {
             attribute_keyframes: Vec::new(),
             spin: Spin::default(),
             orientation_keyframes: Vec::new(),
+            lifespans: None,
         }
     }
 }

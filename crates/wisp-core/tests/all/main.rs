@@ -8,7 +8,8 @@
 //! - `numerical_safety`: extreme valid scenes stay finite;
 //! - `stagger`: staggered arrivals land in order over their spread;
 //! - `avoid`: routes around colliders keep particles off them, exactly;
-//! - `orientation`: particles tumble; orientation keyframes land exactly.
+//! - `orientation`: particles tumble; orientation keyframes land exactly;
+//! - `life`: births and deaths; keyframes keep their members alive.
 
 #![allow(clippy::unwrap_used)]
 
@@ -16,6 +17,7 @@ mod avoid;
 mod common;
 mod density_counts;
 mod exact_arrival;
+mod life;
 mod numerical_safety;
 mod orientation;
 mod plausibility;
