@@ -21,6 +21,10 @@ pub(super) const ADDON: &[(&str, &str)] = &[
         include_str!("../../../../blender_addon/wisp_blender/cache.py"),
     ),
     (
+        "forces.py",
+        include_str!("../../../../blender_addon/wisp_blender/forces.py"),
+    ),
+    (
         "glb.py",
         include_str!("../../../../blender_addon/wisp_blender/glb.py"),
     ),
@@ -47,6 +51,30 @@ pub(super) const ADDON: &[(&str, &str)] = &[
     (
         "render.py",
         include_str!("../../../../blender_addon/wisp_blender/render.py"),
+    ),
+    (
+        "runner.py",
+        include_str!("../../../../blender_addon/wisp_blender/runner.py"),
+    ),
+    (
+        "setup.py",
+        include_str!("../../../../blender_addon/wisp_blender/setup.py"),
+    ),
+    (
+        "shot_gather.py",
+        include_str!("../../../../blender_addon/wisp_blender/shot_gather.py"),
+    ),
+    (
+        "shot_ops.py",
+        include_str!("../../../../blender_addon/wisp_blender/shot_ops.py"),
+    ),
+    (
+        "shot_panel.py",
+        include_str!("../../../../blender_addon/wisp_blender/shot_panel.py"),
+    ),
+    (
+        "shot_props.py",
+        include_str!("../../../../blender_addon/wisp_blender/shot_props.py"),
     ),
 ];
 
