@@ -113,7 +113,8 @@ def start_job(context):
     folder = shot_folder(context.scene)
     path = os.path.join(folder, os.path.basename(folder) + ".json")
     warnings = export(context, path)
-    return runner.Job(binary, path), warnings
+    # No checkpoints: a cancelled run then leaves no hidden partial cache kept for --resume.
+    return runner.Job(binary, path, ["--checkpoint-every", "0"]), warnings
 
 
 def show_cache(context, scene_path):

@@ -2,6 +2,8 @@
 # The Blender test suite: installs the three Blenders (scripts/blender/install.sh), then runs
 #   1. the bpy-free unit tests of the cache reader, and the reader held against the
 #      manifest's JSON Schema (docs/manifest.schema.json) (pytest);
+#   1b. the bpy-free shot setup (scene building, force mapping, runner) against the real
+#       wisp binary (pytest, tests/blender/test_setup.py);
 #   2. the in-Blender tests on Debian's Blender 3.4, bpy 4.5 and bpy 5.0, on
 #      - a real cache made by `wisp run` from tests/blender/scenes/blender_small.json,
 #      - fixture caches (count changing halfway; both _ID encodings),
@@ -12,6 +14,8 @@
 #   2b. Blender's own USD importer (bpy 4.5 and 5.0) on wisp's usd format;
 #   2c. Blender's own glTF importer (bpy 4.5 and 5.0) on the instanced glb frames of
 #       samples/confetti.json (one object per particle, placed, turned and scaled);
+#   2d. the shot setup (tests/blender/test_shot.py) on 3.4, 4.5 and 5.0: Scene.wisp_setup,
+#       export_scene -> wisp run (every particle inside the torus), simulate(), cancel;
 #   3. installing the built zip (extension on 4.2+, legacy add-on on 3.4).
 # Fails if any of them fails.
 #
@@ -100,6 +104,12 @@ if [ "${WISP_BLENDER_NO_REAL:-0}" != 1 ]; then
     fi
 fi
 
+# --- 1b. the bpy-free shot setup, with the wisp binary ---------------------------------------
+if [ -x "${wisp:-}" ]; then
+    step "shot setup: scene building, force mapping, runner (pytest)" \
+        env WISP_BIN="$wisp" "$tools/py-tests/bin/python" -m pytest -q -p no:cacheprovider "$here/test_setup.py"
+fi
+
 # --- 2. in-Blender tests ----------------------------------------------------------------
 blender_cmd() { # blender_cmd VERSION SCRIPT ARGS... : the script under that Blender
     local version="$1" script="$2"
@@ -157,6 +167,14 @@ if [ -x "${wisp:-}" ]; then
         failed=$((failed + 1))
         failures+=("wisp run samples/confetti.json")
     fi
+fi
+
+# --- 2d. the shot setup in Blender: wisp_setup, export_scene, simulate, cancel ----------------
+if [ -x "${wisp:-}" ]; then
+    for version in 3.4 4.5 5.0; do
+        step "Blender $version: shot setup, export_scene, simulate, cancel" \
+            blender_cmd "$version" "$here/test_shot.py" "$wisp"
+    done
 fi
 
 # --- 3. the installable zip ---------------------------------------------------------------

@@ -45,6 +45,13 @@ def main(argv):
         failures.append("WISP_OT_import_cache is not registered")
     if not any(getattr(h, "__name__", "") == "wisp_on_frame_change" for h in bpy.app.handlers.frame_change_pre):
         failures.append("the frame handler is not registered")
+    if getattr(bpy.types, "WISP_OT_simulate", None) is None or not hasattr(bpy.types.Scene, "wisp_setup"):
+        failures.append("the shot setup (WISP_OT_simulate, Scene.wisp_setup) is not registered")
+    # The Simulate button reads the binary from these preferences: their bl_idname must be the
+    # module Blender installed the add-on as (bl_ext.<repo>.wisp_blender for an extension).
+    addon = bpy.context.preferences.addons.get(module)
+    if addon is None or addon.preferences is None or not hasattr(addon.preferences, "wisp_binary"):
+        failures.append(f"no wisp_binary preference under {module}")
     # Disable again: the handler is removed, and bpy 4.5 would hang at exit otherwise.
     addon_utils.disable(module)
     if any(getattr(h, "__name__", "") == "wisp_on_frame_change" for h in bpy.app.handlers.frame_change_pre):

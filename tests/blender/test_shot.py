@@ -240,6 +240,17 @@ def test_fields_colliders_and_text_targets_export_valid(tmp):
     assert run.returncode == 0, run.stderr
 
 
+def test_unregister_removes_the_shot_setup(_tmp):
+    fresh_scene()
+    wisp_blender.unregister()
+    try:
+        for name in ("WISP_OT_simulate", "WISP_OT_export_scene", "WISP_PT_shot", "WISP_UL_groups"):
+            assert getattr(bpy.types, name, None) is None, name
+        assert not hasattr(bpy.types.Scene, "wisp_setup")
+    finally:
+        wisp_blender.register()
+
+
 def main(argv):
     if argv:
         os.environ["WISP_BIN"] = os.path.abspath(argv[0])
@@ -253,6 +264,7 @@ def main(argv):
          test_fields_colliders_and_text_targets_export_valid),
         ("a missing binary is reported", test_missing_binary_is_reported),
         ("cancel through the operator leaves no cache and no process", test_cancel_through_the_operator_leaves_nothing),
+        ("unregister removes the shot setup", test_unregister_removes_the_shot_setup),
     ]
     failed = 0
     for name, fn in tests:
