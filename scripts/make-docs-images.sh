@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Regenerates the pictures in docs/images from the samples:
 #   - a `wisp preview` contact sheet of every sample (no Blender needed);
+#   - docs/blender.md's first shot (scripts/blender/first_shot.py): a Cycles frame and the
+#     wisp Shot panel (under xvfb-run);
 #   - "Howdy" rendered as smoke with Cycles through the Blender addon (needs Blender:
 #     scripts/blender/install.sh; skipped with a note when none is found), and the confetti
 #     sample's instanced cards, forming and landed;
@@ -46,6 +48,22 @@ if "$wisp" render "$work/confetti" --engine blender --frames 56..80 --size 640x3
   cp "$work/confetti_render/frame_0056.png" "$out/confetti_forming.png"
   cp "$work/confetti_render/frame_0080.png" "$out/confetti_landed.png"
   echo "docs/images/confetti_forming.png docs/images/confetti_landed.png"
+fi
+
+# docs/blender.md's first shot: simulated and rendered headless, and the panel under a virtual
+# display (xvfb-run, from scripts/blender/install.sh).
+if command -v blender >/dev/null 2>&1; then
+  blender -b --factory-startup --python-exit-code 1 -P scripts/blender/first_shot.py -- \
+    --out "$work/first_shot" --wisp "$wisp" >/dev/null
+  cp "$work/first_shot/blender_shot_frame.png" "$out/blender_shot_frame.png"
+  echo "docs/images/blender_shot_frame.png"
+  if command -v xvfb-run >/dev/null 2>&1; then
+    xvfb-run -a -s "-screen 0 1000x1640x24" blender "$work/first_shot/first_shot.blend" --python-exit-code 1 \
+      -P scripts/blender/first_shot.py -- --panel "$out/blender_shot_panel.png" >/dev/null
+    echo "docs/images/blender_shot_panel.png"
+  else
+    echo "no xvfb-run: the panel screenshot is not remade (scripts/blender/install.sh installs it)" >&2
+  fi
 fi
 
 # The S is held from 2.5 s to 3.5 s: frame 73 is t = 3 s.

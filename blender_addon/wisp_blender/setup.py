@@ -263,6 +263,18 @@ def _collider(files, c):
     }
 
 
+def _tidy(value):
+    """Numbers as wisp will read them (f32), written shortest: 0.45, not 0.44999998807907104
+    (Blender's float properties are f32); -0.0 as 0.0. The values wisp reads do not change."""
+    if isinstance(value, dict):
+        return {k: _tidy(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_tidy(v) for v in value]
+    if isinstance(value, float):
+        return float(str(np.float32(value))) + 0.0
+    return value
+
+
 def build_scene(shot):
     """The scene dict and the files it needs: (scene, {relative path: (MeshData, with_faces)})."""
     if not shot.groups:
@@ -281,7 +293,7 @@ def build_scene(shot):
         "colliders": [_collider(files, c) for c in shot.colliders],
         "keyframes": [_keyframe(files, k, i, shot) for i, k in enumerate(shot.keyframes)],
     }
-    return scene, files.files
+    return _tidy(scene), files.files
 
 
 def ply_bytes(mesh, with_faces):

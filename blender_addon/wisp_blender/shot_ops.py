@@ -16,6 +16,14 @@ from bpy_extras.io_utils import ExportHelper
 from . import runner, setup
 
 LISTS = (("GROUPS", "Groups", ""), ("KEYFRAMES", "Keyframes", ""))
+# The job of the modal Simulate while it runs: one at a time (they would write the same cache).
+_modal = {"job": None}
+
+
+def running_job():
+    """The wisp run the modal Simulate is following, or None."""
+    job = _modal["job"]
+    return job if job is not None and job.running else None
 
 
 def _list_and_index(settings, which):
@@ -195,8 +203,12 @@ class WISP_OT_simulate(bpy.types.Operator):
     def invoke(self, context, event):
         if bpy.app.background or context.window is None:
             return self.execute(context)
+        if running_job() is not None:
+            self.report({"ERROR"}, "wisp: a simulation is already running (Esc cancels it)")
+            return {"CANCELLED"}
         if not self._start(context):
             return {"CANCELLED"}
+        _modal["job"] = self._job
         wm = context.window_manager
         self._timer = wm.event_timer_add(0.25, window=context.window)
         wm.modal_handler_add(self)
@@ -214,12 +226,15 @@ class WISP_OT_simulate(bpy.types.Operator):
                 f"wisp: frame {job.frame}/{job.frames or '?'} ({job.progress():.0%}), Esc cancels")
             return {"PASS_THROUGH"}
         _stop_ui(self, context)
+        _modal["job"] = None
         return finish(self, context, job)
 
     def cancel(self, context):
         """Esc, or Blender ending the operator: SIGINT to wisp, which removes its partial cache."""
         _stop_ui(self, context)
         job, self._job = getattr(self, "_job", None), None
+        if _modal["job"] is job:
+            _modal["job"] = None
         if job is None:
             return
         stopped = job.cancel()
@@ -237,5 +252,9 @@ def register():
 
 
 def unregister():
+    job = running_job()
+    if job is not None:  # disabling the add-on must not leave wisp running
+        job.cancel()
+    _modal["job"] = None
     for cls in reversed(_CLASSES):
         bpy.utils.unregister_class(cls)

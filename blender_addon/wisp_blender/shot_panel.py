@@ -40,16 +40,18 @@ def _list(layout, settings, which, ui_list, collection, index):
 
 
 def _draw_group(layout, g):
+    layout.use_property_split, layout.use_property_decorate = True, False
     for name in ("count", "emitter", "fill", "color", "radius", "velocity", "velocity_jitter"):
         layout.prop(g, name)
 
 
 def _draw_keyframe(layout, settings, k):
+    layout.use_property_split, layout.use_property_decorate = True, False
     layout.prop(k, "kind")
     layout.prop_search(k, "group", settings, "groups")
-    row = layout.row(align=True)
-    row.prop(k, "frame_start")
-    row.prop(k, "frame_end")
+    col = layout.column(align=True)
+    col.prop(k, "frame_start")
+    col.prop(k, "frame_end")
     for name in _KIND_FIELDS[k.kind] + ("scaling", "randomness", "select_fraction"):
         layout.prop(k, name)
     if k.kind in ("POSITION", "BOUNDARY", "DENSITY"):

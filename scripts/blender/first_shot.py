@@ -67,12 +67,12 @@ def render_frame(scene, path):
     cam.rotation_euler = (Vector((0.0, 0.0, 0.9)) - cam.location).to_track_quat("-Z", "Y").to_euler()
     scene.camera = cam
     sun = bpy.data.objects.new("sun", bpy.data.lights.new("sun", "SUN"))
+    sun.data.energy = 1.5
     sun.rotation_euler = (0.6, 0.2, 0.4)
     scene.collection.objects.link(sun)
     scene.render.engine = "CYCLES"
     scene.cycles.device, scene.cycles.samples, scene.cycles.use_denoising = "CPU", 32, False
     scene.render.resolution_x, scene.render.resolution_y = 640, 400
-    scene.view_settings.view_transform = "Standard"
     scene.render.filepath = path
     scene.frame_set(KEY_END)
     bpy.ops.render.render(write_still=True)

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Installs the three Blenders the wisp addon is tested on, skipping what is present:
 #   - Debian's `blender` package (3.4.1), via apt-get;
+#   - Debian's `xvfb` and `xauth` (xvfb-run): a virtual display for the tests and pictures
+#     that need Blender's window (the modal Simulate operator, the panel screenshot);
 #   - bpy 4.5.4 and bpy 5.0.1 (Blender as a Python module) in venvs under $WISP_TOOLS;
 #   - a small venv with numpy + pytest for the bpy-free unit tests;
 #   - a venv with Pixar's USD (usd-core, `pxr`) for the usd format's end-to-end tests.
@@ -39,6 +41,21 @@ else
     DEBIAN_FRONTEND=noninteractive $SUDO apt-get -o DPkg::Lock::Timeout=900 install -y -qq --no-install-recommends \
         blender python3-numpy >/dev/null
     log "blender installed: $(command -v blender)"
+fi
+
+# --- a virtual display (xvfb-run) --------------------------------------------
+if command -v xvfb-run >/dev/null 2>&1 && command -v xauth >/dev/null 2>&1; then
+    log "xvfb-run present: $(command -v xvfb-run)"
+elif [ "$NO_APT" = 1 ]; then
+    log "xvfb-run missing and --no-apt given: skipping"
+else
+    SUDO=""
+    if [ "$(id -u)" != 0 ]; then SUDO="sudo"; fi
+    log "installing Debian xvfb and xauth (apt-get)"
+    $SUDO apt-get -o DPkg::Lock::Timeout=900 update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get -o DPkg::Lock::Timeout=900 install -y -qq --no-install-recommends \
+        xvfb xauth >/dev/null
+    log "xvfb-run installed: $(command -v xvfb-run)"
 fi
 
 # --- venvs --------------------------------------------------------------------

@@ -15,7 +15,8 @@
 #   2c. Blender's own glTF importer (bpy 4.5 and 5.0) on the instanced glb frames of
 #       samples/confetti.json (one object per particle, placed, turned and scaled);
 #   2d. the shot setup (tests/blender/test_shot.py) on 3.4, 4.5 and 5.0: Scene.wisp_setup,
-#       export_scene -> wisp run (every particle inside the torus), simulate(), cancel;
+#       export_scene -> wisp run (every particle inside the torus), simulate(), cancel; and
+#       the modal Simulate with Esc in 3.4's window under xvfb-run (tests/blender/test_modal.py);
 #   3. installing the built zip (extension on 4.2+, legacy add-on on 3.4).
 # Fails if any of them fails.
 #
@@ -175,6 +176,11 @@ if [ -x "${wisp:-}" ]; then
         step "Blender $version: shot setup, export_scene, simulate, cancel" \
             blender_cmd "$version" "$here/test_shot.py" "$wisp"
     done
+    # The modal Simulate needs Blender's window: Debian's 3.4 under a virtual display, Esc sent
+    # by Window.event_simulate (the bpy modules have no window).
+    step "Blender 3.4 (window, xvfb-run): modal Simulate, progress, Esc" \
+        timeout "$limit" xvfb-run -a -s "-screen 0 1280x800x24" blender --factory-startup --python-exit-code 1 \
+        --enable-event-simulate -P "$here/test_modal.py" -- "$wisp"
 fi
 
 # --- 3. the installable zip ---------------------------------------------------------------

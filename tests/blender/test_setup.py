@@ -164,9 +164,11 @@ def test_every_field_maps_and_the_scene_validates(tmp_path, wisp_bin):
     smoke, dust = scene["groups"]
     assert smoke["emit"] == {"mesh": {"path": "meshes/Emitter_Sphere.ply", "fill": "volume"}}
     assert dust["emit"] == {"mesh": {"path": "meshes/Emitter_Sphere.ply", "fill": "surface"}}
-    assert smoke["velocity"] == [0.0, 1.0, -0.0] and smoke["velocity_jitter"] == 0.1 and smoke["radius"] == 0.02
+    assert smoke["velocity"] == [0.0, 1.0, 0.0] and smoke["velocity_jitter"] == 0.1 and smoke["radius"] == 0.02
     boundary = scene["keyframes"][0]["boundary"]
-    assert (boundary["start"], boundary["end"], boundary["hold"]) == (4 / 24, 29 / 24, 6 / 24)
+    # Times as wisp reads them (f32): frame F is (F - frame_start) / fps seconds.
+    f32 = np.float32
+    assert [f32(boundary[k]) for k in ("start", "end", "hold")] == [f32(4 / 24), f32(29 / 24), f32(6 / 24)]
     assert boundary["sampling"] == "blue_noise" and boundary["assignment"] == "nearest"
     assert boundary["scaling"] == "smooth" and boundary["randomness"] == 0.3
     assert boundary["plausibility"] == {"attempts": 2, "lookahead": 4, "accept": 0.5, "sigma_d": 0.3, "k": 10.0,
@@ -181,6 +183,15 @@ def test_every_field_maps_and_the_scene_validates(tmp_path, wisp_bin):
     assert [next(iter(f)) for f in scene["forces"]] == ["gravity", "wind", "turbulence", "vortex", "attractor", "drag"]
     assert scene["colliders"] == [{"mesh": {"path": "meshes/Floor.ply"}, "bounce": 0.7, "friction": 0.2}]
     assert sorted(os.listdir(tmp_path / "meshes")) == ["Emitter_Sphere.ply", "Floor.ply", "Torus.ply", "Torus_points.ply"]
+
+
+def test_numbers_are_written_as_the_f32_wisp_reads_shortest(tmp_path):
+    shot = every_kind_shot()
+    shot.groups[0].color = tuple(np.float32([1.0, 0.45, 0.15, 1.0]).tolist())  # what Blender's props hold
+    setup.write_shot(shot, str(tmp_path / "s.json"))
+    text = open(tmp_path / "s.json").read()
+    assert "0.45," in text and "0.44999998" not in text and "-0.0" not in text
+    assert '"start": 0.16666667' in text  # frame 5 at 24 fps
 
 
 def test_the_same_shot_writes_the_same_bytes(tmp_path):

@@ -47,12 +47,12 @@ def make_shot(count=500):
     """The issue's shot: emitter sphere, closed torus target, a turbulence field, wisp_setup filled."""
     scene = fresh_scene()
     bpy.ops.mesh.primitive_uv_sphere_add(radius=0.3, location=(0.0, 0.0, 2.2))
-    emitter = bpy.context.active_object
+    emitter = bpy.context.view_layer.objects.active
     bpy.ops.mesh.primitive_torus_add(major_radius=TORUS["major"], minor_radius=TORUS["minor"],
                                      major_segments=48, minor_segments=12, location=TORUS["center"])
-    torus = bpy.context.active_object
+    torus = bpy.context.view_layer.objects.active
     bpy.ops.object.effector_add(type="TURBULENCE", location=(0.0, 0.0, 1.0))
-    field = bpy.context.active_object.field
+    field = bpy.context.view_layer.objects.active.field
     field.strength, field.size = 2.0, 0.5
     setup = scene.wisp_setup
     setup.seed, setup.substeps = 7, 2
@@ -96,7 +96,8 @@ def test_export_then_wisp_run_fills_the_torus(tmp):
     scene = json.load(open(path))
     assert scene["frames"] == FRAME_END - FRAME_START + 1 and scene["fps"] == 24.0
     key = scene["keyframes"][0]["boundary"]
-    assert (key["start"], key["end"]) == ((KEY_START - FRAME_START) / 24, (KEY_END - FRAME_START) / 24)
+    assert [np.float32(key["start"]), np.float32(key["end"])] == [
+        np.float32((KEY_START - FRAME_START) / 24), np.float32((KEY_END - FRAME_START) / 24)]
     assert [next(iter(f)) for f in scene["forces"]] == ["gravity", "turbulence"], scene["forces"]
     assert scene["forces"][1]["turbulence"]["frequency"] == 2.0
     run = subprocess.run([wisp_bin(), "run", path, "-q"], capture_output=True, text=True)
@@ -206,16 +207,16 @@ def test_fields_colliders_and_text_targets_export_valid(tmp):
     scene = make_shot(count=200)
     for kind, strength in (("WIND", 1.0), ("VORTEX", 0.5), ("FORCE", 1.0), ("DRAG", 0.0), ("MAGNET", 1.0)):
         bpy.ops.object.effector_add(type=kind, location=(0.0, 0.5, 1.0))
-        field = bpy.context.active_object.field
+        field = bpy.context.view_layer.objects.active.field
         field.strength, field.flow = strength, 0.5
         if kind == "DRAG":
             field.linear_drag = 0.3
     bpy.ops.mesh.primitive_plane_add(size=8.0, location=(0.0, 0.0, -0.5))
-    floor = bpy.context.active_object
+    floor = bpy.context.view_layer.objects.active
     floor.modifiers.new("Collision", "COLLISION")
     floor.collision.damping_factor, floor.collision.friction_factor = 0.4, 0.1
     bpy.ops.object.text_add(location=(0.0, 0.0, 1.0))
-    text = bpy.context.active_object
+    text = bpy.context.view_layer.objects.active
     text.data.body, text.data.extrude = "wisp", 0.05
     key = scene.wisp_setup.keyframes[0]
     key.target = text
