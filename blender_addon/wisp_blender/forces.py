@@ -11,8 +11,17 @@ from dataclasses import dataclass
 from .setup import ExportError, to_y_up
 
 # Blender field types wisp has no counterpart for: skipped with a warning.
-UNSUPPORTED = ("MAGNET", "HARMONIC", "CHARGE", "LENNARDJ", "TEXTURE", "GUIDE", "BOID",
-               "SMOKE_FLOW", "FLUID_FLOW")
+UNSUPPORTED = (
+    "MAGNET",
+    "HARMONIC",
+    "CHARGE",
+    "LENNARDJ",
+    "TEXTURE",
+    "GUIDE",
+    "BOID",
+    "SMOKE_FLOW",
+    "FLUID_FLOW",
+)
 
 
 @dataclass
@@ -58,28 +67,45 @@ def _wind(f, where):
 def _turbulence(f, where):
     if f.size <= 0:
         raise ExportError(f"{where}.size: must be > 0 (wisp's frequency is 1 / size)")
-    entry = {"amplitude": abs(float(f.strength)), "frequency": 1.0 / float(f.size),
-             "evolution": 0.0, "seed": int(f.seed)}
+    entry = {
+        "amplitude": abs(float(f.strength)),
+        "frequency": 1.0 / float(f.size),
+        "evolution": 0.0,
+        "seed": int(f.seed),
+    }
     return [{"turbulence": entry}] + _flow_drag(f)
 
 
 def _vortex(f, where):
-    entry = {"center": to_y_up(f.location), "axis": _unit(f.axis, where),
-             "strength": float(f.strength), "falloff": float(f.falloff_power)}
+    entry = {
+        "center": to_y_up(f.location),
+        "axis": _unit(f.axis, where),
+        "strength": float(f.strength),
+        "falloff": float(f.falloff_power),
+    }
     return [{"vortex": entry}] + _flow_drag(f)
 
 
 def _force(f, _where):
     # Blender's Force pushes away from the object for a positive strength; wisp's attractor
     # pulls toward its centre for a positive one.
-    entry = {"center": to_y_up(f.location), "strength": -float(f.strength),
-             "falloff": float(f.falloff_power)}
+    entry = {
+        "center": to_y_up(f.location),
+        "strength": -float(f.strength),
+        "falloff": float(f.falloff_power),
+    }
     return [{"attractor": entry}] + _flow_drag(f)
 
 
 def _drag(f, _where):
-    return [{"drag": {"linear": max(0.0, float(f.linear_drag)),
-                      "quadratic": max(0.0, float(f.quadratic_drag))}}]
+    return [
+        {
+            "drag": {
+                "linear": max(0.0, float(f.linear_drag)),
+                "quadratic": max(0.0, float(f.quadratic_drag)),
+            }
+        }
+    ]
 
 
 _MAPPERS = {"WIND": _wind, "TURBULENCE": _turbulence, "VORTEX": _vortex, "FORCE": _force, "DRAG": _drag}

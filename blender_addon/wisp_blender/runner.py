@@ -22,7 +22,10 @@ class RunnerError(Exception):
 def find_binary(preference=""):
     """The wisp binary: the addon preference, then $WISP_BIN, then ``wisp`` on PATH."""
     tried = []
-    for source, path in (("the addon preferences", preference), ("WISP_BIN", os.environ.get("WISP_BIN", ""))):
+    for source, path in (
+        ("the addon preferences", preference),
+        ("WISP_BIN", os.environ.get("WISP_BIN", "")),
+    ):
         if path:
             path = os.path.expanduser(path)
             if os.path.isfile(path) and os.access(path, os.X_OK):
@@ -32,8 +35,11 @@ def find_binary(preference=""):
     if found:
         return found
     tried.append("no `wisp` on PATH")
-    raise RunnerError("wisp binary not found: " + "; ".join(tried)
-                      + " (set it in Preferences > Add-ons > wisp, or set WISP_BIN)")
+    raise RunnerError(
+        "wisp binary not found: "
+        + "; ".join(tried)
+        + " (set it in Preferences > Add-ons > wisp, or set WISP_BIN)"
+    )
 
 
 class Job:
@@ -47,8 +53,11 @@ class Job:
         try:
             self.proc = subprocess.Popen(
                 [binary, "run", scene_path, *extra_args],
-                stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                text=True, errors="replace",
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                text=True,
+                errors="replace",
             )
         except OSError as err:
             raise RunnerError(f"cannot start {binary}: {err}") from err

@@ -200,8 +200,14 @@ def _steering(k, timing):
         out["hold"] = k.hold_frames / timing.fps
     p = k.plausibility
     if p is not None:
-        entry = {"attempts": int(p.attempts), "lookahead": int(p.lookahead), "accept": p.accept,
-                 "sigma_d": p.sigma_d, "k": p.k, "c": p.c}
+        entry = {
+            "attempts": int(p.attempts),
+            "lookahead": int(p.lookahead),
+            "accept": p.accept,
+            "sigma_d": p.sigma_d,
+            "k": p.k,
+            "c": p.c,
+        }
         if p.target > 0:
             entry["target"] = p.target
         out["plausibility"] = entry
@@ -252,7 +258,9 @@ def _density(files, k, where, body, groups):
         body["source"] = {"box": {"min": [-big] * 3, "max": [big] * 3}}
     else:
         body["source"] = _mesh_shape(files, k.source, "VOLUME", where + ".source")
-    body["targets"] = [{"region": _mesh_shape(files, k.target, k.fill, where + ".target"), "count": count}]
+    body["targets"] = [
+        {"region": _mesh_shape(files, k.target, k.fill, where + ".target"), "count": count}
+    ]
 
 
 def _collider(files, c):
@@ -280,7 +288,9 @@ def build_scene(shot):
     if not shot.groups:
         raise ExportError("groups: add at least one group")
     if shot.timing.frames < 1:
-        raise ExportError(f"frame_end: {shot.timing.frame_end} is before frame_start {shot.timing.frame_start}")
+        raise ExportError(
+            f"frame_end: {shot.timing.frame_end} is before frame_start {shot.timing.frame_start}"
+        )
     files = _Files()
     scene = {
         "wisp": 1,
@@ -300,8 +310,15 @@ def ply_bytes(mesh, with_faces):
     """A binary little-endian PLY of the mesh in wisp axes (vertices only for point targets)."""
     verts = points_to_y_up(mesh.vertices)
     tris = np.asarray(mesh.triangles, dtype=np.int32).reshape(-1, 3)
-    header = ["ply", "format binary_little_endian 1.0", "comment wisp_blender export, +Y up, metres",
-              f"element vertex {len(verts)}", "property float x", "property float y", "property float z"]
+    header = [
+        "ply",
+        "format binary_little_endian 1.0",
+        "comment wisp_blender export, +Y up, metres",
+        f"element vertex {len(verts)}",
+        "property float x",
+        "property float y",
+        "property float z",
+    ]
     if with_faces:
         header += [f"element face {len(tris)}", "property list uchar int vertex_indices"]
     out = ("\n".join(header + ["end_header"]) + "\n").encode("ascii") + verts.astype("<f4").tobytes()

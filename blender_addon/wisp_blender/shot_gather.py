@@ -38,8 +38,14 @@ def _mesh_or_none(obj, depsgraph, cache):
 
 def _group(g, depsgraph, meshes):
     return setup.GroupRecord(
-        name=g.name, count=g.count, emitter=_mesh_or_none(g.emitter, depsgraph, meshes), fill=g.fill,
-        color=tuple(g.color), radius=g.radius, velocity=tuple(g.velocity), velocity_jitter=g.velocity_jitter,
+        name=g.name,
+        count=g.count,
+        emitter=_mesh_or_none(g.emitter, depsgraph, meshes),
+        fill=g.fill,
+        color=tuple(g.color),
+        radius=g.radius,
+        velocity=tuple(g.velocity),
+        velocity_jitter=g.velocity_jitter,
     )
 
 
@@ -47,15 +53,31 @@ def _keyframe(k, depsgraph, meshes):
     plausibility = None
     if k.use_plausibility:
         plausibility = setup.Plausibility(
-            attempts=k.attempts, lookahead=k.lookahead, accept=k.accept, sigma_d=k.sigma_d,
-            k=k.plausibility_k, c=k.plausibility_c, target=k.plausibility_target,
+            attempts=k.attempts,
+            lookahead=k.lookahead,
+            accept=k.accept,
+            sigma_d=k.sigma_d,
+            k=k.plausibility_k,
+            c=k.plausibility_c,
+            target=k.plausibility_target,
         )
     return setup.KeyframeRecord(
-        kind=k.kind, group=k.group, frame_start=k.frame_start, frame_end=k.frame_end, hold_frames=k.hold_frames,
-        target=_mesh_or_none(k.target, depsgraph, meshes), fill=k.fill,
+        kind=k.kind,
+        group=k.group,
+        frame_start=k.frame_start,
+        frame_end=k.frame_end,
+        hold_frames=k.hold_frames,
+        target=_mesh_or_none(k.target, depsgraph, meshes),
+        fill=k.fill,
         source=_mesh_or_none(k.source, depsgraph, meshes) if k.kind == "DENSITY" else None,
-        sampling=k.sampling, assignment=k.assignment, scaling=k.scaling, randomness=k.randomness,
-        select_fraction=k.select_fraction, color_to=tuple(k.color_to), alpha_to=k.alpha_to, radius_to=k.radius_to,
+        sampling=k.sampling,
+        assignment=k.assignment,
+        scaling=k.scaling,
+        randomness=k.randomness,
+        select_fraction=k.select_fraction,
+        color_to=tuple(k.color_to),
+        alpha_to=k.alpha_to,
+        radius_to=k.radius_to,
         plausibility=plausibility,
     )
 
@@ -64,9 +86,16 @@ def field_record(obj):
     f = obj.field
     world = obj.matrix_world
     return forces.FieldRecord(
-        name=obj.name, type=f.type, strength=f.strength, flow=f.flow, size=getattr(f, "size", 1.0),
-        falloff_power=f.falloff_power, location=tuple(world.translation),
-        axis=tuple(world.to_3x3().col[2]), seed=f.seed, linear_drag=f.linear_drag,
+        name=obj.name,
+        type=f.type,
+        strength=f.strength,
+        flow=f.flow,
+        size=f.size,
+        falloff_power=f.falloff_power,
+        location=tuple(world.translation),
+        axis=tuple(world.to_3x3().col[2]),
+        seed=f.seed,
+        linear_drag=f.linear_drag,
         quadratic_drag=f.quadratic_drag,
     )
 
@@ -89,7 +118,9 @@ def _colliders(scene, depsgraph, meshes):
     for obj in sorted(scene.objects, key=lambda o: o.name):
         if obj.type != "MESH" or not any(m.type == "COLLISION" for m in obj.modifiers):
             continue
-        bounce, friction = forces.map_collision(obj.collision.damping_factor, obj.collision.friction_factor)
+        bounce, friction = forces.map_collision(
+            obj.collision.damping_factor, obj.collision.friction_factor
+        )
         out.append(setup.ColliderRecord(_mesh_or_none(obj, depsgraph, meshes), bounce, friction))
     return out
 
@@ -102,7 +133,9 @@ def shot_from_scene(context):
     meshes, warnings = {}, []
     timing = setup.Timing(scene.frame_start, scene.frame_end, scene.render.fps / scene.render.fps_base)
     shot = setup.Shot(
-        timing=timing, seed=settings.seed, substeps=settings.substeps,
+        timing=timing,
+        seed=settings.seed,
+        substeps=settings.substeps,
         groups=[_group(g, depsgraph, meshes) for g in settings.groups],
         keyframes=[_keyframe(k, depsgraph, meshes) for k in settings.keyframes],
         forces=_forces(scene, warnings),

@@ -27,7 +27,11 @@ def running_job():
 
 
 def _list_and_index(settings, which):
-    return (settings.groups, "active_group") if which == "GROUPS" else (settings.keyframes, "active_keyframe")
+    return (
+        (settings.groups, "active_group")
+        if which == "GROUPS"
+        else (settings.keyframes, "active_keyframe")
+    )
 
 
 class WISP_OT_shot_add(bpy.types.Operator):
@@ -135,8 +139,15 @@ def show_cache(context, scene_path):
     manifest_path = os.path.realpath(os.path.join(os.path.splitext(scene_path)[0], "manifest.json"))
     keep = (scene.frame_start, scene.frame_end, scene.render.fps, scene.render.fps_base)
     handlers.forget_manifests()
-    obj = next((o for o in bpy.data.objects if o.wisp.role == "POINTS"
-                and os.path.realpath(bpy.path.abspath(o.wisp.cache_path)) == manifest_path), None)
+    obj = next(
+        (
+            o
+            for o in bpy.data.objects
+            if o.wisp.role == "POINTS"
+            and os.path.realpath(bpy.path.abspath(o.wisp.cache_path)) == manifest_path
+        ),
+        None,
+    )
     if obj is None:
         obj = build.import_cache(context, manifest_path)
     scene.frame_start, scene.frame_end, scene.render.fps, scene.render.fps_base = keep
@@ -171,7 +182,9 @@ def finish(op, context, job):
     except cache.CacheError as err:
         _report_outcome(op, settings, "ERROR", f"wisp: {err}")
         return {"CANCELLED"}
-    _report_outcome(op, settings, "INFO", f"wisp: simulated {os.path.basename(job.scene_path)} into {obj.name}")
+    _report_outcome(
+        op, settings, "INFO", f"wisp: simulated {os.path.basename(job.scene_path)} into {obj.name}"
+    )
     return {"FINISHED"}
 
 
@@ -223,7 +236,8 @@ class WISP_OT_simulate(bpy.types.Operator):
         job = self._job
         if job.running:
             context.workspace.status_text_set(
-                f"wisp: frame {job.frame}/{job.frames or '?'} ({job.progress():.0%}), Esc cancels")
+                f"wisp: frame {job.frame}/{job.frames or '?'} ({job.progress():.0%}), Esc cancels"
+            )
             return {"PASS_THROUGH"}
         _stop_ui(self, context)
         _modal["job"] = None
@@ -238,7 +252,9 @@ class WISP_OT_simulate(bpy.types.Operator):
         if job is None:
             return
         stopped = job.cancel()
-        message = "wisp: simulation cancelled" + ("" if stopped else " (wisp did not stop on SIGINT: killed)")
+        message = "wisp: simulation cancelled" + (
+            "" if stopped else " (wisp did not stop on SIGINT: killed)"
+        )
         _report_outcome(self, context.scene.wisp_setup, "WARNING", message)
         context.scene.wisp_setup.status = message
 

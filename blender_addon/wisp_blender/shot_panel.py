@@ -1,4 +1,4 @@
-"""Properties > Scene > wisp Shot: the groups and keyframes of ``Scene.wisp_setup``, Export and Simulate."""
+"""Properties > Scene > wisp Shot: the groups and keyframes of ``Scene.wisp_setup``, Export, Simulate."""
 
 import textwrap
 
@@ -15,20 +15,34 @@ _KIND_FIELDS = {
     "ALPHA": ("alpha_to",),
     "RADIUS": ("radius_to",),
 }
-_PLAUSIBILITY_FIELDS = ("attempts", "lookahead", "accept", "sigma_d", "plausibility_k", "plausibility_c",
-                        "plausibility_target")
+_PLAUSIBILITY_FIELDS = (
+    "attempts",
+    "lookahead",
+    "accept",
+    "sigma_d",
+    "plausibility_k",
+    "plausibility_c",
+    "plausibility_target",
+)
 
 
 class WISP_UL_groups(bpy.types.UIList):
-    def draw_item(self, _context, layout, _data, item, _icon, _active_data, _active_prop, _index=0, _flt_flag=0):
+    def draw_item(
+        self, _context, layout, _data, item, _icon, _active_data, _active_prop, _index=0, _flt_flag=0
+    ):
         row = layout.row(align=True)
         row.prop(item, "name", text="", emboss=False, icon="PARTICLES")
         row.label(text=f"{item.count}  {item.emitter.name if item.emitter else '(no emitter)'}")
 
 
 class WISP_UL_keyframes(bpy.types.UIList):
-    def draw_item(self, _context, layout, _data, item, _icon, _active_data, _active_prop, _index=0, _flt_flag=0):
-        layout.label(text=f"{item.kind.title()} {item.group}  {item.frame_start}-{item.frame_end}", icon="KEYFRAME")
+    def draw_item(
+        self, _context, layout, _data, item, _icon, _active_data, _active_prop, _index=0, _flt_flag=0
+    ):
+        layout.label(
+            text=f"{item.kind.title()} {item.group}  {item.frame_start}-{item.frame_end}",
+            icon="KEYFRAME",
+        )
 
 
 def _list(layout, settings, which, ui_list, collection, index):
@@ -86,7 +100,9 @@ class WISP_PT_shot(bpy.types.Panel):
         row.prop(settings, "seed")
         row.prop(settings, "substeps")
         fps = scene.render.fps / scene.render.fps_base
-        layout.label(text=f"Frames {scene.frame_start}-{scene.frame_end} at {fps:g} fps (scene)", icon="TIME")
+        layout.label(
+            text=f"Frames {scene.frame_start}-{scene.frame_end} at {fps:g} fps (scene)", icon="TIME"
+        )
         layout.label(text="Groups")
         _list(layout, settings, "GROUPS", WISP_UL_groups, "groups", "active_group")
         if 0 <= settings.active_group < len(settings.groups):
@@ -95,7 +111,9 @@ class WISP_PT_shot(bpy.types.Panel):
         _list(layout, settings, "KEYFRAMES", WISP_UL_keyframes, "keyframes", "active_keyframe")
         if 0 <= settings.active_keyframe < len(settings.keyframes):
             _draw_keyframe(layout.box(), settings, settings.keyframes[settings.active_keyframe])
-        layout.label(text="Forces: gravity, force fields, Collision modifiers of the scene", icon="FORCE_WIND")
+        layout.label(
+            text="Forces: gravity, force fields, Collision modifiers of the scene", icon="FORCE_WIND"
+        )
         row = layout.row(align=True)
         row.operator(WISP_OT_export_scene.bl_idname, icon="EXPORT", text="Export Scene")
         row.operator(WISP_OT_simulate.bl_idname, icon="PLAY", text="Simulate")

@@ -29,8 +29,10 @@ ASSIGNMENT_ITEMS = (
     ("NEAREST", "Nearest", "A near-optimal matching of positions at the start (short paths)"),
     ("IN_ORDER", "In Order", "Destination j to the j-th particle"),
 )
-SCALING_ITEMS = tuple((s, s.replace("_", " ").title(), f"Physics fades out {s.lower()}")
-                      for s in ("LINEAR", "EASE_IN", "EASE_OUT", "SMOOTH"))
+SCALING_ITEMS = tuple(
+    (s, s.replace("_", " ").title(), f"Physics fades out {s.lower()}")
+    for s in ("LINEAR", "EASE_IN", "EASE_OUT", "SMOOTH")
+)
 
 
 def _is_mesh(_self, obj):
@@ -45,11 +47,16 @@ class WispShotGroup(bpy.types.PropertyGroup):
     """One particle group (``name`` is the PropertyGroup's own)."""
 
     count: IntProperty(name="Count", default=1000, min=1)
-    emitter: PointerProperty(name="Emitter", type=bpy.types.Object, poll=_is_mesh,
-                             description="Mesh the particles start in (evaluated, world space)")
+    emitter: PointerProperty(
+        name="Emitter",
+        type=bpy.types.Object,
+        poll=_is_mesh,
+        description="Mesh the particles start in (evaluated, world space)",
+    )
     fill: EnumProperty(name="Fill", items=FILL_ITEMS, default="VOLUME")
-    color: FloatVectorProperty(name="Colour", subtype="COLOR", size=4, min=0.0, max=1.0,
-                               default=(1.0, 1.0, 1.0, 1.0))
+    color: FloatVectorProperty(
+        name="Colour", subtype="COLOR", size=4, min=0.0, max=1.0, default=(1.0, 1.0, 1.0, 1.0)
+    )
     radius: FloatProperty(name="Radius", default=0.01, min=1e-6, unit="LENGTH")
     velocity: FloatVectorProperty(name="Velocity", subtype="VELOCITY", size=3, default=(0.0, 0.0, 0.0))
     velocity_jitter: FloatProperty(name="Velocity Jitter", default=0.0, min=0.0, unit="VELOCITY")
@@ -62,21 +69,37 @@ class WispShotKeyframe(bpy.types.PropertyGroup):
     group: StringProperty(name="Group", description="Name of the group it acts on")
     frame_start: IntProperty(name="Start", default=1)
     frame_end: IntProperty(name="End", default=24)
-    hold_frames: IntProperty(name="Hold", default=0, min=0, description="Frames to stay on target after End")
-    target: PointerProperty(name="Target", type=bpy.types.Object, poll=_is_shape,
-                            description="Mesh, curve or text object, evaluated in world space. Position: "
-                            "its vertices (empty: back to the initial positions); boundary, density: its shape")
+    hold_frames: IntProperty(
+        name="Hold", default=0, min=0, description="Frames to stay on target after End"
+    )
+    target: PointerProperty(
+        name="Target",
+        type=bpy.types.Object,
+        poll=_is_shape,
+        description="Mesh, curve or text object, evaluated in world space. Position: "
+        "its vertices (empty: back to the initial positions); boundary, density: its shape",
+    )
     fill: EnumProperty(name="Fill", items=FILL_ITEMS, default="VOLUME")
-    source: PointerProperty(name="Source", type=bpy.types.Object, poll=_is_mesh,
-                            description="Density: particles inside it at Start take part (empty: all)")
+    source: PointerProperty(
+        name="Source",
+        type=bpy.types.Object,
+        poll=_is_mesh,
+        description="Density: particles inside it at Start take part (empty: all)",
+    )
     sampling: EnumProperty(name="Sampling", items=SAMPLING_ITEMS, default="UNIFORM")
     assignment: EnumProperty(name="Assignment", items=ASSIGNMENT_ITEMS, default="RANDOM")
     scaling: EnumProperty(name="Scaling", items=SCALING_ITEMS, default="LINEAR")
     randomness: FloatProperty(name="Randomness", default=0.0, min=0.0, max=1.0)
-    select_fraction: FloatProperty(name="Fraction", default=1.0, min=1e-6, max=1.0,
-                                   description="A random subset of the group (1: all of it)")
-    color_to: FloatVectorProperty(name="To Colour", subtype="COLOR", size=4, min=0.0, max=1.0,
-                                  default=(1.0, 1.0, 1.0, 1.0))
+    select_fraction: FloatProperty(
+        name="Fraction",
+        default=1.0,
+        min=1e-6,
+        max=1.0,
+        description="A random subset of the group (1: all of it)",
+    )
+    color_to: FloatVectorProperty(
+        name="To Colour", subtype="COLOR", size=4, min=0.0, max=1.0, default=(1.0, 1.0, 1.0, 1.0)
+    )
     alpha_to: FloatProperty(name="To Alpha", default=1.0, min=0.0, max=1.0)
     radius_to: FloatProperty(name="To Radius", default=0.01, min=1e-6, unit="LENGTH")
     use_plausibility: BoolProperty(name="Plausibility", default=False)
@@ -86,8 +109,12 @@ class WispShotKeyframe(bpy.types.PropertyGroup):
     sigma_d: FloatProperty(name="Sigma d", default=0.3, min=1e-6, unit="LENGTH")
     plausibility_k: FloatProperty(name="k", default=10.0, min=0.0)
     plausibility_c: FloatProperty(name="c", default=1.0, min=0.0)
-    plausibility_target: FloatProperty(name="Target Rating", default=0.0, min=0.0,
-                                       description="Stop searching at this rating (0: try every attempt)")
+    plausibility_target: FloatProperty(
+        name="Target Rating",
+        default=0.0,
+        min=0.0,
+        description="Stop searching at this rating (0: try every attempt)",
+    )
 
 
 class WispSetup(bpy.types.PropertyGroup):
@@ -106,8 +133,11 @@ class WispSetup(bpy.types.PropertyGroup):
 class WispPreferences(bpy.types.AddonPreferences):
     bl_idname = __package__
 
-    wisp_binary: StringProperty(name="wisp Binary", subtype="FILE_PATH",
-                                description="The wisp executable (empty: $WISP_BIN, then wisp on PATH)")
+    wisp_binary: StringProperty(
+        name="wisp Binary",
+        subtype="FILE_PATH",
+        description="The wisp executable (empty: $WISP_BIN, then wisp on PATH)",
+    )
 
     def draw(self, _context):
         self.layout.prop(self, "wisp_binary")

@@ -117,7 +117,7 @@ def screenshot_panel(path):
 
 
 def main():
-    argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+    argv = sys.argv[sys.argv.index("--") + 1 :] if "--" in sys.argv else []
     parser = argparse.ArgumentParser(prog="first_shot.py")
     parser.add_argument("--out", help="folder for first_shot.blend and blender_shot_frame.png")
     parser.add_argument("--wisp", help="the wisp binary (default: $WISP_BIN, then PATH)")

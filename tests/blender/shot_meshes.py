@@ -14,8 +14,13 @@ def uv_sphere(center=(0.0, 0.0, 0.0), radius=1.0, rings=12, segments=24):
         theta = np.pi * i / rings
         for j in range(segments):
             phi = 2 * np.pi * j / segments
-            verts.append((radius * np.sin(theta) * np.cos(phi), radius * np.sin(theta) * np.sin(phi),
-                          radius * np.cos(theta)))
+            verts.append(
+                (
+                    radius * np.sin(theta) * np.cos(phi),
+                    radius * np.sin(theta) * np.sin(phi),
+                    radius * np.cos(theta),
+                )
+            )
     verts.append((0.0, 0.0, -radius))
     tris = []
     ring = lambda i, j: 1 + (i - 1) * segments + (j % segments)  # noqa: E731

@@ -69,9 +69,15 @@ def wait_for_progress():
 
 def after_esc():
     job, folder = state["job"], os.path.join(TMP, "wisp", "Scene")
-    check(job.proc.returncode is not None and job.proc.pid not in test_shot.child_pids(), "Esc stopped wisp")
+    check(
+        job.proc.returncode is not None and job.proc.pid not in test_shot.child_pids(),
+        "Esc stopped wisp",
+    )
     check(shot_ops.running_job() is None, "nothing left running")
-    check(sorted(os.listdir(folder)) == ["Scene.json", "meshes"], f"no cache, no partial cache: {os.listdir(folder)}")
+    check(
+        sorted(os.listdir(folder)) == ["Scene.json", "meshes"],
+        f"no cache, no partial cache: {os.listdir(folder)}",
+    )
     check("cancelled" in bpy.context.scene.wisp_setup.status, "the panel says cancelled")
     scene = bpy.context.scene
     scene.frame_end, scene.wisp_setup.keyframes[0].frame_end = 40, 28
@@ -91,7 +97,9 @@ def imported():
     points = [o for o in bpy.data.objects if o.wisp.role == "POINTS"]
     check(len(points) == 1, "the finished run is imported")
     bpy.context.scene.frame_set(test_shot.KEY_END)
-    inside = test_shot.shot_meshes.inside_torus(test_shot.evaluated_points(points[0]), tolerance=0.01, **test_shot.TORUS)
+    inside = test_shot.shot_meshes.inside_torus(
+        test_shot.evaluated_points(points[0]), tolerance=0.01, **test_shot.TORUS
+    )
     check(len(inside) == 500 and inside.all(), "every particle inside the torus at the keyframe's end")
     return None
 
@@ -117,6 +125,7 @@ def run(step):
         print(f"{state['failed']} failed", flush=True)
         shutil.rmtree(TMP, ignore_errors=True)
         os._exit(1 if state["failed"] else 0)  # quit_blender would exit 0 whatever happened
+
     return timer
 
 

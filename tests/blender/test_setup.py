@@ -25,7 +25,9 @@ from wisp_blender import cache, forces, runner, setup  # noqa: E402
 @pytest.fixture(scope="module")
 def wisp_bin():
     path = os.environ.get("WISP_BIN") or os.path.join(ROOT, "target", "release", "wisp")
-    assert os.access(path, os.X_OK), f"no wisp binary at {path}: cargo build --release -p wisp-cli, or set WISP_BIN"
+    assert os.access(
+        path, os.X_OK
+    ), f"no wisp binary at {path}: cargo build --release -p wisp-cli, or set WISP_BIN"
     return path
 
 
@@ -88,8 +90,19 @@ def test_turbulence_size_is_the_inverse_frequency_and_flow_is_drag():
 
 
 def test_vortex_axis_centre_and_falloff():
-    entries, _ = forces.map_field(field("VORTEX", strength=2.0, location=(1, 2, 3), axis=(0, 0, 5), falloff_power=1.5))
-    assert entries == [{"vortex": {"center": [1.0, 3.0, -2.0], "axis": [0.0, 1.0, -0.0], "strength": 2.0, "falloff": 1.5}}]
+    entries, _ = forces.map_field(
+        field("VORTEX", strength=2.0, location=(1, 2, 3), axis=(0, 0, 5), falloff_power=1.5)
+    )
+    assert entries == [
+        {
+            "vortex": {
+                "center": [1.0, 3.0, -2.0],
+                "axis": [0.0, 1.0, -0.0],
+                "strength": 2.0,
+                "falloff": 1.5,
+            }
+        }
+    ]
     with pytest.raises(setup.ExportError, match="zero length"):
         forces.map_field(field("VORTEX", axis=(0, 0, 0)))
 
@@ -130,8 +143,19 @@ def every_kind_shot():
     t = setup.Timing(frame_start=1, frame_end=48, fps=24.0)
     k = setup.KeyframeRecord
     keys = [
-        k("BOUNDARY", "smoke", 5, 30, hold_frames=6, target=target, sampling="BLUE_NOISE", assignment="NEAREST",
-          scaling="SMOOTH", randomness=0.3, plausibility=setup.Plausibility(attempts=2, lookahead=4, target=0.5)),
+        k(
+            "BOUNDARY",
+            "smoke",
+            5,
+            30,
+            hold_frames=6,
+            target=target,
+            sampling="BLUE_NOISE",
+            assignment="NEAREST",
+            scaling="SMOOTH",
+            randomness=0.3,
+            plausibility=setup.Plausibility(attempts=2, lookahead=4, target=0.5),
+        ),
         k("POSITION", "smoke", 37, 44, target=target, assignment="IN_ORDER", select_fraction=0.5),
         k("POSITION", "smoke", 44, 46, scaling="EASE_IN"),
         k("DENSITY", "dust", 2, 20, target=target, select_fraction=0.5),
@@ -139,19 +163,36 @@ def every_kind_shot():
         k("ALPHA", "smoke", 20, 40, alpha_to=0.5),
         k("RADIUS", "dust", 20, 40, radius_to=0.02, select_fraction=0.25),
     ]
-    fields = [field("WIND", strength=1.0, flow=0.5, axis=(1, 0, 0)), field("TURBULENCE", strength=1.0, size=0.5),
-              field("VORTEX", strength=0.5), field("FORCE", strength=-1.0, location=(0, 0, 1)),
-              field("DRAG", linear_drag=0.2)]
+    fields = [
+        field("WIND", strength=1.0, flow=0.5, axis=(1, 0, 0)),
+        field("TURBULENCE", strength=1.0, size=0.5),
+        field("VORTEX", strength=0.5),
+        field("FORCE", strength=-1.0, location=(0, 0, 1)),
+        field("DRAG", linear_drag=0.2),
+    ]
     force_entries = forces.map_gravity(True, (0, 0, -9.81))
     for f in fields:
         force_entries += forces.map_field(f)[0]
     bounce, friction = forces.map_collision(0.3, 0.2)
     return setup.Shot(
-        timing=t, seed=5, substeps=3,
-        groups=[setup.GroupRecord("smoke", 300, sphere, color=(1, 0.5, 0.2, 1), radius=0.02, velocity=(0, 0, 1),
-                                  velocity_jitter=0.1),
-                setup.GroupRecord("dust", 200, sphere, fill="SURFACE")],
-        keyframes=keys, forces=force_entries, colliders=[setup.ColliderRecord(floor, bounce, friction)],
+        timing=t,
+        seed=5,
+        substeps=3,
+        groups=[
+            setup.GroupRecord(
+                "smoke",
+                300,
+                sphere,
+                color=(1, 0.5, 0.2, 1),
+                radius=0.02,
+                velocity=(0, 0, 1),
+                velocity_jitter=0.1,
+            ),
+            setup.GroupRecord("dust", 200, sphere, fill="SURFACE"),
+        ],
+        keyframes=keys,
+        forces=force_entries,
+        colliders=[setup.ColliderRecord(floor, bounce, friction)],
     )
 
 
@@ -160,34 +201,67 @@ def test_every_field_maps_and_the_scene_validates(tmp_path, wisp_bin):
     scene = setup.write_shot(every_kind_shot(), path)
     result = validate(wisp_bin, path)
     assert result.returncode == 0, result.stderr
-    assert scene["frames"] == 48 and scene["fps"] == 24.0 and scene["seed"] == 5 and scene["substeps"] == 3
+    assert (
+        scene["frames"] == 48 and scene["fps"] == 24.0 and scene["seed"] == 5 and scene["substeps"] == 3
+    )
     smoke, dust = scene["groups"]
     assert smoke["emit"] == {"mesh": {"path": "meshes/Emitter_Sphere.ply", "fill": "volume"}}
     assert dust["emit"] == {"mesh": {"path": "meshes/Emitter_Sphere.ply", "fill": "surface"}}
-    assert smoke["velocity"] == [0.0, 1.0, 0.0] and smoke["velocity_jitter"] == 0.1 and smoke["radius"] == 0.02
+    assert (
+        smoke["velocity"] == [0.0, 1.0, 0.0]
+        and smoke["velocity_jitter"] == 0.1
+        and smoke["radius"] == 0.02
+    )
     boundary = scene["keyframes"][0]["boundary"]
     # Times as wisp reads them (f32): frame F is (F - frame_start) / fps seconds.
     f32 = np.float32
-    assert [f32(boundary[k]) for k in ("start", "end", "hold")] == [f32(4 / 24), f32(29 / 24), f32(6 / 24)]
+    assert [f32(boundary[k]) for k in ("start", "end", "hold")] == [
+        f32(4 / 24),
+        f32(29 / 24),
+        f32(6 / 24),
+    ]
     assert boundary["sampling"] == "blue_noise" and boundary["assignment"] == "nearest"
     assert boundary["scaling"] == "smooth" and boundary["randomness"] == 0.3
-    assert boundary["plausibility"] == {"attempts": 2, "lookahead": 4, "accept": 0.5, "sigma_d": 0.3, "k": 10.0,
-                                        "c": 1.0, "target": 0.5}
+    assert boundary["plausibility"] == {
+        "attempts": 2,
+        "lookahead": 4,
+        "accept": 0.5,
+        "sigma_d": 0.3,
+        "k": 10.0,
+        "c": 1.0,
+        "target": 0.5,
+    }
     position = scene["keyframes"][1]["position"]
-    assert position["target"] == {"points": "meshes/Torus_points.ply"} and position["select"] == {"fraction": 0.5}
+    assert position["target"] == {"points": "meshes/Torus_points.ply"} and position["select"] == {
+        "fraction": 0.5
+    }
     assert scene["keyframes"][2]["position"]["target"] == "initial"
     density = scene["keyframes"][3]["density"]
     assert density["select"] == {"count": 100} and density["targets"][0]["count"] == 100
     assert scene["keyframes"][4]["color"]["to"] == [0.2, 0.4, 1.0, 1.0]
     assert scene["keyframes"][5]["alpha"]["to"] == 0.5 and scene["keyframes"][6]["radius"]["to"] == 0.02
-    assert [next(iter(f)) for f in scene["forces"]] == ["gravity", "wind", "turbulence", "vortex", "attractor", "drag"]
+    assert [next(iter(f)) for f in scene["forces"]] == [
+        "gravity",
+        "wind",
+        "turbulence",
+        "vortex",
+        "attractor",
+        "drag",
+    ]
     assert scene["colliders"] == [{"mesh": {"path": "meshes/Floor.ply"}, "bounce": 0.7, "friction": 0.2}]
-    assert sorted(os.listdir(tmp_path / "meshes")) == ["Emitter_Sphere.ply", "Floor.ply", "Torus.ply", "Torus_points.ply"]
+    assert sorted(os.listdir(tmp_path / "meshes")) == [
+        "Emitter_Sphere.ply",
+        "Floor.ply",
+        "Torus.ply",
+        "Torus_points.ply",
+    ]
 
 
 def test_numbers_are_written_as_the_f32_wisp_reads_shortest(tmp_path):
     shot = every_kind_shot()
-    shot.groups[0].color = tuple(np.float32([1.0, 0.45, 0.15, 1.0]).tolist())  # what Blender's props hold
+    shot.groups[0].color = tuple(
+        np.float32([1.0, 0.45, 0.15, 1.0]).tolist()
+    )  # what Blender's props hold
     setup.write_shot(shot, str(tmp_path / "s.json"))
     text = open(tmp_path / "s.json").read()
     assert "0.45," in text and "0.44999998" not in text and "-0.0" not in text
@@ -199,14 +273,18 @@ def test_the_same_shot_writes_the_same_bytes(tmp_path):
     setup.write_shot(every_kind_shot(), a)
     setup.write_shot(every_kind_shot(), b)
     for rel in ("s.json", "meshes/Torus.ply", "meshes/Torus_points.ply"):
-        with open(os.path.join(os.path.dirname(a), rel), "rb") as fa, open(os.path.join(os.path.dirname(b), rel), "rb") as fb:
+        with open(os.path.join(os.path.dirname(a), rel), "rb") as fa, open(
+            os.path.join(os.path.dirname(b), rel), "rb"
+        ) as fb:
             assert fa.read() == fb.read(), rel
 
 
 def test_a_bad_shot_names_the_setting_and_writes_nothing(tmp_path):
     shot = every_kind_shot()
     shot.keyframes[0].target = None
-    with pytest.raises(setup.ExportError, match=r"keyframes\[0\] \(boundary on 'smoke'\).target: no object set"):
+    with pytest.raises(
+        setup.ExportError, match=r"keyframes\[0\] \(boundary on 'smoke'\).target: no object set"
+    ):
         setup.write_shot(shot, str(tmp_path / "s.json"))
     shot = every_kind_shot()
     shot.keyframes[1].frame_end = shot.keyframes[1].frame_start
@@ -219,10 +297,13 @@ def boundary_shot(count=400, frames=30, end=24):
     sphere = mesh("Sphere", shot_meshes.uv_sphere((0, 0, 2.0), 0.4))
     target = mesh("Torus", shot_meshes.torus(**TORUS))
     return setup.Shot(
-        timing=setup.Timing(frame_start=1, frame_end=frames, fps=24.0), seed=3, substeps=2,
+        timing=setup.Timing(frame_start=1, frame_end=frames, fps=24.0),
+        seed=3,
+        substeps=2,
         groups=[setup.GroupRecord("smoke", count, sphere, velocity_jitter=0.3)],
         keyframes=[setup.KeyframeRecord("BOUNDARY", "smoke", 4, end, target=target)],
-        forces=forces.map_field(field("TURBULENCE", strength=2.0, size=0.5))[0] + forces.map_gravity(True, (0, 0, -9.81)),
+        forces=forces.map_field(field("TURBULENCE", strength=2.0, size=0.5))[0]
+        + forces.map_gravity(True, (0, 0, -9.81)),
     )
 
 
@@ -278,3 +359,21 @@ def test_cancel_removes_the_partial_cache(tmp_path, wisp_bin):
     assert job.proc.returncode != 0
     # Nothing but the scene and its meshes: no cache, no hidden partial folder.
     assert sorted(os.listdir(tmp_path)) == ["meshes", "shot.json"]
+
+
+def test_the_exported_scene_shards_and_merges_like_one_run(tmp_path, wisp_bin):
+    # `wisp farm` runs a scene as --shard I/N jobs and a merge: the exported file must do so as it is.
+    path = str(tmp_path / "shot.json")
+    setup.write_shot(boundary_shot(count=300, frames=20, end=16), path)
+    subprocess.run([wisp_bin, "run", path, "-q", "--out", str(tmp_path / "whole")], check=True)
+    for i in (0, 1):
+        subprocess.run([wisp_bin, "run", path, "-q", "--shard", f"{i}/2"], check=True)
+    shards = sorted(str(p) for p in tmp_path.glob("shot.shard-*-of-2"))
+    assert len(shards) == 2, os.listdir(tmp_path)
+    subprocess.run([wisp_bin, "merge", *shards, "--out", str(tmp_path / "merged"), "-q"], check=True)
+    frames = sorted(p.name for p in (tmp_path / "whole").iterdir() if p.suffix == ".glb")
+    assert len(frames) == 20
+    for name in frames:
+        assert (tmp_path / "whole" / name).read_bytes() == (
+            tmp_path / "merged" / name
+        ).read_bytes(), name

@@ -48,8 +48,13 @@ def make_shot(count=500):
     scene = fresh_scene()
     bpy.ops.mesh.primitive_uv_sphere_add(radius=0.3, location=(0.0, 0.0, 2.2))
     emitter = bpy.context.view_layer.objects.active
-    bpy.ops.mesh.primitive_torus_add(major_radius=TORUS["major"], minor_radius=TORUS["minor"],
-                                     major_segments=48, minor_segments=12, location=TORUS["center"])
+    bpy.ops.mesh.primitive_torus_add(
+        major_radius=TORUS["major"],
+        minor_radius=TORUS["minor"],
+        major_segments=48,
+        minor_segments=12,
+        location=TORUS["center"],
+    )
     torus = bpy.context.view_layer.objects.active
     bpy.ops.object.effector_add(type="TURBULENCE", location=(0.0, 0.0, 1.0))
     field = bpy.context.view_layer.objects.active.field
@@ -79,8 +84,11 @@ def evaluated_points(obj):
     """World positions of the points the evaluated object shows (its Geometry Nodes point cloud)."""
     depsgraph = bpy.context.evaluated_depsgraph_get()
     for inst in depsgraph.object_instances:
-        if inst.object.original == obj and inst.object.type == "POINTCLOUD" or (
-                inst.is_instance and inst.parent and inst.parent.original == obj):
+        if (
+            inst.object.original == obj
+            and inst.object.type == "POINTCLOUD"
+            or (inst.is_instance and inst.parent and inst.parent.original == obj)
+        ):
             data = inst.object.data
             co = np.empty(len(data.points) * 3, np.float32)
             data.points.foreach_get("co", co)
@@ -97,7 +105,9 @@ def test_export_then_wisp_run_fills_the_torus(tmp):
     assert scene["frames"] == FRAME_END - FRAME_START + 1 and scene["fps"] == 24.0
     key = scene["keyframes"][0]["boundary"]
     assert [np.float32(key["start"]), np.float32(key["end"])] == [
-        np.float32((KEY_START - FRAME_START) / 24), np.float32((KEY_END - FRAME_START) / 24)]
+        np.float32((KEY_START - FRAME_START) / 24),
+        np.float32((KEY_END - FRAME_START) / 24),
+    ]
     assert [next(iter(f)) for f in scene["forces"]] == ["gravity", "turbulence"], scene["forces"]
     assert scene["forces"][1]["turbulence"]["frequency"] == 2.0
     run = subprocess.run([wisp_bin(), "run", path, "-q"], capture_output=True, text=True)
@@ -184,7 +194,9 @@ def test_cancel_through_the_operator_leaves_nothing(tmp):
     assert job.proc.returncode is not None and job.proc.pid not in child_pids()
     assert op._job is None and "cancelled" in scene.wisp_setup.status, op.reports
     folder = os.path.join(tmp, "wisp", "Scene")
-    assert sorted(os.listdir(folder)) == ["Scene.json", "meshes"], os.listdir(folder)  # no cache, no partial one
+    assert sorted(os.listdir(folder)) == ["Scene.json", "meshes"], os.listdir(
+        folder
+    )  # no cache, no partial one
 
 
 def test_missing_binary_is_reported(tmp):
@@ -205,7 +217,13 @@ def test_missing_binary_is_reported(tmp):
 
 def test_fields_colliders_and_text_targets_export_valid(tmp):
     scene = make_shot(count=200)
-    for kind, strength in (("WIND", 1.0), ("VORTEX", 0.5), ("FORCE", 1.0), ("DRAG", 0.0), ("MAGNET", 1.0)):
+    for kind, strength in (
+        ("WIND", 1.0),
+        ("VORTEX", 0.5),
+        ("FORCE", 1.0),
+        ("DRAG", 0.0),
+        ("MAGNET", 1.0),
+    ):
         bpy.ops.object.effector_add(type=kind, location=(0.0, 0.5, 1.0))
         field = bpy.context.view_layer.objects.active.field
         field.strength, field.flow = strength, 0.5
@@ -225,11 +243,22 @@ def test_fields_colliders_and_text_targets_export_valid(tmp):
     data = json.load(open(path))
     kinds = sorted(next(iter(f)) for f in data["forces"])
     # Vortex and Force add their flow as drag; the Drag field is a drag; the magnet is skipped.
-    assert kinds == ["attractor", "drag", "drag", "drag", "gravity", "turbulence", "vortex", "wind"], kinds
+    assert kinds == [
+        "attractor",
+        "drag",
+        "drag",
+        "drag",
+        "gravity",
+        "turbulence",
+        "vortex",
+        "wind",
+    ], kinds
     drags = sorted(round(f["drag"]["linear"], 5) for f in data["forces"] if "drag" in f)
     assert drags == [0.3, 0.5, 0.5], drags
     (wind,) = [f["wind"] for f in data["forces"] if "wind" in f]
-    np.testing.assert_allclose(wind["velocity"], [0.0, 2.0, 0.0], atol=1e-6)  # strength 1 / flow 0.5, along local +Z
+    np.testing.assert_allclose(
+        wind["velocity"], [0.0, 2.0, 0.0], atol=1e-6
+    )  # strength 1 / flow 0.5, along local +Z
     (attractor,) = [f["attractor"] for f in data["forces"] if "attractor" in f]
     assert attractor["strength"] == -1.0
     np.testing.assert_allclose(attractor["center"], [0.0, 1.0, -0.5], atol=1e-6)
@@ -257,14 +286,23 @@ def main(argv):
         os.environ["WISP_BIN"] = os.path.abspath(argv[0])
     expected = {}
     tests = [
-        ("export_scene then wisp run fills the torus",
-         lambda t: expected.setdefault("end", test_export_then_wisp_run_fills_the_torus(t))),
-        ("simulate imports a points object holding that frame, then reloads it",
-         lambda t: test_simulate_imports_then_reloads(t, expected["end"])),
-        ("force fields, a Collision modifier and a text target export valid",
-         test_fields_colliders_and_text_targets_export_valid),
+        (
+            "export_scene then wisp run fills the torus",
+            lambda t: expected.setdefault("end", test_export_then_wisp_run_fills_the_torus(t)),
+        ),
+        (
+            "simulate imports a points object holding that frame, then reloads it",
+            lambda t: test_simulate_imports_then_reloads(t, expected["end"]),
+        ),
+        (
+            "force fields, a Collision modifier and a text target export valid",
+            test_fields_colliders_and_text_targets_export_valid,
+        ),
         ("a missing binary is reported", test_missing_binary_is_reported),
-        ("cancel through the operator leaves no cache and no process", test_cancel_through_the_operator_leaves_nothing),
+        (
+            "cancel through the operator leaves no cache and no process",
+            test_cancel_through_the_operator_leaves_nothing,
+        ),
         ("unregister removes the shot setup", test_unregister_removes_the_shot_setup),
     ]
     failed = 0
@@ -283,5 +321,5 @@ def main(argv):
 
 
 if __name__ == "__main__":
-    args = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else sys.argv[1:]
+    args = sys.argv[sys.argv.index("--") + 1 :] if "--" in sys.argv else sys.argv[1:]
     sys.exit(main(args))
