@@ -171,3 +171,64 @@ pub(crate) fn check_alive(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::types::{Emission, RandomLifetime};
+
+    fn group(json: &str) -> Group {
+        serde_json::from_str(json).unwrap()
+    }
+
+    /// Random lifetimes are uniform over [mean − jitter, mean + jitter]:
+    /// mean and spread of 100 000 draws, and every tenth of the range holds
+    /// a tenth of them.
+    #[test]
+    fn random_lifetimes_are_uniform_over_their_range() {
+        let g = group(
+            r#"{ "name": "a", "count": 1, "emit": { "sphere": { "radius": 1 } }, "lifetime": { "mean": 0.6, "jitter": 0.3 } }"#,
+        );
+        let n = 100_000u64;
+        let draws: Vec<f32> = (0..n).map(|k| lifetime(7, 0, &g, k)).collect();
+        let mean = draws.iter().map(|&x| x as f64).sum::<f64>() / n as f64;
+        assert!((mean - 0.6).abs() < 0.003, "mean {mean}");
+        let mut bins = [0u64; 10];
+        for &x in &draws {
+            assert!((0.3..=0.9).contains(&x), "{x}");
+            bins[(((x - 0.3) / 0.06) as usize).min(9)] += 1;
+        }
+        for b in bins {
+            assert!((b as f64 - 10_000.0).abs() < 500.0, "{bins:?}");
+        }
+        // Halves of the index range agree (no drift with the index).
+        let half = |r: std::ops::Range<usize>| {
+            draws[r.clone()].iter().map(|&x| x as f64).sum::<f64>() / r.len() as f64
+        };
+        assert!((half(0..50_000) - half(50_000..100_000)).abs() < 0.004);
+    }
+
+    /// Births spread evenly over [start, end): with a rate, one every 1/rate.
+    #[test]
+    fn births_are_even_over_the_emission_window() {
+        let g = Group {
+            emission: Some(Emission {
+                rate: Some(10.0),
+                start: 1.0,
+                end: 2.0,
+            }),
+            lifetime: Some(Lifetime::Random(RandomLifetime {
+                mean: 1.0,
+                jitter: 0.0,
+            })),
+            ..group(r#"{ "name": "a", "emit": { "sphere": { "radius": 1 } } }"#)
+        };
+        assert_eq!(group_count(&g), Some(10));
+        let mut l = Lifespans::default();
+        group_lifespans(1, 0, &g, 10, &mut l);
+        for (k, (&b, &d)) in l.birth.iter().zip(&l.death).enumerate() {
+            assert!((b - (1.0 + k as f32 / 10.0)).abs() < 1e-6);
+            assert!((d - b - 1.0).abs() < 1e-6);
+        }
+    }
+}

@@ -10,6 +10,7 @@ mod bad_scenes;
 mod farm;
 mod instances;
 mod interrupt;
+mod life;
 mod limits;
 mod meshes;
 mod messages;
