@@ -105,6 +105,7 @@ pub fn position_keyframe_spec(n: usize, seed: u64) -> SimSpec {
             stagger: None,
             confine: 1.0,
             avoid: None,
+            motion: None,
         }],
         density_keyframes: vec![],
         velocity_keyframes: vec![],

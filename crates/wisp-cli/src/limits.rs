@@ -96,7 +96,7 @@ fn group_particles(loaded: &LoadedScene, g: &Group) -> u64 {
     if let Some(n) = g.count {
         return n;
     }
-    match &g.emit {
+    match &g.emit.shape {
         // Not a regular file (a FIFO would block the header read): the
         // builder refuses it, naming the field.
         Shape::Image(img) if !wisp_io::input::is_regular(&loaded.resolve(&img.path)) => 0,

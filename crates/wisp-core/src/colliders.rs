@@ -2,6 +2,7 @@
 
 use glam::Vec3;
 use std::fmt;
+use crate::motion::{Pose, PoseTrack};
 use std::sync::Arc;
 
 /// A solid given by its signed distance (negative inside), for shapes built
@@ -38,6 +39,43 @@ pub enum ColliderShape {
     },
     /// Any solid with a signed distance.
     Solid(Arc<dyn SolidSdf>),
+    /// A moving collider's shape at rest placed at one step's pose (made by
+    /// the solver every step from [`Collider::motion`]).
+    Posed(Arc<Posed>),
+}
+
+/// A moving collider at one step: its shape at rest, and its pose at the
+/// step's end (`now`) and start (`prev`), whose difference is the velocity
+/// of the collider's surface in contacts.
+#[derive(Debug)]
+pub struct Posed {
+    /// The shape at rest.
+    pub rest: ColliderShape,
+    /// The motion the poses come from.
+    pub track: Arc<PoseTrack>,
+    /// Pose at the end of the step.
+    pub now: Pose,
+    /// Pose at the start of the step.
+    pub prev: Pose,
+    /// 1 / the step, 1/s.
+    pub inv_dt: f32,
+}
+
+impl Posed {
+    /// Distance and outward normal of world point `p` at the step's end.
+    #[inline]
+    fn distance_and_normal(&self, p: Vec3) -> (f32, Vec3) {
+        let local = self.track.unplace(&self.now, p);
+        let (d, n) = self.rest.distance_and_normal(local);
+        (d * self.now.scale, self.now.rotate * n)
+    }
+
+    /// Velocity of the collider's material point at `p` over the step.
+    #[inline]
+    fn velocity_at(&self, p: Vec3) -> Vec3 {
+        let local = self.track.unplace(&self.now, p);
+        (p - self.track.place(&self.prev, local)) * self.inv_dt
+    }
 }
 
 impl fmt::Debug for ColliderShape {
@@ -47,6 +85,7 @@ impl fmt::Debug for ColliderShape {
             Self::Sphere { center, radius } => write!(f, "Sphere({center}, {radius})"),
             Self::Box { min, max } => write!(f, "Box({min}, {max})"),
             Self::Solid(_) => write!(f, "Solid"),
+            Self::Posed(p) => write!(f, "Posed({:?})", p.rest),
         }
     }
 }
@@ -60,6 +99,9 @@ pub struct Collider {
     pub bounce: f32,
     /// Fraction of tangential velocity lost on contact, 0 to 1. Default 0.3.
     pub friction: f32,
+    /// How the collider moves (`shape` is then its rest pose); `None`: it
+    /// stands still.
+    pub motion: Option<Arc<PoseTrack>>,
 }
 
 /// A plane collider's unit normal (a zero normal is taken as +Y).
@@ -93,6 +135,7 @@ impl ColliderShape {
             }
             Self::Box { min, max } => box_distance(p, *min, *max),
             Self::Solid(s) => s.distance_and_normal(p),
+            Self::Posed(s) => s.distance_and_normal(p),
         }
     }
 }
@@ -138,13 +181,38 @@ impl Collider {
         if d >= 0.0 || !d.is_finite() {
             return false;
         }
+        // A moving collider's response is to the velocity relative to its
+        // surface: a sweeping ball carries what it hits along.
+        let surface = match &self.shape {
+            ColliderShape::Posed(s) => s.velocity_at(*p),
+            _ => Vec3::ZERO,
+        };
         *p -= d * n;
-        let vn = v.dot(n);
+        let rel = *v - surface;
+        let vn = rel.dot(n);
         if vn < 0.0 {
-            let tangential = *v - vn * n;
-            *v = tangential * (1.0 - self.friction) - self.bounce * vn * n;
+            let tangential = rel - vn * n;
+            *v = surface + tangential * (1.0 - self.friction) - self.bounce * vn * n;
         }
         true
+    }
+
+    /// This collider placed for the step from `t - dt` to `t` (itself when it
+    /// does not move).
+    pub fn posed(&self, t: f32, dt: f32) -> Collider {
+        let Some(track) = &self.motion else {
+            return self.clone();
+        };
+        Collider {
+            shape: ColliderShape::Posed(Arc::new(Posed {
+                rest: self.shape.clone(),
+                track: track.clone(),
+                now: track.at(t),
+                prev: track.at(t - dt),
+                inv_dt: 1.0 / dt,
+            })),
+            ..self.clone()
+        }
     }
 }
 
@@ -161,6 +229,7 @@ mod tests {
             },
             bounce: 0.5,
             friction: 0.25,
+            motion: None,
         };
         let mut p = Vec3::new(0.0, -0.1, 0.0);
         let mut v = Vec3::new(1.0, -2.0, 0.0);

@@ -154,6 +154,10 @@ pub struct PositionKeyframe {
     /// Route members whose straight path runs into a collider around it
     /// ([`crate::route`]); `None`: straight paths (colliders only bounce).
     pub avoid: Option<Avoid>,
+    /// The motion of the shape the targets lie on: during the hold they ride
+    /// with it (carried from their place at `end`); `None`: they stand still.
+    /// The targets themselves are where the shape is at `end`.
+    pub motion: Option<std::sync::Arc<crate::motion::PoseTrack>>,
 }
 
 impl Default for PositionKeyframe {
@@ -174,6 +178,7 @@ impl Default for PositionKeyframe {
             stagger: None,
             confine: 1.0,
             avoid: None,
+            motion: None,
         }
     }
 }

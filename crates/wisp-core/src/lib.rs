@@ -37,6 +37,7 @@ pub mod forces;
 pub mod keyframe;
 pub mod life;
 pub mod morph;
+pub mod motion;
 pub mod noise;
 pub mod particles;
 pub mod plausibility;

@@ -221,6 +221,7 @@ mod tests {
             shape: ColliderShape::Sphere { center, radius },
             bounce: 0.2,
             friction: 0.3,
+            motion: None,
         }]
     }
 
@@ -268,6 +269,7 @@ mod tests {
             },
             bounce: 0.2,
             friction: 0.3,
+            motion: None,
         }];
         let mut k = [Vec3::ZERO; SEGMENTS + 1];
         // Lifting off and landing steeply: fine; skimming the floor: blocked.

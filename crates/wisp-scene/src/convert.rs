@@ -164,7 +164,28 @@ pub(crate) fn collider(
         shape,
         bounce: c.bounce,
         friction: c.friction,
+        motion: c.motion.as_ref().map(|m| std::sync::Arc::new(pose_track(m))),
     })
+}
+
+/// A shape's motion as the solver's pose track.
+pub(crate) fn pose_track(m: &types::Motion) -> wisp_core::motion::PoseTrack {
+    wisp_core::motion::PoseTrack {
+        keys: m
+            .motion
+            .iter()
+            .map(|k| {
+                let pose = wisp_core::motion::Pose {
+                    translate: v3(k.translate),
+                    rotate: wisp_core::motion::rotation_xyz_degrees(k.rotate),
+                    scale: k.scale,
+                };
+                (k.t, pose)
+            })
+            .collect(),
+        smooth: m.interpolation == types::Interpolation::Smooth,
+        pivot: v3(m.pivot),
+    }
 }
 
 /// The solver's position keyframe from the fields every steering keyframe
@@ -194,6 +215,7 @@ pub(crate) fn position_keyframe(
         stagger: None,
         confine: 1.0,
         avoid: None,
+        motion: None,
     }
 }
 

@@ -373,7 +373,183 @@ impl JsonSchema for OrientationTo {
     }
 }
 
-const COLLIDER_FIELDS: &[&str] = &["plane", "sphere", "box", "mesh", "bounce", "friction"];
+const COLLIDER_FIELDS: &[&str] = &[
+    "plane",
+    "sphere",
+    "box",
+    "mesh",
+    "bounce",
+    "friction",
+    "motion",
+    "interpolation",
+    "pivot",
+];
+
+/// A shape's `motion`, `interpolation` and `pivot`, read beside its kind key.
+#[derive(Default)]
+struct MotionFields {
+    keys: Option<Vec<MotionKey>>,
+    interpolation: Option<Interpolation>,
+    pivot: Option<Vec3>,
+}
+
+impl MotionFields {
+    /// Reads the value of `key` when it is one of the motion fields.
+    fn read<'de, A: MapAccess<'de>>(&mut self, key: &str, map: &mut A) -> Result<bool, A::Error> {
+        fn once<T, E: de::Error>(slot: &mut Option<T>, key: &str, v: T) -> Result<(), E> {
+            if slot.replace(v).is_some() {
+                return Err(E::custom(format_args!("duplicate field `{key}`")));
+            }
+            Ok(())
+        }
+        match key {
+            "motion" => once(&mut self.keys, key, map.next_value()?)?,
+            "interpolation" => once(&mut self.interpolation, key, map.next_value()?)?,
+            "pivot" => once(&mut self.pivot, key, map.next_value()?)?,
+            _ => return Ok(false),
+        }
+        Ok(true)
+    }
+
+    /// The motion, if any; `interpolation` or `pivot` without one is an error.
+    fn finish<E: de::Error>(self) -> Result<Option<Motion>, E> {
+        match self.keys {
+            Some(motion) => Ok(Some(Motion {
+                motion,
+                interpolation: self.interpolation.unwrap_or_default(),
+                pivot: self.pivot.unwrap_or_default(),
+            })),
+            None if self.interpolation.is_some() || self.pivot.is_some() => Err(E::custom(
+                "`interpolation` and `pivot` belong to a `motion`, which is missing",
+            )),
+            None => Ok(None),
+        }
+    }
+}
+
+const SHAPE_KINDS: &[&str] = &["sphere", "box", "polygon", "text", "image", "mesh", "file"];
+const MOVING_FIELDS: &[&str] = &[
+    "sphere",
+    "box",
+    "polygon",
+    "text",
+    "image",
+    "mesh",
+    "file",
+    "motion",
+    "interpolation",
+    "pivot",
+];
+
+impl<'de> Deserialize<'de> for Moving {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = Moving;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a shape: { \"sphere\" | \"box\" | \"polygon\" | \"text\" | \"image\" | \"mesh\" | \"file\": ..., \"motion\"? }")
+            }
+            fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Moving, A::Error> {
+                let mut shape: Option<Shape> = None;
+                let mut motion = MotionFields::default();
+                while let Some(key) = map.next_key::<String>()? {
+                    if motion.read(&key, &mut map)? {
+                        continue;
+                    }
+                    if !SHAPE_KINDS.contains(&key.as_str()) {
+                        return Err(de::Error::unknown_field(&key, MOVING_FIELDS));
+                    }
+                    if let Some(prev) = &shape {
+                        return Err(de::Error::custom(format_args!(
+                            "a shape has one kind, found both `{}` and `{key}`",
+                            prev.kind()
+                        )));
+                    }
+                    shape = Some(match key.as_str() {
+                        "sphere" => Shape::Sphere(map.next_value()?),
+                        "box" => Shape::Box(map.next_value()?),
+                        "polygon" => Shape::Polygon(map.next_value()?),
+                        "text" => Shape::Text(map.next_value()?),
+                        "image" => Shape::Image(map.next_value()?),
+                        "mesh" => Shape::Mesh(map.next_value()?),
+                        _ => Shape::File(map.next_value()?),
+                    });
+                }
+                let shape = shape.ok_or_else(|| {
+                    de::Error::custom(
+                        "a shape needs a kind: `sphere`, `box`, `polygon`, `text`, `image`, `mesh` or `file`",
+                    )
+                })?;
+                Ok(Moving {
+                    shape,
+                    motion: motion.finish()?,
+                })
+            }
+        }
+        d.deserialize_map(V)
+    }
+}
+
+impl Serialize for Moving {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut m = s.serialize_map(None)?;
+        match &self.shape {
+            Shape::Sphere(x) => m.serialize_entry("sphere", x)?,
+            Shape::Box(x) => m.serialize_entry("box", x)?,
+            Shape::Polygon(x) => m.serialize_entry("polygon", x)?,
+            Shape::Text(x) => m.serialize_entry("text", x)?,
+            Shape::Image(x) => m.serialize_entry("image", x)?,
+            Shape::Mesh(x) => m.serialize_entry("mesh", x)?,
+            Shape::File(x) => m.serialize_entry("file", x)?,
+        }
+        if let Some(mo) = &self.motion {
+            m.serialize_entry("motion", &mo.motion)?;
+            m.serialize_entry("interpolation", &mo.interpolation)?;
+            m.serialize_entry("pivot", &mo.pivot)?;
+        }
+        m.end()
+    }
+}
+
+impl JsonSchema for Moving {
+    fn schema_name() -> Cow<'static, str> {
+        "MovingShape".into()
+    }
+    fn json_schema(generator: &mut SchemaGenerator) -> Schema {
+        let keys = generator.subschema_for::<Vec<MotionKey>>();
+        let interpolation = generator.subschema_for::<Interpolation>();
+        let kinds = [
+            ("sphere", generator.subschema_for::<SphereShape>()),
+            ("box", generator.subschema_for::<BoxShape>()),
+            ("polygon", generator.subschema_for::<PolygonShape>()),
+            ("text", generator.subschema_for::<TextShape>()),
+            ("image", generator.subschema_for::<ImageShape>()),
+            ("mesh", generator.subschema_for::<MeshShape>()),
+            ("file", generator.subschema_for::<std::path::PathBuf>()),
+        ];
+        let variants: Vec<serde_json::Value> = kinds
+            .into_iter()
+            .map(|(key, schema)| {
+                serde_json::json!({
+                    "type": "object",
+                    "required": [key],
+                    "properties": {
+                        key: schema,
+                        "motion": keys,
+                        "interpolation": interpolation,
+                        "pivot": { "type": "array", "items": { "type": "number" }, "minItems": 3, "maxItems": 3 }
+                    },
+                    "additionalProperties": false
+                })
+            })
+            .collect();
+        json_schema!({
+            "description": "A shape (one kind key) that may move: `motion` (poses keyed in time), `interpolation`, `pivot` beside the kind key.",
+            "oneOf": variants
+        })
+    }
+}
 
 impl<'de> Deserialize<'de> for Collider {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
@@ -387,7 +563,11 @@ impl<'de> Deserialize<'de> for Collider {
                 let mut shape: Option<ColliderShape> = None;
                 let mut bounce = None;
                 let mut friction = None;
+                let mut motion = MotionFields::default();
                 while let Some(key) = map.next_key::<String>()? {
+                    if motion.read(&key, &mut map)? {
+                        continue;
+                    }
                     match key.as_str() {
                         "bounce" | "friction" => {
                             let slot = if key == "bounce" {
@@ -426,6 +606,7 @@ impl<'de> Deserialize<'de> for Collider {
                 })?;
                 Ok(Collider {
                     shape,
+                    motion: motion.finish()?,
                     bounce: bounce.unwrap_or(DEFAULT_BOUNCE),
                     friction: friction.unwrap_or(DEFAULT_FRICTION),
                 })
@@ -444,6 +625,8 @@ impl JsonSchema for Collider {
         let sphere = generator.subschema_for::<SphereShape>();
         let cube = generator.subschema_for::<BoxShape>();
         let mesh = generator.subschema_for::<MeshCollider>();
+        let motion_keys = generator.subschema_for::<Vec<MotionKey>>();
+        let interpolation = generator.subschema_for::<Interpolation>();
         let geometry = |key: &str, desc: &str, schema: Schema| {
             json_schema!({
                 "type": "object",
@@ -452,7 +635,10 @@ impl JsonSchema for Collider {
                 "properties": {
                     key: schema,
                     "bounce": { "$ref": "#/$defs/ColliderBounce" },
-                    "friction": { "$ref": "#/$defs/ColliderFriction" }
+                    "friction": { "$ref": "#/$defs/ColliderFriction" },
+                    "motion": motion_keys,
+                    "interpolation": interpolation,
+                    "pivot": { "type": "array", "items": { "type": "number" }, "minItems": 3, "maxItems": 3 }
                 },
                 "additionalProperties": false
             })

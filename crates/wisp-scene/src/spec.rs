@@ -139,6 +139,7 @@ fn build_spec(loaded: &LoadedScene) -> Result<SimSpec, SceneError> {
     let counts: Vec<u64> = spans.iter().map(|s| u64::from(s.count)).collect();
     let lifespans = crate::life::lifespans(scene, &counts);
     let life = lifespans.as_ref().map(|l| l.steps(timing));
+    place_moving_emitters(scene, &spans, life.as_ref(), timing, &mut particles);
     let keyframes = keyframes(loaded, &particles, &spans, life.as_ref(), timing)?;
     let all_forces: Vec<Option<wisp_core::Force>> = scene
         .forces
@@ -234,7 +235,7 @@ fn keyframes(
             Keyframe::Position(pk) => out.position.push(position_keyframe(loaded, &label, pk, m)?),
             Keyframe::Boundary(b) => out
                 .position
-                .push(boundary_keyframe(loaded, &label, index, b, m)?),
+                .push(boundary_keyframe(loaded, &label, index, b, m, timing)?),
             Keyframe::Density(d) => out.density.push(density_keyframe(loaded, &label, d, m)?),
             Keyframe::Color(ck) => {
                 let target = color_target(loaded, &label, &ck.to, particles, &m)?;
@@ -507,6 +508,7 @@ fn boundary_keyframe(
     index: usize,
     b: &types::BoundaryKeyframe,
     members: Vec<u32>,
+    timing: wisp_core::Timing,
 ) -> Result<wisp_core::PositionKeyframe, SceneError> {
     let shape: BuiltShape = shapes::build_unlocated(loaded, &format!("{label}.shape"), &b.shape)?;
     // The morph from `morph_from` (w = 0) to `shape` (w = 1): its members
@@ -547,11 +549,66 @@ fn boundary_keyframe(
         convert::arrival(b.arrival_velocity),
         types::BOUNDARY_PRIORITY,
     );
+    if let Some(m) = &b.shape.motion {
+        ride_with_shape(&mut kf, convert::pose_track(m), timing);
+    }
     kf.morph = morph;
     kf.confine = b.confine.unwrap_or(1.0);
     kf.stagger = convert::stagger(b.stagger);
     kf.avoid = convert::avoid(b.avoid_colliders);
     Ok(kf)
+}
+
+/// A keyframe whose shape moves: its destinations (sampled on the shape at
+/// rest) are where the shape is at `end`, they ride with it through the hold,
+/// and a soft landing arrives with the shape's mean velocity there.
+fn ride_with_shape(
+    kf: &mut wisp_core::PositionKeyframe,
+    track: wisp_core::motion::PoseTrack,
+    timing: wisp_core::Timing,
+) {
+    let dt = timing.dt();
+    let end = timing.step_at(kf.window.end) as f32 * dt;
+    if let Targets::Points { points, .. } = &mut kf.targets {
+        let pose = track.at(end);
+        let (before, after) = (track.at(end - dt), track.at(end + dt));
+        let mut mean = Vec3::ZERO;
+        for q in points.iter_mut() {
+            mean += (track.place(&after, *q) - track.place(&before, *q)) / (2.0 * dt);
+            *q = track.place(&pose, *q);
+        }
+        if let Some(v) = kf.arrival_velocity.as_mut() {
+            *v += mean / points.len().max(1) as f32;
+        }
+    }
+    kf.motion = Some(Arc::new(track));
+}
+
+/// Particles of groups whose emitter moves are born where it is at their
+/// birth step (at rest they were sampled on its rest pose), with
+/// `inherit_velocity` of its velocity there added.
+fn place_moving_emitters(
+    scene: &types::Scene,
+    spans: &[Span],
+    life: Option<&wisp_core::LifeSteps>,
+    timing: wisp_core::Timing,
+    p: &mut Particles,
+) {
+    let dt = timing.dt();
+    for (g, span) in scene.groups.iter().zip(spans) {
+        let Some(m) = &g.emit.motion else {
+            continue;
+        };
+        let track = convert::pose_track(m);
+        for i in span.first as usize..(span.first + span.count) as usize {
+            let t = life.map_or(0.0, |l| l.birth[i] as f32 * dt);
+            let rest = p.position[i];
+            let (here, next) = (track.apply(t, rest), track.apply(t + dt, rest));
+            p.position[i] = here;
+            p.initial_position[i] = here;
+            p.velocity[i] += g.inherit_velocity * (next - here) / dt;
+        }
+    }
 }
 
 /// A density keyframe (paper §4): the solver takes the group's selected

@@ -82,8 +82,10 @@ pub struct Group {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schemars(range(min = 1))]
     pub count: Option<u64>,
-    /// The shape the particles start in, uniformly distributed inside it.
-    pub emit: Shape,
+    /// The shape the particles start in, uniformly distributed inside it; with
+    /// a `motion` beside its kind key, each particle is born where the shape is
+    /// at its birth time.
+    pub emit: Moving,
     /// Initial velocity of every particle, m/s. Default [0, 0, 0].
     #[serde(default)]
     pub velocity: Vec3,
@@ -118,6 +120,14 @@ pub struct Group {
     /// hold. Default: particles never die.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lifetime: Option<Lifetime>,
+    /// How much of a moving emitter's velocity (where each particle is born)
+    /// the particle starts with, added to `velocity`: 0 none, 1 all. Default 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub inherit_velocity: f32,
+}
+
+fn is_zero(x: &f32) -> bool {
+    *x == 0.0
 }
 
 /// When a group's particles are born.
@@ -271,6 +281,77 @@ impl Shape {
             Shape::File(_) => "file",
         }
     }
+}
+
+/// A shape that may move: its kind key (`"sphere"`, `"text"`, ...) and,
+/// beside it, an optional `motion` (with `interpolation` and `pivot`).
+/// Dereferences to the [`Shape`]. Deserialized by hand (`de.rs`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Moving {
+    /// The shape at rest.
+    pub shape: Shape,
+    /// How it moves; `None`: it stands still.
+    pub motion: Option<Motion>,
+}
+
+impl std::ops::Deref for Moving {
+    type Target = Shape;
+    fn deref(&self) -> &Shape {
+        &self.shape
+    }
+}
+
+impl From<Shape> for Moving {
+    fn from(shape: Shape) -> Moving {
+        Moving {
+            shape,
+            motion: None,
+        }
+    }
+}
+
+/// A shape's motion: poses keyed in time, applied to the shape at rest
+/// (scale, then rotation, about `pivot`, then translation).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Motion {
+    /// Poses in increasing `t`; held before the first and after the last. At
+    /// least one.
+    pub motion: Vec<MotionKey>,
+    /// Between keys: `linear` (the default) or `smooth` (ease in and out of
+    /// every key).
+    #[serde(default)]
+    pub interpolation: Interpolation,
+    /// The point rotation and scale turn about, m. Default [0, 0, 0].
+    #[serde(default)]
+    pub pivot: Vec3,
+}
+
+/// One pose of a [`Motion`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MotionKey {
+    /// Time, seconds. Required.
+    pub t: f32,
+    /// Offset, m. Default [0, 0, 0].
+    #[serde(default)]
+    pub translate: Vec3,
+    /// Rotation, degrees about X, then Y, then Z. Default [0, 0, 0].
+    #[serde(default)]
+    pub rotate: Vec3,
+    /// Uniform scale, > 0. Default 1.
+    #[serde(default = "one")]
+    pub scale: f32,
+}
+
+/// How poses are interpolated between keys.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Interpolation {
+    /// Constant speed from key to key.
+    #[default]
+    Linear,
+    /// Smoothstep between keys: at rest at every key.
+    Smooth,
 }
 
 /// A solid ball.
@@ -555,6 +636,9 @@ pub struct Collider {
     /// The geometry.
     #[serde(flatten)]
     pub shape: ColliderShape,
+    /// How the collider moves (beside its geometry key). Default: it stands still.
+    #[serde(flatten)]
+    pub motion: Option<Motion>,
     /// Restitution of the normal velocity, 0 (none) to 1 (elastic). Default 0.2.
     pub bounce: f32,
     /// Fraction of the tangential velocity lost on contact, 0 to 1. Default 0.3.
@@ -1081,8 +1165,10 @@ keyframe_struct! {
 keyframe_struct! {
     /// Boundary keyframe (paper §5): the selected particles fill a shape at `end`.
     BoundaryKeyframe {
-        /// The target shape. Required.
-        shape: Shape,
+        /// The target shape. Required. With a `motion` beside its kind key the
+        /// destinations ride with it: members land where it is at `end` and
+        /// stay on it through the hold.
+        shape: Moving,
         /// How destinations are drawn inside the shape. Default `uniform`.
         #[serde(default)]
         sampling: Sampling,

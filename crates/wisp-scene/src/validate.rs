@@ -465,7 +465,7 @@ fn groups(scene: &Scene) -> Result<GroupCounts<'_>, SceneError> {
                     ));
                 }
             }
-            None if !matches!(g.emit, Shape::Image(_)) => {
+            None if !matches!(g.emit.shape, Shape::Image(_)) => {
                 return Err(SceneError::invalid(
                     format!("{p}.count"),
                     "`count` is required (or an `emission.rate`; only an image emitter may leave it out: one particle per pixel)",
@@ -474,6 +474,8 @@ fn groups(scene: &Scene) -> Result<GroupCounts<'_>, SceneError> {
             None => {}
         }
         shape(&format!("{p}.emit"), &g.emit)?;
+        motion(&format!("{p}.emit"), g.emit.motion.as_ref())?;
+        non_negative(&format!("{p}.inherit_velocity"), g.inherit_velocity)?;
         finite_vec(&format!("{p}.velocity"), &g.velocity)?;
         non_negative(&format!("{p}.velocity_jitter"), g.velocity_jitter)?;
         paint(&format!("{p}.color"), &g.color)?;
@@ -488,6 +490,58 @@ fn groups(scene: &Scene) -> Result<GroupCounts<'_>, SceneError> {
         by_name.insert(&g.name, (i, crate::life::group_count(g)));
     }
     Ok(by_name)
+}
+
+/// A shape's `motion` (at `p`): at least one key, times finite, ≥ 0 and
+/// increasing, finite offsets, rotations and pivot, positive scales.
+fn motion(p: &str, m: Option<&Motion>) -> R {
+    let Some(m) = m else {
+        return Ok(());
+    };
+    if m.motion.is_empty() {
+        return Err(SceneError::invalid(
+            format!("{p}.motion"),
+            "a `motion` needs at least one key",
+        ));
+    }
+    finite_vec(&format!("{p}.pivot"), &m.pivot)?;
+    for (i, k) in m.motion.iter().enumerate() {
+        let at = |f: &str| format!("{p}.motion[{i}].{f}");
+        non_negative(&at("t"), k.t)?;
+        if i > 0 && k.t <= m.motion[i - 1].t {
+            return Err(SceneError::invalid(
+                at("t"),
+                format!("motion keys go forward in time: {} s after {} s", k.t, m.motion[i - 1].t),
+            ));
+        }
+        finite_vec(&at("translate"), &k.translate)?;
+        finite_vec(&at("rotate"), &k.rotate)?;
+        positive(&at("scale"), k.scale)?;
+    }
+    Ok(())
+}
+
+/// A boundary keyframe's moving `shape`: its motion, and none of what does
+/// not follow it yet (a morph's in-between shapes, staggered holds).
+fn moving_target(p: &str, b: &BoundaryKeyframe) -> R {
+    let sp = format!("{p}.shape");
+    motion(&sp, b.shape.motion.as_ref())?;
+    if b.shape.motion.is_none() {
+        return Ok(());
+    }
+    let refuse = |what: &str| {
+        Err(SceneError::invalid(
+            format!("{sp}.motion"),
+            format!("a moving boundary shape cannot have {what} (not supported yet)"),
+        ))
+    };
+    if b.morph_from.is_some() {
+        return refuse("a `morph_from`");
+    }
+    if b.stagger.is_some() {
+        return refuse("a `stagger`");
+    }
+    Ok(())
 }
 
 /// A group's `emission` and `lifetime`: times in order, positive rates and
@@ -583,6 +637,7 @@ fn force(p: &str, f: &Force) -> R {
 }
 
 fn collider(p: &str, c: &Collider) -> R {
+    motion(p, c.motion.as_ref())?;
     let g = format!("{p}.{}", c.shape.kind());
     match &c.shape {
         ColliderShape::Plane(pl) => {
@@ -621,6 +676,7 @@ fn keyframe(p: &str, k: &Keyframe, groups: &GroupCounts<'_>, timing: Timing) -> 
         }
         Keyframe::Boundary(b) => {
             shape(&format!("{p}.shape"), &b.shape)?;
+            moving_target(p, b)?;
             if let Some(c) = b.confine {
                 unit_range(&format!("{p}.confine"), c)?;
             }

@@ -292,7 +292,7 @@ fn at_the_end_of_every_boundary_keyframe_every_member_is_inside_its_shape() {
 fn the_image_dissolves_reforms_on_its_pixels_and_takes_the_second_images_colours() {
     let path = sample("image_morph");
     let loaded = wisp_scene::load(&path).expect("load");
-    let Shape::Image(img) = &loaded.scene.groups[0].emit else {
+    let Shape::Image(img) = &loaded.scene.groups[0].emit.shape else {
         panic!("image emitter")
     };
     let (w, h, sun) = decode(&loaded.folder.join(&img.path));

@@ -5,6 +5,7 @@
 use super::keys::Key;
 use super::paths::{Choice, PathContext};
 use super::{Control, Simulation, DORMANT, NONE};
+use crate::motion::PoseTrack;
 use crate::colliders::{plane_distance, plane_normal, Collider, ColliderShape};
 use crate::forces::ForceField;
 use crate::keyframe::Hold;
@@ -1038,6 +1039,9 @@ fn measure_lanes(key: &Key, l: &mut Lanes, n: usize) {
 #[inline(always)]
 fn hold_lanes(env: &Env<'_>, key: &Key, l: &mut Lanes, n: usize, step: u64) {
     let dt = env.dt;
+    if let Some(track) = &key.motion {
+        return ride_lanes(env, key, track, l, n, step);
+    }
     match key.hold_mode {
         Hold::Pin => {
             for k in 0..3 {
@@ -1057,6 +1061,40 @@ fn hold_lanes(env: &Env<'_>, key: &Key, l: &mut Lanes, n: usize, step: u64) {
                 for j in 0..n {
                     a[j] = a[j] + stiffness * (t[j] - p[j]) - damping * v[j];
                 }
+            }
+            euler(l, n, dt);
+            collide(env.colliders, l, n, false);
+        }
+    }
+}
+
+/// One held step of the first `n` lanes of a key whose targets move: each
+/// target is carried from where it was at the key's end to the step's end;
+/// pinned members sit on it with its velocity, sprung ones are pulled to it.
+fn ride_lanes(env: &Env<'_>, key: &Key, track: &PoseTrack, l: &mut Lanes, n: usize, step: u64) {
+    let dt = env.dt;
+    let end = track.at(key.end_step as f32 * dt);
+    let (now, prev) = (track.at((step + 1) as f32 * dt), track.at(step as f32 * dt));
+    let carried = |pose, target| track.place(pose, track.unplace(&end, target));
+    match key.hold_mode {
+        Hold::Pin => {
+            for j in 0..n {
+                let t = get(&l.target, j);
+                let (q, q0) = (carried(&now, t), carried(&prev, t));
+                set(&mut l.p, j, q);
+                set(&mut l.v, j, (q - q0) / dt);
+            }
+        }
+        Hold::Spring { stiffness, damping } => {
+            forces(env.field, l, n, step as f32 * dt);
+            for j in 0..n {
+                let t = get(&l.target, j);
+                let (q, q0) = (carried(&now, t), carried(&prev, t));
+                let (p, v) = (get(&l.p, j), get(&l.v, j));
+                // The spring and damper act on the position and velocity
+                // relative to the moving anchor.
+                let a = get(&l.a, j) + stiffness * (q - p) - damping * (v - (q - q0) / dt);
+                set(&mut l.a, j, a);
             }
             euler(l, n, dt);
             collide(env.colliders, l, n, false);
@@ -1184,6 +1222,7 @@ mod tests {
                 },
                 bounce: 0.3,
                 friction: 0.2,
+                motion: None,
             }],
             position_keyframes: vec![
                 kf((0..400).collect(), None),

@@ -74,6 +74,8 @@ pub(super) struct Key {
     /// Sum up the members' actual paths (see `Simulation::measure_paths`).
     pub(super) measure: bool,
     pub(super) density: Option<Box<DensityKey>>,
+    /// The motion its targets ride with during the hold.
+    pub(super) motion: Option<std::sync::Arc<crate::motion::PoseTrack>>,
     /// Its figures so far; the sums cover the members this run owns.
     pub(super) stats: KeyframeStats,
 }
@@ -363,6 +365,7 @@ impl Key {
             avoid: None,
             routed: Vec::new(),
             density: None,
+            motion: None,
         })
     }
 
@@ -389,6 +392,7 @@ impl Key {
             confine,
             stagger,
             avoid,
+            motion,
         } = kf;
         let steering = Steering {
             hold_mode,
@@ -413,6 +417,7 @@ impl Key {
             pending,
             r,
             arrival_velocity,
+            motion,
             planar: morph.as_ref().is_some_and(|m| m.0.plane().is_some()),
             stagger,
             // A route is followed as tightly as its `follow` says; a morph's

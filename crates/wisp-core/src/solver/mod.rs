@@ -79,7 +79,10 @@ pub struct Simulation {
     particles: Particles,
     groups: Vec<String>,
     field: ForceField,
+    /// The colliders as the step being taken sees them (moving ones placed
+    /// at its pose), and as the spec gave them when some move.
     colliders: Vec<Collider>,
+    moving_colliders: Option<Vec<Collider>>,
     keys: Vec<Key>,
     attrs: Vec<AttributeKey>,
     control: Vec<Control>,
@@ -151,7 +154,9 @@ impl Simulation {
             particles: spec.particles,
             groups: spec.groups,
             field: ForceField::new(&spec.forces).limit_drag_to_step(dt),
-            colliders: spec.colliders,
+            moving_colliders: (spec.colliders.iter().any(|c| c.motion.is_some()))
+                .then(|| spec.colliders.clone()),
+            colliders: spec.colliders.iter().map(|c| c.posed(0.0, dt)).collect(),
             events: keys::events(&keys),
             keys,
             attrs,
@@ -306,6 +311,7 @@ impl Simulation {
             }
             let step = self.step;
             // Density leaves follow the particles: re-plan them every step.
+            let moving = self.pose_colliders(step);
             let grouped = self.plan_density_leaves();
             let window = self.choose_paths();
             let next_event = self
@@ -325,8 +331,9 @@ impl Simulation {
                 .flatten()
                 .unwrap_or(u64::MAX);
             let mut stop = next_event.min(frame_end).min(next_window);
-            // Density leaves re-plan, and orientations turn, every step.
-            if grouped || self.particles.has_orientation() {
+            // Density leaves re-plan, orientations turn and moving colliders
+            // move every step.
+            if grouped || moving || self.particles.has_orientation() {
                 stop = step + 1;
             }
             self.integrate(step, stop);
@@ -342,6 +349,16 @@ impl Simulation {
             }
         }
         Ok(())
+    }
+
+    /// Place the moving colliders for the step from `step`; false when none move.
+    fn pose_colliders(&mut self, step: u64) -> bool {
+        let Some(rest) = &self.moving_colliders else {
+            return false;
+        };
+        let t = (step + 1) as f32 * self.dt;
+        self.colliders = rest.iter().map(|c| c.posed(t, self.dt)).collect();
+        true
     }
 
     /// Sum up keys whose steering ends at this step (see `Key::finish`).

@@ -60,6 +60,7 @@ fn spec(avoid: Option<Avoid>, plausibility: bool) -> SimSpec {
             },
             bounce: 0.2,
             friction: 0.3,
+            motion: None,
         }],
         position_keyframes: vec![PositionKeyframe {
             label: "keyframes[0]".into(),

@@ -86,9 +86,9 @@ proptest! {
             forces,
             // A floor, and a ball that may stand in the paths' way: members
             // routed around it (as tightly as drawn) still land exactly.
-            colliders: floor.then(|| Collider { shape: ColliderShape::Plane { point: Vec3::new(0.0, -0.5, 0.0), normal: Vec3::Y }, bounce: 0.5, friction: 0.2 })
+            colliders: floor.then(|| Collider { shape: ColliderShape::Plane { point: Vec3::new(0.0, -0.5, 0.0), normal: Vec3::Y }, bounce: 0.5, friction: 0.2, motion: None })
                 .into_iter()
-                .chain(ball.map(|(c, radius, _)| Collider { shape: ColliderShape::Sphere { center: v3(c), radius }, bounce: 0.3, friction: 0.2 }))
+                .chain(ball.map(|(c, radius, _)| Collider { shape: ColliderShape::Sphere { center: v3(c), radius }, bounce: 0.3, friction: 0.2, motion: None }))
                 .collect(),
 
             position_keyframes: vec![PositionKeyframe {

@@ -118,6 +118,7 @@ fn spec(
                 },
                 bounce: 0.9,
                 friction: 0.1,
+                motion: None,
             }]
         } else {
             vec![]

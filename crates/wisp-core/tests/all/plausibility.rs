@@ -71,6 +71,7 @@ fn obstacle_in(plausibility: Option<Plausibility>, turbulence_seed: u32) -> SimS
             },
             bounce: 0.2,
             friction: 0.3,
+            motion: None,
         }],
         position_keyframes: vec![PositionKeyframe {
             scaling: Scaling::Linear,

@@ -77,6 +77,7 @@ fn spec(seed: u64, n: usize, refine: Refine, plausibility: bool) -> SimSpec {
             },
             bounce: 0.2,
             friction: 0.3,
+            motion: None,
         }],
         position_keyframes: vec![
             PositionKeyframe {

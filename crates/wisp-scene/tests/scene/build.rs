@@ -63,7 +63,7 @@ fn contract_example_parses_validates_and_round_trips() {
         (p.attempts, p.lookahead, p.accept, p.sigma_d, p.k, p.c),
         (4, 8, 0.5, 0.3, 10.0, 1.0)
     );
-    let wisp_scene::types::Shape::Text(t) = &b.shape else {
+    let wisp_scene::types::Shape::Text(t) = &b.shape.shape else {
         panic!("text expected")
     };
     assert_eq!(

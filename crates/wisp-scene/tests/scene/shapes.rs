@@ -200,7 +200,7 @@ fn a_boundary_keyframe_is_a_position_keyframe_toward_samples_of_its_shape() {
         &loaded,
         "x",
         &Shape::Text(match &loaded.scene.keyframes[0] {
-            wisp_scene::types::Keyframe::Boundary(b) => match &b.shape {
+            wisp_scene::types::Keyframe::Boundary(b) => match &b.shape.shape {
                 Shape::Text(t) => t.clone(),
                 _ => unreachable!(),
             },
