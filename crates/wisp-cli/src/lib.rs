@@ -7,7 +7,7 @@
 //! interrupted. One file per subcommand, each with its clap `Args` struct:
 //! [`run`](mod@run), [`merge`], [`validate`], [`schema`], [`inspect`],
 //! [`render`], [`targets`] (`boundary`, `text`), [`preview`], [`farm`],
-//! [`bench`](mod@bench), [`view`]; shared argument parsers in [`args`], errors in [`error`].
+//! [`bench`](mod@bench), [`view`], [`watch`]; shared argument parsers in [`args`], errors in [`error`].
 #![cfg_attr(test, allow(clippy::unwrap_used))]
 
 /// `eprintln!` that survives a closed stderr (`wisp run … 2>&1 | head -1`):
@@ -47,6 +47,7 @@ pub mod targets;
 mod tools;
 pub mod validate;
 pub mod view;
+pub mod watch;
 mod write_bench;
 
 use std::ffi::OsString;
@@ -69,6 +70,7 @@ pub use error::CliError;
   wisp schema > wisp-scene.schema.json          JSON Schema for editor autocompletion
   wisp preview CACHE --out sheet.png            contact sheet of a cache (no Blender)
   wisp view CACHE                               scrub and orbit a cache in the browser
+  wisp watch scene.json                         the same page, re-simulated on every save
   wisp bench --n 1000000                        measure solver throughput"
 )]
 pub struct Cli {
@@ -121,6 +123,9 @@ pub enum Command {
     /// Look at a cache in the browser: scrub, play, orbit (served on 127.0.0.1 only).
     #[command(after_help = view::EXAMPLES)]
     View(view::ViewArgs),
+    /// Simulate a scene and show it in the browser, again on every save of it or its files.
+    #[command(after_help = watch::EXAMPLES)]
+    Watch(watch::WatchArgs),
 }
 
 /// Runs the parsed command line.
@@ -139,6 +144,7 @@ pub fn execute(cli: &Cli) -> Result<(), CliError> {
         Command::Farm(a) => farm::run(a),
         Command::Bench(a) => bench::run(a),
         Command::View(a) => view::run(a),
+        Command::Watch(a) => watch::run(a),
     }
 }
 

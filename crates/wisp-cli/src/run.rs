@@ -438,7 +438,7 @@ fn shard_info(
 
 /// Groups as (name, first index, count), assuming particles are grouped
 /// contiguously as the scene builder emits them.
-fn group_ranges(spec: &wisp_core::SimSpec) -> Vec<(String, u32, u32)> {
+pub(crate) fn group_ranges(spec: &wisp_core::SimSpec) -> Vec<(String, u32, u32)> {
     let mut ranges: Vec<(String, u32, u32)> = Vec::new();
     for (i, &g) in spec.particles.group.iter().enumerate() {
         match ranges.last_mut() {

@@ -26,6 +26,9 @@ pub struct LoadedScene {
     /// number is ambiguous), one line each, in the order found, without
     /// repeats: see [`crate::build_warnings`].
     pub(crate) notes: Arc<Mutex<Vec<String>>>,
+    /// Every file [`LoadedScene::readable`] resolved, in first-read order
+    /// without repeats: see [`LoadedScene::referenced_files`].
+    reads: Arc<Mutex<Vec<PathBuf>>>,
 }
 
 /// The mesh of instanced glb frames, read from the scene's `output.instance`.
@@ -98,6 +101,7 @@ impl LoadedScene {
             text,
             scene_hash,
             notes: Arc::default(),
+            reads: Arc::default(),
         })
     }
 
@@ -116,6 +120,7 @@ impl LoadedScene {
     /// A [`SceneError`] at `at` naming where the link leads.
     pub fn readable(&self, at: &str, path: &Path) -> Result<PathBuf, SceneError> {
         let resolved = self.resolve(path);
+        self.record_read(&resolved);
         if self.scene.allow_outside_paths {
             return Ok(resolved);
         }
@@ -131,6 +136,25 @@ impl LoadedScene {
                     real.display()
                 ),
             )),
+        }
+    }
+
+    /// The files the scene references that building it (and
+    /// [`LoadedScene::instance`]) went to read so far, resolved as read, in
+    /// first-read order: target, mesh, image, font and points files,
+    /// including one found missing. Files a mesh names beside itself (an
+    /// OBJ's `.mtl`, a glTF's buffers) lie in that file's folder. `wisp
+    /// watch` re-simulates when one of them changes.
+    pub fn referenced_files(&self) -> Vec<PathBuf> {
+        let reads = self.reads.lock().unwrap_or_else(|e| e.into_inner());
+        reads.clone()
+    }
+
+    fn record_read(&self, path: &Path) {
+        // A poisoned lock only means another thread panicked mid-push.
+        let mut reads = self.reads.lock().unwrap_or_else(|e| e.into_inner());
+        if !reads.iter().any(|p| p == path) {
+            reads.push(path.to_path_buf());
         }
     }
 

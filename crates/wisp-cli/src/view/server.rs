@@ -1,15 +1,17 @@
-//! The HTTP server of `wisp view`: tiny_http on 127.0.0.1, one request at a
-//! time (the page asks for one frame at a time, a few hundred kB each).
+//! The HTTP server of `wisp view` and `wisp watch`: tiny_http on 127.0.0.1,
+//! one request at a time (the page asks for one frame at a time, a few
+//! hundred kB each), except `/api/events` streams, each on its own thread.
 //!
 //! Requests are matched against fixed paths and `/api/frame/<digits>` only,
 //! on the raw path without decoding, so no request names a file: `..` and
 //! its encodings are simply paths that do not exist (404).
 
+use std::sync::Arc;
 use std::time::Duration;
 
 use tiny_http::{Header, Method, Request, Response};
 
-use super::{assets, CacheSource};
+use super::{assets, events, Source};
 use crate::error::CliError;
 
 /// A bound server, not serving yet.
@@ -23,6 +25,9 @@ struct Reply {
     status: u16,
     mime: &'static str,
     body: Vec<u8>,
+    /// The generation a frame belongs to (`X-Wisp-Generation`), so that the
+    /// page can drop a frame of a generation it did not ask for.
+    generation: Option<u64>,
 }
 
 impl Reply {
@@ -31,6 +36,7 @@ impl Reply {
             status,
             mime: "text/plain; charset=utf-8",
             body: format!("{message}\n").into_bytes(),
+            generation: None,
         }
     }
     fn json(value: &serde_json::Value) -> Self {
@@ -38,6 +44,7 @@ impl Reply {
             status: 200,
             mime: "application/json",
             body: value.to_string().into_bytes(),
+            generation: None,
         }
     }
 }
@@ -62,10 +69,11 @@ impl Server {
     }
 
     /// Answers requests until `stop()` says so (checked every 100 ms).
-    pub fn serve(&self, source: &CacheSource, stop: impl Fn() -> bool) {
+    pub fn serve(&self, source: Arc<dyn Source>, stop: fn() -> bool) {
+        let streams = events::Streams::default();
         while !stop() {
             match self.http.recv_timeout(Duration::from_millis(100)) {
-                Ok(Some(request)) => self.answer(request, source),
+                Ok(Some(request)) => self.answer(request, &source, &streams, stop),
                 Ok(None) => {}
                 // A failed accept concerns one connection, not the server.
                 Err(e) => say!("wisp view: {e}"),
@@ -73,25 +81,38 @@ impl Server {
         }
     }
 
-    fn answer(&self, request: Request, source: &CacheSource) {
+    fn answer(
+        &self,
+        request: Request,
+        source: &Arc<dyn Source>,
+        streams: &events::Streams,
+        stop: fn() -> bool,
+    ) {
+        let path = request.url().split(['?', '#']).next().unwrap_or("");
+        let allowed = self.loopback_host(&request) && *request.method() == Method::Get;
+        if allowed && path == "/api/events" {
+            return streams.start(request, Arc::clone(source), stop);
+        }
         let reply = if !self.loopback_host(&request) {
             // A page from elsewhere reaching us through a rebound DNS name.
             Reply::text(403, "only http://127.0.0.1 or http://localhost is served")
         } else if !matches!(request.method(), Method::Get | Method::Head) {
             Reply::text(405, "only GET and HEAD")
         } else {
-            let path = request.url().split(['?', '#']).next().unwrap_or("");
-            route(path, source)
+            route(path, source.as_ref())
         };
         // Whole bodies with a Content-Length: they are in memory anyway.
         let mut response = Response::from_data(reply.body)
             .with_status_code(reply.status)
             .with_chunked_threshold(usize::MAX);
-        for (name, value) in [
+        let generation = reply.generation.map(|g| g.to_string());
+        let headers = [
             ("Content-Type", reply.mime),
             ("Cache-Control", "no-store"),
             ("X-Content-Type-Options", "nosniff"),
-        ] {
+        ];
+        let frame_header = generation.as_deref().map(|g| ("X-Wisp-Generation", g));
+        for (name, value) in headers.into_iter().chain(frame_header) {
             if let Ok(h) = Header::from_bytes(name, value) {
                 response.add_header(h);
             }
@@ -119,7 +140,7 @@ impl Server {
 }
 
 /// The answer to GET `path`.
-fn route(path: &str, source: &CacheSource) -> Reply {
+fn route(path: &str, source: &dyn Source) -> Reply {
     match path {
         "/api/status" => return Reply::json(&source.status()),
         "/api/cache" => return Reply::json(&source.summary()),
@@ -128,10 +149,11 @@ fn route(path: &str, source: &CacheSource) -> Reply {
     if let Some(n) = path.strip_prefix("/api/frame/") {
         let frame = frame_number(n).and_then(|n| source.frame(n));
         return match frame {
-            Some(body) => Reply {
+            Some((generation, body)) => Reply {
                 status: 200,
                 mime: "model/gltf-binary",
                 body,
+                generation: Some(generation),
             },
             None => Reply::text(404, "no such frame"),
         };
@@ -141,6 +163,7 @@ fn route(path: &str, source: &CacheSource) -> Reply {
             status: 200,
             mime: a.mime,
             body: a.bytes.to_vec(),
+            generation: None,
         },
         None => Reply::text(404, "not found"),
     }

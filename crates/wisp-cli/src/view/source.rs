@@ -3,9 +3,12 @@
 
 use std::path::{Path, PathBuf};
 
+use std::time::Duration;
+
 use serde_json::{json, Value};
 use wisp_export::Manifest;
 
+use super::Source;
 use crate::error::CliError;
 
 /// A cache opened for viewing: one generation that never changes.
@@ -43,14 +46,15 @@ impl CacheSource {
         })
     }
 
-    /// `GET /api/status`.
-    pub fn status(&self) -> Value {
+}
+
+impl Source for CacheSource {
+    fn status(&self) -> Value {
         let frames = self.manifest.frames.len();
         json!({"generation": 1, "frames": frames, "simulated": frames, "error": null})
     }
 
-    /// `GET /api/cache`: what the page needs to set up its camera and timeline.
-    pub fn summary(&self) -> Value {
+    fn summary(&self) -> Value {
         let m = &self.manifest;
         json!({
             "scene": m.scene,
@@ -63,13 +67,14 @@ impl CacheSource {
             "floor": m.floor,
             "groups": m.groups,
             "keyframes": self.windows,
+            "generation": 1,
         })
     }
 
-    /// `GET /api/frame/<n>`: the bytes of frame `n`'s glb file, or `None` when
-    /// there is no such frame or its file would lie outside the cache folder
-    /// (a manifest's file pattern is data, not trusted).
-    pub fn frame(&self, n: u32) -> Option<Vec<u8>> {
+    /// The bytes of frame `n`'s glb file, or `None` when there is no such
+    /// frame or its file would lie outside the cache folder (a manifest's
+    /// file pattern is data, not trusted).
+    fn frame(&self, n: u32) -> Option<(u64, Vec<u8>)> {
         if n < self.manifest.frame_start || n > self.manifest.frame_end {
             return None;
         }
@@ -78,7 +83,13 @@ impl CacheSource {
         if path.parent() != Some(self.dir.as_path()) {
             return None;
         }
-        std::fs::read(path).ok()
+        std::fs::read(path).ok().map(|bytes| (1, bytes))
+    }
+
+    fn wait_change(&self, seen: u64, timeout: Duration) -> u64 {
+        // A cache never changes.
+        std::thread::sleep(timeout);
+        seen
     }
 }
 
@@ -108,8 +119,13 @@ fn keyframe_windows(dir: &Path, manifest: &Manifest) -> Vec<Value> {
             .find(|f| f.time + half_frame >= t)
             .map_or(manifest.frame_end, |f| f.frame)
     };
-    loaded
-        .scene
+    windows(&loaded.scene, frame_of)
+}
+
+/// `scene`'s keyframes as `[{label, kind, group, start, end}]`, their times
+/// turned into frames by `frame_of`.
+pub(crate) fn windows(scene: &wisp_scene::types::Scene, frame_of: impl Fn(f32) -> u32) -> Vec<Value> {
+    scene
         .keyframes
         .iter()
         .enumerate()
