@@ -120,6 +120,7 @@ fn summary(
         "floor": framing.floor,
         "groups": groups,
         "keyframes": crate::view::windows(&loaded.scene, frame_of),
+        "live": true,
     })
 }
 

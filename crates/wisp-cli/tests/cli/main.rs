@@ -24,3 +24,4 @@ mod usd;
 mod vdb;
 mod view;
 mod warnings;
+mod watch;

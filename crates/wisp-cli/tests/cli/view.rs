@@ -28,16 +28,21 @@ fn cache(tmp: &Path) -> PathBuf {
     out
 }
 
-/// A running `wisp view`, killed when dropped.
-struct Viewer {
-    child: Child,
-    port: u16,
+/// A running `wisp view` (or `wisp watch`), killed when dropped.
+pub struct Viewer {
+    pub child: Child,
+    pub port: u16,
 }
 
 impl Viewer {
     fn start(cache: &Path) -> Self {
+        Self::spawn(&["view", s(cache), "--port", "0"])
+    }
+
+    /// `wisp ARGS`, once it has printed the `serving` line.
+    pub fn spawn(args: &[&str]) -> Self {
         let mut child = Command::new(env!("CARGO_BIN_EXE_wisp"))
-            .args(["view", s(cache), "--port", "0"])
+            .args(args)
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
@@ -56,12 +61,12 @@ impl Viewer {
         Self { child, port }
     }
 
-    fn url(&self) -> String {
+    pub fn url(&self) -> String {
         format!("http://127.0.0.1:{}/", self.port)
     }
 
     /// GET `target` sent as is (no normalisation), with `host` as `Host`.
-    fn get_as(&self, target: &str, host: &str) -> (u16, Vec<u8>) {
+    pub fn get_as(&self, target: &str, host: &str) -> (u16, Vec<u8>) {
         let mut c = TcpStream::connect(("127.0.0.1", self.port)).unwrap();
         write!(
             c,
@@ -76,12 +81,12 @@ impl Viewer {
         (status, raw[split + 4..].to_vec())
     }
 
-    fn get(&self, target: &str) -> (u16, Vec<u8>) {
+    pub fn get(&self, target: &str) -> (u16, Vec<u8>) {
         self.get_as(target, &format!("127.0.0.1:{}", self.port))
     }
 
     /// Sends `sig`; returns the exit code, stderr and the seconds to exit.
-    fn stop(mut self, sig: &str) -> (Option<i32>, String, f64) {
+    pub fn stop(mut self, sig: &str) -> (Option<i32>, String, f64) {
         let sent = Instant::now();
         let pid = self.child.id().to_string();
         assert!(Command::new("kill")
@@ -109,7 +114,7 @@ impl Drop for Viewer {
     }
 }
 
-fn json(body: &[u8]) -> serde_json::Value {
+pub fn json(body: &[u8]) -> serde_json::Value {
     serde_json::from_slice(body).unwrap()
 }
 
@@ -311,7 +316,7 @@ fn the_vendored_three_js_is_the_pinned_npm_package() {
 
 /// Pixels of `png` above the page's bottom bar that differ from the
 /// background, and the image itself.
-fn lit_pixels(png: &Path) -> (usize, image::RgbImage) {
+pub fn lit_pixels(png: &Path) -> (usize, image::RgbImage) {
     let img = image::open(png).unwrap().to_rgb8();
     let background = [32u8, 36, 40];
     let rows = img.height().saturating_sub(100); // the bar and the title line
@@ -328,7 +333,7 @@ fn lit_pixels(png: &Path) -> (usize, image::RgbImage) {
 /// tools/view-check.js, opening on the first of `frames` and scrubbing to the
 /// rest, a screenshot each as `prefix<frame>.png`; asserts it ran and saw no
 /// console error, and returns its report.
-fn browse(v: &Viewer, prefix: &Path, frames: &[&str]) -> serde_json::Value {
+pub fn browse(v: &Viewer, prefix: &Path, frames: &[&str]) -> serde_json::Value {
     assert!(
         root().join("tools/view-check.js").exists()
             && Command::new("chromium")

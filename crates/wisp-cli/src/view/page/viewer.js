@@ -1,7 +1,12 @@
 // The wisp viewer: frames of the current generation from /api/frame/<n>
 // (glb, read by three.js's GLTFLoader), a timeline with the scene's keyframe
-// windows, orbit controls, a grid and the Y-up axes. The page's state is
-// written on <body> (data-state, data-frame) for people and tests alike.
+// windows, orbit controls, a grid and the Y-up axes. The status comes from
+// /api/events as it changes (server-sent events) and from /api/status every
+// second besides; under `wisp watch` a new generation replaces the frames,
+// and frames still being simulated are not on the timeline yet. Every frame
+// is its own geometry, so frames may hold different numbers of points. The
+// page's state is written on <body> (data-state, data-frame, data-generation,
+// data-simulated, data-error) for people and tests alike.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
@@ -31,8 +36,12 @@ const loader = new GLTFLoader();
 
 let info = null;        // /api/cache
 let generation = null;  // of the frames in `frames`
+let simulated = 0;      // frames of `generation` that exist
+let latest = null;      // the newest status heard of
+let switching = false;  // a generation is being loaded
 let frames = new Map(); // frame number -> Promise<Object3D>
 let shown = null;       // the Object3D in the scene
+let shownGeneration = null;
 let wanted = 1;         // the frame the scrubber asks for
 let playing = false;
 let playClock = 0;      // seconds into the animation while playing
@@ -96,10 +105,22 @@ function prepare(root) {
   return root;
 }
 
+// The last frame that exists (all of a cache's; a live run's simulated ones).
+function lastFrame() {
+  return Math.min(info.frame_end, info.frame_start + Math.max(simulated, 1) - 1);
+}
+
 function loadFrame(n) {
   if (!frames.has(n)) {
+    const asked = generation;
     const p = fetch(`/api/frame/${n}`)
-      .then((r) => { if (!r.ok) throw new Error(`frame ${n}: HTTP ${r.status}`); return r.arrayBuffer(); })
+      .then((r) => {
+        if (!r.ok) throw new Error(`frame ${n}: HTTP ${r.status}`);
+        // A frame of a newer generation than the page's waits for that generation.
+        const g = r.headers.get('X-Wisp-Generation');
+        if (g !== null && Number(g) !== asked) throw new Error(`frame ${n}: generation ${g}`);
+        return r.arrayBuffer();
+      })
       .then((bytes) => loader.parseAsync(bytes, ''))
       .then((gltf) => prepare(gltf.scene));
     frames.set(n, p);
@@ -121,21 +142,36 @@ function dispose(root) {
 async function show(n) {
   wanted = n;
   $('scrubber').value = n;
-  $('frame').textContent = `frame ${n} / ${info.frame_end}`;
-  const object = await loadFrame(n);
+  label();
+  let object;
+  try {
+    object = await loadFrame(n);
+  } catch (e) {
+    return; // not there (any more): the next status says what is
+  }
   if (wanted !== n) return;
-  if (shown) scene.remove(shown);
+  if (shown) {
+    scene.remove(shown);
+    // A frame of an older generation is no longer in `frames`: free it here.
+    if (shownGeneration !== generation) dispose(shown);
+  }
   shown = object;
+  shownGeneration = generation;
   scene.add(object);
   renderer.render(scene, camera);
   document.body.dataset.frame = String(n);
   document.body.dataset.state = 'ready';
-  for (let k = 1; k <= 3 && n + k <= info.frame_end; k++) loadFrame(n + k);
+  for (let k = 1; k <= 3 && n + k <= lastFrame(); k++) loadFrame(n + k).catch(() => {});
+}
+
+function label() {
+  const more = simulated < info.frame_end - info.frame_start + 1 ? `  ·  simulating ${simulated}` : '';
+  $('frame').textContent = `frame ${wanted} / ${info.frame_end}${more}`;
 }
 
 function tick(dt) {
   if (!playing || !info) return;
-  const count = info.frame_end - info.frame_start + 1;
+  const count = lastFrame() - info.frame_start + 1;
   const next = info.frame_start + (Math.floor(playClock * info.fps) % count);
   if (next === wanted) { playClock += dt; return; }
   // Hold the clock on a frame still loading rather than skip it.
@@ -148,36 +184,72 @@ function setPlaying(on) {
   $('play').textContent = on ? 'pause' : 'play';
 }
 
-async function loadGeneration(status) {
+// Replaces the frames by those of the generation /api/cache describes; the
+// picture of the old one stays until a frame of the new one is shown.
+async function loadGeneration() {
   info = await (await fetch('/api/cache')).json();
   const first = generation === null;
-  generation = status.generation;
-  for (const p of frames.values()) p.then(dispose, () => {});
+  generation = info.generation;
+  simulated = latest.generation === generation ? latest.simulated : 1;
+  for (const p of frames.values()) p.then((o) => { if (o !== shown) dispose(o); }, () => {});
   frames = new Map();
   const s = $('scrubber');
   s.min = info.frame_start;
-  s.max = info.frame_end;
-  $('title').textContent = `${info.scene}  ·  ${info.particle_count} particles  ·  ${info.fps} fps`;
+  s.max = lastFrame();
+  const live = info.live ? `  ·  generation ${generation}` : '';
+  $('title').textContent = `${info.scene}  ·  ${info.particle_count} particles  ·  ${info.fps} fps${live}`;
+  if (info.live) document.title = 'wisp watch';
   if (first) frameBounds();
   drawWindows();
+  document.body.dataset.generation = String(generation);
+  document.body.dataset.simulated = String(simulated);
   const start = first ? Number(params.get('frame') || info.frame_start) : wanted;
-  await show(Math.min(Math.max(start, info.frame_start), info.frame_end));
+  await show(Math.min(Math.max(start, info.frame_start), lastFrame()));
 }
 
-// The status says which generation is current and whether the last edit failed.
+// The status says which generation is current, how much of it exists and
+// whether the last edit failed.
+async function applyStatus(status) {
+  latest = status;
+  const banner = $('error');
+  banner.textContent = status.error || '';
+  banner.style.display = status.error ? 'block' : 'none';
+  document.body.dataset.error = status.error ? '1' : '';
+  if (switching) return; // the load in progress applies `latest` when done
+  if (status.generation !== generation) {
+    if (status.frames === 0 || status.simulated === 0) return;
+    switching = true;
+    try {
+      await loadGeneration();
+    } finally {
+      switching = false;
+    }
+    if (latest !== status) applyStatus(latest);
+    return;
+  }
+  simulated = status.simulated;
+  document.body.dataset.simulated = String(simulated);
+  $('scrubber').max = lastFrame();
+  label();
+  if (document.body.dataset.frame !== String(wanted) && wanted <= lastFrame()) show(wanted);
+}
+
+function notAnswering(e) {
+  $('error').textContent = `wisp is not answering (${e.message})`;
+  $('error').style.display = 'block';
+}
+
 async function poll() {
   try {
-    const status = await (await fetch('/api/status')).json();
-    const banner = $('error');
-    banner.textContent = status.error || '';
-    banner.style.display = status.error ? 'block' : 'none';
-    if (status.generation !== generation && status.frames > 0) await loadGeneration(status);
+    await applyStatus(await (await fetch('/api/status')).json());
   } catch (e) {
-    $('error').textContent = `wisp view is not answering (${e.message})`;
-    $('error').style.display = 'block';
+    notAnswering(e);
   }
   setTimeout(poll, 1000);
 }
+
+const events = new EventSource('/api/events');
+events.addEventListener('status', (e) => applyStatus(JSON.parse(e.data)).catch(notAnswering));
 
 $('scrubber').addEventListener('input', (e) => show(Number(e.target.value)));
 $('play').addEventListener('click', () => setPlaying(!playing));
