@@ -2,11 +2,14 @@
 // to check a `wisp view` page: load it, wait until it shows a frame,
 // screenshot, move the scrubber (its real input event) to each further
 // frame, screenshot again; every console error, uncaught exception and
-// failed load is collected.
-// Usage: node view-check.js URL OUT_PREFIX FRAME...   (the first FRAME is
-// the one the page opens on). Writes OUT_PREFIX<frame>.png per frame and
-// prints {"errors": [...], "frames": [...], "ms": [...]} (ms: until each frame
-// was on screen, polled every 100 ms). Exit 1 on a timeout.
+// failed load is collected. For `wisp watch`, a step may instead wait for
+// what an edit brings: `gN` until a frame of generation N is on screen,
+// `error` until the page shows an error (each screenshot too).
+// Usage: node view-check.js URL OUT_PREFIX STEP...   (STEP: a frame number,
+// gN or error; the first STEP is the frame the page opens on). Writes
+// OUT_PREFIX<step>.png per step and prints {"errors": [...], "frames": [...],
+// "ms": [...], "banner": "..."} (ms: until each step was on screen, polled
+// every 100 ms; banner: the error shown at the end). Exit 1 on a timeout.
 'use strict';
 const { spawn } = require('child_process');
 const fs = require('fs');
@@ -16,7 +19,7 @@ if (!url || !prefix || frameArgs.length === 0) {
   console.error('usage: node view-check.js URL OUT_PREFIX FRAME...');
   process.exit(2);
 }
-const frames = frameArgs.map(Number);
+const frames = frameArgs.map((f) => (/^\d+$/.test(f) ? Number(f) : f));
 const browser = spawn(process.env.CHROMIUM || 'chromium', [
   '--headless', '--no-sandbox', '--remote-debugging-pipe', '--no-first-run',
   '--enable-unsafe-swiftshader', '--window-size=960,640', '--hide-scrollbars', 'about:blank',
@@ -94,6 +97,16 @@ async function main() {
   const ms = []; // from navigating or moving the scrubber to the frame on screen
   for (const [i, f] of frames.entries()) {
     const asked = Date.now();
+    if (typeof f === 'string') {
+      const ready = f === 'error'
+        ? "document.body.dataset.error === '1'"
+        : `document.body.dataset.state === 'ready' && document.body.dataset.generation === '${f.slice(1)}'`;
+      await waitFor(s, ready, f);
+      ms.push(Date.now() - asked);
+      await shoot(s, `${prefix}${f}.png`);
+      shown.push(f);
+      continue;
+    }
     if (i > 0) {
       await evaluate(s, `(() => { const e = document.getElementById('scrubber');
         e.value = ${f}; e.dispatchEvent(new Event('input', { bubbles: true })); })()`);
@@ -103,7 +116,8 @@ async function main() {
     await shoot(s, `${prefix}${f}.png`);
     shown.push(Number(await evaluate(s, 'document.body.dataset.frame')));
   }
-  console.log(JSON.stringify({ errors, frames: shown, ms }));
+  const banner = await evaluate(s, "document.getElementById('error').textContent");
+  console.log(JSON.stringify({ errors, frames: shown, ms, banner }));
 }
 
 main().then(() => { browser.kill(); process.exit(0); }, (e) => {

@@ -334,6 +334,18 @@ pub fn lit_pixels(png: &Path) -> (usize, image::RgbImage) {
 /// rest, a screenshot each as `prefix<frame>.png`; asserts it ran and saw no
 /// console error, and returns its report.
 pub fn browse(v: &Viewer, prefix: &Path, frames: &[&str]) -> serde_json::Value {
+    browse_while(v, prefix, frames, || {})
+}
+
+/// [`browse`], calling `during` while the browser runs (`wisp watch`'s
+/// test edits the scene meanwhile; view-check.js's `gN` and `error` steps
+/// wait for what the edits bring).
+pub fn browse_while(
+    v: &Viewer,
+    prefix: &Path,
+    frames: &[&str],
+    during: impl FnOnce(),
+) -> serde_json::Value {
     assert!(
         root().join("tools/view-check.js").exists()
             && Command::new("chromium")
@@ -342,13 +354,17 @@ pub fn browse(v: &Viewer, prefix: &Path, frames: &[&str]) -> serde_json::Value {
                 .is_ok_and(|o| o.status.success()),
         "chromium is not installed: run scripts/install-test-tools.sh (scripts/test.sh does)"
     );
-    let o = Command::new("node")
+    let node = Command::new("node")
         .arg(root().join("tools/view-check.js"))
         .arg(format!("{}?grid=0", v.url()))
         .arg(prefix)
         .args(frames)
-        .output()
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
         .unwrap();
+    during();
+    let o = node.wait_with_output().unwrap();
     let report = String::from_utf8_lossy(&o.stdout);
     assert!(
         o.status.success(),

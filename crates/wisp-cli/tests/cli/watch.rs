@@ -6,7 +6,7 @@
 #![allow(clippy::unwrap_used)]
 
 use crate::common::{s, wisp};
-use crate::view::{json, Viewer};
+use crate::view::{browse_while, json, lit_pixels, Viewer};
 use std::io::{BufRead, BufReader, Write};
 use std::net::TcpStream;
 use std::path::Path;
@@ -237,4 +237,43 @@ fn watch_cancels_a_run_on_an_edit_and_stops_promptly_on_ctrl_c() {
     assert_eq!(code, Some(0), "{err}");
     assert!(err.contains("wisp watch: stopped"), "{err}");
     assert!(secs < 2.0, "{secs} s to stop");
+}
+
+/// Waits until the file at `path` exists (view-check.js wrote its screenshot).
+fn appears(path: &Path) {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while !path.exists() {
+        assert!(Instant::now() < deadline, "{} never came", path.display());
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// In a real browser: the watch page shows the points, follows an edit
+/// that changes the number of particles to generation 2, and shows an
+/// invalid edit's error over the picture, with no console error.
+#[test]
+fn a_real_browser_follows_the_edits_and_shows_the_error_over_the_picture() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = scene_in(tmp.path());
+    let v = Viewer::spawn(&["watch", s(&scene), "--port", "0"]);
+    complete(&v, 1);
+    let shot = |step: &str| tmp.path().join(format!("watch_{step}.png"));
+    let broken = SCENE.replace("\"seed\": 3,", "\"seed\": 3,,");
+    let report = browse_while(&v, &tmp.path().join("watch_"), &["1", "g2", "error"], || {
+        appears(&shot("1"));
+        save(&scene, &SCENE.replace("\"count\": 2000", "\"count\": 5000"));
+        appears(&shot("g2"));
+        save(&scene, &broken);
+    });
+    assert_eq!(report["frames"], serde_json::json!([1, "g2", "error"]));
+    assert_eq!(report["banner"], validate_error(&scene).as_str());
+    let lit: Vec<usize> = ["1", "g2", "error"].iter().map(|f| lit_pixels(&shot(f)).0).collect();
+    eprintln!("lit pixels of frame 1 in generations 1, 2 and with the error: {lit:?}");
+    assert!(lit[0] > 1000, "generation 1 shows {} pixels", lit[0]);
+    assert!(lit[1] > lit[0], "5000 particles cover more than 2000: {lit:?}");
+    // The banner's red over the picture, which stays.
+    let (_, img) = lit_pixels(&shot("error"));
+    let red = img.pixels().filter(|p| p.0 == [90, 29, 29]).count();
+    assert!(red > 5000, "{red} pixels of the error banner");
+    assert!(lit[2] > lit[1], "the picture stays under the banner: {lit:?}");
 }

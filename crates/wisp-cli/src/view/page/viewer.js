@@ -160,6 +160,7 @@ async function show(n) {
   scene.add(object);
   renderer.render(scene, camera);
   document.body.dataset.frame = String(n);
+  document.body.dataset.generation = String(generation);
   document.body.dataset.state = 'ready';
   for (let k = 1; k <= 3 && n + k <= lastFrame(); k++) loadFrame(n + k).catch(() => {});
 }
@@ -201,7 +202,6 @@ async function loadGeneration() {
   if (info.live) document.title = 'wisp watch';
   if (first) frameBounds();
   drawWindows();
-  document.body.dataset.generation = String(generation);
   document.body.dataset.simulated = String(simulated);
   const start = first ? Number(params.get('frame') || info.frame_start) : wanted;
   await show(Math.min(Math.max(start, info.frame_start), lastFrame()));
