@@ -35,8 +35,8 @@ impl Streams {
     pub fn start(&self, request: Request, source: Arc<dyn Source>, stop: fn() -> bool) {
         if self.open.fetch_add(1, Ordering::SeqCst) >= MAX_STREAMS {
             self.open.fetch_sub(1, Ordering::SeqCst);
-            let busy = tiny_http::Response::from_string("too many event streams\n")
-                .with_status_code(503);
+            let busy =
+                tiny_http::Response::from_string("too many event streams\n").with_status_code(503);
             let _ = request.respond(busy);
             return;
         }

@@ -21,8 +21,8 @@ use serde_json::Value;
 use crate::error::CliError;
 
 pub(crate) use server::Server;
-pub use source::CacheSource;
 pub(crate) use source::windows;
+pub use source::CacheSource;
 
 /// What the server shows: a finished cache (`wisp view`) or a run in
 /// progress that starts over on every edit (`wisp watch`).

@@ -45,7 +45,6 @@ impl CacheSource {
             windows,
         })
     }
-
 }
 
 impl Source for CacheSource {
@@ -124,7 +123,10 @@ fn keyframe_windows(dir: &Path, manifest: &Manifest) -> Vec<Value> {
 
 /// `scene`'s keyframes as `[{label, kind, group, start, end}]`, their times
 /// turned into frames by `frame_of`.
-pub(crate) fn windows(scene: &wisp_scene::types::Scene, frame_of: impl Fn(f32) -> u32) -> Vec<Value> {
+pub(crate) fn windows(
+    scene: &wisp_scene::types::Scene,
+    frame_of: impl Fn(f32) -> u32,
+) -> Vec<Value> {
     scene
         .keyframes
         .iter()

@@ -54,14 +54,21 @@ fn status(v: &Viewer) -> serde_json::Value {
 }
 
 /// Polls the status until `done` holds (30 s at most).
-fn wait_for(v: &Viewer, what: &str, done: impl Fn(&serde_json::Value) -> bool) -> serde_json::Value {
+fn wait_for(
+    v: &Viewer,
+    what: &str,
+    done: impl Fn(&serde_json::Value) -> bool,
+) -> serde_json::Value {
     let deadline = Instant::now() + Duration::from_secs(30);
     loop {
         let st = status(v);
         if done(&st) {
             return st;
         }
-        assert!(Instant::now() < deadline, "timed out waiting for {what}: {st}");
+        assert!(
+            Instant::now() < deadline,
+            "timed out waiting for {what}: {st}"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
 }
@@ -97,16 +104,25 @@ fn watch_re_simulates_on_every_edit_and_keeps_the_last_frames_through_an_invalid
     assert_eq!(st["error"], serde_json::Value::Null);
     let summary = json(&v.get("/api/cache").1);
     assert_eq!(
-        (summary["generation"].as_u64(), summary["particle_count"].as_u64()),
+        (
+            summary["generation"].as_u64(),
+            summary["particle_count"].as_u64()
+        ),
         (Some(1), Some(2000))
     );
     let k = &summary["keyframes"][0];
-    assert_eq!((k["start"].as_u64(), k["end"].as_u64()), (Some(7), Some(19)));
+    assert_eq!(
+        (k["start"].as_u64(), k["end"].as_u64()),
+        (Some(7), Some(19))
+    );
     let first = frame(&v, 1);
     assert_eq!(v.get("/api/frame/25").0, 404);
 
     // A new colour: generation 2, other bytes.
-    save(&scene, &SCENE.replace("[0.9, 0.5, 0.2, 1.0]", "[0.2, 0.5, 0.9, 1.0]"));
+    save(
+        &scene,
+        &SCENE.replace("[0.9, 0.5, 0.2, 1.0]", "[0.2, 0.5, 0.9, 1.0]"),
+    );
     complete(&v, 2);
     let second = frame(&v, 1);
     assert_ne!(first, second, "frame 1 of generation 2");
@@ -229,7 +245,12 @@ fn watch_cancels_a_run_on_an_edit_and_stops_promptly_on_ctrl_c() {
             }
         }
     }
-    for target in ["/../dust.json", "/%2e%2e/dust.json", "/dust.json", "/target.ply"] {
+    for target in [
+        "/../dust.json",
+        "/%2e%2e/dust.json",
+        "/dust.json",
+        "/target.ply",
+    ] {
         assert_eq!(v.get(target).0, 404, "{target}");
     }
     assert_eq!(v.get_as("/api/status", "evil.example:80").0, 403);
@@ -259,21 +280,35 @@ fn a_real_browser_follows_the_edits_and_shows_the_error_over_the_picture() {
     complete(&v, 1);
     let shot = |step: &str| tmp.path().join(format!("watch_{step}.png"));
     let broken = SCENE.replace("\"seed\": 3,", "\"seed\": 3,,");
-    let report = browse_while(&v, &tmp.path().join("watch_"), &["1", "g2", "error"], || {
-        appears(&shot("1"));
-        save(&scene, &SCENE.replace("\"count\": 2000", "\"count\": 5000"));
-        appears(&shot("g2"));
-        save(&scene, &broken);
-    });
+    let report = browse_while(
+        &v,
+        &tmp.path().join("watch_"),
+        &["1", "g2", "error"],
+        || {
+            appears(&shot("1"));
+            save(&scene, &SCENE.replace("\"count\": 2000", "\"count\": 5000"));
+            appears(&shot("g2"));
+            save(&scene, &broken);
+        },
+    );
     assert_eq!(report["frames"], serde_json::json!([1, "g2", "error"]));
     assert_eq!(report["banner"], validate_error(&scene).as_str());
-    let lit: Vec<usize> = ["1", "g2", "error"].iter().map(|f| lit_pixels(&shot(f)).0).collect();
+    let lit: Vec<usize> = ["1", "g2", "error"]
+        .iter()
+        .map(|f| lit_pixels(&shot(f)).0)
+        .collect();
     eprintln!("lit pixels of frame 1 in generations 1, 2 and with the error: {lit:?}");
     assert!(lit[0] > 1000, "generation 1 shows {} pixels", lit[0]);
-    assert!(lit[1] > lit[0], "5000 particles cover more than 2000: {lit:?}");
+    assert!(
+        lit[1] > lit[0],
+        "5000 particles cover more than 2000: {lit:?}"
+    );
     // The banner's red over the picture, which stays.
     let (_, img) = lit_pixels(&shot("error"));
     let red = img.pixels().filter(|p| p.0 == [90, 29, 29]).count();
     assert!(red > 5000, "{red} pixels of the error banner");
-    assert!(lit[2] > lit[1], "the picture stays under the banner: {lit:?}");
+    assert!(
+        lit[2] > lit[1],
+        "the picture stays under the banner: {lit:?}"
+    );
 }
