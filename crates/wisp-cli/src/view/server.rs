@@ -144,6 +144,15 @@ fn route(path: &str, source: &dyn Source) -> Reply {
     match path {
         "/api/status" => return Reply::json(&source.status()),
         "/api/cache" => return Reply::json(&source.summary()),
+        // HEAD only: a GET is a stream (`events.rs`).
+        "/api/events" => {
+            return Reply {
+                status: 200,
+                mime: "text/event-stream",
+                body: Vec::new(),
+                generation: None,
+            }
+        }
         _ => {}
     }
     if let Some(n) = path.strip_prefix("/api/frame/") {

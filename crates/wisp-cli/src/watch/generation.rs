@@ -63,6 +63,7 @@ pub fn prepare(
         say!("warning: {w}");
     }
     crate::limits::check_scene(&loaded, false).map_err(|e| failed(&loaded, e))?;
+    frames_fit(&loaded).map_err(|e| failed(&loaded, e))?;
     let spec = loaded.build().map_err(|e| failed(&loaded, e.into()))?;
     let instance = crate::cache::instance(&loaded).map_err(|e| failed(&loaded, e))?;
     for w in wisp_scene::build_warnings(&loaded) {
@@ -92,6 +93,27 @@ pub fn prepare(
         frames,
         particles,
     })
+}
+
+/// Refuses a scene whose run and glb frames, all held in memory, would not
+/// fit in what is available (the estimate `wisp run` checks, with the
+/// frames it would write to disk kept in memory instead).
+fn frames_fit(loaded: &LoadedScene) -> Result<(), CliError> {
+    let output = loaded.output();
+    let e = crate::limits::estimate(loaded, &output, &["glb".to_string()]);
+    let need = e.memory.saturating_add(e.disk);
+    match crate::limits::memory_limit() {
+        Some(limit) if need > limit => Err(CliError::user(format!(
+            "{}: the run and its {} frames of {} particles, held in memory, would need about \
+             {}, more than the {} available; watch a part with --fraction",
+            loaded.file.display(),
+            loaded.scene.frames,
+            e.particles,
+            crate::limits::human(need),
+            crate::limits::human(limit)
+        ))),
+        _ => Ok(()),
+    }
 }
 
 /// What the page sets itself up from, as `wisp view` gives it for a cache

@@ -181,6 +181,21 @@ fn watch_fraction_simulates_a_quarter_of_each_group() {
     assert_eq!(points(&frame(&v, 1), tmp.path()), 500);
     assert_eq!(json(&v.get("/api/cache").1)["particle_count"], 500);
     drop(v);
+    // 3 million particles over 1500 frames, every frame held in memory
+    // (over 200 GiB): refused with the way out, before emission.
+    let huge = SCENE
+        .replace("\"count\": 2000", "\"count\": 3000000")
+        .replace("\"frames\": 24", "\"frames\": 1500");
+    std::fs::write(&scene, huge).unwrap();
+    let v = Viewer::spawn(&["watch", s(&scene), "--port", "0"]);
+    let st = wait_for(&v, "the memory error", |st| !st["error"].is_null());
+    let err = st["error"].as_str().unwrap();
+    assert!(
+        err.contains("held in memory") && err.contains("--fraction"),
+        "{err}"
+    );
+    assert_eq!(st["generation"], 0);
+    drop(v);
     for bad in ["0", "1.5", "-1", "half"] {
         let arg = format!("--fraction={bad}");
         let o = wisp(&["watch", s(&scene), "--port", "0", &arg]);
