@@ -5,7 +5,8 @@
 #     scripts/blender/install.sh; skipped with a note when none is found), and the confetti
 #     sample's instanced cards, forming and landed;
 #   - the letter S as sand with POV-Ray, and the formed S in each --look
-#     (docs/render.md), POV-Ray.
+#     (docs/render.md), POV-Ray;
+#   - `wisp view` and `wisp watch` (with an invalid edit's error) in headless chromium.
 # Usage: bash scripts/make-docs-images.sh [path/to/wisp]
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
@@ -73,3 +74,24 @@ kill -INT "$view_pid"
 wait "$view_pid"
 cp "$work/view_73.png" "$out/view.png"
 echo "docs/images/view.png"
+
+# `wisp watch` in headless chromium (docs/watch.md): the letter S held at frame 73, then an
+# invalid edit (the keyframe's end before its start) shown in the banner over that picture.
+# Run from the scene's folder so that the banner names the file as a user would see it.
+mkdir -p "$work/watch"
+cp samples/letter_s.json "$work/watch/"
+(cd "$work/watch" && exec "$(realpath "$wisp")" watch letter_s.json --port 0) > "$work/watch.out" &
+watch_pid=$!
+for _ in $(seq 50); do [ -s "$work/watch.out" ] && break; sleep 0.1; done
+url="$(sed -n 's/^serving //p' "$work/watch.out")"
+until curl -s "${url}api/status" | grep -q '"simulated":97'; do sleep 0.1; done
+node tools/view-check.js "$url" "$work/watch_" 73 error > /dev/null &
+check_pid=$!
+until [ -s "$work/watch_73.png" ]; do sleep 0.1; done
+sed 's/"end": 2.5/"end": 0.4/' samples/letter_s.json > "$work/watch/letter_s.json.new"
+mv "$work/watch/letter_s.json.new" "$work/watch/letter_s.json"
+wait "$check_pid"
+kill -INT "$watch_pid"
+wait "$watch_pid"
+cp "$work/watch_error.png" "$out/watch.png"
+echo "docs/images/watch.png"
