@@ -9,6 +9,7 @@ mod errors;
 mod fuzz_regressions;
 mod morph;
 mod orientation;
+mod referenced;
 mod schema;
 mod shapes;
 mod support;
