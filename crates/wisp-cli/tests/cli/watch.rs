@@ -5,7 +5,7 @@
 //! browser.
 #![allow(clippy::unwrap_used)]
 
-use crate::common::{s, wisp};
+use crate::common::{ok, s, wisp};
 use crate::view::{browse_while, json, lit_pixels, Viewer};
 use std::io::{BufRead, BufReader, Write};
 use std::net::TcpStream;
@@ -117,6 +117,13 @@ fn watch_re_simulates_on_every_edit_and_keeps_the_last_frames_through_an_invalid
     );
     let first = frame(&v, 1);
     assert_eq!(v.get("/api/frame/25").0, 404);
+    // The cache's own glb encoder: the frames `wisp run` writes, byte for byte.
+    let cache = tmp.path().join("cache");
+    ok(&["run", s(&scene), "--out", s(&cache), "-q"]);
+    for n in [1, 12, 24] {
+        let file = std::fs::read(cache.join(format!("frame_{n:04}.glb"))).unwrap();
+        assert!(frame(&v, n) == file, "frame {n} differs from the cache's");
+    }
 
     // A new colour: generation 2, other bytes.
     save(
@@ -269,6 +276,8 @@ fn watch_cancels_a_run_on_an_edit_and_stops_promptly_on_ctrl_c() {
         assert_eq!(v.get(target).0, 404, "{target}");
     }
     assert_eq!(v.get_as("/api/status", "evil.example:80").0, 403);
+    let loopback_2 = std::net::SocketAddr::from(([127, 0, 0, 2], v.port));
+    assert!(TcpStream::connect_timeout(&loopback_2, Duration::from_secs(2)).is_err());
     let (code, err, secs) = v.stop("-INT");
     assert_eq!(code, Some(0), "{err}");
     assert!(err.contains("wisp watch: stopped"), "{err}");
