@@ -123,8 +123,9 @@ function loadFrame(n) {
       })
       .then((bytes) => loader.parseAsync(bytes, ''))
       .then((gltf) => prepare(gltf.scene));
-    frames.set(n, p);
-    p.catch(() => frames.delete(n));
+    const kept = frames; // a new generation's map may have replaced it meanwhile
+    kept.set(n, p);
+    p.catch(() => { if (kept.get(n) === p) kept.delete(n); });
     while (frames.size > KEPT_FRAMES) {
       const oldest = frames.keys().next().value;
       frames.get(oldest).then((o) => { if (o !== shown) dispose(o); }, () => {});
@@ -140,6 +141,7 @@ function dispose(root) {
 
 // Shows frame n once loaded, unless another frame was asked for meanwhile.
 async function show(n) {
+  const g = generation;
   wanted = n;
   $('scrubber').value = n;
   label();
@@ -149,7 +151,9 @@ async function show(n) {
   } catch (e) {
     return; // not there (any more): the next status says what is
   }
-  if (wanted !== n) return;
+  // Another frame was asked for, or a new generation came (which frees
+  // the old generation's frames but the one on screen).
+  if (wanted !== n || generation !== g) return;
   if (shown) {
     scene.remove(shown);
     // A frame of an older generation is no longer in `frames`: free it here.
