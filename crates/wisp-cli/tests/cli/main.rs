@@ -25,3 +25,4 @@ mod usd;
 mod vdb;
 mod view;
 mod warnings;
+mod watch;
