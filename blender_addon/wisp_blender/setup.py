@@ -7,7 +7,8 @@ inverse of the importer's (x, y, z) -> (x, -z, y).
 
 Time: Blender frame F is wisp time (F - frame_start) / fps, so the cache's frame N (time
 (N - 1) / fps) is Blender frame frame_start + N - 1, and the run writes
-frame_end - frame_start + 1 frames.
+frame_end - frame_start + 1 frames. Emission frames and lifetimes (in frames, as Blender's
+particle settings have them) map the same way: a lifetime of L frames is L / fps seconds.
 """
 
 import json
@@ -20,6 +21,16 @@ from typing import List, Optional
 import numpy as np
 
 MESH_DIR = "meshes"
+# A group's births and deaths: GroupRecord's and WispShotGroup's fields of the same names.
+LIFE_FIELDS = (
+    "use_emission",
+    "emission_frame_start",
+    "emission_frame_end",
+    "emission_rate",
+    "use_lifetime",
+    "lifetime_frames",
+    "lifetime_jitter_frames",
+)
 KINDS = ("POSITION", "BOUNDARY", "DENSITY", "COLOR", "ALPHA", "RADIUS")
 # A density keyframe without a source object takes every particle of its group: a box far
 # larger than any shot (shapes are limited to +-1e12 m).
@@ -82,6 +93,14 @@ class GroupRecord:
     radius: float = 0.01
     velocity: tuple = (0.0, 0.0, 0.0)
     velocity_jitter: float = 0.0
+    # Births and deaths, in Blender frames like Blender's own particle settings.
+    use_emission: bool = False
+    emission_frame_start: float = 1.0
+    emission_frame_end: float = 24.0
+    emission_rate: float = 0.0  # particles per second; 0: `count` born evenly over the window
+    use_lifetime: bool = False
+    lifetime_frames: float = 50.0
+    lifetime_jitter_frames: float = 0.0
 
 
 @dataclass
@@ -164,19 +183,72 @@ def _mesh_shape(files, mesh, fill, where):
     return {"mesh": {"path": files.add(mesh, True), "fill": fill.lower()}}
 
 
-def _group(files, g, i):
+def _group(files, g, i, timing):
     where = f"groups[{i}] {g.name!r}"
-    if g.count < 1:
+    out = {"name": g.name, "count": int(g.count)}
+    if g.use_emission:
+        out["emission"] = _emission(g, where, timing)
+        if "rate" in out["emission"]:
+            del out["count"]  # wisp makes round(rate * (end - start)); a count could disagree
+    if "count" in out and g.count < 1:
         raise ExportError(f"{where}.count: must be at least 1")
-    return {
-        "name": g.name,
-        "count": int(g.count),
-        "emit": _mesh_shape(files, g.emitter, g.fill, where + ".emitter"),
-        "velocity": to_y_up(g.velocity),
-        "velocity_jitter": float(g.velocity_jitter),
-        "color": [float(c) for c in g.color],
-        "radius": float(g.radius),
-    }
+    out.update(
+        {
+            "emit": _mesh_shape(files, g.emitter, g.fill, where + ".emitter"),
+            "velocity": to_y_up(g.velocity),
+            "velocity_jitter": float(g.velocity_jitter),
+            "color": [float(c) for c in g.color],
+            "radius": float(g.radius),
+        }
+    )
+    if g.use_lifetime:
+        out["lifetime"] = _lifetime(g, where, timing)
+    return out
+
+
+def _emission(g, where, timing):
+    """Births over [emission_frame_start, emission_frame_end), as wisp times."""
+    start, end = g.emission_frame_start, g.emission_frame_end
+    if start < timing.frame_start:
+        raise ExportError(
+            f"{where}.emission_frame_start: {start:g} is before the scene's start frame {timing.frame_start}"
+        )
+    out = {"start": timing.time(start), "end": timing.time(end)}
+    if g.emission_rate < 0:
+        raise ExportError(f"{where}.emission_rate: {g.emission_rate:g} must not be negative")
+    if g.emission_rate == 0:
+        if end < start:
+            raise ExportError(f"{where}.emission_frame_end: {end:g} is before emission_frame_start {start:g}")
+        return out
+    if end <= start:
+        raise ExportError(f"{where}.emission_frame_end: {end:g} must be after emission_frame_start {start:g}")
+    if _rate_count(g.emission_rate, out["start"], out["end"]) < 1:
+        raise ExportError(
+            f"{where}.emission_rate: {g.emission_rate:g} per second over frames {start:g}-{end:g} gives no particle"
+        )
+    return {"rate": float(g.emission_rate), **out}
+
+
+def _lifetime(g, where, timing):
+    """Seconds, or mean and jitter (uniform in mean +- jitter per particle)."""
+    if g.lifetime_frames <= 0:
+        raise ExportError(f"{where}.lifetime_frames: {g.lifetime_frames:g} must be above 0")
+    if g.lifetime_jitter_frames < 0:
+        raise ExportError(f"{where}.lifetime_jitter_frames: {g.lifetime_jitter_frames:g} must not be negative")
+    if g.lifetime_jitter_frames == 0:
+        return g.lifetime_frames / timing.fps
+    if g.lifetime_jitter_frames >= g.lifetime_frames:
+        raise ExportError(
+            f"{where}.lifetime_jitter_frames: {g.lifetime_jitter_frames:g} must be below "
+            f"lifetime_frames {g.lifetime_frames:g} (lifetimes would reach 0)"
+        )
+    return {"mean": g.lifetime_frames / timing.fps, "jitter": g.lifetime_jitter_frames / timing.fps}
+
+
+def _rate_count(rate, start, end):
+    """wisp's count of an emission rate, round(rate * (end - start)) on the f32 values it reads."""
+    f32 = np.float32
+    return int(np.floor(float(f32(rate)) * (float(f32(end)) - float(f32(start))) + 0.5))
 
 
 def _window(k, timing):
@@ -214,9 +286,59 @@ def _steering(k, timing):
     return out
 
 
-def _density_count(k, groups):
-    count = next((g.count for g in groups if g.name == k.group), 0)
-    return max(1, int(np.floor(count * k.select_fraction + 0.5)))
+def _group_count(g, timing):
+    """The particles wisp makes for the group: `count`, or its emission rate's."""
+    if g.use_emission and g.emission_rate > 0:
+        start, end = timing.time(g.emission_frame_start), timing.time(g.emission_frame_end)
+        return _rate_count(g.emission_rate, start, end)
+    return int(g.count)
+
+
+def _step(seconds, timing, substeps):
+    """wisp's Timing::step_at: the step nearest a time (f32 seconds, f32 fps)."""
+    per_second = float(np.float32(timing.fps)) * substeps
+    return np.floor(np.asarray(seconds, np.float64) * per_second + 0.5)
+
+
+def alive_at(g, frame, shot):
+    """How many of the group's particles wisp has alive at Blender frame ``frame``, by its law
+    (the k-th of n born at a + (b - a) k / n, living `lifetime`, both on the step grid), or None
+    when only wisp knows: a jittered lifetime is drawn from wisp's own random streams."""
+    timing, f32 = shot.timing, np.float32
+    n = _group_count(g, timing)
+    if not (g.use_emission or g.use_lifetime):
+        return n
+    if g.use_lifetime and g.lifetime_jitter_frames > 0:
+        return None
+    birth = np.zeros(n, np.float32)
+    if g.use_emission:
+        a = float(f32(timing.time(g.emission_frame_start)))
+        b = float(f32(timing.time(g.emission_frame_end)))
+        birth = (a + (b - a) * (np.arange(n, dtype=np.float64) / max(n, 1))).astype(np.float32)
+    death = np.full(n, np.inf, np.float32)
+    if g.use_lifetime:
+        death = birth + f32(g.lifetime_frames / timing.fps)
+    now = _step(f32(timing.time(frame)), timing, shot.substeps)
+    alive = (_step(birth, timing, shot.substeps) <= now) & (now < _step(death, timing, shot.substeps))
+    return int(np.count_nonzero(alive))
+
+
+def _density_count(k, where, shot):
+    """What a density keyframe selects and asks for: round(f x the group's particles alive at its
+    start), wisp's own rounding of a fraction."""
+    g = next((g for g in shot.groups if g.name == k.group), None)
+    if g is None:
+        return 1  # wisp names the unknown group
+    alive = alive_at(g, k.frame_start, shot)
+    if alive is None:
+        raise ExportError(
+            f"{where}.group: {k.group!r} has a Lifetime Jitter, so how many of its particles are "
+            "alive at Start is drawn by wisp; a density keyframe needs that count (set the jitter "
+            "to 0, or use a boundary keyframe)"
+        )
+    if alive == 0:
+        raise ExportError(f"{where}.frame_start: no particle of {k.group!r} is alive at frame {k.frame_start}")
+    return max(1, int(np.floor(alive * k.select_fraction + 0.5)))
 
 
 def _keyframe(files, k, i, shot):
@@ -242,14 +364,14 @@ def _keyframe(files, k, i, shot):
             body["sampling"] = k.sampling.lower()
             body["assignment"] = k.assignment.lower()
         else:
-            _density(files, k, where, body, shot.groups)
+            _density(files, k, where, body, shot)
     return {k.kind.lower(): body}
 
 
-def _density(files, k, where, body, groups):
+def _density(files, k, where, body, shot):
     # Every selected particle moves into the target; the count is fixed here, so the keyframe
     # selects exactly that many (a fraction would be rounded by wisp, perhaps differently).
-    count = _density_count(k, groups)
+    count = _density_count(k, where, shot)
     body.pop("select", None)
     if k.select_fraction < 1.0:
         body["select"] = {"count": count}
@@ -298,7 +420,7 @@ def build_scene(shot):
         "fps": float(shot.timing.fps),
         "substeps": int(shot.substeps),
         "frames": int(shot.timing.frames),
-        "groups": [_group(files, g, i) for i, g in enumerate(shot.groups)],
+        "groups": [_group(files, g, i, shot.timing) for i, g in enumerate(shot.groups)],
         "forces": list(shot.forces),
         "colliders": [_collider(files, c) for c in shot.colliders],
         "keyframes": [_keyframe(files, k, i, shot) for i, k in enumerate(shot.keyframes)],

@@ -46,6 +46,7 @@ def _group(g, depsgraph, meshes):
         radius=g.radius,
         velocity=tuple(g.velocity),
         velocity_jitter=g.velocity_jitter,
+        **{name: getattr(g, name) for name in setup.LIFE_FIELDS},
     )
 
 

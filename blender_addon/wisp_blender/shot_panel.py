@@ -32,7 +32,8 @@ class WISP_UL_groups(bpy.types.UIList):
     ):
         row = layout.row(align=True)
         row.prop(item, "name", text="", emboss=False, icon="PARTICLES")
-        row.label(text=f"{item.count}  {item.emitter.name if item.emitter else '(no emitter)'}")
+        size = f"{item.emission_rate:g}/s" if item.use_emission and item.emission_rate > 0 else item.count
+        row.label(text=f"{size}  {item.emitter.name if item.emitter else '(no emitter)'}")
 
 
 class WISP_UL_keyframes(bpy.types.UIList):
@@ -55,8 +56,21 @@ def _list(layout, settings, which, ui_list, collection, index):
 
 def _draw_group(layout, g):
     layout.use_property_split, layout.use_property_decorate = True, False
-    for name in ("count", "emitter", "fill", "color", "radius", "velocity", "velocity_jitter"):
+    row = layout.row()
+    row.active = not (g.use_emission and g.emission_rate > 0)  # a rate makes the count
+    row.prop(g, "count")
+    for name in ("emitter", "fill", "color", "radius", "velocity", "velocity_jitter"):
         layout.prop(g, name)
+    layout.prop(g, "use_emission")
+    if g.use_emission:
+        col = layout.column(align=True)
+        for name in ("emission_frame_start", "emission_frame_end", "emission_rate"):
+            col.prop(g, name)
+    layout.prop(g, "use_lifetime")
+    if g.use_lifetime:
+        col = layout.column(align=True)
+        col.prop(g, "lifetime_frames")
+        col.prop(g, "lifetime_jitter_frames")
 
 
 def _draw_keyframe(layout, settings, k):

@@ -35,6 +35,11 @@ SCALING_ITEMS = tuple(
 )
 
 
+def _frames(name, default, description, **limits):
+    """A time in Blender frames: a float, as Blender's particle Frame Start / Lifetime are."""
+    return FloatProperty(name=name, default=default, description=description, **limits)
+
+
 def _is_mesh(_self, obj):
     return obj.type == "MESH"
 
@@ -60,6 +65,24 @@ class WispShotGroup(bpy.types.PropertyGroup):
     radius: FloatProperty(name="Radius", default=0.01, min=1e-6, unit="LENGTH")
     velocity: FloatVectorProperty(name="Velocity", subtype="VELOCITY", size=3, default=(0.0, 0.0, 0.0))
     velocity_jitter: FloatProperty(name="Velocity Jitter", default=0.0, min=0.0, unit="VELOCITY")
+    # Births and deaths in frames, as Blender's particle settings (Emission > Frame Start, End,
+    # Lifetime) have them; setup.py maps them to wisp seconds.
+    use_emission: BoolProperty(
+        name="Emission", default=False, description="Born over a frame range instead of all at Start"
+    )
+    emission_frame_start: _frames("Start", 1.0, "Frame the first particle is born")
+    emission_frame_end: _frames("End", 24.0, "Frame births stop (the last is born before it)")
+    emission_rate: FloatProperty(
+        name="Rate",
+        default=0.0,
+        min=0.0,
+        description="Particles per second (0: Count born evenly from Start to End)",
+    )
+    use_lifetime: BoolProperty(name="Lifetime", default=False, description="Particles die")
+    lifetime_frames: _frames("Lifetime", 50.0, "Frames each particle lives after its birth", min=1e-3)
+    lifetime_jitter_frames: _frames(
+        "Lifetime Jitter", 0.0, "Each lifetime is uniform in Lifetime +- this (below Lifetime)", min=0.0
+    )
 
 
 class WispShotKeyframe(bpy.types.PropertyGroup):

@@ -377,3 +377,134 @@ def test_the_exported_scene_shards_and_merges_like_one_run(tmp_path, wisp_bin):
         assert (tmp_path / "whole" / name).read_bytes() == (
             tmp_path / "merged" / name
         ).read_bytes(), name
+
+
+# --- births and deaths --------------------------------------------------------------------
+
+
+def life_shot(frames=40, substeps=2, **group):
+    """One group born over Blender frames and dying, no forces: frame 1 is Blender frame 1."""
+    sphere = mesh("Sphere", shot_meshes.uv_sphere((0, 0, 1.0), 0.4))
+    return setup.Shot(
+        timing=setup.Timing(frame_start=1, frame_end=frames, fps=24.0),
+        seed=9,
+        substeps=substeps,
+        groups=[setup.GroupRecord("sparks", 100, sphere, velocity_jitter=0.2, **group)],
+    )
+
+
+def manifest_counts(wisp_bin, path):
+    subprocess.run([wisp_bin, "run", path, "-q"], check=True)
+    manifest = cache.load_manifest(path[: -len(".json")])
+    return manifest, [f.count for f in manifest.frames]
+
+
+def test_emission_and_lifetime_map_to_wisp_seconds(tmp_path, wisp_bin):
+    shot = life_shot(
+        use_emission=True,
+        emission_frame_start=5,
+        emission_frame_end=29,
+        emission_rate=48.0,
+        use_lifetime=True,
+        lifetime_frames=12.0,
+    )
+    jittered = setup.GroupRecord(
+        "embers",
+        60,
+        shot.groups[0].emitter,
+        use_emission=True,
+        emission_frame_start=1,
+        emission_frame_end=13,
+        use_lifetime=True,
+        lifetime_frames=18.0,
+        lifetime_jitter_frames=6.0,
+    )
+    shot.groups.append(jittered)
+    path = str(tmp_path / "life.json")
+    scene = setup.write_shot(shot, path)
+    sparks, embers = scene["groups"]
+    # Frame F is (F - 1) / 24 s; a rate writes no count (wisp makes round(48 * 1.0) = 48).
+    assert sparks["emission"] == {"rate": 48.0, "start": 0.16666667, "end": 1.0}
+    assert "count" not in sparks and sparks["lifetime"] == 0.5
+    assert embers["count"] == 60 and embers["emission"] == {"start": 0.0, "end": 0.5}
+    assert embers["lifetime"] == {"mean": 0.75, "jitter": 0.25}
+    result = validate(wisp_bin, path)
+    assert result.returncode == 0, result.stderr
+    manifest, _ = manifest_counts(wisp_bin, path)
+    assert manifest.particle_count == 48 + 60 and not manifest.fixed_count
+
+
+def test_frame_counts_grow_then_shrink_as_the_law_says(tmp_path, wisp_bin):
+    # rate r over [a, b) s, every particle living L s: r * (min(t, b) - max(a, t - L)) alive at t.
+    r, a, b, L = 120.0, 0.0, 1.0, 0.5
+    shot = life_shot(
+        use_emission=True,
+        emission_frame_start=1,
+        emission_frame_end=25,
+        emission_rate=r,
+        use_lifetime=True,
+        lifetime_frames=12.0,
+    )
+    path = str(tmp_path / "life.json")
+    setup.write_shot(shot, path)
+    manifest, counts = manifest_counts(wisp_bin, path)
+    times = [(n - 1) / 24 for n in range(1, 41)]
+    law = [r * max(0.0, min(t, b) - max(a, t - L)) for t in times]
+    assert len(counts) == 40
+    assert max(abs(c - e) for c, e in zip(counts, law)) <= 2, list(zip(counts, law))
+    rising = [c for c, t in zip(counts, times) if t <= L]  # births only: 5 more every frame
+    falling = [c for c, t in zip(counts, times) if b <= t <= b + L]  # deaths only
+    assert len(rising) == 13 and rising == sorted(set(rising))
+    assert len(falling) == 13 and falling == sorted(set(falling), reverse=True) and falling[-1] == 0
+    peak = counts.index(max(counts))
+    # setup's own reading of the law (what density keyframes count) is wisp's, frame by frame.
+    assert [setup.alive_at(shot.groups[0], f, shot) for f in range(1, 41)] == counts
+    # The frames are the real thing: the glb of the peak frame holds that many points.
+    assert cache.read_frame(manifest, peak + 1).count == counts[peak]
+
+
+def test_a_density_keyframe_takes_the_particles_alive_at_its_start(tmp_path, wisp_bin):
+    shot = life_shot(
+        frames=30,
+        use_emission=True,
+        emission_frame_start=1,
+        emission_frame_end=21,
+        emission_rate=150.0,
+        use_lifetime=True,
+        lifetime_frames=20.0,
+    )
+    target = mesh("Torus", shot_meshes.torus(**TORUS))
+    shot.keyframes = [setup.KeyframeRecord("DENSITY", "sparks", 9, 24, target=target, select_fraction=0.5)]
+    path = str(tmp_path / "life.json")
+    scene = setup.write_shot(shot, path)
+    density = scene["keyframes"][0]["density"]
+    _, counts = manifest_counts(wisp_bin, path)  # the run succeeds: the targets fit the living
+    alive = counts[8]  # Blender frame 9 is cache frame 9
+    assert 0 < alive < 125
+    assert density["select"] == {"count": round(alive / 2)}
+    assert density["targets"][0]["count"] == round(alive / 2)
+
+
+def test_bad_emission_and_lifetime_settings_name_the_setting(tmp_path):
+    def fails(match, **group):
+        with pytest.raises(setup.ExportError, match=match):
+            setup.write_shot(life_shot(**group), str(tmp_path / "s.json"))
+
+    window = dict(use_emission=True, emission_frame_start=1, emission_frame_end=10)
+    fails(r"groups\[0\] 'sparks'.emission_frame_start: 0 is before", **{**window, "emission_frame_start": 0})
+    fails(r"emission_frame_end: 1 must be after", **{**window, "emission_frame_end": 1, "emission_rate": 5})
+    fails(r"emission_frame_end: 0.5 is before", **{**window, "emission_frame_start": 2, "emission_frame_end": 0.5})
+    fails(r"emission_rate: 0.1 per second .* gives no particle", **window, emission_rate=0.1)
+    fails(r"lifetime_frames: 0 must be above 0", use_lifetime=True, lifetime_frames=0.0)
+    fails(
+        r"lifetime_jitter_frames: 5 must be below lifetime_frames 5",
+        use_lifetime=True,
+        lifetime_frames=5.0,
+        lifetime_jitter_frames=5.0,
+    )
+    shot = life_shot(use_lifetime=True, lifetime_frames=30.0, lifetime_jitter_frames=3.0)
+    target = mesh("Torus", shot_meshes.torus(**TORUS))
+    shot.keyframes = [setup.KeyframeRecord("DENSITY", "sparks", 5, 20, target=target)]
+    with pytest.raises(setup.ExportError, match=r"keyframes\[0\].*\.group: 'sparks' has a Lifetime Jitter"):
+        setup.write_shot(shot, str(tmp_path / "s.json"))
+    assert os.listdir(tmp_path) == []

@@ -270,6 +270,35 @@ def test_fields_colliders_and_text_targets_export_valid(tmp):
     assert run.returncode == 0, run.stderr
 
 
+def test_emission_and_lifetime_export_and_simulate(tmp):
+    scene = make_shot()
+    group = scene.wisp_setup.groups[0]
+    group.use_emission, group.emission_rate = True, 240.0
+    group.emission_frame_start, group.emission_frame_end = FRAME_START + 2, 20
+    group.use_lifetime, group.lifetime_frames, group.lifetime_jitter_frames = True, 10.0, 2.0
+    path = os.path.join(tmp, "life.json")
+    assert bpy.ops.wisp.export_scene(filepath=path) == {"FINISHED"}
+    (exported,) = json.load(open(path))["groups"]
+    f32 = np.float32
+    assert "count" not in exported, exported  # the rate makes it: round(240 * 13 / 24) = 130
+    emission, lifetime = exported["emission"], exported["lifetime"]
+    assert [emission["rate"], f32(emission["start"]), f32(emission["end"])] == [240.0, f32(2 / 24), f32(15 / 24)]
+    assert [f32(lifetime["mean"]), f32(lifetime["jitter"])] == [f32(10 / 24), f32(2 / 24)]
+    bpy.ops.wm.save_as_mainfile(filepath=os.path.join(tmp, "life.blend"))
+    assert bpy.ops.wisp.simulate() == {"FINISHED"}, scene.wisp_setup.last_error
+    cache_dir = os.path.join(tmp, "wisp", "Scene", "Scene")
+    manifest = cache.load_manifest(cache_dir)
+    assert manifest.particle_count == 130 and not manifest.fixed_count
+    (points,) = [o for o in bpy.data.objects if o.wisp.role == "POINTS"]
+    scene.frame_set(FRAME_START)  # cache frame 1: nobody born yet
+    assert len(points.data.vertices) == 0 == manifest.frames[0].count
+    later = FRAME_START + 8
+    scene.frame_set(later)
+    shown = evaluated_points(points)
+    assert 0 < len(shown) == manifest.frames[later - FRAME_START].count < 130
+    np.testing.assert_allclose(shown, cache_positions(cache_dir, later), atol=1e-5)
+
+
 def test_unregister_removes_the_shot_setup(_tmp):
     fresh_scene()
     wisp_blender.unregister()
@@ -297,6 +326,10 @@ def main(argv):
         (
             "force fields, a Collision modifier and a text target export valid",
             test_fields_colliders_and_text_targets_export_valid,
+        ),
+        (
+            "emission and lifetime export, and simulate imports frames that grow",
+            test_emission_and_lifetime_export_and_simulate,
         ),
         ("a missing binary is reported", test_missing_binary_is_reported),
         (
