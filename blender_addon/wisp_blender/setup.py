@@ -218,10 +218,14 @@ def _emission(g, where, timing):
         raise ExportError(f"{where}.emission_rate: {g.emission_rate:g} must not be negative")
     if g.emission_rate == 0:
         if end < start:
-            raise ExportError(f"{where}.emission_frame_end: {end:g} is before emission_frame_start {start:g}")
+            raise ExportError(
+                f"{where}.emission_frame_end: {end:g} is before emission_frame_start {start:g}"
+            )
         return out
     if end <= start:
-        raise ExportError(f"{where}.emission_frame_end: {end:g} must be after emission_frame_start {start:g}")
+        raise ExportError(
+            f"{where}.emission_frame_end: {end:g} must be after emission_frame_start {start:g}"
+        )
     if _rate_count(g.emission_rate, out["start"], out["end"]) < 1:
         raise ExportError(
             f"{where}.emission_rate: {g.emission_rate:g} per second over frames {start:g}-{end:g} gives no particle"
@@ -234,7 +238,9 @@ def _lifetime(g, where, timing):
     if g.lifetime_frames <= 0:
         raise ExportError(f"{where}.lifetime_frames: {g.lifetime_frames:g} must be above 0")
     if g.lifetime_jitter_frames < 0:
-        raise ExportError(f"{where}.lifetime_jitter_frames: {g.lifetime_jitter_frames:g} must not be negative")
+        raise ExportError(
+            f"{where}.lifetime_jitter_frames: {g.lifetime_jitter_frames:g} must not be negative"
+        )
     if g.lifetime_jitter_frames == 0:
         return g.lifetime_frames / timing.fps
     if g.lifetime_jitter_frames >= g.lifetime_frames:
@@ -337,7 +343,9 @@ def _density_count(k, where, shot):
             "to 0, or use a boundary keyframe)"
         )
     if alive == 0:
-        raise ExportError(f"{where}.frame_start: no particle of {k.group!r} is alive at frame {k.frame_start}")
+        raise ExportError(
+            f"{where}.frame_start: no particle of {k.group!r} is alive at frame {k.frame_start}"
+        )
     return max(1, int(np.floor(alive * k.select_fraction + 0.5)))
 
 

@@ -48,6 +48,11 @@ class WISP_OT_shot_add(bpy.types.Operator):
         item = items.add()
         if self.which == "GROUPS":
             item.name = f"group{len(items)}"
+            # Births over the scene's range until changed, as keyframes start on it.
+            item.emission_frame_start, item.emission_frame_end = (
+                context.scene.frame_start,
+                context.scene.frame_end,
+            )
         else:
             item.group = settings.groups[settings.active_group].name if len(settings.groups) else ""
             item.frame_start, item.frame_end = context.scene.frame_start, context.scene.frame_end

@@ -32,7 +32,9 @@ class WISP_UL_groups(bpy.types.UIList):
     ):
         row = layout.row(align=True)
         row.prop(item, "name", text="", emboss=False, icon="PARTICLES")
-        size = f"{item.emission_rate:g}/s" if item.use_emission and item.emission_rate > 0 else item.count
+        size = (
+            f"{item.emission_rate:g}/s" if item.use_emission and item.emission_rate > 0 else item.count
+        )
         row.label(text=f"{size}  {item.emitter.name if item.emitter else '(no emitter)'}")
 
 

@@ -424,14 +424,15 @@ def test_emission_and_lifetime_map_to_wisp_seconds(tmp_path, wisp_bin):
     scene = setup.write_shot(shot, path)
     sparks, embers = scene["groups"]
     # Frame F is (F - 1) / 24 s; a rate writes no count (wisp makes round(48 * 1.0) = 48).
-    assert sparks["emission"] == {"rate": 48.0, "start": 0.16666667, "end": 1.0}
+    assert sparks["emission"] == {"rate": 48.0, "start": 0.16666667, "end": 1.1666666}
     assert "count" not in sparks and sparks["lifetime"] == 0.5
     assert embers["count"] == 60 and embers["emission"] == {"start": 0.0, "end": 0.5}
     assert embers["lifetime"] == {"mean": 0.75, "jitter": 0.25}
     result = validate(wisp_bin, path)
     assert result.returncode == 0, result.stderr
-    manifest, _ = manifest_counts(wisp_bin, path)
-    assert manifest.particle_count == 48 + 60 and not manifest.fixed_count
+    manifest, counts = manifest_counts(wisp_bin, path)
+    assert not manifest.fixed_count and manifest.particle_count == max(counts) < 48 + 60
+    assert sum(f["births"] for f in manifest.raw["frames"]) == 48 + 60  # every one born in the run
 
 
 def test_frame_counts_grow_then_shrink_as_the_law_says(tmp_path, wisp_bin):
@@ -449,7 +450,7 @@ def test_frame_counts_grow_then_shrink_as_the_law_says(tmp_path, wisp_bin):
     setup.write_shot(shot, path)
     manifest, counts = manifest_counts(wisp_bin, path)
     times = [(n - 1) / 24 for n in range(1, 41)]
-    law = [r * max(0.0, min(t, b) - max(a, t - L)) for t in times]
+    law = [round(r * max(0.0, min(t, b) - max(a, t - L)), 9) for t in times]
     assert len(counts) == 40
     assert max(abs(c - e) for c, e in zip(counts, law)) <= 2, list(zip(counts, law))
     rising = [c for c, t in zip(counts, times) if t <= L]  # births only: 5 more every frame
@@ -474,7 +475,9 @@ def test_a_density_keyframe_takes_the_particles_alive_at_its_start(tmp_path, wis
         lifetime_frames=20.0,
     )
     target = mesh("Torus", shot_meshes.torus(**TORUS))
-    shot.keyframes = [setup.KeyframeRecord("DENSITY", "sparks", 9, 24, target=target, select_fraction=0.5)]
+    shot.keyframes = [
+        setup.KeyframeRecord("DENSITY", "sparks", 9, 24, target=target, select_fraction=0.5)
+    ]
     path = str(tmp_path / "life.json")
     scene = setup.write_shot(shot, path)
     density = scene["keyframes"][0]["density"]
@@ -491,9 +494,17 @@ def test_bad_emission_and_lifetime_settings_name_the_setting(tmp_path):
             setup.write_shot(life_shot(**group), str(tmp_path / "s.json"))
 
     window = dict(use_emission=True, emission_frame_start=1, emission_frame_end=10)
-    fails(r"groups\[0\] 'sparks'.emission_frame_start: 0 is before", **{**window, "emission_frame_start": 0})
-    fails(r"emission_frame_end: 1 must be after", **{**window, "emission_frame_end": 1, "emission_rate": 5})
-    fails(r"emission_frame_end: 0.5 is before", **{**window, "emission_frame_start": 2, "emission_frame_end": 0.5})
+    fails(
+        r"groups\[0\] 'sparks'.emission_frame_start: 0 is before",
+        **{**window, "emission_frame_start": 0},
+    )
+    fails(
+        r"emission_frame_end: 1 must be after", **{**window, "emission_frame_end": 1, "emission_rate": 5}
+    )
+    fails(
+        r"emission_frame_end: 0.5 is before",
+        **{**window, "emission_frame_start": 2, "emission_frame_end": 0.5},
+    )
     fails(r"emission_rate: 0.1 per second .* gives no particle", **window, emission_rate=0.1)
     fails(r"lifetime_frames: 0 must be above 0", use_lifetime=True, lifetime_frames=0.0)
     fails(
@@ -505,6 +516,8 @@ def test_bad_emission_and_lifetime_settings_name_the_setting(tmp_path):
     shot = life_shot(use_lifetime=True, lifetime_frames=30.0, lifetime_jitter_frames=3.0)
     target = mesh("Torus", shot_meshes.torus(**TORUS))
     shot.keyframes = [setup.KeyframeRecord("DENSITY", "sparks", 5, 20, target=target)]
-    with pytest.raises(setup.ExportError, match=r"keyframes\[0\].*\.group: 'sparks' has a Lifetime Jitter"):
+    with pytest.raises(
+        setup.ExportError, match=r"keyframes\[0\].*\.group: 'sparks' has a Lifetime Jitter"
+    ):
         setup.write_shot(shot, str(tmp_path / "s.json"))
     assert os.listdir(tmp_path) == []

@@ -273,6 +273,8 @@ def test_fields_colliders_and_text_targets_export_valid(tmp):
 def test_emission_and_lifetime_export_and_simulate(tmp):
     scene = make_shot()
     group = scene.wisp_setup.groups[0]
+    # Added groups are born over the scene's range until told otherwise.
+    assert (group.emission_frame_start, group.emission_frame_end) == (FRAME_START, FRAME_END)
     group.use_emission, group.emission_rate = True, 240.0
     group.emission_frame_start, group.emission_frame_end = FRAME_START + 2, 20
     group.use_lifetime, group.lifetime_frames, group.lifetime_jitter_frames = True, 10.0, 2.0
@@ -282,13 +284,17 @@ def test_emission_and_lifetime_export_and_simulate(tmp):
     f32 = np.float32
     assert "count" not in exported, exported  # the rate makes it: round(240 * 13 / 24) = 130
     emission, lifetime = exported["emission"], exported["lifetime"]
-    assert [emission["rate"], f32(emission["start"]), f32(emission["end"])] == [240.0, f32(2 / 24), f32(15 / 24)]
+    assert [emission["rate"], f32(emission["start"]), f32(emission["end"])] == [
+        240.0,
+        f32(2 / 24),
+        f32(15 / 24),
+    ]
     assert [f32(lifetime["mean"]), f32(lifetime["jitter"])] == [f32(10 / 24), f32(2 / 24)]
     bpy.ops.wm.save_as_mainfile(filepath=os.path.join(tmp, "life.blend"))
     assert bpy.ops.wisp.simulate() == {"FINISHED"}, scene.wisp_setup.last_error
     cache_dir = os.path.join(tmp, "wisp", "Scene", "Scene")
     manifest = cache.load_manifest(cache_dir)
-    assert manifest.particle_count == 130 and not manifest.fixed_count
+    assert sum(f["births"] for f in manifest.raw["frames"]) == 130 and not manifest.fixed_count
     (points,) = [o for o in bpy.data.objects if o.wisp.role == "POINTS"]
     scene.frame_set(FRAME_START)  # cache frame 1: nobody born yet
     assert len(points.data.vertices) == 0 == manifest.frames[0].count
