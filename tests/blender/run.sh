@@ -2,7 +2,7 @@
 # The Blender test suite: installs the three Blenders (scripts/blender/install.sh), then runs
 #   1. the bpy-free unit tests of the cache reader, and the reader held against the
 #      manifest's JSON Schema (docs/manifest.schema.json) (pytest);
-#   1b. the bpy-free shot setup (scene building, force mapping, runner) against the real
+#   1b. the bpy-free shot setup (scene building, emission and lifetime, force mapping, runner) against the real
 #       wisp binary (pytest, tests/blender/test_setup.py);
 #   2. the in-Blender tests on Debian's Blender 3.4, bpy 4.5 and bpy 5.0, on
 #      - a real cache made by `wisp run` from tests/blender/scenes/blender_small.json,
@@ -15,7 +15,8 @@
 #   2c. Blender's own glTF importer (bpy 4.5 and 5.0) on the instanced glb frames of
 #       samples/confetti.json (one object per particle, placed, turned and scaled);
 #   2d. the shot setup (tests/blender/test_shot.py) on 3.4, 4.5 and 5.0: Scene.wisp_setup,
-#       export_scene -> wisp run (every particle inside the torus), simulate(), cancel; and
+#       export_scene -> wisp run (every particle inside the torus), simulate(), a group with
+#       emission and lifetime (frames that grow), cancel; and
 #       the modal Simulate with Esc in 3.4's window under xvfb-run (tests/blender/test_modal.py);
 #   3. installing the built zip (extension on 4.2+, legacy add-on on 3.4).
 # Fails if any of them fails.

@@ -5,7 +5,8 @@
 
 An emitter sphere, a torus target and a turbulence field make a shot; `wisp run` of the exported
 scene puts every particle inside the (analytic) torus at the keyframe's end frame, and
-wisp.simulate() imports a points object holding that frame there. A simulation cancelled
+wisp.simulate() imports a points object holding that frame there; a group born over frames and
+dying exports wisp's emission and lifetime, and its imported frames grow. A simulation cancelled
 through the operator's cancel() leaves no cache and no process. Exits 1 when a test failed.
 """
 
