@@ -143,9 +143,14 @@ def manifest_dict(
     counts = [int(f["positions"].shape[0]) for f in frames]
     entries = []
     all_lo, all_hi = [], []
+    previous = set()
     for i, f in enumerate(frames):
         p = f["positions"]
-        entry = {"frame": frame_start + i, "time": i / fps, "count": counts[i]}
+        # births and deaths as wisp counts them: ids new in this frame, ids gone since the last.
+        ids = set(np.asarray(f["ids"]).tolist()) if f.get("ids") is not None else set(range(counts[i]))
+        entry = {"frame": frame_start + i, "time": i / fps, "count": counts[i],
+                 "births": len(ids - previous), "deaths": len(previous - ids)}
+        previous = ids
         if counts[i]:
             lo, hi = p.min(axis=0).tolist(), p.max(axis=0).tolist()
             entry["bounds"] = {"min": lo, "max": hi}
