@@ -1,8 +1,8 @@
 //! Colliders: solid obstacles particles bounce off or slide along.
 
+use crate::motion::{Pose, PoseTrack};
 use glam::Vec3;
 use std::fmt;
-use crate::motion::{Pose, PoseTrack};
 use std::sync::Arc;
 
 /// A solid given by its signed distance (negative inside), for shapes built

@@ -133,7 +133,9 @@ mod tests {
         assert!((end - Vec3::new(2.0, 3.0, 0.0)).length() < 1e-5, "{end}");
         let mid = t.at(2.0);
         assert!((mid.translate.x - 1.0).abs() < 1e-6 && (mid.scale - 1.5).abs() < 1e-6);
-        assert!((mid.rotate.angle_between(Quat::IDENTITY) - std::f32::consts::FRAC_PI_4).abs() < 1e-5);
+        assert!(
+            (mid.rotate.angle_between(Quat::IDENTITY) - std::f32::consts::FRAC_PI_4).abs() < 1e-5
+        );
         // Smooth: slower near the keys, the same halfway.
         let s = track(true);
         assert!(s.at(1.5).translate.x < mid.translate.x / 2.0);

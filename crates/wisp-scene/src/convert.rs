@@ -164,7 +164,10 @@ pub(crate) fn collider(
         shape,
         bounce: c.bounce,
         friction: c.friction,
-        motion: c.motion.as_ref().map(|m| std::sync::Arc::new(pose_track(m))),
+        motion: c
+            .motion
+            .as_ref()
+            .map(|m| std::sync::Arc::new(pose_track(m))),
     })
 }
 

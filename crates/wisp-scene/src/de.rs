@@ -441,6 +441,23 @@ const MOVING_FIELDS: &[&str] = &[
     "pivot",
 ];
 
+/// The schema of a shape's `motion` array.
+fn motion_schema(generator: &mut SchemaGenerator) -> serde_json::Value {
+    serde_json::json!({
+        "description": "Poses keyed in time (t, translate, rotate in degrees XYZ, scale), in increasing t; held before the first and after the last.",
+        "type": "array",
+        "minItems": 1,
+        "items": generator.subschema_for::<MotionKey>()
+    })
+}
+
+static PIVOT_SCHEMA: std::sync::LazyLock<serde_json::Value> = std::sync::LazyLock::new(|| {
+    serde_json::json!({
+        "description": "The point a motion's rotation and scale turn about, m. Default [0, 0, 0].",
+        "type": "array", "items": { "type": "number" }, "minItems": 3, "maxItems": 3
+    })
+});
+
 impl<'de> Deserialize<'de> for Moving {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         struct V;
@@ -461,7 +478,7 @@ impl<'de> Deserialize<'de> for Moving {
                     }
                     if let Some(prev) = &shape {
                         return Err(de::Error::custom(format_args!(
-                            "a shape has one kind, found both `{}` and `{key}`",
+                            "this object names one kind, found both `{}` and `{key}`",
                             prev.kind()
                         )));
                     }
@@ -517,7 +534,7 @@ impl JsonSchema for Moving {
         "MovingShape".into()
     }
     fn json_schema(generator: &mut SchemaGenerator) -> Schema {
-        let keys = generator.subschema_for::<Vec<MotionKey>>();
+        let keys = motion_schema(generator);
         let interpolation = generator.subschema_for::<Interpolation>();
         let kinds = [
             ("sphere", generator.subschema_for::<SphereShape>()),
@@ -526,19 +543,26 @@ impl JsonSchema for Moving {
             ("text", generator.subschema_for::<TextShape>()),
             ("image", generator.subschema_for::<ImageShape>()),
             ("mesh", generator.subschema_for::<MeshShape>()),
-            ("file", generator.subschema_for::<std::path::PathBuf>()),
+            (
+                "file",
+                json_schema!({
+                    "type": "string",
+                    "description": "A target saved by `wisp boundary` / `wisp text`: a .glb file, relative to the scene file's folder."
+                }),
+            ),
         ];
         let variants: Vec<serde_json::Value> = kinds
             .into_iter()
             .map(|(key, schema)| {
                 serde_json::json!({
                     "type": "object",
+                    "description": format!("A {key} shape, still or moving."),
                     "required": [key],
                     "properties": {
                         key: schema,
                         "motion": keys,
                         "interpolation": interpolation,
-                        "pivot": { "type": "array", "items": { "type": "number" }, "minItems": 3, "maxItems": 3 }
+                        "pivot": PIVOT_SCHEMA.clone()
                     },
                     "additionalProperties": false
                 })
@@ -625,7 +649,7 @@ impl JsonSchema for Collider {
         let sphere = generator.subschema_for::<SphereShape>();
         let cube = generator.subschema_for::<BoxShape>();
         let mesh = generator.subschema_for::<MeshCollider>();
-        let motion_keys = generator.subschema_for::<Vec<MotionKey>>();
+        let motion_keys = motion_schema(generator);
         let interpolation = generator.subschema_for::<Interpolation>();
         let geometry = |key: &str, desc: &str, schema: Schema| {
             json_schema!({
@@ -638,7 +662,7 @@ impl JsonSchema for Collider {
                     "friction": { "$ref": "#/$defs/ColliderFriction" },
                     "motion": motion_keys,
                     "interpolation": interpolation,
-                    "pivot": { "type": "array", "items": { "type": "number" }, "minItems": 3, "maxItems": 3 }
+                    "pivot": PIVOT_SCHEMA.clone()
                 },
                 "additionalProperties": false
             })

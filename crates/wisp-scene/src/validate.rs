@@ -511,7 +511,11 @@ fn motion(p: &str, m: Option<&Motion>) -> R {
         if i > 0 && k.t <= m.motion[i - 1].t {
             return Err(SceneError::invalid(
                 at("t"),
-                format!("motion keys go forward in time: {} s after {} s", k.t, m.motion[i - 1].t),
+                format!(
+                    "motion keys go forward in time: {} s after {} s",
+                    k.t,
+                    m.motion[i - 1].t
+                ),
             ));
         }
         finite_vec(&at("translate"), &k.translate)?;

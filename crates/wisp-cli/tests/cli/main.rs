@@ -14,6 +14,7 @@ mod life;
 mod limits;
 mod meshes;
 mod messages;
+mod motion;
 mod preview;
 mod render;
 mod replace;

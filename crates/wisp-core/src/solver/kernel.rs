@@ -5,11 +5,11 @@
 use super::keys::Key;
 use super::paths::{Choice, PathContext};
 use super::{Control, Simulation, DORMANT, NONE};
-use crate::motion::PoseTrack;
 use crate::colliders::{plane_distance, plane_normal, Collider, ColliderShape};
 use crate::forces::ForceField;
 use crate::keyframe::Hold;
 use crate::morph;
+use crate::motion::PoseTrack;
 use crate::particles::Particles;
 use crate::plausibility::{velocity_change, PathAcc, Plausibility, Rating, V_MIN};
 use crate::rng::{self, Purpose, Stream};
