@@ -168,12 +168,22 @@ impl ShardSet {
                     d.join(&name).display()
                 )));
             }
-            if merged.number != number || got != s.end - s.first {
+            // A shard's frame holds its living particles: ids ascending
+            // inside its range (all of it when nobody is born or dies).
+            let ids = &merged.id[before as usize..];
+            let in_range = ids
+                .iter()
+                .all(|&i| (s.first..s.end).contains(&u64::from(i)))
+                && ids.windows(2).all(|w| w[0] < w[1]);
+            if merged.number != number || got > s.end - s.first || !in_range {
                 return Err(MergeError::Shards(format!(
-                    "{}: frame {} with {got} particles, expected frame {number} with {}",
+                    "{}: frame {} with {got} particles, expected frame {number} with at most {} \
+                     (ids {}..{}, ascending)",
                     d.join(&name).display(),
                     merged.number,
-                    s.end - s.first
+                    s.end - s.first,
+                    s.first,
+                    s.end
                 )));
             }
         }

@@ -243,3 +243,10 @@ fn a_frame_cut_or_lost_before_the_checkpoint_is_refused_on_resume() {
     assert!(e.contains("frame_0002.glb: is missing"), "{e}");
     assert!(!out.exists());
 }
+
+#[test]
+fn a_killed_run_with_births_deaths_and_motion_resumes_into_the_same_cache() {
+    // Particles born and dying every step, a swinging paddle, a rising word:
+    // the checkpoint holds the population (deaths postponed by the keyframe).
+    killed_then_resumed("sparks", "glb,ply", &[]);
+}

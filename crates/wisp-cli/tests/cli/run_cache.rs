@@ -50,6 +50,28 @@ fn caches_are_byte_identical_for_any_thread_count_and_across_runs() {
     }
 }
 
+/// Births, deaths and moving shapes: the same bytes on 1, 2 and 8 threads.
+#[test]
+fn sparks_caches_are_byte_identical_for_any_thread_count() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = root().join("samples/sparks.json");
+    let mut reference: Option<Vec<(String, Vec<u8>)>> = None;
+    for threads in ["1", "2", "8"] {
+        let out = tmp.path().join(format!("t{threads}"));
+        let o = wisp(&run_args(
+            &scene,
+            &out,
+            &["--threads", threads, "--format", "glb,ply", "--quiet"],
+        ));
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let got = files(&out);
+        match &reference {
+            None => reference = Some(got),
+            Some(r) => assert!(r == &got, "sparks differs with --threads {threads}"),
+        }
+    }
+}
+
 #[test]
 fn morph_caches_are_byte_identical_for_any_thread_count() {
     let tmp = tempfile::tempdir().unwrap();

@@ -60,6 +60,13 @@ fn merged_confetti_shards_equal_the_single_run() {
     check_sample("confetti", "glb,ply", &[2, 3]);
 }
 
+/// Births and deaths (a shard owns a range of indices and their births),
+/// a moving emitter, a swinging paddle and a rising, held word.
+#[test]
+fn merged_sparks_shards_equal_the_single_run() {
+    check_sample("sparks", "glb,ply", &[1, 2, 3, 7]);
+}
+
 #[test]
 fn merged_position_keyframe_shards_equal_the_single_run() {
     check_sample("drift_and_return", "glb,ply", &[1, 2, 3, 7]);
