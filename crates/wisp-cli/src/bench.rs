@@ -207,15 +207,45 @@ pub fn density_spec(n: usize, seed: u64) -> SimSpec {
     spec
 }
 
+/// The emission scenario: the foundation scenario's particles, forces and
+/// timing with no keyframe, born evenly over the run (2.5 s) and living half
+/// of it (1.25 s): about half of them alive at any time.
+pub fn emission_spec(n: usize, seed: u64) -> SimSpec {
+    let mut spec = position_keyframe_spec(n, seed);
+    spec.position_keyframes.clear();
+    let run = 2.5;
+    let birth: Vec<f32> = (0..n).map(|i| run * i as f32 / n as f32).collect();
+    let death = birth.iter().map(|b| b + run / 2.0).collect();
+    spec.lifespans = Some(wisp_core::Lifespans { birth, death });
+    spec
+}
+
+/// Particle-substeps a spec's run computes: every particle every step, or
+/// with births and deaths each particle's steps alive.
+fn particle_substeps(spec: &SimSpec) -> f64 {
+    let total = spec.timing.total_steps();
+    match &spec.lifespans {
+        None => spec.particles.len() as f64 * total as f64,
+        Some(l) => {
+            let s = l.steps(spec.timing);
+            let alive = s.birth.iter().zip(&s.death);
+            alive
+                .map(|(&b, &d)| d.min(total).saturating_sub(b.min(total)) as f64)
+                .sum()
+        }
+    }
+}
+
 /// Builds a scenario's spec for `n` particles and a seed.
 pub type Scenario = fn(usize, u64) -> SimSpec;
 
 /// The solver scenarios, by name, in the order `wisp bench --all` runs them.
-pub const SCENARIOS: [(&str, Scenario); 4] = [
+pub const SCENARIOS: [(&str, Scenario); 5] = [
     ("position_keyframe", position_keyframe_spec),
     ("plausibility", plausibility_spec),
     ("density_refine", density_spec),
     ("morph", morph_spec),
+    ("emission", emission_spec),
 ];
 
 /// The density scenario re-partitions every member every step (a minute at
@@ -246,6 +276,7 @@ pub fn measure(name: &str, build: impl FnOnce() -> SimSpec) -> Result<BenchResul
     let spec = build();
     let n = spec.particles.len();
     let steps = spec.timing.total_steps();
+    let work = particle_substeps(&spec);
     let mut sim = Simulation::new(spec)?;
     let setup = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
@@ -255,7 +286,8 @@ pub fn measure(name: &str, build: impl FnOnce() -> SimSpec) -> Result<BenchResul
         name: name.to_string(),
         particles: n,
         steps,
-        particle_substeps_per_second: n as f64 * steps as f64 / wall,
+        // Per particle-substep computed: with births and deaths, per living one.
+        particle_substeps_per_second: work / wall,
         wall_seconds: wall,
         setup_seconds: setup,
         peak_memory_bytes: peak_memory_bytes(),
@@ -282,24 +314,26 @@ pub struct BenchArgs {
     /// One JSON object per scenario instead of a table.
     #[arg(long)]
     pub json: bool,
-    /// Every scenario, not only the first: plausibility, density_refine, morph, thread scaling,
+    /// Every scenario, not only the first: plausibility, density_refine, morph, emission
+    /// (births over the run, each living half of it), thread scaling,
     /// cost per particle-substep at 1e4..1e7, letter_s, Howdy and 10 M end to end with glb
     /// output, memory bandwidth and the bound it sets (takes a few minutes).
     #[arg(long)]
     pub all: bool,
     /// Only these scenarios, comma separated: position_keyframe, plausibility,
-    /// density_refine, morph, thread_scaling, cost, letter_s, howdy_1m, big_10m, usd_write, bandwidth.
+    /// density_refine, morph, emission, thread_scaling, cost, letter_s, howdy_1m, big_10m, usd_write, bandwidth.
     #[arg(long, value_delimiter = ',', value_name = "NAME")]
     pub only: Vec<String>,
 }
 
 /// Every scenario `wisp bench --all` runs, in its order; `--only` takes
 /// these names.
-pub const SCENARIO_NAMES: [&str; 11] = [
+pub const SCENARIO_NAMES: [&str; 12] = [
     "position_keyframe",
     "plausibility",
     "density_refine",
     "morph",
+    "emission",
     "thread_scaling",
     "cost",
     "letter_s",

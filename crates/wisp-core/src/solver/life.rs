@@ -75,13 +75,32 @@ pub(super) struct Gathered {
 }
 
 impl Gathered {
-    /// Gather the particles `keep` accepts among `range`, in index order.
+    /// Gather the particles `keep` accepts among `range`, in index order:
+    /// found once as runs of consecutive indices (the living are mostly a
+    /// few long runs), then copied run by run.
     fn fill(&mut self, p: &Particles, range: std::ops::Range<usize>, keep: impl Fn(usize) -> bool) {
+        let mut runs: Vec<std::ops::Range<usize>> = Vec::new();
+        let mut start = None;
+        for i in range.clone() {
+            match (keep(i), start) {
+                (true, None) => start = Some(i),
+                (false, Some(a)) => {
+                    runs.push(a..i);
+                    start = None;
+                }
+                _ => {}
+            }
+        }
+        if let Some(a) = start {
+            runs.push(a..range.end);
+        }
         macro_rules! gather {
             ($($field:ident),*) => {$(
                 self.$field.clear();
                 if !p.$field.is_empty() {
-                    self.$field.extend(range.clone().filter(|&i| keep(i)).map(|i| p.$field[i]));
+                    for r in &runs {
+                        self.$field.extend_from_slice(&p.$field[r.clone()]);
+                    }
                 }
             )*};
         }
