@@ -34,6 +34,10 @@ struct Env<'a> {
     field: &'a ForceField,
     colliders: &'a [Collider],
     keys: &'a [Key],
+    /// Births and deaths, in runs whose population changes, and the
+    /// particles born or dying inside this stretch (ascending): free ones
+    /// are stepped only while alive.
+    life: Option<(&'a crate::life::LifeSteps, &'a [u32])>,
 }
 
 /// The steering constants of one step of a key, the same for all its
@@ -364,6 +368,7 @@ impl Simulation {
             field: &self.field,
             colliders: &self.colliders,
             keys: &self.keys,
+            life: self.life.as_ref().map(|l| (&l.steps, &l.changing[..])),
         };
         let stop = self.stop;
         let n = self.control.len();
@@ -388,7 +393,8 @@ impl Simulation {
             .zip(p.age.par_chunks_mut(chunk))
             .zip(accs)
             .zip(self.control.par_chunks(chunk))
-            .for_each(|((((pos, vel), age), acc), ctl)| {
+            .enumerate()
+            .for_each(|(ci, ((((pos, vel), age), acc), ctl))| {
                 SCRATCH.with_borrow_mut(|lanes| {
                     // Most chunks lie under one key: then blocks are whole
                     // LANES, found without a scan (the fold vectorises).
@@ -411,6 +417,12 @@ impl Simulation {
                                 .map_or(end, |x| a + x)
                         };
                         if key != DORMANT {
+                            let first = ci * chunk + a;
+                            // Free particles born or dying inside the stretch.
+                            let changing = (key == NONE)
+                                .then(|| env.life.filter(|(_, c)| changes(c, first..first + b - a)))
+                                .flatten()
+                                .map(|(l, _)| l);
                             advance_block(
                                 &env,
                                 lanes,
@@ -422,10 +434,17 @@ impl Simulation {
                                     &mut acc[a..b]
                                 },
                                 &ctl[a..b],
-                                from,
-                                to,
+                                (from, to),
+                                changing.map(|l| (l, first)),
                             );
-                            age[a..b].iter_mut().for_each(|x| *x += elapsed);
+                            match changing {
+                                None => age[a..b].iter_mut().for_each(|x| *x += elapsed),
+                                Some(l) => {
+                                    for (j, x) in age[a..b].iter_mut().enumerate() {
+                                        *x += alive_steps(l, first + j, from, to) as f32 * env.dt;
+                                    }
+                                }
+                            }
                         }
                         a = b;
                     }
@@ -434,8 +453,22 @@ impl Simulation {
     }
 }
 
+/// Whether any of particles `range` is among `changing` (ascending).
+fn changes(changing: &[u32], range: std::ops::Range<usize>) -> bool {
+    let k = changing.partition_point(|&i| (i as usize) < range.start);
+    changing.get(k).is_some_and(|&i| (i as usize) < range.end)
+}
+
+/// How many of steps `[from, to)` particle `i` is alive for.
+fn alive_steps(l: &crate::life::LifeSteps, i: usize, from: u64, to: u64) -> u64 {
+    l.death[i].min(to).saturating_sub(l.birth[i].max(from))
+}
+
 /// Take a block of at most [`LANES`] particles under one control key (not
-/// [`DORMANT`]) through steps `[from, to)`.
+/// [`DORMANT`]) through steps `[from, to)`. With `changing` (free particles
+/// some of which are born or die inside the steps: the births and deaths
+/// and the block's first index), a step leaves the particles not alive at
+/// it as they were.
 #[allow(clippy::too_many_arguments)]
 fn advance_block(
     env: &Env<'_>,
@@ -444,8 +477,8 @@ fn advance_block(
     vel: &mut [Vec3],
     acc: &mut [PathAcc],
     ctl: &[Control],
-    from: u64,
-    to: u64,
+    (from, to): (u64, u64),
+    changing: Option<(&crate::life::LifeSteps, usize)>,
 ) {
     let n = pos.len();
     let dt = env.dt;
@@ -457,6 +490,7 @@ fn advance_block(
     };
     let Some(key) = key else {
         for step in from..to {
+            let kept = changing.map(|_| (l.p, l.v));
             match env.field.linear_only() {
                 // `a = c - l·v; v += a·dt; p += v·dt` in one pass.
                 Some((c, lin)) => {
@@ -475,6 +509,12 @@ fn advance_block(
                 }
             }
             collide(env.colliders, l, n, false);
+            if let (Some((life, first)), Some((p, v))) = (changing, kept) {
+                for j in (0..n).filter(|&j| !life.alive(first + j, step)) {
+                    set(&mut l.p, j, get(&p, j));
+                    set(&mut l.v, j, get(&v, j));
+                }
+            }
         }
         store(&l.p, pos);
         store(&l.v, vel);
@@ -914,6 +954,7 @@ pub(super) fn choose_block(
             field: ctx.field,
             colliders: ctx.colliders,
             keys: &[],
+            life: None,
         };
         // Lanes hold the block's members that `k` controls, in order.
         let mut slot = [0u16; LANES];

@@ -207,7 +207,7 @@ impl Simulation {
 
     /// The current state as a frame numbered `number`.
     fn frame_view(&self, number: u32) -> Frame<'_> {
-        if let Some(life) = &self.life {
+        if let Some(life) = self.life.as_ref().filter(|l| l.frame.runs.len() > 1) {
             let g = &life.frame;
             return Frame {
                 number,
@@ -222,7 +222,11 @@ impl Simulation {
             };
         }
         let p = &self.particles;
-        let r = self.owned.clone();
+        // Everyone owned, or the one run of the living (or none).
+        let r = match &self.life {
+            None => self.owned.clone(),
+            Some(l) => l.frame.runs.first().cloned().unwrap_or(0..0),
+        };
         Frame {
             number,
             time: self.step as f32 * self.dt,
@@ -319,8 +323,7 @@ impl Simulation {
                 .iter()
                 .copied()
                 .find(|&e| e > step)
-                .unwrap_or(u64::MAX)
-                .min(self.life.as_ref().map_or(u64::MAX, |l| l.next_event(step)));
+                .unwrap_or(u64::MAX);
             let next_window = window
                 .then(|| {
                     self.keys
@@ -336,13 +339,14 @@ impl Simulation {
             if grouped || moving || self.particles.has_orientation() {
                 stop = step + 1;
             }
+            self.wake_born(stop);
             self.integrate(step, stop);
             if self.stopped() {
                 return Err(SimError::Stopped);
             }
             self.turn(step);
             self.step = stop;
-            self.apply_life();
+            self.bury_dead();
             if self.events.binary_search(&self.step).is_ok() {
                 self.finish_keys();
                 self.rebuild_control()?;
