@@ -130,11 +130,27 @@ pub(crate) fn sync_files(
 ///
 /// # Errors
 /// [`ExportError::File`] (`Malformed`) naming the first file that is not.
-pub(crate) fn verify(dir: &Path, sizes: &[(String, u64)]) -> Result<(), ExportError> {
+pub(crate) fn verify(
+    dir: &Path,
+    sizes: &[(String, u64)],
+    crc32: &[(String, u32)],
+) -> Result<(), ExportError> {
+    let crcs: std::collections::BTreeMap<&str, u32> =
+        crc32.iter().map(|(n, c)| (n.as_str(), *c)).collect();
     for (name, want) in sizes {
         let path = dir.join(name);
         let why = match std::fs::symlink_metadata(&path) {
-            Ok(m) if m.is_file() && m.len() == *want => continue,
+            // The right length: then the right bytes (a flipped bit).
+            Ok(m) if m.is_file() && m.len() == *want => match crcs.get(name.as_str()) {
+                None => continue,
+                Some(&crc) => match file_crc32(&path) {
+                    Ok(got) if got == crc => continue,
+                    Ok(got) => {
+                        format!("has CRC-32 {got:08x}, {crc:08x} when the checkpoint was written")
+                    }
+                    Err(e) => e.to_string(),
+                },
+            },
             Ok(m) => format!(
                 "holds {} bytes, {want} when the checkpoint was written",
                 m.len()
@@ -150,6 +166,20 @@ pub(crate) fn verify(dir: &Path, sizes: &[(String, u64)]) -> Result<(), ExportEr
         ));
     }
     Ok(())
+}
+
+/// The CRC-32 of a file's bytes, read in 1 MiB pieces.
+pub(crate) fn file_crc32(path: &Path) -> std::io::Result<u32> {
+    use std::io::Read;
+    let mut f = std::fs::File::open(path)?;
+    let mut crc = crc32fast::Hasher::new();
+    let mut buf = vec![0u8; 1 << 20];
+    loop {
+        match f.read(&mut buf)? {
+            0 => return Ok(crc.finalize()),
+            n => crc.update(&buf[..n]),
+        }
+    }
 }
 
 /// Writes `c` into `dir` atomically and durably (a hidden temporary

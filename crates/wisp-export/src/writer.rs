@@ -281,7 +281,7 @@ impl CacheWriter {
             return Ok(Resumed::Fresh(Self::fresh(p, &options)?));
         };
         let c = crate::checkpoint::read(&found)?;
-        crate::checkpoint::verify(&found, &c.sizes)?;
+        crate::checkpoint::verify(&found, &c.sizes, &c.crc32)?;
         if c.fingerprint != p.fingerprint {
             return Err(ExportError::InvalidInput(format!(
                 "{}: the interrupted run was written with other formats, attributes or \
@@ -547,6 +547,16 @@ impl CacheWriter {
         }
         manifest.files = crate::replace::entry_names(&self.temp)?;
         crc32.retain(|name, _| manifest.files.binary_search(name).is_ok());
+        // Files no encoder hashed as it wrote them (pc2, patched at the end;
+        // OpenVDB's own writes): read back once, so every file has its CRC.
+        for name in &manifest.files {
+            let path = self.temp.join(name);
+            if !crc32.contains_key(name) && path.is_file() {
+                let crc =
+                    crate::checkpoint::file_crc32(&path).map_err(|e| ExportError::io(&path, e))?;
+                crc32.insert(name.clone(), crc);
+            }
+        }
         manifest.crc32 = crc32;
         let text = manifest.to_json()?;
         let info = crate::encoder::write_file(&self.temp, MANIFEST_FILE, text.as_bytes())?;

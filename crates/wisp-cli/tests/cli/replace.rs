@@ -157,3 +157,24 @@ fn render_writes_beside_the_cache_so_a_rerun_replaces_it() {
     letter_s(&cache, &[]);
     assert!(png.exists());
 }
+
+/// Every file of a cache has its CRC-32 in the manifest, also those no
+/// encoder hashes while writing (pc2's growing file, patched at the end).
+#[test]
+fn every_file_of_a_cache_has_its_crc32() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cache = tmp.path().join("cache");
+    let scene = sample("letter_s");
+    ok(&run_args(&scene, &cache, &["--format", "glb,pc2", "-q"]));
+    let m: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(cache.join("manifest.json")).unwrap()).unwrap();
+    let files = manifest_files(&cache);
+    assert!(files.iter().any(|f| f.ends_with(".pc2")), "{files:?}");
+    for f in &files {
+        let want = m["crc32"][f]
+            .as_u64()
+            .unwrap_or_else(|| panic!("{f} has no crc32"));
+        let got = crc32fast::hash(&std::fs::read(cache.join(f)).unwrap());
+        assert_eq!(u64::from(got), want, "{f}");
+    }
+}

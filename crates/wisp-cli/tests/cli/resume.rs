@@ -208,7 +208,7 @@ fn ctrl_c_keeps_a_hidden_resumable_folder_and_refuses_other_settings() {
 /// checkpoint records every frame's length, after syncing them): `--resume`
 /// refuses, naming the frame, where it used to commit a damaged cache.
 #[test]
-fn a_frame_cut_or_lost_before_the_checkpoint_is_refused_on_resume() {
+fn a_frame_cut_flipped_or_lost_before_the_checkpoint_is_refused_on_resume() {
     let tmp = tempfile::tempdir().unwrap();
     let scene = root().join("samples/drift_and_return.json");
     let out = tmp.path().join("res");
@@ -237,6 +237,16 @@ fn a_frame_cut_or_lost_before_the_checkpoint_is_refused_on_resume() {
         "{e}"
     );
     assert!(e.contains("run without --resume"), "{e}");
+    // The same length with one bit flipped: the CRC-32 finds it.
+    let mut flipped = bytes.clone();
+    let mid = flipped.len() / 2;
+    flipped[mid] ^= 0x10;
+    std::fs::write(&first, &flipped).unwrap();
+    let e = refused(&resume);
+    assert!(
+        e.contains("frame_0001.glb: has CRC-32") && e.contains("when the checkpoint was written"),
+        "{e}"
+    );
     std::fs::write(&first, &bytes).unwrap();
     std::fs::remove_file(hidden.join("frame_0002.glb")).unwrap();
     let e = refused(&resume);
