@@ -457,7 +457,7 @@ fn a_non_finite_position_is_an_error_naming_the_particle() {
 }
 
 /// The manifest lists every file but itself, and the CRC-32 of each written
-/// whole (pc2's file grows: none), equal to the bytes on disk.
+/// (pc2's growing file too, read back at commit), equal to the bytes on disk.
 #[test]
 fn the_manifest_lists_the_files_with_their_crc() {
     let tmp = tempfile::tempdir().expect("tempdir");
@@ -475,8 +475,9 @@ fn the_manifest_lists_the_files_with_their_crc() {
     let mut names = file_names(&dir);
     names.retain(|n| n != "manifest.json");
     assert_eq!(m.files, names);
-    assert_eq!(m.crc32.len(), 6, "{:?}", m.crc32);
-    assert!(!m.crc32.contains_key("particles_from_0001.pc2"));
+    // Every file: pc2's growing file is read back once at commit.
+    assert_eq!(m.crc32.len(), 7, "{:?}", m.crc32);
+    assert!(m.crc32.contains_key("particles_from_0001.pc2"));
     for (name, crc) in &m.crc32 {
         let bytes = std::fs::read(dir.join(name)).expect("read");
         assert_eq!(crc32fast::hash(&bytes), *crc, "{name}");
