@@ -417,3 +417,23 @@ fn a_real_browser_shows_an_instanced_cache() {
     let (lit, _) = lit_pixels(&tmp.path().join("cards_80.png"));
     assert!(lit > 5000, "only {lit} pixels show the cards");
 }
+
+/// A cache whose count changes every frame (samples/sparks.json: births and
+/// deaths) scrubs in the browser with no console error, from 16 points in
+/// frame 1 to thousands in frame 40, more lit pixels as the stream grows.
+#[test]
+fn a_real_browser_follows_a_changing_particle_count() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("sparks");
+    let scene = root().join("samples/sparks.json");
+    ok(&["run", s(&scene), "--out", s(&dir), "-q"]);
+    let v = Viewer::start(&dir);
+    let report = browse(&v, &tmp.path().join("sparks_"), &["1", "40", "90"]);
+    assert_eq!(report["frames"], serde_json::json!([1, 40, 90]));
+    let lit: Vec<usize> = [1, 40, 90]
+        .iter()
+        .map(|f| lit_pixels(&tmp.path().join(format!("sparks_{f}.png"))).0)
+        .collect();
+    assert!(lit[1] > 4 * lit[0].max(1) && lit[1] > 2000, "lit pixels of frames 1, 40, 90: {lit:?}");
+    assert!(lit[2] > 2000, "lit pixels of frames 1, 40, 90: {lit:?}");
+}
