@@ -104,6 +104,35 @@ fn a_signal_inside_a_keyframes_matching_stops_the_run_within_half_a_second() {
     assert_eq!(left.len(), 1, "left behind: {left:?}");
 }
 
+/// A density keyframe on 400 000 particles matches each target region's
+/// 200 000 members to their destinations when it starts (tens of seconds):
+/// a signal inside it stops the run at once.
+const DENSITY: &str = r#"{ "wisp": 1, "fps": 24, "substeps": 1, "frames": 8,
+  "groups": [ { "name": "a", "count": 400000, "emit": { "sphere": { "center": [0, 1, 0], "radius": 0.35 } } } ],
+  "keyframes": [ { "density": { "group": "a", "start": 0.04, "end": 0.2,
+    "source": { "sphere": { "center": [0, 1, 0], "radius": 1 } },
+    "targets": [ { "region": { "sphere": { "center": [-1, 1, 0], "radius": 0.3 } }, "count": 200000 },
+                 { "region": { "sphere": { "center": [1, 1, 0], "radius": 0.3 } }, "count": 200000 } ] } } ] }"#;
+
+#[test]
+fn a_signal_inside_a_density_keyframes_matching_stops_the_run_within_half_a_second() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("density.json");
+    std::fs::write(&scene, DENSITY).unwrap();
+    let out = tmp.path().join("density");
+    let mut child = start(&["run", s(&scene), "--out", s(&out), "--format", "glb"]);
+    wait_for_first_frame(tmp.path(), &mut child);
+    std::thread::sleep(Duration::from_millis(1500));
+    let (code, err, secs) = stop(child, "-INT");
+    assert_eq!(code, Some(130), "{err}");
+    assert!(
+        secs < 0.5,
+        "{secs:.2} s to stop inside the density matching"
+    );
+    let left: Vec<_> = std::fs::read_dir(tmp.path()).unwrap().collect();
+    assert_eq!(left.len(), 1, "left behind: {left:?}");
+}
+
 /// Building 2 million blue-noise destinations and their nearest assignment
 /// takes seconds before anything is written: a signal then ends it at once.
 #[test]

@@ -434,6 +434,9 @@ fn a_real_browser_follows_a_changing_particle_count() {
         .iter()
         .map(|f| lit_pixels(&tmp.path().join(format!("sparks_{f}.png"))).0)
         .collect();
-    assert!(lit[1] > 4 * lit[0].max(1) && lit[1] > 2000, "lit pixels of frames 1, 40, 90: {lit:?}");
+    assert!(
+        lit[1] > 4 * lit[0].max(1) && lit[1] > 2000,
+        "lit pixels of frames 1, 40, 90: {lit:?}"
+    );
     assert!(lit[2] > 2000, "lit pixels of frames 1, 40, 90: {lit:?}");
 }

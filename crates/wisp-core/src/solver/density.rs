@@ -107,6 +107,7 @@ impl DensityKey {
         eligible: &[u32],
         order: &[u32],
         pos: &[Vec3],
+        stop: &dyn Fn() -> bool,
     ) -> Result<Split, SimError> {
         let wanted: usize = self.counts.iter().map(|&c| c as usize).sum();
         let mut members = Vec::with_capacity(wanted);
@@ -142,7 +143,7 @@ impl DensityKey {
                 targets.extend_from_slice(&dest);
             } else {
                 let src: Vec<Vec3> = group.iter().map(|&i| pos[i as usize]).collect();
-                let matched = assign::nearest(&src, &dest);
+                let matched = assign::nearest_until(&src, &dest, stop).ok_or(SimError::Stopped)?;
                 targets.extend(matched.iter().map(|&j| dest[j as usize]));
             }
             members.extend_from_slice(&group);
@@ -237,7 +238,9 @@ impl Simulation {
         let order =
             assign::random_permutation(eligible.len(), seed, rng::key(Purpose::Select, index));
         let pos = &self.particles.position;
-        let split = d.split(&key.label, (seed, index), &eligible, &order, pos)?;
+        let flag = self.stop;
+        let stop = move || super::stopped(flag);
+        let split = d.split(&key.label, (seed, index), &eligible, &order, pos, &stop)?;
         let in_source = eligible.len() as u64;
         let r = randomness_draws(
             seed,
