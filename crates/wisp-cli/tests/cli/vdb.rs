@@ -58,7 +58,10 @@ fn check_sample(name: &str) {
         // OpenVDB stores points by voxel: match by id.
         let ids = points.id.as_ref().expect("id attribute");
         let glb_ids = glb.ids.as_ref().unwrap();
-        let mut by_id = vec![usize::MAX; glb.len()];
+        // Ids run up to the particles ever born (frames of scenes with
+        // births and deaths hold fewer).
+        let top = glb_ids.iter().max().map_or(0, |&m| m as usize + 1);
+        let mut by_id = vec![usize::MAX; top];
         for (k, &id) in glb_ids.iter().enumerate() {
             by_id[id as usize] = k;
         }
