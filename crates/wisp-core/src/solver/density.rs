@@ -7,7 +7,7 @@
 //! [`crate::density`]; this module is the solver's use of them.
 
 use super::keys::randomness_draws;
-use super::{Control, SimError, Simulation, NONE};
+use super::{Control, SimError, Simulation, DORMANT, NONE};
 use crate::assign;
 use crate::density::{self, DensityStats, DensityTarget, Refine};
 use crate::keyframe::{arrival_acceleration, soft_landing_acceleration};
@@ -203,9 +203,11 @@ impl Simulation {
             return Vec::new();
         };
         let pos = &self.particles.position;
+        // Dormant here means not yet woken (born at this very step; the dead
+        // fail `alive`): free.
         let free = |i: u32| {
             let c = self.control[i as usize];
-            c.key == NONE || self.keys[c.key as usize].rank() < rank
+            c.key == NONE || c.key == DORMANT || self.keys[c.key as usize].rank() < rank
         };
         d.candidates
             .par_iter()

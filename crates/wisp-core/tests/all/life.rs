@@ -210,3 +210,78 @@ fn a_member_born_after_the_start_is_refused() {
     };
     assert!(e.to_string().contains("not alive"), "{e}");
 }
+
+/// A density keyframe on a stream: its candidates include particles already
+/// dead and some born at its very start step; it takes the living (those
+/// born at the start too) and fills its region with exactly its count.
+#[test]
+fn a_density_keyframe_takes_the_living_of_a_stream() {
+    let timing = common::timing(FPS, 2, 40);
+    let n = 400;
+    // Born over [0, 1) s, living 0.5 s: at the start (0.75 s) 200 alive.
+    let birth: Vec<f32> = (0..n).map(|i| i as f32 / n as f32).collect();
+    let death = birth.iter().map(|b| b + 0.5).collect();
+    let steps = Lifespans {
+        birth: birth.clone(),
+        death: birth.iter().map(|b| b + 0.5).collect(),
+    }
+    .steps(timing);
+    let start = timing.step_at(0.75);
+    let alive = (0..n).filter(|&i| steps.alive(i, start)).count() as u64;
+    assert!(alive > 150, "{alive}");
+    let region = Ball {
+        center: Vec3::new(1.0, 1.0, 0.0),
+        radius: 0.2,
+    };
+    let spec = SimSpec {
+        density_keyframes: vec![DensityKeyframe {
+            label: "keyframes[0]".into(),
+            candidates: (0..n as u32).collect(),
+            source: RegionRef::new(Ball {
+                center: Vec3::ZERO,
+                radius: 5.0,
+            }),
+            targets: vec![DensityTarget {
+                region: RegionRef::new(region),
+                count: (alive / 2) as u32,
+            }],
+            refine: Refine::Tree {
+                schedule: RefineSchedule::Linear,
+                leaf: 1,
+            },
+            window: Window {
+                start: 0.75,
+                end: 1.25,
+                hold: 0.0,
+            },
+            hold_mode: Hold::Pin,
+            scaling: Scaling::Linear,
+            randomness: 0.0,
+            plausibility: None,
+            priority: 1,
+            arrival_velocity: None,
+        }],
+        lifespans: Some(Lifespans { birth, death }),
+        ..common::spec(
+            3,
+            timing,
+            common::cloud(
+                Ball {
+                    center: Vec3::ZERO,
+                    radius: 0.5,
+                },
+                n,
+                3,
+            ),
+        )
+    };
+    let mut sim = Simulation::new(spec).unwrap();
+    let mut ids = Ids::default();
+    sim.run(&mut ids, &mut |_, _| {}).unwrap();
+    let end = &ids.positions[30]; // t = 1.25
+    let inside = end
+        .iter()
+        .filter(|(_, p)| (*p - region.center).length() <= region.radius + 1e-4)
+        .count();
+    assert_eq!(inside as u64, alive / 2);
+}
