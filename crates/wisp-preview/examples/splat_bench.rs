@@ -1,5 +1,5 @@
 //! Times `render` on a synthetic cloud: `cargo run --release -p wisp-preview
-//! --example bench -- [particles] [WxH]` (default 1000000 800x600).
+//! --example splat_bench -- [particles] [WxH]` (default 1000000 800x600).
 
 use std::time::Instant;
 

@@ -1,4 +1,4 @@
-//! Timings and spacing of sampling: `cargo run --release -p wisp-shapes --example bench [N]`.
+//! Timings and spacing of sampling: `cargo run --release -p wisp-shapes --example sampling_bench [N]`.
 
 use std::time::Instant;
 use wisp_shapes::{
