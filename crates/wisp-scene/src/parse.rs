@@ -120,6 +120,15 @@ fn reword(message: &str, text: &str, offset: Option<usize>) -> String {
         if let Some(o) = comma {
             let before = text[..o].trim_end();
             if !before.ends_with([',', '[', '{', ':']) {
+                let next = text[o + 1..].trim_start();
+                if ["\"motion\"", "\"interpolation\"", "\"pivot\""]
+                    .iter()
+                    .any(|k| next.starts_with(k))
+                {
+                    return "a `motion` can move a group's `emit`, a boundary keyframe's `shape` \
+                            and a collider; this shape cannot move (yet)"
+                        .to_string();
+                }
                 return format!(
                     "{ONE_KIND}, e.g. {{ \"sphere\": {{ ... }} }}, and can hold no other key \
                      (a second kind, or a field that belongs inside)"

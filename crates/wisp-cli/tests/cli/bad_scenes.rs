@@ -97,6 +97,10 @@ const CASES: &[(&str, &[&str])] = &[
         "emission_without_count_or_rate",
         &["groups[0].count", "emission.rate"],
     ),
+    (
+        "motion_on_density_region",
+        &["keyframes[0].density.targets[0].region", "cannot move"],
+    ),
     ("negative_radius", &["groups[0].radius"]),
     ("huge_number", &["fps"]),
     ("negative_start", &["keyframes[0].position.start"]),
