@@ -62,18 +62,19 @@ pub struct Posed {
 }
 
 impl Posed {
-    /// Distance and outward normal of world point `p` at the step's end.
+    /// Distance and outward normal of world point `p` at the step's end,
+    /// and `p` at rest (for [`Posed::velocity_at`]).
     #[inline]
-    fn distance_and_normal(&self, p: Vec3) -> (f32, Vec3) {
+    fn distance_normal_rest(&self, p: Vec3) -> (f32, Vec3, Vec3) {
         let local = self.track.unplace(&self.now, p);
         let (d, n) = self.rest.distance_and_normal(local);
-        (d * self.now.scale, self.now.rotate * n)
+        (d * self.now.scale, self.now.rotate * n, local)
     }
 
-    /// Velocity of the collider's material point at `p` over the step.
+    /// Velocity over the step of the collider's material point now at `p`,
+    /// `local` at rest.
     #[inline]
-    fn velocity_at(&self, p: Vec3) -> Vec3 {
-        let local = self.track.unplace(&self.now, p);
+    fn velocity_at(&self, p: Vec3, local: Vec3) -> Vec3 {
         (p - self.track.place(&self.prev, local)) * self.inv_dt
     }
 }
@@ -135,7 +136,10 @@ impl ColliderShape {
             }
             Self::Box { min, max } => box_distance(p, *min, *max),
             Self::Solid(s) => s.distance_and_normal(p),
-            Self::Posed(s) => s.distance_and_normal(p),
+            Self::Posed(s) => {
+                let (d, n, _) = s.distance_normal_rest(p);
+                (d, n)
+            }
         }
     }
 }
@@ -177,14 +181,20 @@ impl Collider {
     /// `1 - friction`. Returns true when a contact happened.
     #[inline]
     pub fn resolve(&self, p: &mut Vec3, v: &mut Vec3) -> bool {
-        let (d, n) = self.shape.distance_and_normal(*p);
+        let (d, n, rest) = match &self.shape {
+            ColliderShape::Posed(s) => s.distance_normal_rest(*p),
+            shape => {
+                let (d, n) = shape.distance_and_normal(*p);
+                (d, n, Vec3::ZERO)
+            }
+        };
         if d >= 0.0 || !d.is_finite() {
             return false;
         }
         // A moving collider's response is to the velocity relative to its
         // surface: a sweeping ball carries what it hits along.
         let surface = match &self.shape {
-            ColliderShape::Posed(s) => s.velocity_at(*p),
+            ColliderShape::Posed(s) => s.velocity_at(*p, rest),
             _ => Vec3::ZERO,
         };
         *p -= d * n;

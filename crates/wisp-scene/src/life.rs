@@ -118,6 +118,8 @@ pub(crate) fn check(scene: &Scene, timing: Timing) -> Result<(), SceneError> {
             ),
         ));
     }
+    // Each group's lifespans once, however many keyframes act on it.
+    let mut by_group: std::collections::BTreeMap<usize, (u64, LifeSteps)> = Default::default();
     for (i, kf) in scene.keyframes.iter().enumerate() {
         let c = kf.common();
         let Some(gi) = scene.groups.iter().position(|g| g.name == c.group) else {
@@ -130,11 +132,14 @@ pub(crate) fn check(scene: &Scene, timing: Timing) -> Result<(), SceneError> {
         if g.emission.is_none() && g.lifetime.is_none() {
             continue;
         }
-        let mut l = Lifespans::default();
-        group_lifespans(scene.seed, gi, g, count, &mut l);
-        let steps = l.steps(timing);
+        let (count, steps) = by_group.entry(gi).or_insert_with(|| {
+            let mut l = Lifespans::default();
+            group_lifespans(scene.seed, gi, g, count, &mut l);
+            (count, l.steps(timing))
+        });
+        let (count, steps) = (*count, &*steps);
         let start = timing.step_at(c.start);
-        let alive = alive_in_group(&steps, 0, count as u32, start).len() as u64;
+        let alive = alive_in_group(steps, 0, count as u32, start).len() as u64;
         let path = format!("keyframes[{i}].{}", kf.kind());
         check_alive(&path, c.group, c.select, alive, c.start)?;
     }
